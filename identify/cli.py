@@ -1,0 +1,14 @@
+"""``frictune identify static|dynamic``: each sub-command registers itself from its module."""
+
+import click
+
+
+@click.group(no_args_is_help=True)
+def identify() -> None:
+    """Identify friction (and inertia) from measurements."""
+
+
+from . import dynamic_cli, static_cli  # noqa: E402
+
+static_cli.register(identify)
+dynamic_cli.register(identify)

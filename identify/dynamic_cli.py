@@ -1,0 +1,5 @@
+"""``frictune identify dynamic``."""
+
+
+def register(app):
+    pass

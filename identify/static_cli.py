@@ -1,0 +1,5 @@
+"""``frictune identify static``."""
+
+
+def register(app):
+    pass

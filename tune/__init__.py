@@ -1,0 +1,1 @@
+"""Robust gain tuning over inertia (and friction) uncertainty sets (``frictune.tune``)."""

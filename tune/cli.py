@@ -1,0 +1,5 @@
+"""``frictune tune`` (and ``frictune verify``)."""
+
+
+def register(app):
+    pass
