@@ -270,35 +270,44 @@ class Friction:
         """``(-Fs_-, +Fs_+)``: the friction torques available at rest."""
         return -self.negative.Fs, self.positive.Fs
 
-    def _sign_and_speed(self, v, eps):
-        """Exact (``eps=None``: sgn, |v|) or smooth (tanh, v tanh) sign and speed of ``v``."""
+    def _sign_and_speed(self, v, eps, sign=None):
+        """Exact (``eps=None``: sgn, |v|) or smooth (tanh, v tanh) sign and speed of ``v``.
+
+        ``sign`` (+1/-1) holds the branch, for an event-driven simulator that must not
+        see the switch before it has located it.
+        """
+        if sign is not None:
+            v = np.asarray(v, dtype=float)
+            return np.asarray(sign, dtype=float), np.abs(v)
         if eps is None:
             v = np.asarray(v, dtype=float)
             return np.sign(v), np.abs(v)
         # the tiny floor keeps d/dbeta of (s/vs)^beta finite at v == 0
         return smooth_sign(v, eps), smooth_abs(v, eps) + 1e-12
 
-    def coulomb_stribeck(self, v, eps=None):
+    def coulomb_stribeck(self, v, eps=None, sign=None):
         """``g_d(|v|) sgn(v)`` by side, without the viscous term (Mallon's compensation).
 
         With ``eps=None`` it is exact: ``+g_+``, ``0`` at rest, ``-g_-``. With a smoothing
         width ``eps`` the sign is ``tanh(v/eps)`` and the two sides are blended by
-        ``(1 +- tanh)/2``, which is the exact value again for ``|v| >> eps``.
+        ``(1 +- tanh)/2``, which is the exact value again for ``|v| >> eps``. ``sign``
+        forces the branch (see :meth:`sliding`).
         """
-        s, a = self._sign_and_speed(v, eps)
+        s, a = self._sign_and_speed(v, eps, sign)
         wp, wn = (1 + s) / 2, (1 - s) / 2
         return s * (wp * self.positive.curve(a) + wn * self.negative.curve(a))
 
-    def _viscous(self, v, eps=None):
-        s, _ = self._sign_and_speed(v, eps)
+    def _viscous(self, v, eps=None, sign=None):
+        s, _ = self._sign_and_speed(v, eps, sign)
         return ((1 + s) / 2 * self.positive.B + (1 - s) / 2 * self.negative.B) * v
 
-    def sliding(self, v):
+    def sliding(self, v, sign=None):
         """Exact friction torque for ``v != 0`` (numeric; 0 at ``v == 0``).
 
         The value at rest is set-valued; the simulators handle ``v == 0`` themselves.
+        ``sign`` (+1/-1) evaluates one sliding branch whatever the sign of ``v``.
         """
-        return self.coulomb_stribeck(v) + self._viscous(v)
+        return self.coulomb_stribeck(v, sign=sign) + self._viscous(v, sign=sign)
 
     def smooth(self, v, eps):
         """Smooth friction torque for NLPs: ``sgn -> tanh(v/eps)``, ``|v| -> v tanh(v/eps)``.

@@ -3,3 +3,18 @@
 Static fits from steady-state (velocity, torque) pairs and dynamic fits from time series
 by multiple shooting, both as CasADi NLPs solved by IPOPT.
 """
+
+from .readers import StaticData, read_csv_table, read_emps, read_epos, read_static, steady_plateaus
+from .static import FitColumn, StaticFit, fit_static
+
+__all__ = [
+    "StaticData",
+    "read_static",
+    "read_csv_table",
+    "read_epos",
+    "read_emps",
+    "steady_plateaus",
+    "fit_static",
+    "StaticFit",
+    "FitColumn",
+]

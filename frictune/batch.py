@@ -1,0 +1,120 @@
+"""Vectorised fixed-step simulation of many closed loops at once (numpy).
+
+Every scenario is one entry of the arrays; gains, inertias, friction parameters, steps
+may all differ. The scheme (friction impulse, time-stepping) is first order and exact in
+the stick phase:
+
+- The friction torque ``lambda`` is taken implicitly (the set-valued law at the *new*
+  velocity, Moreau-style; the Stribeck curve at the old speed), together with the viscous
+  term and the scheme's own velocity feedback (both torques are affine in ``v``)::
+
+      J (v+ - v) = dt (tau0 + a1 v+ - offset - lambda),   lambda in F_f(v+)
+
+  so ``v+ = 0`` exactly whenever the load over the step fits inside the friction band:
+  a stuck mass stays exactly at rest, and breakaway needs ``|load| > Fs``.
+- ``q+ = q + dt v+`` (semi-implicit Euler).
+- The controller state (affine in itself: ``c' = a c + f``) is advanced with the exact
+  exponential factor ``(e^{a dt} - 1)/a``, so fast observers (large ``L``) stay stable.
+
+Global error is O(dt); the tests show the rate against the event-driven simulator.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from .results import BatchResult
+from .schemes import Plant, Scheme
+from .simulate import check_task
+
+__all__ = ["simulate_batch"]
+
+
+def _affine_coefficients(sch: Scheme, qr, n: int):
+    """Constant slopes of the torque in ``v`` and of the controller rhs in ``c``."""
+    q = np.zeros(n)
+    c0 = (np.zeros(n),) * sch.n_ctrl
+    c1 = (np.ones(n),) * sch.n_ctrl
+    t0 = np.asarray(sch.torque(q, np.zeros(n), c0, qr), float)
+    a1 = np.asarray(sch.torque(q, np.ones(n), c0, qr), float) - t0
+    r0 = np.asarray(sch.controller_rhs(q, np.zeros(n), c0, qr)[0], float)
+    ac = np.asarray(sch.controller_rhs(q, np.zeros(n), c1, qr)[0], float) - r0
+    return a1, ac
+
+
+def simulate_batch(
+    scheme: Scheme,
+    plant: Plant,
+    qr=1.0,
+    q0=0.0,
+    horizon: float = 2.0,
+    dt: float = 1e-3,
+    scenarios: pd.DataFrame | None = None,
+) -> BatchResult:
+    """Simulate N step responses at once on a fixed grid ``t = 0, dt, ..., horizon``.
+
+    Parameters
+    ----------
+    scheme : Indri or Mallon
+        Gains (and model parameters) may be arrays of shape (N,).
+    plant : Plant
+        ``J`` may be an array (N,); ``plant.friction`` may be a stacked model
+        (:meth:`frictune.Friction.stack`).
+    qr, q0 : float or ndarray (N,)
+        Targets and initial positions [rad] (start at rest).
+    horizon, dt : float
+        Simulated time and step [s].
+    scenarios : DataFrame, optional
+        Table describing the scenarios (one row each), kept in the result.
+
+    Returns
+    -------
+    BatchResult
+    """
+    check_task(horizon, dt, qr, q0)
+    sch = scheme.for_plant(plant)
+    f = plant.friction
+    params = [plant.J, qr, q0, f.offset, f.positive.Fs, f.negative.Fs, *sch.gains().values()]
+    n = max(np.size(p) for p in params)
+
+    def full(x):
+        return np.broadcast_to(np.asarray(x, float), (n,)).copy()
+
+    J, qr_, q0_, off = full(plant.J), full(qr), full(q0), full(f.offset)
+    pos, neg = f.positive, f.negative
+    steps = int(round(horizon / dt))
+    a1, ac = _affine_coefficients(sch, qr_, n)
+    a1, ac = full(a1), full(ac)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        phi = np.where(np.abs(ac * dt) > 1e-12, np.expm1(ac * dt) / ac, dt)
+    den_p = J + dt * (pos.B - a1)
+    den_n = J + dt * (neg.B - a1)
+
+    q, v = q0_.copy(), np.zeros(n)
+    c = tuple(full(x) for x in sch.initial_state(q0_, 0.0, qr_))
+    Q = np.empty((n, steps + 1))
+    V = np.empty((n, steps + 1))
+    TAU = np.empty((n, steps + 1))
+    C = np.empty((n, sch.n_ctrl, steps + 1))
+    zero = np.zeros(n)
+    for k in range(steps + 1):
+        tau = np.asarray(sch.torque(q, v, c, qr_), float)
+        Q[:, k], V[:, k], TAU[:, k] = q, v, tau
+        for i, ci in enumerate(c):
+            C[:, i, k] = ci
+        if k == steps:
+            break
+        p = J * v + dt * (tau - a1 * v - off)
+        vp = (p - dt * pos.curve(np.maximum(v, zero))) / den_p
+        vn = (p + dt * neg.curve(np.maximum(-v, zero))) / den_n
+        v_new = np.where(vp > 0, vp, np.where(vn < 0, vn, 0.0))
+        dc = sch.controller_rhs(q, v, c, qr_)
+        c = tuple(ci + phi * np.asarray(d, float) for ci, d in zip(c, dc))
+        q = q + dt * v_new
+        v = v_new
+    t = np.linspace(0.0, steps * dt, steps + 1)
+    if scenarios is None:
+        scenarios = pd.DataFrame({"J": J, **{k: full(val) for k, val in sch.gains().items()}, "qr": qr_})
+    info = {"simulator": "batch", "scheme": sch.name, "dt": dt, "label": f"{sch.name}, {n} scenarios"}
+    return BatchResult(t, Q, V, TAU, C, qr_, q0_, scenarios, info)

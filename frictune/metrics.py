@@ -1,0 +1,184 @@
+"""Step-response metrics, computed once for one trajectory or a batch (time on the last axis).
+
+Definitions (``e = q - qr``, ``step = qr - q0``):
+
+- ``settling_time``: first time after which ``|e| <= band`` until the end (``None``/NaN
+  when the last sample is outside the band). Default band: 2 % of ``|step|``.
+- ``overshoot``: largest excursion past the target, in % of ``|step|`` (0 if none).
+- ``final_error``: ``e`` at the end (signed) [rad].
+- ``max_torque``: ``max |tau|`` [N m]. ``ise``: integral of ``e^2`` [rad^2 s];
+  ``itae``: integral of ``t |e|`` [rad s^2].
+- ``at_rest``: ``v == 0`` exactly over the last ``rest_window`` of the horizon (the exact
+  simulators hold ``v = 0`` while stuck).
+- ``stuck``: at rest and ``|final_error| > stuck_tol`` (default 1e-4 ``|step|``).
+- ``limit_cycle`` (hunting): in the tail (last ``tail`` fraction of the horizon) the motion
+  reverses direction at least twice, its peak-to-peak error exceeds ``stuck_tol``, and the
+  amplitude does not decay: the second half of the tail keeps at least half of the first
+  half's peak-to-peak. A decaying oscillation, a creep or a final stick are not cycles.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["Metrics", "step_metrics", "METRIC_NAMES"]
+
+METRIC_NAMES = (
+    "settling_time", "overshoot", "final_error", "max_torque", "ise", "itae",
+    "at_rest", "stuck", "limit_cycle",
+)
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Metrics of one step response (see the module docstring for definitions)."""
+
+    settling_time: float | None
+    overshoot: float
+    final_error: float
+    max_torque: float
+    ise: float
+    itae: float
+    at_rest: bool
+    stuck: bool
+    limit_cycle: bool
+    band: float
+
+    def to_dict(self) -> dict:
+        return {k: getattr(self, k) for k in (*METRIC_NAMES, "band")}
+
+    def __str__(self) -> str:
+        st = "never (within horizon)" if self.settling_time is None else f"{self.settling_time:.4g} s"
+        rows = [
+            ("settling time", f"{st} (band {self.band:.3g} rad)"),
+            ("overshoot", f"{self.overshoot:.3g} %"),
+            ("final error", f"{self.final_error:.3e} rad"),
+            ("max |tau|", f"{self.max_torque:.4g} N m"),
+            ("ISE", f"{self.ise:.4e} rad^2 s"),
+            ("ITAE", f"{self.itae:.4e} rad s^2"),
+            ("at rest at end", str(self.at_rest)),
+            ("stuck with error", str(self.stuck)),
+            ("limit cycle", str(self.limit_cycle)),
+        ]
+        return "\n".join(f"{k:18} {v}" for k, v in rows)
+
+
+def _trapz(y: np.ndarray, t: np.ndarray) -> np.ndarray:
+    return np.sum(0.5 * (y[..., 1:] + y[..., :-1]) * np.diff(t), axis=-1)
+
+
+def _reversals(v: np.ndarray) -> np.ndarray:
+    """Number of direction changes of the motion, rest phases skipped (batch)."""
+    s = np.sign(v)
+    # carry the last non-zero direction across rest phases
+    idx = np.where(s != 0, np.arange(s.shape[-1]), 0)
+    idx = np.maximum.accumulate(idx, axis=-1)
+    carried = np.take_along_axis(s, idx, axis=-1)
+    changes = (carried[..., 1:] * carried[..., :-1]) < 0
+    return changes.sum(axis=-1)
+
+
+def step_metrics(
+    t: np.ndarray,
+    q: np.ndarray,
+    v: np.ndarray,
+    tau: np.ndarray,
+    qr,
+    q0,
+    band=None,
+    stuck_tol=None,
+    rest_window: float = 0.02,
+    tail: float = 0.4,
+) -> dict[str, np.ndarray]:
+    """All metrics for trajectories ``q, v, tau`` of shape ``(T,)`` or ``(N, T)``.
+
+    Parameters
+    ----------
+    t : ndarray, shape (T,)
+        Sample times [s], increasing.
+    q, v, tau : ndarray, shape (T,) or (N, T)
+        Position [rad], velocity [rad/s] and applied torque [N m].
+    qr, q0 : float or ndarray (N,)
+        Target and initial position [rad].
+    band : float or ndarray, optional
+        Settling band [rad]; default 2 % of ``|qr - q0|``.
+    stuck_tol : float or ndarray, optional
+        Error [rad] above which a final rest counts as stuck; default 1e-4 ``|qr - q0|``.
+    rest_window : float
+        Fraction of the horizon that must be at rest for ``at_rest``.
+    tail : float
+        Fraction of the horizon examined for a limit cycle.
+
+    Returns
+    -------
+    dict of ndarray, shape () or (N,)
+    """
+    t = np.asarray(t, float)
+    q, v, tau = (np.atleast_2d(np.asarray(a, float)) for a in (q, v, tau))
+    qr = np.broadcast_to(np.asarray(qr, float), q.shape[:1])
+    q0 = np.broadcast_to(np.asarray(q0, float), q.shape[:1])
+    step = qr - q0
+    mag = np.abs(step)
+    band = 0.02 * mag if band is None else np.broadcast_to(np.asarray(band, float), mag.shape)
+    stuck_tol = 1e-4 * mag if stuck_tol is None else np.broadcast_to(np.asarray(stuck_tol, float), mag.shape)
+    e = q - qr[:, None]
+    ae = np.abs(e)
+    T = t[-1] - t[0]
+
+    outside = ae > band[:, None]
+    last_out = np.where(outside.any(axis=1), outside.shape[1] - 1 - np.argmax(outside[:, ::-1], axis=1), -1)
+    settled = ~outside[:, -1]
+    nxt = np.clip(last_out + 1, 0, t.size - 1)
+    settling = np.where(settled, t[nxt] - t[0], np.nan)
+
+    direction = np.sign(step)
+    past = np.max(-direction[:, None] * e, axis=1)
+    overshoot = np.where(mag > 0, np.maximum(past, 0.0) / np.where(mag > 0, mag, 1) * 100.0, 0.0)
+
+    rest_mask = t >= t[-1] - rest_window * T
+    at_rest = np.all(v[:, rest_mask] == 0.0, axis=1)
+    final = e[:, -1]
+    stuck = at_rest & (np.abs(final) > stuck_tol)
+
+    tmask = t >= t[-1] - tail * T
+    tt = t[tmask]
+    half = tt[0] + 0.5 * (tt[-1] - tt[0])
+    e_tail = e[:, tmask]
+    first, second = e_tail[:, tt < half], e_tail[:, tt >= half]
+    pp1 = first.max(axis=1) - first.min(axis=1)
+    pp2 = second.max(axis=1) - second.min(axis=1)
+    revs = _reversals(v[:, tmask])
+    limit_cycle = (revs >= 2) & (pp2 > stuck_tol) & (pp2 >= 0.5 * pp1)
+
+    out = {
+        "settling_time": settling,
+        "overshoot": overshoot,
+        "final_error": final,
+        "max_torque": np.max(np.abs(tau), axis=1),
+        "ise": _trapz(e**2, t),
+        "itae": _trapz((t - t[0]) * ae, t),
+        "at_rest": at_rest,
+        "stuck": stuck,
+        "limit_cycle": limit_cycle,
+        "band": band,
+    }
+    return out
+
+
+def metrics_of(arrays: dict[str, np.ndarray], i: int = 0) -> Metrics:
+    """The :class:`Metrics` of scenario ``i`` from :func:`step_metrics` output."""
+    st = float(arrays["settling_time"][i])
+    return Metrics(
+        settling_time=None if np.isnan(st) else st,
+        overshoot=float(arrays["overshoot"][i]),
+        final_error=float(arrays["final_error"][i]),
+        max_torque=float(arrays["max_torque"][i]),
+        ise=float(arrays["ise"][i]),
+        itae=float(arrays["itae"][i]),
+        at_rest=bool(arrays["at_rest"][i]),
+        stuck=bool(arrays["stuck"][i]),
+        limit_cycle=bool(arrays["limit_cycle"][i]),
+        band=float(arrays["band"][i]),
+    )

@@ -1,0 +1,211 @@
+"""Event-driven simulation with exact, set-valued friction.
+
+The motion is split into smooth segments, each integrated by an adaptive Runge-Kutta
+method (scipy ``solve_ivp``, DOP853) with the discrete mode held fixed:
+
+- **stick**: ``v = 0`` and ``q`` constant exactly, while the applied load ``tau - offset``
+  stays inside ``[-Fs_-, +Fs_+]``; the controller keeps running. Events: the load
+  reaching ``+Fs_+`` (break away forwards) or ``-Fs_-`` (backwards).
+- **slip** in direction ``d`` = +-1: the friction branch of ``d`` is used; event: ``v``
+  reaching 0, after which the load decides between sticking and reversing.
+- **switch** (Mallon): the compensation's sign of ``vhat`` is held per segment and
+  flipped at the located zero crossing of ``vhat``, so the integrator never steps over
+  the discontinuity (no chattering).
+
+This simulator shares no integrator with the NLPs; it is the reference the batch
+simulator and the tuned designs are checked against.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .errors import InputError
+from .results import SimulationResult
+from .schemes import Plant, Scheme
+
+__all__ = ["simulate", "check_task"]
+
+
+def check_task(horizon: float, dt_out: float, qr=1.0, q0=0.0) -> None:
+    """Validate the common simulation arguments (one-line errors)."""
+    for name, val in (("horizon", horizon), ("output step", dt_out)):
+        if not (np.isfinite(val) and val > 0):
+            raise InputError(f"{name} must be a positive number of seconds, got {val}")
+    if dt_out > horizon:
+        raise InputError(f"output step {dt_out} s is longer than the horizon {horizon} s")
+    if not (np.all(np.isfinite(qr)) and np.all(np.isfinite(q0))):
+        raise InputError("step target and initial position must be finite")
+
+
+def simulate(
+    scheme: Scheme,
+    plant: Plant,
+    qr: float = 1.0,
+    horizon: float = 5.0,
+    q0: float = 0.0,
+    v0: float = 0.0,
+    dt_out: float = 1e-3,
+    rtol: float = 1e-9,
+    atol: float = 1e-12,
+    max_events: int = 20000,
+) -> SimulationResult:
+    """Simulate a step response of ``scheme`` on ``plant`` with exact stick-slip friction.
+
+    Parameters
+    ----------
+    scheme : Indri or Mallon
+        Controller with its gains (model parameters ``None`` take the plant's).
+    plant : Plant
+        Inertia and friction (scalars).
+    qr : float
+        Target position [rad] (the step from ``q0``).
+    horizon : float
+        Simulated time [s].
+    q0, v0 : float
+        Initial position [rad] and velocity [rad/s].
+    dt_out : float
+        Output sample time [s] (the integrator's steps are adaptive).
+    rtol, atol : float
+        Integrator tolerances.
+    max_events : int
+        Safety limit on mode changes (an accumulation of events is reported, not looped).
+
+    Returns
+    -------
+    SimulationResult
+        Trajectories on the output grid, the list of events and the metrics.
+    """
+    check_task(horizon, dt_out, qr, q0)
+    sch = scheme.for_plant(plant)
+    f = plant.friction
+    J = float(plant.J)
+    off = float(f.offset)
+    Fs_pos, Fs_neg = float(f.positive.Fs), float(f.negative.Fs)
+    nc = sch.n_ctrl
+    # Breakaway needs the load to exceed Fs by a relative 1e-9: without this hysteresis
+    # round-off at a load of exactly Fs (r = 1 compensation at vhat -> 0+) re-triggers
+    # breakaway and sticking at one instant forever.
+    tol_F = 1e-9 * max(Fs_pos, Fs_neg)
+
+    def tau_of(y, sigma):
+        return sch.torque(y[0], y[1], tuple(y[2:]), qr, switch=sigma)
+
+    def rhs(mode, d, sigma):
+        def fun(t, y):
+            c = tuple(y[2:])
+            if mode == "stick":
+                dc = sch.controller_rhs(y[0], 0.0, c, qr)
+                return np.concatenate(([0.0, 0.0], np.ravel(dc)))
+            tau = sch.torque(y[0], y[1], c, qr, switch=sigma)
+            acc = plant.acceleration(y[1], tau, sign=d)
+            dc = sch.controller_rhs(y[0], y[1], c, qr)
+            return np.concatenate(([y[1], float(acc)], np.ravel(dc)))
+
+        return fun
+
+    def sigma_from(y):
+        """Sign of vhat, or of its rate when vhat is exactly zero (Mallon only)."""
+        if not sch.switches:
+            return None
+        s = sch.switching_signal(y[0], tuple(y[2:]))
+        if s != 0:
+            return float(np.sign(s))
+        ds = np.ravel(sch.controller_rhs(y[0], y[1], tuple(y[2:]), qr))[0] + float(sch.L) * y[1]
+        return float(np.sign(ds)) if ds != 0 else None
+
+    def mode_at_rest(y, sigma):
+        load = float(tau_of(np.concatenate(([y[0], 0.0], y[2:])), sigma)) - off
+        if load > Fs_pos + tol_F:
+            return "slip", 1.0
+        if load < -Fs_neg - tol_F:
+            return "slip", -1.0
+        return "stick", 0.0
+
+    t_grid = np.arange(0.0, horizon + 0.5 * dt_out, dt_out)
+    t_grid[-1] = min(t_grid[-1], horizon)
+    out = np.empty((t_grid.size, 2 + nc))
+    y = np.concatenate(([q0, v0], np.ravel(sch.initial_state(q0, v0, qr)))).astype(float)
+    out[0] = y
+    sigma = sigma_from(y)
+    if v0 != 0:
+        mode, d = "slip", float(np.sign(v0))
+    else:
+        mode, d = mode_at_rest(y, sigma)
+    t, k, events = 0.0, 1, []
+    repeats = 0  # zero-length segments in a row: a switch that keeps re-triggering
+
+    while t < horizon and k < t_grid.size:
+        if len(events) > max_events:
+            raise RuntimeError(f"more than {max_events} friction/switch events before t={t:.6g} s (Zeno?)")
+        evs, kinds = [], []
+        if mode == "stick":
+            def brk_pos(tt, yy, s=sigma):
+                return float(tau_of(yy, s)) - off - Fs_pos - tol_F
+
+            def brk_neg(tt, yy, s=sigma):
+                return float(tau_of(yy, s)) - off + Fs_neg + tol_F
+
+            brk_pos.terminal, brk_pos.direction = True, 1
+            brk_neg.terminal, brk_neg.direction = True, -1
+            evs += [brk_pos, brk_neg]
+            kinds += ["breakaway+", "breakaway-"]
+        else:
+            def stop(tt, yy):
+                return yy[1]
+
+            stop.terminal, stop.direction = True, -d
+            evs.append(stop)
+            kinds.append("v=0")
+        if sigma is not None:
+            def switch(tt, yy):
+                return float(sch.switching_signal(yy[0], tuple(yy[2:])))
+
+            switch.terminal, switch.direction = True, -sigma
+            evs.append(switch)
+            kinds.append("switch")
+
+        sol = solve_ivp(rhs(mode, d, sigma), (t, horizon), y, method="DOP853", events=evs,
+                        rtol=rtol, atol=atol, dense_output=True)
+        if sol.status < 0:
+            raise RuntimeError(f"integration failed at t={t:.6g} s: {sol.message}")
+        t_end = sol.t[-1]
+        j = np.searchsorted(t_grid, t_end, side="right")
+        if j > k:
+            out[k:j] = sol.sol(t_grid[k:j]).T
+            if mode == "stick":
+                out[k:j, 0], out[k:j, 1] = y[0], 0.0
+            k = j
+        y = sol.y[:, -1].copy()
+        repeats = repeats + 1 if t_end - t <= 1e-12 * (1.0 + t) else 0
+        t = t_end
+        if sol.status == 0:
+            break
+        hit = [i for i, te in enumerate(sol.t_events) if te.size]
+        kind = kinds[hit[0]] if hit else "?"
+        if kind == "switch":
+            # vhat sits on zero (e.g. converged while stuck, round-off flipping its
+            # sign): stop holding a branch and let the exact sgn (0 at zero) act
+            sigma = None if repeats >= 3 else -sigma
+            if mode == "stick":
+                mode, d = mode_at_rest(y, sigma)
+        elif kind == "v=0":
+            y[1] = 0.0
+            mode, d = mode_at_rest(y, sigma)
+            kind = "stick" if mode == "stick" else "reversal"
+        else:  # breakaway
+            mode, d = "slip", (1.0 if kind == "breakaway+" else -1.0)
+        if sigma is None and repeats < 3:
+            sigma = sigma_from(y)
+        events.append((t, kind))
+
+    q, v = out[:, 0], out[:, 1]
+    c = out[:, 2:]
+    tau = np.asarray(sch.torque(q, v, tuple(c.T), qr), dtype=float) * np.ones_like(q)
+    extra = {}
+    if sch.switches:
+        extra["vhat"] = np.asarray(sch.switching_signal(q, tuple(c.T)), dtype=float)
+    info = {"simulator": "event-driven", "scheme": sch.name, **{k_: float(v_) for k_, v_ in sch.gains().items()},
+            "J": J, "label": f"{sch}, J={J:.4g}"}
+    return SimulationResult(t_grid, q, v, tau, c, float(qr), float(q0), events, info, extra)

@@ -1,0 +1,626 @@
+"""Static friction identification: ``tau = F_f(v) + offset`` from steady-state points.
+
+The fit is a bounded nonlinear least-squares problem, written as a CasADi NLP and
+solved by IPOPT::
+
+    min_theta  1/2 sum_i (tau_i - F_f(v_i; theta) - offset)^2      lb <= theta <= ub
+
+with the parameters of :class:`~frictune.identify.models.ModelSpec` (``Fs = Fc + dF``,
+``dF >= 0``, so ``Fs >= Fc`` holds by construction). The data enter as NLP *parameters*,
+so one solver per problem size is built once, cached and reused for every start and
+every later fit of the same size. Decision variables are scaled by the data (torque
+scale ``T``, speed scale ``V``).
+
+Starting values come from the data: a line through the upper half of each side's speeds
+gives Fc and B; Fs - Fc comes from the lowest-speed points; the Stribeck velocity (and
+beta when it is free) is multimodal, so the fit runs from a grid of starts (vs spread
+log-uniformly over the measured speeds, beta in {0.7, 1, 2}) and keeps the best. Without
+an offset the two directions are independent, and the best start is chosen per direction.
+
+Uncertainty: Gauss-Newton covariance ``sigma^2 (J^T J)^-1`` at the optimum (J the
+residual Jacobian); without an offset each direction has its own ``sigma^2 = SSR/(n-p)``
+(the same as two separate fits, like the seed's Table 1), with an offset a pooled one.
+95 % intervals use Student's t with the residual degrees of freedom.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from scipy import stats as _st
+
+from frictune.errors import InputError
+from frictune.friction import Friction
+
+from .models import ModelSpec
+from .readers import StaticData
+
+__all__ = ["fit_static", "StaticFit", "FitColumn", "residual_model", "TABLE_ROWS"]
+
+TABLE_ROWS = ("beta", "Fs", "Fc", "vs", "B")
+COLUMNS = ("positive", "negative", "symmetric")
+COLUMN_TITLES = {"positive": "q'>0", "negative": "q'<0", "symmetric": "symmetric"}
+CORR_LIMIT = 0.98
+IPOPT_OPTIONS = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.tol": 1e-12,
+                 "ipopt.acceptable_tol": 1e-9, "ipopt.max_iter": 500}
+
+
+def _units(data: StaticData) -> dict[str, str]:
+    v, f = data.units["velocity"], data.units["torque"]
+    return {"Fs": f, "Fc": f, "vs": v, "beta": "-", "B": f"{f} s/{v.split('/')[0]}", "offset": f}
+
+
+# --------------------------------------------------------------------------- model
+def residual_model(spec: ModelSpec, theta, v_pos, v_neg):
+    """Model torque at the measured speeds: ``(tau_hat_pos, tau_hat_neg)``.
+
+    ``v_pos > 0`` and ``v_neg < 0`` are the speeds of each side; ``theta`` may be numeric or
+    CasADi. Uses :meth:`StribeckSide.curve` (the one Stribeck expression) per side.
+    """
+    f = spec.friction(theta)
+    pos = f.positive.curve(v_pos) + f.positive.B * v_pos + f.offset
+    neg = -f.negative.curve(-v_neg) + f.negative.B * v_neg + f.offset
+    return pos, neg
+
+
+@functools.lru_cache(maxsize=32)
+def _problem(spec: ModelSpec, n_pos: int, n_neg: int):
+    """NLP (cached by spec and sizes): x scaled parameters; p = [scale, 1/T, v+, tau+, v-, tau-]."""
+    k = spec.size
+    x = ca.SX.sym("x", k)
+    scale = ca.SX.sym("scale", k)
+    inv_t = ca.SX.sym("inv_t")
+    vp, tp = ca.SX.sym("vp", n_pos), ca.SX.sym("tp", n_pos)
+    vn, tn = ca.SX.sym("vn", n_neg), ca.SX.sym("tn", n_neg)
+    theta = [scale[i] * x[i] for i in range(k)]
+    hp, hn = residual_model(spec, theta, vp, vn)
+    r = ca.vertcat(tp - hp, tn - hn) * inv_t
+    p = ca.vertcat(scale, inv_t, vp, tp, vn, tn)
+    solver = ca.nlpsol("static_fit", "ipopt", {"x": x, "p": p, "f": 0.5 * ca.dot(r, r)}, IPOPT_OPTIONS)
+    res = ca.Function("res", [x, p], [r, ca.jacobian(r, x)])
+    return solver, res
+
+
+# --------------------------------------------------------------------------- starts
+def _line(s: np.ndarray, y: np.ndarray) -> tuple[float, float]:
+    """``y = a + b s`` through the upper half of the speeds (b >= 0, a >= 0)."""
+    if s.size == 0:
+        return 0.0, 0.0
+    upper = s >= np.median(s)
+    if upper.sum() >= 2 and np.ptp(s[upper]) > 0:
+        b, a = np.polyfit(s[upper], y[upper], 1)
+    else:
+        a, b = float(np.mean(y)), 0.0
+    if b < 0:
+        a, b = float(np.mean(y[upper])), 0.0
+    return max(float(a), 0.0), float(b)
+
+
+def _side_start(s: np.ndarray, y: np.ndarray, vs0: float, beta0: float) -> dict[str, float]:
+    fc, b = _line(s, y)
+    if s.size == 0:
+        return {"Fc": fc, "dF": 0.0, "vs": vs0, "beta": beta0, "B": b}
+    low = s <= np.min(s) * 1.5
+    excess = float(np.mean(y[low] - fc - b * s[low]))
+    dF = max(excess, 0.05 * max(fc, 1e-12)) * math.exp(min((np.min(s) / vs0) ** beta0, 5.0))
+    return {"Fc": fc, "dF": min(dF, 2 * max(np.max(np.abs(y)), 1e-12)), "vs": vs0, "beta": beta0, "B": b}
+
+
+def _starts(spec: ModelSpec, v: np.ndarray, tau: np.ndarray, n_vs: int = 5) -> list[np.ndarray]:
+    pos, neg = v > 0, v < 0
+    off0 = 0.0
+    if spec.offset and pos.any() and neg.any():
+        ap, _ = _line(v[pos], tau[pos])
+        # negative side: tau = -(Fc + B s) + off with s = -v; fit +y = off - tau in the same way
+        an, _ = _line(-v[neg], -tau[neg])
+        off0 = (ap - an) / 2
+    s_all = {"positive": np.abs(v[pos]), "negative": np.abs(v[neg]), "symmetric": np.abs(v[v != 0])}
+    y_all = {"positive": tau[pos] - off0, "negative": -(tau[neg] - off0),
+             "symmetric": np.sign(v[v != 0]) * (tau[v != 0] - off0)}
+    betas = [spec.beta] if spec.beta is not None else [0.7, 1.0, 2.0]
+    if spec.kind == "coulomb-viscous":
+        betas, n_vs = [1.0], 1
+    out = []
+    for beta0 in betas:
+        for k in range(n_vs):
+            theta = []
+            for side in spec.sides():
+                s = s_all[side]
+                lo, hi = (np.min(s), max(np.max(s) / 3, np.min(s))) if s.size else (1.0, 1.0)
+                vs0 = float(np.exp(np.log(lo) + (np.log(hi) - np.log(lo)) * (k + 0.5) / n_vs))
+                d = _side_start(s, y_all[side], vs0, beta0)
+                theta += [d[n] for n in spec.side_names()]
+            out.append(np.array(theta + ([off0] if spec.offset else [])))
+    return out
+
+
+# --------------------------------------------------------------------------- result
+@dataclass
+class FitColumn:
+    """One column of the Table 1 layout: values, standard errors, 95 % half-widths, stats."""
+
+    value: dict[str, float]
+    stderr: dict[str, float | None]
+    ci95: dict[str, float | None]
+    n: int
+    rmse: float
+    r2: float
+    dof: int
+
+
+@dataclass
+class _Solution:
+    spec: ModelSpec
+    theta: np.ndarray
+    cov: np.ndarray
+    dof: int
+    cost: float
+    residuals: np.ndarray  # in data order
+    status: str
+    at_bound: list[str]
+    n_starts: int
+
+
+@dataclass
+class StaticFit:
+    """Result of :func:`fit_static`: the asymmetric and the symmetric fit, Table 1 style.
+
+    Attributes
+    ----------
+    data : StaticData
+        The points that were fitted.
+    spec : ModelSpec
+        The asymmetric model (the symmetric fit uses the same with ``symmetric=True``).
+    columns : dict
+        ``"positive"``, ``"negative"``, ``"symmetric"`` -> :class:`FitColumn`.
+    offset : dict
+        Fitted offset and its standard error and 95 % half-width for the asymmetric and
+        symmetric fits (zeros when no offset is fitted).
+    correlations : list of (str, str, float)
+        Parameter pairs with ``|corr| > 0.98``.
+    warnings : list of str
+        Identifiability problems (also printed).
+    friction : Friction
+        The asymmetric model with fit statistics in ``meta`` (what ``--out`` writes).
+    symmetric_friction : Friction
+        The symmetric fit as a model.
+    """
+
+    data: StaticData
+    spec: ModelSpec
+    columns: dict[str, FitColumn]
+    offset: dict[str, dict[str, float | None]]
+    correlations: list[tuple[str, str, float]]
+    warnings: list[str]
+    solutions: dict[str, _Solution] = field(repr=False)
+    friction: Friction = field(repr=False, default=None)
+    symmetric_friction: Friction = field(repr=False, default=None)
+
+    # -- convenience
+    @property
+    def units(self) -> dict[str, str]:
+        return _units(self.data)
+
+    @property
+    def cost(self) -> float:
+        """Optimal ``1/2 sum r^2`` of the asymmetric fit [torque unit^2]."""
+        return self.solutions["asymmetric"].cost
+
+    def predict(self, v, symmetric: bool = False) -> np.ndarray:
+        """Model torque (friction + offset) at velocities ``v`` (0 at ``v == 0``)."""
+        f = self.symmetric_friction if symmetric else self.friction
+        v = np.asarray(v, dtype=float)
+        return f.sliding(v) + float(f.offset) * (v != 0)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The friction JSON (positive, negative, offset) plus ``symmetric``, ``stderr`` and fit statistics."""
+        return self.friction.to_dict()
+
+    def to_frame(self):
+        """The table as a long pandas DataFrame (column, parameter, value, stderr, ci95 bounds, unit)."""
+        import pandas as pd
+
+        rows = []
+        for col, c in self.columns.items():
+            for k in TABLE_ROWS:
+                v, e, h = c.value[k], c.stderr[k], c.ci95[k]
+                rows.append({"column": col, "parameter": k, "value": v, "stderr": e,
+                             "ci95_low": None if h is None else v - h, "ci95_high": None if h is None else v + h,
+                             "unit": self.units[k]})
+        if self.spec.offset:
+            for which, o in self.offset.items():
+                h = o["ci95"]
+                rows.append({"column": which, "parameter": "offset", "value": o["value"], "stderr": o["stderr"],
+                             "ci95_low": None if h is None else o["value"] - h,
+                             "ci95_high": None if h is None else o["value"] + h, "unit": self.units["offset"]})
+        return pd.DataFrame(rows)
+
+    def __str__(self) -> str:
+        u = self.units
+        width = 24
+        head = f"{'':14}" + "".join(f"{COLUMN_TITLES[c]:>{width}}" for c in COLUMNS)
+        lines = [f"Static friction fit ({self.spec.kind}{', offset' if self.spec.offset else ''}) of "
+                 f"{self.data.n} points from {self.data.source}", "values +- 95 % interval half-width", head]
+        rows = list(TABLE_ROWS) + (["offset"] if self.spec.offset else [])
+        for k in rows:
+            label = f"{k} [{u[k]}]"
+            cells = []
+            for c in COLUMNS:
+                if k == "offset":
+                    o = self.offset["symmetric" if c == "symmetric" else "asymmetric"]
+                    cells.append(_cell(o["value"], o["ci95"], fixed=False))
+                else:
+                    col = self.columns[c]
+                    cells.append(_cell(col.value[k], col.ci95[k], fixed=self._fixed(k)))
+            lines.append(f"{label:14}" + "".join(f"{s:>{width}}" for s in cells))
+        lines.append(f"{'RMSE [' + u['Fs'] + ']':14}" + "".join(f"{self.columns[c].rmse:>{width}.4g}" for c in COLUMNS))
+        lines.append(f"{'R^2':14}" + "".join(f"{self.columns[c].r2:>{width}.5f}" for c in COLUMNS))
+        lines.append(f"{'n points':14}" + "".join(f"{self.columns[c].n:>{width}d}" for c in COLUMNS))
+        if self.data.scatter is not None and self.data.n:
+            sc = np.asarray(self.data.scatter, dtype=float)
+            lines.append(f"within-run torque scatter (std): median {np.median(sc):.4g}, max {np.max(sc):.4g} {u['Fs']}"
+                         f" (RMSE of the fitted points: q'>0 {self.columns['positive'].rmse:.4g},"
+                         f" q'<0 {self.columns['negative'].rmse:.4g})")
+        for w in self.warnings:
+            lines.append(f"warning: {w}")
+        return "\n".join(lines)
+
+    def _fixed(self, k: str) -> bool | str:
+        if self.spec.kind == "coulomb-viscous" and k in ("vs", "beta"):
+            return "n/a"
+        return k == "beta" and self.spec.beta is not None
+
+    def plot(self, path=None, ax=None):
+        """Fig. 6 of the seed: measured points, fitted curves of both sides, residuals.
+
+        Left: torque over velocity (asymmetric fit solid, symmetric dashed); right: the
+        friction magnitude of each side over ``|v|`` on a log axis, where a Stribeck dip
+        shows. Bottom: residuals of the asymmetric fit. Error bars: within-run scatter.
+
+        Parameters
+        ----------
+        path : str or Path, optional
+            Save the figure there (format from the suffix).
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from .static_plot import plot_fit
+
+        return plot_fit(self, path)
+
+
+def _cell(value: float, half: float | None, fixed: bool | str) -> str:
+    if fixed == "n/a":
+        return "-"
+    if fixed:
+        return f"{value:.4g} (fixed)"
+    if half is None or not np.isfinite(half):
+        return f"{value:.4g} +- ?"
+    return f"{value:.4g} +- {half:.2g}"
+
+
+# --------------------------------------------------------------------------- fitting
+def _solve(spec: ModelSpec, v: np.ndarray, tau: np.ndarray, starts: list[np.ndarray]) -> _Solution:
+    pos, neg = v > 0, v < 0
+    vp, tp, vn, tn = v[pos], tau[pos], v[neg], tau[neg]
+    solver, res = _problem(spec, int(pos.sum()), int(neg.sum()))
+    tscale = max(float(np.max(np.abs(tau))), 1e-300)
+    vscale = float(np.max(np.abs(v)))
+    unit = {"Fc": tscale, "dF": tscale, "vs": vscale, "beta": 1.0, "B": tscale / vscale, "offset": tscale}
+    names = spec.names()
+    scale = np.array([unit[n.split(".")[-1]] for n in names])
+    lb, ub = spec.lower_bounds(), spec.upper_bounds()
+    cap = {"Fc": 100 * tscale, "dF": 100 * tscale, "vs": 100 * vscale, "beta": 5.0, "B": 100 * tscale / vscale, "offset": 100 * tscale}
+    ub = np.minimum(ub, [cap[n.split(".")[-1]] for n in names])
+    lb = np.maximum(lb, [-cap["offset"] if n == "offset" else lb[i] for i, n in enumerate(names)])
+    lb = np.where([n.endswith(".vs") for n in names], np.maximum(lb, 1e-4 * vscale), lb)
+    p = np.concatenate([scale, [1.0 / tscale], vp, tp, vn, tn])
+    side_idx = {s: [i for i, n in enumerate(names) if n.startswith(s + ".")] for s in ("positive", "negative")}
+    sols = []
+    for th0 in starts:
+        x0 = np.clip(th0 / scale, lb / scale, ub / scale)
+        out = solver(x0=x0, p=p, lbx=lb / scale, ubx=ub / scale)
+        x = np.clip(np.array(out["x"]).ravel(), lb / scale, ub / scale)
+        r = np.array(res(x, p)[0]).ravel() * tscale
+        sols.append((x, r, solver.stats()["return_status"]))
+    npos = int(pos.sum())
+
+    def side_cost(r, which):
+        return float(np.sum(r[:npos] ** 2)) if which == "positive" else float(np.sum(r[npos:] ** 2))
+
+    best = min(sols, key=lambda s: float(np.sum(s[1] ** 2)))
+    if not spec.symmetric and len(sols) > 1:
+        x = best[0].copy()
+        for side in ("positive", "negative"):
+            bs = min(sols, key=lambda s: side_cost(s[1], side))
+            x[side_idx[side]] = bs[0][side_idx[side]]
+        if spec.offset:  # sides coupled by the offset: polish the combination
+            out = solver(x0=x, p=p, lbx=lb / scale, ubx=ub / scale)
+            x = np.clip(np.array(out["x"]).ravel(), lb / scale, ub / scale)
+            status = solver.stats()["return_status"]
+        else:
+            status = best[2]
+        r = np.array(res(x, p)[0]).ravel() * tscale
+        if np.sum(r ** 2) <= np.sum(best[1] ** 2):
+            best = (x, r, status)
+    x, r, status = best
+    jac = np.array(res(x, p)[1]) * tscale / scale  # d r_phys / d theta_phys
+    theta = x * scale
+    resid = np.empty_like(tau)
+    resid[pos], resid[neg] = r[:npos], r[npos:]
+    at_bound = [n for i, n in enumerate(names)
+                if (n.endswith(".vs") and theta[i] <= lb[i] * (1 + 1e-6))
+                or (not n.endswith(".vs") and np.isfinite(lb[i]) and theta[i] - lb[i] <= 1e-6 * scale[i])
+                or theta[i] >= ub[i] * (1 - 1e-6)]
+    cov, dof = _covariance(spec, jac, r, npos, names)
+    return _Solution(spec, theta, cov, dof, 0.5 * float(r @ r), resid, status, at_bound, len(starts))
+
+
+def _covariance(spec: ModelSpec, jac: np.ndarray, r: np.ndarray, npos: int, names: list[str]):
+    """Gauss-Newton covariance; per-side sigma^2 when the sides are independent."""
+    n, k = jac.shape
+    colnorm = np.linalg.norm(jac, axis=0)
+    colnorm[colnorm == 0] = 1.0
+    jn = jac / colnorm
+    u, sv, vt = np.linalg.svd(jn, full_matrices=False)
+    keep = sv > 1e-10 * max(sv.max(initial=0.0), 1e-300)
+    inv = (vt[keep].T / sv[keep] ** 2) @ vt[keep]
+    if (~keep).any():  # directions without information: infinite variance along them
+        null = vt[~keep]
+        bad = np.any(np.abs(null) > 1e-3, axis=0)
+        inv[bad, :] = np.nan
+        inv[:, bad] = np.nan
+    base = inv / np.outer(colnorm, colnorm)  # (J^T J)^-1
+    if not spec.symmetric and not spec.offset:
+        w = np.empty(n)
+        dofs = []
+        for side, rows in (("positive", slice(0, npos)), ("negative", slice(npos, n))):
+            m = r[rows].size
+            p_side = sum(1 for nm in names if nm.startswith(side + "."))
+            d = m - p_side
+            dofs.append(d)
+            w[rows] = float(r[rows] @ r[rows]) / d if d > 0 else np.nan
+        jw = jac * w[:, None]
+        with np.errstate(invalid="ignore"):
+            middle = jac.T @ jw
+            cov = base @ middle @ base
+        # NaN propagation through matrix products: rebuild the NaN pattern of base
+        cov[np.isnan(base).any(axis=1), :] = np.nan
+        cov[:, np.isnan(base).any(axis=0)] = np.nan
+        return cov, min(dofs)
+    dof = n - k
+    sigma2 = float(r @ r) / dof if dof > 0 else np.nan
+    return sigma2 * base, dof
+
+
+def _side_dofs(spec: ModelSpec, npos: int, nneg: int) -> dict[str, int]:
+    k = len(spec.side_names())
+    return {"positive": npos - k, "negative": nneg - k}
+
+
+def _table(spec: ModelSpec, sol: _Solution, side: str, dof: int, tq: float) -> tuple[dict, dict, dict]:
+    """Table values, standard errors and 95 % half-widths of one side."""
+    names = sol.spec.names()
+    prefix = "symmetric" if sol.spec.symmetric else side
+    idx = {n.split(".")[-1]: i for i, n in enumerate(names) if n.startswith(prefix + ".")}
+    f = sol.spec.friction(sol.theta)
+    s = f.positive if side in ("positive", "symmetric") else f.negative
+    value = {k: float(getattr(s, k)) for k in TABLE_ROWS}
+    rows = {"Fs": {"Fc": 1.0, "dF": 1.0}, "Fc": {"Fc": 1.0}, "vs": {"vs": 1.0}, "beta": {"beta": 1.0}, "B": {"B": 1.0}}
+    if sol.spec.kind == "coulomb-viscous":
+        rows["Fs"] = {"Fc": 1.0}
+    stderr, ci = {}, {}
+    for k, comb in rows.items():
+        if not all(c in idx for c in comb):
+            stderr[k] = ci[k] = None
+            continue
+        a = np.zeros(len(names))
+        for c, w in comb.items():
+            a[idx[c]] = w
+        var = float(a @ sol.cov @ a)
+        se = math.sqrt(var) if np.isfinite(var) and var >= 0 else math.inf
+        stderr[k], ci[k] = se, (tq * se if np.isfinite(tq) else math.inf)
+    return value, stderr, ci
+
+
+def _stats(tau: np.ndarray, r: np.ndarray) -> tuple[float, float]:
+    ssr = float(r @ r)
+    sst = float(np.sum((tau - tau.mean()) ** 2)) if tau.size else 0.0
+    return math.sqrt(ssr / max(tau.size, 1)), (1 - ssr / sst) if sst > 0 else float("nan")
+
+
+def _check(data: StaticData, spec: ModelSpec, symmetric_only: bool) -> np.ndarray:
+    where = data.source or "data"
+    moving = data.velocity != 0
+    if not moving.any():
+        raise InputError(f"{where}: all velocities are zero; a static fit needs steady points at non-zero speed "
+                         "(check --velocity-col and the unit)")
+    npos, nneg = int((data.velocity > 0).sum()), int((data.velocity < 0).sum())
+    k = len(spec.side_names())
+    if not symmetric_only:
+        if npos == 0 or nneg == 0:
+            sign = "negative" if npos == 0 else "positive"
+            raise InputError(f"{where}: all velocities are {sign}; the asymmetric fit needs both directions "
+                             "(measure the other direction, or pass --symmetric for one curve)")
+        for side, m in (("q'>0", npos), ("q'<0", nneg)):
+            if m < k:
+                raise InputError(f"{where}: only {m} point(s) with {side} for the {k} parameters of that side "
+                                 f"({', '.join(spec.side_names())}); measure more speeds or use a simpler --model/--beta")
+    ksym = k + (1 if spec.offset else 0)
+    if npos + nneg < ksym:
+        raise InputError(f"{where}: only {npos + nneg} moving point(s) for {ksym} parameters")
+    if spec.offset and (npos == 0 or nneg == 0):
+        raise InputError(f"{where}: an offset cannot be told from Coulomb friction with data in one direction only; "
+                         "drop --offset or measure both directions")
+    return moving
+
+
+def fit_static(data: StaticData, model: str = "stribeck", beta: float | None = 1.0, offset: bool = False,
+               symmetric_only: bool = False, n_vs_starts: int = 5) -> StaticFit:
+    """Fit asymmetric (per direction) and symmetric friction to steady-state points.
+
+    Parameters
+    ----------
+    data : StaticData
+        Steady-state (velocity, torque) points, e.g. from :func:`read_static`. Points at
+        zero velocity are dropped (friction is set-valued there).
+    model : {"stribeck", "coulomb-viscous"}
+        Stribeck + Coulomb + viscous, or Coulomb + viscous.
+    beta : float or None
+        Stribeck exponent held fixed (default 1, as in Table 1); ``None`` fits it.
+    offset : bool
+        Fit a constant offset torque shared by both directions.
+    symmetric_only : bool
+        Data of one direction or a deliberately symmetric fit: the asymmetric model is then
+        the symmetric fit in both directions.
+    n_vs_starts : int
+        Number of Stribeck-velocity starts (times three beta starts when beta is free).
+
+    Returns
+    -------
+    StaticFit
+
+    Raises
+    ------
+    InputError
+        No moving points, one direction only for an asymmetric fit, or fewer points than
+        parameters on a side.
+    """
+    spec = ModelSpec(kind=model, beta=beta, offset=offset, symmetric=False)
+    moving = _check(data, spec, symmetric_only)
+    dropped = int((~moving).sum())
+    d = data.subset(moving) if dropped else data
+    v, tau = d.velocity, d.torque
+    sym_spec = ModelSpec(kind=model, beta=beta, offset=offset, symmetric=True)
+    sols = {"symmetric": _solve(sym_spec, v, tau, _starts(sym_spec, v, tau, n_vs_starts))}
+    sols["asymmetric"] = sols["symmetric"] if symmetric_only else _solve(spec, v, tau, _starts(spec, v, tau, n_vs_starts))
+
+    pos, neg = v > 0, v < 0
+    columns = {}
+    for col in COLUMNS:
+        sol = sols["symmetric" if col == "symmetric" else "asymmetric"]
+        mask = {"positive": pos, "negative": neg, "symmetric": pos | neg}[col]
+        dof = sol.dof if (col == "symmetric" or sol.spec.offset or sol.spec.symmetric) else \
+            _side_dofs(sol.spec, int(pos.sum()), int(neg.sum()))[col]
+        tq = float(_st.t.ppf(0.975, dof)) if dof > 0 else math.inf
+        value, se, ci = _table(sol.spec, sol, col, dof, tq)
+        rmse, r2 = _stats(tau[mask], sol.residuals[mask])
+        columns[col] = FitColumn(value, se, ci, int(mask.sum()), rmse, r2, int(dof))
+    offs = {}
+    for which, sol in sols.items():
+        if sol.spec.offset:
+            i = sol.spec.size - 1
+            var = sol.cov[i, i]
+            se = math.sqrt(var) if np.isfinite(var) and var >= 0 else math.inf
+            tq = float(_st.t.ppf(0.975, sol.dof)) if sol.dof > 0 else math.inf
+            offs[which] = {"value": float(sol.theta[i]), "stderr": se, "ci95": tq * se}
+        else:
+            offs[which] = {"value": 0.0, "stderr": None, "ci95": None}
+    fit = StaticFit(d, spec, columns, offs, [], [], sols)
+    fit.correlations = _correlations(sols, symmetric_only)
+    fit.warnings = _warnings(fit, symmetric_only, dropped)
+    fit.friction = _friction(fit, sols["asymmetric"], symmetric_only)
+    fit.symmetric_friction = sym_spec.friction(sols["symmetric"].theta, {"source": d.source})
+    return fit
+
+
+def _correlations(sols: dict[str, _Solution], symmetric_only: bool) -> list[tuple[str, str, float]]:
+    out = []
+    for which, sol in sols.items():
+        if which == "asymmetric" and symmetric_only:
+            continue
+        with np.errstate(invalid="ignore"):
+            sd = np.sqrt(np.diag(sol.cov))
+        names = sol.spec.names()
+        with np.errstate(invalid="ignore", divide="ignore"):
+            corr = sol.cov / np.outer(sd, sd)
+        for i in range(len(names)):
+            for j in range(i + 1, len(names)):
+                if np.isfinite(corr[i, j]) and abs(corr[i, j]) > CORR_LIMIT:
+                    out.append((_pretty(names[i]), _pretty(names[j]), float(corr[i, j])))
+    return out
+
+
+def _pretty(name: str) -> str:
+    return name.replace(".dF", ".(Fs-Fc)")
+
+
+def _warnings(fit: StaticFit, symmetric_only: bool, dropped: int) -> list[str]:
+    w = []
+    if dropped:
+        w.append(f"{dropped} point(s) at zero velocity ignored (friction is set-valued at rest)")
+    v = fit.data.velocity
+    for col in COLUMNS:
+        if symmetric_only and col != "symmetric":
+            continue
+        c = fit.columns[col]
+        title = COLUMN_TITLES[col]
+        if fit.spec.kind == "stribeck":
+            speeds = {"positive": v[v > 0], "negative": -v[v < 0], "symmetric": np.abs(v)}[col]
+            vs = c.value["vs"]
+            below = int(np.sum(speeds < 3 * vs))
+            if below < 3:
+                w.append(f"{title}: only {below} point(s) below 3 vs = {3 * vs:.3g} {fit.units['vs']}: "
+                         "vs, Fs (and beta) are not identifiable from these data; measure lower speeds "
+                         "or use --model coulomb-viscous")
+            for k in ("Fs", "vs", "beta"):
+                h = c.ci95[k]
+                if h is not None and (not np.isfinite(h) or h > abs(c.value[k])):
+                    w.append(f"{title}: {k} is poorly determined (95 % interval +-{h:.3g} wider than the value "
+                             f"{c.value[k]:.3g})")
+    for which, sol in fit.solutions.items():
+        if which == "asymmetric" and symmetric_only:
+            continue
+        for n in sol.at_bound:
+            side, _, par = n.rpartition(".")
+            msg = {"dF": "Fs = Fc: no Stribeck rise found (vs is then meaningless)",
+                   "B": "B = 0 (at its bound)", "Fc": "Fc = 0 (at its bound)",
+                   "vs": "vs at its bound", "beta": "beta at its bound (0.2 or 5)"}.get(par, f"{par} at its bound")
+            w.append(f"{COLUMN_TITLES.get(side, side) if side else 'offset'}: {msg}")
+        if not sol.status.startswith("Solve_Succeeded") and sol.status != "Solved_To_Acceptable_Level":
+            w.append(f"{which} fit: IPOPT ended with '{sol.status}'")
+        if fit.spec.offset and not sol.spec.symmetric and np.isnan(sol.cov).any():
+            w.append("offset and the two Coulomb levels are not separately identifiable in an asymmetric fit "
+                     "(only their combination is); use the symmetric column or drop --offset")
+    for a, b, r in fit.correlations:
+        w.append(f"{a} and {b} are correlated ({r:+.3f}): the data determine mainly their combination")
+    return list(dict.fromkeys(w))
+
+
+def _friction(fit: StaticFit, sol: _Solution, symmetric_only: bool) -> Friction:
+    u = fit.units
+
+    def col(c):
+        fc = fit.columns[c]
+        return {"stderr": {k: fc.stderr[k] for k in TABLE_ROWS}, "ci95": {k: fc.ci95[k] for k in TABLE_ROWS},
+                "n": fc.n, "rmse": fc.rmse, "r2": fc.r2, "dof": fc.dof}
+
+    sym = fit.columns["symmetric"]
+    meta = {
+        "symmetric": {**{k: sym.value[k] for k in TABLE_ROWS}, "offset": fit.offset["symmetric"]["value"]},
+        "stderr": {c: {k: fit.columns[c].stderr[k] for k in TABLE_ROWS} for c in COLUMNS}
+        | {"offset": fit.offset["asymmetric"]["stderr"], "symmetric.offset": fit.offset["symmetric"]["stderr"]},
+        "ci95": {c: {k: fit.columns[c].ci95[k] for k in TABLE_ROWS} for c in COLUMNS}
+        | {"offset": fit.offset["asymmetric"]["ci95"], "symmetric.offset": fit.offset["symmetric"]["ci95"]},
+        "fit": {
+            "method": "static least squares, CasADi + IPOPT, Gauss-Newton covariance",
+            "model": fit.spec.kind, "beta": "free" if fit.spec.beta is None else fit.spec.beta,
+            "offset": fit.spec.offset, "symmetric_only": symmetric_only,
+            "columns": {c: {k: v for k, v in col(c).items() if k not in ("stderr", "ci95")} for c in COLUMNS},
+            "cost": sol.cost, "cost_symmetric": fit.solutions["symmetric"].cost,
+            "starts": sol.n_starts, "status": sol.status,
+            "correlations": [list(c) for c in fit.correlations],
+        },
+        "warnings": fit.warnings,
+        "units": u,
+        "source": fit.data.source,
+    }
+    return sol.spec.friction(sol.theta, meta)
+
