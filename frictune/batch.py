@@ -93,16 +93,17 @@ def simulate_batch(
 
     q, v = q0_.copy(), np.zeros(n)
     c = tuple(full(x) for x in sch.initial_state(q0_, 0.0, qr_))
-    Q = np.empty((n, steps + 1))
-    V = np.empty((n, steps + 1))
-    TAU = np.empty((n, steps + 1))
-    C = np.empty((n, sch.n_ctrl, steps + 1))
+    # time-major storage: each step writes contiguous rows (transposed once at the end)
+    Q = np.empty((steps + 1, n))
+    V = np.empty((steps + 1, n))
+    TAU = np.empty((steps + 1, n))
+    C = np.empty((steps + 1, sch.n_ctrl, n))
     zero = np.zeros(n)
     for k in range(steps + 1):
         tau = np.asarray(sch.torque(q, v, c, qr_), float)
-        Q[:, k], V[:, k], TAU[:, k] = q, v, tau
+        Q[k], V[k], TAU[k] = q, v, tau
         for i, ci in enumerate(c):
-            C[:, i, k] = ci
+            C[k, i] = ci
         if k == steps:
             break
         p = J * v + dt * (tau - a1 * v - off)
@@ -117,4 +118,6 @@ def simulate_batch(
     if scenarios is None:
         scenarios = pd.DataFrame({"J": J, **{k: full(val) for k, val in sch.gains().items()}, "qr": qr_})
     info = {"simulator": "batch", "scheme": sch.name, "dt": dt, "label": f"{sch.name}, {n} scenarios"}
+    Q, V, TAU = (np.ascontiguousarray(a.T) for a in (Q, V, TAU))
+    C = np.ascontiguousarray(C.transpose(2, 1, 0))
     return BatchResult(t, Q, V, TAU, C, qr_, q0_, scenarios, info)

@@ -134,7 +134,7 @@ def step_metrics(
     settling = np.where(settled, t[nxt] - t[0], np.nan)
 
     direction = np.sign(step)
-    past = np.max(-direction[:, None] * e, axis=1)
+    past = np.max(direction[:, None] * e, axis=1)
     overshoot = np.where(mag > 0, np.maximum(past, 0.0) / np.where(mag > 0, mag, 1) * 100.0, 0.0)
 
     rest_mask = t >= t[-1] - rest_window * T

@@ -134,6 +134,8 @@ def simulate(
     else:
         mode, d = mode_at_rest(y, sigma)
     t, k, events = 0.0, 1, []
+    if mode == "slip" and v0 == 0:
+        events.append((0.0, "breakaway+" if d > 0 else "breakaway-"))
     repeats = 0  # zero-length segments in a row: a switch that keeps re-triggering
 
     while t < horizon and k < t_grid.size:

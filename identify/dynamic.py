@@ -68,6 +68,7 @@ from .timeseries import TimeSeries, check_record
 __all__ = ["DynamicProblem", "DynamicFit", "fit_dynamic", "initial_guess", "simulate", "relative_error"]
 
 IPOPT_QUIET = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"}
+JIT = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}}
 
 
 def relative_error(measured: np.ndarray, estimate: np.ndarray) -> float:
@@ -404,6 +405,7 @@ class _Transcription:
         nlp = {"x": self.w, "f": 0.5 * ca.sumsqr(self.r), "g": self.g}
         opts = dict(IPOPT_QUIET)
         opts.update({"ipopt.max_iter": max_iter, "ipopt.tol": tol})
+        opts.update(JIT)
         if self.hessian == "gauss-newton":
             Jr = ca.jacobian(self.r, self.w)
             lf = ca.MX.sym("lam_f")
@@ -411,7 +413,7 @@ class _Transcription:
             p = ca.MX.sym("p", 0)
             H = ca.triu(lf * ca.mtimes(Jr.T, Jr))
             opts["hess_lag"] = ca.Function("nlp_hess_l", [self.w, p, lf, lg], [H],
-                                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+                                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"], JIT)
         elif self.hessian != "exact":
             raise InputError(f"--hessian must be 'gauss-newton' or 'exact', got '{self.hessian}'")
         return ca.nlpsol("dynamic_fit", "ipopt", nlp, opts)
@@ -764,9 +766,9 @@ def _solve(prob: DynamicProblem, interval, hessian, max_iter, tol, threads) -> D
     free = prob.free
     P = prob.P0.copy()
     P[free] = z * tr.scale[free]
-    span = np.maximum(np.abs(ubw[: tr.nz] - lbw[: tr.nz]), 1.0)
+    near = 1e-7 * np.maximum(np.abs(z), 1.0)
     at_bound = np.zeros(len(w), bool)
-    at_bound[: tr.nz] = (np.abs(z - lbw[: tr.nz]) < 1e-7 * span) | (np.abs(z - ubw[: tr.nz]) < 1e-7 * span)
+    at_bound[: tr.nz] = (np.abs(z - lbw[: tr.nz]) < near) | (np.abs(z - ubw[: tr.nz]) < near)
     cov_z, ssr, s2, dof = tr.covariance(w, at_bound)
     S = np.diag(tr.scale[free])
     cov = S @ cov_z @ S

@@ -9,13 +9,18 @@ with the parameters of :class:`~frictune.identify.models.ModelSpec` (``Fs = Fc +
 ``dF >= 0``, so ``Fs >= Fc`` holds by construction). The data enter as NLP *parameters*,
 so one solver per problem size is built once, cached and reused for every start and
 every later fit of the same size. Decision variables are scaled by the data (torque
-scale ``T``, speed scale ``V``).
+scale ``T``, speed scale ``V``). The residuals are divided by the RMS residual of
+the best start, so the objective is O(1) and IPOPT's initial barrier does not drag a good
+start out of its valley. IPOPT uses the exact Hessian (quadratic convergence also on
+real, non-zero-residual data; ``GAUSS_NEWTON = True`` builds ``J^T J`` instead).
 
-Starting values come from the data: a line through the upper half of each side's speeds
-gives Fc and B; Fs - Fc comes from the lowest-speed points; the Stribeck velocity (and
-beta when it is free) is multimodal, so the fit runs from a grid of starts (vs spread
-log-uniformly over the measured speeds, beta in {0.7, 1, 2}) and keeps the best. Without
-an offset the two directions are independent, and the best start is chosen per direction.
+Starting values come from the data. For fixed vs and beta the model is linear in
+(Fc, dF, B) >= 0, so a bounded linear least-squares fit per grid point gives the cost
+profile over a log grid of vs (and beta in {0.5, 0.7, 1, 1.5, 2, 3} when it is free). The
+problem is multimodal in vs (a flat valley with Fs = Fc and a Stribeck minimum), so the
+lowest local minima of that profile are all used as starts and the best optimum is kept.
+Without an offset the two directions are independent and the best start is chosen per
+direction. Coulomb + viscous starts from a line through the upper half of the speeds.
 
 Uncertainty: Gauss-Newton covariance ``sigma^2 (J^T J)^-1`` at the optimum (J the
 residual Jacobian); without an offset each direction has its own ``sigma^2 = SSR/(n-p)``
@@ -46,8 +51,12 @@ TABLE_ROWS = ("beta", "Fs", "Fc", "vs", "B")
 COLUMNS = ("positive", "negative", "symmetric")
 COLUMN_TITLES = {"positive": "q'>0", "negative": "q'<0", "symmetric": "symmetric"}
 CORR_LIMIT = 0.98
-IPOPT_OPTIONS = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.tol": 1e-12,
-                 "ipopt.acceptable_tol": 1e-9, "ipopt.max_iter": 500}
+IPOPT_OPTIONS = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.tol": 1e-10,
+                 "ipopt.acceptable_tol": 1e-8, "ipopt.max_iter": 300}
+#: Build IPOPT with the Gauss-Newton Hessian instead of the exact one (see :func:`_problem`).
+GAUSS_NEWTON = False
+#: IPOPT endings that are a converged optimum (the last: steps below machine precision)
+CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level", "Search_Direction_Becomes_Too_Small")
 
 
 def _units(data: StaticData) -> dict[str, str]:
@@ -81,8 +90,20 @@ def _problem(spec: ModelSpec, n_pos: int, n_neg: int):
     hp, hn = residual_model(spec, theta, vp, vn)
     r = ca.vertcat(tp - hp, tn - hn) * inv_t
     p = ca.vertcat(scale, inv_t, vp, tp, vn, tn)
-    solver = ca.nlpsol("static_fit", "ipopt", {"x": x, "p": p, "f": 0.5 * ca.dot(r, r)}, IPOPT_OPTIONS)
-    res = ca.Function("res", [x, p], [r, ca.jacobian(r, x)])
+    jac = ca.jacobian(r, x)
+    if GAUSS_NEWTON:
+        # J^T J Hessian and J^T r gradient from one Jacobian: about half the set-up time, but
+        # only linear convergence on real (non-zero residual) data; off by default
+        lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", 0)
+        hess = ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [ca.triu(lam_f * ca.mtimes(jac.T, jac))],
+                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+        grad = ca.Function("nlp_grad_f", [x, p], [0.5 * ca.dot(r, r), ca.mtimes(jac.T, r)],
+                           ["x", "p"], ["f", "grad_f_x"])
+        opts = {**IPOPT_OPTIONS, "hess_lag": hess, "cache": {"nlp_grad_f": grad}}
+    else:
+        opts = IPOPT_OPTIONS
+    solver = ca.nlpsol("static_fit", "ipopt", {"x": x, "p": p, "f": 0.5 * ca.dot(r, r)}, opts)
+    res = ca.Function("res", [x, p], [r, jac])
     return solver, res
 
 
@@ -101,17 +122,54 @@ def _line(s: np.ndarray, y: np.ndarray) -> tuple[float, float]:
     return max(float(a), 0.0), float(b)
 
 
-def _side_start(s: np.ndarray, y: np.ndarray, vs0: float, beta0: float) -> dict[str, float]:
-    fc, b = _line(s, y)
-    if s.size == 0:
-        return {"Fc": fc, "dF": 0.0, "vs": vs0, "beta": beta0, "B": b}
-    low = s <= np.min(s) * 1.5
-    excess = float(np.mean(y[low] - fc - b * s[low]))
-    dF = max(excess, 0.05 * max(fc, 1e-12)) * math.exp(min((np.min(s) / vs0) ** beta0, 5.0))
-    return {"Fc": fc, "dF": min(dF, 2 * max(np.max(np.abs(y)), 1e-12)), "vs": vs0, "beta": beta0, "B": b}
+def _nonneg_lsq(G: np.ndarray, b: np.ndarray, yy: float) -> tuple[np.ndarray, np.ndarray]:
+    """min ||A c - y||^2, c >= 0, for a batch of small problems given G = A^T A, b = A^T y.
+
+    Enumerates the active sets (fine for the 3 unknowns Fc, dF, B). Returns (c, ssr).
+    """
+    m, k = b.shape
+    best_c, best_r = np.zeros((m, k)), np.full(m, yy)
+    for mask in range(1, 2 ** k):
+        idx = [i for i in range(k) if mask >> i & 1]
+        Gs = G[:, idx][:, :, idx] + 1e-14 * np.eye(len(idx)) * np.trace(G, axis1=1, axis2=2)[:, None, None]
+        cs = np.linalg.solve(Gs, b[:, idx][:, :, None])[:, :, 0]
+        c = np.zeros((m, k))
+        c[:, idx] = cs
+        ssr = yy - 2 * np.einsum("mk,mk->m", c, b) + np.einsum("mi,mij,mj->m", c, G, c)
+        ok = np.all(cs >= 0, axis=1) & (ssr < best_r)
+        best_c[ok], best_r[ok] = c[ok], ssr[ok]
+    return best_c, best_r
 
 
-def _starts(spec: ModelSpec, v: np.ndarray, tau: np.ndarray, n_vs: int = 5) -> list[np.ndarray]:
+def _profile(s: np.ndarray, y: np.ndarray, betas: list[float], n_best: int) -> list[dict[str, float]]:
+    """Starts for one side from the profile of the cost over (vs, beta).
+
+    For fixed vs and beta the model ``y = Fc + dF exp(-(s/vs)^beta) + B s`` is linear in
+    (Fc, dF, B) >= 0, so its best fit is a small bounded linear least-squares problem. The
+    profile over a log grid of vs (from a third of the lowest to three times the highest
+    speed) is searched for its local minima; the ``n_best`` lowest become starts.
+    """
+    grid = np.geomspace(np.min(s) / 3, np.max(s) * 3, 48)
+    cands = []
+    for beta in betas:
+        phi = np.exp(-(s[:, None] / grid[None, :]) ** beta)  # n x m
+        one = np.ones_like(s)
+        G = np.empty((grid.size, 3, 3))
+        G[:, 0, 0], G[:, 0, 1], G[:, 0, 2] = s.size, phi.sum(0), s.sum()
+        G[:, 1, 1], G[:, 1, 2], G[:, 2, 2] = (phi ** 2).sum(0), (phi * s[:, None]).sum(0), (s ** 2).sum()
+        G[:, 1, 0], G[:, 2, 0], G[:, 2, 1] = G[:, 0, 1], G[:, 0, 2], G[:, 1, 2]
+        b = np.stack([np.full(grid.size, y @ one), y @ phi, np.full(grid.size, y @ s)], axis=1)
+        c, ssr = _nonneg_lsq(G, b, float(y @ y))
+        loc = [i for i in range(grid.size) if (i == 0 or ssr[i] <= ssr[i - 1]) and (i == grid.size - 1 or ssr[i] <= ssr[i + 1])]
+        for i in loc:
+            dF = max(c[i, 1], 1e-3 * max(c[i, 0], 1e-300))  # off the bound, so vs can move
+            cands.append((ssr[i], {"Fc": c[i, 0], "dF": dF, "vs": grid[i], "beta": beta, "B": c[i, 2]}))
+    cands.sort(key=lambda t: t[0])
+    return [d for _, d in cands[:n_best]]
+
+
+def _starts(spec: ModelSpec, v: np.ndarray, tau: np.ndarray, n_vs: int = 3) -> list[np.ndarray]:
+    """Data-derived starting points (see the module docstring); ``n_vs`` starts per beta set."""
     pos, neg = v > 0, v < 0
     off0 = 0.0
     if spec.offset and pos.any() and neg.any():
@@ -122,20 +180,18 @@ def _starts(spec: ModelSpec, v: np.ndarray, tau: np.ndarray, n_vs: int = 5) -> l
     s_all = {"positive": np.abs(v[pos]), "negative": np.abs(v[neg]), "symmetric": np.abs(v[v != 0])}
     y_all = {"positive": tau[pos] - off0, "negative": -(tau[neg] - off0),
              "symmetric": np.sign(v[v != 0]) * (tau[v != 0] - off0)}
-    betas = [spec.beta] if spec.beta is not None else [0.7, 1.0, 2.0]
     if spec.kind == "coulomb-viscous":
-        betas, n_vs = [1.0], 1
+        per_side = {side: [dict(zip(("Fc", "B"), _line(s_all[side], y_all[side])))] for side in spec.sides()}
+    else:
+        betas = [spec.beta] if spec.beta is not None else [0.5, 0.7, 1.0, 1.5, 2.0, 3.0]
+        per_side = {side: _profile(s_all[side], y_all[side], betas, n_vs) for side in spec.sides()}
     out = []
-    for beta0 in betas:
-        for k in range(n_vs):
-            theta = []
-            for side in spec.sides():
-                s = s_all[side]
-                lo, hi = (np.min(s), max(np.max(s) / 3, np.min(s))) if s.size else (1.0, 1.0)
-                vs0 = float(np.exp(np.log(lo) + (np.log(hi) - np.log(lo)) * (k + 0.5) / n_vs))
-                d = _side_start(s, y_all[side], vs0, beta0)
-                theta += [d[n] for n in spec.side_names()]
-            out.append(np.array(theta + ([off0] if spec.offset else [])))
+    for k in range(max(len(c) for c in per_side.values())):
+        theta = []
+        for side in spec.sides():
+            d = per_side[side][min(k, len(per_side[side]) - 1)]
+            theta += [d[n] for n in spec.side_names()]
+        out.append(np.array(theta + ([off0] if spec.offset else [])))
     return out
 
 
@@ -164,6 +220,7 @@ class _Solution:
     status: str
     at_bound: list[str]
     n_starts: int
+    held: list[str] = field(default_factory=list)  # held at a bound in the covariance
 
 
 @dataclass
@@ -261,7 +318,7 @@ class StaticFit:
         lines.append(f"{'RMSE [' + u['Fs'] + ']':14}" + "".join(f"{self.columns[c].rmse:>{width}.4g}" for c in COLUMNS))
         lines.append(f"{'R^2':14}" + "".join(f"{self.columns[c].r2:>{width}.5f}" for c in COLUMNS))
         lines.append(f"{'n points':14}" + "".join(f"{self.columns[c].n:>{width}d}" for c in COLUMNS))
-        if self.data.scatter is not None and self.data.n:
+        if self.data.scatter is not None and np.any(np.asarray(self.data.scatter) > 0):
             sc = np.asarray(self.data.scatter, dtype=float)
             lines.append(f"within-run torque scatter (std): median {np.median(sc):.4g}, max {np.max(sc):.4g} {u['Fs']}"
                          f" (RMSE of the fitted points: q'>0 {self.columns['positive'].rmse:.4g},"
@@ -301,7 +358,9 @@ def _cell(value: float, half: float | None, fixed: bool | str) -> str:
         return "-"
     if fixed:
         return f"{value:.4g} (fixed)"
-    if half is None or not np.isfinite(half):
+    if half is None:
+        return f"{value:.4g} (at bound)"
+    if not np.isfinite(half):
         return f"{value:.4g} +- ?"
     return f"{value:.4g} +- {half:.2g}"
 
@@ -317,18 +376,22 @@ def _solve(spec: ModelSpec, v: np.ndarray, tau: np.ndarray, starts: list[np.ndar
     names = spec.names()
     scale = np.array([unit[n.split(".")[-1]] for n in names])
     lb, ub = spec.lower_bounds(), spec.upper_bounds()
-    cap = {"Fc": 100 * tscale, "dF": 100 * tscale, "vs": 100 * vscale, "beta": 5.0, "B": 100 * tscale / vscale, "offset": 100 * tscale}
+    cap = {"Fc": 100 * tscale, "dF": 100 * tscale, "vs": 10 * vscale, "beta": 5.0, "B": 100 * tscale / vscale, "offset": 100 * tscale}
     ub = np.minimum(ub, [cap[n.split(".")[-1]] for n in names])
     lb = np.maximum(lb, [-cap["offset"] if n == "offset" else lb[i] for i, n in enumerate(names)])
     lb = np.where([n.endswith(".vs") for n in names], np.maximum(lb, 1e-4 * vscale), lb)
-    p = np.concatenate([scale, [1.0 / tscale], vp, tp, vn, tn])
+    # residual scale: the RMS residual of the best start, so that the objective is O(1) and
+    # IPOPT's barrier (mu_init 0.1) does not outweigh it and drag a good start off its valley
+    rms0 = min(_rms(spec, th, vp, tp, vn, tn) for th in starts)
+    rscale = min(max(rms0, 1e-9 * tscale), tscale)
+    p = np.concatenate([scale, [1.0 / rscale], vp, tp, vn, tn])
     side_idx = {s: [i for i, n in enumerate(names) if n.startswith(s + ".")] for s in ("positive", "negative")}
     sols = []
     for th0 in starts:
         x0 = np.clip(th0 / scale, lb / scale, ub / scale)
         out = solver(x0=x0, p=p, lbx=lb / scale, ubx=ub / scale)
         x = np.clip(np.array(out["x"]).ravel(), lb / scale, ub / scale)
-        r = np.array(res(x, p)[0]).ravel() * tscale
+        r = np.array(res(x, p)[0]).ravel() * rscale
         sols.append((x, r, solver.stats()["return_status"]))
     npos = int(pos.sum())
 
@@ -347,11 +410,11 @@ def _solve(spec: ModelSpec, v: np.ndarray, tau: np.ndarray, starts: list[np.ndar
             status = solver.stats()["return_status"]
         else:
             status = best[2]
-        r = np.array(res(x, p)[0]).ravel() * tscale
+        r = np.array(res(x, p)[0]).ravel() * rscale
         if np.sum(r ** 2) <= np.sum(best[1] ** 2):
             best = (x, r, status)
     x, r, status = best
-    jac = np.array(res(x, p)[1]) * tscale / scale  # d r_phys / d theta_phys
+    jac = np.array(res(x, p)[1]) * rscale / scale  # d r_phys / d theta_phys
     theta = x * scale
     resid = np.empty_like(tau)
     resid[pos], resid[neg] = r[:npos], r[npos:]
@@ -359,8 +422,24 @@ def _solve(spec: ModelSpec, v: np.ndarray, tau: np.ndarray, starts: list[np.ndar
                 if (n.endswith(".vs") and theta[i] <= lb[i] * (1 + 1e-6))
                 or (not n.endswith(".vs") and np.isfinite(lb[i]) and theta[i] - lb[i] <= 1e-6 * scale[i])
                 or theta[i] >= ub[i] * (1 - 1e-6)]
-    cov, dof = _covariance(spec, jac, r, npos, names)
-    return _Solution(spec, theta, cov, dof, 0.5 * float(r @ r), resid, status, at_bound, len(starts))
+    # parameters on an active bound are held there for the covariance (as in lmfit); with
+    # Fs = Fc the Stribeck velocity and exponent of that side have no meaning either
+    held = set(at_bound)
+    for n in at_bound:
+        if n.endswith(".dF"):
+            held |= {n[:-2] + "vs", n[:-2] + "beta"}
+    free = [i for i, n in enumerate(names) if n not in held]
+    cov = np.zeros((len(names), len(names)))
+    sub, dof = _covariance(spec, jac[:, free], r, npos, [names[i] for i in free])
+    cov[np.ix_(free, free)] = sub
+    inactive = [n for n in names if n in held]
+    return _Solution(spec, theta, cov, dof, 0.5 * float(r @ r), resid, status, at_bound, len(starts), inactive)
+
+
+def _rms(spec: ModelSpec, theta, vp, tp, vn, tn) -> float:
+    hp, hn = residual_model(spec, theta, vp, vn)
+    r = np.concatenate([tp - hp, tn - hn])
+    return float(np.sqrt(np.mean(r ** 2)))
 
 
 def _covariance(spec: ModelSpec, jac: np.ndarray, r: np.ndarray, npos: int, names: list[str]):
@@ -418,7 +497,7 @@ def _table(spec: ModelSpec, sol: _Solution, side: str, dof: int, tq: float) -> t
         rows["Fs"] = {"Fc": 1.0}
     stderr, ci = {}, {}
     for k, comb in rows.items():
-        if not all(c in idx for c in comb):
+        if not all(c in idx for c in comb) or all(f"{prefix}.{c}" in sol.held for c in comb):
             stderr[k] = ci[k] = None
             continue
         a = np.zeros(len(names))
@@ -452,7 +531,7 @@ def _check(data: StaticData, spec: ModelSpec, symmetric_only: bool) -> np.ndarra
         for side, m in (("q'>0", npos), ("q'<0", nneg)):
             if m < k:
                 raise InputError(f"{where}: only {m} point(s) with {side} for the {k} parameters of that side "
-                                 f"({', '.join(spec.side_names())}); measure more speeds or use a simpler --model/--beta")
+                                 f"({', '.join(spec.side_names()).replace('dF', 'Fs-Fc')}); measure more speeds or use a simpler --model/--beta")
     ksym = k + (1 if spec.offset else 0)
     if npos + nneg < ksym:
         raise InputError(f"{where}: only {npos + nneg} moving point(s) for {ksym} parameters")
@@ -463,7 +542,7 @@ def _check(data: StaticData, spec: ModelSpec, symmetric_only: bool) -> np.ndarra
 
 
 def fit_static(data: StaticData, model: str = "stribeck", beta: float | None = 1.0, offset: bool = False,
-               symmetric_only: bool = False, n_vs_starts: int = 5) -> StaticFit:
+               symmetric_only: bool = False, n_vs_starts: int = 3) -> StaticFit:
     """Fit asymmetric (per direction) and symmetric friction to steady-state points.
 
     Parameters
@@ -481,7 +560,7 @@ def fit_static(data: StaticData, model: str = "stribeck", beta: float | None = 1
         Data of one direction or a deliberately symmetric fit: the asymmetric model is then
         the symmetric fit in both directions.
     n_vs_starts : int
-        Number of Stribeck-velocity starts (times three beta starts when beta is free).
+        Number of starts: the lowest local minima of the cost profile over (vs, beta).
 
     Returns
     -------
@@ -584,7 +663,7 @@ def _warnings(fit: StaticFit, symmetric_only: bool, dropped: int) -> list[str]:
                    "B": "B = 0 (at its bound)", "Fc": "Fc = 0 (at its bound)",
                    "vs": "vs at its bound", "beta": "beta at its bound (0.2 or 5)"}.get(par, f"{par} at its bound")
             w.append(f"{COLUMN_TITLES.get(side, side) if side else 'offset'}: {msg}")
-        if not sol.status.startswith("Solve_Succeeded") and sol.status != "Solved_To_Acceptable_Level":
+        if sol.status not in CONVERGED:
             w.append(f"{which} fit: IPOPT ended with '{sol.status}'")
         if fit.spec.offset and not sol.spec.symmetric and np.isnan(sol.cov).any():
             w.append("offset and the two Coulomb levels are not separately identifiable in an asymmetric fit "

@@ -87,32 +87,47 @@ def test_noise_free_recovery_with_offset_symmetric():
 
 
 # ------------------------------------------------------------------ scipy cross-check
-def _scipy_fit(v, tau, beta_free):
-    """Independent model and solver: numpy expression, scipy's trust-region reflective."""
-    def model(p, v):
-        out = np.empty_like(v)
-        for sign, q in ((1, p[:5]), (-1, p[5:])):
-            fc, dF, vs, beta, B = q
-            m = np.sign(v) == sign
-            s = np.abs(v[m])
-            out[m] = sign * (fc + dF * np.exp(-(s / vs) ** beta)) + B * v[m]
-        return out
+def _np_model(p, v):
+    """The asymmetric Stribeck model written again in numpy, p = 5 values per side."""
+    out = np.empty_like(v)
+    for sign, q in ((1, p[:5]), (-1, p[5:])):
+        fc, dF, vs, beta, B = q
+        m = np.sign(v) == sign
+        out[m] = sign * (fc + dF * np.exp(-(np.abs(v[m]) / vs) ** beta)) + B * v[m]
+    return out
 
+
+def _scipy_fit(v, tau, beta_free, starts=None):
+    """Independent model and solver (scipy's trust-region reflective): best cost over starts.
+
+    Default start: the true Table 1 values; otherwise a list of 10-vectors (Fc, dF, vs, beta, B per side).
+    """
+    truth = [TABLE1.positive.Fc, TABLE1.positive.Fs - TABLE1.positive.Fc, TABLE1.positive.vs, 1.0,
+             TABLE1.positive.B, TABLE1.negative.Fc, TABLE1.negative.Fs - TABLE1.negative.Fc,
+             TABLE1.negative.vs, 1.0, TABLE1.negative.B]
     free = np.array([True, True, True, beta_free, True] * 2)
-    x_true = np.array([s.Fc if False else 0 for s in ()] or
-                      [TABLE1.positive.Fc, TABLE1.positive.Fs - TABLE1.positive.Fc, TABLE1.positive.vs, 1.0,
-                       TABLE1.positive.B, TABLE1.negative.Fc, TABLE1.negative.Fs - TABLE1.negative.Fc,
-                       TABLE1.negative.vs, 1.0, TABLE1.negative.B], dtype=float)
-
-    def res(z):
-        p = x_true.copy()
-        p[free] = z
-        return tau - model(p, v)
-
     lb = np.array([0, 0, 1e-6, 0.2, 0] * 2)[free]
     ub = np.array([np.inf, np.inf, np.inf, 5, np.inf] * 2)[free]
-    sol = least_squares(res, x_true[free], bounds=(lb, ub), xtol=1e-15, ftol=1e-15, gtol=1e-15, x_scale="jac")
-    return sol.cost
+    best = np.inf
+    for x0 in starts or [truth]:
+        x0 = np.asarray(x0, dtype=float)
+
+        def res(z):
+            p = x0.copy()
+            p[free] = z
+            return tau - _np_model(p, v)
+
+        sol = least_squares(res, np.clip(x0[free], lb, ub), bounds=(lb, ub), xtol=1e-15, ftol=1e-15, gtol=1e-15,
+                            x_scale="jac")
+        best = min(best, sol.cost)
+    return best
+
+
+def _grid_starts(v, tau):
+    """Naive starts independent of frictune's: per side mean level, 10 % rise, vs on a grid, B = 0."""
+    fp, fn = np.mean(tau[v > 0]), -np.mean(tau[v < 0])
+    return [[fp, 0.1 * fp, vs, 1.0, 0.0, fn, 0.1 * fn, vs, 1.0, 0.0]
+            for vs in np.geomspace(np.min(np.abs(v)), np.max(np.abs(v)), 8)]
 
 
 @pytest.mark.parametrize("beta", [1.0, None], ids=["beta=1", "beta-free"])
@@ -132,13 +147,16 @@ def test_screw_drives_fit_without_editing(drive, tmp_path):
     fit = fit_static(data)
     for col in ("positive", "negative"):
         c = fit.columns[col]
-        # each side's fitted points within a tenth of the within-run scatter
+        # the per-run means scatter far less about the fit than the samples within a run
         assert c.rmse < 0.5 * np.median(data.scatter)
     # asymmetric: the two Coulomb levels differ by far more than their intervals
     p, n = fit.columns["positive"], fit.columns["negative"]
     assert abs(p.value["Fc"] - n.value["Fc"]) > p.ci95["Fc"] + n.ci95["Fc"] or drive == 2
     fit.plot(tmp_path / "fit.png")
     assert (tmp_path / "fit.png").stat().st_size > 10_000
+    # never a worse optimum than an independent multistart scipy fit of the same model
+    ref = _scipy_fit(data.velocity, data.torque, False, _grid_starts(data.velocity, data.torque))
+    assert fit.cost <= ref * (1 + 1e-8), (fit.cost, ref)
 
 
 def test_drive3_one_sided_stribeck_dip():
@@ -235,7 +253,7 @@ BAD = {
     "header only": ("velocity,torque\n", []),
     "missing column": ("velocity,current\n" + _GOOD, []),
     "misnamed column": ("velocity,torque\n" + _GOOD, ["--torque-col", "trq"]),
-    "non-numeric cell": ("velocity,torque\n" + _GOOD.replace("0.0100", "abc", 1), []),
+    "non-numeric cell": ("velocity,torque\n" + _GOOD + "\n0.5,abc\n", []),
     "empty cell": ("velocity,torque\n0.1,\n" + _GOOD, []),
     "NaN": ("velocity,torque\n0.1,nan\n" + _GOOD, []),
     "inf": ("velocity,torque\ninf,0.4\n" + _GOOD, []),

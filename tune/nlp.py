@@ -1,0 +1,379 @@
+"""Multiple-shooting transcription of a :class:`~frictune.tune.problem.TuneProblem`.
+
+One NLP over all scenarios; every scenario has its own trajectory of the closed loop
+``x = (q, v, c)`` on ``N`` intervals of the tuning horizon, and all share the gains.
+
+- **Gains** are decision variables in log space, ``theta = log(gains)``, inside the
+  problem's bounds (so every gain stays positive and realisable on the drive).
+- **Step function**: one interval is one step of the 2-stage Radau IIA method (order 3,
+  L-stable, stiffly accurate), so the stiffness of the smoothed friction (velocity pole
+  ``~ -(Fs/eps)/J``) costs no substeps; its inner stage is lifted into the NLP
+  (``K1``) and the end of the step is the next node. The closed-loop right-hand side is
+  the scheme's own :meth:`~frictune.schemes.Scheme.torque` /
+  :meth:`~frictune.schemes.Scheme.controller_rhs` and the plant's
+  :meth:`~frictune.schemes.Plant.acceleration` with smoothed friction, evaluated on
+  CasADi symbols: the equations are not re-typed here. The step, written once in SX, is
+  mapped over all ``S x N`` intervals (``Function.map``).
+- **Constraints**: Radau collocation/continuity equations, ``|tau| <= tau_max`` at every
+  node and inner stage, the design rules of DESIGN.md section 2 (Indri: frozen-coefficient
+  Routh-Hurwitz at ``d = 0`` and at the steepest Stribeck slope of every scenario, with a
+  margin; Mallon: ``L >= margin * L_rule`` as a bound), and the epigraph
+  ``cost_s <= gamma`` for the worst-case objective.
+- **Cost** per scenario: ISE or ITAE by the trapezoidal rule on the nodes, as
+  :mod:`frictune.metrics` computes it on a simulated trajectory, plus
+  ``effort * int (tau/tau_max)^2 dt``.
+- **Homotopy** in the smoothing width ``eps`` (a parameter of the one NLP, so it is built
+  once): solved for each ``eps`` in turn, warm-started with the previous primal and dual
+  solution. The first solve starts from a forward simulation of every scenario at the
+  starting gains with the same Radau step (so the continuity constraints hold at the
+  start), never from zeros.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import casadi as ca
+import numpy as np
+
+from ..schemes import Plant
+from .problem import TuneProblem
+
+__all__ = ["RobustNLP", "NLPSolution"]
+
+# 2-stage Radau IIA: c = (1/3, 1)
+_A = ((5.0 / 12.0, -1.0 / 12.0), (3.0 / 4.0, 1.0 / 4.0))
+_C1 = 1.0 / 3.0
+#: smoothing of |e| in ITAE [rad] (ITAE only)
+_ABS_DELTA = 1e-5
+#: parameters of one interval: J, qr, friction scale, t_k, eps
+_NP = 5
+
+
+@dataclass
+class NLPSolution:
+    """What the NLP found and predicts.
+
+    Attributes
+    ----------
+    gains : dict
+        Optimal gains.
+    start_gains : dict
+        The starting gains (linear design).
+    success : bool
+        IPOPT's success flag at the final eps.
+    status : str
+        IPOPT's return status at the final eps.
+    stages : list of dict
+        Per homotopy stage: ``eps``, ``iterations``, ``status``, ``seconds``, ``objective``.
+    t : ndarray (N+1,)
+        Node times [s].
+    q, v, tau : ndarray (S, N+1)
+        Predicted trajectories at the nodes, per scenario.
+    cost : ndarray (S,)
+        Predicted cost (tracking + effort) per scenario.
+    tracking : ndarray (S,)
+        Predicted tracking cost (ISE or ITAE alone) per scenario.
+    seconds : float
+        Wall time of build + initial guess + all solves.
+    build_seconds : float
+        Wall time of the NLP construction.
+    """
+
+    gains: dict
+    start_gains: dict
+    success: bool
+    status: str
+    stages: list
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    tau: np.ndarray
+    cost: np.ndarray
+    tracking: np.ndarray
+    seconds: float
+    build_seconds: float
+    iterations: int = 0
+    info: dict = field(default_factory=dict)
+
+    @property
+    def worst_cost(self) -> float:
+        return float(np.max(self.cost))
+
+    def to_dict(self) -> dict:
+        return {
+            "gains": self.gains, "start_gains": self.start_gains, "success": self.success,
+            "status": self.status, "stages": self.stages, "iterations": self.iterations,
+            "predicted_cost": self.cost.tolist(), "predicted_tracking": self.tracking.tolist(),
+            "seconds": self.seconds, "build_seconds": self.build_seconds,
+        }
+
+
+class RobustNLP:
+    """The multiple-shooting NLP of a tuning problem (built once, solved per eps).
+
+    Parameters
+    ----------
+    problem : TuneProblem
+        The task.
+    hessian : {"exact", "limited-memory"}
+        IPOPT's Hessian approximation.
+    max_iter : int
+        IPOPT iteration limit per homotopy stage.
+    """
+
+    def __init__(self, problem: TuneProblem, hessian: str = "exact", max_iter: int = 300):
+        t0 = time.perf_counter()
+        self.problem = problem
+        self.hessian = hessian
+        self.max_iter = max_iter
+        self.names = problem.make_scheme(problem.linear_design()).gain_names
+        self.scen = problem.scenarios()
+        self.S = len(self.scen)
+        self.N = problem.intervals
+        self.h = problem.horizon / self.N
+        self._build_step()
+        self._build_nlp()
+        self.build_seconds = time.perf_counter() - t0
+
+    # ------------------------------------------------------------------ step
+    def _closed_loop(self, theta, p):
+        """Symbolic scheme and plant of one scenario; ``p = (J, qr, scale, t, eps)``."""
+        pr = self.problem
+        gains = {k: ca.exp(theta[i]) for i, k in enumerate(self.names)}
+        sch = pr.make_scheme(gains)
+        fr = pr.friction.scaled(Fs=p[2], Fc=p[2])
+        return sch, Plant(p[0], fr)
+
+    def _rhs(self, sch, plant, x, qr, eps):
+        q, v, c = x[0], x[1], (x[2],)
+        tau = sch.torque(q, v, c, qr, eps=eps)
+        acc = plant.acceleration(v, tau, eps=eps)
+        dc = sch.controller_rhs(q, v, c, qr, eps=eps)
+        return ca.vertcat(v, acc, dc[0]), tau
+
+    def _integrand(self, x, tau, t, qr):
+        e = x[0] - qr
+        track = e**2 if self.problem.cost == "ise" else t * ca.sqrt(e**2 + _ABS_DELTA**2)
+        return track, (tau / self.problem.tau_max) ** 2
+
+    def _build_step(self) -> None:
+        nx = 3
+        xk, K1, xn = ca.SX.sym("xk", nx), ca.SX.sym("K1", nx), ca.SX.sym("xn", nx)
+        th = ca.SX.sym("theta", len(self.names))
+        p = ca.SX.sym("p", _NP)
+        sch, plant = self._closed_loop(th, p)
+        qr, tk, eps = p[1], p[3], p[4]
+        h = self.h
+        f0, tau0 = self._rhs(sch, plant, xk, qr, eps)
+        f1, tau1 = self._rhs(sch, plant, K1, qr, eps)
+        f2, tau2 = self._rhs(sch, plant, xn, qr, eps)
+        res = ca.vertcat(
+            K1 - xk - h * (_A[0][0] * f1 + _A[0][1] * f2),
+            xn - xk - h * (_A[1][0] * f1 + _A[1][1] * f2),
+        )
+        a0, w0 = self._integrand(xk, tau0, tk, qr)
+        a2, w2 = self._integrand(xn, tau2, tk + h, qr)
+        dtrack = 0.5 * h * (a0 + a2)
+        deff = 0.5 * h * (w0 + w2)
+        self.step = ca.Function("radau_step", [xk, K1, xn, th, p], [res, tau0, tau1, tau2, dtrack, deff],
+                                ["xk", "K1", "xn", "theta", "p"], ["res", "tau_k", "tau_1", "tau_n", "dtrack", "deff"])
+        # the same step as an implicit function, for the forward simulation
+        z = ca.vertcat(K1, xn)
+        resf = ca.Function("res", [z, xk, th, p], [res])
+        rf = ca.rootfinder("radau_solve", "newton", resf, {"abstol": 1e-12, "max_iter": 60, "error_on_fail": False})
+        sol = rf(ca.vertcat(xk, xk), xk, th, p)
+        self._fwd = ca.Function("fwd", [xk, th, p], [sol[nx:], sol[:nx]]).mapaccum(self.N)
+        # initial state and the Indri design rule (functions of the gains)
+        x0 = ca.vertcat(0.0, 0.0, *sch.initial_state(0.0, 0.0, qr))
+        self._x0 = ca.Function("x0", [th, p], [x0])
+
+    # ------------------------------------------------------------------ NLP
+    def _params(self, eps) -> np.ndarray:
+        """Interval parameters, shape (_NP, S*N): scenario-major, interval-minor."""
+        tk = np.arange(self.N) * self.h
+        cols = []
+        for _, row in self.scen.iterrows():
+            blk = np.vstack([np.full(self.N, row.J), np.full(self.N, row.qr), np.full(self.N, row.scale),
+                             tk, np.full(self.N, 1.0)])
+            cols.append(blk)
+        P = np.hstack(cols)
+        return P
+
+    def _build_nlp(self) -> None:
+        pr, S, N = self.problem, self.S, self.N
+        M = S * N
+        ng = len(self.names)
+        theta = ca.MX.sym("theta", ng)
+        gamma = ca.MX.sym("gamma")
+        K = ca.MX.sym("K", 3, M)
+        X = ca.MX.sym("X", 3, M)
+        eps = ca.MX.sym("eps")
+        cref = ca.MX.sym("cref")  # cost scale (cost at the starting point)
+        P0 = ca.DM(self._params(1.0))
+        P = ca.vertcat(P0[: _NP - 1, :], ca.repmat(eps, 1, M))
+        x0s = [self._x0(theta, P0[:, s * N]) for s in range(S)]
+        Xk = ca.horzcat(*[ca.horzcat(x0s[s], X[:, s * N: s * N + N - 1]) for s in range(S)])
+        fmap = self.step.map(M)
+        res, tau_k, tau_1, tau_n, dtrack, deff = fmap(Xk, K, X, theta, P)
+        track = ca.sum1(ca.reshape(dtrack, N, S)).T
+        effort = ca.sum1(ca.reshape(deff, N, S)).T
+        cost = track + pr.effort * effort
+        g = [ca.vec(res)]
+        lbg = [np.zeros(6 * M)]
+        ubg = [np.zeros(6 * M)]
+        tm = pr.tau_max
+        for tau in (tau_k, tau_1):
+            g.append(ca.vec(tau) / tm)
+            lbg.append(-np.ones(M))
+            ubg.append(np.ones(M))
+        last = [s * N + N - 1 for s in range(S)]
+        g.append(ca.vec(tau_n[last]) / tm)
+        lbg.append(-np.ones(S))
+        ubg.append(np.ones(S))
+        rules, rule_names = self._design_rules(theta)
+        if rules:
+            g.append(ca.vertcat(*rules))
+            lbg.append(np.zeros(len(rules)))
+            ubg.append(np.full(len(rules), np.inf))
+        self.rule_names = rule_names
+        if pr.objective == "worst":
+            g.append(cost / cref - gamma)
+            lbg.append(np.full(S, -np.inf))
+            ubg.append(np.zeros(S))
+            obj = gamma
+        else:
+            obj = ca.sum1(cost) / (S * cref)
+        w = ca.vertcat(theta, gamma, ca.vec(K), ca.vec(X))
+        self.nw = w.shape[0]
+        self._lbg = np.concatenate(lbg)
+        self._ubg = np.concatenate(ubg)
+        nlp = {"x": w, "f": obj, "g": ca.vertcat(*g), "p": ca.vertcat(eps, cref)}
+        opts = {
+            "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+            "ipopt.max_iter": self.max_iter, "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-5,
+            "ipopt.mu_strategy": "adaptive",
+            "ipopt.hessian_approximation": self.hessian,
+        }
+        self.solver = ca.nlpsol("robust_tuning", "ipopt", nlp, opts)
+        self._outputs = ca.Function("outputs", [w, eps], [cost, track, tau_k, tau_n[last], X])
+        lbw = np.full(self.nw, -np.inf)
+        ubw = np.full(self.nw, np.inf)
+        for i, k in enumerate(self.names):
+            lo, hi = pr.bounds[k]
+            if k == "L" and pr.r == 1.0:
+                lo = max(lo, pr.rule_margin * pr.observer_rule())
+            lbw[i], ubw[i] = np.log(lo), np.log(hi)
+        self._lbw, self._ubw = lbw, ubw
+
+    def _design_rules(self, theta):
+        """Indri: frozen Routh-Hurwitz (a2 > 0, a2 a1 >= margin a0) per scenario inertia."""
+        pr = self.problem
+        if pr.scheme != "indri":
+            return [], []
+        Kp, Kv, mu = (ca.exp(theta[i]) for i in range(3))
+        out, names = [], []
+        for J in pr.inertias:
+            for s in pr.friction_scales:
+                rho = pr.Jhat / J
+                ds = [0.0]
+                if pr.stribeck_rule:
+                    f = pr.friction if s == 1.0 else pr.friction.scaled(Fs=s, Fc=s)
+                    slope = max(float(f.positive.B) - f.positive.max_slope(),
+                                float(f.negative.B) - f.negative.max_slope())
+                    ds.append(min(slope, 0.0) / J)
+                for d in ds:
+                    a2 = rho * (Kv + mu) + d
+                    a1 = rho * (Kp + mu * Kv)
+                    a0 = rho * mu * Kp
+                    scale = rho * (Kv + mu)
+                    out.append(a2 / scale - 0.05)
+                    out.append(a2 * a1 / a0 - pr.rule_margin)
+                    names += [f"a2>0 (J={J:.4g}, d={d:.3g})", f"a2 a1 >= {pr.rule_margin:g} a0 (J={J:.4g}, d={d:.3g})"]
+        return out, names
+
+    # ------------------------------------------------------------------ solve
+    def forward(self, gains: dict, eps: float):
+        """Forward simulation of every scenario with the Radau step (the initial guess).
+
+        Returns
+        -------
+        K, X : ndarray (3, S*N)
+            Inner stages and nodes, scenario-major.
+        """
+        th = np.log([gains[k] for k in self.names])
+        P = self._params(1.0)
+        P[_NP - 1, :] = eps
+        Ks, Xs = [], []
+        for s in range(self.S):
+            blk = P[:, s * self.N:(s + 1) * self.N]
+            x0 = self._x0(th, blk[:, 0])
+            Xn, K1 = self._fwd(x0, th, blk)
+            Ks.append(np.asarray(K1))
+            Xs.append(np.asarray(Xn))
+        return np.hstack(Ks), np.hstack(Xs)
+
+    def solve(self, start: dict | None = None, progress: Callable[[str], None] | None = None) -> NLPSolution:
+        """Run the eps homotopy from ``start`` (default: the linear design).
+
+        Parameters
+        ----------
+        start : dict, optional
+            Starting gains.
+        progress : callable, optional
+            Called with a one-line message at each stage.
+        """
+        t0 = time.perf_counter()
+        pr = self.problem
+        say = progress or (lambda msg: None)
+        start = dict(start or pr.linear_design())
+        th0 = np.log([start[k] for k in self.names])
+        th0 = np.clip(th0, self._lbw[: len(self.names)], self._ubw[: len(self.names)])
+        start = {k: float(np.exp(v)) for k, v in zip(self.names, th0)}
+        say(f"forward simulation of {self.S} scenarios at the starting gains "
+            + ", ".join(f"{k}={v:.4g}" for k, v in start.items()))
+        K, X = self.forward(start, pr.eps[0])
+        if not (np.all(np.isfinite(K)) and np.all(np.isfinite(X))):
+            raise RuntimeError("the forward simulation at the starting gains diverged")
+        w0 = np.concatenate([th0, [1.0], K.ravel(order="F"), X.ravel(order="F")])
+        cost0 = np.asarray(self._outputs(w0, pr.eps[0])[0]).ravel()
+        cref = float(np.max(cost0)) if pr.objective == "worst" else float(np.mean(cost0))
+        w0[len(self.names)] = float(np.max(cost0)) / cref
+        lam_x = lam_g = None
+        stages = []
+        status, success, iters = "", False, 0
+        for i, eps in enumerate(pr.eps):
+            ts = time.perf_counter()
+            args = dict(x0=w0, lbx=self._lbw, ubx=self._ubw, lbg=self._lbg, ubg=self._ubg, p=[eps, cref])
+            if lam_x is not None:
+                args.update(lam_x0=lam_x, lam_g0=lam_g)
+            sol = self.solver(**args)
+            st = self.solver.stats()
+            status, success = st["return_status"], bool(st["success"])
+            n_it = int(st.get("iter_count", 0))
+            iters += n_it
+            w0 = np.asarray(sol["x"]).ravel()
+            lam_x, lam_g = sol["lam_x"], sol["lam_g"]
+            gains = {k: float(np.exp(w0[j])) for j, k in enumerate(self.names)}
+            obj = float(sol["f"]) * cref
+            stages.append({"eps": eps, "iterations": n_it, "status": status,
+                           "seconds": time.perf_counter() - ts, "objective": obj, "gains": gains})
+            say(f"eps={eps:g} ({i + 1}/{len(pr.eps)}): {status}, {n_it} iterations, "
+                f"{time.perf_counter() - ts:.2f} s, {'worst' if pr.objective == 'worst' else 'mean'} cost {obj:.5g}, "
+                + ", ".join(f"{k}={v:.4g}" for k, v in gains.items()))
+        eps = pr.eps[-1]
+        cost, track, tau_k, tau_last, Xs = (np.asarray(a) for a in self._outputs(w0, eps))
+        S, N = self.S, self.N
+        Xs = Xs.reshape(3, S, N)
+        x0 = np.hstack([np.asarray(self._x0(w0[: len(self.names)], self._params(1.0)[:, s * N])) for s in range(S)])
+        q = np.hstack([x0[0][:, None], Xs[0]])
+        v = np.hstack([x0[1][:, None], Xs[1]])
+        tau = np.hstack([tau_k.reshape(S, N), tau_last.reshape(S, 1)])
+        return NLPSolution(
+            gains=gains, start_gains=start, success=success, status=status, stages=stages,
+            t=np.linspace(0.0, pr.horizon, N + 1), q=q, v=v, tau=tau, cost=cost.ravel(), tracking=track.ravel(),
+            seconds=time.perf_counter() - t0 + self.build_seconds, build_seconds=self.build_seconds,
+            iterations=iters,
+        )
