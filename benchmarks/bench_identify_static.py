@@ -1,12 +1,17 @@
 """Benchmark: the CasADi/IPOPT static fit against scipy.optimize.least_squares.
 
-Same model (asymmetric Stribeck, beta = 1), same data (Table 1 + 1 % noise), same
-data-derived starting points, 10 to 10,000 points. Times include set-up: for CasADi the
-NLP build (symbolic model, derivatives, IPOPT instance; cached per problem size, so the
-"warm" column is a second fit of the same size), for scipy nothing is built. scipy uses
-its default finite-difference Jacobian and the trust-region-reflective method with bounds.
+Same model (asymmetric Stribeck, beta = 1), same data (Table 1 + 1 % noise, seeded), same
+data-derived starting points (frictune's profile starts), 10 to 10,000 points.
 
-    python benchmarks/bench_identify_static.py [--repeat 3]
+* ``casadi cold``: first fit of this size in the process, *including* the NLP set-up
+  (symbolic model, exact Hessian, IPOPT instance; the solver is then cached per size);
+* ``casadi warm``: a later fit of the same size (new data, cached solver);
+* ``scipy``: ``least_squares`` (trust-region reflective, bounds, finite-difference
+  Jacobian: what a user would write) from the same starts; nothing to set up;
+* ``scipy grid``: scipy from 8 naive starts (vs on a log grid), for the optimum only;
+* ``fit_static``: the whole API call (both fits, covariances, table), cold.
+
+    python benchmarks/bench_identify_static.py [--repeat 3] [--sizes 10 100 1000]
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from frictune.data.make_table1_data import NOISE_STD, make
+from frictune.identify import StaticData, fit_static
 from frictune.identify import static as st
 from frictune.identify.models import ModelSpec
 
@@ -25,7 +31,7 @@ SPEC = ModelSpec(kind="stribeck", beta=1.0)
 
 
 def scipy_fit(v, tau, starts):
-    """Multistart scipy fit of the same model; returns (cost, seconds)."""
+    """Best cost of scipy fits of the same model from ``starts``, and the seconds taken."""
     lb, ub = SPEC.lower_bounds(), SPEC.upper_bounds()
     pos, neg = v > 0, v < 0
 
@@ -49,23 +55,37 @@ def casadi_fit(v, tau, starts, cold):
     return sol.cost, time.perf_counter() - t0
 
 
+def grid_starts(v, tau):
+    fp, fn = np.mean(tau[v > 0]), -np.mean(tau[v < 0])
+    return [np.array([fp, 0.1 * fp, vs, 0.0, fn, 0.1 * fn, vs, 0.0])
+            for vs in np.geomspace(np.min(np.abs(v)), np.max(np.abs(v)), 8)]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3, help="best of N timings")
     ap.add_argument("--sizes", type=int, nargs="*", default=[10, 30, 100, 300, 1000, 3000, 10000])
     args = ap.parse_args()
-    print(f"{'n':>6} {'starts':>6} | {'casadi cold [s]':>15} {'warm [s]':>9} {'cost':>13} | "
-          f"{'scipy [s]':>9} {'cost':>13} | {'scipy/cold':>10} {'scipy/warm':>10} {'cost rel diff':>13}")
+    print(f"{'n':>6} {'starts':>6} | {'casadi cold':>11} {'warm':>8} | {'scipy':>8} | {'scipy/cold':>10} "
+          f"{'scipy/warm':>10} | {'cost casadi':>13} {'rel to scipy':>12} {'rel to grid':>12} | {'fit_static':>10}")
     for n in args.sizes:
         v, tau = make(seed=n, noise_std=NOISE_STD, speeds=np.geomspace(0.01, 3.0, n // 2))
-        for label, starts in (("multi", st._starts(SPEC, v, tau)), ("single", st._starts(SPEC, v, tau, n_vs=1))):
-            cold = min(casadi_fit(v, tau, starts, True) for _ in range(args.repeat))
-            warm = min(casadi_fit(v, tau, starts, False) for _ in range(args.repeat))
-            sp = min(scipy_fit(v, tau, starts) for _ in range(args.repeat))
-            rel = (cold[0] - sp[0]) / sp[0]
-            print(f"{n:>6} {label + f'({len(starts)})':>6} | {cold[1]:>15.4f} {warm[1]:>9.4f} {cold[0]:>13.7e} | "
-                  f"{sp[1]:>9.4f} {sp[0]:>13.7e} | {sp[1] / cold[1]:>10.2f} {sp[1] / warm[1]:>10.2f} {rel:>+13.2e}")
-    print("ratio > 1: CasADi faster; cost rel diff < 0: CasADi's optimum lower (better)")
+        starts = st._starts(SPEC, v, tau)
+        cold = min((casadi_fit(v, tau, starts, True) for _ in range(args.repeat)), key=lambda t: t[1])
+        v2, tau2 = make(seed=n + 1, noise_std=NOISE_STD, speeds=np.geomspace(0.01, 3.0, n // 2))
+        casadi_fit(v, tau, starts, True)  # build for this size, then time new data of the same size
+        warm = min((casadi_fit(v2, tau2, st._starts(SPEC, v2, tau2), False) for _ in range(args.repeat)),
+                   key=lambda t: t[1])
+        sp = min((scipy_fit(v, tau, starts) for _ in range(args.repeat)), key=lambda t: t[1])
+        grid = scipy_fit(v, tau, grid_starts(v, tau))
+        st._problem.cache_clear()
+        t0 = time.perf_counter()
+        fit_static(StaticData(v, tau))
+        t_api = time.perf_counter() - t0
+        print(f"{n:>6} {len(starts):>6} | {cold[1]:>11.4f} {warm[1]:>8.4f} | {sp[1]:>8.4f} | {sp[1] / cold[1]:>10.2f} "
+              f"{sp[1] / warm[1]:>10.2f} | {cold[0]:>13.7e} {(cold[0] - sp[0]) / sp[0]:>+12.1e} "
+              f"{(cold[0] - grid[0]) / grid[0]:>+12.1e} | {t_api:>10.4f}")
+    print("times in s; ratio > 1: CasADi faster; rel < 0: CasADi's optimum lower (better), ~1e-15 is round-off")
 
 
 if __name__ == "__main__":

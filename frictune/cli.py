@@ -24,13 +24,14 @@ def app() -> None:
 
 def _register() -> None:
     # Each command lives beside the code it drives; this only collects them.
-    from . import cli_demo, cli_simulate
+    from . import cli_demo, cli_simulate, cli_verify
     from .identify import cli as identify_cli
     from .tune import cli as tune_cli
 
     cli_simulate.register(app)
     app.add_command(identify_cli.identify)
     tune_cli.register(app)
+    cli_verify.register(app)
     cli_demo.register(app)
 
 

@@ -327,9 +327,10 @@ class DynamicProblem:
 class _Transcription:
     """The multiple-shooting NLP of a :class:`DynamicProblem`."""
 
-    def __init__(self, prob: DynamicProblem, interval: int | None, hessian: str, threads: int = 1):
+    def __init__(self, prob: DynamicProblem, interval: int | None, hessian: str, threads: int = 1, jit: bool = True):
         self.prob = prob
         self.step = _step_function(prob.model, prob.eps, prob.substeps).expand()
+        self.codegen = dict(JIT) if jit else {}
         self.scale = prob.scale()
         free = prob.free
         nz = int(free.sum())
@@ -389,23 +390,21 @@ class _Transcription:
         ``inner`` stacks the positions (rows ``0..k-2``) then velocities (rows
         ``k-1..2k-3``) at the ``k - 1`` inner samples.
         """
-        x0 = ca.MX.sym("x0", 2)
-        U = ca.MX.sym("U", k)
-        P = ca.MX.sym("P", self.step.size1_in(2))
-        dt = ca.MX.sym("dt")
-        if k == 1:
-            xe = self.step(x0, U, P, dt)
-            return ca.Function("interval", [x0, U, P, dt], [xe, ca.MX(0, 1)])
-        acc = self.step.mapaccum("acc", k)
-        Xs = acc(x0, U.T, ca.repmat(P, 1, k), ca.repmat(dt, 1, k))
-        inner = ca.vertcat(Xs[0, : k - 1].T, Xs[1, : k - 1].T)
-        return ca.Function("interval", [x0, U, P, dt], [Xs[:, -1], inner])
+        x0 = ca.SX.sym("x0", 2)
+        U = ca.SX.sym("U", k)
+        P = ca.SX.sym("P", self.step.size1_in(2))
+        dt = ca.SX.sym("dt")
+        xs, z = [], x0
+        for j in range(k):
+            z = self.step(z, U[j], P, dt)
+            xs.append(z)
+        inner = ca.vertcat(*(x[0] for x in xs[:-1]), *(x[1] for x in xs[:-1]))
+        return ca.Function("interval", [x0, U, P, dt], [z, inner], self.codegen)
 
     def solver(self, max_iter: int, tol: float) -> ca.Function:
         nlp = {"x": self.w, "f": 0.5 * ca.sumsqr(self.r), "g": self.g}
         opts = dict(IPOPT_QUIET)
         opts.update({"ipopt.max_iter": max_iter, "ipopt.tol": tol})
-        opts.update(JIT)
         if self.hessian == "gauss-newton":
             Jr = ca.jacobian(self.r, self.w)
             lf = ca.MX.sym("lam_f")
@@ -413,7 +412,7 @@ class _Transcription:
             p = ca.MX.sym("p", 0)
             H = ca.triu(lf * ca.mtimes(Jr.T, Jr))
             opts["hess_lag"] = ca.Function("nlp_hess_l", [self.w, p, lf, lg], [H],
-                                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"], JIT)
+                                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
         elif self.hessian != "exact":
             raise InputError(f"--hessian must be 'gauss-newton' or 'exact', got '{self.hessian}'")
         return ca.nlpsol("dynamic_fit", "ipopt", nlp, opts)

@@ -1,0 +1,5 @@
+"""``frictune verify``: Monte Carlo / grid robustness studies (placeholder)."""
+
+
+def register(app):
+    pass

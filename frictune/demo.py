@@ -1,0 +1,91 @@
+"""The whole pipeline on shipped data: identify -> tune over an inertia set -> verify.
+
+Writes into one folder: the identified friction (JSON, table, Fig. 6-style plot), for each
+scheme the tuned gains (JSON), the per-scenario verification (CSV), the responses (PNG),
+the comparison with the seed's/hand gains, and ``report.md`` summarising it all.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from . import data as shipped
+from .errors import InputError
+from .friction import TABLE1_J
+from .outputs import atomic_write, write_json, write_text
+
+#: Inertia set of the demo: the seed's J = 0.026 with a payload range of 0.5x to 2x.
+DEMO_INERTIAS = TABLE1_J * np.array([0.5, 0.75, 1.0, 1.5, 2.0])
+
+FILES = ("friction.json", "identification.txt", "identification.png", "report.md")
+
+
+def _outputs(out: Path, schemes) -> list[Path]:
+    names = list(FILES)
+    for s in schemes:
+        names += [f"gains_{s}.json", f"verification_{s}.csv", f"responses_{s}.png"]
+    return [out / n for n in names]
+
+
+def run_demo(out_dir: str | Path = "frictune-demo", force: bool = False, echo: Callable = print,
+             schemes: tuple[str, ...] = ("mallon", "indri")) -> int:
+    """Run the demo pipeline; returns the exit code (0 when every tuned design verifies).
+
+    Parameters
+    ----------
+    out_dir : path
+        Output folder (created). Existing files in it are kept unless ``force``.
+    force : bool
+        Overwrite the files of an earlier demo.
+    echo : callable
+        Where progress lines go.
+    schemes : tuple of str
+        Schemes to tune.
+    """
+    from .identify import fit_static, read_static
+    from .tune import tune
+
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: exists and is not a folder; choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    clash = [p for p in _outputs(out, schemes) if p.exists()]
+    if clash and not force:
+        raise InputError(f"{clash[0]}: exists from an earlier run; pass --force to overwrite or choose another --out")
+    t_start = time.perf_counter()
+    report = ["# frictune demo", ""]
+
+    # 1. identify friction from the shipped Table-1-style steady-state measurements
+    src = shipped.path("table1_steady_state.csv")
+    echo(f"[1/3] identifying friction from {src.name} ...")
+    fit = fit_static(read_static(src), beta=1.0)
+    friction = fit.friction
+    write_json(out / "friction.json", fit.to_dict(), force)
+    write_text(out / "identification.txt", str(fit) + "\n", force)
+    atomic_write(out / "identification.png", lambda p: fit.plot(p), force)
+    echo(str(fit))
+    report += ["## 1. Identified friction (steady-state data, beta = 1)", "", "```", str(fit), "```", ""]
+
+    # 2.-3. tune each scheme over the inertia set, verify by exact simulation
+    verdicts = {}
+    for i, name in enumerate(schemes):
+        echo(f"[{2 + i}/{1 + len(schemes)}] tuning {name} over J = {', '.join(f'{j:.4g}' for j in DEMO_INERTIAS)} ...")
+        res = tune(scheme=name, friction=friction, inertias=DEMO_INERTIAS, jhat=TABLE1_J, progress=False)
+        write_json(out / f"gains_{name}.json", res.to_dict(), force)
+        atomic_write(out / f"verification_{name}.csv", lambda p: res.verification.table.to_csv(p, index=False), force)
+        atomic_write(out / f"responses_{name}.png", lambda p: res.plot(p), force)
+        echo(str(res))
+        verdicts[name] = bool(res.verification.passed)
+        report += [f"## {2 + i}. {name}: tuned gains and verification", "", "```", str(res), "```", ""]
+
+    elapsed = time.perf_counter() - t_start
+    report += ["## Verdict", ""]
+    report += [f"- {k}: {'verified' if v else 'FAILED verification'}" for k, v in verdicts.items()]
+    report += ["", f"Total time {elapsed:.1f} s.", ""]
+    write_text(out / "report.md", "\n".join(report), force)
+    echo(f"wrote {len(_outputs(out, schemes))} files to {out}/ in {elapsed:.1f} s")
+    return 0 if all(verdicts.values()) else 3
