@@ -24,7 +24,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from .errors import InputError
 from .results import BatchResult
+from .sampling import SampledController, Sampling
 from .schemes import Plant, Scheme
 from .simulate import check_task
 
@@ -51,6 +53,7 @@ def simulate_batch(
     horizon: float = 2.0,
     dt: float = 1e-3,
     scenarios: pd.DataFrame | None = None,
+    sampling: Sampling | None = None,
 ) -> BatchResult:
     """Simulate N step responses at once on a fixed grid ``t = 0, dt, ..., horizon``.
 
@@ -67,6 +70,10 @@ def simulate_batch(
         Simulated time and step [s].
     scenarios : DataFrame, optional
         Table describing the scenarios (one row each), kept in the result.
+    sampling : Sampling, optional
+        Run the controller as a drive does (:mod:`frictune.sampling`): every ``Ts`` on
+        the encoder reading, torque held in between; ``dt`` is then the plant's substep
+        and must divide ``Ts``. Default: continuous-time controller.
 
     Returns
     -------
@@ -86,6 +93,13 @@ def simulate_batch(
     steps = int(round(horizon / dt))
     a1, ac = _affine_coefficients(sch, qr_, n)
     a1, ac = full(a1), full(ac)
+    ctrl, every = None, 1
+    if sampling is not None:
+        every = int(round(sampling.Ts / dt))
+        if every < 1 or abs(every * dt - sampling.Ts) > 1e-9 * sampling.Ts:
+            raise InputError(f"plant step dt = {dt:g} s must divide the sample time Ts = {sampling.Ts:g} s")
+        ctrl = SampledController(sch, sampling, q0_, qr_, n)
+        a1 = np.zeros(n)  # the held torque does not depend on the plant's velocity
     with np.errstate(divide="ignore", invalid="ignore"):
         phi = np.where(np.abs(ac * dt) > 1e-12, np.expm1(ac * dt) / ac, dt)
     den_p = J + dt * (pos.B - a1)
@@ -99,25 +113,33 @@ def simulate_batch(
     TAU = np.empty((steps + 1, n))
     C = np.empty((steps + 1, sch.n_ctrl, n))
     zero = np.zeros(n)
-    for k in range(steps + 1):
-        tau = np.asarray(sch.torque(q, v, c, qr_), float)
-        Q[k], V[k], TAU[k] = q, v, tau
-        for i, ci in enumerate(c):
-            C[k, i] = ci
-        if k == steps:
-            break
-        p = J * v + dt * (tau - a1 * v - off)
-        vp = (p - dt * pos.curve(np.maximum(v, zero))) / den_p
-        vn = (p + dt * neg.curve(np.maximum(-v, zero))) / den_n
-        v_new = np.where(vp > 0, vp, np.where(vn < 0, vn, 0.0))
-        dc = sch.controller_rhs(q, v, c, qr_)
-        c = tuple(ci + phi * np.asarray(d, float) for ci, d in zip(c, dc))
-        q = q + dt * v_new
-        v = v_new
+    # an unstable design overflows to inf/NaN: the metrics flag it as diverged
+    with np.errstate(over="ignore", invalid="ignore"):
+        for k in range(steps + 1):
+            if ctrl is None:
+                tau = np.asarray(sch.torque(q, v, c, qr_), float)
+            elif k % every == 0:
+                tau = ctrl.sample(q)
+                c = ctrl.c
+            Q[k], V[k], TAU[k] = q, v, tau
+            for i, ci in enumerate(c):
+                C[k, i] = ci
+            if k == steps:
+                break
+            p = J * v + dt * (tau - a1 * v - off)
+            vp = (p - dt * pos.curve(np.maximum(v, zero))) / den_p
+            vn = (p + dt * neg.curve(np.maximum(-v, zero))) / den_n
+            v_new = np.where(vp > 0, vp, np.where(vn < 0, vn, 0.0))
+            if ctrl is None:
+                dc = sch.controller_rhs(q, v, c, qr_)
+                c = tuple(ci + phi * np.asarray(d, float) for ci, d in zip(c, dc))
+            q = q + dt * v_new
+            v = v_new
     t = np.linspace(0.0, steps * dt, steps + 1)
     if scenarios is None:
         scenarios = pd.DataFrame({"J": J, **{k: full(val) for k, val in sch.gains().items()}, "qr": qr_})
-    info = {"simulator": "batch", "scheme": sch.name, "dt": dt, "label": f"{sch.name}, {n} scenarios"}
-    Q, V, TAU = (np.ascontiguousarray(a.T) for a in (Q, V, TAU))
-    C = np.ascontiguousarray(C.transpose(2, 1, 0))
+    info = {"simulator": "batch", "scheme": sch.name, "dt": dt, "label": f"{sch.name}, {n} scenarios",
+            "sampling": None if sampling is None else sampling.to_dict()}
+    Q, V, TAU = Q.T, V.T, TAU.T  # (N, T) views, no copy
+    C = C.transpose(2, 1, 0)
     return BatchResult(t, Q, V, TAU, C, qr_, q0_, scenarios, info)

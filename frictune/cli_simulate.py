@@ -40,6 +40,36 @@ def default_inertia(friction, doc: dict) -> float:
     return TABLE1_J
 
 
+def sampling_options(fn):
+    """The digital-implementation options shared by simulate, tune and verify."""
+    opts = [
+        click.option("--sample-time", "sample_time", type=float,
+                     help="Run the controller every TS seconds with a zero-order hold (default: continuous time)."),
+        click.option("--encoder-counts", type=int, help="Encoder counts per revolution (quantised position)."),
+        click.option("--encoder-resolution", type=float, help="Encoder resolution [rad/count] (instead of counts)."),
+        click.option("--delay", type=int, default=0, show_default=True, help="Computation delay [samples], 0 or 1."),
+        click.option("--velocity-filter", type=float, help="Low-pass cut-off [Hz] on the differenced velocity (Indri)."),
+        click.option("--observer", type=click.Choice(["exact", "euler"]), default="exact", show_default=True,
+                     help="Discretisation of the controller/observer state."),
+    ]
+    for o in reversed(opts):
+        fn = o(fn)
+    return fn
+
+
+def make_sampling(sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer):
+    """A :class:`frictune.sampling.Sampling` from the CLI options, or None for continuous time."""
+    from .sampling import Sampling
+
+    if sample_time is None:
+        given = [n for n, v in (("--encoder-counts", encoder_counts), ("--encoder-resolution", encoder_resolution),
+                                ("--velocity-filter", velocity_filter)) if v is not None]
+        if given or delay:
+            raise InputError(f"{(given or ['--delay'])[0]} needs --sample-time (the digital controller's period)")
+        return None
+    return Sampling(sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer)
+
+
 def register(app: click.Group) -> None:
     @app.command("simulate")
     @click.option("--scheme", type=click.Choice(sorted(SCHEMES)), help="Control scheme.")
@@ -60,8 +90,10 @@ def register(app: click.Group) -> None:
     @click.option("--plot", "plot_path", type=click.Path(dir_okay=False), help="Write a figure (PNG/PDF/SVG).")
     @click.option("--out", "out_path", type=click.Path(dir_okay=False), help="Write the result: .json (metrics) or .csv (trajectory).")
     @click.option("--force", is_flag=True, help="Overwrite existing output files.")
+    @sampling_options
     def simulate_cmd(scheme, gains, friction_spec, inertia, jhat, bhat, r, step, horizon, dt, simulator, band,
-                     plot_path, out_path, force):
+                     plot_path, out_path, force, sample_time, encoder_counts, encoder_resolution, delay,
+                     velocity_filter, observer):
         """Simulate a step response with the true, set-valued friction and print its metrics."""
         from .batch import simulate_batch
         from .simulate import simulate
@@ -77,23 +109,33 @@ def register(app: click.Group) -> None:
             raise InputError(f"--out {out_path}: use a .json or .csv file name")
         check_writable(out_path, force)
         check_writable(plot_path, force)
+        sampling = make_sampling(sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer)
         sch, doc = resolve_scheme(scheme, gains, jhat, bhat, r)
         friction = load_friction(friction_spec)
         J = inertia if inertia is not None else default_inertia(friction, doc)
         plant = Plant(J, friction)
+        if sampling is not None:
+            from .sampling import realisability
+
+            dt = min(dt, sampling.Ts / 10) if simulator == "batch" else dt
+            dt = sampling.Ts / max(1, round(sampling.Ts / dt))
+            for msg in realisability(sch, plant, sampling):
+                click.echo(f"warning: {msg}", err=True)
         if simulator == "event":
-            res = simulate(sch, plant, qr=step, horizon=horizon, dt_out=dt)
+            res = simulate(sch, plant, qr=step, horizon=horizon, dt_out=dt, sampling=sampling)
         else:
-            res = simulate_batch(sch, plant, qr=step, horizon=horizon, dt=dt).result(0)
+            res = simulate_batch(sch, plant, qr=step, horizon=horizon, dt=dt, sampling=sampling).result(0)
         m = res.metrics(band=band)
-        click.echo(f"{sch.for_plant(plant)} on J = {J:.4g} kg m^2, step {step:g} rad, {horizon:g} s ({simulator})")
+        mode = "continuous" if sampling is None else sampling.describe()
+        click.echo(f"{sch.for_plant(plant)} on J = {J:.4g} kg m^2, step {step:g} rad, {horizon:g} s ({simulator}; {mode})")
         click.echo(str(m))
         if out_path:
             if out_path.lower().endswith(".csv"):
                 atomic_write(out_path, lambda p: res.to_pandas().to_csv(p), force)
             else:
                 write_json(out_path, {**sch.to_dict(), "plant": {"J": J, "friction": friction.to_dict()},
-                                      "task": {"step": step, "horizon": horizon, "simulator": simulator},
+                                      "task": {"step": step, "horizon": horizon, "simulator": simulator,
+                                               "sampling": None if sampling is None else sampling.to_dict()},
                                       "metrics": m.to_dict(), "events": len(res.events)}, force)
             click.echo(f"wrote {out_path}")
         if plot_path:

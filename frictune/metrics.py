@@ -11,6 +11,7 @@ Definitions (``e = q - qr``, ``step = qr - q0``):
 - ``at_rest``: ``v == 0`` exactly over the last ``rest_window`` of the horizon (the exact
   simulators hold ``v = 0`` while stuck).
 - ``stuck``: at rest and ``|final_error| > stuck_tol`` (default 1e-4 ``|step|``).
+- ``diverged``: the error grew beyond 10 ``|step|`` or became non-finite (an unstable loop).
 - ``limit_cycle`` (hunting): in the tail (last ``tail`` fraction of the horizon) the motion
   reverses direction at least twice, its peak-to-peak error exceeds ``stuck_tol``, and the
   amplitude does not decay: the second half of the tail keeps at least half of the first
@@ -27,7 +28,7 @@ __all__ = ["Metrics", "step_metrics", "METRIC_NAMES"]
 
 METRIC_NAMES = (
     "settling_time", "overshoot", "final_error", "max_torque", "ise", "itae",
-    "at_rest", "stuck", "limit_cycle",
+    "at_rest", "stuck", "limit_cycle", "diverged",
 )
 
 
@@ -44,6 +45,7 @@ class Metrics:
     at_rest: bool
     stuck: bool
     limit_cycle: bool
+    diverged: bool
     band: float
 
     def to_dict(self) -> dict:
@@ -61,6 +63,7 @@ class Metrics:
             ("at rest at end", str(self.at_rest)),
             ("stuck with error", str(self.stuck)),
             ("limit cycle", str(self.limit_cycle)),
+            ("diverged", str(self.diverged)),
         ]
         return "\n".join(f"{k:18} {v}" for k, v in rows)
 
@@ -115,6 +118,11 @@ def step_metrics(
     -------
     dict of ndarray, shape () or (N,)
     """
+    with np.errstate(all="ignore"):  # diverged runs hold inf/NaN; they are flagged, not warned about
+        return _step_metrics(t, q, v, tau, qr, q0, band, stuck_tol, rest_window, tail)
+
+
+def _step_metrics(t, q, v, tau, qr, q0, band, stuck_tol, rest_window, tail):
     t = np.asarray(t, float)
     q, v, tau = (np.atleast_2d(np.asarray(a, float)) for a in (q, v, tau))
     qr = np.broadcast_to(np.asarray(qr, float), q.shape[:1])
@@ -150,7 +158,11 @@ def step_metrics(
     pp1 = first.max(axis=1) - first.min(axis=1)
     pp2 = second.max(axis=1) - second.min(axis=1)
     revs = _reversals(v[:, tmask])
-    limit_cycle = (revs >= 2) & (pp2 > stuck_tol) & (pp2 >= 0.5 * pp1)
+    max_err = np.max(np.where(np.isfinite(e), ae, np.inf), axis=1)
+    diverged = ~(max_err <= 10.0 * mag)
+    limit_cycle = (revs >= 2) & (pp2 > stuck_tol) & (pp2 >= 0.5 * pp1) & ~diverged
+    stuck = stuck & ~diverged
+    at_rest = at_rest & ~diverged
 
     out = {
         "settling_time": settling,
@@ -162,6 +174,7 @@ def step_metrics(
         "at_rest": at_rest,
         "stuck": stuck,
         "limit_cycle": limit_cycle,
+        "diverged": diverged,
         "band": band,
     }
     return out
@@ -180,5 +193,6 @@ def metrics_of(arrays: dict[str, np.ndarray], i: int = 0) -> Metrics:
         at_rest=bool(arrays["at_rest"][i]),
         stuck=bool(arrays["stuck"][i]),
         limit_cycle=bool(arrays["limit_cycle"][i]),
+        diverged=bool(arrays["diverged"][i]),
         band=float(arrays["band"][i]),
     )

@@ -364,3 +364,25 @@ def load_gains(spec: "str | dict") -> tuple[Scheme, dict]:
     except (TypeError, ValueError) as exc:
         raise InputError(f"{name}: {exc}") from None
     return sch, doc
+
+
+@dataclass(frozen=True)
+class HeldTorque(Scheme):
+    """A constant applied torque ``tau0`` [N m]: open loop, or one zero-order-hold
+    interval of a sampled controller (see :mod:`frictune.sampling`)."""
+
+    tau0: Any
+    name: ClassVar[str] = "held-torque"
+    gain_names: ClassVar[tuple[str, ...]] = ()
+
+    def for_plant(self, plant: Plant) -> "HeldTorque":
+        return self
+
+    def initial_state(self, q0, v0, qr):
+        return (0.0 * np.asarray(q0, dtype=float),)
+
+    def torque(self, q, v, c, qr, eps=None, switch=None):
+        return self.tau0 + 0.0 * q
+
+    def controller_rhs(self, q, v, c, qr, eps=None):
+        return (0.0 * q,)

@@ -23,7 +23,8 @@ from scipy.integrate import solve_ivp
 
 from .errors import InputError
 from .results import SimulationResult
-from .schemes import Plant, Scheme
+from .sampling import SampledController, Sampling
+from .schemes import HeldTorque, Plant, Scheme
 
 __all__ = ["simulate", "check_task"]
 
@@ -50,6 +51,7 @@ def simulate(
     rtol: float = 1e-9,
     atol: float = 1e-12,
     max_events: int = 20000,
+    sampling: Sampling | None = None,
 ) -> SimulationResult:
     """Simulate a step response of ``scheme`` on ``plant`` with exact stick-slip friction.
 
@@ -71,6 +73,10 @@ def simulate(
         Integrator tolerances.
     max_events : int
         Safety limit on mode changes (an accumulation of events is reported, not looped).
+    sampling : Sampling, optional
+        Run the controller as a drive does (:mod:`frictune.sampling`); the plant with its
+        set-valued friction is integrated exactly between samples under the held torque.
+        ``dt_out`` is rounded to divide ``Ts``.
 
     Returns
     -------
@@ -78,6 +84,8 @@ def simulate(
         Trajectories on the output grid, the list of events and the metrics.
     """
     check_task(horizon, dt_out, qr, q0)
+    if sampling is not None:
+        return _simulate_sampled(scheme, plant, sampling, qr, horizon, q0, v0, dt_out, rtol, atol)
     sch = scheme.for_plant(plant)
     f = plant.friction
     J = float(plant.J)
@@ -211,3 +219,37 @@ def simulate(
     info = {"simulator": "event-driven", "scheme": sch.name, **{k_: float(v_) for k_, v_ in sch.gains().items()},
             "J": J, "label": f"{sch}, J={J:.4g}"}
     return SimulationResult(t_grid, q, v, tau, c, float(qr), float(q0), events, info, extra)
+
+
+def _simulate_sampled(scheme, plant, sampling, qr, horizon, q0, v0, dt_out, rtol, atol) -> SimulationResult:
+    """Sampled controller + exact plant: one exact held-torque segment per sample."""
+    sch = scheme.for_plant(plant)
+    Ts = sampling.Ts
+    n_samples = int(round(horizon / Ts))
+    per = max(1, int(round(Ts / dt_out)))
+    ctrl = SampledController(sch, sampling, q0, qr)
+    q, v = float(q0), float(v0)
+    ts, qs, vs, taus, cs, events = [], [], [], [], [], []
+    for k in range(n_samples):
+        tau = float(ctrl.sample(q))
+        load = tau - float(plant.friction.offset)
+        if v == 0 and -float(plant.friction.negative.Fs) <= load <= float(plant.friction.positive.Fs):
+            # at rest under a held load inside the friction band: stays exactly at rest
+            ts.append(k * Ts + np.arange(per) * (Ts / per)), qs.append(np.full(per, q)), vs.append(np.zeros(per))
+            taus.append(np.full(per, tau)), cs.append(np.tile(np.ravel(ctrl.c), (per, 1)))
+            continue
+        seg = simulate(HeldTorque(tau), plant, qr=qr, horizon=Ts, q0=q, v0=v, dt_out=Ts / per, rtol=rtol, atol=atol)
+        t0 = k * Ts
+        ts.append(t0 + seg.t[:-1])
+        qs.append(seg.q[:-1])
+        vs.append(seg.v[:-1])
+        taus.append(np.full(per, tau))
+        cs.append(np.tile(np.ravel(ctrl.c), (per, 1)))
+        events += [(t0 + te, kind) for te, kind in seg.events]
+        q, v = float(seg.q[-1]), float(seg.v[-1])
+    ts.append([n_samples * Ts]), qs.append([q]), vs.append([v]), taus.append([tau]), cs.append([np.ravel(ctrl.c)])
+    t = np.concatenate(ts)
+    info = {"simulator": "event-driven, sampled", "scheme": sch.name, **{k_: float(v_) for k_, v_ in sch.gains().items()},
+            "J": float(plant.J), "sampling": sampling.to_dict(), "label": f"{sch}, J={float(plant.J):.4g}, {sampling.describe()}"}
+    return SimulationResult(t, np.concatenate(qs), np.concatenate(vs), np.concatenate(taus), np.vstack(cs),
+                            float(qr), float(q0), events, info)

@@ -68,6 +68,8 @@ from .timeseries import TimeSeries, check_record
 __all__ = ["DynamicProblem", "DynamicFit", "fit_dynamic", "initial_guess", "simulate", "relative_error"]
 
 IPOPT_QUIET = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"}
+import os
+if os.environ.get("FT_IPOPT_DEBUG"): IPOPT_QUIET = {"ipopt.print_level": 5, "ipopt.print_timing_statistics": "yes"}
 JIT = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}}
 
 
@@ -329,8 +331,8 @@ class _Transcription:
 
     def __init__(self, prob: DynamicProblem, interval: int | None, hessian: str, threads: int = 1, jit: bool = True):
         self.prob = prob
-        self.step = _step_function(prob.model, prob.eps, prob.substeps).expand()
-        self.codegen = dict(JIT) if jit else {}
+        step = _step_function(prob.model, prob.eps, prob.substeps).expand()
+        self.step = ca.Function("step", step.sx_in(), step.call(step.sx_in()), step.name_in(), step.name_out(), dict(JIT) if jit else {})
         self.scale = prob.scale()
         free = prob.free
         nz = int(free.sum())
@@ -390,21 +392,21 @@ class _Transcription:
         ``inner`` stacks the positions (rows ``0..k-2``) then velocities (rows
         ``k-1..2k-3``) at the ``k - 1`` inner samples.
         """
-        x0 = ca.SX.sym("x0", 2)
-        U = ca.SX.sym("U", k)
-        P = ca.SX.sym("P", self.step.size1_in(2))
-        dt = ca.SX.sym("dt")
-        xs, z = [], x0
-        for j in range(k):
-            z = self.step(z, U[j], P, dt)
-            xs.append(z)
-        inner = ca.vertcat(*(x[0] for x in xs[:-1]), *(x[1] for x in xs[:-1]))
-        return ca.Function("interval", [x0, U, P, dt], [z, inner], self.codegen)
+        x0 = ca.MX.sym("x0", 2)
+        U = ca.MX.sym("U", k)
+        P = ca.MX.sym("P", self.step.size1_in(2))
+        dt = ca.MX.sym("dt")
+        if k == 1:
+            return ca.Function("interval", [x0, U, P, dt], [self.step(x0, U, P, dt), ca.MX(0, 1)])
+        Xs = self.step.mapaccum("acc", k, [1, 2, 3], [0])(x0, U.T, P, dt) if False else \
+            self.step.mapaccum("acc", k)(x0, U.T, ca.repmat(P, 1, k), ca.repmat(dt, 1, k))
+        inner = ca.vertcat(Xs[0, : k - 1].T, Xs[1, : k - 1].T)
+        return ca.Function("interval", [x0, U, P, dt], [Xs[:, -1], inner])
 
     def solver(self, max_iter: int, tol: float) -> ca.Function:
         nlp = {"x": self.w, "f": 0.5 * ca.sumsqr(self.r), "g": self.g}
         opts = dict(IPOPT_QUIET)
-        opts.update({"ipopt.max_iter": max_iter, "ipopt.tol": tol})
+        opts.update({"ipopt.max_iter": max_iter, "ipopt.tol": tol, "expand": bool(os.environ.get("FT_EXPAND"))})
         if self.hessian == "gauss-newton":
             Jr = ca.jacobian(self.r, self.w)
             lf = ca.MX.sym("lam_f")

@@ -11,8 +11,10 @@ so one solver per problem size is built once, cached and reused for every start 
 every later fit of the same size. Decision variables are scaled by the data (torque
 scale ``T``, speed scale ``V``). The residuals are divided by the RMS residual of
 the best start, so the objective is O(1) and IPOPT's initial barrier does not drag a good
-start out of its valley. IPOPT uses the exact Hessian (quadratic convergence also on
-real, non-zero-residual data; ``GAUSS_NEWTON = True`` builds ``J^T J`` instead).
+start out of its valley. IPOPT uses the exact Hessian: a Gauss-Newton
+``J^T J`` (``hess_lag``) halves the set-up time but converged only linearly on the real
+screw-drive data and then stopped at a worse optimum. Bounds: magnitudes >= 0,
+``vs`` between 1e-4 and 10 times the largest measured speed, beta in [0.2, 5].
 
 Starting values come from the data. For fixed vs and beta the model is linear in
 (Fc, dF, B) >= 0, so a bounded linear least-squares fit per grid point gives the cost
@@ -53,8 +55,6 @@ COLUMN_TITLES = {"positive": "q'>0", "negative": "q'<0", "symmetric": "symmetric
 CORR_LIMIT = 0.98
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.tol": 1e-10,
                  "ipopt.acceptable_tol": 1e-8, "ipopt.max_iter": 300}
-#: Build IPOPT with the Gauss-Newton Hessian instead of the exact one (see :func:`_problem`).
-GAUSS_NEWTON = False
 #: IPOPT endings that are a converged optimum (the last: steps below machine precision)
 CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level", "Search_Direction_Becomes_Too_Small")
 
@@ -91,18 +91,7 @@ def _problem(spec: ModelSpec, n_pos: int, n_neg: int):
     r = ca.vertcat(tp - hp, tn - hn) * inv_t
     p = ca.vertcat(scale, inv_t, vp, tp, vn, tn)
     jac = ca.jacobian(r, x)
-    if GAUSS_NEWTON:
-        # J^T J Hessian and J^T r gradient from one Jacobian: about half the set-up time, but
-        # only linear convergence on real (non-zero residual) data; off by default
-        lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", 0)
-        hess = ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [ca.triu(lam_f * ca.mtimes(jac.T, jac))],
-                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
-        grad = ca.Function("nlp_grad_f", [x, p], [0.5 * ca.dot(r, r), ca.mtimes(jac.T, r)],
-                           ["x", "p"], ["f", "grad_f_x"])
-        opts = {**IPOPT_OPTIONS, "hess_lag": hess, "cache": {"nlp_grad_f": grad}}
-    else:
-        opts = IPOPT_OPTIONS
-    solver = ca.nlpsol("static_fit", "ipopt", {"x": x, "p": p, "f": 0.5 * ca.dot(r, r)}, opts)
+    solver = ca.nlpsol("static_fit", "ipopt", {"x": x, "p": p, "f": 0.5 * ca.dot(r, r)}, IPOPT_OPTIONS)
     res = ca.Function("res", [x, p], [r, jac])
     return solver, res
 
@@ -313,6 +302,11 @@ class StaticFit:
                     cells.append(_cell(o["value"], o["ci95"], fixed=False))
                 else:
                     col = self.columns[c]
+                    sol = self.solutions["symmetric" if c == "symmetric" else "asymmetric"]
+                    prefix = "symmetric" if sol.spec.symmetric else c
+                    if k in ("vs", "beta") and f"{prefix}.dF" in sol.held and not self._fixed(k):
+                        cells.append("- (Fs = Fc)")
+                        continue
                     cells.append(_cell(col.value[k], col.ci95[k], fixed=self._fixed(k)))
             lines.append(f"{label:14}" + "".join(f"{s:>{width}}" for s in cells))
         lines.append(f"{'RMSE [' + u['Fs'] + ']':14}" + "".join(f"{self.columns[c].rmse:>{width}.4g}" for c in COLUMNS))
@@ -332,7 +326,7 @@ class StaticFit:
             return "n/a"
         return k == "beta" and self.spec.beta is not None
 
-    def plot(self, path=None, ax=None):
+    def plot(self, path=None):
         """Fig. 6 of the seed: measured points, fitted curves of both sides, residuals.
 
         Left: torque over velocity (asymmetric fit solid, symmetric dashed); right: the

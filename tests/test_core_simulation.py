@@ -1,9 +1,6 @@
 """Exact stick-slip simulation: stick/breakaway, the two simulators against each other,
 and the behaviours the derived analysis of DESIGN.md predicts."""
 
-from dataclasses import dataclass
-from typing import ClassVar
-
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -11,31 +8,13 @@ from scipy.optimize import brentq
 
 from frictune.batch import simulate_batch
 from frictune.friction import Friction
-from frictune.schemes import Indri, Mallon, Plant, Scheme, table1_plant
+from frictune.schemes import HeldTorque, Indri, Mallon, Plant, table1_plant
 from frictune.simulate import simulate
 
 F1 = Friction.preset("table1")
 
 
-@dataclass(frozen=True)
-class ConstantTorque(Scheme):
-    """Open loop: a constant applied torque (a test fixture, not a controller)."""
-
-    tau0: float
-    name: ClassVar[str] = "constant"
-    gain_names: ClassVar[tuple] = ()
-
-    def for_plant(self, plant):
-        return self
-
-    def initial_state(self, q0, v0, qr):
-        return (0.0 * np.asarray(q0),)
-
-    def torque(self, q, v, c, qr, eps=None, switch=None):
-        return self.tau0 + 0.0 * q
-
-    def controller_rhs(self, q, v, c, qr, eps=None):
-        return (0.0 * q,)
+ConstantTorque = HeldTorque
 
 
 @pytest.mark.parametrize("tau0", [0.99 * 0.5738, 0.55, -0.99 * 0.5121, -0.5, 0.0])

@@ -255,7 +255,7 @@ class RobustNLP:
             "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.max_iter": self.max_iter, "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-5,
             "ipopt.mu_strategy": "adaptive",
-            "ipopt.hessian_approximation": self.hessian,
+            "ipopt.hessian_approximation": self.hessian, "expand": True,
         }
         self.solver = ca.nlpsol("robust_tuning", "ipopt", nlp, opts)
         self._outputs = ca.Function("outputs", [w, eps], [cost, track, tau_k, tau_n[last], X])
