@@ -1,5 +1,137 @@
-"""``frictune verify``: Monte Carlo / grid robustness studies (placeholder)."""
+"""``frictune verify``: Monte Carlo / grid robustness study of a GAINS.json, resumable."""
+
+from __future__ import annotations
+
+import click
+import numpy as np
+
+from .errors import InputError, VerificationError
+from .friction import Friction, load_friction
+from .outputs import atomic_write, check_writable, write_json
+from .study import SYMPTOMS, Criteria, Study, summary_dict
 
 
-def register(app):
-    pass
+def parse_gain_grid(items: tuple[str, ...]) -> dict[str, np.ndarray]:
+    """``("Kp=100:4000:8", "mu=10,50,200")`` -> gain -> values (``lo:hi:n`` geometric)."""
+    grid = {}
+    for item in items:
+        if "=" not in item:
+            raise InputError(f"--gain-grid '{item}': use NAME=lo:hi:n or NAME=a,b,c (e.g. Kp=100:4000:8)")
+        name, spec = (s.strip() for s in item.split("=", 1))
+        try:
+            if ":" in spec:
+                lo, hi, n = spec.split(":")
+                vals = np.geomspace(float(lo), float(hi), int(n))
+            else:
+                vals = np.array([float(x) for x in spec.split(",") if x.strip()])
+        except ValueError:
+            raise InputError(f"--gain-grid '{item}': use NAME=lo:hi:n (positive lo, hi; integer n) or NAME=a,b,c") from None
+        grid[name] = vals
+    return grid
+
+
+def _step(text: str | None, task: dict) -> float | tuple[float, float]:
+    if text is None:
+        return float(task.get("step", 1.0))
+    try:
+        parts = [float(x) for x in text.split(":")]
+    except ValueError:
+        raise InputError(f"--step {text!r}: give a size (1.0) or a range lo:hi (0.1:2)") from None
+    return parts[0] if len(parts) == 1 else tuple(parts)
+
+
+def register(app: click.Group) -> None:
+    @app.command("verify")
+    @click.argument("gains_path", metavar="GAINS.json", type=click.Path(dir_okay=False))
+    @click.option("--inertia", help="Inertia set: lo:hi:n, a,b,c or a file  [default: the tuning set in GAINS.json]")
+    @click.option("--friction", "friction_spec", help="Nominal friction: JSON file or preset  [default: GAINS.json's, else table1]")
+    @click.option("--friction-spread", default="", help="Relative spreads: 0.2 (Fs and Fc) or Fs=0.2,Fc=0.2,B=0.3,vs=0.3.")
+    @click.option("--samples", type=int, default=1000, show_default=True, help="Number of cases (result rows).")
+    @click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False),
+                  help="Results CSV, written chunk by chunk; an existing one of the same study is resumed.")
+    @click.option("--seed", type=int, default=0, show_default=True, help="Study seed.")
+    @click.option("--scheduler", help="Run on Dask: 'local' (a LocalCluster) or a scheduler address tcp://host:port.")
+    @click.option("--backend", type=click.Choice(["pool", "inprocess", "dask"]), help="Execution backend  [default: pool; dask with --scheduler]")
+    @click.option("--workers", type=int, help="Pool processes or local Dask workers  [default: CPUs; 2 for Dask]")
+    @click.option("--design", type=click.Choice(["random", "grid"]), default="random", show_default=True,
+                  help="Inertias drawn over the set's range, or the set's values in turn.")
+    @click.option("--inertia-sampling", type=click.Choice(["uniform", "log"]), default="uniform", show_default=True,
+                  help="Distribution of random inertias over [min, max].")
+    @click.option("--gain-grid", multiple=True, help="Vary a gain over a grid, e.g. --gain-grid Kp=100:4000:8 --gain-grid mu=10:300:8.")
+    @click.option("--step", "step_text", help="Step size [rad] or a range lo:hi  [default: GAINS.json's task, else 1]")
+    @click.option("--horizon", type=float, help="Simulated time [s]  [default: GAINS.json's verify horizon, else 2]")
+    @click.option("--dt", type=float, default=1e-3, show_default=True, help="Step of the batch simulator [s].")
+    @click.option("--chunk-size", type=int, default=500, show_default=True, help="Cases per chunk (unit of work and of the store).")
+    @click.option("--fail-on", default=",".join(Criteria().symptoms), show_default=True,
+                  help=f"Failure symptoms, from {', '.join(SYMPTOMS)}.")
+    @click.option("--max-settling-time", type=float, help="Fail cases settling later [s].")
+    @click.option("--max-overshoot", type=float, help="Fail cases with more overshoot [%].")
+    @click.option("--tau-max", type=float, help="Actuator limit [N m]  [default: GAINS.json's task tau_max, else none]")
+    @click.option("--confidence", type=float, default=0.95, show_default=True, help="Level of the failure-rate interval.")
+    @click.option("--ci", type=click.Choice(["wilson", "exact"]), default="wilson", show_default=True,
+                  help="Interval: Wilson or exact (Clopper-Pearson).")
+    @click.option("--max-failure-rate", type=float, help="Exit 3 when the estimated failure rate exceeds this fraction.")
+    @click.option("--summary", "summary_path", type=click.Path(dir_okay=False), help="Write the summary JSON.")
+    @click.option("--plot", "plot_path", type=click.Path(dir_okay=False), help="Figure: metric vs inertia and failure rate per inertia bin.")
+    @click.option("--metric", default="settling_time", show_default=True, help="Metric of --plot.")
+    @click.option("--map-plot", "map_path", type=click.Path(dir_okay=False), help="Stability map over the two --gain-grid gains.")
+    @click.option("--force", is_flag=True, help="Start --out afresh and overwrite --summary/--plot files.")
+    @click.option("--progress/--no-progress", default=None, help="Progress bar  [default: on a terminal]")
+    def verify_cmd(gains_path, inertia, friction_spec, friction_spread, samples, out_path, seed, scheduler, backend,
+                   workers, design, inertia_sampling, gain_grid, step_text, horizon, dt, chunk_size, fail_on,
+                   max_settling_time, max_overshoot, tau_max, confidence, ci, max_failure_rate, summary_path,
+                   plot_path, metric, map_path, force, progress):
+        """Robustness study of the gains in GAINS.json: Monte Carlo or grid over inertias, friction and steps.
+
+        One row per case (its parameters and metrics) goes to --out as each chunk finishes;
+        rerunning the same command after an interruption resumes. Prints a summary and the
+        failure rate with its confidence interval.
+        """
+        from .schemes import load_gains
+
+        for p in (summary_path, plot_path, map_path):
+            check_writable(p, force)
+        if not 0 < confidence < 1:
+            raise InputError(f"--confidence must be in (0, 1), got {confidence}")
+        if max_failure_rate is not None and not 0 <= max_failure_rate <= 1:
+            raise InputError(f"--max-failure-rate is a fraction in [0, 1], got {max_failure_rate}")
+        grid = parse_gain_grid(gain_grid)
+        if map_path and len(grid) != 2:
+            raise InputError("--map-plot needs exactly two --gain-grid gains")
+        scheme, doc = load_gains(gains_path)
+        task = doc.get("task") if isinstance(doc.get("task"), dict) else {}
+        if inertia is None:
+            if not task.get("inertias"):
+                raise InputError(f"{gains_path} has no tuning inertia set: give --inertia lo:hi:n")
+            inertia = task["inertias"]
+        if friction_spec is not None:
+            friction = load_friction(friction_spec)
+        elif isinstance(doc.get("friction"), dict):
+            friction = Friction.from_dict(doc["friction"])
+        else:
+            friction = load_friction("table1")
+        criteria = Criteria(tuple(s.strip() for s in fail_on.split(",") if s.strip()), max_settling_time,
+                            max_overshoot, tau_max if tau_max is not None else task.get("tau_max"))
+        study = Study(scheme, inertia, samples, friction, friction_spread, _step(step_text, task),
+                      horizon if horizon is not None else float(task.get("verify_horizon") or 2.0), dt, design,
+                      grid, seed, chunk_size, criteria, inertia_sampling)
+        click.echo(f"verify: {study.samples} cases in {study.n_chunks} chunks -> {out_path}")
+        res = study.run(out_path, backend, workers, scheduler, progress, force)
+        click.echo(str(res))
+        if summary_path:
+            write_json(summary_path, summary_dict(res, confidence, ci), force)
+            click.echo(f"wrote {summary_path}")
+        if plot_path:
+            atomic_write(plot_path, lambda p: res.plot(metric, path=p), force)
+            click.echo(f"wrote {plot_path}")
+        if map_path:
+            x, y = grid
+            atomic_write(map_path, lambda p: res.plot_map(x, y, path=p), force)
+            click.echo(f"wrote {map_path}")
+        fr = res.failure_rate(confidence, ci)
+        if (confidence, ci) != (0.95, "wilson"):
+            click.echo(f"failure rate: {fr}")
+        if max_failure_rate is not None and fr.rate > max_failure_rate:
+            raise VerificationError(f"failure rate {100 * fr.rate:.3g} % exceeds --max-failure-rate "
+                                    f"{100 * max_failure_rate:.3g} % ({fr.failures} of {fr.n} cases fail)")
+

@@ -48,8 +48,14 @@ SIDE_KEYS = ("Fs", "Fc", "vs", "beta", "B")
 UNITS = {"Fs": "N m", "Fc": "N m", "vs": "rad/s", "beta": "-", "B": "N m s/rad", "offset": "N m"}
 
 
+_SYMBOLS = (ca.SX, ca.MX)
+
+
 def _is_symbolic(*xs: Any) -> bool:
-    return any(isinstance(x, (ca.SX, ca.MX)) for x in xs)
+    for x in xs:  # a plain loop: this sits in the batch simulator's inner loop
+        if isinstance(x, _SYMBOLS):
+            return True
+    return False
 
 
 def _ops(*xs: Any):

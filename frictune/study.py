@@ -173,7 +173,10 @@ class Criteria:
 
 def _inertia_values(inertia: Any) -> tuple[float, ...]:
     if isinstance(inertia, str):
-        from .tune import parse_inertia_set
+        try:
+            from .tune import parse_inertia_set
+        except ImportError:
+            from .tune.problem import parse_inertia_set
 
         inertia = parse_inertia_set(inertia)
     vals = tuple(float(j) for j in np.atleast_1d(np.asarray(inertia, dtype=float)))
@@ -213,6 +216,8 @@ class Study:
         Cases per chunk (one vectorised simulation each).
     criteria : Criteria
         Failure definition.
+    inertia_sampling : {"uniform", "log"}
+        Distribution of random inertias over ``[min, max]`` of the set.
     """
 
     scheme: Scheme
@@ -228,11 +233,14 @@ class Study:
     seed: int = 0
     chunk_size: int = 500
     criteria: Criteria = field(default_factory=Criteria)
+    inertia_sampling: str = "uniform"
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
         set_(self, "inertia", _inertia_values(self.inertia))
         set_(self, "friction_spread", parse_spread(self.friction_spread))
+        if len({"Fs", "Fc"} & set(self.friction_spread)) == 1:
+            raise InputError("friction spread: spread Fs and Fc together (static friction must stay >= Coulomb)")
         if not isinstance(self.samples, (int, np.integer)) or self.samples < 1:
             raise InputError(f"--samples must be a positive integer, got {self.samples!r}")
         if not isinstance(self.chunk_size, (int, np.integer)) or self.chunk_size < 1:
@@ -241,6 +249,8 @@ class Study:
             raise InputError(f"--seed must be a non-negative integer, got {self.seed!r}")
         if self.design not in ("random", "grid"):
             raise InputError(f"design '{self.design}': use random or grid")
+        if self.inertia_sampling not in ("uniform", "log"):
+            raise InputError(f"inertia sampling '{self.inertia_sampling}': use uniform or log")
         step = tuple(float(s) for s in np.atleast_1d(self.step))
         if len(step) not in (1, 2) or not all(math.isfinite(s) and s != 0 for s in step):
             raise InputError(f"step {self.step!r}: give a non-zero size or a (lo, hi) range")
@@ -282,7 +292,11 @@ class Study:
         cols: dict[str, np.ndarray] = {"case": idx, "chunk": np.full(n, chunk)}
         # random draws, always in the same order
         lo, hi = min(self.inertia), max(self.inertia)
-        J = rng.uniform(lo, hi, n) if self.design == "random" else None
+        J = None
+        if self.design == "random" and self.inertia_sampling == "uniform":
+            J = rng.uniform(lo, hi, n)
+        elif self.design == "random":
+            J = np.exp(rng.uniform(np.log(lo), np.log(hi), n))
         factors = {k: rng.uniform(1 - s, 1 + s, n) for k, s in sorted(self.friction_spread.items())}
         step = rng.uniform(*self.step, n) if isinstance(self.step, tuple) else np.full(n, self.step)
         # grid axes by mixed radix of the case index, last axis fastest
@@ -295,14 +309,12 @@ class Study:
         jhat = getattr(self.scheme, "Jhat", None)
         cols["Jhat"] = cols["J"] if jhat is None else np.full(n, float(jhat))
         cols["step"] = step
-        if "Fs" in factors and "Fc" in factors:
+        if "Fc" in factors:
             # keep Fs >= Fc on both sides
-            ratio = min(self.friction.positive.Fs / self.friction.positive.Fc if self.friction.positive.Fc else np.inf,
-                        self.friction.negative.Fs / self.friction.negative.Fc if self.friction.negative.Fc else np.inf)
+            pos, neg = self.friction.positive, self.friction.negative
+            ratio = min(pos.Fs / pos.Fc if pos.Fc else np.inf, neg.Fs / neg.Fc if neg.Fc else np.inf)
             # (1 - 1e-12): the capped Fc must not exceed Fs by a rounding error
             factors["Fc"] = np.minimum(factors["Fc"], factors["Fs"] * ratio * (1 - 1e-12))
-        elif "Fc" in factors or "Fs" in factors:
-            raise InputError("friction spread: spread Fs and Fc together (static friction must stay >= Coulomb)")
         for k, f in factors.items():
             cols[f"{k}_factor"] = f
         for g in self.scheme.gain_names:
@@ -333,6 +345,7 @@ class Study:
             "friction": self.friction.to_dict(), "friction_spread": self.friction_spread, "step": self.step,
             "horizon": self.horizon, "dt": self.dt, "design": self.design, "gain_grid": self.gain_grid,
             "seed": int(self.seed), "chunk_size": int(self.chunk_size), "criteria": self.criteria.to_dict(),
+            "inertia_sampling": self.inertia_sampling,
         })
 
     @classmethod
@@ -358,6 +371,13 @@ class Study:
 
 
 # ---------------------------------------------------------------------- incremental store
+def _read_csv(path: Path) -> pd.DataFrame:
+    """Read a results CSV with floats exactly as written (pandas >= 3 does by default)."""
+    if int(pd.__version__.split(".")[0]) < 3:
+        return pd.read_csv(path, float_precision="round_trip")
+    return pd.read_csv(path)
+
+
 class _Store:
     """Chunks appended to a CSV file; a sidecar JSON holds the study they belong to."""
 
@@ -409,7 +429,7 @@ class _Store:
         return done
 
     def _read(self) -> pd.DataFrame:
-        return pd.read_csv(self.path, float_precision="round_trip")
+        return _read_csv(self.path)
 
     def append(self, df: pd.DataFrame) -> None:
         """Append one chunk in a single write, flushed to disk."""
@@ -571,7 +591,7 @@ class StudyResult:
         p = Path(path)
         if not p.is_file():
             raise InputError(f"{p}: results file not found")
-        return cls(pd.read_csv(p, float_precision="round_trip"), None, {"out": str(p)})
+        return cls(_read_csv(p), None, {"out": str(p)})
 
     def __len__(self) -> int:
         return len(self.table)

@@ -18,3 +18,7 @@ __all__ = [
     "StaticFit",
     "FitColumn",
 ]
+
+# --- dynamic identification (identify/dynamic.py, identify/timeseries.py) ---------------
+from .dynamic import DynamicFit, DynamicProblem, fit_dynamic  # noqa: E402
+from .timeseries import TimeSeries, emps_record, read_timeseries  # noqa: E402

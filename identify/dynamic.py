@@ -68,9 +68,9 @@ from .timeseries import TimeSeries, check_record
 __all__ = ["DynamicProblem", "DynamicFit", "fit_dynamic", "initial_guess", "simulate", "relative_error"]
 
 IPOPT_QUIET = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"}
-import os
-if os.environ.get("FT_IPOPT_DEBUG"): IPOPT_QUIET = {"ipopt.print_level": 5, "ipopt.print_timing_statistics": "yes"}
-JIT = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}}
+#: Just-in-time compilation of the RK4 step (and the derivatives CasADi makes from it)
+#: with the system C compiler; falls back to CasADi's virtual machine if that fails.
+JIT = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O0"], "verbose": False}}
 
 
 def relative_error(measured: np.ndarray, estimate: np.ndarray) -> float:
@@ -124,6 +124,18 @@ def _step_function(model: ModelSpec, eps: float, substeps: int) -> ca.Function:
     return ca.Function("step", [x, u, P, dt], [z], ["x", "tau", "P", "dt"], ["xf"])
 
 
+def _compiled_step(model: ModelSpec, eps: float, substeps: int, jit: bool) -> ca.Function:
+    """The step as an SX function, JIT-compiled when asked and possible."""
+    step = _step_function(model, eps, substeps).expand()
+    if not jit:
+        return step
+    try:
+        opts = dict(JIT, der_options=dict(JIT, der_options=dict(JIT)))  # derivatives compiled too
+        return ca.Function("step_jit", step.sx_in(), step.call(step.sx_in()), step.name_in(), step.name_out(), opts)
+    except RuntimeError:  # no working C compiler: stay with the virtual machine
+        return step
+
+
 def _pole(model: ModelSpec, P: np.ndarray, eps: float) -> float:
     """``|d v'/d v|`` at ``v = 0`` for the smoothed model: ``(Fs/eps + B)/J`` (worst side)."""
     J, fr = _split(model, P)
@@ -173,7 +185,7 @@ def simulate(
     dict
         ``t``, ``q``, ``v``, ``tau`` (the applied torque) at the samples.
     """
-    model = _model_of(friction)
+    model = _EXACT_SPEC
     P = np.r_[J, model.theta(friction)]
     step = _step_function(model, eps, substeps)
     n = len(rec)
@@ -206,9 +218,8 @@ def simulate(
     return {"t": rec.t, "q": q, "v": v, "tau": np.array(T).ravel()}
 
 
-def _model_of(friction: Friction) -> ModelSpec:
-    """A ModelSpec that reproduces a numeric friction model exactly (for simulation)."""
-    return ModelSpec(kind="stribeck", beta=None, offset=True, symmetric=False)
+#: A ModelSpec that reproduces any numeric friction model exactly (for simulation).
+_EXACT_SPEC = ModelSpec(kind="stribeck", beta=None, offset=True, symmetric=False)
 
 
 # --------------------------------------------------------------------------- problem
@@ -331,8 +342,8 @@ class _Transcription:
 
     def __init__(self, prob: DynamicProblem, interval: int | None, hessian: str, threads: int = 1, jit: bool = True):
         self.prob = prob
-        step = _step_function(prob.model, prob.eps, prob.substeps).expand()
-        self.step = ca.Function("step", step.sx_in(), step.call(step.sx_in()), step.name_in(), step.name_out(), dict(JIT) if jit else {})
+        self.step = _step_function(prob.model, prob.eps, prob.substeps).expand()
+        self.fopts = dict(JIT, der_options=dict(JIT, der_options=dict(JIT))) if jit else {}
         self.scale = prob.scale()
         free = prob.free
         nz = int(free.sum())
@@ -369,14 +380,13 @@ class _Transcription:
             sq = _noise_level(rec.q, rec.dt, prob.window)
             sv = _noise_level(rec.v, rec.dt, prob.window) if rec.v is not None else None
             # predictions in sample order: node sample, then the k-1 inner samples
-            qpred = ca.vertcat(X[0, :-1], Xin[0 : k - 1, :]) if k > 1 else X[0, :-1]
-            qmeas = np.vstack([rec.q[nodes[:-1]], *(rec.q[nodes[:-1] + j] for j in range(1, k))]) if k > 1 else rec.q[nodes[:-1]].reshape(1, -1)
-            res.append((ca.vec(qpred) - ca.DM(qmeas.ravel(order="F"))) / sq)
+            idx = (nodes[:-1][None, :] + np.arange(k)[:, None]).ravel(order="F")  # samples, in order
+            qpred = ca.vertcat(X[0, :-1], Xin[0 : k - 1, :])
+            res.append((ca.vec(qpred) - rec.q[idx]) / sq)
             res.append((X[0, -1] - rec.q[nodes[-1]]) / sq)
             if sv is not None:
-                vpred = ca.vertcat(X[1, :-1], Xin[k - 1 :, :]) if k > 1 else X[1, :-1]
-                vmeas = np.vstack([rec.v[nodes[:-1] + j] for j in range(k)])
-                res.append((ca.vec(vpred) - ca.DM(vmeas.ravel(order="F"))) / sv)
+                vpred = ca.vertcat(X[1, :-1], Xin[k - 1 :, :])
+                res.append((ca.vec(vpred) - rec.v[idx]) / sv)
                 res.append((X[1, -1] - rec.v[nodes[-1]]) / sv)
             self.layout.append({"k": k, "m": m, "used": used, "sigma_q": sq, "sigma_v": sv})
         self.w = ca.vertcat(*w)
@@ -398,15 +408,14 @@ class _Transcription:
         dt = ca.MX.sym("dt")
         if k == 1:
             return ca.Function("interval", [x0, U, P, dt], [self.step(x0, U, P, dt), ca.MX(0, 1)])
-        Xs = self.step.mapaccum("acc", k, [1, 2, 3], [0])(x0, U.T, P, dt) if False else \
-            self.step.mapaccum("acc", k)(x0, U.T, ca.repmat(P, 1, k), ca.repmat(dt, 1, k))
+        Xs = self.step.mapaccum("acc", k)(x0, U.T, ca.repmat(P, 1, k), ca.repmat(dt, 1, k))
         inner = ca.vertcat(Xs[0, : k - 1].T, Xs[1, : k - 1].T)
-        return ca.Function("interval", [x0, U, P, dt], [Xs[:, -1], inner])
+        return ca.Function("interval", [x0, U, P, dt], [Xs[:, -1], inner], self.fopts)
 
     def solver(self, max_iter: int, tol: float) -> ca.Function:
         nlp = {"x": self.w, "f": 0.5 * ca.sumsqr(self.r), "g": self.g}
         opts = dict(IPOPT_QUIET)
-        opts.update({"ipopt.max_iter": max_iter, "ipopt.tol": tol, "expand": bool(os.environ.get("FT_EXPAND"))})
+        opts.update({"ipopt.max_iter": max_iter, "ipopt.tol": tol})
         if self.hessian == "gauss-newton":
             Jr = ca.jacobian(self.r, self.w)
             lf = ca.MX.sym("lam_f")
@@ -644,15 +653,16 @@ def fit_dynamic(
     fixed: dict[str, float] | None = None,
     segment: tuple[float | None, float | None] | None = None,
     decimate: int = 1,
-    interval: int | None = 10,
+    interval: int | None = 50,
     eps: float | None = None,
     eps_rel: float = 0.01,
     substeps: int | None = None,
-    hessian: str = "gauss-newton",
+    hessian: str = "exact",
     max_iter: int = 200,
     tol: float = 1e-10,
     window: int = 21,
     threads: int = 1,
+    jit: bool = True,
 ) -> DynamicFit:
     """Identify inertia and friction from one or more time series by multiple shooting.
 
@@ -662,7 +672,8 @@ def fit_dynamic(
         The experiments (see :func:`~frictune.identify.timeseries.read_timeseries`);
         several are fitted together with shared parameters.
     model : ModelSpec, optional
-        Friction model; default Coulomb + viscous, asymmetric, with offset.
+        Friction model; default symmetric Coulomb + viscous with offset (the EMPS
+        description's model). Asymmetric models cannot have an offset (not identifiable).
     J0 : float, optional
         Initial inertia; default from the data (inverse-model least squares).
     init : Friction, JSON path, preset or dict, optional
@@ -683,14 +694,20 @@ def fit_dynamic(
         the measured speed.
     substeps : int, optional
         RK4 steps per sample; default from the stiffness (see the module docstring).
-    hessian : {"gauss-newton", "exact"}
-        Hessian given to IPOPT.
+    hessian : {"exact", "gauss-newton"}
+        Hessian given to IPOPT. The exact Hessian is the default: an open-loop
+        output-error fit of an integrating plant is a *large*-residual problem (the
+        simulated position drifts), where Gauss-Newton converges slowly; Gauss-Newton
+        is cheaper per iteration and fine for small residuals.
     max_iter, tol : int, float
         IPOPT iteration limit and tolerance.
     window : int
         Savitzky-Golay window [samples] (velocity initialisation, noise levels).
     threads : int
         Threads for the mapped interval evaluations.
+    jit : bool
+        Compile the integrator step with the system C compiler (much faster
+        derivatives); without a compiler CasADi's virtual machine is used.
 
     Returns
     -------
@@ -703,7 +720,12 @@ def fit_dynamic(
     VerificationError
         IPOPT did not converge, or the parameters are not identifiable from the data.
     """
-    model = model or ModelSpec(kind="coulomb-viscous", offset=True, symmetric=False)
+    model = model or ModelSpec(kind="coulomb-viscous", offset=True, symmetric=True)
+    if model.offset and not model.symmetric:
+        raise InputError(
+            "an asymmetric friction model with an offset is not identifiable (the offset trades against the "
+            "Coulomb levels of both directions); drop the offset or use the symmetric model"
+        )
     fixed = dict(fixed or {})
     names = _parameter_names(model)
     unknown = [k for k in fixed if k not in names]
@@ -738,18 +760,23 @@ def fit_dynamic(
     prob = DynamicProblem(recs, model, J0, fr0, fixed, float(eps), 1, window)
     dt = max(r.dt for r in recs)
     prob.substeps = int(substeps) if substeps else _substeps_for(model, prob.P0, eps, dt)
-    fit = _solve(prob, interval, hessian, max_iter, tol, threads)
+    fit = _solve(prob, interval, hessian, max_iter, tol, threads, jit)
     if not substeps:
         need = _substeps_for(model, fit.values, eps, dt)
         if need > prob.substeps:  # the estimate is stiffer than the guess: refit, warm-started
             J1, fr1 = _split(model, fit.values)
             prob2 = replace(prob, J0=float(J1), init=Friction(fr1.positive, fr1.negative, fr1.offset), substeps=need)
-            fit = _solve(prob2, interval, hessian, max_iter, tol, threads)
+            fit = _solve(prob2, interval, hessian, max_iter, tol, threads, jit)
     return fit
 
 
-def _solve(prob: DynamicProblem, interval, hessian, max_iter, tol, threads) -> DynamicFit:
-    tr = _Transcription(prob, interval, hessian, threads)
+#: IPOPT statuses accepted besides success when the continuity gaps are closed: a
+#: zero-residual (noise-free) problem ends with a search direction below machine precision.
+_CONVERGED_ENOUGH = ("Solved_To_Acceptable_Level", "Search_Direction_Becomes_Too_Small")
+
+
+def _solve(prob: DynamicProblem, interval, hessian, max_iter, tol, threads, jit) -> DynamicFit:
+    tr = _Transcription(prob, interval, hessian, threads, jit)
     solver = tr.solver(max_iter, tol)
     lbw, ubw = tr.bounds()
     w0 = np.clip(tr.w0, lbw, ubw)
@@ -757,7 +784,10 @@ def _solve(prob: DynamicProblem, interval, hessian, max_iter, tol, threads) -> D
     sol = solver(x0=w0, lbx=lbw, ubx=ubw, lbg=0, ubg=0)
     elapsed = time.perf_counter() - t0
     st = solver.stats()
-    if not st["success"]:
+    gap = float(np.max(np.abs(np.array(sol["g"])))) if tr.g.numel() else 0.0
+    stalled_at_optimum = st["return_status"] in _CONVERGED_ENOUGH and gap < 1e-8 * max(
+        1.0, float(np.ptp(np.concatenate([r.q for r in prob.records]))))
+    if not (st["success"] or stalled_at_optimum):
         raise VerificationError(
             f"dynamic fit did not converge ({st['return_status']} after {st['iter_count']} iterations); "
             "try a better initial guess (--init), a smaller --interval, more --max-iter or fix parameters"
@@ -767,6 +797,7 @@ def _solve(prob: DynamicProblem, interval, hessian, max_iter, tol, threads) -> D
     free = prob.free
     P = prob.P0.copy()
     P[free] = z * tr.scale[free]
+    P = np.clip(P, *prob.bounds())  # IPOPT may sit a hair outside a bound (bound_relax_factor)
     near = 1e-7 * np.maximum(np.abs(z), 1.0)
     at_bound = np.zeros(len(w), bool)
     at_bound[: tr.nz] = (np.abs(z - lbw[: tr.nz]) < near) | (np.abs(z - ubw[: tr.nz]) < near)

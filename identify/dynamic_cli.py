@@ -1,5 +1,142 @@
-"""``frictune identify dynamic``."""
+"""``frictune identify dynamic``: a thin click layer over :func:`fit_dynamic`."""
+
+from __future__ import annotations
+
+import click
+
+from frictune.errors import InputError
+from frictune.outputs import check_writable, write_json
+
+from .models import MODELS, ModelSpec
+from .timeseries import emps_record, read_timeseries
+
+#: Shorthands for the shipped EMPS benchmark records.
+SHIPPED = {"emps": "estimation", "emps-pulses": "validation"}
 
 
-def register(app):
-    pass
+def _read(spec: str, cols: dict, scale: float):
+    if spec in SHIPPED:
+        return emps_record(SHIPPED[spec])
+    return read_timeseries(spec, **cols, torque_scale=scale)
+
+
+def _segment(text: str | None):
+    if text is None:
+        return None
+    try:
+        a, b = text.split(":")
+        return (float(a) if a.strip() else None, float(b) if b.strip() else None)
+    except ValueError:
+        raise InputError(f"--segment must be START:STOP in seconds (either may be empty), got '{text}'") from None
+
+
+def _fixed(items: tuple[str, ...]) -> dict[str, float]:
+    out = {}
+    for it in items:
+        name, _, val = it.partition("=")
+        try:
+            out[name.strip()] = float(val)
+        except ValueError:
+            raise InputError(f"--fix must be NAME=VALUE (e.g. J=95 or offset=0), got '{it}'") from None
+    return out
+
+
+def _beta(text: str) -> float | None:
+    if text == "free":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        raise InputError(f"--beta must be 'free' or a number, got '{text}'") from None
+
+
+def _interval(text: str) -> int | None:
+    if text == "single":
+        return None
+    try:
+        k = int(text)
+    except ValueError:
+        k = 0
+    if k < 1:
+        raise InputError(f"--interval must be a positive number of samples or 'single', got '{text}'")
+    return k
+
+
+@click.command("dynamic", no_args_is_help=True)
+@click.argument("data", nargs=-1, required=True)
+@click.option("--out", "out", type=click.Path(dir_okay=False), help="Write the friction JSON (+ J, stderr) here.")
+@click.option("--time-col", "--time", "time_col", default=None, help="Time column [s] (default 't').")
+@click.option("--position-col", "--position", "position_col", default=None, help="Position column (default 'q').")
+@click.option("--torque-col", "--torque", "torque_col", default=None, help="Torque/force column (default 'tau').")
+@click.option("--velocity-col", "--velocity", "velocity_col", default=None, help="Measured velocity column, if any.")
+@click.option("--torque-scale", type=float, default=1.0, show_default=True, help="Factor on the torque column (e.g. N/V).")
+@click.option("--model", type=click.Choice(MODELS), default="coulomb-viscous", show_default=True)
+@click.option("--symmetric/--asymmetric", default=True, show_default=True, help="One parameter set for both directions.")
+@click.option("--offset/--no-offset", default=None,
+              help="Identify a constant offset torque (default: with --symmetric; an asymmetric model cannot have one).")
+@click.option("--beta", default="1", show_default=True, help="Stribeck exponent: a number (fixed) or 'free'.")
+@click.option("--fix", multiple=True, metavar="NAME=VALUE", help="Hold a parameter fixed (repeatable), e.g. J=95.")
+@click.option("--init", "init", default=None, help="Initial friction JSON (e.g. a static fit); its J is used too.")
+@click.option("--J0", "J0", type=float, default=None, help="Initial inertia (default: from the data).")
+@click.option("--segment", default=None, metavar="START:STOP", help="Time window [s] of each record.")
+@click.option("--decimate", type=int, default=1, show_default=True, help="Keep every n-th sample.")
+@click.option("--interval", "interval", default="50", show_default=True, help="Samples per shooting interval, or 'single'.")
+@click.option("--eps", type=float, default=None, help="Smoothing width of sgn(v) (default 1 % of the 95th-percentile speed).")
+@click.option("--substeps", type=int, default=None, help="RK4 steps per sample (default from the stiffness).")
+@click.option("--hessian", type=click.Choice(["exact", "gauss-newton"]), default="exact", show_default=True)
+@click.option("--max-iter", type=int, default=200, show_default=True)
+@click.option("--plot", "plot", type=click.Path(dir_okay=False), default=None, help="Save the fit plot here.")
+@click.option("--validate", "validate", default=None, help="A second record to validate on (same column options).")
+@click.option("--force", is_flag=True, help="Overwrite existing output files.")
+def dynamic(data, out, time_col, position_col, torque_col, velocity_col, torque_scale, model, symmetric, offset,
+            beta, fix, init, J0, segment, decimate, interval, eps, substeps, hessian, max_iter, plot, validate, force):
+    """Identify inertia and friction from time series DATA (.csv or .mat) by multiple shooting.
+
+    Several DATA files are fitted together (shared parameters). EMPS benchmark files are
+    read with their own conventions (force = gtau*vir, the PD loop kept for validation);
+    'emps' and 'emps-pulses' name the shipped ones.
+    """
+    from rich.console import Console
+
+    from .dynamic import fit_dynamic
+
+    for p in (out, plot):
+        check_writable(p, force)
+    if out is not None and plot is not None and out == plot:
+        raise InputError("--out and --plot must be different files")
+    spec = ModelSpec(kind=model, beta=_beta(beta), offset=symmetric if offset is None else offset, symmetric=symmetric)
+    cols = {"time": time_col, "position": position_col, "torque": torque_col, "velocity": velocity_col}
+    records = [_read(d, cols, torque_scale) for d in data]
+    val_rec = _read(validate, cols, torque_scale) if validate else None
+    err = Console(stderr=True)
+    with err.status(f"multiple-shooting fit of {len(records)} record(s)..."):
+        fit = fit_dynamic(
+            records, spec, J0=J0, init=init, fixed=_fixed(fix), segment=_segment(segment), decimate=decimate,
+            interval=_interval(interval), eps=eps, substeps=substeps, hessian=hessian, max_iter=max_iter,
+        )
+        report = fit.validate(val_rec) if val_rec is not None else None
+    click.echo(fit.fit_report())
+    result = fit.to_dict()
+    if report is not None:
+        summary = {k: report[k] for k in ("record", "closed_loop", "position", "velocity", "force", "inverse_force")}
+        result["validation"] = summary
+        how = "closed-loop (PD loop of the record)" if report["closed_loop"] else "open-loop (measured torque)"
+        click.echo(
+            f"validation on {report['record']}, {how} simulation, relative errors: position "
+            f"{report['position']:.4g} %, velocity {report['velocity']:.4g} %, force {report['force']:.4g} % "
+            f"(inverse model force {report['inverse_force']:.4g} %)"
+        )
+    if plot is not None:
+        from frictune.outputs import atomic_write
+
+        atomic_write(plot, lambda tmp: fit.plot(tmp, validation=report), force)
+        click.echo(f"plot written to {plot}")
+    if out is not None:
+        write_json(out, result, force)
+        click.echo(f"parameters written to {out}")
+    return 0
+
+
+def register(app: click.Group) -> None:
+    """Add ``dynamic`` to the ``identify`` group."""
+    app.add_command(dynamic)

@@ -124,7 +124,8 @@ class RobustNLP:
         IPOPT iteration limit per homotopy stage.
     """
 
-    def __init__(self, problem: TuneProblem, hessian: str = "exact", max_iter: int = 300):
+    def __init__(self, problem: TuneProblem, hessian: str = "exact", max_iter: int = 300, expand: bool = False):
+        self.expand = expand
         t0 = time.perf_counter()
         self.problem = problem
         self.hessian = hessian
@@ -210,6 +211,7 @@ class RobustNLP:
         gamma = ca.MX.sym("gamma")
         K = ca.MX.sym("K", 3, M)
         X = ca.MX.sym("X", 3, M)
+        C = ca.MX.sym("C", 1, M)  # running cost at the end of each interval (lifted)
         eps = ca.MX.sym("eps")
         cref = ca.MX.sym("cref")  # cost scale (cost at the starting point)
         P0 = ca.DM(self._params(1.0))
@@ -220,16 +222,18 @@ class RobustNLP:
         res, tau_k, tau_1, tau_n, dtrack, deff = fmap(Xk, K, X, theta, P)
         track = ca.sum1(ca.reshape(dtrack, N, S)).T
         effort = ca.sum1(ca.reshape(deff, N, S)).T
-        cost = track + pr.effort * effort
-        g = [ca.vec(res)]
-        lbg = [np.zeros(6 * M)]
-        ubg = [np.zeros(6 * M)]
+        # running cost as a lifted chain: keeps every constraint row local (sparse Jacobian)
+        Ck = ca.horzcat(*[ca.horzcat(0, C[:, s * N: s * N + N - 1]) for s in range(S)])
+        last = [s * N + N - 1 for s in range(S)]
+        cost = C[:, last].T
+        g = [ca.vec(res), (C - Ck - dtrack - pr.effort * deff).T]
+        lbg = [np.zeros(6 * M), np.zeros(M)]
+        ubg = [np.zeros(6 * M), np.zeros(M)]
         tm = pr.tau_max
         for tau in (tau_k, tau_1):
             g.append(ca.vec(tau) / tm)
             lbg.append(-np.ones(M))
             ubg.append(np.ones(M))
-        last = [s * N + N - 1 for s in range(S)]
         g.append(ca.vec(tau_n[last]) / tm)
         lbg.append(-np.ones(S))
         ubg.append(np.ones(S))
@@ -246,7 +250,7 @@ class RobustNLP:
             obj = gamma
         else:
             obj = ca.sum1(cost) / (S * cref)
-        w = ca.vertcat(theta, gamma, ca.vec(K), ca.vec(X))
+        w = ca.vertcat(theta, gamma, ca.vec(K), ca.vec(X), ca.vec(C))
         self.nw = w.shape[0]
         self._lbg = np.concatenate(lbg)
         self._ubg = np.concatenate(ubg)
@@ -255,10 +259,14 @@ class RobustNLP:
             "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.max_iter": self.max_iter, "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-5,
             "ipopt.mu_strategy": "adaptive",
-            "ipopt.hessian_approximation": self.hessian, "expand": True,
+            "ipopt.hessian_approximation": self.hessian, "expand": self.expand,
         }
         self.solver = ca.nlpsol("robust_tuning", "ipopt", nlp, opts)
         self._outputs = ca.Function("outputs", [w, eps], [cost, track, tau_k, tau_n[last], X])
+        # running cost of a trajectory (to initialise the lifted chain)
+        inc = ca.reshape(dtrack + pr.effort * deff, N, S)
+        run = ca.vertcat(*[ca.cumsum(inc[:, s]) for s in range(S)])
+        self._running = ca.Function("running", [w, eps], [run])
         lbw = np.full(self.nw, -np.inf)
         ubw = np.full(self.nw, np.inf)
         for i, k in enumerate(self.names):
@@ -293,6 +301,9 @@ class RobustNLP:
                     out.append(a2 * a1 / a0 - pr.rule_margin)
                     names += [f"a2>0 (J={J:.4g}, d={d:.3g})", f"a2 a1 >= {pr.rule_margin:g} a0 (J={J:.4g}, d={d:.3g})"]
         return out, names
+
+    def _running_cost(self, w, eps) -> np.ndarray:
+        return np.asarray(self._running(w, eps)).ravel()
 
     # ------------------------------------------------------------------ solve
     def forward(self, gains: dict, eps: float):
@@ -337,7 +348,8 @@ class RobustNLP:
         K, X = self.forward(start, pr.eps[0])
         if not (np.all(np.isfinite(K)) and np.all(np.isfinite(X))):
             raise RuntimeError("the forward simulation at the starting gains diverged")
-        w0 = np.concatenate([th0, [1.0], K.ravel(order="F"), X.ravel(order="F")])
+        w0 = np.concatenate([th0, [1.0], K.ravel(order="F"), X.ravel(order="F"), np.zeros(self.S * self.N)])
+        w0[-self.S * self.N:] = self._running_cost(w0, pr.eps[0])
         cost0 = np.asarray(self._outputs(w0, pr.eps[0])[0]).ravel()
         cref = float(np.max(cost0)) if pr.objective == "worst" else float(np.mean(cost0))
         w0[len(self.names)] = float(np.max(cost0)) / cref
