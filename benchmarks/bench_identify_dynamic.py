@@ -12,7 +12,8 @@ inverse-model least-squares guess from the data).
   2-point finite-difference Jacobian, ``x_scale="jac"``) on a single-shooting
   output-error residual, run to its own default tolerances.
 
-Two starts: the data-driven guess, and a guess 3x off the reference values.
+Three runs: the open-loop output-error fit from the data-driven guess and from a guess
+3x off the reference values, and the closed-loop (force-error) fit of both methods.
 
 Run: ``python benchmarks/bench_identify_dynamic.py`` (a few minutes on 2 cores).
 """
@@ -39,10 +40,27 @@ TARGET_S = 20.0
 OFF3 = {"J0": 3 * 95.11, "init": D.Friction.symmetric(Fs=3 * 20.39, Fc=3 * 20.39, vs=1.0, B=203.5 / 3, offset=-3 * 3.16)}
 
 
-def multiple_shooting(rec, start: dict, threads: int = 1):
+def multiple_shooting(rec, start: dict, threads: int = 1, closed_loop: bool = False):
     t0 = time.perf_counter()
-    fit = D.fit_dynamic(rec, SPEC, threads=threads, **start)
+    fit = D.fit_dynamic(rec, SPEC, threads=threads, closed_loop=closed_loop, **start)
     return fit, time.perf_counter() - t0
+
+
+def scipy_closed_loop(rec, prob: D.DynamicProblem):
+    """Closed-loop (force-error) single shooting with scipy: the same criterion as MS closed loop."""
+    scale = prob.scale()
+    st = D._noise_level(rec.tau, rec.dt, prob.window)
+
+    def residual(z):
+        J, fr = D._split(SPEC, z * scale)
+        sim = D.simulate(float(J), D.Friction(fr.positive, fr.negative, fr.offset), rec, prob.eps, prob.substeps,
+                         closed_loop=True)
+        return (sim["tau"][:-1] - rec.tau[:-1]) / st
+
+    lb, ub = prob.bounds()
+    t0 = time.perf_counter()
+    out = least_squares(residual, prob.P0 / scale, bounds=(lb / scale, ub / scale), x_scale="jac")
+    return out.x * scale, float(out.cost), int(out.nfev), time.perf_counter() - t0, out.message
 
 
 def scipy_single_shooting(rec, prob: D.DynamicProblem, max_nfev: int | None = None):
@@ -81,9 +99,11 @@ def main() -> None:
     rec = emps_record()
     rec = rec.take(np.arange(24801))  # 496 intervals of 50 samples: both fits use the same samples
     results = {}
-    for label, start in (("data-driven guess", {}), ("3x-off guess", OFF3)):
-        fit, t_ms = multiple_shooting(rec, start, args.threads)
-        P_ss, cost_ss, nfev, t_ss, msg = scipy_single_shooting(rec, fit.problem)
+    for label, start, cl in (("data-driven guess", {}, False), ("3x-off guess", OFF3, False),
+                             ("closed loop (force fitted), data-driven guess", {}, True)):
+        fit, t_ms = multiple_shooting(rec, start, args.threads, cl)
+        baseline = scipy_closed_loop if cl else scipy_single_shooting
+        P_ss, cost_ss, nfev, t_ss, msg = baseline(rec, fit.problem)
         cost_ms = fit.stats["cost"]
         names = fit.names
         print(f"\n== start: {label} ==  DATA_EMPS, {len(rec)} samples, {SPEC.kind} symmetric + offset, "

@@ -137,12 +137,14 @@ class DaskBackend(Backend):
         Local cluster with worker processes (True) or threads in this process (False).
     retries : int
         How many times Dask reruns a chunk whose worker died or that failed.
+    timeout : float
+        Seconds to wait for the scheduler (or the local cluster) to answer.
     """
 
     name = "dask"
 
     def __init__(self, address: str = "local", workers: int = 2, processes: bool = True, retries: int = 3,
-                 timeout: float = 60.0) -> None:
+                 timeout: float = 15.0) -> None:
         try:
             import logging
 

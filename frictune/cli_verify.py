@@ -5,8 +5,10 @@ from __future__ import annotations
 import click
 import numpy as np
 
+from .cli_simulate import make_sampling, sampling_options
 from .errors import InputError, VerificationError
 from .friction import Friction, load_friction
+from .metrics import METRIC_NAMES
 from .outputs import atomic_write, check_writable, write_json
 from .study import SYMPTOMS, Criteria, Study, summary_dict
 
@@ -60,7 +62,7 @@ def register(app: click.Group) -> None:
     @click.option("--gain-grid", multiple=True, help="Vary a gain over a grid, e.g. --gain-grid Kp=100:4000:8 --gain-grid mu=10:300:8.")
     @click.option("--step", "step_text", help="Step size [rad] or a range lo:hi  [default: GAINS.json's task, else 1]")
     @click.option("--horizon", type=float, help="Simulated time [s]  [default: GAINS.json's verify horizon, else 2]")
-    @click.option("--dt", type=float, default=1e-3, show_default=True, help="Step of the batch simulator [s].")
+    @click.option("--dt", type=float, help="Step of the batch simulator [s]  [default: 1e-3; sample time/10 with --sample-time]")
     @click.option("--chunk-size", type=int, default=500, show_default=True, help="Cases per chunk (unit of work and of the store).")
     @click.option("--fail-on", default=",".join(Criteria().symptoms), show_default=True,
                   help=f"Failure symptoms, from {', '.join(SYMPTOMS)}.")
@@ -77,10 +79,12 @@ def register(app: click.Group) -> None:
     @click.option("--map-plot", "map_path", type=click.Path(dir_okay=False), help="Stability map over the two --gain-grid gains.")
     @click.option("--force", is_flag=True, help="Start --out afresh and overwrite --summary/--plot files.")
     @click.option("--progress/--no-progress", default=None, help="Progress bar  [default: on a terminal]")
+    @sampling_options
     def verify_cmd(gains_path, inertia, friction_spec, friction_spread, samples, out_path, seed, scheduler, backend,
                    workers, design, inertia_sampling, gain_grid, step_text, horizon, dt, chunk_size, fail_on,
                    max_settling_time, max_overshoot, tau_max, confidence, ci, max_failure_rate, summary_path,
-                   plot_path, metric, map_path, force, progress):
+                   plot_path, metric, map_path, force, progress, sample_time, encoder_counts, encoder_resolution,
+                   delay, velocity_filter, observer):
         """Robustness study of the gains in GAINS.json: Monte Carlo or grid over inertias, friction and steps.
 
         One row per case (its parameters and metrics) goes to --out as each chunk finishes;
@@ -95,6 +99,11 @@ def register(app: click.Group) -> None:
             raise InputError(f"--confidence must be in (0, 1), got {confidence}")
         if max_failure_rate is not None and not 0 <= max_failure_rate <= 1:
             raise InputError(f"--max-failure-rate is a fraction in [0, 1], got {max_failure_rate}")
+        if plot_path and metric not in METRIC_NAMES:
+            raise InputError(f"--metric {metric}: use one of {', '.join(METRIC_NAMES)}")
+        sampling = make_sampling(sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer)
+        if dt is None:
+            dt = 1e-3 if sampling is None else sampling.Ts / 10
         grid = parse_gain_grid(gain_grid)
         if map_path and len(grid) != 2:
             raise InputError("--map-plot needs exactly two --gain-grid gains")
@@ -114,7 +123,7 @@ def register(app: click.Group) -> None:
                             max_overshoot, tau_max if tau_max is not None else task.get("tau_max"))
         study = Study(scheme, inertia, samples, friction, friction_spread, _step(step_text, task),
                       horizon if horizon is not None else float(task.get("verify_horizon") or 2.0), dt, design,
-                      grid, seed, chunk_size, criteria, inertia_sampling)
+                      grid, seed, chunk_size, criteria, inertia_sampling, sampling)
         click.echo(f"verify: {study.samples} cases in {study.n_chunks} chunks -> {out_path}")
         res = study.run(out_path, backend, workers, scheduler, progress, force)
         click.echo(str(res))

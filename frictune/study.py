@@ -52,6 +52,7 @@ from .friction import Friction
 from .metrics import METRIC_NAMES
 from .outputs import atomic_write, to_jsonable, write_json
 from .results import _figure, _finish
+from .sampling import Sampling
 from .schemes import Mallon, Plant, Scheme, load_gains
 
 __all__ = ["Study", "Criteria", "StudyResult", "FailureRate", "parse_spread", "run_study", "summary_dict", "growing", "SPREAD_KEYS", "SYMPTOMS"]
@@ -218,6 +219,10 @@ class Study:
         Failure definition.
     inertia_sampling : {"uniform", "log"}
         Distribution of random inertias over ``[min, max]`` of the set.
+    sampling : Sampling, optional
+        Verify the digital controller (:mod:`frictune.sampling`: period ``Ts``, encoder,
+        delay); ``dt`` is then the plant's substep and must divide ``Ts``. Default: the
+        continuous-time controller.
     """
 
     scheme: Scheme
@@ -234,6 +239,7 @@ class Study:
     chunk_size: int = 500
     criteria: Criteria = field(default_factory=Criteria)
     inertia_sampling: str = "uniform"
+    sampling: Sampling | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -269,6 +275,11 @@ class Study:
             val = getattr(self, name)
             if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0):
                 raise InputError(f"--{name} must be a positive number, got {val!r}")
+        if self.sampling is not None:
+            k = self.sampling.Ts / self.dt
+            if abs(k - round(k)) > 1e-9 * k or round(k) < 1:
+                raise InputError(f"--dt {self.dt:g} must divide the sample time {self.sampling.Ts:g} s "
+                                 f"(e.g. --dt {self.sampling.Ts / max(1, round(k)):g})")
 
     # ------------------------------------------------------------------ definition
     @property
@@ -332,7 +343,7 @@ class Study:
         plant = Plant(cases["J"].to_numpy(), friction)
         with np.errstate(over="ignore", invalid="ignore"):
             res = simulate_batch(scheme, plant, qr=cases["step"].to_numpy(), q0=0.0, horizon=self.horizon,
-                                 dt=self.dt, scenarios=cases)
+                                 dt=self.dt, scenarios=cases, sampling=self.sampling)
             df = res.metrics()
             df["growing"] = growing(res.t, res.q, res.qr)
         df["failed"] = self.criteria.failed(df)
@@ -346,6 +357,7 @@ class Study:
             "horizon": self.horizon, "dt": self.dt, "design": self.design, "gain_grid": self.gain_grid,
             "seed": int(self.seed), "chunk_size": int(self.chunk_size), "criteria": self.criteria.to_dict(),
             "inertia_sampling": self.inertia_sampling,
+            "sampling": None if self.sampling is None else self.sampling.to_dict(),
         })
 
     @classmethod
@@ -360,8 +372,9 @@ class Study:
         J = f"J {min(self.inertia):.4g}..{max(self.inertia):.4g}" + (" (grid)" if self.design == "grid" else "")
         spread = ", ".join(f"{k} +-{100 * s:.3g} %" for k, s in self.friction_spread.items()) or "nominal friction"
         grid = "; grid " + " x ".join(f"{k}[{len(v)}]" for k, v in self.gain_grid.items()) if self.gain_grid else ""
+        digital = f"; {self.sampling.describe()}" if self.sampling is not None else ""
         return (f"{self.scheme}: {self.samples} cases, {J}, {spread}, step {self.step}, "
-                f"{self.horizon:g} s at dt {self.dt:g} s, seed {self.seed}{grid}")
+                f"{self.horizon:g} s at dt {self.dt:g} s, seed {self.seed}{grid}{digital}")
 
     # ------------------------------------------------------------------ execution
     def run(self, out: "str | Path | None" = None, backend: Any = None, workers: int | None = None,
@@ -446,7 +459,7 @@ class _Store:
         """The whole table sorted by case (the file is rewritten in that order)."""
         df = self._read().sort_values("case", kind="stable").reset_index(drop=True)
         atomic_write(self.path, lambda p: df.to_csv(p, index=False), force=True)
-        return self._read()
+        return df
 
 
 def _progress(enabled: bool | None):
@@ -493,7 +506,12 @@ def run_study(study: Study, out: "str | Path | None" = None, backend: Any = None
     parts: list[pd.DataFrame] = []
     t0 = time.perf_counter()
     owned = not isinstance(backend, Backend)
-    be = get_backend(backend, workers, scheduler) if todo or not owned else None
+    try:
+        be = get_backend(backend, workers, scheduler) if todo or not owned else None
+    except BaseException:
+        if store is not None and not store.path.exists():
+            store.meta.unlink(missing_ok=True)  # nothing written: leave no trace
+        raise
     try:
         with _progress(progress) as bar:
             task = bar.add_task("verify", total=study.n_chunks, completed=len(done))
@@ -563,6 +581,8 @@ class FailureRate:
                 f"{100 * self.low:.3g}-{100 * self.high:.3g} %)")
 
 
+_UNITS = {"settling_time": "s", "overshoot": "%", "final_error": "rad", "max_torque": "N m", "ise": "rad^2 s",
+          "itae": "rad s^2"}
 _SUMMARY = (("settling_time", "settling time [s]"), ("overshoot", "overshoot [%]"),
             ("abs_final_error", "|final error| [rad]"), ("max_torque", "max |tau| [N m]"), ("ise", "ISE [rad^2 s]"))
 
@@ -678,7 +698,8 @@ class StudyResult:
         ax[0].plot(bad[x], y(bad), "x", ms=3, color="C3", alpha=0.6, label=f"failed ({len(bad)})")
         if metric in ("final_error", "ise", "itae"):
             ax[0].set_yscale("log")
-        ax[0].set_ylabel(("|final error|" if metric == "final_error" else metric.replace("_", " ")))
+        label = "|final error|" if metric == "final_error" else metric.replace("_", " ")
+        ax[0].set_ylabel(f"{label} [{_UNITS[metric]}]" if metric in _UNITS else label)
         ax[0].legend(fontsize=8)
         b = self.by(x, bins)
         ax[1].errorbar(b[x], b["failure_rate"], yerr=[b["failure_rate"] - b["low"], b["high"] - b["failure_rate"]],
@@ -696,6 +717,7 @@ class StudyResult:
                 raise InputError(f"no column '{c}' in the results")
         rate = self.table.pivot_table(index=y, columns=x, values="failed", aggfunc="mean")
         fig, ax = _figure(1)
+        fig.set_size_inches(7, 4.5)
         xs, ys = rate.columns.to_numpy(float), rate.index.to_numpy(float)
         m = ax.pcolormesh(xs, ys, rate.to_numpy(float), shading="nearest", cmap="RdYlGn_r", vmin=0, vmax=1)
         fig.colorbar(m, ax=ax, label="failure rate")

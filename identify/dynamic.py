@@ -23,9 +23,23 @@ Transcription (the pattern of CasADi's ``docs/examples/python/sysid.py``):
 * residuals: the predicted position (and velocity, when measured) at *every* sample,
   each channel divided by its noise level (estimated from the data as the residual of a
   Savitzky-Golay smoothing), so the cost is a sum of squares of standardised errors;
-* IPOPT with the Gauss-Newton Hessian ``J_r^T J_r`` given through ``hess_lag`` (the
-  constraint curvature is dropped: the problem is a small-residual least-squares
-  problem), or IPOPT's exact Hessian on request.
+* IPOPT with CasADi's exact Hessian of the Lagrangian (default), or the Gauss-Newton
+  Hessian ``J_r^T J_r`` given through ``hess_lag`` (constraint curvature dropped).
+  Measured on EMPS: an open-loop output-error fit of an integrating plant is a *large*-
+  residual problem (the simulated position drifts by millimetres over 25 s), where
+  Gauss-Newton needs more than 200 iterations and the exact Hessian 8; Gauss-Newton
+  is the better choice for small-residual problems (short records, good models);
+* the RK4 step and its derivatives are JIT-compiled with the system C compiler
+  (``jit=True``; the compile takes ~3 s and makes each IPOPT iteration ~4x cheaper).
+
+Closed loop (``closed_loop=True``, records with a known PD loop such as EMPS): each
+interval simulates plant + sampled PD controller from the reference (state ``q, v`` and
+the controller's two previous sampled positions), and the residual is the *force* at
+every sample (divided by its noise level): the input-error / closed-loop output-error
+criterion of Gautier, Janot, Vandanjon (IEEE TCST 2013) that the EMPS description
+recommends, because in closed loop the simulated position is insensitive to the
+parameters. Measured on DATA_EMPS it reproduces the published IDIM-LS estimates to
+< 1 %, where the open-loop output-error optimum differs from them by 6-7 % in Fc, Fv.
 
 With the continuity constraints met, the optimum does not depend on ``interval``: the
 same model and residuals as a single-shooting output-error fit (``interval=None`` is
@@ -70,7 +84,7 @@ __all__ = ["DynamicProblem", "DynamicFit", "fit_dynamic", "initial_guess", "simu
 IPOPT_QUIET = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"}
 #: Just-in-time compilation of the RK4 step (and the derivatives CasADi makes from it)
 #: with the system C compiler; falls back to CasADi's virtual machine if that fails.
-JIT = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O0"], "verbose": False}}
+JIT = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}}
 
 
 def relative_error(measured: np.ndarray, estimate: np.ndarray) -> float:
@@ -199,23 +213,39 @@ def simulate(
         return {"t": rec.t, "q": X[0], "v": X[1], "tau": rec.tau}
     if rec.loop is None:
         raise InputError(f"{rec.name}: no feedback loop known for a closed-loop simulation")
+    cl = _closed_loop_step(step, rec.loop)
+    sim = cl.mapaccum("cl_sim", n)
+    S, T = sim(ca.DM([x0[0], x0[1], x0[0], x0[0]]), _loop_inputs(rec).T, P, dt)
+    S = np.array(S)
+    q = np.r_[x0[0], S[0, :-1]]
+    v = np.r_[x0[1], S[1, :-1]]
+    return {"t": rec.t, "q": q, "v": v, "tau": np.array(T).ravel()}
+
+
+def _loop_inputs(rec: TimeSeries) -> np.ndarray:
+    """``(n, 2)``: reference and extra controller input at each sample."""
     L = rec.loop
-    extra = np.zeros(n) if L.extra is None else L.extra
-    # closed-loop sampler: state (q, v, q_{k-1}, q_{k-2}) -> next, inputs (qr_k, extra_k)
+    extra = np.zeros(len(rec)) if L.extra is None else L.extra
+    return np.column_stack([L.qr, extra])
+
+
+def _closed_loop_step(step: ca.Function, L) -> ca.Function:
+    """One sample of the PD loop: ``(s, r, P, dt) -> (s_next, tau)``.
+
+    State ``s = (q_k, v_k, q_{k-1}, q_{k-2})``, input ``r = (qr_k, extra_k)``; the
+    controller of :class:`~frictune.identify.timeseries.PDLoop` computes ``tau`` from the
+    sampled position and the plant step holds it over the sample.
+    """
     s = ca.SX.sym("s", 4)
     r = ca.SX.sym("r", 2)
+    P = ca.SX.sym("P", step.size1_in(2))
+    dt = ca.SX.sym("dt")
     qd_f = (s[0] - s[3]) / (2 * dt)
     nu = L.kp * L.kv * (r[0] - s[0]) - L.kv * qd_f + r[1]
     nu = ca.fmin(ca.fmax(nu, -L.limit), L.limit) if np.isfinite(L.limit) else nu
     tau = L.gain * nu
     xn = step(s[:2], tau, P, dt)
-    cl = ca.Function("cl", [s, r], [ca.vertcat(xn, s[0], s[2]), tau])
-    sim = cl.mapaccum("cl_sim", n)
-    S, T = sim(ca.DM([x0[0], x0[1], x0[0], x0[0]]), np.vstack([L.qr, extra]))
-    S = np.array(S)
-    q = np.r_[x0[0], S[0, :-1]]
-    v = np.r_[x0[1], S[1, :-1]]
-    return {"t": rec.t, "q": q, "v": v, "tau": np.array(T).ravel()}
+    return ca.Function("cl_step", [s, r, P, dt], [ca.vertcat(xn, s[0], s[2]), tau])
 
 
 #: A ModelSpec that reproduces any numeric friction model exactly (for simulation).
@@ -291,6 +321,10 @@ class DynamicProblem:
         RK4 steps per sample.
     window : int
         Savitzky-Golay window [samples] for the velocity initialisation and noise levels.
+    closed_loop : bool
+        Simulate each record in its PD loop (reference in) and fit the *force*
+        (input-error / closed-loop output-error criterion) instead of applying the
+        measured force and fitting the position.
     """
 
     records: list[TimeSeries]
@@ -301,6 +335,7 @@ class DynamicProblem:
     eps: float = 1e-3
     substeps: int = 1
     window: int = 21
+    closed_loop: bool = False
 
     @property
     def names(self) -> list[str]:
@@ -342,8 +377,7 @@ class _Transcription:
 
     def __init__(self, prob: DynamicProblem, interval: int | None, hessian: str, threads: int = 1, jit: bool = True):
         self.prob = prob
-        self.step = _step_function(prob.model, prob.eps, prob.substeps).expand()
-        self.fopts = dict(JIT, der_options=dict(JIT, der_options=dict(JIT))) if jit else {}
+        self.step = _compiled_step(prob.model, prob.eps, prob.substeps, jit)
         self.scale = prob.scale()
         free = prob.free
         nz = int(free.sum())
@@ -367,20 +401,29 @@ class _Transcription:
             k = n - 1 if interval is None else max(1, min(int(interval), n - 1))
             m = (n - 1) // k  # shooting intervals; trailing samples beyond m*k are dropped
             used = m * k + 1
-            X = ca.MX.sym("X", 2, m + 1)
+            cl = prob.closed_loop
+            X = ca.MX.sym("X", 4 if cl else 2, m + 1)
             w.append(ca.vec(X))
             vel = rec.v if rec.v is not None else _savgol(rec.q, rec.dt, prob.window, 1)
             nodes = np.arange(m + 1) * k
-            w0.append(np.vstack([rec.q[nodes], vel[nodes]]).ravel(order="F"))
-            interval_f = self._interval(k)
+            init = [rec.q[nodes], vel[nodes]]
+            if cl:  # controller memory: the two previous sampled positions
+                init += [rec.q[np.maximum(nodes - 1, 0)], rec.q[np.maximum(nodes - 2, 0)]]
+            w0.append(np.vstack(init).ravel(order="F"))
+            interval_f = self._interval(k, rec.loop if cl else None)
             F = interval_f.map(m, "thread", threads) if threads > 1 else interval_f.map(m)
-            U = rec.tau[: m * k].reshape(m, k).T  # column i = torques of interval i
-            Xend, Xin = F(X[:, :-1], U, ca.repmat(P, 1, m), rec.dt)
+            outs = F(X[:, :-1], _interval_inputs(rec, m, k, cl), ca.repmat(P, 1, m), rec.dt)
+            Xend, Xin = outs[0], outs[1]
             gaps.append(ca.vec(Xend - X[:, 1:]))
             sq = _noise_level(rec.q, rec.dt, prob.window)
             sv = _noise_level(rec.v, rec.dt, prob.window) if rec.v is not None else None
             # predictions in sample order: node sample, then the k-1 inner samples
             idx = (nodes[:-1][None, :] + np.arange(k)[:, None]).ravel(order="F")  # samples, in order
+            if cl:
+                st = _noise_level(rec.tau, rec.dt, prob.window)
+                res.append((ca.vec(outs[2]) - rec.tau[idx]) / st)
+                self.layout.append({"k": k, "m": m, "used": used, "sigma_tau": st})
+                continue
             qpred = ca.vertcat(X[0, :-1], Xin[0 : k - 1, :])
             res.append((ca.vec(qpred) - rec.q[idx]) / sq)
             res.append((X[0, -1] - rec.q[nodes[-1]]) / sq)
@@ -396,12 +439,17 @@ class _Transcription:
         self.P = P
         self.hessian = hessian
 
-    def _interval(self, k: int) -> ca.Function:
-        """``interval(x0, tau[k], P, dt) -> (x_end, inner)``: ``k`` chained sample steps.
+    def _interval(self, k: int, loop=None) -> ca.Function:
+        """``interval(x0, U, P, dt) -> (x_end, inner[, tau])``: ``k`` chained sample steps.
 
         ``inner`` stacks the positions (rows ``0..k-2``) then velocities (rows
-        ``k-1..2k-3``) at the ``k - 1`` inner samples.
+        ``k-1..2k-3``) at the ``k - 1`` inner samples. Open loop, ``U`` is the ``k``
+        held torques; in the record's PD ``loop`` it is ``k x 2`` (reference, extra
+        controller input), the state has the controller memory too and the torque at
+        each of the ``k`` samples is a third output.
         """
+        if loop is not None:
+            return self._cl_interval(k, loop)
         x0 = ca.MX.sym("x0", 2)
         U = ca.MX.sym("U", k)
         P = ca.MX.sym("P", self.step.size1_in(2))
@@ -410,7 +458,16 @@ class _Transcription:
             return ca.Function("interval", [x0, U, P, dt], [self.step(x0, U, P, dt), ca.MX(0, 1)])
         Xs = self.step.mapaccum("acc", k)(x0, U.T, ca.repmat(P, 1, k), ca.repmat(dt, 1, k))
         inner = ca.vertcat(Xs[0, : k - 1].T, Xs[1, : k - 1].T)
-        return ca.Function("interval", [x0, U, P, dt], [Xs[:, -1], inner], self.fopts)
+        return ca.Function("interval", [x0, U, P, dt], [Xs[:, -1], inner])
+
+    def _cl_interval(self, k: int, loop) -> ca.Function:
+        x0 = ca.MX.sym("x0", 4)
+        U = ca.MX.sym("U", k, 2)
+        P = ca.MX.sym("P", self.step.size1_in(2))
+        dt = ca.MX.sym("dt")
+        S, T = _closed_loop_step(self.step, loop).mapaccum("cl_acc", k)(x0, U.T, ca.repmat(P, 1, k), ca.repmat(dt, 1, k))
+        inner = ca.vertcat(S[0, : k - 1].T, S[1, : k - 1].T) if k > 1 else ca.MX(0, 1)
+        return ca.Function("cl_interval", [x0, U, P, dt], [S[:, -1], inner, T.T])
 
     def solver(self, max_iter: int, tol: float) -> ca.Function:
         nlp = {"x": self.w, "f": 0.5 * ca.sumsqr(self.r), "g": self.g}
@@ -519,6 +576,7 @@ class DynamicFit:
         ]
 
     def to_pandas(self):
+        """The parameter table (:meth:`table`) as a DataFrame indexed by name."""
         import pandas as pd
 
         return pd.DataFrame(self.table()).set_index("name")
@@ -538,10 +596,11 @@ class DynamicFit:
             f"cost {s['cost']:.6g}, sigma^2 {s['sigma2']:.4g}, dof {s['dof']}, {s['iterations']} iterations, "
             f"{s['solve_time']:.2f} s ({s['status']})"
         )
+        force = f", force {s['relerr_force']:.4g} %" if s["closed_loop"] else ""
         lines.append(
-            f"relative error (EMPS eq. 11): position {s['relerr_position']:.4g} %, velocity "
-            f"{s['relerr_velocity']:.4g} %; eps {s['eps']:.3g}, {s['substeps']} RK4 substep(s)/sample, "
-            f"interval {s['interval']} sample(s)"
+            f"{'closed-loop (force fitted)' if s['closed_loop'] else 'open-loop (position fitted)'}; relative error "
+            f"(EMPS eq. 11): position {s['relerr_position']:.4g} %, velocity {s['relerr_velocity']:.4g} %{force}; "
+            f"eps {s['eps']:.3g}, {s['substeps']} RK4 substep(s)/sample, interval {s['interval']} sample(s)"
         )
         return "\n".join(lines)
 
@@ -657,12 +716,13 @@ def fit_dynamic(
     eps: float | None = None,
     eps_rel: float = 0.01,
     substeps: int | None = None,
-    hessian: str = "exact",
+    hessian: str = "auto",
     max_iter: int = 200,
-    tol: float = 1e-10,
+    tol: float = 1e-8,
     window: int = 21,
     threads: int = 1,
     jit: bool = True,
+    closed_loop: bool = False,
 ) -> DynamicFit:
     """Identify inertia and friction from one or more time series by multiple shooting.
 
@@ -694,11 +754,11 @@ def fit_dynamic(
         the measured speed.
     substeps : int, optional
         RK4 steps per sample; default from the stiffness (see the module docstring).
-    hessian : {"exact", "gauss-newton"}
-        Hessian given to IPOPT. The exact Hessian is the default: an open-loop
-        output-error fit of an integrating plant is a *large*-residual problem (the
-        simulated position drifts), where Gauss-Newton converges slowly; Gauss-Newton
-        is cheaper per iteration and fine for small residuals.
+    hessian : {"auto", "exact", "gauss-newton"}
+        Hessian given to IPOPT. ``auto``: exact for the open-loop fit (an output-error
+        fit of an integrating plant is a *large*-residual problem, the simulated position
+        drifts, where Gauss-Newton converges slowly), Gauss-Newton for the closed-loop
+        fit (small residuals; measured on EMPS: 14 iterations against 22).
     max_iter, tol : int, float
         IPOPT iteration limit and tolerance.
     window : int
@@ -708,6 +768,11 @@ def fit_dynamic(
     jit : bool
         Compile the integrator step with the system C compiler (much faster
         derivatives); without a compiler CasADi's virtual machine is used.
+    closed_loop : bool
+        Fit in the records' known PD loops (EMPS): simulate from the reference and fit
+        the force, the input-error criterion the EMPS authors recommend for closed-loop
+        data (Gautier et al. 2013). Needs records with a
+        :class:`~frictune.identify.timeseries.PDLoop` (the EMPS files have one).
 
     Returns
     -------
@@ -757,9 +822,13 @@ def fit_dynamic(
         eps = eps_rel * _velocity_scale(recs, window)
     if not eps > 0:
         raise InputError(f"--eps must be > 0, got {eps}")
-    prob = DynamicProblem(recs, model, J0, fr0, fixed, float(eps), 1, window)
+    if closed_loop and any(r.loop is None for r in recs):
+        raise InputError("--closed-loop needs records with a known PD loop (reference and gains: the EMPS .mat files)")
+    prob = DynamicProblem(recs, model, J0, fr0, fixed, float(eps), 1, window, bool(closed_loop))
     dt = max(r.dt for r in recs)
     prob.substeps = int(substeps) if substeps else _substeps_for(model, prob.P0, eps, dt)
+    if hessian == "auto":
+        hessian = "gauss-newton" if closed_loop else "exact"
     fit = _solve(prob, interval, hessian, max_iter, tol, threads, jit)
     if not substeps:
         need = _substeps_for(model, fit.values, eps, dt)
@@ -821,6 +890,9 @@ def _solve(prob: DynamicProblem, interval, hessian, max_iter, tol, threads, jit)
         "rms_velocity": rv,
         "relerr_position": relative_error(np.concatenate([t["q"] for t in trajs]), np.concatenate([t["q_sim"] for t in trajs])),
         "relerr_velocity": relative_error(np.concatenate([t["v_ref"] for t in trajs]), np.concatenate([t["v_sim"] for t in trajs])),
+        "relerr_force": (relative_error(np.concatenate([t["tau"] for t in trajs]),
+                                        np.concatenate([t["tau_sim"] for t in trajs])) if prob.closed_loop else None),
+        "closed_loop": prob.closed_loop,
         "eps": prob.eps,
         "substeps": prob.substeps,
         "interval": tr.layout[0]["k"] if len(tr.layout) == 1 else [lay["k"] for lay in tr.layout],
@@ -831,8 +903,8 @@ def _solve(prob: DynamicProblem, interval, hessian, max_iter, tol, threads, jit)
     meta = {
         "J": float(J),
         "stderr": {n: (float(s) if np.isfinite(s) else None) for n, s in zip(names, se)},
-        "fit": {k: stats[k] for k in ("cost", "sigma2", "dof", "iterations", "relerr_position",
-                                       "relerr_velocity", "eps", "substeps", "samples", "records")},
+        "fit": {k: stats[k] for k in ("cost", "sigma2", "dof", "iterations", "relerr_position", "relerr_velocity",
+                                       "relerr_force", "closed_loop", "eps", "substeps", "samples", "records")},
         "model": {"kind": prob.model.kind, "symmetric": prob.model.symmetric, "offset": prob.model.offset,
                   "beta": prob.model.beta},
         "source": "frictune identify dynamic (multiple shooting)",
@@ -841,23 +913,34 @@ def _solve(prob: DynamicProblem, interval, hessian, max_iter, tol, threads, jit)
     return DynamicFit(prob, float(J), fr, names, P, se, [n for n, f in zip(names, free) if f], cov, stats, trajs)
 
 
+def _interval_inputs(rec: TimeSeries, m: int, k: int, closed_loop: bool) -> np.ndarray:
+    """Inputs of the ``m`` intervals side by side: ``k x m`` torques or ``k x 2m`` loop inputs."""
+    if not closed_loop:
+        return rec.tau[: m * k].reshape(m, k).T  # column i = torques of interval i
+    r = _loop_inputs(rec)[: m * k].reshape(m, k, 2)
+    return r.transpose(1, 0, 2).reshape(k, 2 * m)
+
+
 def _trajectories(prob: DynamicProblem, P: np.ndarray, w: np.ndarray, tr: _Transcription):
     """Node-wise (multiple-shooting) predictions at every used sample of each record."""
     out, eq, ev = [], [], []
     off = tr.nz
     for rec, lay in zip(prob.records, tr.layout):
         k, m, used = lay["k"], lay["m"], lay["used"]
-        X = w[off: off + 2 * (m + 1)].reshape(2, m + 1, order="F")
-        off += 2 * (m + 1)
-        F = tr._interval(k).map(m)
-        U = rec.tau[: m * k].reshape(m, k).T
-        _, Xin = F(X[:, :-1], U, np.tile(P.reshape(-1, 1), (1, m)), rec.dt)
-        Xin = np.array(Xin).reshape(2 * (k - 1), m) if k > 1 else np.zeros((0, m))
+        nx = 4 if prob.closed_loop else 2
+        X = w[off: off + nx * (m + 1)].reshape(nx, m + 1, order="F")
+        off += nx * (m + 1)
+        F = tr._interval(k, rec.loop if prob.closed_loop else None).map(m)
+        outs = F(X[:, :-1], _interval_inputs(rec, m, k, prob.closed_loop), np.tile(P.reshape(-1, 1), (1, m)), rec.dt)
+        Xin = np.array(outs[1]).reshape(2 * (k - 1), m) if k > 1 else np.zeros((0, m))
         q = np.vstack([X[0, :-1], Xin[: k - 1]]).ravel(order="F")
         v = np.vstack([X[1, :-1], Xin[k - 1:]]).ravel(order="F")
         q, v = np.r_[q, X[0, -1]], np.r_[v, X[1, -1]]
         v_ref = rec.v[:used] if rec.v is not None else _savgol(rec.q, rec.dt, prob.window, 1)[:used]
-        out.append({"name": rec.name, "t": rec.t[:used], "q": rec.q[:used], "q_sim": q, "v_sim": v, "v_ref": v_ref})
+        tr_ = {"name": rec.name, "t": rec.t[:used], "q": rec.q[:used], "q_sim": q, "v_sim": v, "v_ref": v_ref}
+        if prob.closed_loop:
+            tr_.update(tau=rec.tau[: used - 1], tau_sim=np.array(outs[2]).ravel(order="F"))
+        out.append(tr_)
         eq.append(q - rec.q[:used])
         ev.append(v - v_ref)
     return out, float(np.sqrt(np.mean(np.concatenate(eq) ** 2))), float(np.sqrt(np.mean(np.concatenate(ev) ** 2)))

@@ -64,7 +64,7 @@ def _interval(text: str) -> int | None:
 
 @click.command("dynamic", no_args_is_help=True)
 @click.argument("data", nargs=-1, required=True)
-@click.option("--out", "out", type=click.Path(dir_okay=False), help="Write the friction JSON (+ J, stderr) here.")
+@click.option("--out", "-o", "out", type=click.Path(dir_okay=False), help="Write the friction JSON (+ J, stderr) here.")
 @click.option("--time-col", "--time", "time_col", default=None, help="Time column [s] (default 't').")
 @click.option("--position-col", "--position", "position_col", default=None, help="Position column (default 'q').")
 @click.option("--torque-col", "--torque", "torque_col", default=None, help="Torque/force column (default 'tau').")
@@ -83,13 +83,17 @@ def _interval(text: str) -> int | None:
 @click.option("--interval", "interval", default="50", show_default=True, help="Samples per shooting interval, or 'single'.")
 @click.option("--eps", type=float, default=None, help="Smoothing width of sgn(v) (default 1 % of the 95th-percentile speed).")
 @click.option("--substeps", type=int, default=None, help="RK4 steps per sample (default from the stiffness).")
-@click.option("--hessian", type=click.Choice(["exact", "gauss-newton"]), default="exact", show_default=True)
+@click.option("--hessian", type=click.Choice(["auto", "exact", "gauss-newton"]), default="auto", show_default=True,
+              help="auto: exact open loop, Gauss-Newton with --closed-loop.")
+@click.option("--closed-loop", "closed_loop", is_flag=True,
+              help="Fit in the record's known PD loop (EMPS): reference in, force fitted (input error).")
 @click.option("--max-iter", type=int, default=200, show_default=True)
 @click.option("--plot", "plot", type=click.Path(dir_okay=False), default=None, help="Save the fit plot here.")
 @click.option("--validate", "validate", default=None, help="A second record to validate on (same column options).")
 @click.option("--force", is_flag=True, help="Overwrite existing output files.")
 def dynamic(data, out, time_col, position_col, torque_col, velocity_col, torque_scale, model, symmetric, offset,
-            beta, fix, init, J0, segment, decimate, interval, eps, substeps, hessian, max_iter, plot, validate, force):
+            beta, fix, init, J0, segment, decimate, interval, eps, substeps, hessian, closed_loop, max_iter, plot, validate,
+            force):
     """Identify inertia and friction from time series DATA (.csv or .mat) by multiple shooting.
 
     Several DATA files are fitted together (shared parameters). EMPS benchmark files are
@@ -113,6 +117,7 @@ def dynamic(data, out, time_col, position_col, torque_col, velocity_col, torque_
         fit = fit_dynamic(
             records, spec, J0=J0, init=init, fixed=_fixed(fix), segment=_segment(segment), decimate=decimate,
             interval=_interval(interval), eps=eps, substeps=substeps, hessian=hessian, max_iter=max_iter,
+            closed_loop=closed_loop,
         )
         report = fit.validate(val_rec) if val_rec is not None else None
     click.echo(fit.fit_report())

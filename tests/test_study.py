@@ -84,6 +84,36 @@ def test_backends_give_identical_results(tmp_path):
     pd.testing.assert_frame_equal(disk, ref, check_exact=True)
 
 
+def test_sampled_controller_study():
+    from frictune.sampling import Sampling
+
+    digital = Sampling(2e-3, counts=4096, delay=1)
+    st = small_study(samples=80, sampling=digital, dt=2e-4)
+    a = st.run(backend="inprocess", progress=False).table
+    pd.testing.assert_frame_equal(st.run(backend="pool", workers=2, progress=False).table, a, check_exact=True)
+    cont = small_study(samples=80, dt=2e-4).run(backend="inprocess", progress=False).table
+    pd.testing.assert_frame_equal(a[["case", "J", "step"]], cont[["case", "J", "step"]])  # same cases
+    assert not np.allclose(a["ise"], cont["ise"])  # a different loop
+    assert st.to_dict()["sampling"]["Ts"] == 2e-3 and "Ts = 2 ms" in str(st)
+    with pytest.raises(InputError, match="must divide"):
+        small_study(sampling=digital, dt=3e-4)
+
+
+def test_dask_backend_at_a_scheduler_address():
+    import logging
+
+    from distributed import LocalCluster
+
+    st = small_study(samples=80)
+    ref = st.run(backend="inprocess", progress=False).table
+    with LocalCluster(n_workers=1, processes=False, protocol="tcp", dashboard_address=None,
+                      silence_logs=logging.ERROR) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://")
+        res = st.run(scheduler=cluster.scheduler_address, progress=False)
+    assert res.info["backend"].startswith("DaskBackend(address='tcp://")
+    pd.testing.assert_frame_equal(res.table, ref, check_exact=True)
+
+
 @pytest.mark.slow
 def test_dask_process_cluster_gives_identical_results():
     st = small_study(samples=120)
@@ -148,7 +178,8 @@ def _gains_file(tmp_path, scheme=None):
     return p
 
 
-VERIFY = ["--inertia", "0.013,0.052", "--friction-spread", "0.2", "--samples", "1200", "--chunk-size", "60",
+N_KILL = 2400
+VERIFY = ["--inertia", "0.013,0.052", "--friction-spread", "0.2", "--samples", str(N_KILL), "--chunk-size", "60",
           "--horizon", "1.0", "--seed", "11", "--backend", "inprocess", "--no-progress"]
 
 
@@ -171,10 +202,10 @@ def test_killed_study_resumes_to_the_same_table(tmp_path):
         if proc.poll() is None:
             proc.kill()
     partial = pd.read_csv(cut)
-    assert 5 * 60 <= len(partial) < 1200
+    assert 5 * 60 <= len(partial) < N_KILL
     assert main(["verify", str(gains), *VERIFY, "--out", str(cut)]) == 0
     a, b = pd.read_csv(full), pd.read_csv(cut)
-    assert b["case"].tolist() == list(range(1200))  # none missing, none twice
+    assert b["case"].tolist() == list(range(N_KILL))  # none missing, none twice
     assert cut.read_bytes() == full.read_bytes()
     pd.testing.assert_frame_equal(a, b)
 

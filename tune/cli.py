@@ -1,5 +1,115 @@
-"""``frictune tune`` (and ``frictune verify``)."""
+"""``frictune tune``: a thin click layer over :func:`frictune.tune.tune`.
+
+Exit codes: 0 the tuned gains pass verification, 3 they do not (or the NLP failed; the
+report and GAINS.json are still written), 2 bad input (before any solve).
+"""
+
+from __future__ import annotations
+
+import sys
+
+import click
+
+from ..errors import InputError
+from ..outputs import check_writable, write_json
+from ..schemes import parse_gains
 
 
-def register(app):
-    pass
+def _eps(text: str) -> tuple[float, ...]:
+    try:
+        return tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise InputError(f"--eps '{text}' must be a comma-separated list of numbers, e.g. 0.05,0.02,0.01") from None
+
+
+@click.command("tune")
+@click.option("--scheme", type=click.Choice(["indri", "mallon"]), required=True, help="Control scheme.")
+@click.option("--friction", "friction", required=True, help="Friction JSON (from 'frictune identify') or a preset (table1).")
+@click.option("--inertia", required=True, help="Inertia set: lo:hi:n (geometric), a list a,b,c or a file.")
+@click.option("--jhat", type=float, default=None, help="Controller's model inertia [default: geometric mean of the set's ends].")
+@click.option("--bhat", type=float, default=None, help="Mallon: observer viscous coefficient [default: mean of B+ and B-].")
+@click.option("--r", "r", type=float, default=1.0, show_default=True, help="Mallon: compensation scale.")
+@click.option("--friction-uncertainty", default=None, help="Also vary the plant's Fs, Fc, e.g. 10% (or a list 0.9,1,1.1).")
+@click.option("--step", type=float, default=1.0, show_default=True, help="Step size [rad].")
+@click.option("--direction", type=click.Choice(["both", "+", "-"]), default="both", show_default=True,
+              help="Step directions tuned and verified (friction is asymmetric).")
+@click.option("--horizon", type=float, default=2.0, show_default=True, help="Tuning horizon [s].")
+@click.option("--tau-max", type=float, default=None, help="Actuator limit [N m] [default: 5 max(Fs)].")
+@click.option("--cost", type=click.Choice(["ise", "itae"]), default="ise", show_default=True)
+@click.option("--objective", type=click.Choice(["worst", "mean"]), default="worst", show_default=True)
+@click.option("--effort", type=float, default=1e-3, show_default=True, help="Weight of int (tau/tau_max)^2 dt.")
+@click.option("--bounds", default=None, help="Gain bounds NAME=LO:HI,... [default: from --drive-rate].")
+@click.option("--drive-rate", type=float, default=1000.0, show_default=True, help="Drive sampling rate [Hz] for the bounds.")
+@click.option("--rule-margin", type=float, default=1.2, show_default=True, help="Margin on the design rules.")
+@click.option("--settle", type=float, default=0.5, show_default=True, help="Spec: settling time [s] (2 % band).")
+@click.option("--final-error", type=float, default=1e-3, show_default=True, help="Spec: |final error| [rad].")
+@click.option("--overshoot", type=float, default=None, help="Spec: largest overshoot [%].")
+@click.option("--gap-tol", type=float, default=0.15, show_default=True, help="Largest NLP-vs-simulation cost gap.")
+@click.option("--intervals", type=int, default=100, show_default=True, help="Shooting intervals per scenario.")
+@click.option("--eps", "eps", default="0.05,0.02,0.01", show_default=True, help="Smoothing homotopy [rad/s].")
+@click.option("--verify-horizon", type=float, default=None, help="Exact verification horizon [s] [default: max(5, 2.5 horizon)].")
+@click.option("--start", default=None, help="Starting gains KEY=VALUE,... [default: linear design].")
+@click.option("--no-compare", is_flag=True, help="Skip the comparison with the seed / hand gains.")
+@click.option("--out", "out", default=None, help="Write the gains JSON here.")
+@click.option("--table", "table", default=None, help="Write the per-scenario verification table (CSV) here.")
+@click.option("--plot", "plot", default=None, help="Plot all verified responses and torques to this file.")
+@click.option("--force", is_flag=True, help="Overwrite existing output files.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress display.")
+@click.pass_context
+def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty, step, direction, horizon, tau_max,
+             cost, objective, effort, bounds, drive_rate, rule_margin, settle, final_error, overshoot, gap_tol,
+             intervals, eps, verify_horizon, start, no_compare, out, table, plot, force, quiet):
+    """Tune SCHEME's gains over an inertia set; re-verify them by exact stick-slip simulation.
+
+    Exit code 0 when every verified scenario meets the spec, 3 when not (the report says
+    which scenarios fail and why), 2 for bad input.
+    """
+    from rich.console import Console
+
+    from . import tune as run_tune
+    from .problem import Spec, default_bounds, parse_bounds
+
+    for p in (out, table, plot):
+        check_writable(p, force)
+    if out and (out == table or out == plot) or (table and table == plot):
+        raise InputError("--out, --table and --plot must be different files")
+    spec = Spec(settle=settle, final_error=final_error, overshoot=overshoot, gap_tol=gap_tol)
+    dirs = {"both": (1.0, -1.0), "+": (1.0,), "-": (-1.0,)}[direction]
+    start_gains = parse_gains(start, scheme) if start else None
+    console = Console(stderr=True, quiet=quiet)
+    opts = dict(Jhat=jhat, bhat=bhat, r=r, step=step, directions=dirs, horizon=horizon, tau_max=tau_max, cost=cost,
+                objective=objective, effort=effort, drive_rate=drive_rate, rule_margin=rule_margin,
+                intervals=intervals, eps=_eps(eps), verify_horizon=verify_horizon)
+    if bounds:
+        # parse against the default bounds so the names and ranges are checked before the solve
+        from ..friction import load_friction
+        from .problem import TuneProblem
+
+        pr0 = TuneProblem(scheme, load_friction(friction), inertia, Jhat=jhat, drive_rate=drive_rate)
+        opts["bounds"] = parse_bounds(bounds, scheme, default_bounds(scheme, pr0.Jhat, drive_rate))
+    with console.status("tuning...", spinner="dots") as status:
+        def progress(msg: str) -> None:
+            console.log(msg)
+            status.update(msg[:100])
+
+        res = run_tune(scheme, friction, inertia, spec=spec, friction_uncertainty=friction_uncertainty,
+                       start=start_gains, compare=not no_compare, progress=progress, **opts)
+    click.echo(str(res))
+    if out:
+        write_json(out, res.to_dict(), force)
+        click.echo(f"wrote {out}")
+    if table:
+        res.verification.table.to_csv(table, index=False)
+        click.echo(f"wrote {table}")
+    if plot:
+        from ..outputs import atomic_write
+
+        atomic_write(plot, lambda tmp: res.plot(tmp), force)
+        click.echo(f"wrote {plot}")
+    sys.stdout.flush()
+    return 0 if res.passed else 3
+
+
+def register(app) -> None:
+    """Add ``tune`` to the ``frictune`` command group."""
+    app.add_command(tune_cmd)

@@ -48,8 +48,25 @@ _A = ((5.0 / 12.0, -1.0 / 12.0), (3.0 / 4.0, 1.0 / 4.0))
 _C1 = 1.0 / 3.0
 #: smoothing of |e| in ITAE [rad] (ITAE only)
 _ABS_DELTA = 1e-5
-#: parameters of one interval: J, qr, friction scale, t_k, eps
-_NP = 5
+#: parameters of one interval: J, qr, friction scale, t_k, eps, h
+_NP = 6
+
+
+def _grid(horizon: float, n: int) -> np.ndarray:
+    """Node times: uniform, except the first uniform interval split geometrically.
+
+    Right after the step the torque changes fastest (Mallon's compensation switches in on
+    the observer's time scale, ``1/L``), and ``|tau| <= tau_max`` is only imposed on nodes;
+    the first interval is therefore split into 8 intervals, from ``h/64`` up. ``n`` is the
+    total number of intervals.
+    """
+    n_fine = 8
+    h = horizon / (n - n_fine + 1)
+    fine = h * np.geomspace(1.0 / 64.0, 1.0, n_fine)
+    fine = fine / fine.sum() * h
+    t = np.concatenate([[0.0], np.cumsum(fine), h + h * np.arange(1, n - n_fine + 1)])
+    t[-1] = horizon
+    return t
 
 
 @dataclass
@@ -134,7 +151,7 @@ class RobustNLP:
         self.scen = problem.scenarios()
         self.S = len(self.scen)
         self.N = problem.intervals
-        self.h = problem.horizon / self.N
+        self.grid = _grid(problem.horizon, self.N)
         self._build_step()
         self._build_nlp()
         self.build_seconds = time.perf_counter() - t0
@@ -148,12 +165,29 @@ class RobustNLP:
         fr = pr.friction.scaled(Fs=p[2], Fc=p[2])
         return sch, Plant(p[0], fr)
 
-    def _rhs(self, sch, plant, x, qr, eps):
-        q, v, c = x[0], x[1], (x[2],)
+    @staticmethod
+    def _lift_gain(sch):
+        """NLP coordinate of the controller state: ``y = c + k * (q or v)``.
+
+        Mallon's ``z`` and Indri's ``xi`` are large differences of large numbers (``z =
+        vhat - L q``, ``xi = dhat - mu v``); the NLP uses the physical signal instead
+        (``vhat``, ``dhat``), a constant linear change of coordinates that commutes with
+        the Radau step and keeps the constraints well scaled.
+        """
+        return (sch.L, 0) if sch.name == "mallon" else (sch.mu, 1)
+
+    def _to_c(self, sch, y):
+        k, which = self._lift_gain(sch)
+        return y[2] - k * y[which]
+
+    def _rhs(self, sch, plant, y, qr, eps):
+        q, v = y[0], y[1]
+        c = (self._to_c(sch, y),)
         tau = sch.torque(q, v, c, qr, eps=eps)
         acc = plant.acceleration(v, tau, eps=eps)
         dc = sch.controller_rhs(q, v, c, qr, eps=eps)
-        return ca.vertcat(v, acc, dc[0]), tau
+        k, which = self._lift_gain(sch)
+        return ca.vertcat(v, acc, dc[0] + k * (v if which == 0 else acc)), tau
 
     def _integrand(self, x, tau, t, qr):
         e = x[0] - qr
@@ -166,8 +200,7 @@ class RobustNLP:
         th = ca.SX.sym("theta", len(self.names))
         p = ca.SX.sym("p", _NP)
         sch, plant = self._closed_loop(th, p)
-        qr, tk, eps = p[1], p[3], p[4]
-        h = self.h
+        qr, tk, eps, h = p[1], p[3], p[4], p[5]
         f0, tau0 = self._rhs(sch, plant, xk, qr, eps)
         f1, tau1 = self._rhs(sch, plant, K1, qr, eps)
         f2, tau2 = self._rhs(sch, plant, xn, qr, eps)
@@ -188,17 +221,19 @@ class RobustNLP:
         sol = rf(ca.vertcat(xk, xk), xk, th, p)
         self._fwd = ca.Function("fwd", [xk, th, p], [sol[nx:], sol[:nx]]).mapaccum(self.N)
         # initial state and the Indri design rule (functions of the gains)
-        x0 = ca.vertcat(0.0, 0.0, *sch.initial_state(0.0, 0.0, qr))
+        c0 = sch.initial_state(0.0, 0.0, qr)[0]
+        x0 = ca.vertcat(0.0, 0.0, c0 + self._lift_gain(sch)[0] * 0.0)  # y = c + k (q0 or v0), q0 = v0 = 0
         self._x0 = ca.Function("x0", [th, p], [x0])
 
     # ------------------------------------------------------------------ NLP
     def _params(self, eps) -> np.ndarray:
         """Interval parameters, shape (_NP, S*N): scenario-major, interval-minor."""
-        tk = np.arange(self.N) * self.h
+        tk = self.grid[:-1]
+        hk = np.diff(self.grid)
         cols = []
         for _, row in self.scen.iterrows():
             blk = np.vstack([np.full(self.N, row.J), np.full(self.N, row.qr), np.full(self.N, row.scale),
-                             tk, np.full(self.N, 1.0)])
+                             tk, np.full(self.N, 1.0), hk])
             cols.append(blk)
         P = np.hstack(cols)
         return P
@@ -215,7 +250,7 @@ class RobustNLP:
         eps = ca.MX.sym("eps")
         cref = ca.MX.sym("cref")  # cost scale (cost at the starting point)
         P0 = ca.DM(self._params(1.0))
-        P = ca.vertcat(P0[: _NP - 1, :], ca.repmat(eps, 1, M))
+        P = ca.vertcat(P0[:4, :], ca.repmat(eps, 1, M), P0[5:, :])
         x0s = [self._x0(theta, P0[:, s * N]) for s in range(S)]
         Xk = ca.horzcat(*[ca.horzcat(x0s[s], X[:, s * N: s * N + N - 1]) for s in range(S)])
         fmap = self.step.map(M)
@@ -237,6 +272,16 @@ class RobustNLP:
         g.append(ca.vec(tau_n[last]) / tm)
         lbg.append(-np.ones(S))
         ubg.append(np.ones(S))
+        if pr.settle_constraint:
+            # the settling spec on the nodes: |q - qr| <= margin * band for t >= settle
+            tn = self.grid[1:]
+            idx = [s * N + k for s in range(S) for k in range(N) if tn[k] >= pr.spec.settle - 1e-12]
+            if idx:
+                qr_n = P0[1, idx]
+                band = pr.settle_constraint * pr.spec.band * pr.step
+                g.append(ca.vec((X[0, idx] - qr_n) / band))
+                lbg.append(-np.ones(len(idx)))
+                ubg.append(np.ones(len(idx)))
         rules, rule_names = self._design_rules(theta)
         if rules:
             g.append(ca.vertcat(*rules))
@@ -262,6 +307,11 @@ class RobustNLP:
             "ipopt.hessian_approximation": self.hessian, "expand": self.expand,
         }
         self.solver = ca.nlpsol("robust_tuning", "ipopt", nlp, opts)
+        warm = dict(opts)
+        warm.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-5,
+                     "ipopt.warm_start_bound_push": 1e-7, "ipopt.warm_start_mult_bound_push": 1e-7,
+                     "ipopt.warm_start_slack_bound_push": 1e-7, "ipopt.mu_strategy": "monotone"})
+        self.warm_solver = ca.nlpsol("robust_tuning_warm", "ipopt", nlp, warm)
         self._outputs = ca.Function("outputs", [w, eps], [cost, track, tau_k, tau_n[last], X])
         # running cost of a trajectory (to initialise the lifted chain)
         inc = ca.reshape(dtrack + pr.effort * deff, N, S)
@@ -316,7 +366,7 @@ class RobustNLP:
         """
         th = np.log([gains[k] for k in self.names])
         P = self._params(1.0)
-        P[_NP - 1, :] = eps
+        P[4, :] = eps
         Ks, Xs = [], []
         for s in range(self.S):
             blk = P[:, s * self.N:(s + 1) * self.N]
@@ -361,8 +411,9 @@ class RobustNLP:
             args = dict(x0=w0, lbx=self._lbw, ubx=self._ubw, lbg=self._lbg, ubg=self._ubg, p=[eps, cref])
             if lam_x is not None:
                 args.update(lam_x0=lam_x, lam_g0=lam_g)
-            sol = self.solver(**args)
-            st = self.solver.stats()
+            solver = self.solver if lam_x is None else self.warm_solver
+            sol = solver(**args)
+            st = solver.stats()
             status, success = st["return_status"], bool(st["success"])
             n_it = int(st.get("iter_count", 0))
             iters += n_it
@@ -383,9 +434,10 @@ class RobustNLP:
         q = np.hstack([x0[0][:, None], Xs[0]])
         v = np.hstack([x0[1][:, None], Xs[1]])
         tau = np.hstack([tau_k.reshape(S, N), tau_last.reshape(S, 1)])
+        track = track.ravel()
         return NLPSolution(
             gains=gains, start_gains=start, success=success, status=status, stages=stages,
-            t=np.linspace(0.0, pr.horizon, N + 1), q=q, v=v, tau=tau, cost=cost.ravel(), tracking=track.ravel(),
+            t=self.grid.copy(), q=q, v=v, tau=tau, cost=cost.ravel(), tracking=track.ravel(),
             seconds=time.perf_counter() - t0 + self.build_seconds, build_seconds=self.build_seconds,
             iterations=iters,
         )

@@ -254,6 +254,9 @@ class TuneProblem:
         Stribeck slope of every scenario (not only at ``d = 0``).
     spec : Spec
         Verification requirements.
+    settle_constraint : float
+        Impose the settling spec in the NLP: ``|q - qr| <= settle_constraint * band *
+        |step|`` at every node after ``spec.settle`` (0 switches it off).
     intervals : int
         Shooting intervals over the horizon.
     eps : tuple of float
@@ -283,7 +286,8 @@ class TuneProblem:
     rule_margin: float = 1.2
     stribeck_rule: bool = True
     spec: Spec = field(default_factory=Spec)
-    intervals: int = 200
+    settle_constraint: float = 0.8
+    intervals: int = 100
     eps: tuple = (0.05, 0.02, 0.01)
     verify_horizon: float | None = None
     dense_factor: int = 4
@@ -339,6 +343,10 @@ class TuneProblem:
         self.bounds = base
         if self.rule_margin < 1:
             raise InputError(f"rule margin {self.rule_margin} must be >= 1")
+        if not (0 <= self.settle_constraint <= 1):
+            raise InputError(f"settle_constraint={self.settle_constraint} must be in [0, 1]")
+        if self.settle_constraint and self.spec.settle >= self.horizon:
+            raise InputError(f"the settling spec {self.spec.settle:g} s must be shorter than the tuning horizon {self.horizon:g} s")
         if int(self.intervals) != self.intervals or self.intervals < 10:
             raise InputError(f"intervals={self.intervals} must be an integer >= 10")
         self.intervals = int(self.intervals)
@@ -460,6 +468,7 @@ class TuneProblem:
             "friction_scales": self.friction_scales.tolist(),
             "bounds": {k: list(v) for k, v in self.bounds.items()}, "drive_rate": self.drive_rate,
             "rule_margin": self.rule_margin, "stribeck_rule": self.stribeck_rule,
+            "settle_constraint": self.settle_constraint,
             "intervals": self.intervals, "eps": list(self.eps), "verify_horizon": self.verify_horizon,
             "spec": {k: getattr(self.spec, k) for k in ("settle", "final_error", "band", "overshoot", "tau_tol", "gap_tol")},
         }

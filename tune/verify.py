@@ -1,0 +1,197 @@
+"""Re-verification of tuned gains with the exact, set-valued event-driven simulator.
+
+Every tuning scenario and a denser grid over the inertia set (``dense_factor`` x as many
+inertias, ends included, every friction level and step direction) is simulated with
+:func:`frictune.simulate.simulate` over the (longer) verification horizon; the metrics
+come from :mod:`frictune.metrics`. Each row is judged against the :class:`Spec`; for the
+tuning scenarios the NLP's prediction (trajectory and cost, at the final eps) is compared
+with the exact simulation over the tuning horizon.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from ..metrics import step_metrics
+from ..simulate import simulate
+from .problem import TuneProblem
+
+__all__ = ["Verification", "verify", "scenario_cost"]
+
+
+def scenario_cost(problem: TuneProblem, t, q, tau, qr, q0=0.0) -> float:
+    """The tuning cost of one trajectory over the tuning horizon (as the NLP defines it).
+
+    Tracking (ISE or ITAE from :func:`frictune.metrics.step_metrics`, trapezoidal) plus
+    ``effort * int (tau/tau_max)^2 dt``.
+    """
+    t, q, tau = (np.asarray(a, float) for a in (t, q, tau))
+    keep = t <= problem.horizon + 1e-12
+    t, q, tau = t[keep], q[keep], tau[keep]
+    m = step_metrics(t, q, np.zeros_like(q), tau, qr, q0)
+    y = (tau / problem.tau_max) ** 2
+    effort = float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)))
+    return float(m[problem.cost][0]) + problem.effort * effort
+
+
+def _run(args):
+    scheme, plant, qr, horizon, dt = args
+    return simulate(scheme, plant, qr=qr, horizon=horizon, dt_out=dt)
+
+
+def _simulate_all(jobs, workers: int):
+    if workers > 1 and len(jobs) > 4:
+        try:
+            ctx = mp.get_context("fork")
+        except ValueError:  # pragma: no cover - platforms without fork
+            ctx = None
+        if ctx is not None:
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
+                return list(ex.map(_run, jobs, chunksize=max(1, len(jobs) // (4 * workers))))
+    return [_run(j) for j in jobs]
+
+
+@dataclass
+class Verification:
+    """Outcome of the exact re-verification.
+
+    Attributes
+    ----------
+    table : DataFrame
+        One row per verified scenario: ``J``, ``scale``, ``qr``, ``grid`` ("tuning" or
+        "dense"), the metrics, ``cost`` (exact, tuning horizon), the NLP gap columns
+        (``nlp_cost``, ``cost_gap``, ``q_gap``; tuning rows only), ``passed`` and ``reason``.
+    passed : bool
+        Whether every row passed.
+    failures : list of str
+        One readable line per failed row.
+    worst_cost : float
+        Largest exact cost over all rows (the verified worst case).
+    results : list
+        The :class:`~frictune.results.SimulationResult` of every row (same order).
+    """
+
+    table: pd.DataFrame
+    passed: bool
+    failures: list
+    worst_cost: float
+    results: list = field(default_factory=list, repr=False)
+    label: str = ""
+
+    def to_dict(self) -> dict:
+        rows = self.table.drop(columns=[c for c in ("reason",) if c not in self.table]).to_dict(orient="records")
+        return {"passed": self.passed, "worst_cost": self.worst_cost, "failures": self.failures, "scenarios": rows}
+
+    def summary(self) -> str:
+        t = self.table
+        n_fail = int((~t["passed"]).sum())
+        st = t["settling_time"]
+        return (
+            f"{len(t)} scenarios ({int((t.grid == 'tuning').sum())} tuning + {int((t.grid == 'dense').sum())} dense), "
+            f"{n_fail} failed; settling {np.nanmin(st):.3g}-{np.nanmax(st):.3g} s"
+            f"{' (some never)' if st.isna().any() else ''}, max |final error| {t.final_error.abs().max():.2e} rad, "
+            f"max |tau| {t.max_torque.max():.3g} N m, verified worst cost {self.worst_cost:.5g}"
+        )
+
+    def __str__(self) -> str:
+        cols = ["grid", "J", "scale", "qr", "settling_time", "overshoot", "final_error", "max_torque", "stuck",
+                "limit_cycle", "cost", "cost_gap", "q_gap", "passed"]
+        cols = [c for c in cols if c in self.table]
+        with pd.option_context("display.width", 160, "display.max_rows", 200, "display.float_format", "{:.4g}".format):
+            body = self.table[cols].to_string(index=False)
+        head = f"verification{' of ' + self.label if self.label else ''}: {'PASSED' if self.passed else 'FAILED'}"
+        lines = [head, self.summary(), body]
+        if self.failures:
+            lines.append("failures:")
+            lines += [f"  - {f}" for f in self.failures]
+        return "\n".join(lines)
+
+
+def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, workers: int | None = None,
+           label: str = "", check_gap: bool = True) -> Verification:
+    """Simulate ``gains`` exactly on every scenario and judge them against the spec.
+
+    Parameters
+    ----------
+    problem : TuneProblem
+        The task (scenarios, spec, horizons).
+    gains : dict
+        Gains of ``problem.scheme``.
+    nlp : NLPSolution, optional
+        The NLP's prediction on the tuning scenarios; its cost and trajectory are
+        compared with the simulation (``cost_gap`` relative, ``q_gap`` max |dq| [rad]).
+    dense : bool
+        Also verify on the dense grid (:meth:`TuneProblem.dense_inertias`).
+    workers : int, optional
+        Processes for the simulations (default: up to 2).
+    label : str
+        Name of the design (for the report).
+    check_gap : bool
+        Count a cost gap above ``spec.gap_tol`` as a failure (only with ``nlp``).
+
+    Returns
+    -------
+    Verification
+    """
+    pr, spec = problem, problem.spec
+    scheme = pr.make_scheme(gains)
+    tun = pr.scenarios().assign(grid="tuning")
+    frames = [tun]
+    if dense:
+        extra = [J for J in pr.dense_inertias() if not np.any(np.isclose(J, pr.inertias, rtol=1e-9))]
+        if extra:
+            frames.append(pr.scenarios(extra).assign(grid="dense"))
+    table = pd.concat(frames, ignore_index=True)
+    dt = min(1e-3, pr.horizon / pr.intervals / 4)
+    jobs = [(scheme, pr.plant(r.J, r.scale), r.qr, pr.verify_horizon, dt) for r in table.itertuples()]
+    if workers is None:
+        workers = min(2, os.cpu_count() or 1)
+    results = _simulate_all(jobs, workers)
+
+    step = float(pr.step)
+    rows = []
+    for i, (r, res) in enumerate(zip(table.itertuples(), results)):
+        m = res.metrics(band=spec.band * step, stuck_tol=spec.final_error).to_dict()
+        m["settling_time"] = np.nan if m["settling_time"] is None else m["settling_time"]
+        m["cost"] = scenario_cost(pr, res.t, res.q, res.tau, res.qr, res.q0)
+        m["nlp_cost"] = m["cost_gap"] = m["q_gap"] = np.nan
+        if nlp is not None and r.grid == "tuning":
+            m["nlp_cost"] = float(nlp.cost[i])
+            m["cost_gap"] = abs(m["nlp_cost"] - m["cost"]) / max(m["cost"], 1e-300)
+            m["q_gap"] = float(np.max(np.abs(np.interp(nlp.t, res.t, res.q) - nlp.q[i])))
+        reasons = []
+        if np.isnan(m["settling_time"]):
+            reasons.append(f"never settles within {pr.verify_horizon:g} s")
+        elif m["settling_time"] > spec.settle:
+            reasons.append(f"settles in {m['settling_time']:.3g} s > {spec.settle:g} s")
+        if abs(m["final_error"]) > spec.final_error:
+            what = "stuck" if m["stuck"] else "final error"
+            reasons.append(f"{what} {m['final_error']:.2e} rad beyond {spec.final_error:g}")
+        if m["limit_cycle"]:
+            reasons.append("limit cycle (hunting)")
+        if m["max_torque"] > pr.tau_max * (1 + spec.tau_tol):
+            reasons.append(f"|tau| reaches {m['max_torque']:.3g} > tau_max {pr.tau_max:g} N m")
+        if spec.overshoot is not None and m["overshoot"] > spec.overshoot:
+            reasons.append(f"overshoot {m['overshoot']:.3g} % > {spec.overshoot:g} %")
+        if check_gap and nlp is not None and r.grid == "tuning" and m["cost_gap"] > spec.gap_tol:
+            reasons.append(f"NLP cost {m['nlp_cost']:.4g} vs simulation {m['cost']:.4g} "
+                           f"({100 * m['cost_gap']:.1f} % > {100 * spec.gap_tol:g} %)")
+        m["passed"] = not reasons
+        m["reason"] = "; ".join(reasons)
+        rows.append(m)
+    mt = pd.DataFrame(rows)
+    keep = ["settling_time", "overshoot", "final_error", "max_torque", "ise", "itae", "at_rest", "stuck",
+            "limit_cycle", "cost", "nlp_cost", "cost_gap", "q_gap", "passed", "reason"]
+    table = pd.concat([table, mt[keep]], axis=1)
+    failures = [
+        f"{r.grid} J={r.J:.4g}{'' if r.scale == 1 else f' friction x{r.scale:g}'} step {r.qr:+g}: {r.reason}"
+        for r in table.itertuples() if not r.passed
+    ]
+    return Verification(table=table, passed=not failures, failures=failures, worst_cost=float(table.cost.max()),
+                        results=results, label=label)
