@@ -35,6 +35,9 @@ def atomic_write(path: str | Path, writer: Callable[[Path], None], force: bool =
     tmp_path = Path(tmp)
     try:
         writer(tmp_path)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp_path, 0o666 & ~umask)  # mkstemp makes 0600; a result file is an ordinary file
         os.replace(tmp_path, p)
     finally:
         if tmp_path.exists():
