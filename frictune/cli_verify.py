@@ -68,6 +68,7 @@ def register(app: click.Group) -> None:
                   help=f"Failure symptoms, from {', '.join(SYMPTOMS)}.")
     @click.option("--max-settling-time", type=float, help="Fail cases settling later [s].")
     @click.option("--max-overshoot", type=float, help="Fail cases with more overshoot [%].")
+    @click.option("--max-final-error", type=float, help="Fail cases ending farther from the target [rad].")
     @click.option("--tau-max", type=float, help="Actuator limit [N m]  [default: GAINS.json's task tau_max, else none]")
     @click.option("--confidence", type=float, default=0.95, show_default=True, help="Level of the failure-rate interval.")
     @click.option("--ci", type=click.Choice(["wilson", "exact"]), default="wilson", show_default=True,
@@ -82,9 +83,9 @@ def register(app: click.Group) -> None:
     @sampling_options
     def verify_cmd(gains_path, inertia, friction_spec, friction_spread, samples, out_path, seed, scheduler, backend,
                    workers, design, inertia_sampling, gain_grid, step_text, horizon, dt, chunk_size, fail_on,
-                   max_settling_time, max_overshoot, tau_max, confidence, ci, max_failure_rate, summary_path,
-                   plot_path, metric, map_path, force, progress, sample_time, encoder_counts, encoder_resolution,
-                   delay, velocity_filter, observer):
+                   max_settling_time, max_overshoot, max_final_error, tau_max, confidence, ci, max_failure_rate,
+                   summary_path, plot_path, metric, map_path, force, progress, sample_time, encoder_counts,
+                   encoder_resolution, delay, velocity_filter, observer):
         """Robustness study of the gains in GAINS.json: Monte Carlo or grid over inertias, friction and steps.
 
         One row per case (its parameters and metrics) goes to --out as each chunk finishes;
@@ -120,7 +121,7 @@ def register(app: click.Group) -> None:
         else:
             friction = load_friction("table1")
         criteria = Criteria(tuple(s.strip() for s in fail_on.split(",") if s.strip()), max_settling_time,
-                            max_overshoot, tau_max if tau_max is not None else task.get("tau_max"))
+                            max_overshoot, tau_max if tau_max is not None else task.get("tau_max"), max_final_error)
         study = Study(scheme, inertia, samples, friction, friction_spread, _step(step_text, task),
                       horizon if horizon is not None else float(task.get("verify_horizon") or 2.0), dt, design,
                       grid, seed, chunk_size, criteria, inertia_sampling, sampling)

@@ -138,6 +138,10 @@ class Criteria:
         Largest acceptable overshoot [%].
     max_torque : float, optional
         Actuator limit [N m]: a larger ``max |tau|`` fails.
+    max_final_error : float, optional
+        Largest acceptable ``|final_error|`` [rad] at the end of the horizon (a tuning
+        spec's ``final_error``; then leave ``stuck`` out of ``symptoms`` to accept a final
+        stick within it).
 
     A non-finite result always fails.
     """
@@ -146,6 +150,7 @@ class Criteria:
     max_settling_time: float | None = None
     max_overshoot: float | None = None
     max_torque: float | None = None
+    max_final_error: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "symptoms", tuple(self.symptoms))
@@ -165,11 +170,14 @@ class Criteria:
             bad |= ~(df["overshoot"].to_numpy(float) <= self.max_overshoot)
         if self.max_torque is not None:
             bad |= ~(df["max_torque"].to_numpy(float) <= self.max_torque)
+        if self.max_final_error is not None:
+            bad |= ~(np.abs(df["final_error"].to_numpy(float)) <= self.max_final_error)
         return bad
 
     def to_dict(self) -> dict[str, Any]:
         return {"symptoms": list(self.symptoms), "max_settling_time": self.max_settling_time,
-                "max_overshoot": self.max_overshoot, "max_torque": self.max_torque}
+                "max_overshoot": self.max_overshoot, "max_torque": self.max_torque,
+                "max_final_error": self.max_final_error}
 
 
 def _inertia_values(inertia: Any) -> tuple[float, ...]:

@@ -329,3 +329,36 @@ def test_cli_verify_outputs_and_exit_codes(tmp_path, capsys):
     assert main(["verify", str(tmp_path / "missing.json"), "--inertia", "0.02", "--out", str(tmp_path / "z.csv")]) == 2
     err = capsys.readouterr().err
     assert err.count("error:") == 3 and "Traceback" not in err
+
+
+def test_cli_takes_inertias_friction_and_tau_max_from_a_tuned_gains_file(tmp_path, capsys):
+    doc = Indri(82.3, 15.0, 52.4, Jhat=0.026).to_dict()
+    doc["task"] = {"inertias": [0.013, 0.026, 0.052], "tau_max": 1.0, "step": 0.5}
+    doc["friction"] = Friction.preset("table1-symmetric").to_dict()
+    gains = tmp_path / "tuned.json"
+    gains.write_text(json.dumps(doc))
+    out = tmp_path / "r.csv"
+    assert main(["verify", str(gains), "--samples", "40", "--chunk-size", "20", "--horizon", "1",
+                 "--backend", "inprocess", "--no-progress", "--out", str(out)]) == 0
+    capsys.readouterr()
+    meta = json.loads((tmp_path / "r.csv.study.json").read_text())
+    assert meta["inertia"] == [0.013, 0.026, 0.052] and meta["step"] == 0.5
+    assert meta["criteria"]["max_torque"] == 1.0 and meta["friction"]["positive"]["Fs"] == 0.5431
+    df = pd.read_csv(out)
+    assert df["J"].between(0.013, 0.052).all() and (df["step"] == 0.5).all()
+    # the actuator limit from the task: every case over 1 N m fails
+    over = df["max_torque"] > 1.0
+    assert over.any() and df.loc[over, "failed"].all()
+
+
+def test_criteria_thresholds():
+    df = pd.DataFrame({"settling_time": [0.3, np.nan, 0.3, 0.3, 0.3], "final_error": [1e-4, 1e-4, 5e-3, 1e-4, np.inf],
+                       "overshoot": [1.0, 1.0, 1.0, 30.0, 1.0], "max_torque": [1.0] * 5,
+                       "stuck": [False, False, True, False, False], "limit_cycle": [False] * 5,
+                       "diverged": [False] * 5, "growing": [False] * 5})
+    assert Criteria().failed(df).tolist() == [False, True, True, False, True]
+    relaxed = Criteria(symptoms=("not_settled",), max_final_error=1e-3, max_overshoot=20.0)
+    assert relaxed.failed(df).tolist() == [False, True, True, True, True]
+    assert Criteria(symptoms=(), max_settling_time=0.2).failed(df).tolist() == [True] * 5
+    with pytest.raises(InputError, match="symptom"):
+        Criteria(symptoms=("wobbly",))

@@ -257,6 +257,7 @@ def tune(
                      **changes})
     pr = TuneProblem(scheme, load_friction(friction), inertia, spec=sp,
                      friction_scales=parse_scale_set(friction_uncertainty), **options)
+    pr.check_reachable()
     say(f"{len(pr.scenarios())} tuning scenarios; building the NLP ({pr.intervals} intervals each)")
     t0 = time.perf_counter()
     nlp = RobustNLP(pr, hessian=hessian)

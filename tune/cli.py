@@ -45,7 +45,7 @@ def _eps(text: str) -> tuple[float, ...]:
 @click.option("--final-error", type=float, default=1e-3, show_default=True, help="Spec: |final error| [rad].")
 @click.option("--overshoot", type=float, default=None, help="Spec: largest overshoot [%].")
 @click.option("--gap-tol", type=float, default=0.15, show_default=True, help="Largest NLP-vs-simulation cost gap.")
-@click.option("--intervals", type=int, default=100, show_default=True, help="Shooting intervals per scenario.")
+@click.option("--intervals", type=int, default=60, show_default=True, help="Shooting intervals per scenario.")
 @click.option("--eps", "eps", default="0.05,0.02,0.01", show_default=True, help="Smoothing homotopy [rad/s].")
 @click.option("--verify-horizon", type=float, default=None, help="Exact verification horizon [s] [default: max(5, 2.5 horizon)].")
 @click.option("--start", default=None, help="Starting gains KEY=VALUE,... [default: linear design].")

@@ -139,10 +139,17 @@ class RobustNLP:
         IPOPT's Hessian approximation.
     max_iter : int
         IPOPT iteration limit per homotopy stage.
+    expand : bool
+        Expand the MX graph to SX (measured: slower to build, ~25 s for 6 scenarios).
+    jit : bool
+        Compile the NLP functions with gcc (measured: iterations ~2x faster, but the
+        compilation costs ~8 s per build, more than a whole solve).
     """
 
-    def __init__(self, problem: TuneProblem, hessian: str = "exact", max_iter: int = 300, expand: bool = False):
+    def __init__(self, problem: TuneProblem, hessian: str = "exact", max_iter: int = 300, expand: bool = False,
+                 jit: bool = False):
         self.expand = expand
+        self.jit = jit
         t0 = time.perf_counter()
         self.problem = problem
         self.hessian = hessian
@@ -306,11 +313,15 @@ class RobustNLP:
             "ipopt.mu_strategy": "adaptive",
             "ipopt.hessian_approximation": self.hessian, "expand": self.expand,
         }
+        if self.jit:  # measured: ~2x faster iterations, but ~8 s of gcc per build (does not pay)
+            opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}})
         self.solver = ca.nlpsol("robust_tuning", "ipopt", nlp, opts)
         warm = dict(opts)
-        warm.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-5,
-                     "ipopt.warm_start_bound_push": 1e-7, "ipopt.warm_start_mult_bound_push": 1e-7,
-                     "ipopt.warm_start_slack_bound_push": 1e-7, "ipopt.mu_strategy": "monotone"})
+        # warm start of the later eps stages (measured: mu_init 1e-5 with a monotone
+        # barrier, or a cold restart, can wander for hundreds of iterations)
+        warm.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-3,
+                     "ipopt.warm_start_bound_push": 1e-5, "ipopt.warm_start_mult_bound_push": 1e-5,
+                     "ipopt.warm_start_slack_bound_push": 1e-5})
         self.warm_solver = ca.nlpsol("robust_tuning_warm", "ipopt", nlp, warm)
         self._outputs = ca.Function("outputs", [w, eps], [cost, track, tau_k, tau_n[last], X])
         # running cost of a trajectory (to initialise the lifted chain)

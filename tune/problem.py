@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from ..errors import InputError
+from ..errors import InputError, VerificationError
 from ..friction import Friction
 from ..schemes import DEFAULT_GAINS, SCHEMES, Indri, Mallon, Plant, Scheme, make_scheme
 
@@ -287,7 +287,7 @@ class TuneProblem:
     stribeck_rule: bool = True
     spec: Spec = field(default_factory=Spec)
     settle_constraint: float = 0.8
-    intervals: int = 100
+    intervals: int = 60
     eps: tuple = (0.05, 0.02, 0.01)
     verify_horizon: float | None = None
     dense_factor: int = 4
@@ -378,6 +378,27 @@ class TuneProblem:
             ok = False
         if not ok:
             raise InputError(msg or f"{name}={val!r} must be a positive number")
+
+    def check_reachable(self) -> None:
+        """Raise :class:`VerificationError` when no gains at all can meet the settling spec.
+
+        A rigorous physical bound, cheap, before any solve: while moving towards the
+        target the acceleration is at most ``(tau_max - Fc_min)/J`` (sliding friction is at
+        least Fc), so covering ``(1 - band) |step|`` from rest takes at least
+        ``sqrt(2 (1 - band) |step| J / (tau_max - Fc_min))``.
+        """
+        f = self.friction
+        fc = min(float(f.positive.Fc), float(f.negative.Fc)) * float(self.friction_scales.min())
+        fc = max(fc - abs(float(f.offset)), 0.0)
+        J = float(self.inertias[-1])
+        d = (1.0 - self.spec.band) * float(self.step)
+        t_min = math.sqrt(2.0 * d * J / (float(self.tau_max) - fc))
+        if t_min > self.spec.settle:
+            raise VerificationError(
+                f"no gains can settle within {self.spec.settle:g} s over this inertia set: at J={J:.4g} even full "
+                f"torque tau_max={self.tau_max:g} N m needs {t_min:.3g} s to cover {d:.3g} rad; narrow --inertia, "
+                f"raise --tau-max or relax --settle"
+            )
 
     # ------------------------------------------------------------------ derived
     @property

@@ -1,0 +1,209 @@
+"""Robust tuning (issue 5): Table 1 plant, inertia set [0.5, 2] x 0.026, both schemes.
+
+Everything is judged by the exact event-driven simulator, never by the NLP itself.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from frictune.cli import main
+from frictune.errors import InputError
+from frictune.friction import TABLE1_J, Friction
+from frictune.schemes import DEFAULT_GAINS, Mallon, load_gains
+from frictune.tune import Spec, TuneProblem, parse_inertia_set, tune, verify
+
+TABLE1 = Friction.preset("table1")
+J_SET = f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:3"
+SPEC = {"indri": 0.5, "mallon": 1.0}  # settling specs [s] (2 % band), |final error| <= 1e-3 rad
+
+
+@pytest.fixture(scope="module")
+def mallon_result():
+    return tune("mallon", TABLE1, J_SET, settle=SPEC["mallon"])
+
+
+@pytest.fixture(scope="module")
+def indri_cli(tmp_path_factory):
+    d = tmp_path_factory.mktemp("indri")
+    out, plot, table = d / "GAINS.json", d / "tune.png", d / "table.csv"
+    rc = main(["tune", "--scheme", "indri", "--friction", "table1", "--inertia", J_SET, "--settle",
+               str(SPEC["indri"]), "--out", str(out), "--plot", str(plot), "--table", str(table), "-q"])
+    return rc, out, plot, table
+
+
+# ---------------------------------------------------------------- input parsing / errors
+def test_parse_inertia_set_forms(tmp_path):
+    assert parse_inertia_set("0.013:0.052:3") == pytest.approx([0.013, 0.026, 0.052])
+    assert parse_inertia_set("0.03,0.02") == pytest.approx([0.02, 0.03])
+    f = tmp_path / "J.txt"
+    f.write_text("# inertias\n0.02\n0.04 # heavy\n")
+    assert parse_inertia_set(str(f)) == pytest.approx([0.02, 0.04])
+    for bad in ("", "0.05:0.01:3", "-0.01,0.02", "0.01:0.02:0", "a,b"):
+        with pytest.raises(InputError):
+            parse_inertia_set(bad)
+
+
+def test_pre_solve_input_errors_exit_2(capsys):
+    base = ["tune", "--scheme", "indri", "--friction", "table1", "-q"]
+    cases = {
+        "static friction": ["--inertia", J_SET, "--tau-max", "0.5"],  # below Fs = 0.5738
+        "empty": ["--inertia", ""],
+        "step of zero": ["--inertia", J_SET, "--step", "0"],
+        "must be > 0": ["--inertia", "-0.01,0.02"],
+    }
+    for words, extra in cases.items():
+        assert main(base + extra) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("error:") and words in err and "Traceback" not in err
+
+
+def test_impossible_inertia_range_exit_3(capsys):
+    # J up to 20 x 0.026: even full torque cannot cover the step within the settling spec
+    rc = main(["tune", "--scheme", "indri", "--friction", "table1", "--inertia", "0.013,0.52", "-q"])
+    err = capsys.readouterr().err
+    assert rc == 3
+    assert "no gains can settle" in err and "J=0.52" in err
+
+
+def test_mallon_observer_rule_vs_bound_is_input_error():
+    with pytest.raises(InputError, match="observer rule"):
+        TuneProblem("mallon", TABLE1, J_SET, bounds={"L": (1.0, 50.0)})
+
+
+# ---------------------------------------------------------------- Indri, through the CLI
+def test_indri_cli_passes_and_writes_readable_gains(indri_cli):
+    rc, out, plot, table = indri_cli
+    assert rc == 0
+    assert plot.stat().st_size > 10_000 and table.read_text().count("\n") >= 1 + 6 * 4
+    doc = json.loads(out.read_text())
+    scheme, doc2 = load_gains(str(out))
+    assert scheme.name == "indri" and doc2["verification"]["passed"] is True
+    assert set(doc["gains"]) == {"Kp", "Kv", "mu"}
+    rows = doc["verification"]["scenarios"]
+    tuning = [r for r in rows if r["grid"] == "tuning"]
+    assert len(tuning) == 6 and len(rows) >= 4 * len(tuning)
+    Js = {r["J"] for r in rows}
+    assert min(Js) == pytest.approx(0.5 * TABLE1_J) and max(Js) == pytest.approx(2 * TABLE1_J)
+    for r in rows:  # each verified scenario meets the spec in the exact simulation
+        assert r["settling_time"] is not None and r["settling_time"] <= SPEC["indri"]
+        assert abs(r["final_error"]) <= 1e-3
+        assert not r["limit_cycle"]
+        assert r["max_torque"] <= doc["task"]["tau_max"] * 1.02
+    # tuned beats the hand design on the same grid (worst case over every verified scenario)
+    comp = {r["design"]: r for r in doc["comparison"]["table"]}
+    assert comp["tuned"]["worst_cost"] < min(r["worst_cost"] for k, r in comp.items() if k != "tuned")
+    assert doc["verification"]["worst_cost"] == pytest.approx(comp["tuned"]["worst_cost"])
+    # the NLP's predicted cost matches the exact simulation within the stated tolerance
+    tol = doc["task"]["spec"]["gap_tol"]
+    assert max(r["cost_gap"] for r in tuning) <= tol
+
+
+def test_indri_gains_simulate_cli(indri_cli, capsys):
+    _, out, _, _ = indri_cli
+    assert main(["simulate", "--gains", str(out), "--friction", "table1"]) == 0
+
+
+def test_indri_hand_set_of_the_lead_violates_tau_max():
+    """Why the Indri comparison uses the hand rule at the torque-limited bandwidth."""
+    pr = TuneProblem("indri", TABLE1, J_SET)
+    ref, label = pr.reference_gains()
+    assert pr.Jhat * DEFAULT_GAINS["indri"]["Kp"] * pr.step > pr.tau_max
+    assert "hand rule" in label and pr.Jhat * ref["Kp"] * pr.step == pytest.approx(pr.tau_max)
+
+
+# ---------------------------------------------------------------- Mallon, through the API
+def test_mallon_tuned_verifies(mallon_result):
+    res = mallon_result
+    assert res.nlp.success, res.nlp.status
+    t = res.verification.table
+    assert res.passed, res.reason
+    assert (t.grid == "dense").sum() >= 4 * 3 * 2 - 6 and len(t) >= 4 * (t.grid == "tuning").sum()
+    assert (t.settling_time <= SPEC["mallon"]).all()
+    assert (t.final_error.abs() <= 1e-3).all() and not t.stuck.any() and not t.limit_cycle.any()
+    assert (t.max_torque <= res.problem.tau_max * 1.02).all()
+    s = str(res)
+    assert "VERDICT: PASSED" in s and "seed" in s
+
+
+def test_mallon_beats_seed_and_seed_fails(mallon_result):
+    comp = mallon_result.comparison
+    tuned, seed = comp.table.iloc[0], comp.table.iloc[1]
+    assert (seed.n1, seed.n2, seed.L) == (0.4, 0.02, 80.0)
+    assert tuned.worst_cost < seed.worst_cost
+    assert not comp.reference.passed  # the seed ends stuck at J = 0.026 (L = 80 below the rule)
+    stuck = comp.reference.table.query("J == @TABLE1_J and grid == 'tuning'")
+    assert stuck.stuck.any()
+
+
+def test_mallon_L_satisfies_observer_rule(mallon_result):
+    L = mallon_result.gains["L"]
+    pr = mallon_result.problem
+    rule = Mallon(1, 1, 1, Jhat=pr.Jhat, bhat=pr.bhat).observer_gain_rule(TABLE1, pr.Jhat)
+    assert rule == pytest.approx((TABLE1.max_slope() - pr.bhat) / pr.Jhat)
+    assert pr.Jhat * L + pr.bhat > TABLE1.max_slope()
+    assert L >= pr.rule_margin * rule * (1 - 1e-9)
+    assert L <= pr.bounds["L"][1] * (1 + 1e-9) <= 1000.0 * (1 + 1e-9)
+
+
+def test_mallon_nlp_prediction_matches_simulation(mallon_result):
+    t = mallon_result.verification.table.query("grid == 'tuning'")
+    tol = mallon_result.problem.spec.gap_tol
+    assert t.cost_gap.notna().all() and (t.cost_gap <= tol).all()
+    assert (t.q_gap < 0.02 * mallon_result.problem.step).all()
+
+
+def test_nlp_gap_beyond_tolerance_is_a_failure(mallon_result):
+    res = mallon_result
+    wrong = dataclasses.replace(res.nlp, cost=res.nlp.cost * 1.5)  # a prediction 50 % off
+    ver = verify(res.problem, res.gains, wrong, dense=False)
+    assert not ver.passed
+    assert all("NLP cost" in f for f in ver.failures)
+
+
+def test_result_dict_is_gains_json(mallon_result):
+    doc = json.loads(json.dumps(mallon_result.to_dict(), default=float))
+    scheme, _ = load_gains(doc)
+    assert scheme.gains() == pytest.approx(mallon_result.gains)
+    assert doc["verification"]["passed"] and len(doc["verification"]["scenarios"]) == len(mallon_result.verification.table)
+
+
+# ---------------------------------------------------------------- failing verification: exit 3
+def test_verification_failure_exit_3_writes_report(tmp_path, capsys):
+    out = tmp_path / "g.json"
+    # a final-error spec no friction-compensated loop meets at rest (it sticks a few 1e-4 off)
+    rc = main(["tune", "--scheme", "indri", "--friction", "table1", "--inertia", J_SET, "--final-error", "1e-6",
+               "--no-compare", "--out", str(out), "-q"])
+    text = capsys.readouterr().out
+    assert rc == 3
+    assert "VERDICT: FAILED" in text and "stuck" in text
+    doc = json.loads(out.read_text())
+    assert doc["passed"] is False and doc["verification"]["passed"] is False
+
+
+def test_existing_output_is_not_overwritten(tmp_path, capsys):
+    out = tmp_path / "g.json"
+    out.write_text("{}")
+    assert main(["tune", "--scheme", "indri", "--friction", "table1", "--inertia", J_SET, "--out", str(out), "-q"]) == 2
+    assert out.read_text() == "{}" and "exists" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- slow
+@pytest.mark.slow
+@pytest.mark.parametrize("scheme", ["indri", "mallon"])
+def test_five_inertias_with_friction_uncertainty(scheme):
+    res = tune(scheme, TABLE1, f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:5", settle=SPEC[scheme], friction_uncertainty="10%")
+    assert res.passed, res.reason
+    assert res.comparison.table.worst_cost.iloc[0] < res.comparison.table.worst_cost.iloc[1]
+
+
+@pytest.mark.slow
+def test_mallon_settle_05_is_infeasible_and_says_so():
+    res = tune("mallon", TABLE1, J_SET, settle=0.5, compare=False)
+    assert not res.passed
+    assert "Infeasible" in res.nlp.status or not res.verification.passed
+    assert "settl" in res.reason
