@@ -74,7 +74,7 @@ def run_demo(out_dir: str | Path = "frictune-demo", force: bool = False, echo: C
     verdicts = {}
     for i, name in enumerate(schemes):
         echo(f"[{2 + i}/{1 + len(schemes)}] tuning {name} over J = {', '.join(f'{j:.4g}' for j in DEMO_INERTIAS)} ...")
-        res = tune(scheme=name, friction=friction, inertias=DEMO_INERTIAS, jhat=TABLE1_J, progress=False)
+        res = tune(name, friction, list(DEMO_INERTIAS), Jhat=TABLE1_J, progress=None)
         write_json(out / f"gains_{name}.json", res.to_dict(), force)
         atomic_write(out / f"verification_{name}.csv", lambda p: res.verification.table.to_csv(p, index=False), force)
         atomic_write(out / f"responses_{name}.png", lambda p: res.plot(p), force)
