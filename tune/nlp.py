@@ -309,20 +309,27 @@ class RobustNLP:
         nlp = {"x": w, "f": obj, "g": ca.vertcat(*g), "p": ca.vertcat(eps, cref)}
         opts = {
             "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-            "ipopt.max_iter": self.max_iter, "ipopt.tol": 1e-8, "ipopt.acceptable_tol": 1e-5,
+            "ipopt.max_iter": self.max_iter, "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
             "ipopt.mu_strategy": "adaptive",
             "ipopt.hessian_approximation": self.hessian, "expand": self.expand,
         }
         if self.jit:  # measured: ~2x faster iterations, but ~8 s of gcc per build (does not pay)
             opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}})
         self.solver = ca.nlpsol("robust_tuning", "ipopt", nlp, opts)
-        warm = dict(opts)
-        # warm start of the later eps stages (measured: mu_init 1e-5 with a monotone
-        # barrier, or a cold restart, can wander for hundreds of iterations)
-        warm.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-3,
-                     "ipopt.warm_start_bound_push": 1e-5, "ipopt.warm_start_mult_bound_push": 1e-5,
-                     "ipopt.warm_start_slack_bound_push": 1e-5})
-        self.warm_solver = ca.nlpsol("robust_tuning_warm", "ipopt", nlp, warm)
+        # Warm starts of the later eps stages. Measured on Table 1: a monotone barrier from
+        # mu = 1e-5 converges in ~10-30 iterations for most problems but sometimes wanders
+        # for hundreds; an adaptive barrier from mu = 1e-3 is the reverse. So the first is
+        # tried with a short iteration budget and the second takes over from the same
+        # warm point when it does not converge.
+        push = {"ipopt.warm_start_init_point": "yes"}
+        tight = dict(opts, **push, **{"ipopt.mu_init": 1e-5, "ipopt.mu_strategy": "monotone",
+                                      "ipopt.warm_start_bound_push": 1e-7, "ipopt.warm_start_mult_bound_push": 1e-7,
+                                      "ipopt.warm_start_slack_bound_push": 1e-7, "ipopt.max_iter": 40})
+        loose = dict(opts, **push, **{"ipopt.mu_init": 1e-3, "ipopt.warm_start_bound_push": 1e-5,
+                                      "ipopt.warm_start_mult_bound_push": 1e-5,
+                                      "ipopt.warm_start_slack_bound_push": 1e-5})
+        self.warm_solvers = [ca.nlpsol("robust_tuning_warm", "ipopt", nlp, tight),
+                             ca.nlpsol("robust_tuning_warm2", "ipopt", nlp, loose)]
         self._outputs = ca.Function("outputs", [w, eps], [cost, track, tau_k, tau_n[last], X])
         # running cost of a trajectory (to initialise the lifted chain)
         inc = ca.reshape(dtrack + pr.effort * deff, N, S)
@@ -422,11 +429,14 @@ class RobustNLP:
             args = dict(x0=w0, lbx=self._lbw, ubx=self._ubw, lbg=self._lbg, ubg=self._ubg, p=[eps, cref])
             if lam_x is not None:
                 args.update(lam_x0=lam_x, lam_g0=lam_g)
-            solver = self.solver if lam_x is None else self.warm_solver
-            sol = solver(**args)
-            st = solver.stats()
-            status, success = st["return_status"], bool(st["success"])
-            n_it = int(st.get("iter_count", 0))
+            n_it = 0
+            for solver in ([self.solver] if lam_x is None else self.warm_solvers):
+                sol = solver(**args)
+                st = solver.stats()
+                status, success = st["return_status"], bool(st["success"])
+                n_it += int(st.get("iter_count", 0))
+                if success:
+                    break
             iters += n_it
             w0 = np.asarray(sol["x"]).ravel()
             lam_x, lam_g = sol["lam_x"], sol["lam_g"]

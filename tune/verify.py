@@ -85,7 +85,7 @@ class Verification:
     label: str = ""
 
     def to_dict(self) -> dict:
-        rows = self.table.drop(columns=[c for c in ("reason",) if c not in self.table]).to_dict(orient="records")
+        rows = self.table.to_dict(orient="records")
         return {"passed": self.passed, "worst_cost": self.worst_cost, "failures": self.failures, "scenarios": rows}
 
     def summary(self) -> str:
