@@ -82,7 +82,8 @@ def simulate_batch(
     check_task(horizon, dt, qr, q0)
     sch = scheme.for_plant(plant)
     f = plant.friction
-    params = [plant.J, qr, q0, f.offset, f.positive.Fs, f.negative.Fs, *sch.gains().values()]
+    params = [plant.J, qr, q0, f.offset, f.positive.Fs, f.negative.Fs, *sch.gains().values(),
+              *(v for v in sch._model_params().values() if v is not None)]
     n = max(np.size(p) for p in params)
 
     def full(x):
