@@ -18,8 +18,12 @@ from .errors import InputError
 from .friction import TABLE1_J
 from .outputs import atomic_write, write_json, write_text
 
-#: Inertia set of the demo: the seed's J = 0.026 with a payload range of 0.5x to 2x.
-DEMO_INERTIAS = TABLE1_J * np.array([0.5, 0.75, 1.0, 1.5, 2.0])
+#: Inertia set of the demo: the seed's J = 0.026 with a payload range of 0.5x to 2x
+#: (three tuning scenarios; verification adds a 4x denser grid and both step directions).
+DEMO_INERTIAS = TABLE1_J * np.array([0.5, 1.0, 2.0])
+#: Settling-time spec [s] per scheme: Mallon's scheme sees only q and cannot meet 0.5 s
+#: under the torque limit over this range (the tuning reports it infeasible).
+DEMO_SETTLE = {"indri": 0.5, "mallon": 1.0}
 
 FILES = ("friction.json", "identification.txt", "identification.png", "report.md")
 
@@ -74,7 +78,7 @@ def run_demo(out_dir: str | Path = "frictune-demo", force: bool = False, echo: C
     verdicts = {}
     for i, name in enumerate(schemes):
         echo(f"[{2 + i}/{1 + len(schemes)}] tuning {name} over J = {', '.join(f'{j:.4g}' for j in DEMO_INERTIAS)} ...")
-        res = tune(name, friction, list(DEMO_INERTIAS), Jhat=TABLE1_J, progress=None)
+        res = tune(name, friction, list(DEMO_INERTIAS), settle=DEMO_SETTLE[name], Jhat=TABLE1_J)
         write_json(out / f"gains_{name}.json", res.to_dict(), force)
         atomic_write(out / f"verification_{name}.csv", lambda p: res.verification.table.to_csv(p, index=False), force)
         atomic_write(out / f"responses_{name}.png", lambda p: res.plot(p), force)
