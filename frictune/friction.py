@@ -91,18 +91,29 @@ def smooth_abs(v, eps):
     return v * smooth_sign(v, eps)
 
 
-def _check_number(name: str, value: Any, *, positive: bool = False, where: str = "") -> Any:
-    if _is_symbolic(value):
+def check_number(label: str, value: Any, *, positive: bool = False, nonnegative: bool = False) -> Any:
+    """Validate a number (or array of numbers): finite, and > 0 or >= 0 if asked.
+
+    Symbols and ``None`` pass unchanged (an NLP's bounds handle them). ``label`` names
+    the quantity in the one-line error, e.g. ``"gain Kp"``.
+    """
+    if value is None or _is_symbolic(value):
         return value
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise InputError(f"friction parameter {where}{name}={value!r} is not a number") from None
+        raise InputError(f"{label}={value!r} is not a number") from None
     if not np.all(np.isfinite(arr)):
-        raise InputError(f"friction parameter {where}{name}={value!r} must be finite (got NaN or inf)")
+        raise InputError(f"{label}={value!r} must be finite (got NaN or inf)")
     if positive and not np.all(arr > 0):
-        raise InputError(f"friction parameter {where}{name}={value!r} must be > 0")
+        raise InputError(f"{label}={value!r} must be > 0")
+    if nonnegative and not np.all(arr >= 0):
+        raise InputError(f"{label}={value!r} must be >= 0")
     return float(arr) if arr.ndim == 0 else arr
+
+
+def _check_number(name: str, value: Any, *, positive: bool = False, where: str = "") -> Any:
+    return check_number(f"friction parameter {where}{name}", value, positive=positive)
 
 
 @dataclass(frozen=True)
@@ -357,12 +368,9 @@ class Friction:
         """Read a model from a JSON string or file."""
         p = Path(text_or_path) if not str(text_or_path).lstrip().startswith("{") else None
         if p is not None:
-            if not p.is_file():
-                raise InputError(f"{p}: friction file not found (give a JSON file or a preset: {', '.join(PRESETS)})")
-            try:
-                d = json.loads(p.read_text())
-            except json.JSONDecodeError as exc:
-                raise InputError(f"{p}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+            from .outputs import read_json
+
+            d = read_json(p, "friction file", f"give a JSON file or a preset: {', '.join(PRESETS)}")
             try:
                 return cls.from_dict(d)
             except InputError as exc:

@@ -69,3 +69,16 @@ def to_jsonable(obj: Any) -> Any:
 
 def write_json(path: str | Path, data: Any, force: bool = False) -> Path:
     return write_text(path, json.dumps(to_jsonable(data), indent=2) + "\n", force)
+
+
+def read_json(path: str | Path, what: str, hint: str) -> Any:
+    """Load a JSON input file; one-line errors naming the file (``what``: e.g. "gains file")."""
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"{p}: {what} not found ({hint})")
+    try:
+        return json.loads(p.read_text())
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{p}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{p}: not a text (JSON) file") from None

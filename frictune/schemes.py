@@ -33,24 +33,13 @@ from typing import Any, ClassVar
 import numpy as np
 
 from .errors import InputError
-from .friction import TABLE1_B_OBSERVER, TABLE1_J, Friction, _is_symbolic
+from .friction import TABLE1_B_OBSERVER, TABLE1_J, Friction, check_number
 
 __all__ = ["Plant", "Indri", "Mallon", "Scheme", "make_scheme", "parse_gains", "SCHEMES", "DEFAULT_GAINS", "table1_plant", "load_gains"]
 
 
 def _positive(name: str, value: Any, allow_zero: bool = False) -> Any:
-    if value is None or _is_symbolic(value):
-        return value
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"{name}={value!r} is not a number") from None
-    if not np.all(np.isfinite(arr)):
-        raise InputError(f"{name}={value!r} must be finite (got NaN or inf)")
-    ok = arr >= 0 if allow_zero else arr > 0
-    if not np.all(ok):
-        raise InputError(f"{name}={value!r} must be {'>= 0' if allow_zero else '> 0'}")
-    return float(arr) if arr.ndim == 0 else arr
+    return check_number(name, value, positive=not allow_zero, nonnegative=allow_zero)
 
 
 @dataclass(frozen=True)
@@ -335,19 +324,12 @@ def load_gains(spec: "str | dict") -> tuple[Scheme, dict]:
     (Scheme, dict)
         The scheme with its gains, and the whole document.
     """
-    import json
-    from pathlib import Path
+    from .outputs import read_json
 
     if isinstance(spec, dict):
         doc = spec
     else:
-        p = Path(spec)
-        if not p.is_file():
-            raise InputError(f"{p}: gains file not found (write one with 'frictune tune --out {p}')")
-        try:
-            doc = json.loads(p.read_text())
-        except json.JSONDecodeError as exc:
-            raise InputError(f"{p}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+        doc = read_json(spec, "gains file", f"write one with 'frictune tune --out {spec}'")
     name = str(spec) if not isinstance(spec, dict) else "gains"
     if not isinstance(doc, dict) or "scheme" not in doc or "gains" not in doc:
         raise InputError(f"{name}: a gains file needs 'scheme' and 'gains' (as written by 'frictune tune')")

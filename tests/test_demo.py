@@ -1,0 +1,29 @@
+"""`frictune demo`: the README's first command runs the whole pipeline on shipped data."""
+
+import json
+
+from frictune.cli import main
+from frictune.friction import load_friction
+from frictune.schemes import load_gains
+
+
+def test_demo_pipeline_writes_verified_outputs(tmp_path, capsys):
+    out = tmp_path / "demo"
+    code = main(["demo", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert code == 0, text[-2000:]
+    names = {p.name for p in out.iterdir()}
+    for scheme in ("mallon", "indri"):
+        assert {f"gains_{scheme}.json", f"verification_{scheme}.csv", f"responses_{scheme}.png"} <= names
+        sch, doc = load_gains(str(out / f"gains_{scheme}.json"))
+        assert sch.name == scheme and doc["verification"]["passed"] is True
+    f = load_friction(str(out / "friction.json"))
+    # identified from data generated from Table 1: close to it (the fit's own intervals are
+    # tested in test_identify_static; here only that the demo used the fit)
+    assert abs(f.positive.Fs - 0.5738) < 0.03 and abs(f.negative.Fc - 0.3880) < 0.02
+    assert "Verdict" in (out / "report.md").read_text()
+    # a second run keeps the first run's files
+    before = (out / "friction.json").read_text()
+    assert main(["demo", "--out", str(out)]) == 2
+    assert "--force" in capsys.readouterr().err and (out / "friction.json").read_text() == before
+    json.loads(before)
