@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -417,7 +417,3 @@ def load_friction(spec: "str | Path | Friction | dict") -> Friction:
     if str(spec) in PRESETS:
         return Friction.preset(str(spec))
     return Friction.from_json(spec)
-
-
-def side_fields() -> tuple[str, ...]:
-    return tuple(f.name for f in fields(StribeckSide))

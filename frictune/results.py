@@ -9,27 +9,9 @@ import numpy as np
 import pandas as pd
 
 from .metrics import METRIC_NAMES, Metrics, metrics_of, step_metrics
+from .plotting import finish, stacked
 
 __all__ = ["SimulationResult", "BatchResult"]
-
-
-def _figure(nrows: int = 2):
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(nrows, 1, sharex=True, figsize=(8, 2.6 * nrows), constrained_layout=True)
-    return fig, axes
-
-
-def _finish(fig, path):
-    if path is not None:
-        fig.savefig(path, dpi=120)
-        import matplotlib.pyplot as plt
-
-        plt.close(fig)
-    return fig
 
 
 @dataclass
@@ -79,7 +61,7 @@ class SimulationResult:
 
     def plot(self, path=None, title: str | None = None):
         """Position, velocity and torque against time; saved to ``path`` when given."""
-        fig, ax = _figure(3)
+        fig, ax = stacked(3, path)
         ax[0].plot(self.t, self.q, label="q")
         ax[0].axhline(self.qr, color="k", lw=0.8, ls="--", label="q_r")
         ax[0].set_ylabel("q [rad]")
@@ -93,7 +75,7 @@ class SimulationResult:
         ax[2].set_ylabel("tau [N m]")
         ax[2].set_xlabel("t [s]")
         fig.suptitle(title or self.info.get("label", ""))
-        return _finish(fig, path)
+        return finish(fig, path)
 
     def to_dict(self, trajectory: bool = False, **metric_kw: Any) -> dict:
         d = {"info": self.info, "qr": self.qr, "q0": self.q0, "metrics": self.metrics(**metric_kw).to_dict(),
@@ -153,7 +135,7 @@ class BatchResult:
 
     def plot(self, path=None, label: str = "J", title: str | None = None, max_lines: int = 40):
         """Error and torque of every scenario (up to ``max_lines``)."""
-        fig, ax = _figure(2)
+        fig, ax = stacked(2, path)
         idx = np.linspace(0, len(self) - 1, min(len(self), max_lines)).round().astype(int)
         for i in np.unique(idx):
             lab = f"{label}={self.scenarios[label].iloc[i]:.4g}" if label in self.scenarios else None
@@ -165,4 +147,4 @@ class BatchResult:
         if len(np.unique(idx)) <= 12 and label in self.scenarios:
             ax[0].legend(fontsize=7, ncol=2)
         fig.suptitle(title or self.info.get("label", ""))
-        return _finish(fig, path)
+        return finish(fig, path)

@@ -51,7 +51,7 @@ from .errors import InputError
 from .friction import Friction
 from .metrics import METRIC_NAMES
 from .outputs import atomic_write, to_jsonable, write_json
-from .results import _figure, _finish
+from .plotting import finish, stacked
 from .sampling import Sampling
 from .schemes import Mallon, Plant, Scheme, load_gains
 
@@ -699,7 +699,7 @@ class StudyResult:
         if metric not in self.table:
             raise InputError(f"no metric '{metric}' (use one of {', '.join(METRIC_NAMES)})")
         df = self.table
-        fig, ax = _figure(2)
+        fig, ax = stacked(2, path)
         ok, bad = df[~df["failed"]], df[df["failed"]]
         y = (lambda d: d[metric].abs()) if metric == "final_error" else (lambda d: d[metric])
         ax[0].plot(ok[x], y(ok), ".", ms=3, alpha=0.6, label=f"passed ({len(ok)})")
@@ -716,7 +716,7 @@ class StudyResult:
         ax[1].set_ylabel("failure rate (95 % CI)")
         ax[1].set_xlabel(f"{x} [kg m^2/rad]" if x == "J" else x)
         fig.suptitle(title or (str(self.study.scheme) if self.study is not None else metric))
-        return _finish(fig, path)
+        return finish(fig, path)
 
     def plot_map(self, x: str, y: str, path=None, title: str | None = None, log: bool = True):
         """Stability map: failure rate over a grid of two gains (or any two grid columns)."""
@@ -724,7 +724,7 @@ class StudyResult:
             if c not in self.table:
                 raise InputError(f"no column '{c}' in the results")
         rate = self.table.pivot_table(index=y, columns=x, values="failed", aggfunc="mean")
-        fig, ax = _figure(1)
+        fig, ax = stacked(1, path)
         fig.set_size_inches(7, 4.5)
         xs, ys = rate.columns.to_numpy(float), rate.index.to_numpy(float)
         m = ax.pcolormesh(xs, ys, rate.to_numpy(float), shading="nearest", cmap="RdYlGn_r", vmin=0, vmax=1)
@@ -736,7 +736,7 @@ class StudyResult:
         ax.set_ylabel(y)
         n = int(self.table.groupby([x, y]).size().min())
         ax.set_title(title or f"failure rate over {x} and {y} ({n}+ cases per cell)")
-        return _finish(fig, path)
+        return finish(fig, path)
 
 
 def summary_dict(result: StudyResult, confidence: float = 0.95, method: str = "wilson") -> dict[str, Any]:

@@ -22,3 +22,5 @@ __all__ = [
 # --- dynamic identification (identify/dynamic.py, identify/timeseries.py) ---------------
 from .dynamic import DynamicFit, DynamicProblem, fit_dynamic  # noqa: E402
 from .timeseries import TimeSeries, emps_record, read_timeseries  # noqa: E402
+
+__all__ += ["fit_dynamic", "DynamicFit", "DynamicProblem", "TimeSeries", "read_timeseries", "emps_record"]

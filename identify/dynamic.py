@@ -655,13 +655,9 @@ class DynamicFit:
         validation : dict or None
             A :meth:`validate` result to draw as well.
         """
-        import matplotlib
+        from frictune.plotting import finish, subplots
 
-        if path is not None:
-            matplotlib.use("Agg", force=False)
-        import matplotlib.pyplot as plt
-
-        fig, ax = plt.subplots(3, 1, figsize=(9, 9), constrained_layout=True)
+        fig, ax = subplots(3, 1, path=path, figsize=(9, 9), constrained_layout=True)
         for tr in self.trajectories:
             ax[0].plot(tr["t"], tr["q"], "k-", lw=1.2, label=f"measured ({tr['name']})")
             ax[0].plot(tr["t"], tr["q_sim"], "r--", lw=1, label="multiple-shooting fit")
@@ -686,11 +682,8 @@ class DynamicFit:
             a.grid(True, alpha=0.3)
             a.legend(loc="best", fontsize=8)
         ax[0].set_title(f"J = {self.J:.5g}")
-        if path is not None:
-            fig.savefig(path)
-            plt.close(fig)
-            return None
-        return fig
+        finish(fig, path, dpi=None)
+        return None if path is not None else fig
 
 
 # --------------------------------------------------------------------------- entry point

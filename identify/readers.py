@@ -508,10 +508,9 @@ def read_emps(path: str | Path | None = None, *, cutoff_hz: float = 20.0, **kwar
     from scipy.signal import butter, filtfilt
 
     if path is None:
-        path = Path(__file__).resolve().parent.parent / "data" / "emps" / "DATA_EMPS.mat"
-        if not path.is_file():  # installed (non-editable) layout
-            from importlib.resources import files
-            path = Path(str(files("frictune.data") / "emps" / "DATA_EMPS.mat"))
+        from frictune.data import path as shipped
+
+        path = shipped("emps/DATA_EMPS.mat")
     try:
         d = loadmat(str(path))
         t, q = d["t"].ravel(), d["qm"].ravel()

@@ -9,18 +9,14 @@ import numpy as np
 
 def plot_fit(fit, path: str | Path | None = None):
     """Draw a :class:`~frictune.identify.static.StaticFit`; see :meth:`StaticFit.plot`."""
-    import matplotlib
-
-    if path is not None:
-        matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
+    from frictune.plotting import finish, subplots
 
     d = fit.data
     u = fit.units
     v, tau = d.velocity, d.torque
     res = fit.solutions["asymmetric"].residuals
     err = d.scatter if d.scatter is not None and np.any(d.scatter > 0) else None
-    fig, axes = plt.subplots(2, 2, figsize=(11, 7), sharex="col", gridspec_kw={"height_ratios": [3, 1]})
+    fig, axes = subplots(2, 2, path=path, figsize=(11, 7), sharex="col", gridspec_kw={"height_ratios": [3, 1]})
     (ax, axl), (axr, axlr) = axes
     colors = {1: "tab:blue", -1: "tab:red"}
     vmax = np.max(np.abs(v))
@@ -66,7 +62,4 @@ def plot_fit(fit, path: str | Path | None = None):
     fig.suptitle(f"{fit.spec.kind} fit of {d.n} points; RMSE q'>0 {fit.columns['positive'].rmse:.3g}, "
                  f"q'<0 {fit.columns['negative'].rmse:.3g} {u['Fs']}", fontsize=10)
     fig.tight_layout()
-    if path is not None:
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
-    return fig
+    return finish(fig, path)

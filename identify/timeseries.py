@@ -21,7 +21,6 @@ file, the column and what to do:
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from importlib import resources
 from pathlib import Path
 from typing import Sequence
 
@@ -335,7 +334,6 @@ def emps_record(which: str = "estimation") -> TimeSeries:
     files = {"estimation": "DATA_EMPS.mat", "validation": "DATA_EMPS_PULSES.mat"}
     if which not in files:
         raise InputError(f"unknown EMPS record '{which}': use 'estimation' or 'validation'")
-    ref = resources.files("frictune.data").joinpath("emps", files[which])
-    with resources.as_file(ref) as p:
-        rec = _emps(_load_mat(p), f"EMPS/{files[which]}")
-    return rec
+    from frictune.data import path as shipped
+
+    return _emps(_load_mat(shipped(f"emps/{files[which]}")), f"EMPS/{files[which]}")

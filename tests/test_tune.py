@@ -8,14 +8,13 @@ from __future__ import annotations
 import dataclasses
 import json
 
-import numpy as np
 import pytest
 
 from frictune.cli import main
 from frictune.errors import InputError
 from frictune.friction import TABLE1_J, Friction
 from frictune.schemes import DEFAULT_GAINS, Mallon, load_gains
-from frictune.tune import Spec, TuneProblem, parse_inertia_set, tune, verify
+from frictune.tune import TuneProblem, parse_inertia_set, tune, verify
 
 TABLE1 = Friction.preset("table1")
 J_SET = f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:3"

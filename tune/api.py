@@ -115,9 +115,9 @@ class TuneResult:
     def plot(self, path=None):
         """Exact responses (error) and torques of every verified scenario; the NLP's
         prediction dashed on the tuning scenarios. Saved to ``path`` when given."""
-        from ..results import _figure, _finish
+        from ..plotting import finish, stacked
 
-        fig, ax = _figure(2)
+        fig, ax = stacked(2, path)
         ver, pr = self.verification, self.problem
         Js = ver.table.J.to_numpy()
         lo, hi = np.log(Js.min()), np.log(Js.max())
@@ -144,7 +144,7 @@ class TuneResult:
         ax[1].set_ylabel("tau [N m]")
         ax[1].set_xlabel("t [s]  (colour: J, light = large; dashed: NLP prediction)")
         fig.suptitle(f"{self.scheme}: {'PASSED' if self.passed else 'FAILED'} on {len(ver.table)} scenarios")
-        return _finish(fig, path)
+        return finish(fig, path)
 
     def __str__(self) -> str:
         pr = self.problem

@@ -263,7 +263,6 @@ class RobustNLP:
         fmap = self.step.map(M)
         res, tau_k, tau_1, tau_n, dtrack, deff = fmap(Xk, K, X, theta, P)
         track = ca.sum1(ca.reshape(dtrack, N, S)).T
-        effort = ca.sum1(ca.reshape(deff, N, S)).T
         # running cost as a lifted chain: keeps every constraint row local (sparse Jacobian)
         Ck = ca.horzcat(*[ca.horzcat(0, C[:, s * N: s * N + N - 1]) for s in range(S)])
         last = [s * N + N - 1 for s in range(S)]

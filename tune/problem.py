@@ -21,7 +21,7 @@ import pandas as pd
 
 from ..errors import InputError, VerificationError
 from ..friction import Friction
-from ..schemes import DEFAULT_GAINS, SCHEMES, Indri, Mallon, Plant, Scheme, make_scheme
+from ..schemes import DEFAULT_GAINS, SCHEMES, Indri, Mallon, Plant, Scheme
 
 __all__ = [
     "parse_inertia_set",
