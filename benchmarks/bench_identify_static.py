@@ -1,22 +1,31 @@
-"""Benchmark: the CasADi/IPOPT static fit against scipy.optimize.least_squares.
+"""Benchmark: the CasADi static fit against scipy.optimize.least_squares.
 
 Same model (asymmetric Stribeck, beta = 1), same data (Table 1 + 1 % noise, seeded), same
-data-derived starting points (frictune's profile starts), 10 to 10,000 points.
+data-derived starting points (frictune's profile starts), 10 to 10,000 points. The CasADi
+path is ``static._solve``: MX model, exact Hessian and Jacobian by CasADi, bounded Newton
+steps with DAQP box QPs (IPOPT only as a fallback), covariance included.
 
-* ``casadi cold``: first fit of this size in the process, *including* the NLP set-up
-  (symbolic model, exact Hessian, IPOPT instance; the solver is then cached per size);
-* ``casadi warm``: a later fit of the same size (new data, cached solver);
+* ``casadi cold``: first fit of this size in the process with every cached CasADi function
+  cleared, so *including* the set-up (symbolic model, exact Hessian, Jacobian, QP solver);
+  the functions are then cached per model and size. Plugins (DAQP, IPOPT) are loaded by then;
+* ``casadi warm``: a later fit of the same size (new data, cached functions);
 * ``scipy``: ``least_squares`` (trust-region reflective, bounds, finite-difference
   Jacobian: what a user would write) from the same starts; nothing to set up;
 * ``scipy grid``: scipy from 8 naive starts (vs on a log grid), for the optimum only;
 * ``fit_static``: the whole API call (both fits, covariances, table), cold.
 
-    python benchmarks/bench_identify_static.py [--repeat 3] [--sizes 10 100 1000]
+Below the table, the very first call in a fresh process (after the imports, so CasADi's
+plugin loading and scipy's lazy first-call work are counted) at ``--first-size`` points.
+The target compares ``casadi cold`` with ``scipy``: best of ``--repeat`` each.
+
+    python benchmarks/bench_identify_static.py [--repeat 3] [--sizes 10 100 1000] [--first-size 1000]
 """
 
 from __future__ import annotations
 
 import argparse
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -49,7 +58,7 @@ def scipy_fit(v, tau, starts):
 
 def casadi_fit(v, tau, starts, cold):
     if cold:
-        st._problem.cache_clear()
+        st._clear_caches()
     t0 = time.perf_counter()
     sol = st._solve(SPEC, v, tau, starts)
     return sol.cost, time.perf_counter() - t0
@@ -61,15 +70,37 @@ def grid_starts(v, tau):
             for vs in np.geomspace(np.min(np.abs(v)), np.max(np.abs(v)), 8)]
 
 
+def data(n):
+    return make(seed=n, noise_std=NOISE_STD, speeds=np.geomspace(0.01, 3.0, n // 2))
+
+
+def first_call(which: str, n: int) -> None:
+    """Time one fit, the first of the process (run in a fresh interpreter by ``main``)."""
+    v, tau = data(n)
+    starts = st._starts(SPEC, v, tau)
+    cost, t = casadi_fit(v, tau, starts, False) if which == "casadi" else scipy_fit(v, tau, starts)
+    print(f"{t:.6f} {cost:.16e}")
+
+
+def fresh(which: str, n: int) -> tuple[float, float]:
+    out = subprocess.run([sys.executable, __file__, "--first", which, "--sizes", str(n)], capture_output=True,
+                         text=True, check=True).stdout.split()
+    return float(out[0]), float(out[1])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3, help="best of N timings")
     ap.add_argument("--sizes", type=int, nargs="*", default=[10, 30, 100, 300, 1000, 3000, 10000])
+    ap.add_argument("--first-size", type=int, default=1000, help="size for the first-call-in-process timing (0: skip)")
+    ap.add_argument("--first", choices=("casadi", "scipy"), help=argparse.SUPPRESS)  # internal: one first call
     args = ap.parse_args()
+    if args.first:
+        return first_call(args.first, args.sizes[0])
     print(f"{'n':>6} {'starts':>6} | {'casadi cold':>11} {'warm':>8} | {'scipy':>8} | {'scipy/cold':>10} "
           f"{'scipy/warm':>10} | {'cost casadi':>13} {'rel to scipy':>12} {'rel to grid':>12} | {'fit_static':>10}")
     for n in args.sizes:
-        v, tau = make(seed=n, noise_std=NOISE_STD, speeds=np.geomspace(0.01, 3.0, n // 2))
+        v, tau = data(n)
         starts = st._starts(SPEC, v, tau)
         cold = min((casadi_fit(v, tau, starts, True) for _ in range(args.repeat)), key=lambda t: t[1])
         v2, tau2 = make(seed=n + 1, noise_std=NOISE_STD, speeds=np.geomspace(0.01, 3.0, n // 2))
@@ -78,7 +109,7 @@ def main() -> None:
                    key=lambda t: t[1])
         sp = min((scipy_fit(v, tau, starts) for _ in range(args.repeat)), key=lambda t: t[1])
         grid = scipy_fit(v, tau, grid_starts(v, tau))
-        st._problem.cache_clear()
+        st._clear_caches()
         t0 = time.perf_counter()
         fit_static(StaticData(v, tau))
         t_api = time.perf_counter() - t0
@@ -86,6 +117,12 @@ def main() -> None:
               f"{sp[1] / warm[1]:>10.2f} | {cold[0]:>13.7e} {(cold[0] - sp[0]) / sp[0]:>+12.1e} "
               f"{(cold[0] - grid[0]) / grid[0]:>+12.1e} | {t_api:>10.4f}")
     print("times in s; ratio > 1: CasADi faster; rel < 0: CasADi's optimum lower (better), ~1e-15 is round-off")
+    if args.first_size:
+        n = args.first_size
+        ca_t, ca_c = min((fresh("casadi", n) for _ in range(args.repeat)), key=lambda t: t[0])
+        sp_t, sp_c = min((fresh("scipy", n) for _ in range(args.repeat)), key=lambda t: t[0])
+        print(f"first call in a fresh process, n = {n} (best of {args.repeat} processes): casadi {ca_t:.4f} s, "
+              f"scipy {sp_t:.4f} s, scipy/casadi {sp_t / ca_t:.2f}, cost rel to scipy {(ca_c - sp_c) / sp_c:+.1e}")
 
 
 if __name__ == "__main__":

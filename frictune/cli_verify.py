@@ -110,6 +110,11 @@ def register(app: click.Group) -> None:
             raise InputError("--map-plot needs exactly two --gain-grid gains")
         scheme, doc = load_gains(gains_path)
         task = doc.get("task") if isinstance(doc.get("task"), dict) else {}
+        tuned_for = task.get("sampling") if isinstance(task.get("sampling"), dict) else None
+        if sampling is None and tuned_for:
+            click.echo(f"note: {gains_path} was tuned for a drive sampling every {1e3 * tuned_for['Ts']:g} ms; this "
+                       f"run verifies the continuous loop (give --sample-time {tuned_for['Ts']:g} for the drive's)",
+                       err=True)
         if inertia is None:
             if not task.get("inertias"):
                 raise InputError(f"{gains_path} has no tuning inertia set: give --inertia lo:hi:n")

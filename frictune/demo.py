@@ -1,8 +1,11 @@
 """The whole pipeline on shipped data: identify -> tune over an inertia set -> verify.
 
-Writes into one folder: the identified friction (JSON, table, Fig. 6-style plot), for each
-scheme the tuned gains (JSON), the per-scenario verification (CSV), the responses (PNG),
-the comparison with the seed's/hand gains, and ``report.md`` summarising it all.
+The gains are tuned for a drive that runs the controller at 1 kHz on a 16-bit encoder
+(:data:`DEMO_SAMPLING`) and verified both in continuous time and in that sampled,
+quantised loop. Writes into one folder: the identified friction (JSON, table, Fig. 6-style
+plot), for each scheme the tuned gains (JSON), the per-scenario verification, continuous
+and sampled side by side (CSV), the responses (PNG), the comparison with the seed's/hand
+gains, and ``report.md`` summarising it all.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from . import data as shipped
 from .errors import InputError
 from .friction import TABLE1_J
 from .outputs import atomic_write, write_json, write_text
+from .sampling import Sampling
 
 #: Inertia set of the demo: the seed's J = 0.026 with a payload range of 0.5x to 2x
 #: (three tuning scenarios; verification adds a 4x denser grid and both step directions).
@@ -24,6 +28,8 @@ DEMO_INERTIAS = TABLE1_J * np.array([0.5, 1.0, 2.0])
 #: Settling-time spec [s] per scheme: Mallon's scheme sees only q and cannot meet 0.5 s
 #: under the torque limit over this range (the tuning reports it infeasible).
 DEMO_SETTLE = {"indri": 0.5, "mallon": 1.0}
+#: The drive: controller every 1 ms, 65,536 counts/rev encoder, torque held between samples.
+DEMO_SAMPLING = Sampling(1e-3, counts=65536)
 
 FILES = ("friction.json", "identification.txt", "identification.png", "report.md")
 
@@ -77,13 +83,15 @@ def run_demo(out_dir: str | Path = "frictune-demo", force: bool = False, echo: C
     # 2.-3. tune each scheme over the inertia set, verify by exact simulation
     verdicts = {}
     for i, name in enumerate(schemes):
-        echo(f"[{2 + i}/{1 + len(schemes)}] tuning {name} over J = {', '.join(f'{j:.4g}' for j in DEMO_INERTIAS)} ...")
-        res = tune(name, friction, list(DEMO_INERTIAS), settle=DEMO_SETTLE[name], Jhat=TABLE1_J)
+        echo(f"[{2 + i}/{1 + len(schemes)}] tuning {name} over J = {', '.join(f'{j:.4g}' for j in DEMO_INERTIAS)} "
+             f"for a drive at {DEMO_SAMPLING.describe()} ...")
+        res = tune(name, friction, list(DEMO_INERTIAS), settle=DEMO_SETTLE[name], Jhat=TABLE1_J,
+                   sampling=DEMO_SAMPLING)
         write_json(out / f"gains_{name}.json", res.to_dict(), force)
-        atomic_write(out / f"verification_{name}.csv", lambda p: res.verification.table.to_csv(p, index=False), force)
+        atomic_write(out / f"verification_{name}.csv", lambda p: res.side_by_side().to_csv(p, index=False), force)
         atomic_write(out / f"responses_{name}.png", lambda p: res.plot(p), force)
         echo(str(res))
-        verdicts[name] = bool(res.verification.passed)
+        verdicts[name] = bool(res.passed)
         report += [f"## {2 + i}. {name}: tuned gains and verification", "", "```", str(res), "```", ""]
 
     elapsed = time.perf_counter() - t_start

@@ -324,6 +324,10 @@ class Friction:
         The value at rest is set-valued; the simulators handle ``v == 0`` themselves.
         ``sign`` (+1/-1) evaluates one sliding branch whatever the sign of ``v``.
         """
+        if sign is not None and isinstance(v, float) and not isinstance(sign, np.ndarray):
+            # one scalar branch (the event-driven simulators' right-hand side): one side only
+            side = self.positive if sign > 0 else self.negative
+            return float(sign) * float(side.curve(abs(v))) + float(side.B) * v
         return self.coulomb_stribeck(v, sign=sign) + self._viscous(v, sign=sign)
 
     def smooth(self, v, eps):

@@ -22,13 +22,14 @@ has ``a = -(bhat/Jhat + L) - n2/Jhat``: forward Euler is unstable once ``|a| Ts 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from .errors import InputError
 
-__all__ = ["Sampling", "SampledController", "linear_poles", "realisability", "POLE_LIMIT"]
+__all__ = ["Sampling", "SampledController", "linear_matrix", "linear_poles", "char_poly3", "disk_conditions",
+           "own_pole", "realisability", "POLE_LIMIT"]
 
 OBSERVERS = ("exact", "euler")
 
@@ -117,9 +118,7 @@ class SampledController:
         if sampling.observer == "euler":
             self.phi = full(Ts)
         else:
-            z, o = full(0.0), full(1.0)
-            a = np.asarray(scheme.controller_rhs(z, z, (o,) * scheme.n_ctrl, qr)[0], float) - \
-                np.asarray(scheme.controller_rhs(z, z, (z,) * scheme.n_ctrl, qr)[0], float)
+            a = full(own_pole(scheme, qr))
             with np.errstate(divide="ignore", invalid="ignore"):
                 self.phi = np.where(np.abs(a * Ts) > 1e-12, np.expm1(a * Ts) / a, Ts)
         fc = sampling.velocity_filter
@@ -150,37 +149,74 @@ class SampledController:
 POLE_LIMIT = 0.6
 
 
-def linear_poles(scheme, plant) -> np.ndarray:
-    """Poles [1/s] of the continuous closed loop linearised without Coulomb/Stribeck terms.
+def own_pole(scheme, qr=0.0):
+    """The controller state's own coefficient ``a`` in ``c' = a c + ...`` [1/s].
 
-    The state is ``(q, v, c)``; friction keeps only its viscous part (mean of the two
-    directions). The Jacobian is taken from the scheme's own equations (both are affine,
-    so central differences are exact up to round-off).
+    Both schemes are affine in their one controller state, so ``a`` is the difference of
+    :meth:`~frictune.schemes.Scheme.controller_rhs` at ``c = 1`` and ``c = 0`` (exact, and
+    valid for numbers, arrays and CasADi symbols alike).
+    """
+    z, o = 0.0 * qr, 1.0 + 0.0 * qr
+    n = scheme.n_ctrl
+    return scheme.controller_rhs(z, z, (o,) * n, qr)[0] - scheme.controller_rhs(z, z, (z,) * n, qr)[0]
+
+
+def linear_matrix(scheme, plant) -> list:
+    """System matrix ``A`` (rows of lists) of the closed loop linearised without the
+    Coulomb/Stribeck terms; the state is ``(q, v, c)``.
+
+    Friction keeps only its viscous part (mean of the two directions) and Mallon's
+    compensation its linear part (``r = 0``). Both loops are then affine in the state, so
+    column ``j`` is exactly ``f(e_j) - f(0)``: no finite differences, and the gains may be
+    CasADi symbols (the tuning NLP bounds these poles with :func:`disk_conditions`).
     """
     sch = scheme.for_plant(plant)
-    J = float(plant.J)
-    B = 0.5 * (float(plant.friction.positive.B) + float(plant.friction.negative.B))
+    if sch.switches:
+        sch = replace(sch, r=0.0)
+    J = plant.J
+    B = 0.5 * (plant.friction.positive.B + plant.friction.negative.B)
     n = 2 + sch.n_ctrl
 
     def f(x):
         c = tuple(x[2:])
-        # the compensation's sign term is not linear: take it out (r = 0 for the linear part)
-        tau = sch.torque(x[0], x[1], c, 0.0) - _sign_part(sch, x[0], c)
-        return np.concatenate(([x[1], (tau - B * x[1]) / J], np.ravel(sch.controller_rhs(x[0], x[1], c, 0.0))))
+        tau = sch.torque(x[0], x[1], c, 0.0, eps=1.0)  # smooth, so r = 0 removes it exactly
+        return [x[1], (tau - B * x[1]) / J, *sch.controller_rhs(x[0], x[1], c, 0.0)]
 
-    A = np.empty((n, n))
-    h = 1e-6
-    for j in range(n):
-        e = np.zeros(n)
-        e[j] = h
-        A[:, j] = (f(e) - f(-e)) / (2 * h)
+    f0 = f([0.0] * n)
+    cols = [f([1.0 if i == j else 0.0 for i in range(n)]) for j in range(n)]
+    return [[cols[j][i] - f0[i] for j in range(n)] for i in range(n)]
+
+
+def linear_poles(scheme, plant) -> np.ndarray:
+    """Poles [1/s] of the continuous closed loop of :func:`linear_matrix`."""
+    A = np.array(linear_matrix(scheme, plant), dtype=float)
     return np.linalg.eigvals(A)
 
 
-def _sign_part(sch, q, c):
-    if not sch.switches:
-        return 0.0
-    return sch.r * sch.model_friction.coulomb_stribeck(sch.switching_signal(q, c))
+def char_poly3(A) -> tuple:
+    """Coefficients ``(a2, a1, a0)`` of ``det(s I - A) = s^3 + a2 s^2 + a1 s + a0`` of a
+    3 x 3 matrix (lists of numbers or CasADi symbols)."""
+    tr = A[0][0] + A[1][1] + A[2][2]
+    minors = (A[0][0] * A[1][1] - A[0][1] * A[1][0]) + (A[0][0] * A[2][2] - A[0][2] * A[2][0]) \
+        + (A[1][1] * A[2][2] - A[1][2] * A[2][1])
+    det = A[0][0] * (A[1][1] * A[2][2] - A[1][2] * A[2][1]) - A[0][1] * (A[1][0] * A[2][2] - A[1][2] * A[2][0]) \
+        + A[0][2] * (A[1][0] * A[2][1] - A[1][1] * A[2][0])
+    return -tr, minors, -det
+
+
+def disk_conditions(coeffs, radius) -> list:
+    """Expressions that are all > 0 exactly when every root of ``s^3 + a2 s^2 + a1 s + a0``
+    lies inside ``|s| < radius``.
+
+    The roots of ``p`` lie in that disk iff ``p(radius z)/radius^3 = z^3 + b2 z^2 + b1 z +
+    b0`` is Schur stable; Jury's test for a monic cubic: ``P(1) > 0``, ``-P(-1) > 0`` and
+    ``1 - b0^2 > |b0 b2 - b1|`` (which implies ``|b0| < 1``); the last is split in two so
+    every expression is smooth. Works on numbers and CasADi symbols.
+    """
+    a2, a1, a0 = coeffs
+    b2, b1, b0 = a2 / radius, a1 / radius**2, a0 / radius**3
+    m = b0 * b2 - b1
+    return [1 + b2 + b1 + b0, 1 - b2 + b1 - b0, 1 - b0 * b0 - m, 1 - b0 * b0 + m]
 
 
 def realisability(scheme, plant, sampling: Sampling) -> list[str]:
@@ -197,9 +233,7 @@ def realisability(scheme, plant, sampling: Sampling) -> list[str]:
                 f"(a {need:.0f} Hz sampling rate) or slower gains"
             )
     if sampling.observer == "euler":
-        sch = scheme.for_plant(plant)
-        z, o = 0.0, 1.0
-        a = float(sch.controller_rhs(z, z, (o,) * sch.n_ctrl, 0.0)[0] - sch.controller_rhs(z, z, (z,) * sch.n_ctrl, 0.0)[0])
+        a = float(own_pole(scheme.for_plant(plant)))
         if abs(1 + a * Ts) > 1:
             msgs.append(f"forward-Euler observer is unstable: its own pole {a:.4g} 1/s gives |1 + a Ts| = "
                         f"{abs(1 + a * Ts):.3g} > 1 at Ts = {Ts * 1e3:g} ms (needs Ts < {2 / abs(a):.3g} s, "

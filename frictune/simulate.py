@@ -221,32 +221,137 @@ def simulate(
     return SimulationResult(t_grid, q, v, tau, c, float(qr), float(q0), events, info, extra)
 
 
+#: RK4 substeps per sample are chosen so that h |d(acc)/dv| <= this (local error ~1e-9 relative)
+_RK4_STIFF = 0.05
+
+
+def _held_sample(plant: Plant, tau: float, q: float, v: float, Ts: float, per: int, n_sub: int, tol_F: float):
+    """The exact plant over one sample under a held torque (sampled loop, fast path).
+
+    Within a sample the load ``tau - offset`` is constant, so the motion is a sequence of
+    at most a few smooth pieces: slip on one friction branch (classical RK4 on ``(q, v)``
+    with ``n_sub`` steps per output interval, ``h |d acc/dv| <= 0.05``), ended by ``v``
+    reaching zero (located on the RK4 step by regula falsi), after which the load decides
+    between sticking for the rest of the sample and reversing. The event-driven path
+    (:func:`simulate` with :class:`HeldTorque`) does the same with DOP853; a test checks
+    that both agree.
+
+    Returns
+    -------
+    qs, vs : list of float
+        State at the ``per`` output times ``k Ts / per`` (``k = 0 .. per-1``).
+    q, v : float
+        State at the end of the sample.
+    events : list of (time, kind)
+    """
+    f = plant.friction
+    load = tau - float(f.offset)
+    Fs_pos, Fs_neg = float(f.positive.Fs), float(f.negative.Fs)
+    qs, vs, events = [], [], []
+    dt_out = Ts / per
+    h = dt_out / n_sub
+    t = 0.0
+    d = 1.0 if v > 0 else (-1.0 if v < 0 else 0.0)
+
+    def acc(vv):
+        return float(plant.acceleration(vv, tau, sign=d))
+
+    def rk4(q0, v0, hh):
+        k1 = acc(v0)
+        k2 = acc(v0 + 0.5 * hh * k1)
+        k3 = acc(v0 + 0.5 * hh * k2)
+        k4 = acc(v0 + hh * k3)
+        return (q0 + hh * (v0 + hh * (k1 + k2 + k3) / 6.0),
+                v0 + hh * (k1 + 2 * k2 + 2 * k3 + k4) / 6.0)
+
+    for j in range(per):
+        qs.append(q)
+        vs.append(v)
+        t_end = (j + 1) * dt_out
+        while t < t_end - 1e-15 * Ts:
+            if d == 0.0:  # at rest: the load decides, and it is constant for the whole sample
+                if load > Fs_pos + tol_F:
+                    d = 1.0
+                elif load < -Fs_neg - tol_F:
+                    d = -1.0
+                else:
+                    t = t_end
+                    break
+                events.append((t, "breakaway+" if d > 0 else "breakaway-"))
+            hh = min(h, t_end - t)
+            q1, v1 = rk4(q, v, hh)
+            if v1 * d > 0:
+                q, v, t = q1, v1, t + hh
+                continue
+            # v reaches 0 inside this step: regula falsi (Illinois) on the step length
+            a, b, va, vb = 0.0, hh, v, v1
+            side = 0
+            for _ in range(60):
+                c = b - vb * (b - a) / (vb - va) if vb != va else 0.5 * (a + b)
+                qc, vc = rk4(q, v, c)
+                if abs(vc) <= 1e-13 * (1.0 + abs(v)) or b - a <= 1e-15 * Ts:
+                    break
+                if vc * d > 0:
+                    a, va = c, vc
+                    if side == -1:
+                        vb *= 0.5
+                    side = -1
+                else:
+                    b, vb = c, vc
+                    if side == 1:
+                        va *= 0.5
+                    side = 1
+            q, v, t = qc, 0.0, t + c
+            if -Fs_neg <= load <= Fs_pos:
+                events.append((t, "stick"))
+                d = 0.0
+            else:
+                events.append((t, "reversal"))
+                d = -d
+    return qs, vs, q, v, events
+
+
 def _simulate_sampled(scheme, plant, sampling, qr, horizon, q0, v0, dt_out, rtol, atol) -> SimulationResult:
-    """Sampled controller + exact plant: one exact held-torque segment per sample."""
+    """Sampled controller + exact plant between samples (a held-torque piece per sample)."""
     sch = scheme.for_plant(plant)
     Ts = sampling.Ts
     n_samples = int(round(horizon / Ts))
     per = max(1, int(round(Ts / dt_out)))
     ctrl = SampledController(sch, sampling, q0, qr)
+    f = plant.friction
+    slope = max(f.positive.max_slope() + float(f.positive.B), f.negative.max_slope() + float(f.negative.B))
+    stiff = slope / float(plant.J)
+    # fast RK4 path when the branch Jacobian is bounded (beta >= 1); else DOP853 per sample
+    n_sub = max(2, int(np.ceil(Ts / per * stiff / _RK4_STIFF))) if np.isfinite(stiff) else None
+    tol_F = 1e-9 * max(float(f.positive.Fs), float(f.negative.Fs))
     q, v = float(q0), float(v0)
     ts, qs, vs, taus, cs, events = [], [], [], [], [], []
     for k in range(n_samples):
         tau = float(ctrl.sample(q))
-        load = tau - float(plant.friction.offset)
-        if v == 0 and -float(plant.friction.negative.Fs) <= load <= float(plant.friction.positive.Fs):
-            # at rest under a held load inside the friction band: stays exactly at rest
-            ts.append(k * Ts + np.arange(per) * (Ts / per)), qs.append(np.full(per, q)), vs.append(np.zeros(per))
-            taus.append(np.full(per, tau)), cs.append(np.tile(np.ravel(ctrl.c), (per, 1)))
-            continue
-        seg = simulate(HeldTorque(tau), plant, qr=qr, horizon=Ts, q0=q, v0=v, dt_out=Ts / per, rtol=rtol, atol=atol)
         t0 = k * Ts
-        ts.append(t0 + seg.t[:-1])
-        qs.append(seg.q[:-1])
-        vs.append(seg.v[:-1])
+        load = tau - float(f.offset)
+        if v == 0 and -float(f.negative.Fs) <= load <= float(f.positive.Fs):
+            # at rest under a held load inside the friction band: stays exactly at rest
+            ts.append(t0 + np.arange(per) * (Ts / per))
+            qs.append(np.full(per, q))
+            vs.append(np.zeros(per))
+            ev = []
+        elif n_sub is not None:
+            qk, vk, q, v, ev = _held_sample(plant, tau, q, v, Ts, per, n_sub, tol_F)
+            ts.append(t0 + np.arange(per) * (Ts / per))
+            qs.append(qk)
+            vs.append(vk)
+        else:
+            seg = simulate(HeldTorque(tau), plant, qr=qr, horizon=Ts, q0=q, v0=v, dt_out=Ts / per, rtol=rtol,
+                           atol=atol)
+            ts.append(t0 + seg.t[:-1])
+            qs.append(seg.q[:-1])
+            vs.append(seg.v[:-1])
+            ev = seg.events
+            q, v = float(seg.q[-1]), float(seg.v[-1])
         taus.append(np.full(per, tau))
         cs.append(np.tile(np.ravel(ctrl.c), (per, 1)))
-        events += [(t0 + te, kind) for te, kind in seg.events]
-        q, v = float(seg.q[-1]), float(seg.v[-1])
+        events += [(t0 + te, kind) for te, kind in ev]
     ts.append([n_samples * Ts]), qs.append([q]), vs.append([v]), taus.append([tau]), cs.append([np.ravel(ctrl.c)])
     t = np.concatenate(ts)
     info = {"simulator": "event-driven, sampled", "scheme": sch.name, **{k_: float(v_) for k_, v_ in sch.gains().items()},

@@ -1,7 +1,8 @@
 """Friction and inertia identification (``frictune.identify``).
 
-Static fits from steady-state (velocity, torque) pairs and dynamic fits from time series
-by multiple shooting, both as CasADi NLPs solved by IPOPT.
+Static fits from steady-state (velocity, torque) pairs (a CasADi model with exact
+derivatives, solved by a bounded Newton iteration with IPOPT as the fallback) and dynamic
+fits from time series by multiple shooting (a CasADi NLP solved by IPOPT).
 """
 
 from .readers import StaticData, read_csv_table, read_emps, read_epos, read_static, steady_plateaus

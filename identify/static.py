@@ -1,20 +1,26 @@
 """Static friction identification: ``tau = F_f(v) + offset`` from steady-state points.
 
-The fit is a bounded nonlinear least-squares problem, written as a CasADi NLP and
-solved by IPOPT::
+The fit is a bounded nonlinear least-squares problem, written in CasADi::
 
     min_theta  1/2 sum_i (tau_i - F_f(v_i; theta) - offset)^2      lb <= theta <= ub
 
 with the parameters of :class:`~frictune.identify.models.ModelSpec` (``Fs = Fc + dF``,
-``dF >= 0``, so ``Fs >= Fc`` holds by construction). The data enter as NLP *parameters*,
-so one solver per problem size is built once, cached and reused for every start and
-every later fit of the same size. Decision variables are scaled by the data (torque
-scale ``T``, speed scale ``V``). The residuals are divided by the RMS residual of
-the best start, so the objective is O(1) and IPOPT's initial barrier does not drag a good
-start out of its valley. IPOPT uses the exact Hessian: a Gauss-Newton
-``J^T J`` (``hess_lag``) halves the set-up time but converged only linearly on the real
-screw-drive data and then stopped at a worse optimum. Bounds: magnitudes >= 0,
-``vs`` between 1e-4 and 10 times the largest measured speed, beta in [0.2, 5].
+``dF >= 0``, so ``Fs >= Fc`` holds by construction). The model is an MX graph of
+element-wise operations on the data vectors, which enter as *parameters*: the graph and
+its exact Hessian and Jacobian (CasADi AD) have the same few nodes for any number of
+points, are built once per model and size, cached, and reused for every start and later fit.
+Decision variables are scaled by the data (torque scale ``T``, speed scale ``V``), and
+the residuals by the RMS residual of the best start, so the objective is O(1).
+
+The solver is a bounded Newton iteration on CasADi's exact Hessian with
+Levenberg-Marquardt damping and, when a bound is in the way, a small box QP (DAQP via
+CasADi) for the step (:func:`_newton`): for a handful of parameters IPOPT's fixed cost per
+call and iteration was most of a fit.
+The exact Hessian matters: Gauss-Newton ``J^T J`` converged only linearly on the real
+screw-drive data and then stopped at a worse optimum. If the iteration does not converge,
+IPOPT (exact Hessian) solves the same NLP from the same start and the lower optimum is
+kept. Bounds: magnitudes >= 0, ``vs`` between 1e-4 and 10 times the largest measured
+speed, beta in [0.2, 5].
 
 Starting values come from the data. For fixed vs and beta the model is linear in
 (Fc, dF, B) >= 0, so a bounded linear least-squares fit per grid point gives the cost
@@ -55,7 +61,7 @@ COLUMN_TITLES = {"positive": "q'>0", "negative": "q'<0", "symmetric": "symmetric
 CORR_LIMIT = 0.98
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.tol": 1e-10,
                  "ipopt.acceptable_tol": 1e-8, "ipopt.max_iter": 300}
-#: IPOPT endings that are a converged optimum (the last: steps below machine precision)
+#: solver endings that are a converged optimum (the last: steps below machine precision)
 CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level", "Search_Direction_Becomes_Too_Small")
 
 
@@ -78,22 +84,126 @@ def residual_model(spec: ModelSpec, theta, v_pos, v_neg):
 
 
 @functools.lru_cache(maxsize=32)
-def _problem(spec: ModelSpec, n_pos: int, n_neg: int):
-    """NLP (cached by spec and sizes): x scaled parameters; p = [scale, 1/T, v+, tau+, v-, tau-]."""
+def _graph(spec: ModelSpec, n_pos: int, n_neg: int):
+    """Scaled residuals ``(x, p, r)``: x scaled parameters, p = [scale, 1/T, v+, tau+, v-, tau-].
+
+    MX with element-wise operations on the data vectors: the graph and its derivatives have
+    the same few nodes for any number of points (an SX graph has a node per point and
+    operation; building IPOPT's exact Hessian of that was about 90 % of a cold 1000-point fit).
+    """
     k = spec.size
-    x = ca.SX.sym("x", k)
-    scale = ca.SX.sym("scale", k)
-    inv_t = ca.SX.sym("inv_t")
-    vp, tp = ca.SX.sym("vp", n_pos), ca.SX.sym("tp", n_pos)
-    vn, tn = ca.SX.sym("vn", n_neg), ca.SX.sym("tn", n_neg)
-    theta = [scale[i] * x[i] for i in range(k)]
-    hp, hn = residual_model(spec, theta, vp, vn)
-    r = ca.vertcat(tp - hp, tn - hn) * inv_t
-    p = ca.vertcat(scale, inv_t, vp, tp, vn, tn)
-    jac = ca.jacobian(r, x)
-    solver = ca.nlpsol("static_fit", "ipopt", {"x": x, "p": p, "f": 0.5 * ca.dot(r, r)}, IPOPT_OPTIONS)
-    res = ca.Function("res", [x, p], [r, jac])
-    return solver, res
+    x, p = ca.MX.sym("x", k), ca.MX.sym("p", k + 1 + 2 * (n_pos + n_neg))
+    scale, inv_t = p[:k], p[k]
+    vp, tp, vn, tn = ca.vertsplit(p[k + 1:], [0, n_pos, 2 * n_pos, 2 * n_pos + n_neg, 2 * (n_pos + n_neg)])
+    hp, hn = residual_model(spec, ca.vertsplit(scale * x), vp, vn)
+    return x, p, ca.vertcat(tp - hp, tn - hn) * inv_t
+
+
+@functools.lru_cache(maxsize=32)
+def _problem(spec: ModelSpec, n_pos: int, n_neg: int):
+    """CasADi functions of (x, p), cached by spec and sizes: ``(f, grad, hess)``, ``f``, ``r``, ``dr/dx``."""
+    x, p, r = _graph(spec, n_pos, n_neg)
+    f = 0.5 * ca.dot(r, r)
+    hess, grad = ca.hessian(f, x)
+    fgh = ca.Function("static_fgh", [x, p], [f, grad, ca.densify(hess)])
+    cost = ca.Function("static_f", [x, p], [f])
+    res = ca.Function("res", [x, p], [r])
+    # k forward sweeps (cheaper to build than jacobian); dense: a sparse DM converts 4x slower
+    jac = ca.Function("res_jac", [x, p], [ca.densify(ca.jtimes(r, x, ca.DM.eye(spec.size)))])
+    return fgh, cost, res, jac
+
+
+@functools.lru_cache(maxsize=32)
+def _ipopt(spec: ModelSpec, n_pos: int, n_neg: int):
+    """IPOPT on the same NLP: the fallback when the Newton iteration does not converge."""
+    x, p, r = _graph(spec, n_pos, n_neg)
+    return ca.nlpsol("static_fit", "ipopt", {"x": x, "p": p, "f": 0.5 * ca.dot(r, r)}, IPOPT_OPTIONS)
+
+
+@functools.lru_cache(maxsize=8)
+def _box_qp(k: int):
+    """DAQP for ``min g.s + 1/2 s.H s`` on a box, H dense k x k (the Newton step).
+
+    A dual active-set method for small dense QPs; qrqp (CasADi 3.8.2) hit its iteration
+    limit on some near-zero steps and then corrupted the heap.
+    """
+    return ca.conic("box_qp", "daqp", {"h": ca.Sparsity.dense(k, k), "a": ca.Sparsity(0, k)}, {"error_on_fail": False})
+
+
+def _clear_caches() -> None:
+    """Forget the built CasADi functions (for cold-start benchmarks)."""
+    for cached in (_graph, _problem, _ipopt, _box_qp):
+        cached.cache_clear()
+
+
+def _newton(fgh, cost, x0: np.ndarray, p, lb: np.ndarray, ub: np.ndarray,
+            tol: float = 1e-10, max_iter: int = 200) -> tuple[np.ndarray, str]:
+    """Bounded Newton iteration with Levenberg-Marquardt damping on the exact Hessian.
+
+    Parameters
+    ----------
+    fgh, cost : casadi.Function
+        ``(x, p) -> (f, grad f, hess f)`` and ``(x, p) -> f``.
+    x0, lb, ub : ndarray
+        Start and box bounds of x.
+    p : casadi.DM
+        Parameters (a DM: converting a long numpy vector costs more than an evaluation).
+    tol : float
+        Converged when the projected gradient is below ``tol * max(1, f)``.
+    max_iter : int
+        Iterations (accepted or rejected steps) at most.
+
+    Returns
+    -------
+    x : ndarray
+    status : str
+        ``"Solve_Succeeded"``, ``"Search_Direction_Becomes_Too_Small"`` (no step lowers f
+        measurably any more: an optimum to machine precision), ``"Maximum_Iterations_Exceeded"``
+        or ``"Invalid_Number_Detected"`` (IPOPT's names).
+
+    Notes
+    -----
+    IPOPT's own cost (about 1.5 ms to set up and 0.25 ms per iteration for these few
+    parameters, mostly its sparse linear solver) was most of a 1000-point fit, and a box is
+    all there is to handle. Each step minimizes ``g.s + 1/2 s.(|H| + lam I) s`` on the box
+    (``|H|`` has the eigenvalues of H made positive, so negative curvature is followed
+    downhill): the damped Newton step when it stays inside, else DAQP. lam follows the gain
+    ratio (Nielsen's rule), so near the optimum this is Newton's method with quadratic
+    convergence, unlike Gauss-Newton on large residuals.
+    """
+    def evaluate(x):
+        f, g, H = fgh(x, p)
+        return float(f), g.full().ravel(), H.full()
+
+    x = np.clip(x0, lb, ub)
+    f, g, H = evaluate(x)
+    lam, nu = 0.0, 2.0
+    for _ in range(max_iter):
+        if not (np.all(np.isfinite(g)) and np.all(np.isfinite(H))):
+            return x, "Invalid_Number_Detected"
+        pg = np.where(((x <= lb) & (g > 0)) | ((x >= ub) & (g < 0)), 0.0, g)  # projected gradient
+        if np.max(np.abs(pg)) <= tol * max(1.0, f):
+            return x, "Solve_Succeeded"
+        w, V = np.linalg.eigh(H)
+        w = np.maximum(np.abs(w), 1e-12 * max(np.max(np.abs(w)), 1e-300))
+        s = -V @ ((V.T @ g) / (w + lam))
+        if np.any(x + s < lb) or np.any(x + s > ub):  # a bound in the way: the box QP
+            s = np.array(_box_qp(x.size)(h=(V * (w + lam)) @ V.T, g=g, lbx=lb - x, ubx=ub - x)["x"]).ravel()
+            s = np.clip(x + s, lb, ub) - x
+        pred = -(g @ s + 0.5 * s @ H @ s)
+        f_new = float(cost(x + s, p))
+        if pred > 0 and np.isfinite(f_new) and f - f_new > 1e-4 * pred:
+            rho = (f - f_new) / pred
+            x = x + s
+            f, g, H = evaluate(x)
+            lam, nu = lam * max(1 / 3, 1 - (2 * rho - 1) ** 3), 2.0
+        else:  # rejected; converged when the step or its predicted gain is lost in round-off
+            tiny = np.max(np.abs(s)) <= 1e-15 * max(np.max(np.abs(x)), 1.0)
+            if np.isfinite(pred) and (pred <= 1e-15 * f or tiny):
+                return x, "Search_Direction_Becomes_Too_Small"
+            lam = max(lam * nu, 1e-10 * np.max(w))
+            nu *= 2
+    return x, "Maximum_Iterations_Exceeded"
 
 
 # --------------------------------------------------------------------------- starts
@@ -363,7 +473,8 @@ def _cell(value: float, half: float | None, fixed: bool | str) -> str:
 def _solve(spec: ModelSpec, v: np.ndarray, tau: np.ndarray, starts: list[np.ndarray]) -> _Solution:
     pos, neg = v > 0, v < 0
     vp, tp, vn, tn = v[pos], tau[pos], v[neg], tau[neg]
-    solver, res = _problem(spec, int(pos.sum()), int(neg.sum()))
+    n_pos, n_neg = int(pos.sum()), int(neg.sum())
+    fgh, cost, res, jac_fn = _problem(spec, n_pos, n_neg)
     tscale = max(float(np.max(np.abs(tau))), 1e-300)
     vscale = float(np.max(np.abs(v)))
     unit = {"Fc": tscale, "dF": tscale, "vs": vscale, "beta": 1.0, "B": tscale / vscale, "offset": tscale}
@@ -374,23 +485,27 @@ def _solve(spec: ModelSpec, v: np.ndarray, tau: np.ndarray, starts: list[np.ndar
     ub = np.minimum(ub, [cap[n.split(".")[-1]] for n in names])
     lb = np.maximum(lb, [-cap["offset"] if n == "offset" else lb[i] for i, n in enumerate(names)])
     lb = np.where([n.endswith(".vs") for n in names], np.maximum(lb, 1e-4 * vscale), lb)
-    # residual scale: the RMS residual of the best start, so that the objective is O(1) and
-    # IPOPT's barrier (mu_init 0.1) does not outweigh it and drag a good start off its valley
+    # residual scale: the RMS residual of the best start, so that the objective is O(1) (and
+    # IPOPT's barrier, mu_init 0.1, in the fallback does not drag a good start off its valley)
     rms0 = min(_rms(spec, th, vp, tp, vn, tn) for th in starts)
     rscale = min(max(rms0, 1e-9 * tscale), tscale)
-    p = np.concatenate([scale, [1.0 / rscale], vp, tp, vn, tn])
+    p = ca.DM(np.concatenate([scale, [1.0 / rscale], vp, tp, vn, tn]))
     side_idx = {s: [i for i, n in enumerate(names) if n.startswith(s + ".")] for s in ("positive", "negative")}
-    sols = []
-    for th0 in starts:
-        x0 = np.clip(th0 / scale, lb / scale, ub / scale)
-        out = solver(x0=x0, p=p, lbx=lb / scale, ubx=ub / scale)
-        x = np.clip(np.array(out["x"]).ravel(), lb / scale, ub / scale)
-        r = np.array(res(x, p)[0]).ravel() * rscale
-        sols.append((x, r, solver.stats()["return_status"]))
-    npos = int(pos.sum())
+    xl, xu = lb / scale, ub / scale
+
+    def minimize(x0):
+        x, status = _newton(fgh, cost, x0, p, xl, xu)
+        if status not in CONVERGED:  # IPOPT as the safety net; keep the lower of the two
+            solver = _ipopt(spec, n_pos, n_neg)
+            xi = np.clip(np.array(solver(x0=x0, p=p, lbx=xl, ubx=xu)["x"]).ravel(), xl, xu)
+            if float(cost(xi, p)) <= float(cost(x, p)):
+                x, status = xi, solver.stats()["return_status"]
+        return x, res(x, p).full().ravel() * rscale, status
+
+    sols = [minimize(np.clip(th0 / scale, xl, xu)) for th0 in starts]
 
     def side_cost(r, which):
-        return float(np.sum(r[:npos] ** 2)) if which == "positive" else float(np.sum(r[npos:] ** 2))
+        return float(np.sum(r[:n_pos] ** 2)) if which == "positive" else float(np.sum(r[n_pos:] ** 2))
 
     best = min(sols, key=lambda s: float(np.sum(s[1] ** 2)))
     if not spec.symmetric and len(sols) > 1:
@@ -399,19 +514,16 @@ def _solve(spec: ModelSpec, v: np.ndarray, tau: np.ndarray, starts: list[np.ndar
             bs = min(sols, key=lambda s: side_cost(s[1], side))
             x[side_idx[side]] = bs[0][side_idx[side]]
         if spec.offset:  # sides coupled by the offset: polish the combination
-            out = solver(x0=x, p=p, lbx=lb / scale, ubx=ub / scale)
-            x = np.clip(np.array(out["x"]).ravel(), lb / scale, ub / scale)
-            status = solver.stats()["return_status"]
+            x, r, status = minimize(x)
         else:
-            status = best[2]
-        r = np.array(res(x, p)[0]).ravel() * rscale
+            r, status = res(x, p).full().ravel() * rscale, best[2]
         if np.sum(r ** 2) <= np.sum(best[1] ** 2):
             best = (x, r, status)
     x, r, status = best
-    jac = np.array(res(x, p)[1]) * rscale / scale  # d r_phys / d theta_phys
+    jac = jac_fn(x, p).full() * rscale / scale  # d r_phys / d theta_phys
     theta = x * scale
     resid = np.empty_like(tau)
-    resid[pos], resid[neg] = r[:npos], r[npos:]
+    resid[pos], resid[neg] = r[:n_pos], r[n_pos:]
     at_bound = [n for i, n in enumerate(names)
                 if (n.endswith(".vs") and theta[i] <= lb[i] * (1 + 1e-6))
                 or (not n.endswith(".vs") and np.isfinite(lb[i]) and theta[i] - lb[i] <= 1e-6 * scale[i])
@@ -424,7 +536,7 @@ def _solve(spec: ModelSpec, v: np.ndarray, tau: np.ndarray, starts: list[np.ndar
             held |= {n[:-2] + "vs", n[:-2] + "beta"}
     free = [i for i, n in enumerate(names) if n not in held]
     cov = np.zeros((len(names), len(names)))
-    sub, dof = _covariance(spec, jac[:, free], r, npos, [names[i] for i in free])
+    sub, dof = _covariance(spec, jac[:, free], r, n_pos, [names[i] for i in free])
     cov[np.ix_(free, free)] = sub
     inactive = [n for n in names if n in held]
     return _Solution(spec, theta, cov, dof, 0.5 * float(r @ r), resid, status, at_bound, len(starts), inactive)
@@ -658,7 +770,7 @@ def _warnings(fit: StaticFit, symmetric_only: bool, dropped: int) -> list[str]:
                    "vs": "vs at its bound", "beta": "beta at its bound (0.2 or 5)"}.get(par, f"{par} at its bound")
             w.append(f"{COLUMN_TITLES.get(side, side) if side else 'offset'}: {msg}")
         if sol.status not in CONVERGED:
-            w.append(f"{which} fit: IPOPT ended with '{sol.status}'")
+            w.append(f"{which} fit: the optimizer ended with '{sol.status}'")
         if fit.spec.offset and not sol.spec.symmetric and np.isnan(sol.cov).any():
             w.append("offset and the two Coulomb levels are not separately identifiable in an asymmetric fit "
                      "(only their combination is); use the symmetric column or drop --offset")
@@ -683,7 +795,8 @@ def _friction(fit: StaticFit, sol: _Solution, symmetric_only: bool) -> Friction:
         "ci95": {c: {k: fit.columns[c].ci95[k] for k in TABLE_ROWS} for c in COLUMNS}
         | {"offset": fit.offset["asymmetric"]["ci95"], "symmetric.offset": fit.offset["symmetric"]["ci95"]},
         "fit": {
-            "method": "static least squares, CasADi + IPOPT, Gauss-Newton covariance",
+            "method": "static least squares, CasADi exact-Hessian bounded Newton (IPOPT fallback), "
+                      "Gauss-Newton covariance",
             "model": fit.spec.kind, "beta": "free" if fit.spec.beta is None else fit.spec.beta,
             "offset": fit.spec.offset, "symmetric_only": symmetric_only,
             "columns": {c: {k: v for k, v in col(c).items() if k not in ("stderr", "ci95")} for c in COLUMNS},

@@ -16,7 +16,10 @@ def test_demo_pipeline_writes_verified_outputs(tmp_path, capsys):
     for scheme in ("mallon", "indri"):
         assert {f"gains_{scheme}.json", f"verification_{scheme}.csv", f"responses_{scheme}.png"} <= names
         sch, doc = load_gains(str(out / f"gains_{scheme}.json"))
-        assert sch.name == scheme and doc["verification"]["passed"] is True
+        assert sch.name == scheme and doc["passed"] is True
+        # tuned for the 1 kHz, 16-bit drive: verified in the sampled loop and in continuous time
+        assert doc["verification"]["loop"] == "sampled" and doc["verification"]["passed"] is True
+        assert doc["continuous_verification"]["passed"] is True
     f = load_friction(str(out / "friction.json"))
     # identified from data generated from Table 1: close to it (the fit's own intervals are
     # tested in test_identify_static; here only that the demo used the fit)

@@ -22,6 +22,7 @@ DRIVES = DATA / "screw_drives"
 NOMINAL = 9.84e-3  # N m, Maxon motor of the screw-drive data (data/README.md)
 TABLE1 = Friction.preset("table1")
 ROWS = ("Fs", "Fc", "vs", "B")
+TABLE_ROWS = ("beta",) + ROWS
 
 
 def _table1_points(noise=0.0, seed=0, beta=1.0, speeds=t1.SPEEDS):
@@ -137,6 +138,30 @@ def test_same_optimum_as_scipy_least_squares(beta):
     ref = _scipy_fit(data.velocity, data.torque, beta_free=beta is None)
     assert fit.cost == pytest.approx(ref, rel=1e-6)
     assert fit.cost <= ref * (1 + 1e-9), "CasADi optimum worse than scipy's"
+
+
+@pytest.mark.parametrize("source", ["table1", "drive3"])
+def test_newton_and_ipopt_fallback_reach_the_same_optimum(source, monkeypatch):
+    """The bounded Newton iteration and IPOPT (its fallback) find the same optimum."""
+    from frictune.identify import static
+
+    data = read_static(DATA / "table1_steady_state.csv") if source == "table1" else \
+        read_static(DRIVES / "driveNo3", nominal_torque=NOMINAL)
+    fit = fit_static(data, beta=None)
+    assert fit.solutions["asymmetric"].status in static.CONVERGED
+    used, real = [], static._ipopt
+    monkeypatch.setattr(static, "_newton", lambda fgh, cost, x0, *a, **k: (x0, "Maximum_Iterations_Exceeded"))
+    monkeypatch.setattr(static, "_ipopt", lambda *a: used.append(a) or real(*a))
+    ipopt = fit_static(data, beta=None)
+    assert used and ipopt.solutions["asymmetric"].status in static.CONVERGED
+    for which in ("asymmetric", "symmetric"):
+        a, b = fit.solutions[which].cost, ipopt.solutions[which].cost
+        assert a == pytest.approx(b, rel=1e-9) and a <= b * (1 + 1e-9), which
+    if source == "table1":  # well determined: the same numbers in the table (drive3 has flat directions)
+        for col in ("positive", "negative", "symmetric"):
+            for k in TABLE_ROWS:
+                assert fit.columns[col].value[k] == pytest.approx(ipopt.columns[col].value[k], rel=1e-6), (col, k)
+                assert fit.columns[col].ci95[k] == pytest.approx(ipopt.columns[col].ci95[k], rel=1e-4), (col, k)
 
 
 # ------------------------------------------------------------------ real data

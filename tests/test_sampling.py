@@ -110,3 +110,23 @@ def test_cli_sampled_simulation(capsys):
     assert "diverged           True" in out and "too fast" in err
     assert main(["simulate", "--scheme", "indri", "--encoder-counts", "4096"]) == 2
     assert "needs --sample-time" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("delay", [0, 1])
+@pytest.mark.parametrize("sch", [Mallon(2.34, 0.306, 585.0), Mallon(0.4, 0.02, 80.0), Indri(76.0, 14.4, 52.0)], ids=str)
+def test_sampled_fast_plant_path_matches_dop853(sch, delay, monkeypatch):
+    """The sampled loop's RK4 held-torque pieces (with located stops and reversals) agree
+    with the general event-driven DOP853 path, taken when the friction slope is unbounded.
+    Ideal encoder: with quantisation a 1e-9 difference can cross a count edge and change
+    the loop (the floor is discontinuous), so that comparison would test chaos, not accuracy."""
+    import frictune.friction as fr
+
+    s = Sampling(1e-3, delay=delay)
+    for J in (0.013, 0.052):
+        fast = simulate(sch, table1_plant(J), qr=-1.0, horizon=2.0, dt_out=5e-4, sampling=s)
+        with monkeypatch.context() as m:
+            m.setattr(fr.StribeckSide, "max_slope", lambda self: float("inf"))
+            ref = simulate(sch, table1_plant(J), qr=-1.0, horizon=2.0, dt_out=5e-4, sampling=s)
+        assert np.max(np.abs(fast.q - ref.q)) < 1e-7
+        assert np.max(np.abs(fast.v - ref.v)) < 1e-5
+        assert [k for _, k in fast.events] == [k for _, k in ref.events]

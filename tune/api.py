@@ -10,10 +10,11 @@ import numpy as np
 import pandas as pd
 
 from ..friction import load_friction
+from ..sampling import POLE_LIMIT, Sampling, linear_matrix
 from ..schemes import Scheme
 from .nlp import NLPSolution, RobustNLP
 from .problem import Spec, TuneProblem, parse_scale_set
-from .verify import Verification, verify
+from .verify import Verification, side_by_side, verify
 
 __all__ = ["tune", "TuneResult", "Comparison"]
 
@@ -77,15 +78,18 @@ class TuneResult:
     nlp : NLPSolution
         The NLP's solution and prediction.
     verification : Verification
-        Exact re-verification of the tuned gains.
+        Exact re-verification of the tuned gains in continuous time.
     comparison : Comparison or None
-        Tuned vs seed / hand gains.
+        Tuned vs seed / hand gains (on the sampled loop when the problem has one).
     passed : bool
-        The NLP converged and every verified scenario meets the spec.
+        The NLP converged and every verified scenario meets the spec (in the continuous
+        and, with a sampled implementation, the sampled loop).
     reason : str
         Why it did not pass ("" when it did).
     seconds : dict
-        Wall times: ``tune`` (NLP), ``verify``, ``compare``.
+        Wall times: ``tune`` (NLP), ``verify``, ``verify_sampled``, ``compare``.
+    sampled : Verification or None
+        Re-verification in the drive's sampled, quantised loop (``problem.sampling``).
     """
 
     problem: TuneProblem
@@ -97,13 +101,25 @@ class TuneResult:
     passed: bool
     reason: str
     seconds: dict = field(default_factory=dict)
+    sampled: Verification | None = None
+
+    @property
+    def final(self) -> Verification:
+        """The verification that decides for the drive: sampled when there is one."""
+        return self.sampled if self.sampled is not None else self.verification
+
+    def side_by_side(self) -> pd.DataFrame | None:
+        """Continuous and sampled verification per scenario (None without sampling)."""
+        return None if self.sampled is None else side_by_side(self.verification, self.sampled)
 
     def to_dict(self) -> dict:
         """The GAINS.json document (readable by :func:`frictune.schemes.load_gains`)."""
         d = self.scheme.to_dict()
         d["passed"] = self.passed
         d["reason"] = self.reason
-        d["verification"] = self.verification.to_dict()
+        d["verification"] = self.final.to_dict()
+        if self.sampled is not None:
+            d["continuous_verification"] = self.verification.to_dict()
         d["task"] = self.problem.to_dict()
         d["friction"] = self.problem.friction.to_dict()
         d["nlp"] = self.nlp.to_dict()
@@ -118,7 +134,7 @@ class TuneResult:
         from ..plotting import finish, stacked
 
         fig, ax = stacked(2, path)
-        ver, pr = self.verification, self.problem
+        ver, pr = self.final, self.problem
         Js = ver.table.J.to_numpy()
         lo, hi = np.log(Js.min()), np.log(Js.max())
         import matplotlib
@@ -143,7 +159,8 @@ class TuneResult:
         ax[0].set_ylim(-1.05, 1.05)
         ax[1].set_ylabel("tau [N m]")
         ax[1].set_xlabel("t [s]  (colour: J, light = large; dashed: NLP prediction)")
-        fig.suptitle(f"{self.scheme}: {'PASSED' if self.passed else 'FAILED'} on {len(ver.table)} scenarios")
+        fig.suptitle(f"{self.scheme}: {'PASSED' if self.passed else 'FAILED'} on {len(ver.table)} scenarios, "
+                     f"{ver.loop} loop" + ("" if ver.sampling is None else f" ({ver.sampling.describe()})"), fontsize=9)
         return finish(fig, path)
 
     def __str__(self) -> str:
@@ -163,19 +180,43 @@ class TuneResult:
                          f"{pr.rule_margin * pr.observer_rule():.4g} 1/s (Jhat L + bhat > max|g'|)")
         n = self.nlp
         lines.append(f"NLP: {n.status} after {n.iterations} iterations, {n.seconds:.2f} s "
-                     f"(eps {' -> '.join(format(s['eps'], 'g') for s in n.stages)}); start "
-                     + ", ".join(f"{k}={v:.4g}" for k, v in n.start_gains.items()))
+                     f"(eps {' -> '.join(format(s['eps'], 'g') for s in n.stages if s.get('backoff', 1.0) == 1.0)}); "
+                     "start " + ", ".join(f"{k}={v:.4g}" for k, v in n.start_gains.items()))
+        backoffs = [s["backoff"] for s in n.stages if s.get("backoff", 1.0) != 1.0]
+        if backoffs:
+            lines.append(f"torque limit in the NLP backed off to {backoffs[-1]:.4g} x tau_max = "
+                         f"{backoffs[-1] * pr.tau_max:.4g} N m after verification found |tau| peaks above tau_max "
+                         f"({len(set(backoffs))} re-solve{'s' if len(set(backoffs)) > 1 else ''})")
         lines.append("tuned gains: " + ", ".join(f"{k}={v:.5g}" for k, v in self.gains.items()))
         tun = self.verification.table[self.verification.table.grid == "tuning"]
         if tun.cost_gap.notna().any():
             lines.append(f"NLP prediction vs exact simulation (tuning scenarios, eps={pr.eps[-1]:g}): "
                          f"max cost gap {100 * tun.cost_gap.max():.2f} % (tolerance {100 * pr.spec.gap_tol:g} %), "
                          f"max |q_nlp - q_sim| {tun.q_gap.max():.2e} rad")
+        if pr.sampling is not None:
+            R = pr.pole_radius
+            worst = max(abs(np.linalg.eigvals(np.array(linear_matrix(self.scheme, pr.plant(J)), float))).max()
+                        for J in pr.inertias)
+            lines.append(f"sampled implementation: {pr.sampling.describe()}; NLP kept every linear pole within "
+                         f"|s| <= {POLE_LIMIT} / Ts = {R:.4g} 1/s (fastest tuned pole {worst:.4g} 1/s)")
         lines.append(str(self.verification))
+        if self.sampled is not None:
+            lines.append(str(self.sampled))
+            with pd.option_context("display.width", 200, "display.max_rows", 200, "display.float_format", "{:.4g}".format):
+                lines.append("continuous vs sampled, per scenario:\n" + self.side_by_side().to_string(index=False))
         if self.comparison is not None:
             lines.append(str(self.comparison))
         lines.append(f"VERDICT: {'PASSED' if self.passed else 'FAILED: ' + self.reason}")
         return "\n".join(lines)
+
+
+def _torque_excess(pr: TuneProblem, *vers: Verification | None) -> float | None:
+    """``max |tau| / tau_max`` when every failing row fails by torque alone, else None."""
+    rows = pd.concat([v.table for v in vers if v is not None], ignore_index=True)
+    bad = rows[~rows.passed]
+    if bad.empty or not bad.reason.str.match(r"^\|tau\| reaches [^;]*$").all():
+        return None
+    return float(bad.max_torque.max()) / float(pr.tau_max)
 
 
 def _explain_nlp_failure(pr: TuneProblem, status: str) -> str:
@@ -202,6 +243,8 @@ def tune(
     hessian: str = "exact",
     workers: int | None = None,
     progress: Callable[[str], None] | None = None,
+    sampling: Sampling | None = None,
+    max_backoffs: int = 2,
     **options: Any,
 ) -> TuneResult:
     """Tune the gains of ``scheme`` over an inertia set and re-verify them exactly.
@@ -230,6 +273,13 @@ def tune(
         Processes for the verification simulations.
     progress : callable, optional
         Receives one-line progress messages.
+    sampling : Sampling, optional
+        The drive's implementation (sample time, encoder, delay): the NLP bounds every
+        pole to ``POLE_LIMIT / Ts`` and the gains are also verified in the sampled loop.
+    max_backoffs : int
+        When the only failures are torque peaks above ``tau_max`` (the NLP imposes the
+        limit on its nodes, in continuous time), re-solve up to this many times with the
+        NLP's limit lowered by the measured excess.
     **options
         Any other :class:`TuneProblem` field (``Jhat``, ``tau_max``, ``step``, ``horizon``,
         ``cost``, ``objective``, ``effort``, ``bounds``, ``intervals``, ``eps``, ...).
@@ -256,35 +306,57 @@ def tune(
         sp = Spec(**{**{k: getattr(sp, k) for k in ("settle", "final_error", "band", "overshoot", "tau_tol", "gap_tol")},
                      **changes})
     pr = TuneProblem(scheme, load_friction(friction), inertia, spec=sp,
-                     friction_scales=parse_scale_set(friction_uncertainty), **options)
+                     friction_scales=parse_scale_set(friction_uncertainty), sampling=sampling, **options)
     pr.check_reachable()
     say(f"{len(pr.scenarios())} tuning scenarios; building the NLP ({pr.intervals} intervals each)")
     t0 = time.perf_counter()
     nlp = RobustNLP(pr, hessian=hessian)
     sol = nlp.solve(start=start, progress=say)
     t_tune = time.perf_counter() - t0
-    say(f"verifying the tuned gains by exact simulation ({pr.verify_horizon:g} s horizon)")
-    t1 = time.perf_counter()
-    ver = verify(pr, sol.gains, sol, dense=dense, workers=workers, label="tuned gains")
-    t_ver = time.perf_counter() - t1
+    t_ver = t_sv = 0.0
+    for attempt in range(max_backoffs + 1):
+        say(f"verifying the tuned gains by exact simulation ({pr.verify_horizon:g} s horizon)")
+        t1 = time.perf_counter()
+        ver = verify(pr, sol.gains, sol, dense=dense, workers=workers, label="tuned gains")
+        t_ver += time.perf_counter() - t1
+        sv = None
+        if sampling is not None:
+            say(f"verifying the tuned gains in the sampled loop ({sampling.describe()})")
+            t1 = time.perf_counter()
+            sv = verify(pr, sol.gains, sol, dense=dense, workers=workers, label="tuned gains", check_gap=False,
+                        sampling=sampling)
+            t_sv += time.perf_counter() - t1
+        excess = _torque_excess(pr, ver, sv)
+        if excess is None or attempt == max_backoffs or not sol.success:
+            break
+        # the only failures are torque peaks the NLP did not see (between its nodes, or made
+        # by the sampled controller): back the NLP's limit off by the measured excess
+        backoff = sol.stages[-1].get("backoff", 1.0) / excess * 0.995
+        say(f"verified |tau| peaks at {excess:.4g} tau_max: re-solving with the NLP's limit at {backoff:.4g} tau_max")
+        t0 = time.perf_counter()
+        sol = nlp.tighten(backoff, progress=say)
+        t_tune += time.perf_counter() - t0
+    final = sv if sv is not None else ver
     comp = None
     t_cmp = 0.0
     if compare:
         ref, label = pr.reference_gains()
-        say(f"verifying the {label} on the same grid")
+        say(f"verifying the {label} on the same grid ({final.loop} loop)")
         t2 = time.perf_counter()
-        rv = verify(pr, ref, None, dense=dense, workers=workers, label=label)
+        rv = verify(pr, ref, None, dense=dense, workers=workers, label=label, sampling=sampling)
         t_cmp = time.perf_counter() - t2
-        table = pd.DataFrame([_design_row("tuned", sol.gains, ver), _design_row(label.split(" (")[0], ref, rv)])
+        table = pd.DataFrame([_design_row("tuned", sol.gains, final), _design_row(label.split(" (")[0], ref, rv)])
         comp = Comparison(table, rv, label)
     reasons = []
     if not sol.success:
         reasons.append(_explain_nlp_failure(pr, sol.status))
-    if not ver.passed:
-        reasons.append(f"{len(ver.failures)} of {len(ver.table)} verified scenarios fail the spec "
-                       f"(first: {ver.failures[0]})")
+    for v in (ver, sv):
+        if v is not None and not v.passed:
+            reasons.append(f"{len(v.failures)} of {len(v.table)} scenarios fail the spec in the {v.loop} loop "
+                           f"(first: {v.failures[0]})"
+                           + (f"; {v.realisability[0]}" if v.realisability else ""))
     return TuneResult(
         problem=pr, scheme=pr.make_scheme(sol.gains), gains=sol.gains, nlp=sol, verification=ver,
         comparison=comp, passed=not reasons, reason="; ".join(reasons),
-        seconds={"tune": t_tune, "verify": t_ver, "compare": t_cmp},
+        seconds={"tune": t_tune, "verify": t_ver, "verify_sampled": t_sv, "compare": t_cmp}, sampled=sv,
     )

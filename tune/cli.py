@@ -10,6 +10,7 @@ import sys
 
 import click
 
+from ..cli_simulate import make_sampling, sampling_options
 from ..errors import InputError
 from ..outputs import check_writable, write_json
 from ..schemes import parse_gains
@@ -39,7 +40,8 @@ def _eps(text: str) -> tuple[float, ...]:
 @click.option("--objective", type=click.Choice(["worst", "mean"]), default="worst", show_default=True)
 @click.option("--effort", type=float, default=1e-3, show_default=True, help="Weight of int (tau/tau_max)^2 dt.")
 @click.option("--bounds", default=None, help="Gain bounds NAME=LO:HI,... [default: from --drive-rate].")
-@click.option("--drive-rate", type=float, default=1000.0, show_default=True, help="Drive sampling rate [Hz] for the bounds.")
+@click.option("--drive-rate", type=float, default=None,
+              help="Drive sampling rate [Hz] for the gain bounds [default: 1/TS with --sample-time, else 1000].")
 @click.option("--rule-margin", type=float, default=1.2, show_default=True, help="Margin on the design rules.")
 @click.option("--settle", type=float, default=0.5, show_default=True, help="Spec: settling time [s] (2 % band).")
 @click.option("--final-error", type=float, default=1e-3, show_default=True, help="Spec: |final error| [rad].")
@@ -55,12 +57,16 @@ def _eps(text: str) -> tuple[float, ...]:
 @click.option("--plot", "plot", default=None, help="Plot all verified responses and torques to this file.")
 @click.option("--force", is_flag=True, help="Overwrite existing output files.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress display.")
+@sampling_options
 @click.pass_context
 def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty, step, direction, horizon, tau_max,
              cost, objective, effort, bounds, drive_rate, rule_margin, settle, final_error, overshoot, gap_tol,
-             intervals, eps, verify_horizon, start, no_compare, out, table, plot, force, quiet):
+             intervals, eps, verify_horizon, start, no_compare, out, table, plot, force, quiet,
+             sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer):
     """Tune SCHEME's gains over an inertia set; re-verify them by exact stick-slip simulation.
 
+    With --sample-time the NLP keeps every pole of the loop within 0.6/TS and the gains are
+    verified in the sampled, quantised loop too (continuous and sampled side by side).
     Exit code 0 when every verified scenario meets the spec, 3 when not (the report says
     which scenarios fail and why), 2 for bad input.
     """
@@ -73,6 +79,7 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
         check_writable(p, force)
     if out and (out == table or out == plot) or (table and table == plot):
         raise InputError("--out, --table and --plot must be different files")
+    sampling = make_sampling(sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer)
     spec = Spec(settle=settle, final_error=final_error, overshoot=overshoot, gap_tol=gap_tol)
     dirs = {"both": (1.0, -1.0), "+": (1.0,), "-": (-1.0,)}[direction]
     start_gains = parse_gains(start, scheme) if start else None
@@ -85,21 +92,24 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
         from ..friction import load_friction
         from .problem import TuneProblem
 
-        pr0 = TuneProblem(scheme, load_friction(friction), inertia, Jhat=jhat, drive_rate=drive_rate)
-        opts["bounds"] = parse_bounds(bounds, scheme, default_bounds(scheme, pr0.Jhat, drive_rate))
+        pr0 = TuneProblem(scheme, load_friction(friction), inertia, Jhat=jhat, drive_rate=drive_rate, sampling=sampling)
+        opts["bounds"] = parse_bounds(bounds, scheme, default_bounds(scheme, pr0.Jhat, pr0.drive_rate))
     with console.status("tuning...", spinner="dots") as status:
         def progress(msg: str) -> None:
             console.log(msg)
             status.update(msg[:100])
 
         res = run_tune(scheme, friction, inertia, spec=spec, friction_uncertainty=friction_uncertainty,
-                       start=start_gains, compare=not no_compare, progress=progress, **opts)
+                       start=start_gains, compare=not no_compare, progress=progress, sampling=sampling, **opts)
     click.echo(str(res))
     if out:
         write_json(out, res.to_dict(), force)
         click.echo(f"wrote {out}")
     if table:
-        res.verification.table.to_csv(table, index=False)
+        from ..outputs import atomic_write
+
+        tab = res.verification.table if res.sampled is None else res.side_by_side()
+        atomic_write(table, lambda tmp: tab.to_csv(tmp, index=False), force)
         click.echo(f"wrote {table}")
     if plot:
         from ..outputs import atomic_write

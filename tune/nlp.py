@@ -14,11 +14,14 @@ One NLP over all scenarios; every scenario has its own trajectory of the closed 
   :meth:`~frictune.schemes.Plant.acceleration` with smoothed friction, evaluated on
   CasADi symbols: the equations are not re-typed here. The step, written once in SX, is
   mapped over all ``S x N`` intervals (``Function.map``).
-- **Constraints**: Radau collocation/continuity equations, ``|tau| <= tau_max`` at every
-  node and inner stage, the design rules of DESIGN.md section 2 (Indri: frozen-coefficient
-  Routh-Hurwitz at ``d = 0`` and at the steepest Stribeck slope of every scenario, with a
-  margin; Mallon: ``L >= margin * L_rule`` as a bound), and the epigraph
-  ``cost_s <= gamma`` for the worst-case objective.
+- **Constraints**: Radau collocation/continuity equations, ``|tau| <= backoff * tau_max``
+  at every node and inner stage (``backoff`` is 1 unless verification asks for less, see
+  :meth:`RobustNLP.tighten`),
+  the design rules of DESIGN.md section 2 (Indri: frozen-coefficient Routh-Hurwitz at
+  ``d = 0`` and at the steepest Stribeck slope of every scenario, with a margin; Mallon:
+  ``L >= margin * L_rule`` as a bound), with a sampled implementation every linearised
+  pole inside ``|s| <= POLE_LIMIT / Ts`` (Jury's test on the characteristic polynomial),
+  and the epigraph ``cost_s <= gamma`` for the worst-case objective.
 - **Cost** per scenario: ISE or ITAE by the trapezoidal rule on the nodes, as
   :mod:`frictune.metrics` computes it on a simulated trajectory, plus
   ``effort * int (tau/tau_max)^2 dt``.
@@ -38,6 +41,7 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
+from ..sampling import char_poly3, disk_conditions, linear_matrix, own_pole
 from ..schemes import Plant
 from .problem import TuneProblem
 
@@ -256,6 +260,7 @@ class RobustNLP:
         C = ca.MX.sym("C", 1, M)  # running cost at the end of each interval (lifted)
         eps = ca.MX.sym("eps")
         cref = ca.MX.sym("cref")  # cost scale (cost at the starting point)
+        backoff = ca.MX.sym("backoff")  # the NLP's torque limit as a fraction of tau_max
         P0 = ca.DM(self._params(1.0))
         P = ca.vertcat(P0[:4, :], ca.repmat(eps, 1, M), P0[5:, :])
         x0s = [self._x0(theta, P0[:, s * N]) for s in range(S)]
@@ -270,7 +275,7 @@ class RobustNLP:
         g = [ca.vec(res), (C - Ck - dtrack - pr.effort * deff).T]
         lbg = [np.zeros(6 * M), np.zeros(M)]
         ubg = [np.zeros(6 * M), np.zeros(M)]
-        tm = pr.tau_max
+        tm = pr.tau_max * backoff
         for tau in (tau_k, tau_1):
             g.append(ca.vec(tau) / tm)
             lbg.append(-np.ones(M))
@@ -305,7 +310,7 @@ class RobustNLP:
         self.nw = w.shape[0]
         self._lbg = np.concatenate(lbg)
         self._ubg = np.concatenate(ubg)
-        nlp = {"x": w, "f": obj, "g": ca.vertcat(*g), "p": ca.vertcat(eps, cref)}
+        nlp = {"x": w, "f": obj, "g": ca.vertcat(*g), "p": ca.vertcat(eps, cref, backoff)}
         opts = {
             "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.max_iter": self.max_iter, "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
@@ -344,6 +349,15 @@ class RobustNLP:
         self._lbw, self._ubw = lbw, ubw
 
     def _design_rules(self, theta):
+        """Constraints ``>= 0`` on the gains alone: DESIGN.md's rules and the sampled pole bound."""
+        out, names = self._indri_rules(theta)
+        if self.problem.sampling is not None:
+            o, n = self._pole_bounds(theta)
+            out += o
+            names += n
+        return out, names
+
+    def _indri_rules(self, theta):
         """Indri: frozen Routh-Hurwitz (a2 > 0, a2 a1 >= margin a0) per scenario inertia."""
         pr = self.problem
         if pr.scheme != "indri":
@@ -367,6 +381,25 @@ class RobustNLP:
                     out.append(a2 / scale - 0.05)
                     out.append(a2 * a1 / a0 - pr.rule_margin)
                     names += [f"a2>0 (J={J:.4g}, d={d:.3g})", f"a2 a1 >= {pr.rule_margin:g} a0 (J={J:.4g}, d={d:.3g})"]
+        return out, names
+
+    def _pole_bounds(self, theta):
+        """Sampled controller: every pole of the linearised loop of every tuning inertia, and
+        the controller state's own pole, inside ``|s| <= POLE_LIMIT / Ts`` (Jury's test on the
+        characteristic polynomial, smooth in the gains; :mod:`frictune.sampling`)."""
+        pr = self.problem
+        R = pr.pole_radius
+        sch = pr.make_scheme({k: ca.exp(theta[i]) for i, k in enumerate(self.names)})
+        out, names = [], []
+        for J in pr.inertias:
+            coeffs = char_poly3(linear_matrix(sch, Plant(float(J), pr.friction)))
+            for i, c in enumerate(disk_conditions(coeffs, R)):
+                out.append(c)
+                names.append(f"closed-loop poles |s| <= {R:.4g} 1/s (J={J:.4g}, Jury {i + 1})")
+        a = own_pole(sch)
+        if ca.depends_on(ca.MX(a) if not isinstance(a, ca.MX) else a, theta):
+            out.append(1.0 + a / R)
+            names.append(f"observer's own pole |a| <= {R:.4g} 1/s")
         return out, names
 
     def _running_cost(self, w, eps) -> np.ndarray:
@@ -420,33 +453,61 @@ class RobustNLP:
         cost0 = np.asarray(self._outputs(w0, pr.eps[0])[0]).ravel()
         cref = float(np.max(cost0)) if pr.objective == "worst" else float(np.mean(cost0))
         w0[len(self.names)] = float(np.max(cost0)) / cref
-        lam_x = lam_g = None
-        stages = []
-        status, success, iters = "", False, 0
+        self._state = {"w": w0, "lam_x": None, "lam_g": None, "cref": cref, "start": start, "stages": [],
+                       "iterations": 0, "elapsed": time.perf_counter() - t0}
         for i, eps in enumerate(pr.eps):
-            ts = time.perf_counter()
-            args = dict(x0=w0, lbx=self._lbw, ubx=self._ubw, lbg=self._lbg, ubg=self._ubg, p=[eps, cref])
-            if lam_x is not None:
-                args.update(lam_x0=lam_x, lam_g0=lam_g)
-            n_it = 0
-            for solver in ([self.solver] if lam_x is None else self.warm_solvers):
-                sol = solver(**args)
-                st = solver.stats()
-                status, success = st["return_status"], bool(st["success"])
-                n_it += int(st.get("iter_count", 0))
-                if success:
-                    break
-            iters += n_it
-            w0 = np.asarray(sol["x"]).ravel()
-            lam_x, lam_g = sol["lam_x"], sol["lam_g"]
-            gains = {k: float(np.exp(w0[j])) for j, k in enumerate(self.names)}
-            obj = float(sol["f"]) * cref
-            stages.append({"eps": eps, "iterations": n_it, "status": status,
-                           "seconds": time.perf_counter() - ts, "objective": obj, "gains": gains})
-            say(f"eps={eps:g} ({i + 1}/{len(pr.eps)}): {status}, {n_it} iterations, "
-                f"{time.perf_counter() - ts:.2f} s, {'worst' if pr.objective == 'worst' else 'mean'} cost {obj:.5g}, "
-                + ", ".join(f"{k}={v:.4g}" for k, v in gains.items()))
-        eps = pr.eps[-1]
+            self._stage(eps, 1.0, f"eps={eps:g} ({i + 1}/{len(pr.eps)})", say)
+        return self._solution()
+
+    def tighten(self, backoff: float, progress: Callable[[str], None] | None = None) -> NLPSolution:
+        """Re-solve with the torque limit ``backoff * tau_max`` (< 1), the eps homotopy
+        again from the last solution's trajectory.
+
+        For when verification shows a torque peak the NLP did not see (from the sampled
+        controller, or between nodes): the NLP's limit is backed off by the measured excess.
+        Measured on Table 1: a dual warm start at the final eps needs ~250 iterations after
+        such a change, the homotopy from the old primal point ~70 in all.
+        """
+        if not getattr(self, "_state", None):
+            raise RuntimeError("solve() first")
+        say = progress or (lambda msg: None)
+        self._state.update(lam_x=None, lam_g=None)
+        for i, eps in enumerate(self.problem.eps):
+            self._stage(eps, backoff, f"torque limit {backoff:.3g} tau_max, eps={eps:g} ({i + 1}/{len(self.problem.eps)})",
+                        say)
+        return self._solution()
+
+    def _stage(self, eps: float, backoff: float, what: str, say) -> None:
+        st_ = self._state
+        ts = time.perf_counter()
+        cref = st_["cref"]
+        args = dict(x0=st_["w"], lbx=self._lbw, ubx=self._ubw, lbg=self._lbg, ubg=self._ubg, p=[eps, cref, backoff])
+        warm = st_["lam_x"] is not None
+        if warm:
+            args.update(lam_x0=st_["lam_x"], lam_g0=st_["lam_g"])
+        n_it = 0
+        for solver in (self.warm_solvers if warm else [self.solver]):
+            sol = solver(**args)
+            st = solver.stats()
+            status, success = st["return_status"], bool(st["success"])
+            n_it += int(st.get("iter_count", 0))
+            if success:
+                break
+        w0 = np.asarray(sol["x"]).ravel()
+        gains = {k: float(np.exp(w0[j])) for j, k in enumerate(self.names)}
+        obj = float(sol["f"]) * cref
+        st_.update(w=w0, lam_x=sol["lam_x"], lam_g=sol["lam_g"], status=status, success=success, eps=eps,
+                   gains=gains, iterations=st_["iterations"] + n_it)
+        st_["elapsed"] += time.perf_counter() - ts
+        st_["stages"].append({"eps": eps, "backoff": backoff, "iterations": n_it, "status": status,
+                              "seconds": time.perf_counter() - ts, "objective": obj, "gains": gains})
+        say(f"{what}: {status}, {n_it} iterations, {time.perf_counter() - ts:.2f} s, "
+            f"{'worst' if self.problem.objective == 'worst' else 'mean'} cost {obj:.5g}, "
+            + ", ".join(f"{k}={v:.4g}" for k, v in gains.items()))
+
+    def _solution(self) -> NLPSolution:
+        st_ = self._state
+        w0, eps = st_["w"], st_["eps"]
         cost, track, tau_k, tau_last, Xs = (np.asarray(a) for a in self._outputs(w0, eps))
         S, N = self.S, self.N
         Xs = Xs.reshape(3, S, N)
@@ -454,10 +515,9 @@ class RobustNLP:
         q = np.hstack([x0[0][:, None], Xs[0]])
         v = np.hstack([x0[1][:, None], Xs[1]])
         tau = np.hstack([tau_k.reshape(S, N), tau_last.reshape(S, 1)])
-        track = track.ravel()
         return NLPSolution(
-            gains=gains, start_gains=start, success=success, status=status, stages=stages,
-            t=self.grid.copy(), q=q, v=v, tau=tau, cost=cost.ravel(), tracking=track.ravel(),
-            seconds=time.perf_counter() - t0 + self.build_seconds, build_seconds=self.build_seconds,
-            iterations=iters,
+            gains=st_["gains"], start_gains=st_["start"], success=st_["success"], status=st_["status"],
+            stages=list(st_["stages"]), t=self.grid.copy(), q=q, v=v, tau=tau, cost=cost.ravel(),
+            tracking=track.ravel(), seconds=st_["elapsed"] + self.build_seconds,
+            build_seconds=self.build_seconds, iterations=st_["iterations"],
         )

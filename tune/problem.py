@@ -21,6 +21,7 @@ import pandas as pd
 
 from ..errors import InputError, VerificationError
 from ..friction import Friction
+from ..sampling import POLE_LIMIT, Sampling
 from ..schemes import DEFAULT_GAINS, SCHEMES, Indri, Mallon, Plant, Scheme
 
 __all__ = [
@@ -244,8 +245,9 @@ class TuneProblem:
         Plant friction levels (Fs and Fc multiplied) in the set; ``[1]`` by default.
     bounds : dict, optional
         Gain bounds ``{name: (lo, hi)}``; default :func:`default_bounds`.
-    drive_rate : float
-        Sampling rate of the drive [Hz] used for the default bounds.
+    drive_rate : float, optional
+        Sampling rate of the drive [Hz] used for the default bounds; default ``1/Ts``
+        with ``sampling``, else 1000 Hz.
     rule_margin : float
         Margin on the design rules (Mallon: ``L >= margin * L_rule``; Indri: Routh-Hurwitz
         ``a2 a1 >= margin a0``).
@@ -265,6 +267,11 @@ class TuneProblem:
         Horizon of the exact verification; default ``max(5 s, 2.5 horizon)``.
     dense_factor : int
         Verification grid size as a multiple of the tuning inertias (>= 4).
+    sampling : Sampling, optional
+        The drive's digital implementation (:mod:`frictune.sampling`). The NLP then keeps
+        every pole of the linearised closed loop of every tuning inertia, and the
+        observer's own pole, inside ``|s| <= POLE_LIMIT / Ts``; the gains are verified in
+        the sampled, quantised loop besides the continuous one.
     """
 
     scheme: str
@@ -282,7 +289,7 @@ class TuneProblem:
     effort: float = 1e-3
     friction_scales: Any = (1.0,)
     bounds: dict | None = None
-    drive_rate: float = 1000.0
+    drive_rate: float | None = None
     rule_margin: float = 1.2
     stribeck_rule: bool = True
     spec: Spec = field(default_factory=Spec)
@@ -291,6 +298,7 @@ class TuneProblem:
     eps: tuple = (0.05, 0.02, 0.01)
     verify_horizon: float | None = None
     dense_factor: int = 4
+    sampling: Sampling | None = None
 
     def __post_init__(self) -> None:
         if self.scheme not in SCHEMES:
@@ -332,6 +340,10 @@ class TuneProblem:
             raise InputError(f"objective '{self.objective}' must be 'worst' or 'mean'")
         if not (math.isfinite(self.effort) and self.effort >= 0):
             raise InputError(f"effort weight {self.effort} must be >= 0")
+        if self.sampling is not None and not isinstance(self.sampling, Sampling):
+            raise InputError("sampling must be a frictune.sampling.Sampling")
+        if self.drive_rate is None:
+            self.drive_rate = 1000.0 if self.sampling is None else 1.0 / self.sampling.Ts
         base = default_bounds(self.scheme, self.Jhat, self.drive_rate)
         if self.bounds:
             for k, (lo, hi) in self.bounds.items():
@@ -369,6 +381,13 @@ class TuneProblem:
                     f"Mallon's observer rule needs L >= {need:.4g} 1/s (margin {self.rule_margin:g}) but the "
                     f"bound is L <= {hi:g}: raise --drive-rate or --bounds L=..., or lower --rule-margin"
                 )
+            if self.sampling is not None and need > self.pole_radius:
+                Ts = self.sampling.Ts
+                raise InputError(
+                    f"not realisable at Ts = {Ts * 1e3:g} ms: Mallon's observer rule needs L >= {need:.4g} 1/s, so an "
+                    f"observer pole at least that fast, but |pole| Ts <= {POLE_LIMIT} allows only {self.pole_radius:.4g} "
+                    f"1/s; it needs Ts <= {POLE_LIMIT / need:.3g} s (a {need / POLE_LIMIT:.0f} Hz sampling rate)"
+                )
 
     @staticmethod
     def _check_positive(name: str, val: Any, msg: str | None = None) -> None:
@@ -401,6 +420,11 @@ class TuneProblem:
             )
 
     # ------------------------------------------------------------------ derived
+    @property
+    def pole_radius(self) -> float:
+        """Fastest pole the sampled controller may have, ``POLE_LIMIT / Ts`` [1/s] (inf: continuous)."""
+        return math.inf if self.sampling is None else POLE_LIMIT / self.sampling.Ts
+
     @property
     def static_friction(self) -> float:
         """Largest breakaway load of the nominal friction, offset included [N m]."""
@@ -459,6 +483,11 @@ class TuneProblem:
             n2 = max(2 * J * w - self.bhat, 0.2 * J * w)
             L = max(5 * w, 1.5 * self.rule_margin * self.observer_rule() if self.r == 1.0 else 0.0)
             g = {"n1": J * w * w, "n2": n2, "L": L}
+        if self.sampling is not None:  # start well inside the sampled pole bound
+            cap = 0.5 * self.pole_radius
+            for k in ("mu", "L"):
+                if k in g:
+                    g[k] = min(g[k], cap)
         return {k: float(np.clip(v, *self.bounds[k])) for k, v in g.items()}
 
     def reference_gains(self) -> tuple[dict[str, float], str]:
@@ -492,6 +521,7 @@ class TuneProblem:
             "settle_constraint": self.settle_constraint,
             "intervals": self.intervals, "eps": list(self.eps), "verify_horizon": self.verify_horizon,
             "spec": {k: getattr(self.spec, k) for k in ("settle", "final_error", "band", "overshoot", "tau_tol", "gap_tol")},
+            "sampling": None if self.sampling is None else {**self.sampling.to_dict(), "pole_limit": POLE_LIMIT},
         }
 
     def with_(self, **changes: Any) -> "TuneProblem":

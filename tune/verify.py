@@ -1,5 +1,8 @@
 """Re-verification of tuned gains with the exact, set-valued event-driven simulator.
 
+With a :class:`~frictune.sampling.Sampling` the simulated loop is the drive's: the
+controller runs every ``Ts`` on encoder counts with the torque held between samples.
+
 Every tuning scenario and a denser grid over the inertia set (``dense_factor`` x as many
 inertias, ends included, every friction level and step direction) is simulated with
 :func:`frictune.simulate.simulate` over the (longer) verification horizon; the metrics
@@ -19,10 +22,11 @@ import numpy as np
 import pandas as pd
 
 from ..metrics import step_metrics
+from ..sampling import Sampling, realisability
 from ..simulate import simulate
 from .problem import TuneProblem
 
-__all__ = ["Verification", "verify", "scenario_cost"]
+__all__ = ["Verification", "verify", "scenario_cost", "side_by_side"]
 
 
 def scenario_cost(problem: TuneProblem, t, q, tau, qr, q0=0.0) -> float:
@@ -41,8 +45,8 @@ def scenario_cost(problem: TuneProblem, t, q, tau, qr, q0=0.0) -> float:
 
 
 def _run(args):
-    scheme, plant, qr, horizon, dt = args
-    return simulate(scheme, plant, qr=qr, horizon=horizon, dt_out=dt)
+    scheme, plant, qr, horizon, dt, sampling = args
+    return simulate(scheme, plant, qr=qr, horizon=horizon, dt_out=dt, sampling=sampling)
 
 
 def _simulate_all(jobs, workers: int):
@@ -75,6 +79,13 @@ class Verification:
         Largest exact cost over all rows (the verified worst case).
     results : list
         The :class:`~frictune.results.SimulationResult` of every row (same order).
+    label : str
+        Name of the design.
+    sampling : Sampling or None
+        The digital implementation simulated (None: continuous time).
+    realisability : list of str
+        Why the gains are too fast for ``sampling.Ts`` on some verified plant (poles beyond
+        ``POLE_LIMIT / Ts``); empty when they are not, or in continuous time.
     """
 
     table: pd.DataFrame
@@ -83,10 +94,19 @@ class Verification:
     worst_cost: float
     results: list = field(default_factory=list, repr=False)
     label: str = ""
+    sampling: Sampling | None = None
+    realisability: list = field(default_factory=list)
+
+    @property
+    def loop(self) -> str:
+        """``"continuous"`` or ``"sampled"``."""
+        return "continuous" if self.sampling is None else "sampled"
 
     def to_dict(self) -> dict:
         rows = self.table.to_dict(orient="records")
-        return {"passed": self.passed, "worst_cost": self.worst_cost, "failures": self.failures, "scenarios": rows}
+        return {"loop": self.loop, "sampling": None if self.sampling is None else self.sampling.to_dict(),
+                "passed": self.passed, "worst_cost": self.worst_cost, "failures": self.failures,
+                "realisability": self.realisability, "scenarios": rows}
 
     def summary(self) -> str:
         t = self.table
@@ -105,8 +125,12 @@ class Verification:
         cols = [c for c in cols if c in self.table]
         with pd.option_context("display.width", 160, "display.max_rows", 200, "display.float_format", "{:.4g}".format):
             body = self.table[cols].to_string(index=False)
-        head = f"verification{' of ' + self.label if self.label else ''}: {'PASSED' if self.passed else 'FAILED'}"
+        loop = "continuous loop" if self.sampling is None else f"sampled loop ({self.sampling.describe()})"
+        head = f"verification{' of ' + self.label if self.label else ''}, {loop}: {'PASSED' if self.passed else 'FAILED'}"
         lines = [head, self.summary(), body]
+        if self.realisability:
+            lines.append("not realisable at this sample time:")
+            lines += [f"  - {m}" for m in self.realisability]
         if self.failures:
             lines.append("failures:")
             lines += [f"  - {f}" for f in self.failures]
@@ -114,7 +138,7 @@ class Verification:
 
 
 def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, workers: int | None = None,
-           label: str = "", check_gap: bool = True) -> Verification:
+           label: str = "", check_gap: bool = True, sampling: Sampling | None = None) -> Verification:
     """Simulate ``gains`` exactly on every scenario and judge them against the spec.
 
     Parameters
@@ -134,6 +158,9 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
         Name of the design (for the report).
     check_gap : bool
         Count a cost gap above ``spec.gap_tol`` as a failure (only with ``nlp``).
+    sampling : Sampling, optional
+        Simulate the drive's sampled, quantised loop instead of the continuous one (the
+        plant and its set-valued friction stay exact between samples).
 
     Returns
     -------
@@ -149,7 +176,9 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
             frames.append(pr.scenarios(extra).assign(grid="dense"))
     table = pd.concat(frames, ignore_index=True)
     dt = min(1e-3, pr.horizon / pr.intervals / 4)
-    jobs = [(scheme, pr.plant(r.J, r.scale), r.qr, pr.verify_horizon, dt) for r in table.itertuples()]
+    if sampling is not None:  # output on the samples (or a divisor of Ts)
+        dt = sampling.Ts / max(1, round(sampling.Ts / dt))
+    jobs = [(scheme, pr.plant(r.J, r.scale), r.qr, pr.verify_horizon, dt, sampling) for r in table.itertuples()]
     if workers is None:
         workers = min(2, os.cpu_count() or 1)
     results = _simulate_all(jobs, workers)
@@ -193,5 +222,23 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
         f"{r.grid} J={r.J:.4g}{'' if r.scale == 1 else f' friction x{r.scale:g}'} step {r.qr:+g}: {r.reason}"
         for r in table.itertuples() if not r.passed
     ]
+    notes = []
+    if sampling is not None:
+        for J in dict.fromkeys(table.J):
+            notes += [f"J={J:.4g}: {m}" for m in realisability(scheme, pr.plant(J), sampling)]
     return Verification(table=table, passed=not failures, failures=failures, worst_cost=float(table.cost.max()),
-                        results=results, label=label)
+                        results=results, label=label, sampling=sampling, realisability=notes)
+
+
+def side_by_side(continuous: Verification, sampled: Verification) -> pd.DataFrame:
+    """Continuous and sampled verification of the same gains, one row per scenario.
+
+    Columns: the scenario (``grid``, ``J``, ``scale``, ``qr``) and, for each loop, settling
+    time, final error, max |tau|, limit cycle, cost and verdict (suffixes ``_cont`` and
+    ``_sampled``).
+    """
+    key = ["grid", "J", "scale", "qr"]
+    cols = ["settling_time", "final_error", "max_torque", "limit_cycle", "cost", "passed"]
+    a = continuous.table[key + cols]
+    b = sampled.table[key + cols]
+    return a.merge(b, on=key, suffixes=("_cont", "_sampled"))
