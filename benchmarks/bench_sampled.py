@@ -27,17 +27,10 @@ from frictune.schemes import Indri, Mallon, Plant
 from frictune.simulate import simulate
 from frictune.tune import tune
 
+from bench_simulate import best_of  # noqa: E402  (benchmarks/ is on sys.path when run as a script)
+
 TS, COUNTS = 1e-3, 65536
 SETTLE = {"indri": 0.5, "mallon": 1.0}
-
-
-def best_of(fn, repeat=3):
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def throughput(n: int = 1000) -> None:

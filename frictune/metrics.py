@@ -135,7 +135,7 @@ def _step_metrics(t, q, v, tau, qr, q0, band, stuck_tol, rest_window, tail):
     ae = np.abs(e)
     T = t[-1] - t[0]
 
-    outside = ae > band[:, None]
+    outside = ~(ae <= band[:, None])  # NaN (a diverged run) is outside the band
     last_out = np.where(outside.any(axis=1), outside.shape[1] - 1 - np.argmax(outside[:, ::-1], axis=1), -1)
     settled = ~outside[:, -1]
     nxt = np.clip(last_out + 1, 0, t.size - 1)

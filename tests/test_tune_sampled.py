@@ -122,3 +122,29 @@ def test_not_realisable_sample_time_is_explained(capsys):
     err = capsys.readouterr().err
     assert rc == 2
     assert "not realisable at Ts = 5 ms" in err and "Hz sampling rate" in err and "Traceback" not in err
+
+
+def test_final_error_finer_than_one_count_is_explained(capsys):
+    """2^12 counts/rev: one count is 1.53e-3 rad, coarser than the default 1e-3 rad spec."""
+    rc = main(["tune", "--scheme", "indri", "--friction", "table1", "--inertia", J_SET, "--sample-time", "0.001",
+               "--encoder-counts", "4096", "-q"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "finer than one encoder count (0.00153 rad)" in err and "Traceback" not in err
+
+
+def test_sampled_verification_fails_fast_continuous_gains():
+    """DESIGN.md 5: n1 ~ 400, n2 ~ 20, L ~ 16,000 settle in ~0.2 s in continuous time; run
+    at 1 kHz with a forward-Euler observer the sampled verification fails every scenario
+    with a verdict and says which poles are too fast and what rate they would need."""
+    from frictune.tune import TuneProblem, verify
+    from frictune.tune.problem import Spec
+
+    pr = TuneProblem("mallon", TABLE1, J_SET, Jhat=TABLE1_J, spec=Spec(settle=1.0),
+                     bounds={"n1": (1e-3, 1e3), "n2": (1e-3, 1e2), "L": (1.0, 2e4)})
+    ver = verify(pr, {"n1": 400.0, "n2": 20.0, "L": 16000.0}, dense=False,
+                 sampling=Sampling(TS, observer="euler"))
+    assert not ver.passed and len(ver.failures) == len(ver.table) == 6
+    assert all("diverges (unstable loop)" in f for f in ver.failures)
+    assert ver.table.diverged.all() and ver.table.settling_time.isna().all()
+    text = str(ver)
+    assert "FAILED" in text and "forward-Euler observer is unstable" in text and "Hz sampling rate" in text

@@ -141,6 +141,8 @@ class TuneResult:
 
         cmap = matplotlib.colormaps["viridis"]
         for r, res in zip(ver.table.itertuples(), ver.results):
+            if res is None:
+                continue
             col = cmap(0.5 if hi == lo else (np.log(r.J) - lo) / (hi - lo))
             lw = 1.2 if r.grid == "tuning" else 0.6
             ax[0].plot(res.t, (res.q - res.qr) / pr.step, color=col, lw=lw)
@@ -208,6 +210,12 @@ class TuneResult:
             lines.append(str(self.comparison))
         lines.append(f"VERDICT: {'PASSED' if self.passed else 'FAILED: ' + self.reason}")
         return "\n".join(lines)
+
+
+#: Largest verified torque excess (|tau| / tau_max) answered by backing off the NLP's limit:
+#: beyond it the peaks are not the NLP's node spacing or the hold but, e.g., quantisation
+#: chatter of a differenced coarse encoder, which a lower limit only trades for slowness.
+MAX_EXCESS = 1.15
 
 
 def _torque_excess(pr: TuneProblem, *vers: Verification | None) -> float | None:
@@ -328,6 +336,10 @@ def tune(
             t_sv += time.perf_counter() - t1
         excess = _torque_excess(pr, ver, sv)
         if excess is None or attempt == max_backoffs or not sol.success:
+            break
+        if excess > MAX_EXCESS:
+            say(f"verified |tau| peaks at {excess:.4g} tau_max: more than a back-off of the NLP's limit should absorb "
+                f"(> {MAX_EXCESS:g}); not re-solving")
             break
         # the only failures are torque peaks the NLP did not see (between its nodes, or made
         # by the sampled controller): back the NLP's limit off by the measured excess

@@ -342,6 +342,13 @@ class TuneProblem:
             raise InputError(f"effort weight {self.effort} must be >= 0")
         if self.sampling is not None and not isinstance(self.sampling, Sampling):
             raise InputError("sampling must be a frictune.sampling.Sampling")
+        if self.sampling is not None and self.sampling.step > self.spec.final_error:
+            res = self.sampling.step
+            raise InputError(
+                f"--final-error {self.spec.final_error:g} rad is finer than one encoder count ({res:.3g} rad): the "
+                f"controller cannot see the error it is asked to remove; relax --final-error to >= {res:.3g} or use "
+                f"an encoder with more than {2 * math.pi / self.spec.final_error:.0f} counts/rev"
+            )
         if self.drive_rate is None:
             self.drive_rate = 1000.0 if self.sampling is None else 1.0 / self.sampling.Ts
         base = default_bounds(self.scheme, self.Jhat, self.drive_rate)

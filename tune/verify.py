@@ -36,6 +36,8 @@ def scenario_cost(problem: TuneProblem, t, q, tau, qr, q0=0.0) -> float:
     ``effort * int (tau/tau_max)^2 dt``.
     """
     t, q, tau = (np.asarray(a, float) for a in (t, q, tau))
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(tau))):
+        return float("inf")  # a diverged run
     keep = t <= problem.horizon + 1e-12
     t, q, tau = t[keep], q[keep], tau[keep]
     m = step_metrics(t, q, np.zeros_like(q), tau, qr, q0)
@@ -46,7 +48,10 @@ def scenario_cost(problem: TuneProblem, t, q, tau, qr, q0=0.0) -> float:
 
 def _run(args):
     scheme, plant, qr, horizon, dt, sampling = args
-    return simulate(scheme, plant, qr=qr, horizon=horizon, dt_out=dt, sampling=sampling)
+    try:
+        return simulate(scheme, plant, qr=qr, horizon=horizon, dt_out=dt, sampling=sampling)
+    except RuntimeError as e:  # e.g. a Zeno cascade of switches: a failed scenario, not a crash
+        return str(e)
 
 
 def _simulate_all(jobs, workers: int):
@@ -59,6 +64,11 @@ def _simulate_all(jobs, workers: int):
             with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
                 return list(ex.map(_run, jobs, chunksize=max(1, len(jobs) // (4 * workers))))
     return [_run(j) for j in jobs]
+
+
+#: numeric columns of a verification row (NaN when the simulation could not be completed)
+_NUMBERS = ("settling_time", "overshoot", "final_error", "max_torque", "ise", "itae", "cost", "nlp_cost", "cost_gap",
+            "q_gap")
 
 
 @dataclass
@@ -78,7 +88,8 @@ class Verification:
     worst_cost : float
         Largest exact cost over all rows (the verified worst case).
     results : list
-        The :class:`~frictune.results.SimulationResult` of every row (same order).
+        The :class:`~frictune.results.SimulationResult` of every row (same order; None
+        where the simulation stopped, e.g. on a Zeno cascade of events).
     label : str
         Name of the design.
     sampling : Sampling or None
@@ -112,16 +123,17 @@ class Verification:
         t = self.table
         n_fail = int((~t["passed"]).sum())
         st = t["settling_time"]
+        settle = "never settles" if st.isna().all() else \
+            f"settling {st.min():.3g}-{st.max():.3g} s{' (some never)' if st.isna().any() else ''}"
         return (
             f"{len(t)} scenarios ({int((t.grid == 'tuning').sum())} tuning + {int((t.grid == 'dense').sum())} dense), "
-            f"{n_fail} failed; settling {np.nanmin(st):.3g}-{np.nanmax(st):.3g} s"
-            f"{' (some never)' if st.isna().any() else ''}, max |final error| {t.final_error.abs().max():.2e} rad, "
+            f"{n_fail} failed; {settle}, max |final error| {t.final_error.abs().max():.2e} rad, "
             f"max |tau| {t.max_torque.max():.3g} N m, verified worst cost {self.worst_cost:.5g}"
         )
 
     def __str__(self) -> str:
         cols = ["grid", "J", "scale", "qr", "settling_time", "overshoot", "final_error", "max_torque", "stuck",
-                "limit_cycle", "cost", "cost_gap", "q_gap", "passed"]
+                "limit_cycle", "diverged", "cost", "cost_gap", "q_gap", "passed"]
         cols = [c for c in cols if c in self.table]
         with pd.option_context("display.width", 160, "display.max_rows", 200, "display.float_format", "{:.4g}".format):
             body = self.table[cols].to_string(index=False)
@@ -186,6 +198,11 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
     step = float(pr.step)
     rows = []
     for i, (r, res) in enumerate(zip(table.itertuples(), results)):
+        if isinstance(res, str):
+            rows.append({**{k: np.nan for k in _NUMBERS}, "at_rest": False, "stuck": False, "limit_cycle": False,
+                         "diverged": False,
+                         "passed": False, "reason": f"simulation stopped: {res}"})
+            continue
         m = res.metrics(band=spec.band * step, stuck_tol=spec.final_error).to_dict()
         m["settling_time"] = np.nan if m["settling_time"] is None else m["settling_time"]
         m["cost"] = scenario_cost(pr, res.t, res.q, res.tau, res.qr, res.q0)
@@ -195,11 +212,13 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
             m["cost_gap"] = abs(m["nlp_cost"] - m["cost"]) / max(m["cost"], 1e-300)
             m["q_gap"] = float(np.max(np.abs(np.interp(nlp.t, res.t, res.q) - nlp.q[i])))
         reasons = []
-        if np.isnan(m["settling_time"]):
+        if m["diverged"]:
+            reasons.append("diverges (unstable loop)")
+        elif np.isnan(m["settling_time"]):
             reasons.append(f"never settles within {pr.verify_horizon:g} s")
         elif m["settling_time"] > spec.settle:
             reasons.append(f"settles in {m['settling_time']:.3g} s > {spec.settle:g} s")
-        if abs(m["final_error"]) > spec.final_error:
+        if abs(m["final_error"]) > spec.final_error and not m["diverged"]:
             what = "stuck" if m["stuck"] else "final error"
             reasons.append(f"{what} {m['final_error']:.2e} rad beyond {spec.final_error:g}")
         if m["limit_cycle"]:
@@ -216,12 +235,13 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
         rows.append(m)
     mt = pd.DataFrame(rows)
     keep = ["settling_time", "overshoot", "final_error", "max_torque", "ise", "itae", "at_rest", "stuck",
-            "limit_cycle", "cost", "nlp_cost", "cost_gap", "q_gap", "passed", "reason"]
+            "limit_cycle", "diverged", "cost", "nlp_cost", "cost_gap", "q_gap", "passed", "reason"]
     table = pd.concat([table, mt[keep]], axis=1)
     failures = [
         f"{r.grid} J={r.J:.4g}{'' if r.scale == 1 else f' friction x{r.scale:g}'} step {r.qr:+g}: {r.reason}"
         for r in table.itertuples() if not r.passed
     ]
+    results = [None if isinstance(res, str) else res for res in results]
     notes = []
     if sampling is not None:
         for J in dict.fromkeys(table.J):
