@@ -193,11 +193,24 @@ def test_existing_output_is_not_overwritten(tmp_path, capsys):
 
 # ---------------------------------------------------------------- slow
 @pytest.mark.slow
-@pytest.mark.parametrize("scheme", ["indri", "mallon"])
-def test_five_inertias_with_friction_uncertainty(scheme):
-    res = tune(scheme, TABLE1, f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:5", settle=SPEC[scheme], friction_uncertainty="10%")
+def test_indri_five_inertias_with_friction_uncertainty():
+    res = tune("indri", TABLE1, f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:5", settle=SPEC["indri"], friction_uncertainty="10%")
     assert res.passed, res.reason
     assert res.comparison.table.worst_cost.iloc[0] < res.comparison.table.worst_cost.iloc[1]
+
+
+@pytest.mark.slow
+def test_mallon_friction_uncertainty_fails_and_says_why():
+    """Mallon's compensation uses the nominal friction model: with the plant's Fs, Fc at
+    0.9x it over-compensates (hunting), at 1.1x it under-compensates (a stuck band of
+    ~2e-2 rad, DESIGN.md's r < 1 case), so no gains meet |final error| <= 1e-3 rad. The
+    tuning must say so, not pass."""
+    res = tune("mallon", TABLE1, f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:5", settle=SPEC["mallon"],
+               friction_uncertainty="10%", compare=False)
+    assert not res.passed
+    bad = res.verification.table[~res.verification.table.passed]
+    assert bad[bad.scale == 0.9].limit_cycle.any() and bad[bad.scale == 1.1].stuck.any()
+    assert "friction x" in res.reason and "nominal friction model" in res.reason
 
 
 @pytest.mark.slow

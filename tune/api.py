@@ -318,6 +318,12 @@ def tune(
     pr.check_reachable()
     say(f"{len(pr.scenarios())} tuning scenarios; building the NLP ({pr.intervals} intervals each)")
     t0 = time.perf_counter()
+    if start is None and pr.friction_scales.size > 1:
+        # homotopy in the uncertainty set: the nominal-friction optimum starts the full problem
+        # (measured, Mallon +-10 %: from the linear design the first IPOPT solve starts 4.5
+        # settling bands infeasible and wanders in restoration for minutes)
+        say("solving the nominal-friction problem first, for a starting point")
+        start = RobustNLP(pr.with_(friction_scales=np.array([1.0])), hessian=hessian).solve(progress=say).gains
     nlp = RobustNLP(pr, hessian=hessian)
     sol = nlp.solve(start=start, progress=say)
     t_tune = time.perf_counter() - t0
@@ -367,6 +373,11 @@ def tune(
             reasons.append(f"{len(v.failures)} of {len(v.table)} scenarios fail the spec in the {v.loop} loop "
                            f"(first: {v.failures[0]})"
                            + (f"; {v.realisability[0]}" if v.realisability else ""))
+    off = [v.table for v in (ver, sv) if v is not None]
+    if pr.scheme == "mallon" and any(((t.scale != 1.0) & ~t.passed).any() for t in off):
+        reasons.append("Mallon's compensation uses the nominal friction model, so a plant with less friction is "
+                       "over-compensated (hunting) and one with more under-compensated (a stuck band); narrow "
+                       "--friction-uncertainty or relax --final-error")
     return TuneResult(
         problem=pr, scheme=pr.make_scheme(sol.gains), gains=sol.gains, nlp=sol, verification=ver,
         comparison=comp, passed=not reasons, reason="; ".join(reasons),

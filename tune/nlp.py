@@ -148,10 +148,15 @@ class RobustNLP:
     jit : bool
         Compile the NLP functions with gcc (measured: iterations ~2x faster, but the
         compilation costs ~8 s per build, more than a whole solve).
+    max_seconds : float
+        Wall-time limit of one IPOPT call: a stage that wanders (seen in restoration on
+        infeasible problems, with MUMPS growing its memory) ends as not converged instead
+        of running on for many minutes.
     """
 
     def __init__(self, problem: TuneProblem, hessian: str = "exact", max_iter: int = 300, expand: bool = False,
-                 jit: bool = False):
+                 jit: bool = False, max_seconds: float = 60.0):
+        self.max_seconds = max_seconds
         self.expand = expand
         self.jit = jit
         t0 = time.perf_counter()
@@ -313,7 +318,7 @@ class RobustNLP:
         nlp = {"x": w, "f": obj, "g": ca.vertcat(*g), "p": ca.vertcat(eps, cref, backoff)}
         opts = {
             "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-            "ipopt.max_iter": self.max_iter, "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
+            "ipopt.max_iter": self.max_iter, "ipopt.max_wall_time": float(self.max_seconds), "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
             "ipopt.mu_strategy": "adaptive",
             "ipopt.hessian_approximation": self.hessian, "expand": self.expand,
         }
