@@ -26,23 +26,19 @@ import pandas as pd
 
 from .errors import InputError
 from .results import BatchResult
-from .sampling import SampledController, Sampling
+from .sampling import SampledController, Sampling, own_pole
 from .schemes import Plant, Scheme
 from .simulate import check_task
 
 __all__ = ["simulate_batch"]
 
 
-def _affine_coefficients(sch: Scheme, qr, n: int):
-    """Constant slopes of the torque in ``v`` and of the controller rhs in ``c``."""
+def _torque_slope(sch: Scheme, qr, n: int):
+    """Constant slope of the torque in ``v`` (both schemes are affine in ``v``)."""
     q = np.zeros(n)
     c0 = (np.zeros(n),) * sch.n_ctrl
-    c1 = (np.ones(n),) * sch.n_ctrl
     t0 = np.asarray(sch.torque(q, np.zeros(n), c0, qr), float)
-    a1 = np.asarray(sch.torque(q, np.ones(n), c0, qr), float) - t0
-    r0 = np.asarray(sch.controller_rhs(q, np.zeros(n), c0, qr)[0], float)
-    ac = np.asarray(sch.controller_rhs(q, np.zeros(n), c1, qr)[0], float) - r0
-    return a1, ac
+    return np.asarray(sch.torque(q, np.ones(n), c0, qr), float) - t0
 
 
 def simulate_batch(
@@ -92,8 +88,7 @@ def simulate_batch(
     J, qr_, q0_, off = full(plant.J), full(qr), full(q0), full(f.offset)
     pos, neg = f.positive, f.negative
     steps = int(round(horizon / dt))
-    a1, ac = _affine_coefficients(sch, qr_, n)
-    a1, ac = full(a1), full(ac)
+    a1, ac = full(_torque_slope(sch, qr_, n)), full(own_pole(sch, qr_))
     ctrl, every = None, 1
     if sampling is not None:
         every = int(round(sampling.Ts / dt))

@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 
 from ..friction import load_friction
-from ..sampling import POLE_LIMIT, Sampling, linear_matrix
+from ..sampling import POLE_LIMIT, Sampling, linear_poles
 from ..schemes import Scheme
 from .nlp import NLPSolution, RobustNLP
 from .problem import Spec, TuneProblem, parse_scale_set
@@ -197,8 +197,7 @@ class TuneResult:
                          f"max |q_nlp - q_sim| {tun.q_gap.max():.2e} rad")
         if pr.sampling is not None:
             R = pr.pole_radius
-            worst = max(abs(np.linalg.eigvals(np.array(linear_matrix(self.scheme, pr.plant(J)), float))).max()
-                        for J in pr.inertias)
+            worst = max(np.abs(linear_poles(self.scheme, pr.plant(J))).max() for J in pr.inertias)
             lines.append(f"sampled implementation: {pr.sampling.describe()}; NLP kept every linear pole within "
                          f"|s| <= {POLE_LIMIT} / Ts = {R:.4g} 1/s (fastest tuned pole {worst:.4g} 1/s)")
         lines.append(str(self.verification))

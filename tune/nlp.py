@@ -402,7 +402,7 @@ class RobustNLP:
                 out.append(c)
                 names.append(f"closed-loop poles |s| <= {R:.4g} 1/s (J={J:.4g}, Jury {i + 1})")
         a = own_pole(sch)
-        if ca.depends_on(ca.MX(a) if not isinstance(a, ca.MX) else a, theta):
+        if isinstance(a, ca.MX) and ca.depends_on(a, theta):  # Indri's observer state is a pure integrator
             out.append(1.0 + a / R)
             names.append(f"observer's own pole |a| <= {R:.4g} 1/s")
         return out, names
