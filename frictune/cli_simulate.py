@@ -118,7 +118,7 @@ def register(app: click.Group) -> None:
             from .sampling import realisability
 
             dt = min(dt, sampling.Ts / 10) if simulator == "batch" else dt
-            dt = sampling.Ts / max(1, round(sampling.Ts / dt))
+            dt = sampling.output_step(dt)
             for msg in realisability(sch, plant, sampling):
                 click.echo(f"warning: {msg}", err=True)
         if simulator == "event":

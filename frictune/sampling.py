@@ -84,6 +84,10 @@ class Sampling:
             return 2 * math.pi / self.counts
         return float(self.resolution or 0.0)
 
+    def output_step(self, dt: float) -> float:
+        """The step nearest ``dt`` that divides ``Ts`` (outputs on every sample)."""
+        return self.Ts / max(1, round(self.Ts / dt))
+
     def measure(self, q):
         """Encoder reading of the position ``q`` (an incremental count: floor)."""
         res = self.step

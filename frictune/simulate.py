@@ -29,6 +29,23 @@ from .schemes import HeldTorque, Plant, Scheme
 __all__ = ["simulate", "check_task"]
 
 
+#: Breakaway needs the load to exceed Fs by this relative margin: without the hysteresis
+#: round-off at a load of exactly Fs (r = 1 compensation at vhat -> 0+) re-triggers
+#: breakaway and sticking at one instant forever.
+_BREAKAWAY_HYSTERESIS = 1e-9
+
+
+def _rest_direction(friction, load: float) -> float:
+    """Where a mass at rest under ``load`` (applied torque minus offset) goes: +1, -1 or 0."""
+    Fs_pos, Fs_neg = float(friction.positive.Fs), float(friction.negative.Fs)
+    tol = _BREAKAWAY_HYSTERESIS * max(Fs_pos, Fs_neg)
+    if load > Fs_pos + tol:
+        return 1.0
+    if load < -Fs_neg - tol:
+        return -1.0
+    return 0.0
+
+
 def check_task(horizon: float, dt_out: float, qr=1.0, q0=0.0) -> None:
     """Validate the common simulation arguments (one-line errors)."""
     for name, val in (("horizon", horizon), ("output step", dt_out)):
@@ -92,10 +109,7 @@ def simulate(
     off = float(f.offset)
     Fs_pos, Fs_neg = float(f.positive.Fs), float(f.negative.Fs)
     nc = sch.n_ctrl
-    # Breakaway needs the load to exceed Fs by a relative 1e-9: without this hysteresis
-    # round-off at a load of exactly Fs (r = 1 compensation at vhat -> 0+) re-triggers
-    # breakaway and sticking at one instant forever.
-    tol_F = 1e-9 * max(Fs_pos, Fs_neg)
+    tol_F = _BREAKAWAY_HYSTERESIS * max(Fs_pos, Fs_neg)  # the breakaway events of _rest_direction
 
     def tau_of(y, sigma):
         return sch.torque(y[0], y[1], tuple(y[2:]), qr, switch=sigma)
@@ -124,12 +138,8 @@ def simulate(
         return float(np.sign(ds)) if ds != 0 else None
 
     def mode_at_rest(y, sigma):
-        load = float(tau_of(np.concatenate(([y[0], 0.0], y[2:])), sigma)) - off
-        if load > Fs_pos + tol_F:
-            return "slip", 1.0
-        if load < -Fs_neg - tol_F:
-            return "slip", -1.0
-        return "stick", 0.0
+        d = _rest_direction(f, float(tau_of(np.concatenate(([y[0], 0.0], y[2:])), sigma)) - off)
+        return ("stick", 0.0) if d == 0.0 else ("slip", d)
 
     t_grid = np.arange(0.0, horizon + 0.5 * dt_out, dt_out)
     t_grid[-1] = min(t_grid[-1], horizon)
@@ -225,7 +235,7 @@ def simulate(
 _RK4_STIFF = 0.05
 
 
-def _held_sample(plant: Plant, tau: float, q: float, v: float, Ts: float, per: int, n_sub: int, tol_F: float):
+def _held_sample(plant: Plant, tau: float, q: float, v: float, Ts: float, per: int, n_sub: int):
     """The exact plant over one sample under a held torque (sampled loop, fast path).
 
     Within a sample the load ``tau - offset`` is constant, so the motion is a sequence of
@@ -246,7 +256,7 @@ def _held_sample(plant: Plant, tau: float, q: float, v: float, Ts: float, per: i
     """
     f = plant.friction
     load = tau - float(f.offset)
-    Fs_pos, Fs_neg = float(f.positive.Fs), float(f.negative.Fs)
+    rest = _rest_direction(f, load)  # constant over the sample, as the load is
     qs, vs, events = [], [], []
     dt_out = Ts / per
     h = dt_out / n_sub
@@ -269,14 +279,11 @@ def _held_sample(plant: Plant, tau: float, q: float, v: float, Ts: float, per: i
         vs.append(v)
         t_end = (j + 1) * dt_out
         while t < t_end - 1e-15 * Ts:
-            if d == 0.0:  # at rest: the load decides, and it is constant for the whole sample
-                if load > Fs_pos + tol_F:
-                    d = 1.0
-                elif load < -Fs_neg - tol_F:
-                    d = -1.0
-                else:
+            if d == 0.0:  # at rest: stays for the whole sample, or breaks away now
+                if rest == 0.0:
                     t = t_end
                     break
+                d = rest
                 events.append((t, "breakaway+" if d > 0 else "breakaway-"))
             hh = min(h, t_end - t)
             q1, v1 = rk4(q, v, hh)
@@ -302,12 +309,8 @@ def _held_sample(plant: Plant, tau: float, q: float, v: float, Ts: float, per: i
                         va *= 0.5
                     side = 1
             q, v, t = qc, 0.0, t + c
-            if -Fs_neg <= load <= Fs_pos:
-                events.append((t, "stick"))
-                d = 0.0
-            else:
-                events.append((t, "reversal"))
-                d = -d
+            d = rest
+            events.append((t, "stick" if d == 0.0 else "reversal"))
     return qs, vs, q, v, events
 
 
@@ -323,21 +326,19 @@ def _simulate_sampled(scheme, plant, sampling, qr, horizon, q0, v0, dt_out, rtol
     stiff = slope / float(plant.J)
     # fast RK4 path when the branch Jacobian is bounded (beta >= 1); else DOP853 per sample
     n_sub = max(2, int(np.ceil(Ts / per * stiff / _RK4_STIFF))) if np.isfinite(stiff) else None
-    tol_F = 1e-9 * max(float(f.positive.Fs), float(f.negative.Fs))
     q, v = float(q0), float(v0)
     ts, qs, vs, taus, cs, events = [], [], [], [], [], []
     for k in range(n_samples):
         tau = float(ctrl.sample(q))
         t0 = k * Ts
-        load = tau - float(f.offset)
-        if v == 0 and -float(f.negative.Fs) <= load <= float(f.positive.Fs):
+        if v == 0 and _rest_direction(f, tau - float(f.offset)) == 0.0:
             # at rest under a held load inside the friction band: stays exactly at rest
             ts.append(t0 + np.arange(per) * (Ts / per))
             qs.append(np.full(per, q))
             vs.append(np.zeros(per))
             ev = []
         elif n_sub is not None:
-            qk, vk, q, v, ev = _held_sample(plant, tau, q, v, Ts, per, n_sub, tol_F)
+            qk, vk, q, v, ev = _held_sample(plant, tau, q, v, Ts, per, n_sub)
             ts.append(t0 + np.arange(per) * (Ts / per))
             qs.append(qk)
             vs.append(vk)

@@ -354,6 +354,7 @@ def tune(
         sol = nlp.tighten(backoff, progress=say)
         t_tune += time.perf_counter() - t0
     final = sv if sv is not None else ver
+    loops = [v for v in (ver, sv) if v is not None]
     comp = None
     t_cmp = 0.0
     if compare:
@@ -367,13 +368,12 @@ def tune(
     reasons = []
     if not sol.success:
         reasons.append(_explain_nlp_failure(pr, sol.status))
-    for v in (ver, sv):
-        if v is not None and not v.passed:
+    for v in loops:
+        if not v.passed:
             reasons.append(f"{len(v.failures)} of {len(v.table)} scenarios fail the spec in the {v.loop} loop "
                            f"(first: {v.failures[0]})"
                            + (f"; {v.realisability[0]}" if v.realisability else ""))
-    off = [v.table for v in (ver, sv) if v is not None]
-    if pr.scheme == "mallon" and any(((t.scale != 1.0) & ~t.passed).any() for t in off):
+    if pr.scheme == "mallon" and any(((v.table.scale != 1.0) & ~v.table.passed).any() for v in loops):
         reasons.append("Mallon's compensation uses the nominal friction model, so a plant with less friction is "
                        "over-compensated (hunting) and one with more under-compensated (a stuck band); narrow "
                        "--friction-uncertainty or relax --final-error")

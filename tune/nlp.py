@@ -501,12 +501,12 @@ class RobustNLP:
         w0 = np.asarray(sol["x"]).ravel()
         gains = {k: float(np.exp(w0[j])) for j, k in enumerate(self.names)}
         obj = float(sol["f"]) * cref
+        secs = time.perf_counter() - ts
         st_.update(w=w0, lam_x=sol["lam_x"], lam_g=sol["lam_g"], status=status, success=success, eps=eps,
-                   gains=gains, iterations=st_["iterations"] + n_it)
-        st_["elapsed"] += time.perf_counter() - ts
+                   gains=gains, iterations=st_["iterations"] + n_it, elapsed=st_["elapsed"] + secs)
         st_["stages"].append({"eps": eps, "backoff": backoff, "iterations": n_it, "status": status,
-                              "seconds": time.perf_counter() - ts, "objective": obj, "gains": gains})
-        say(f"{what}: {status}, {n_it} iterations, {time.perf_counter() - ts:.2f} s, "
+                              "seconds": secs, "objective": obj, "gains": gains})
+        say(f"{what}: {status}, {n_it} iterations, {secs:.2f} s, "
             f"{'worst' if self.problem.objective == 'worst' else 'mean'} cost {obj:.5g}, "
             + ", ".join(f"{k}={v:.4g}" for k, v in gains.items()))
 

@@ -189,7 +189,7 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
     table = pd.concat(frames, ignore_index=True)
     dt = min(1e-3, pr.horizon / pr.intervals / 4)
     if sampling is not None:  # output on the samples (or a divisor of Ts)
-        dt = sampling.Ts / max(1, round(sampling.Ts / dt))
+        dt = sampling.output_step(dt)
     jobs = [(scheme, pr.plant(r.J, r.scale), r.qr, pr.verify_horizon, dt, sampling) for r in table.itertuples()]
     if workers is None:
         workers = min(2, os.cpu_count() or 1)
