@@ -222,8 +222,56 @@ def test_emps_plateaus_against_published_reference():
     assert c.value["B"] == pytest.approx(203.5034, rel=0.08)
 
 
+def _emps_signals(cutoff_hz=20.0):
+    from scipy.io import loadmat
+    from scipy.signal import butter, filtfilt
+
+    d = loadmat(str(DATA / "emps" / "DATA_EMPS.mat"))
+    t, qm, qg = d["t"].ravel(), d["qm"].ravel(), d["qg"].ravel()
+    dt = t[1] - t[0]
+    force = d["vir"].ravel() * float(d["gtau"][0, 0])
+    b, a = butter(4, 2 * cutoff_hz * dt)
+    v = np.gradient(filtfilt(b, a, qm), dt)
+    return t, dt, qg, v, np.gradient(v, dt), force, (b, a)
+
+
+def test_emps_reference_is_a_whole_record_estimate_the_plateaus_disagree_with():
+    """Why the 5 % target on the plateaus is missed (issue 3): the data, not the fit.
+
+    Two independent computations, neither using frictune's plateau detection or fit:
+    (1) the PDF's own method, inverse-model least squares over the whole record
+    (M a + Fv v + Fc sign v + offset), reproduces the reference values; (2) the plateaus
+    taken where the *reference* velocity qg' is constant (32 of them, exact from qg), with
+    any settling time from 0.05 to 0.25 s, give Fv and Fc more than 5 % off under the same
+    symmetric model, because the steady friction is asymmetric (slopes ~155 vs ~230 N s/m)."""
+    from scipy.signal import filtfilt
+
+    t, dt, qg, v, acc, force, (b, a) = _emps_signals()
+    keep = slice(100, -100)  # filter edge transients
+    X = np.c_[acc, v, np.sign(v), np.ones_like(v)][keep]
+    M, fv, fc, off = np.linalg.lstsq(X, filtfilt(b, a, force)[keep], rcond=None)[0]
+    assert M == pytest.approx(95.11, rel=0.02) and fv == pytest.approx(203.5034, rel=0.02)
+    assert fc == pytest.approx(20.3935, rel=0.02) and off == pytest.approx(-3.1648, abs=0.05)
+
+    vg = np.gradient(qg, dt)
+    flat = (np.abs(np.gradient(vg, dt)) < 1e-6) & (np.abs(vg) > 1e-3)
+    edges = np.flatnonzero(np.diff(np.r_[0, flat.astype(int), 0]))
+    assert len(edges) // 2 == 32
+    for settle in (0.05, 0.1, 0.15, 0.2, 0.25):
+        pts = [(v[s + int(settle / dt):e].mean(), force[s + int(settle / dt):e].mean())
+               for s, e in zip(edges[::2], edges[1::2]) if e - s - int(settle / dt) >= 50]
+        V, F = np.array(pts).T
+        fv_p, fc_p, _ = np.linalg.lstsq(np.c_[V, np.sign(V), np.ones_like(V)], F, rcond=None)[0]
+        assert fv_p < 0.95 * 203.5034 and fc_p > 1.05 * 20.3935, settle
+        pos, neg = V > 0, V < 0
+        slope_pos = np.polyfit(V[pos], F[pos], 1)[0]
+        slope_neg = np.polyfit(V[neg], F[neg], 1)[0]
+        assert slope_neg > 1.3 * slope_pos  # asymmetric: one symmetric Fv cannot fit both
+
+
 @pytest.mark.xfail(strict=True, reason="steady plateaus alone give Fc 21.8 N (+6.7 %) and Fv 191 N s/m (-5.9 %): "
-                   "the reference comes from the full inverse-dynamics fit of the whole record")
+                   "the reference is a whole-record inverse-model estimate of a symmetric model the asymmetric "
+                   "steady friction does not follow (see the test above)")
 def test_emps_within_five_percent():
     fit = fit_static(read_emps(), model="coulomb-viscous", offset=True)
     c = fit.columns["symmetric"]

@@ -337,8 +337,12 @@ class RobustNLP:
         loose = dict(opts, **push, **{"ipopt.mu_init": 1e-3, "ipopt.warm_start_bound_push": 1e-5,
                                       "ipopt.warm_start_mult_bound_push": 1e-5,
                                       "ipopt.warm_start_slack_bound_push": 1e-5})
-        self.warm_solvers = [ca.nlpsol("robust_tuning_warm", "ipopt", nlp, tight),
-                             ca.nlpsol("robust_tuning_warm2", "ipopt", nlp, loose)]
+        # The same NLP: the warm solvers reuse the first solver's derivative functions
+        # instead of differentiating the graph again (measured: build 1.0 s -> 0.5 s, Indri, 5 inertias).
+        shared = {"grad_f": self.solver.get_function("nlp_grad_f"), "jac_g": self.solver.get_function("nlp_jac_g"),
+                  "hess_lag": self.solver.get_function("nlp_hess_l")}
+        self.warm_solvers = [ca.nlpsol("robust_tuning_warm", "ipopt", nlp, dict(tight, **shared)),
+                             ca.nlpsol("robust_tuning_warm2", "ipopt", nlp, dict(loose, **shared))]
         self._outputs = ca.Function("outputs", [w, eps], [cost, track, tau_k, tau_n[last], X])
         # running cost of a trajectory (to initialise the lifted chain)
         inc = ca.reshape(dtrack + pr.effort * deff, N, S)
