@@ -74,7 +74,10 @@ def scipy_single_shooting(rec, prob: D.DynamicProblem, max_nfev: int | None = No
     U = rec.tau[:-1].reshape(1, -1)
     vs = max(abs(v0), 1e-3)
 
+    calls = [0]
+
     def residual(z):
+        calls[0] += 1
         P = z[:4] * scale
         x0 = np.array([rec.q[0] + z[4] * sq, z[5] * vs])
         X = np.array(sim(x0, U, P, rec.dt))
@@ -87,7 +90,8 @@ def scipy_single_shooting(rec, prob: D.DynamicProblem, max_nfev: int | None = No
     t0 = time.perf_counter()
     out = least_squares(residual, z0, bounds=(lo, hi), x_scale="jac", max_nfev=max_nfev)
     wall = time.perf_counter() - t0
-    return out.x[:4] * scale, float(out.cost), int(out.nfev), wall, out.message
+    return out.x[:4] * scale, float(out.cost), int(out.nfev), wall, f"{out.message} ({calls[0]} simulations with the " \
+        f"finite-difference Jacobian, {wall / calls[0] * 1e3:.0f} ms each)"
 
 
 def main() -> None:
@@ -116,9 +120,13 @@ def main() -> None:
         print(f"speed-up {ratio:.2f}x (target >= 10x at an equal or better cost); MS cost / scipy cost "
               f"{cost_ms / cost_ss:.6f}; MS wall {t_ms:.2f} s (target < {TARGET_S:g} s); "
               f"IPOPT {fit.stats['iterations']} iterations, {fit.stats['solve_time']:.2f} s in the solver")
+        setup, solve = fit.stats["setup_time"], fit.stats["solve_time"]
+        print(f"MS wall = set-up {setup:.2f} s (transcription, derivatives, JIT) + IPOPT {solve:.2f} s "
+              f"({solve / max(fit.stats['iterations'], 1):.3f} s/iteration) + covariance, trajectories, any refit "
+              f"{t_ms - setup - solve:.2f} s; a 10x speed-up needs the whole fit in {t_ss / 10:.2f} s")
         results[label] = {"ms": {"values": fit.values.tolist(), "cost": cost_ms, "wall": t_ms},
                           "scipy": {"values": P_ss.tolist(), "cost": cost_ss, "wall": t_ss, "nfev": nfev},
-                          "ratio": ratio}
+                          "ratio": ratio, "ms_setup": fit.stats["setup_time"], "ms_solve": fit.stats["solve_time"]}
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(results, fh, indent=2)

@@ -91,15 +91,19 @@ def main() -> None:
     missed = []
     for scheme in args.schemes.split(","):
         print(f"\n== {scheme} (settle spec {SETTLE[scheme]} s, tau_max 5 Fs, 2 s horizon, both directions)")
-        print(f"{'inertias':>8} {'traj':>5} {'seconds':>8} {'iter':>5} {'status':>22} {'worst cost':>11}")
+        print(f"{'inertias':>8} {'traj':>5} {'seconds':>8} {'build':>6} {'iter':>5} {'s/iter':>7} {'status':>22} "
+              f"{'worst cost':>11}")
         times = {}
         sols = {}
         for n in sizes:
             pr = problem(scheme, n)
             t, sol = time_nlp(pr)
             times[n], sols[n] = t, (pr, sol)
-            print(f"{n:8d} {2 * n:5d} {t:8.2f} {sol.iterations:5d} {sol.status:>22} {sol.worst_cost:11.5g}")
-            out["timings"].append({"scheme": scheme, "inertias": n, "seconds": t, "iterations": sol.iterations,
+            per_it = (t - sol.build_seconds) / max(sol.iterations, 1)
+            print(f"{n:8d} {2 * n:5d} {t:8.2f} {sol.build_seconds:6.2f} {sol.iterations:5d} {per_it:7.3f} "
+                  f"{sol.status:>22} {sol.worst_cost:11.5g}")
+            out["timings"].append({"scheme": scheme, "inertias": n, "seconds": t, "build_seconds": sol.build_seconds,
+                                   "iterations": sol.iterations,
                                    "status": sol.status, "worst_cost": sol.worst_cost})
         if len(sizes) > 1:
             a, b = sizes[0], sizes[-1]

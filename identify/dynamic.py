@@ -542,7 +542,8 @@ class DynamicFit:
         Covariance of the free parameters (physical units), in ``free_names`` order.
     stats : dict
         ``cost`` (0.5 sum of squared standardised residuals), ``sigma2`` (residual
-        variance factor), ``dof``, ``iterations``, ``status``, ``solve_time`` [s],
+        variance factor), ``dof``, ``iterations``, ``status``, ``solve_time`` [s] (IPOPT),
+        ``setup_time`` [s] (transcription, derivatives, JIT compilation),
         ``rms_position`` and ``rms_velocity`` (physical units), ``relerr_position``,
         ``relerr_velocity`` [%] per eq. (11) of the EMPS description, ``eps``,
         ``substeps``, ``interval``.
@@ -838,8 +839,10 @@ _CONVERGED_ENOUGH = ("Solved_To_Acceptable_Level", "Search_Direction_Becomes_Too
 
 
 def _solve(prob: DynamicProblem, interval, hessian, max_iter, tol, threads, jit) -> DynamicFit:
+    t_setup = time.perf_counter()
     tr = _Transcription(prob, interval, hessian, threads, jit)
     solver = tr.solver(max_iter, tol)
+    t_setup = time.perf_counter() - t_setup
     lbw, ubw = tr.bounds()
     w0 = np.clip(tr.w0, lbw, ubw)
     t0 = time.perf_counter()
@@ -879,6 +882,7 @@ def _solve(prob: DynamicProblem, interval, hessian, max_iter, tol, threads, jit)
         "iterations": int(st["iter_count"]),
         "status": st["return_status"],
         "solve_time": elapsed,
+        "setup_time": t_setup,
         "rms_position": rq,
         "rms_velocity": rv,
         "relerr_position": relative_error(np.concatenate([t["q"] for t in trajs]), np.concatenate([t["q_sim"] for t in trajs])),
