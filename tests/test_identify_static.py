@@ -227,12 +227,12 @@ def _emps_signals(cutoff_hz=20.0):
     from scipy.signal import butter, filtfilt
 
     d = loadmat(str(DATA / "emps" / "DATA_EMPS.mat"))
-    t, qm, qg = d["t"].ravel(), d["qm"].ravel(), d["qg"].ravel()
-    dt = t[1] - t[0]
+    qm, qg = d["qm"].ravel(), d["qg"].ravel()
+    dt = float(np.median(np.diff(d["t"].ravel())))
     force = d["vir"].ravel() * float(d["gtau"][0, 0])
     b, a = butter(4, 2 * cutoff_hz * dt)
     v = np.gradient(filtfilt(b, a, qm), dt)
-    return t, dt, qg, v, np.gradient(v, dt), force, (b, a)
+    return dt, qg, v, np.gradient(v, dt), force, (b, a)
 
 
 def test_emps_reference_is_a_whole_record_estimate_the_plateaus_disagree_with():
@@ -246,7 +246,7 @@ def test_emps_reference_is_a_whole_record_estimate_the_plateaus_disagree_with():
     symmetric model, because the steady friction is asymmetric (slopes ~155 vs ~230 N s/m)."""
     from scipy.signal import filtfilt
 
-    t, dt, qg, v, acc, force, (b, a) = _emps_signals()
+    dt, qg, v, acc, force, (b, a) = _emps_signals()
     keep = slice(100, -100)  # filter edge transients
     X = np.c_[acc, v, np.sign(v), np.ones_like(v)][keep]
     M, fv, fc, off = np.linalg.lstsq(X, filtfilt(b, a, force)[keep], rcond=None)[0]
@@ -258,8 +258,8 @@ def test_emps_reference_is_a_whole_record_estimate_the_plateaus_disagree_with():
     edges = np.flatnonzero(np.diff(np.r_[0, flat.astype(int), 0]))
     assert len(edges) // 2 == 32
     for settle in (0.05, 0.1, 0.15, 0.2, 0.25):
-        pts = [(v[s + int(settle / dt):e].mean(), force[s + int(settle / dt):e].mean())
-               for s, e in zip(edges[::2], edges[1::2]) if e - s - int(settle / dt) >= 50]
+        k = int(round(settle / dt))
+        pts = [(v[s + k:e].mean(), force[s + k:e].mean()) for s, e in zip(edges[::2], edges[1::2]) if e - s - k >= 50]
         V, F = np.array(pts).T
         fv_p, fc_p, _ = np.linalg.lstsq(np.c_[V, np.sign(V), np.ones_like(V)], F, rcond=None)[0]
         assert fv_p < 0.95 * 203.5034 and fc_p > 1.05 * 20.3935, settle
