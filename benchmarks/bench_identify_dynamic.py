@@ -119,14 +119,14 @@ def main() -> None:
         ratio = t_ss / t_ms
         print(f"speed-up {ratio:.2f}x (target >= 10x at an equal or better cost); MS cost / scipy cost "
               f"{cost_ms / cost_ss:.6f}; MS wall {t_ms:.2f} s (target < {TARGET_S:g} s); "
-              f"IPOPT {fit.stats['iterations']} iterations, {fit.stats['solve_time']:.2f} s in the solver")
+              f"IPOPT {fit.stats['iterations']} iterations")
         setup, solve = fit.stats["setup_time"], fit.stats["solve_time"]
         print(f"MS wall = set-up {setup:.2f} s (transcription, derivatives, JIT) + IPOPT {solve:.2f} s "
               f"({solve / max(fit.stats['iterations'], 1):.3f} s/iteration) + covariance, trajectories, any refit "
               f"{t_ms - setup - solve:.2f} s; a 10x speed-up needs the whole fit in {t_ss / 10:.2f} s")
         results[label] = {"ms": {"values": fit.values.tolist(), "cost": cost_ms, "wall": t_ms},
                           "scipy": {"values": P_ss.tolist(), "cost": cost_ss, "wall": t_ss, "nfev": nfev},
-                          "ratio": ratio, "ms_setup": fit.stats["setup_time"], "ms_solve": fit.stats["solve_time"]}
+                          "ratio": ratio, "ms_setup": setup, "ms_solve": solve}
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(results, fh, indent=2)
