@@ -159,6 +159,13 @@ def simulate(
     while t < horizon and k < t_grid.size:
         if len(events) > max_events:
             raise RuntimeError(f"more than {max_events} friction/switch events before t={t:.6g} s (Zeno?)")
+        if mode == "slip" and y[1] * d < 0:
+            # the last segment (ended by a switch of vhat) stopped just past v = 0: the v = 0
+            # event of this branch can no longer fire, so it is taken here (seen with v ~ 1e-11
+            # hovering at zero: the wrong branch then drove the mass away from the target)
+            y[1] = 0.0
+            mode, d = mode_at_rest(y, sigma)
+            events.append((t, "stick" if mode == "stick" else "reversal"))
         evs, kinds = [], []
         if mode == "stick":
             def brk_pos(tt, yy, s=sigma):

@@ -56,6 +56,21 @@ def test_mallon_seed_gain_ends_stuck_and_rule_gain_converges():
     assert not high.stuck and not high.limit_cycle and abs(high.final_error) < 1e-6
 
 
+def test_slip_ending_past_zero_velocity_sticks_instead_of_running_away():
+    """Exact compensation, L at 1000 1/s: v decays to ~1e-11 in slip and vhat's switch events
+    end a segment just past v = 0. That v = 0 event must still be taken: without it the
+    wrong friction branch drove the mass 0.44 rad off the target (seen in verification)."""
+    plant = Plant(0.014746062788541013, Friction.preset("table1"))
+    # the controller as tuning builds it (Jhat = Table 1's J, bhat = mean B, model = the true friction)
+    sch = Mallon(2.365129265243388, 0.30553870547738815, 999.9041811620586, Jhat=0.026, bhat=0.08065,
+                 model_friction=Friction.preset("table1"))
+    res = simulate(sch, plant, qr=-1.0, horizon=5.0)
+    m = res.metrics(band=0.02, stuck_tol=1e-3)
+    assert m.at_rest and abs(m.final_error) < 1e-6
+    assert np.max(np.abs(res.q[res.t >= 1.0] + 1.0)) < 2e-4
+    assert any(kind == "stick" for _, kind in res.events)
+
+
 def _equilibrium_band(plant, sch):
     """Largest |qr - q| at which a stuck state exists (derived analysis, r < 1, q'>0 side)."""
     s = sch.for_plant(plant)

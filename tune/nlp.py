@@ -21,15 +21,20 @@ One NLP over all scenarios; every scenario has its own trajectory of the closed 
   ``d = 0`` and at the steepest Stribeck slope of every scenario, with a margin; Mallon:
   ``L >= margin * L_rule`` as a bound), with a sampled implementation every linearised
   pole inside ``|s| <= POLE_LIMIT / Ts`` (Jury's test on the characteristic polynomial),
-  and the epigraph ``cost_s <= gamma`` for the worst-case objective.
+  the settling band on the nodes after the settling time (bounds on ``q``, with a
+  margin), and the epigraph ``cost_s <= gamma`` for the worst-case objective.
 - **Cost** per scenario: ISE or ITAE by the trapezoidal rule on the nodes, as
   :mod:`frictune.metrics` computes it on a simulated trajectory, plus
   ``effort * int (tau/tau_max)^2 dt``.
 - **Homotopy** in the smoothing width ``eps`` (a parameter of the one NLP, so it is built
-  once): solved for each ``eps`` in turn, warm-started with the previous primal and dual
-  solution. The first solve starts from a forward simulation of every scenario at the
-  starting gains with the same Radau step (so the continuity constraints hold at the
-  start), never from zeros.
+  once): solved for each ``eps`` in turn. Every stage starts from a forward simulation of
+  every scenario with the same Radau step (so the continuity constraints hold at the
+  start), never from zeros: the first at the starting gains, the later ones at the
+  previous stage's gains, with its multipliers; the intermediate stages stop on IPOPT's
+  central path (``MU_CENTER``) so that the next warm start is well centred.
+- **Derivatives**: IPOPT's constraint Jacobian and Lagrangian Hessian are assembled from
+  per-interval SX blocks (:mod:`frictune.tune.blocks`), the same matrices as CasADi's MX
+  AD gives, ~4x cheaper to evaluate and to build.
 """
 
 from __future__ import annotations
@@ -43,6 +48,7 @@ import numpy as np
 
 from ..sampling import char_poly3, disk_conditions, linear_matrix, own_pole
 from ..schemes import Plant
+from .blocks import assemble, interval_blocks
 from .problem import TuneProblem
 
 __all__ = ["RobustNLP", "NLPSolution"]
@@ -54,6 +60,12 @@ _C1 = 1.0 / 3.0
 _ABS_DELTA = 1e-5
 #: parameters of one interval: J, qr, friction scale, t_k, eps, h
 _NP = 6
+#: barrier parameter at which the intermediate eps stages stop (on the central path).
+#: Measured on Table 1 (1-9 inertias, 40-60 intervals, starts with 1-3x the observer gain):
+#: 1e-5 lets the middle stage wander (380 iterations, Mallon), 1e-4 and up lose the last
+#: stage on some starts (the central path moves too far below it: full Newton steps off
+#: the stiff eps = 0.01 trajectory, 380 iterations, not converged), 3e-5 converges on all.
+MU_CENTER = 3e-5
 
 
 def _grid(horizon: float, n: int) -> np.ndarray:
@@ -152,11 +164,16 @@ class RobustNLP:
         Wall-time limit of one IPOPT call: a stage that wanders (seen in restoration on
         infeasible problems, with MUMPS growing its memory) ends as not converged instead
         of running on for many minutes.
+    derivatives : {"blocks", "casadi"}
+        How IPOPT's Jacobian and Hessian are formed: assembled from per-interval blocks
+        (default; exact Hessian only) or CasADi's MX AD of the whole NLP (the reference
+        the blocks are tested against).
     """
 
     def __init__(self, problem: TuneProblem, hessian: str = "exact", max_iter: int = 300, expand: bool = False,
-                 jit: bool = False, max_seconds: float = 60.0):
+                 jit: bool = False, max_seconds: float = 60.0, derivatives: str = "blocks"):
         self.max_seconds = max_seconds
+        self.derivatives = derivatives
         self.expand = expand
         self.jit = jit
         t0 = time.perf_counter()
@@ -288,16 +305,12 @@ class RobustNLP:
         g.append(ca.vec(tau_n[last]) / tm)
         lbg.append(-np.ones(S))
         ubg.append(np.ones(S))
+        settle = []  # the settling spec on the nodes, |q - qr| <= margin * band for t >= settle: bounds on q
         if pr.settle_constraint:
-            # the settling spec on the nodes: |q - qr| <= margin * band for t >= settle
             tn = self.grid[1:]
-            idx = [s * N + k for s in range(S) for k in range(N) if tn[k] >= pr.spec.settle - 1e-12]
-            if idx:
-                qr_n = P0[1, idx]
-                band = pr.settle_constraint * pr.spec.band * pr.step
-                g.append(ca.vec((X[0, idx] - qr_n) / band))
-                lbg.append(-np.ones(len(idx)))
-                ubg.append(np.ones(len(idx)))
+            band = pr.settle_constraint * pr.spec.band * pr.step
+            settle = [(s * N + k, float(P0[1, s * N + k]), band) for s in range(S) for k in range(N)
+                      if tn[k] >= pr.spec.settle - 1e-12]
         rules, rule_names = self._design_rules(theta)
         if rules:
             g.append(ca.vertcat(*rules))
@@ -324,25 +337,35 @@ class RobustNLP:
         }
         if self.jit:  # measured: ~2x faster iterations, but ~8 s of gcc per build (does not pay)
             opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}})
+        if self.derivatives == "blocks" and self.hessian == "exact" and not ca.depends_on(x0s[0], theta):
+            opts.update(self._block_derivatives(w, nlp, ca.vertcat(*g[5:]), Xk, K, X, C, Ck, theta, P, tm))
         self.solver = ca.nlpsol("robust_tuning", "ipopt", nlp, opts)
-        # Warm starts of the later eps stages. Measured on Table 1: a monotone barrier from
-        # mu = 1e-5 converges in ~10-30 iterations for most problems but sometimes wanders
-        # for hundreds; an adaptive barrier from mu = 1e-3 is the reverse. So the first is
-        # tried with a short iteration budget and the second takes over from the same
-        # warm point when it does not converge.
-        push = {"ipopt.warm_start_init_point": "yes"}
-        tight = dict(opts, **push, **{"ipopt.mu_init": 1e-5, "ipopt.mu_strategy": "monotone",
-                                      "ipopt.warm_start_bound_push": 1e-7, "ipopt.warm_start_mult_bound_push": 1e-7,
-                                      "ipopt.warm_start_slack_bound_push": 1e-7, "ipopt.max_iter": 40})
-        loose = dict(opts, **push, **{"ipopt.mu_init": 1e-3, "ipopt.warm_start_bound_push": 1e-5,
-                                      "ipopt.warm_start_mult_bound_push": 1e-5,
-                                      "ipopt.warm_start_slack_bound_push": 1e-5})
-        # The same NLP: the warm solvers reuse the first solver's derivative functions
-        # instead of differentiating the graph again (measured: build 1.0 s -> 0.5 s, Indri, 5 inertias).
-        shared = {"grad_f": self.solver.get_function("nlp_grad_f"), "jac_g": self.solver.get_function("nlp_jac_g"),
-                  "hess_lag": self.solver.get_function("nlp_hess_l")}
-        self.warm_solvers = [ca.nlpsol("robust_tuning_warm", "ipopt", nlp, dict(tight, **shared)),
-                             ca.nlpsol("robust_tuning_warm2", "ipopt", nlp, dict(loose, **shared))]
+        # The eps homotopy with IPOPT (measured on Table 1, 1-9 inertias, 40-60 intervals):
+        # warm starts from a fully converged stage (complementarity ~1e-9) need 10-60
+        # iterations and sometimes hundreds; from a point held on the central path at
+        # mu = MU_CENTER (``mu_target``) and restarted there, the middle stage takes 4-11.
+        # So every stage but the last stops centred, and the last starts from that mu.
+        # Each has a fallback for when it does not converge: the plain solver from the same
+        # point (cold) or an adaptive barrier from mu = 1e-3 (warm).
+        # All instances reuse the first one's derivative functions.
+        shared = {k: self.solver.get_function(f"nlp_{k.replace('lag', 'l')}") for k in ("grad_f", "jac_g", "hess_lag")}
+        warm = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": MU_CENTER, "ipopt.mu_strategy": "monotone",
+                "ipopt.warm_start_bound_push": 1e-8, "ipopt.warm_start_mult_bound_push": 1e-8,
+                "ipopt.warm_start_slack_bound_push": 1e-8, "ipopt.max_iter": min(self.max_iter, 80)}
+        loose = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-3, "ipopt.warm_start_bound_push": 1e-5,
+                 "ipopt.warm_start_mult_bound_push": 1e-5, "ipopt.warm_start_slack_bound_push": 1e-5}
+
+        def make(name, extra):
+            return ca.nlpsol(f"robust_tuning_{name}", "ipopt", nlp, dict(opts, **shared, **extra))
+
+        fallback = make("warm_fallback", loose)
+        self._solvers = {
+            ("cold", False): [make("centred", {"ipopt.mu_target": MU_CENTER, "ipopt.mu_strategy": "monotone",
+                                               "ipopt.max_iter": min(self.max_iter, 150)}), self.solver],
+            ("cold", True): [self.solver],
+            ("warm", False): [make("warm_centred", dict(warm, **{"ipopt.mu_target": MU_CENTER})), fallback],
+            ("warm", True): [make("warm", warm), fallback],
+        }
         self._outputs = ca.Function("outputs", [w, eps], [cost, track, tau_k, tau_n[last], X])
         # running cost of a trajectory (to initialise the lifted chain)
         inc = ca.reshape(dtrack + pr.effort * deff, N, S)
@@ -355,7 +378,26 @@ class RobustNLP:
             if k == "L" and pr.r == 1.0:
                 lo = max(lo, pr.rule_margin * pr.observer_rule())
             lbw[i], ubw[i] = np.log(lo), np.log(hi)
+        for j, qr_j, band in settle:  # q at node j (X[0, j])
+            i = len(self.names) + 1 + 3 * M + 3 * j
+            lbw[i], ubw[i] = qr_j - band, qr_j + band
         self._lbw, self._ubw = lbw, ubw
+
+    def _block_derivatives(self, w, nlp, rest, Xk, K, X, C, Ck, theta, P, tm):
+        """``jac_g`` and ``hess_lag`` for IPOPT from per-interval blocks (:mod:`.blocks`);
+        the same matrices as CasADi's, cheaper to evaluate."""
+        ng = len(self.names)
+        _, jac, hess = interval_blocks(self.step, ng, self.problem.effort)
+        Z = ca.vertcat(Xk, K, X, ca.repmat(theta, 1, self.S * self.N), Ck, C)
+        g, p = nlp["g"], nlp["p"]
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.shape[0])
+        n_step = g.shape[0] - rest.shape[0]  # the per-interval rows come first
+        J1, H1 = assemble(jac, hess, Z, P, 1 / tm, lam_g[:n_step], self.S, self.N, ng, self.nw)
+        J = ca.vertcat(J1, ca.jacobian(rest, w))
+        H = H1 + ca.triu(ca.hessian(lam_f * nlp["f"] + ca.dot(lam_g[n_step:], rest), w)[0])
+        return {"jac_g": ca.Function("nlp_jac_g", [w, p], [g, J], ["x", "p"], ["g", "jac_g_x"]),
+                "hess_lag": ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [H],
+                                        ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])}
 
     def _design_rules(self, theta):
         """Constraints ``>= 0`` on the gains alone: DESIGN.md's rules and the sampled pole bound."""
@@ -462,7 +504,7 @@ class RobustNLP:
         cost0 = np.asarray(self._outputs(w0, pr.eps[0])[0]).ravel()
         cref = float(np.max(cost0)) if pr.objective == "worst" else float(np.mean(cost0))
         w0[len(self.names)] = float(np.max(cost0)) / cref
-        self._state = {"w": w0, "lam_x": None, "lam_g": None, "cref": cref, "start": start, "stages": [],
+        self._state = {"w": w0, "w_eps": pr.eps[0], "lam_x": None, "lam_g": None, "cref": cref, "start": start, "stages": [],
                        "iterations": 0, "elapsed": time.perf_counter() - t0}
         for i, eps in enumerate(pr.eps):
             self._stage(eps, 1.0, f"eps={eps:g} ({i + 1}/{len(pr.eps)})", say)
@@ -494,8 +536,11 @@ class RobustNLP:
         warm = st_["lam_x"] is not None
         if warm:
             args.update(lam_x0=st_["lam_x"], lam_g0=st_["lam_g"])
+        if st_["w_eps"] != eps:
+            args["x0"] = self._resimulate(st_["w"], eps)
         n_it = 0
-        for solver in (self.warm_solvers if warm else [self.solver]):
+        final = eps == self.problem.eps[-1]
+        for solver in self._solvers[("warm" if warm else "cold", final)]:
             sol = solver(**args)
             st = solver.stats()
             status, success = st["return_status"], bool(st["success"])
@@ -506,13 +551,32 @@ class RobustNLP:
         gains = {k: float(np.exp(w0[j])) for j, k in enumerate(self.names)}
         obj = float(sol["f"]) * cref
         secs = time.perf_counter() - ts
-        st_.update(w=w0, lam_x=sol["lam_x"], lam_g=sol["lam_g"], status=status, success=success, eps=eps,
+        st_.update(w=w0, w_eps=eps, lam_x=sol["lam_x"], lam_g=sol["lam_g"], status=status, success=success, eps=eps,
                    gains=gains, iterations=st_["iterations"] + n_it, elapsed=st_["elapsed"] + secs)
         st_["stages"].append({"eps": eps, "backoff": backoff, "iterations": n_it, "status": status,
                               "seconds": secs, "objective": obj, "gains": gains})
         say(f"{what}: {status}, {n_it} iterations, {secs:.2f} s, "
             f"{'worst' if self.problem.objective == 'worst' else 'mean'} cost {obj:.5g}, "
             + ", ".join(f"{k}={v:.4g}" for k, v in gains.items()))
+
+    def _resimulate(self, w: np.ndarray, eps: float) -> np.ndarray:
+        """``w`` with its trajectories replaced by a forward simulation at its gains and ``eps``.
+
+        A stage's solution violates the next eps's collocation equations by up to ~30
+        (measured, Table 1) where the smoothed friction changes near v = 0; the simulated
+        trajectory satisfies them, and only inequality constraints are a little off.
+        """
+        ng = len(self.names)
+        th = w[:ng]
+        K, X = self.forward({k: float(np.exp(v)) for k, v in zip(self.names, th)}, eps)
+        w1 = np.array(w, dtype=float)
+        M = self.S * self.N
+        w1[ng + 1: ng + 1 + 3 * M] = K.ravel(order="F")
+        w1[ng + 1 + 3 * M: ng + 1 + 6 * M] = X.ravel(order="F")
+        w1[-M:] = self._running_cost(w1, eps)
+        cost = np.asarray(self._outputs(w1, eps)[0]).ravel()
+        w1[ng] = max(w1[ng], float(np.max(cost)) / self._state["cref"])
+        return w1
 
     def _solution(self) -> NLPSolution:
         st_ = self._state

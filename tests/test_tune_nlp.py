@@ -1,0 +1,101 @@
+"""The tuning NLP's own machinery: block-assembled derivatives against CasADi's AD, and
+the eps homotopy's warm starts.
+
+The block derivatives (:mod:`frictune.tune.blocks`) replace CasADi's MX derivatives in
+IPOPT; here both are evaluated at the same perturbed point with random multipliers, so a
+wrong index or a missed term shows up as a mismatch.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from frictune.friction import TABLE1_J, Friction
+from frictune.sampling import Sampling
+from frictune.tune import TuneProblem
+from frictune.tune.nlp import RobustNLP
+from frictune.tune.problem import Spec
+
+TABLE1 = Friction.preset("table1")
+J_SET = f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:2"
+
+
+def _problem(scheme, **kw):
+    return TuneProblem(scheme, TABLE1, J_SET, Jhat=TABLE1_J, intervals=14,
+                       spec=Spec(settle=0.5 if scheme == "indri" else 1.0), **kw)
+
+
+def _point(nlp: RobustNLP, rng) -> np.ndarray:
+    """A trajectory-consistent point, then perturbed (so no term is zero by accident)."""
+    g = nlp.problem.linear_design()
+    K, X = nlp.forward(g, 0.02)
+    ng = len(nlp.names)
+    w = np.concatenate([np.log([g[k] for k in nlp.names]), [1.0], K.ravel(order="F"), X.ravel(order="F"),
+                        np.zeros(nlp.S * nlp.N)])
+    w[-nlp.S * nlp.N:] = nlp._running_cost(w, 0.02)
+    return w + 0.01 * rng.standard_normal(w.size) * np.maximum(np.abs(w), 1.0) * (np.arange(w.size) >= ng)
+
+
+@pytest.mark.parametrize("scheme, kw", [
+    ("indri", {}),
+    ("mallon", {}),
+    ("indri", {"cost": "itae", "objective": "mean", "friction_scales": (0.9, 1.1)}),
+    ("mallon", {"cost": "itae", "effort": 0.1}),
+    ("indri", {"sampling": Sampling(Ts=1e-3, counts=65536)}),
+])
+def test_block_derivatives_equal_casadi_ad(scheme, kw):
+    pr = _problem(scheme, **kw)
+    blocks, ad = RobustNLP(pr, derivatives="blocks"), RobustNLP(pr, derivatives="casadi")
+    rng = np.random.default_rng(1)
+    w = _point(ad, rng)
+    p = [0.02, 0.3, 0.9]  # eps, cost scale, torque back-off
+    lam_g = rng.standard_normal(len(ad._lbg))
+    for name, args in (("nlp_jac_g", (w, p)), ("nlp_hess_l", (w, p, 0.7, lam_g))):
+        got = blocks.solver.get_function(name)(*args)
+        ref = ad.solver.get_function(name)(*args)
+        got, ref = (np.asarray(ca.densify(a[-1] if isinstance(a, (list, tuple)) else a)) for a in (got, ref))
+        assert got.shape == ref.shape
+        assert np.max(np.abs(got - ref)) <= 1e-10 * max(1.0, np.max(np.abs(ref))), name
+        assert np.count_nonzero(ref) > 0
+
+
+def test_both_derivative_paths_reach_the_same_optimum():
+    pr = _problem("mallon")
+    a = RobustNLP(pr, derivatives="blocks").solve()
+    b = RobustNLP(pr, derivatives="casadi").solve()
+    assert a.success and b.success
+    for k in a.gains:
+        assert a.gains[k] == pytest.approx(b.gains[k], rel=1e-4)
+    assert a.worst_cost == pytest.approx(b.worst_cost, rel=1e-6)
+
+
+def test_every_stage_starts_on_its_own_collocation_equations():
+    """The warm start of a later eps stage is a forward simulation at the previous gains:
+    at the default 60 intervals the Radau residuals hold there to the rootfinder's
+    tolerance, unlike on the previous stage's trajectory (Newton does not converge on
+    every stick transition of much longer intervals; the NLP then starts off there)."""
+    pr = _problem("indri").with_(eps=(0.05,), intervals=60)
+    nlp = RobustNLP(pr)
+    nlp.solve()
+    st = nlp._state
+    G = nlp.solver.get_function("nlp_g")
+    n_res = 6 * nlp.S * nlp.N
+    old = np.asarray(G(st["w"], [0.01, st["cref"], 1.0])).ravel()[:n_res]
+    new = np.asarray(G(nlp._resimulate(st["w"], 0.01), [0.01, st["cref"], 1.0])).ravel()[:n_res]
+    assert np.max(np.abs(new)) < 1e-8
+    assert np.max(np.abs(old)) > 1e3 * np.max(np.abs(new))
+
+
+def test_another_start_reaches_the_same_optimum():
+    """Table 1, 5 inertias: from the linear design and from a start with a 3x faster
+    observer (where an aggressive barrier decrease once lost the final stage) the homotopy
+    converges to the same gains."""
+    pr = TuneProblem("indri", TABLE1, f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:5", Jhat=TABLE1_J, spec=Spec(settle=0.5))
+    g0 = pr.linear_design()
+    a = RobustNLP(pr).solve()
+    b = RobustNLP(pr).solve(start=dict(g0, mu=3 * g0["mu"]))
+    assert a.success and b.success
+    for k in a.gains:
+        assert b.gains[k] == pytest.approx(a.gains[k], rel=1e-3)
