@@ -30,11 +30,9 @@ def _problem(scheme, **kw):
 def _point(nlp: RobustNLP, rng) -> np.ndarray:
     """A trajectory-consistent point, then perturbed (so no term is zero by accident)."""
     g = nlp.problem.linear_design()
-    K, X = nlp.forward(g, 0.02)
     ng = len(nlp.names)
-    w = np.concatenate([np.log([g[k] for k in nlp.names]), [1.0], K.ravel(order="F"), X.ravel(order="F"),
-                        np.zeros(nlp.S * nlp.N)])
-    w[-nlp.S * nlp.N:] = nlp._running_cost(w, 0.02)
+    w, _ = nlp._simulated_point(np.concatenate([np.log([g[k] for k in nlp.names]), [1.0], np.zeros(nlp.nw - ng - 1)]),
+                                0.02)
     return w + 0.01 * rng.standard_normal(w.size) * np.maximum(np.abs(w), 1.0) * (np.arange(w.size) >= ng)
 
 

@@ -496,12 +496,9 @@ class RobustNLP:
         start = {k: float(np.exp(v)) for k, v in zip(self.names, th0)}
         say(f"forward simulation of {self.S} scenarios at the starting gains "
             + ", ".join(f"{k}={v:.4g}" for k, v in start.items()))
-        K, X = self.forward(start, pr.eps[0])
-        if not (np.all(np.isfinite(K)) and np.all(np.isfinite(X))):
+        w0, cost0 = self._simulated_point(np.concatenate([th0, [1.0], np.zeros(self.nw - len(th0) - 1)]), pr.eps[0])
+        if not np.all(np.isfinite(w0)):
             raise RuntimeError("the forward simulation at the starting gains diverged")
-        w0 = np.concatenate([th0, [1.0], K.ravel(order="F"), X.ravel(order="F"), np.zeros(self.S * self.N)])
-        w0[-self.S * self.N:] = self._running_cost(w0, pr.eps[0])
-        cost0 = np.asarray(self._outputs(w0, pr.eps[0])[0]).ravel()
         cref = float(np.max(cost0)) if pr.objective == "worst" else float(np.mean(cost0))
         w0[len(self.names)] = float(np.max(cost0)) / cref
         self._state = {"w": w0, "w_eps": pr.eps[0], "lam_x": None, "lam_g": None, "cref": cref, "start": start, "stages": [],
@@ -559,23 +556,29 @@ class RobustNLP:
             f"{'worst' if self.problem.objective == 'worst' else 'mean'} cost {obj:.5g}, "
             + ", ".join(f"{k}={v:.4g}" for k, v in gains.items()))
 
-    def _resimulate(self, w: np.ndarray, eps: float) -> np.ndarray:
-        """``w`` with its trajectories replaced by a forward simulation at its gains and ``eps``.
-
-        A stage's solution violates the next eps's collocation equations by up to ~30
-        (measured, Table 1) where the smoothed friction changes near v = 0; the simulated
-        trajectory satisfies them, and only inequality constraints are a little off.
-        """
-        ng = len(self.names)
-        th = w[:ng]
-        K, X = self.forward({k: float(np.exp(v)) for k, v in zip(self.names, th)}, eps)
+    def _simulated_point(self, w: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray]:
+        """``w`` with its trajectories and running costs replaced by a forward simulation at
+        its gains and ``eps``; and the cost per scenario of that point."""
+        ng, M = len(self.names), self.S * self.N
+        K, X = self.forward({k: float(np.exp(v)) for k, v in zip(self.names, w[:ng])}, eps)
         w1 = np.array(w, dtype=float)
-        M = self.S * self.N
         w1[ng + 1: ng + 1 + 3 * M] = K.ravel(order="F")
         w1[ng + 1 + 3 * M: ng + 1 + 6 * M] = X.ravel(order="F")
         w1[-M:] = self._running_cost(w1, eps)
-        cost = np.asarray(self._outputs(w1, eps)[0]).ravel()
-        w1[ng] = max(w1[ng], float(np.max(cost)) / self._state["cref"])
+        return w1, np.asarray(self._outputs(w1, eps)[0]).ravel()
+
+    def _resimulate(self, w: np.ndarray, eps: float) -> np.ndarray:
+        """The warm start of a stage at ``eps``: :meth:`_simulated_point` at ``w``'s gains,
+        with the epigraph variable raised to the new worst cost.
+
+        A stage's solution violates the next eps's collocation equations by 30-50 at 48-60
+        intervals (measured, Indri, Table 1) where the smoothed friction changes near v = 0;
+        the simulated trajectory satisfies them (where Newton converges on every step: at
+        60 intervals, not on every stick transition of much longer ones), and only
+        inequality constraints are a little off.
+        """
+        w1, cost = self._simulated_point(w, eps)
+        w1[len(self.names)] = max(w1[len(self.names)], float(np.max(cost)) / self._state["cref"])
         return w1
 
     def _solution(self) -> NLPSolution:
