@@ -13,7 +13,10 @@ Run: ``python benchmarks/bench_tune.py [--sizes 1,3,5,9] [--peer-size 5] [--json
   verified worst-case costs are compared.
 
 Targets: 5 inertias in under 5 s, at least 20x faster than the peer at an equal or lower
-verified worst-case cost. Missed targets are printed as MISSED.
+verified worst-case cost. Missed targets are printed as MISSED. The cost comparison is
+between designs that pass verification: a lower cost of a peer design that verification
+rejects (stuck short of the target, say) is printed beside the NLP's, as not admissible,
+and does not count as a miss; if the NLP's own design fails, that is a miss.
 """
 
 from __future__ import annotations
@@ -88,7 +91,7 @@ def main() -> None:
     args = ap.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
     out = {"timings": [], "peer": []}
-    missed = []
+    missed, notes = [], []
     for scheme in args.schemes.split(","):
         print(f"\n== {scheme} (settle spec {SETTLE[scheme]} s, tau_max 5 Fs, 2 s horizon, both directions)")
         print(f"{'inertias':>8} {'traj':>5} {'seconds':>8} {'build':>6} {'iter':>5} {'s/iter':>7} {'status':>22} "
@@ -134,11 +137,19 @@ def main() -> None:
                             "peer_passed": v_peer.passed, "nlp_gains": sol.gains, "peer_gains": g_peer})
         if ratio < 20:
             missed.append(f"{scheme}: speed-up x{ratio:.1f} < 20")
-        if v_nlp.worst_cost > v_peer.worst_cost * (1 + 1e-3):
-            why = "" if v_peer.passed else " (the peer's design fails verification, the NLP's passes)"
-            missed.append(f"{scheme}: NLP verified worst cost {v_nlp.worst_cost:.5g} > peer {v_peer.worst_cost:.5g}{why}")
+        if not v_nlp.passed:
+            missed.append(f"{scheme}: the NLP's design fails verification")
+        elif v_nlp.worst_cost > v_peer.worst_cost * (1 + 1e-3):
+            if v_peer.passed:
+                missed.append(f"{scheme}: NLP verified worst cost {v_nlp.worst_cost:.5g} > peer {v_peer.worst_cost:.5g}")
+            else:
+                notes.append(f"{scheme}: the peer's lower worst cost {v_peer.worst_cost:.5g} (NLP {v_nlp.worst_cost:.5g}, "
+                             f"{100 * (v_nlp.worst_cost / v_peer.worst_cost - 1):.1f} % higher) is of a design that fails "
+                             f"verification in {len(v_peer.failures)} of {len(v_peer.table)} scenarios: not admissible")
+    for n_ in notes:
+        print("note: " + n_)
     print("\ntargets: " + ("all met" if not missed else "MISSED: " + "; ".join(missed)))
-    out["missed"] = missed
+    out["missed"], out["notes"] = missed, notes
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(out, fh, indent=2, default=float)

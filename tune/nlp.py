@@ -334,6 +334,10 @@ class RobustNLP:
             "ipopt.max_iter": self.max_iter, "ipopt.max_wall_time": float(self.max_seconds), "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
             "ipopt.mu_strategy": "adaptive",
             "ipopt.hessian_approximation": self.hessian, "expand": self.expand,
+            # MUMPS ordering QAMD: with block derivatives the KKT solve is ~2/3 of an iteration;
+            # measured (Table 1, 5 inertias, min of 2 runs): 0.82 -> 0.71 s Indri, 0.83 -> 0.69 s
+            # Mallon, 9 inertias 1.80 -> 1.56 s and 1.89 -> 1.47 s; same iterations
+            "ipopt.mumps_pivot_order": 6,
         }
         if self.jit:  # measured: ~2x faster iterations, but ~8 s of gcc per build (does not pay)
             opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}})
