@@ -34,7 +34,7 @@ One NLP over all scenarios; every scenario has its own trajectory of the closed 
   central path (``MU_CENTER``) so that the next warm start is well centred.
 - **Derivatives**: IPOPT's constraint Jacobian and Lagrangian Hessian are assembled from
   per-interval SX blocks (:mod:`frictune.tune.blocks`), the same matrices as CasADi's MX
-  AD gives, ~4x cheaper to evaluate and to build.
+  AD gives, 4-5x cheaper to evaluate and to build.
 """
 
 from __future__ import annotations
@@ -305,11 +305,12 @@ class RobustNLP:
         g.append(ca.vec(tau_n[last]) / tm)
         lbg.append(-np.ones(S))
         ubg.append(np.ones(S))
+        n_local = len(g)  # the groups of rows that belong to single intervals (see _block_derivatives)
         settle = []  # the settling spec on the nodes, |q - qr| <= margin * band for t >= settle: bounds on q
         if pr.settle_constraint:
             tn = self.grid[1:]
             band = pr.settle_constraint * pr.spec.band * pr.step
-            settle = [(s * N + k, float(P0[1, s * N + k]), band) for s in range(S) for k in range(N)
+            settle = [(s * N + k, float(P0[1, s * N + k])) for s in range(S) for k in range(N)
                       if tn[k] >= pr.spec.settle - 1e-12]
         rules, rule_names = self._design_rules(theta)
         if rules:
@@ -342,7 +343,7 @@ class RobustNLP:
         if self.jit:  # measured: ~2x faster iterations, but ~8 s of gcc per build (does not pay)
             opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}})
         if self.derivatives == "blocks" and self.hessian == "exact" and not ca.depends_on(x0s[0], theta):
-            opts.update(self._block_derivatives(w, nlp, ca.vertcat(*g[5:]), Xk, K, X, C, Ck, theta, P, tm))
+            opts.update(self._block_derivatives(w, nlp, ca.vertcat(*g[n_local:]), Xk, K, X, C, Ck, theta, P, tm))
         self.solver = ca.nlpsol("robust_tuning", "ipopt", nlp, opts)
         # The eps homotopy with IPOPT (measured on Table 1, 1-9 inertias, 40-60 intervals):
         # warm starts from a fully converged stage (complementarity ~1e-9) need 10-60
@@ -382,7 +383,7 @@ class RobustNLP:
             if k == "L" and pr.r == 1.0:
                 lo = max(lo, pr.rule_margin * pr.observer_rule())
             lbw[i], ubw[i] = np.log(lo), np.log(hi)
-        for j, qr_j, band in settle:  # q at node j (X[0, j])
+        for j, qr_j in settle:  # q at node j (X[0, j])
             i = len(self.names) + 1 + 3 * M + 3 * j
             lbw[i], ubw[i] = qr_j - band, qr_j + band
         self._lbw, self._ubw = lbw, ubw
