@@ -26,8 +26,8 @@ __all__ = ["interval_blocks", "assemble"]
 _NROW = 10
 
 
-def interval_blocks(step: ca.Function, ng: int, effort: float) -> tuple[ca.Function, ca.Function, ca.Function]:
-    """Per-interval constraint rows, their Jacobian and Hessian triangle (SX).
+def interval_blocks(step: ca.Function, ng: int, effort: float) -> tuple[ca.Function, ca.Function]:
+    """Jacobian and Hessian triangle of one interval's constraint rows (SX).
 
     Parameters
     ----------
@@ -40,9 +40,10 @@ def interval_blocks(step: ca.Function, ng: int, effort: float) -> tuple[ca.Funct
 
     Returns
     -------
-    rows, jac, hess : casadi.Function
-        ``rows(z, p, tmi)`` (10 rows), ``jac(z, p, tmi)`` (10 x nz sparse) and
-        ``hess(z, p, tmi, lam)`` (upper triangle, nz x nz) with ``tmi = 1 / torque limit``.
+    jac, hess : casadi.Function
+        ``jac(z, p, tmi)`` (10 rows x nz, sparse) and ``hess(z, p, tmi, lam)`` (upper
+        triangle, nz x nz) of the rows ``(Radau residual, cost chain, tau_k, tau_1, tau_n)``
+        with ``tmi = 1 / torque limit``.
     """
     nz = 9 + ng + 2
     z = ca.SX.sym("z", nz)
@@ -52,8 +53,7 @@ def interval_blocks(step: ca.Function, ng: int, effort: float) -> tuple[ca.Funct
     res, t0, t1, t2, dtr, dfe = step(z[0:3], z[3:6], z[6:9], z[9:9 + ng], p)
     rows = ca.vertcat(res, z[nz - 1] - z[nz - 2] - dtr - effort * dfe, t0 * tmi, t1 * tmi, t2 * tmi)
     hess = ca.triu(ca.hessian(ca.dot(lam, rows), z)[0])
-    return (ca.Function("interval_rows", [z, p, tmi], [rows]),
-            ca.Function("interval_jac", [z, p, tmi], [ca.jacobian(rows, z)]),
+    return (ca.Function("interval_jac", [z, p, tmi], [ca.jacobian(rows, z)]),
             ca.Function("interval_hess", [z, p, tmi, lam], [hess]))
 
 

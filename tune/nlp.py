@@ -392,7 +392,7 @@ class RobustNLP:
         """``jac_g`` and ``hess_lag`` for IPOPT from per-interval blocks (:mod:`.blocks`);
         the same matrices as CasADi's, cheaper to evaluate."""
         ng = len(self.names)
-        _, jac, hess = interval_blocks(self.step, ng, self.problem.effort)
+        jac, hess = interval_blocks(self.step, ng, self.problem.effort)
         Z = ca.vertcat(Xk, K, X, ca.repmat(theta, 1, self.S * self.N), Ck, C)
         g, p = nlp["g"], nlp["p"]
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.shape[0])
