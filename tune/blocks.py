@@ -7,8 +7,8 @@ step evaluate ~12 dense forward directions per interval; here the interval's Jac
 (10 x 14) and the triangle of its Lagrangian Hessian are SX functions, mapped over all
 intervals, and scattered into the global sparse matrices with constant index arrays
 (the Hessian's shared entries, ``theta`` and the nodes two intervals share, summed by a
-constant sparse matrix). The rows that are not per interval (settling band, design rules,
-epigraph) keep CasADi's MX derivatives; they are small.
+constant sparse matrix). The rows that are not per interval (design rules, epigraph) keep
+CasADi's MX derivatives; they are small.
 
 The result is the same matrix as CasADi's (tested to rounding, ``tests/test_tune_nlp.py``),
 evaluated faster (measured: Indri, 5 inertias, 60 intervals: Jacobian 6.7 -> 1.8 ms, Hessian
@@ -88,6 +88,16 @@ def _row_index(S: int, N: int) -> np.ndarray:
     return np.stack(rows, axis=1)  # (M, 10)
 
 
+def _global_entries(sp: ca.Sparsity, row_of: np.ndarray, col_of: np.ndarray):
+    """Global (row, column) of every interval's nonzero of a mapped block with sparsity ``sp``,
+    and its index among the mapped nonzeros; entries on a constant (``-1``) are dropped."""
+    r_l, c_l = (np.array(i) for i in sp.get_triplet())
+    gr, gc = row_of[:, r_l], col_of[:, c_l]  # (M, nnz of one block)
+    src = np.arange(gr.size).reshape(gr.shape)  # block j's nonzeros are contiguous in the map's output
+    keep = (gr >= 0) & (gc >= 0)
+    return gr[keep], gc[keep], src[keep]
+
+
 def assemble(jac: ca.Function, hess: ca.Function, Z: ca.MX, P: ca.MX, tmi: ca.MX, lam_rows: ca.MX,
              S: int, N: int, ng: int, nw: int) -> tuple[ca.MX, ca.MX]:
     """Global Jacobian of the per-interval rows and their Hessian triangle.
@@ -116,12 +126,7 @@ def assemble(jac: ca.Function, hess: ca.Function, Z: ca.MX, P: ca.MX, tmi: ca.MX
     cols = _local_index(S, N, ng)
     rows = _row_index(S, N)
     # Jacobian: every entry belongs to one row, so the scatter is a permutation
-    sp = jac.sparsity_out(0)
-    r_l, c_l = np.array(sp.get_triplet()[0]), np.array(sp.get_triplet()[1])
-    gr, gc = rows[:, r_l], cols[:, c_l]  # (M, nnz_l)
-    src = np.arange(M * len(r_l)).reshape(M, -1)
-    keep = (gr >= 0) & (gc >= 0)
-    gr, gc, src = gr[keep], gc[keep], src[keep]
+    gr, gc, src = _global_entries(jac.sparsity_out(0), rows, cols)
     order = np.lexsort((gr, gc))
     spJ = ca.Sparsity.triplet(9 * M + S, nw, gr[order].tolist(), gc[order].tolist())
     assert spJ.nnz() == len(order), "duplicate Jacobian entries"
@@ -132,12 +137,7 @@ def assemble(jac: ca.Function, hess: ca.Function, Z: ca.MX, P: ca.MX, tmi: ca.MX
                        lam_rows[8 * M:9 * M].T,
                        ca.mtimes(lam_rows[9 * M:].T, ca.DM(ca.Sparsity.triplet(S, M, list(range(S)),
                                                                               [s * N + N - 1 for s in range(S)]), 1.0)))
-    sp = hess.sparsity_out(0)
-    r_l, c_l = np.array(sp.get_triplet()[0]), np.array(sp.get_triplet()[1])
-    a, b = cols[:, r_l], cols[:, c_l]
-    src = np.arange(M * len(r_l)).reshape(M, -1)
-    keep = (a >= 0) & (b >= 0)
-    a, b, src = a[keep], b[keep], src[keep]
+    a, b, src = _global_entries(hess.sparsity_out(0), cols, cols)
     lo, hi = np.minimum(a, b), np.maximum(a, b)  # upper triangle: row <= column
     lin, inv = np.unique(hi.astype(np.int64) * nw + lo, return_inverse=True)  # sorted by column, then row
     spH = ca.Sparsity.triplet(nw, nw, (lin % nw).tolist(), (lin // nw).tolist())
