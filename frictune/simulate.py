@@ -26,7 +26,7 @@ from .results import SimulationResult
 from .sampling import SampledController, Sampling
 from .schemes import HeldTorque, Plant, Scheme
 
-__all__ = ["simulate", "check_task"]
+__all__ = ["simulate", "simulate_held", "check_task"]
 
 
 #: Breakaway needs the load to exceed Fs by this relative margin: without the hysteresis
@@ -321,6 +321,87 @@ def _held_sample(plant: Plant, tau: float, q: float, v: float, Ts: float, per: i
     return qs, vs, q, v, events
 
 
+def _n_substeps(plant: Plant, Ts: float, per: int):
+    """RK4 substeps per output interval of a held-torque sample (None: DOP853 instead).
+
+    The fast RK4 path needs the branch Jacobian bounded (``beta >= 1``)."""
+    f = plant.friction
+    slope = max(f.positive.max_slope() + float(f.positive.B), f.negative.max_slope() + float(f.negative.B))
+    stiff = slope / float(plant.J)
+    return max(2, int(np.ceil(Ts / per * stiff / _RK4_STIFF))) if np.isfinite(stiff) else None
+
+
+def _plant_over_sample(plant: Plant, tau: float, q: float, v: float, Ts: float, per: int, n_sub, rtol, atol):
+    """The exact plant over one sample of held torque ``tau`` (see :func:`_held_sample`).
+
+    Returns the ``per`` output states of the sample, the state at its end and its events
+    (times from the sample's start)."""
+    f = plant.friction
+    if v == 0 and _rest_direction(f, tau - float(f.offset)) == 0.0:
+        # at rest under a held load inside the friction band: stays exactly at rest
+        return np.full(per, q), np.zeros(per), q, v, []
+    if n_sub is not None:
+        return _held_sample(plant, tau, q, v, Ts, per, n_sub)
+    seg = simulate(HeldTorque(tau), plant, qr=0.0, horizon=Ts, q0=q, v0=v, dt_out=Ts / per, rtol=rtol, atol=atol)
+    return seg.q[:-1], seg.v[:-1], float(seg.q[-1]), float(seg.v[-1]), seg.events
+
+
+def simulate_held(plant: Plant, tau, Ts: float, q0: float = 0.0, v0: float = 0.0, per: int = 1,
+                  rtol: float = 1e-9, atol: float = 1e-12) -> SimulationResult:
+    """Open-loop exact simulation under a piecewise-constant (held) torque sequence.
+
+    Torque ``tau[k]`` is applied over ``[k Ts, (k+1) Ts)`` (zero-order hold, as a drive
+    applies it); the plant with its set-valued friction (stick holds ``v = 0`` exactly,
+    breakaway above ``Fs``, the offset as a constant load) is integrated exactly between
+    samples, as in the sampled closed loop of :func:`simulate`.
+
+    Parameters
+    ----------
+    plant : Plant
+        Inertia and friction (scalars).
+    tau : array_like (n,)
+        Applied torque [N m], one value per sample.
+    Ts : float
+        Sample time [s].
+    q0, v0 : float
+        Initial position [rad] and velocity [rad/s].
+    per : int
+        Output points per sample (at ``k Ts + j Ts / per``).
+    rtol, atol : float
+        Tolerances of the general (DOP853) path, used when the friction slope is unbounded.
+
+    Returns
+    -------
+    SimulationResult
+        ``n per + 1`` points from 0 to ``n Ts``; ``tau`` is the held torque at each point
+        (the last sample's at the end), ``ctrl`` has no columns, ``qr = q0``.
+    """
+    tau = np.asarray(tau, dtype=float).ravel()
+    if tau.size == 0 or not np.all(np.isfinite(tau)):
+        raise InputError("held torque sequence must be a non-empty array of finite values")
+    if not (np.isfinite(Ts) and Ts > 0):
+        raise InputError(f"sample time must be a positive number of seconds, got {Ts}")
+    if not (float(per).is_integer() and per >= 1):
+        raise InputError(f"output points per sample must be an integer >= 1, got {per}")
+    if not (np.isfinite(q0) and np.isfinite(v0)):
+        raise InputError("initial position and velocity must be finite")
+    per = int(per)
+    n_sub = _n_substeps(plant, Ts, per)
+    n = tau.size
+    q, v = float(q0), float(v0)
+    qs, vs, events = np.empty(n * per + 1), np.empty(n * per + 1), []
+    for k in range(n):
+        qk, vk, q, v, ev = _plant_over_sample(plant, float(tau[k]), q, v, Ts, per, n_sub, rtol, atol)
+        qs[k * per:(k + 1) * per], vs[k * per:(k + 1) * per] = qk, vk
+        events += [(k * Ts + te, kind) for te, kind in ev]
+    qs[-1], vs[-1] = q, v
+    t = np.arange(n * per + 1) * (Ts / per)
+    taus = np.append(np.repeat(tau, per), tau[-1])
+    info = {"simulator": "event-driven, held torque", "J": float(plant.J), "Ts": float(Ts),
+            "label": f"held torque, J={float(plant.J):.4g}, Ts = {Ts * 1e3:g} ms"}
+    return SimulationResult(t, qs, vs, taus, np.empty((t.size, 0)), float(q0), float(q0), events, info)
+
+
 def _simulate_sampled(scheme, plant, sampling, qr, horizon, q0, v0, dt_out, rtol, atol) -> SimulationResult:
     """Sampled controller + exact plant between samples (a held-torque piece per sample)."""
     sch = scheme.for_plant(plant)
@@ -328,35 +409,16 @@ def _simulate_sampled(scheme, plant, sampling, qr, horizon, q0, v0, dt_out, rtol
     n_samples = int(round(horizon / Ts))
     per = max(1, int(round(Ts / dt_out)))
     ctrl = SampledController(sch, sampling, q0, qr)
-    f = plant.friction
-    slope = max(f.positive.max_slope() + float(f.positive.B), f.negative.max_slope() + float(f.negative.B))
-    stiff = slope / float(plant.J)
-    # fast RK4 path when the branch Jacobian is bounded (beta >= 1); else DOP853 per sample
-    n_sub = max(2, int(np.ceil(Ts / per * stiff / _RK4_STIFF))) if np.isfinite(stiff) else None
+    n_sub = _n_substeps(plant, Ts, per)
     q, v = float(q0), float(v0)
     ts, qs, vs, taus, cs, events = [], [], [], [], [], []
     for k in range(n_samples):
         tau = float(ctrl.sample(q))
         t0 = k * Ts
-        if v == 0 and _rest_direction(f, tau - float(f.offset)) == 0.0:
-            # at rest under a held load inside the friction band: stays exactly at rest
-            ts.append(t0 + np.arange(per) * (Ts / per))
-            qs.append(np.full(per, q))
-            vs.append(np.zeros(per))
-            ev = []
-        elif n_sub is not None:
-            qk, vk, q, v, ev = _held_sample(plant, tau, q, v, Ts, per, n_sub)
-            ts.append(t0 + np.arange(per) * (Ts / per))
-            qs.append(qk)
-            vs.append(vk)
-        else:
-            seg = simulate(HeldTorque(tau), plant, qr=qr, horizon=Ts, q0=q, v0=v, dt_out=Ts / per, rtol=rtol,
-                           atol=atol)
-            ts.append(t0 + seg.t[:-1])
-            qs.append(seg.q[:-1])
-            vs.append(seg.v[:-1])
-            ev = seg.events
-            q, v = float(seg.q[-1]), float(seg.v[-1])
+        qk, vk, q, v, ev = _plant_over_sample(plant, tau, q, v, Ts, per, n_sub, rtol, atol)
+        ts.append(t0 + np.arange(per) * (Ts / per))
+        qs.append(qk)
+        vs.append(vk)
         taus.append(np.full(per, tau))
         cs.append(np.tile(np.ravel(ctrl.c), (per, 1)))
         events += [(t0 + te, kind) for te, kind in ev]
