@@ -1,4 +1,4 @@
-"""Data shipped with frictune (see README.md in this folder for provenance and citations)."""
+"""Data shipped with frictune (provenance and citations: docs/data.md)."""
 
 from importlib.resources import files
 from pathlib import Path

@@ -1,6 +1,6 @@
 """Asymmetric Stribeck + Coulomb + viscous friction: one definition, two evaluations.
 
-Per direction d in {+, -} (DESIGN.md section 1)::
+Per direction d in {+, -} (docs/design.md, "Plant and friction")::
 
     g_d(s)  = Fc_d + (Fs_d - Fc_d) * exp(-(s / vs_d) ** beta_d)      s = |v| >= 0
     F_f(v)  = +g_+(v) + B_+ v                 v > 0
@@ -201,7 +201,7 @@ def _side(d: Any, where: str) -> StribeckSide:
 
 @dataclass(frozen=True)
 class Friction:
-    """Asymmetric Stribeck friction model of a servo axis (DESIGN.md section 1).
+    """Asymmetric Stribeck friction model of a servo axis (docs/design.md, "Plant and friction").
 
     Parameters
     ----------

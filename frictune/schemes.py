@@ -5,7 +5,7 @@ and CasADi symbols (an NLP), so the exact simulators, the batch simulator and th
 NLP all use the same closed loop. The friction sign is either exact (``eps=None``:
 ``sgn``, 0 at rest) or smooth (``eps`` > 0: ``tanh(v/eps)``).
 
-Plant (DESIGN.md section 1)::
+Plant (docs/design.md, "Plant and friction"; both schemes and their derivations follow there)::
 
     J q'' = tau - F_f(q') - offset
 
@@ -253,7 +253,7 @@ class Mallon(Scheme):
     def observer_gain_rule(self, friction: Friction | None = None, J: float | None = None) -> float:
         """Smallest ``L`` [1/s] with ``J L + b > max |g'|`` (derived stuck analysis, r = 1).
 
-        Below it a stuck state with ``q != qr`` exists (DESIGN.md section 2).
+        Below it a stuck state with ``q != qr`` exists (docs/design.md, Mallon's stuck analysis).
         """
         f = friction if friction is not None else self.model_friction
         if f is None:

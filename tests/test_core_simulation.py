@@ -1,5 +1,5 @@
 """Exact stick-slip simulation: stick/breakaway, the two simulators against each other,
-and the behaviours the derived analysis of DESIGN.md predicts."""
+and the behaviours the derived analysis of docs/design.md predicts."""
 
 import numpy as np
 import pytest
@@ -86,7 +86,7 @@ def test_mallon_under_compensation_ends_in_equilibrium_band():
     m = simulate(sch, plant, qr=1.0, horizon=10.0).metrics()
     band = _equilibrium_band(plant, sch)
     assert m.stuck and 0 < -m.final_error <= band
-    assert m.final_error == pytest.approx(-0.1832, abs=2e-3)  # DESIGN.md measured ~0.185
+    assert m.final_error == pytest.approx(-0.1832, abs=2e-3)  # independent fine-step run: ~0.185 (docs/performance.md)
 
 
 def test_mallon_over_compensation_limit_cycles():

@@ -39,8 +39,8 @@ def test_sampled_event_driven_and_batch_agree():
 
 
 def test_fast_observer_verifies_continuous_but_not_sampled():
-    """DESIGN.md 5: n1 ~ 400, n2 ~ 20, L ~ 16,000 is fine in continuous time and useless
-    at 1 kHz with a forward-Euler observer."""
+    """docs/design.md, hard numerics: n1 ~ 400, n2 ~ 20, L ~ 16,000 is fine in continuous
+    time and useless at 1 kHz with a forward-Euler observer."""
     sch = Mallon(400.0, 20.0, 16000.0)
     cont = simulate_batch(sch, PLANT, qr=1.0, horizon=1.0, dt=2e-5).result(0).metrics()
     assert cont.settling_time is not None and cont.settling_time < 0.5 and not cont.stuck and not cont.diverged

@@ -316,7 +316,7 @@ def test_cli_verify_outputs_and_exit_codes(tmp_path, capsys):
             "--chunk-size", "20", "--horizon", "3", "--backend", "inprocess", "--no-progress", "--out", str(out)]
     code = main([*args, "--summary", str(summ), "--plot", str(fig), "--max-failure-rate", "0.0"])
     text = capsys.readouterr()
-    # the seed's L = 80 ends stuck short of the target (DESIGN.md section 5): failures, exit 3
+    # the seed's L = 80 ends stuck short of the target (docs/design.md, Mallon's observer rule): failures, exit 3
     assert code == 3 and "exceeds --max-failure-rate" in text.err
     doc = json.loads(summ.read_text())
     assert doc["failure_rate"]["cases"] == 60 and doc["counts"]["stuck"] > 0

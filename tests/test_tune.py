@@ -203,7 +203,7 @@ def test_indri_five_inertias_with_friction_uncertainty():
 def test_mallon_friction_uncertainty_fails_and_says_why():
     """Mallon's compensation uses the nominal friction model: with the plant's Fs, Fc at
     0.9x it over-compensates (hunting), at 1.1x it under-compensates (a stuck band of
-    ~2e-2 rad, DESIGN.md's r < 1 case), so no gains meet |final error| <= 1e-3 rad. The
+    ~2e-2 rad, the r < 1 case of docs/design.md), so no gains meet |final error| <= 1e-3 rad. The
     tuning must say so, not pass."""
     res = tune("mallon", TABLE1, f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:5", settle=SPEC["mallon"],
                friction_uncertainty="10%", compare=False)

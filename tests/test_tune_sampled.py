@@ -133,9 +133,10 @@ def test_final_error_finer_than_one_count_is_explained(capsys):
 
 
 def test_sampled_verification_fails_fast_continuous_gains():
-    """DESIGN.md 5: n1 ~ 400, n2 ~ 20, L ~ 16,000 settle in ~0.2 s in continuous time; run
-    at 1 kHz with a forward-Euler observer the sampled verification fails every scenario
-    with a verdict and says which poles are too fast and what rate they would need."""
+    """docs/design.md, hard numerics: n1 ~ 400, n2 ~ 20, L ~ 16,000 settle in ~0.2 s in
+    continuous time; run at 1 kHz with a forward-Euler observer the sampled verification
+    fails every scenario with a verdict and says which poles are too fast and what rate
+    they would need."""
     from frictune.tune import TuneProblem, verify
     from frictune.tune.problem import Spec
 
