@@ -15,9 +15,9 @@ the residuals by the RMS residual of the best start, so the objective is O(1).
 The solver is a bounded Newton iteration on CasADi's exact Hessian with
 Levenberg-Marquardt damping and, when a bound is in the way, a small box QP (DAQP via
 CasADi) for the step (:func:`_newton`): for a handful of parameters IPOPT's fixed cost per
-call and iteration was most of a fit.
-The exact Hessian matters: Gauss-Newton ``J^T J`` converged only linearly on the real
-screw-drive data and then stopped at a worse optimum. If the iteration does not converge,
+call and iteration dominates a fit. The exact Hessian matters: Gauss-Newton ``J^T J`` is
+slow on large residuals and stopped at a worse optimum on the real screw-drive data
+(measurements: docs/performance.md). If the iteration does not converge,
 IPOPT (exact Hessian) solves the same NLP from the same start and the lower optimum is
 kept. Bounds: magnitudes >= 0, ``vs`` between 1e-4 and 10 times the largest measured
 speed, beta in [0.2, 5].
@@ -89,7 +89,7 @@ def _graph(spec: ModelSpec, n_pos: int, n_neg: int):
 
     MX with element-wise operations on the data vectors: the graph and its derivatives have
     the same few nodes for any number of points (an SX graph has a node per point and
-    operation; building IPOPT's exact Hessian of that was about 90 % of a cold 1000-point fit).
+    operation, and building its exact Hessian dominated a cold fit: docs/performance.md).
     """
     k = spec.size
     x, p = ca.MX.sym("x", k), ca.MX.sym("p", k + 1 + 2 * (n_pos + n_neg))
@@ -108,7 +108,7 @@ def _problem(spec: ModelSpec, n_pos: int, n_neg: int):
     fgh = ca.Function("static_fgh", [x, p], [f, grad, ca.densify(hess)])
     cost = ca.Function("static_f", [x, p], [f])
     res = ca.Function("res", [x, p], [r])
-    # k forward sweeps (cheaper to build than jacobian); dense: a sparse DM converts 4x slower
+    # k forward sweeps (cheaper to build than jacobian); dense: a sparse DM converts slower
     jac = ca.Function("res_jac", [x, p], [ca.densify(ca.jtimes(r, x, ca.DM.eye(spec.size)))])
     return fgh, cost, res, jac
 
@@ -124,8 +124,8 @@ def _ipopt(spec: ModelSpec, n_pos: int, n_neg: int):
 def _box_qp(k: int):
     """DAQP for ``min g.s + 1/2 s.H s`` on a box, H dense k x k (the Newton step).
 
-    A dual active-set method for small dense QPs; qrqp (CasADi 3.8.2) hit its iteration
-    limit on some near-zero steps and then corrupted the heap.
+    A dual active-set method for small dense QPs; not qrqp, which corrupted the heap after
+    failing on near-zero steps (CasADi 3.8.2; docs/performance.md).
     """
     return ca.conic("box_qp", "daqp", {"h": ca.Sparsity.dense(k, k), "a": ca.Sparsity(0, k)}, {"error_on_fail": False})
 
@@ -163,11 +163,11 @@ def _newton(fgh, cost, x0: np.ndarray, p, lb: np.ndarray, ub: np.ndarray,
 
     Notes
     -----
-    IPOPT's own cost (about 1.5 ms to set up and 0.25 ms per iteration for these few
-    parameters, mostly its sparse linear solver) was most of a 1000-point fit, and a box is
-    all there is to handle. Each step minimizes ``g.s + 1/2 s.(|H| + lam I) s`` on the box
-    (``|H|`` has the eigenvalues of H made positive, so negative curvature is followed
-    downhill): the damped Newton step when it stays inside, else DAQP. lam follows the gain
+    IPOPT's fixed cost per call and per iteration (mostly its sparse linear solver)
+    dominated a 1000-point fit (docs/performance.md), and a box is all there is to handle.
+    Each step minimizes ``g.s + 1/2 s.(|H| + lam I) s`` on the box (``|H|`` has the
+    eigenvalues of H made positive, so negative curvature is followed downhill): the
+    damped Newton step when it stays inside, else DAQP. lam follows the gain
     ratio (Nielsen's rule), so near the optimum this is Newton's method with quadratic
     convergence, unlike Gauss-Newton on large residuals.
     """

@@ -319,8 +319,8 @@ def tune(
     t0 = time.perf_counter()
     if start is None and pr.friction_scales.size > 1:
         # homotopy in the uncertainty set: the nominal-friction optimum starts the full problem
-        # (measured, Mallon +-10 %: from the linear design the first IPOPT solve starts 4.5
-        # settling bands infeasible and wanders in restoration for minutes)
+        # (from the linear design IPOPT can start far infeasible and wander in restoration for
+        # minutes: docs/performance.md, session 2)
         say("solving the nominal-friction problem first, for a starting point")
         start = RobustNLP(pr.with_(friction_scales=np.array([1.0])), hessian=hessian).solve(progress=say).gains
     nlp = RobustNLP(pr, hessian=hessian)
