@@ -19,11 +19,11 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-import casadi as ca
 import numpy as np
 
 from .errors import InputError
@@ -48,10 +48,18 @@ SIDE_KEYS = ("Fs", "Fc", "vs", "beta", "B")
 UNITS = {"Fs": "N m", "Fc": "N m", "vs": "rad/s", "beta": "-", "B": "N m s/rad", "offset": "N m"}
 
 
-_SYMBOLS = (ca.SX, ca.MX)
+#: CasADi's symbol types, once casadi is imported (no value can be a symbol before that,
+#: so a command that never builds an NLP does not pay casadi's import)
+_SYMBOLS: tuple = ()
 
 
 def _is_symbolic(*xs: Any) -> bool:
+    global _SYMBOLS
+    if not _SYMBOLS:
+        ca = sys.modules.get("casadi")
+        if ca is None:
+            return False
+        _SYMBOLS = (ca.SX, ca.MX)
     for x in xs:  # a plain loop: this sits in the batch simulator's inner loop
         if isinstance(x, _SYMBOLS):
             return True
@@ -60,7 +68,13 @@ def _is_symbolic(*xs: Any) -> bool:
 
 def _ops(*xs: Any):
     """The math module that fits the arguments: casadi for symbols, numpy otherwise."""
-    return ca if _is_symbolic(*xs) else np
+    return sys.modules["casadi"] if _is_symbolic(*xs) else np
+
+
+def _exp(x, *like):
+    """``exp(x)`` by the math module of ``x`` and ``like`` (the compiled engine maps it to
+    numpy's, so :func:`stribeck_curve` compiles as it stands)."""
+    return _ops(x, *like).exp(x)
 
 
 def stribeck_curve(speed, Fs, Fc, vs, beta):
@@ -77,8 +91,13 @@ def stribeck_curve(speed, Fs, Fc, vs, beta):
     -------
     Same type as the inputs: the friction magnitude.
     """
-    m = _ops(speed, Fs, Fc, vs, beta)
-    return Fc + (Fs - Fc) * m.exp(-((speed / vs) ** beta))
+    return Fc + (Fs - Fc) * _exp(-((speed / vs) ** beta), Fs, Fc)
+
+
+def sliding_branch(v, sign, Fs, Fc, vs, beta, B):
+    """Friction torque of one sliding branch, ``sign g(|v|) + B v``, held on ``sign`` (+-1)
+    whatever the sign of ``v`` (numbers; compiled as it stands by :mod:`frictune.engine`)."""
+    return sign * stribeck_curve(abs(v), Fs, Fc, vs, beta) + B * v
 
 
 def smooth_sign(v, eps):
@@ -326,8 +345,8 @@ class Friction:
         """
         if sign is not None and isinstance(v, float) and not isinstance(sign, np.ndarray):
             # one scalar branch (the event-driven simulators' right-hand side): one side only
-            side = self.positive if sign > 0 else self.negative
-            return float(sign) * float(side.curve(abs(v))) + float(side.B) * v
+            s = self.positive if sign > 0 else self.negative
+            return float(sliding_branch(v, float(sign), s.Fs, s.Fc, s.vs, s.beta, s.B))
         return self.coulomb_stribeck(v, sign=sign) + self._viscous(v, sign=sign)
 
     def smooth(self, v, eps):

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
@@ -40,6 +40,28 @@ __all__ = ["Plant", "Indri", "Mallon", "Scheme", "make_scheme", "parse_gains", "
 
 def _positive(name: str, value: Any, allow_zero: bool = False) -> Any:
     return check_number(name, value, positive=not allow_zero, nonnegative=allow_zero)
+
+
+def axis_acceleration(tau, friction_torque, offset, J):
+    """``q'' = (tau - F_f - offset) / J`` (any numeric or symbolic type; compiled as it
+    stands by :mod:`frictune.engine`)."""
+    return (tau - friction_torque - offset) / J
+
+
+class Compensation(NamedTuple):
+    """A scheme's one non-affine torque term ``scale * g_d(|w|) * s(w)``, described for the
+    compiled simulator (:meth:`Scheme.compensation`); ``w`` is the scheme's
+    :meth:`~Scheme.switching_signal` and ``g_d`` the Stribeck curve of ``friction`` on the
+    side of ``sgn(w)``.
+
+    ``standstill`` = 0: ``s = sgn(w)``, a switch located as an event; > 0:
+    ``s = clip(w / standstill, -1, 1)``, continuous.
+    """
+
+    affine: "Scheme"  #: the same scheme without the term (torque affine in q, v and c)
+    friction: Friction
+    scale: float
+    standstill: float
 
 
 @dataclass(frozen=True)
@@ -65,7 +87,7 @@ class Plant:
         or with smoothed friction (``eps`` > 0; symbolic OK)."""
         f = self.friction
         F = f.sliding(v, sign) if eps is None else f.smooth(v, eps)
-        return (tau - F - f.offset) / self.J
+        return axis_acceleration(tau, F, f.offset, self.J)
 
 
 class Scheme:
@@ -103,6 +125,10 @@ class Scheme:
 
     def switching_signal(self, q, c):
         """Signal whose sign the control law switches on (None when it does not switch)."""
+        return None
+
+    def compensation(self) -> "Compensation | None":
+        """The torque's non-affine term (None: torque and controller are affine in q, v, c)."""
         return None
 
     def to_dict(self) -> dict[str, Any]:
@@ -249,6 +275,11 @@ class Mallon(Scheme):
 
     def switching_signal(self, q, c):
         return self.vhat(q, c)
+
+    def compensation(self) -> Compensation:
+        """``r g(|vhat|) s(vhat)`` of the model friction (call on :meth:`for_plant`'s result)."""
+        return Compensation(replace(self, r=0.0), self.model_friction, float(self.r),
+                            float(getattr(self, "standstill", 0.0)))
 
     def observer_gain_rule(self, friction: Friction | None = None, J: float | None = None) -> float:
         """Smallest ``L`` [1/s] with ``J L + b > max |g'|`` (derived stuck analysis, r = 1).

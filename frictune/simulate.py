@@ -19,8 +19,6 @@ simulator and the tuned designs are checked against.
 from __future__ import annotations
 
 import numpy as np
-from scipy.integrate import solve_ivp
-
 from .errors import InputError
 from .results import SimulationResult
 from .sampling import SampledController, Sampling
@@ -35,15 +33,42 @@ __all__ = ["simulate", "simulate_held", "check_task"]
 _BREAKAWAY_HYSTERESIS = 1e-9
 
 
-def _rest_direction(friction, load: float) -> float:
-    """Where a mass at rest under ``load`` (applied torque minus offset) goes: +1, -1 or 0."""
-    Fs_pos, Fs_neg = float(friction.positive.Fs), float(friction.negative.Fs)
+def _breakaway(load, Fs_pos, Fs_neg):
+    """Where a mass at rest under ``load`` (applied torque minus offset) goes: +1, -1 or 0
+    (numbers; compiled as it stands by :mod:`frictune.engine`)."""
     tol = _BREAKAWAY_HYSTERESIS * max(Fs_pos, Fs_neg)
     if load > Fs_pos + tol:
         return 1.0
     if load < -Fs_neg - tol:
         return -1.0
     return 0.0
+
+
+def _rest_direction(friction, load: float) -> float:
+    """:func:`_breakaway` for a friction model."""
+    return _breakaway(load, float(friction.positive.Fs), float(friction.negative.Fs))
+
+
+#: ``simulate(engine=...)``: "compiled" (numba, :mod:`frictune.engine`), "reference" (scipy
+#: DOP853 with Python callbacks, the independent check) or "auto" (compiled when the scheme
+#: has the engine's form, else reference)
+ENGINES = ("auto", "compiled", "reference")
+
+
+def _compiled_loop(sch, plant, qr, engine: str):
+    """The engine's form of the loop, or None for the reference engine."""
+    if engine not in ENGINES:
+        raise InputError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    if engine == "reference":
+        return None
+    from .engine import NotCompilable, compile_loop
+
+    try:
+        return compile_loop(sch, plant, qr)
+    except NotCompilable:
+        if engine == "compiled":
+            raise
+        return None
 
 
 def check_task(horizon: float, dt_out: float, qr=1.0, q0=0.0) -> None:
@@ -69,6 +94,7 @@ def simulate(
     atol: float = 1e-12,
     max_events: int = 20000,
     sampling: Sampling | None = None,
+    engine: str = "auto",
 ) -> SimulationResult:
     """Simulate a step response of ``scheme`` on ``plant`` with exact stick-slip friction.
 
@@ -94,6 +120,10 @@ def simulate(
         Run the controller as a drive does (:mod:`frictune.sampling`); the plant with its
         set-valued friction is integrated exactly between samples under the held torque.
         ``dt_out`` is rounded to divide ``Ts``.
+    engine : {"auto", "compiled", "reference"}
+        The compiled event-driven engine (:mod:`frictune.engine`, the default whenever the
+        scheme has its affine-plus-compensation form) or the scipy/DOP853 reference with
+        Python callbacks; both run the same algorithm and agree to the tolerances.
 
     Returns
     -------
@@ -101,11 +131,36 @@ def simulate(
         Trajectories on the output grid, the list of events and the metrics.
     """
     check_task(horizon, dt_out, qr, q0)
-    if sampling is not None:
-        return _simulate_sampled(scheme, plant, sampling, qr, horizon, q0, v0, dt_out, rtol, atol)
     sch = scheme.for_plant(plant)
-    f = plant.friction
+    loop = _compiled_loop(sch, plant, qr, engine)
+    if sampling is not None:
+        return _simulate_sampled(sch, plant, sampling, qr, horizon, q0, v0, dt_out, rtol, atol, loop)
     J = float(plant.J)
+    t_grid = np.arange(0.0, horizon + 0.5 * dt_out, dt_out)
+    t_grid[-1] = min(t_grid[-1], horizon)
+    y = np.concatenate(([q0, v0], np.ravel(sch.initial_state(q0, v0, qr)))).astype(float)
+    if loop is not None:
+        out, events = loop.run_continuous(y, t_grid, horizon, rtol, atol, max_events)
+    else:
+        out, events = _reference_continuous(sch, plant, qr, t_grid, y, horizon, rtol, atol, max_events)
+    q, v = out[:, 0], out[:, 1]
+    c = out[:, 2:]
+    tau = np.asarray(sch.torque(q, v, tuple(c.T), qr), dtype=float) * np.ones_like(q)
+    extra = {}
+    if sch.switches:
+        extra["vhat"] = np.asarray(sch.switching_signal(q, tuple(c.T)), dtype=float)
+    info = {"simulator": "event-driven", "engine": "reference" if loop is None else "compiled", "scheme": sch.name,
+            **{k_: float(v_) for k_, v_ in sch.gains().items()}, "J": J, "label": f"{sch}, J={J:.4g}"}
+    return SimulationResult(t_grid, q, v, tau, c, float(qr), float(q0), events, info, extra)
+
+
+def _reference_continuous(sch, plant, qr, t_grid, y, horizon, rtol, atol, max_events):
+    """The reference engine: scipy ``solve_ivp`` (DOP853) per segment, Python callbacks.
+
+    Returns the output rows ``(q, v, c...)`` on ``t_grid`` and the events."""
+    from scipy.integrate import solve_ivp
+
+    f = plant.friction
     off = float(f.offset)
     Fs_pos, Fs_neg = float(f.positive.Fs), float(f.negative.Fs)
     nc = sch.n_ctrl
@@ -141,11 +196,9 @@ def simulate(
         d = _rest_direction(f, float(tau_of(np.concatenate(([y[0], 0.0], y[2:])), sigma)) - off)
         return ("stick", 0.0) if d == 0.0 else ("slip", d)
 
-    t_grid = np.arange(0.0, horizon + 0.5 * dt_out, dt_out)
-    t_grid[-1] = min(t_grid[-1], horizon)
     out = np.empty((t_grid.size, 2 + nc))
-    y = np.concatenate(([q0, v0], np.ravel(sch.initial_state(q0, v0, qr)))).astype(float)
     out[0] = y
+    v0 = y[1]
     sigma = sigma_from(y)
     if v0 != 0:
         mode, d = "slip", float(np.sign(v0))
@@ -226,16 +279,7 @@ def simulate(
         if sigma is None and repeats < 3:
             sigma = sigma_from(y)
         events.append((t, kind))
-
-    q, v = out[:, 0], out[:, 1]
-    c = out[:, 2:]
-    tau = np.asarray(sch.torque(q, v, tuple(c.T), qr), dtype=float) * np.ones_like(q)
-    extra = {}
-    if sch.switches:
-        extra["vhat"] = np.asarray(sch.switching_signal(q, tuple(c.T)), dtype=float)
-    info = {"simulator": "event-driven", "scheme": sch.name, **{k_: float(v_) for k_, v_ in sch.gains().items()},
-            "J": J, "label": f"{sch}, J={J:.4g}"}
-    return SimulationResult(t_grid, q, v, tau, c, float(qr), float(q0), events, info, extra)
+    return out, events
 
 
 #: RK4 substeps per sample are chosen so that h |d(acc)/dv| <= this (local error ~1e-9 relative)
@@ -342,12 +386,13 @@ def _plant_over_sample(plant: Plant, tau: float, q: float, v: float, Ts: float, 
         return np.full(per, q), np.zeros(per), q, v, []
     if n_sub is not None:
         return _held_sample(plant, tau, q, v, Ts, per, n_sub)
-    seg = simulate(HeldTorque(tau), plant, qr=0.0, horizon=Ts, q0=q, v0=v, dt_out=Ts / per, rtol=rtol, atol=atol)
+    seg = simulate(HeldTorque(tau), plant, qr=0.0, horizon=Ts, q0=q, v0=v, dt_out=Ts / per, rtol=rtol, atol=atol,
+                   engine="reference")
     return seg.q[:-1], seg.v[:-1], float(seg.q[-1]), float(seg.v[-1]), seg.events
 
 
 def simulate_held(plant: Plant, tau, Ts: float, q0: float = 0.0, v0: float = 0.0, per: int = 1,
-                  rtol: float = 1e-9, atol: float = 1e-12) -> SimulationResult:
+                  rtol: float = 1e-9, atol: float = 1e-12, engine: str = "auto") -> SimulationResult:
     """Open-loop exact simulation under a piecewise-constant (held) torque sequence.
 
     Torque ``tau[k]`` is applied over ``[k Ts, (k+1) Ts)`` (zero-order hold, as a drive
@@ -369,6 +414,8 @@ def simulate_held(plant: Plant, tau, Ts: float, q0: float = 0.0, v0: float = 0.0
         Output points per sample (at ``k Ts + j Ts / per``).
     rtol, atol : float
         Tolerances of the general (DOP853) path, used when the friction slope is unbounded.
+    engine : {"auto", "compiled", "reference"}
+        As for :func:`simulate` (the same per-sample plant, compiled or in Python).
 
     Returns
     -------
@@ -386,15 +433,22 @@ def simulate_held(plant: Plant, tau, Ts: float, q0: float = 0.0, v0: float = 0.0
     if not (np.isfinite(q0) and np.isfinite(v0)):
         raise InputError("initial position and velocity must be finite")
     per = int(per)
+    if engine not in ENGINES:
+        raise InputError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     n_sub = _n_substeps(plant, Ts, per)
     n = tau.size
-    q, v = float(q0), float(v0)
-    qs, vs, events = np.empty(n * per + 1), np.empty(n * per + 1), []
-    for k in range(n):
-        qk, vk, q, v, ev = _plant_over_sample(plant, float(tau[k]), q, v, Ts, per, n_sub, rtol, atol)
-        qs[k * per:(k + 1) * per], vs[k * per:(k + 1) * per] = qk, vk
-        events += [(k * Ts + te, kind) for te, kind in ev]
-    qs[-1], vs[-1] = q, v
+    if engine != "reference":
+        from .engine import run_held
+
+        qs, vs, events = run_held(plant, tau, Ts, q0, v0, per, n_sub, rtol, atol)
+    else:
+        q, v = float(q0), float(v0)
+        qs, vs, events = np.empty(n * per + 1), np.empty(n * per + 1), []
+        for k in range(n):
+            qk, vk, q, v, ev = _plant_over_sample(plant, float(tau[k]), q, v, Ts, per, n_sub, rtol, atol)
+            qs[k * per:(k + 1) * per], vs[k * per:(k + 1) * per] = qk, vk
+            events += [(k * Ts + te, kind) for te, kind in ev]
+        qs[-1], vs[-1] = q, v
     t = np.arange(n * per + 1) * (Ts / per)
     taus = np.append(np.repeat(tau, per), tau[-1])
     info = {"simulator": "event-driven, held torque", "J": float(plant.J), "Ts": float(Ts),
@@ -402,29 +456,38 @@ def simulate_held(plant: Plant, tau, Ts: float, q0: float = 0.0, v0: float = 0.0
     return SimulationResult(t, qs, vs, taus, np.empty((t.size, 0)), float(q0), float(q0), events, info)
 
 
-def _simulate_sampled(scheme, plant, sampling, qr, horizon, q0, v0, dt_out, rtol, atol) -> SimulationResult:
+def _simulate_sampled(sch, plant, sampling, qr, horizon, q0, v0, dt_out, rtol, atol, loop) -> SimulationResult:
     """Sampled controller + exact plant between samples (a held-torque piece per sample)."""
-    sch = scheme.for_plant(plant)
     Ts = sampling.Ts
     n_samples = int(round(horizon / Ts))
     per = max(1, int(round(Ts / dt_out)))
-    ctrl = SampledController(sch, sampling, q0, qr)
     n_sub = _n_substeps(plant, Ts, per)
+    t = np.append((np.arange(n_samples)[:, None] * Ts + np.arange(per) * (Ts / per)).ravel(), n_samples * Ts)
+    if loop is not None:
+        q, v, tau, c, events = loop.run_sampled(sampling, q0, v0, n_samples, per, n_sub, rtol, atol)
+    else:
+        q, v, tau, c, events = _reference_sampled(sch, plant, sampling, qr, q0, v0, n_samples, per, n_sub, rtol, atol)
+    info = {"simulator": "event-driven, sampled", "engine": "reference" if loop is None else "compiled",
+            "scheme": sch.name, **{k_: float(v_) for k_, v_ in sch.gains().items()}, "J": float(plant.J),
+            "sampling": sampling.to_dict(), "label": f"{sch}, J={float(plant.J):.4g}, {sampling.describe()}"}
+    return SimulationResult(t, q, v, tau, c, float(qr), float(q0), events, info)
+
+
+def _reference_sampled(sch, plant, sampling, qr, q0, v0, n_samples, per, n_sub, rtol, atol):
+    """The reference sampled loop: :class:`SampledController` and :func:`_plant_over_sample`
+    in Python. Returns ``q, v, tau, c`` at the output points and the events."""
+    Ts = sampling.Ts
+    ctrl = SampledController(sch, sampling, q0, qr)
     q, v = float(q0), float(v0)
-    ts, qs, vs, taus, cs, events = [], [], [], [], [], []
+    qs, vs, taus, cs, events = [], [], [], [], []
     for k in range(n_samples):
         tau = float(ctrl.sample(q))
         t0 = k * Ts
         qk, vk, q, v, ev = _plant_over_sample(plant, tau, q, v, Ts, per, n_sub, rtol, atol)
-        ts.append(t0 + np.arange(per) * (Ts / per))
         qs.append(qk)
         vs.append(vk)
         taus.append(np.full(per, tau))
         cs.append(np.tile(np.ravel(ctrl.c), (per, 1)))
         events += [(t0 + te, kind) for te, kind in ev]
-    ts.append([n_samples * Ts]), qs.append([q]), vs.append([v]), taus.append([tau]), cs.append([np.ravel(ctrl.c)])
-    t = np.concatenate(ts)
-    info = {"simulator": "event-driven, sampled", "scheme": sch.name, **{k_: float(v_) for k_, v_ in sch.gains().items()},
-            "J": float(plant.J), "sampling": sampling.to_dict(), "label": f"{sch}, J={float(plant.J):.4g}, {sampling.describe()}"}
-    return SimulationResult(t, np.concatenate(qs), np.concatenate(vs), np.concatenate(taus), np.vstack(cs),
-                            float(qr), float(q0), events, info)
+    qs.append([q]), vs.append([v]), taus.append([tau]), cs.append([np.ravel(ctrl.c)])
+    return np.concatenate(qs), np.concatenate(vs), np.concatenate(taus), np.vstack(cs), events
