@@ -19,7 +19,10 @@ against the scheme's own equations at random points; the friction functions
 
 from __future__ import annotations
 
+import hashlib
+import inspect
 import math
+import os
 
 import numba as nb
 import numpy as np
@@ -832,3 +835,33 @@ def compile_loop(sch, plant, qr: float) -> CompiledLoop:
     """The engine's form of ``sch`` (already :meth:`~frictune.schemes.Scheme.for_plant`)
     on ``plant`` with target ``qr``; raises :class:`NotCompilable` when it has none."""
     return CompiledLoop(sch, plant, qr)
+
+
+def _refresh_cache() -> None:
+    """Drop the on-disk compiled code when what it froze in has changed.
+
+    numba keys its cache on this file alone, but the kernels also compile the functions of
+    friction.py, schemes.py and simulate.py and the tableau of dop853.py: a fingerprint of
+    those sources is kept beside the cache, and a change flushes the cache (recompiled on
+    the next call)."""
+    kernels = (_run_continuous, _run_sampled, _run_held, _controller_sample, _loop_values)
+    parts = [inspect.getsource(f) for f in (_fr._exp, stribeck_curve, sliding_branch, axis_acceleration, breakaway)]
+    parts += [repr(_sim._BREAKAWAY_HYSTERESIS)] + [repr(a.tolist()) for a in (_A, _B, _Cn, _E3, _E5, _D)]
+    fingerprint = hashlib.sha256("\n".join(parts).encode()).hexdigest()
+    try:
+        path = os.path.join(_run_continuous._cache.cache_path, "engine.dependencies")
+        with open(path) as fh:
+            if fh.read() == fingerprint:
+                return
+    except (AttributeError, OSError):
+        pass
+    try:
+        for k in kernels:
+            k._cache.flush()
+        with open(path, "w") as fh:
+            fh.write(fingerprint)
+    except (AttributeError, OSError, NameError):  # no writable cache: numba compiles in memory
+        pass
+
+
+_refresh_cache()
