@@ -13,9 +13,8 @@ with the exact simulation over the tuning horizon.
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import os
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -55,14 +54,12 @@ def _run(args):
 
 
 def _simulate_all(jobs, workers: int):
-    if workers > 1 and len(jobs) > 4:
-        try:
-            ctx = mp.get_context("fork")
-        except ValueError:  # pragma: no cover - platforms without fork
-            ctx = None
-        if ctx is not None:
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
-                return list(ex.map(_run, jobs, chunksize=max(1, len(jobs) // (4 * workers))))
+    """Run the scenarios on ``workers`` threads: the compiled engine's kernels release the
+    GIL, so threads overlap them without a process pool's start-up and the pickling of every
+    result (measured: docs/performance.md, "compiled event-driven engine")."""
+    if workers > 1 and len(jobs) > 1:
+        with ThreadPoolExecutor(max_workers=workers) as ex:
+            return list(ex.map(_run, jobs))
     return [_run(j) for j in jobs]
 
 
