@@ -5,9 +5,26 @@ identification is :mod:`frictune.identify`, tuning :mod:`frictune.tune`.
 """
 
 from .errors import FrictuneError, InputError, VerificationError
-from .friction import Friction, StribeckSide, TABLE1_J, load_friction
 
 __version__ = "0.1.0"
+
+#: public names loaded on first use (module ``__getattr__``), so ``import frictune`` and
+#: ``frictune --help`` stay light: name -> submodule
+_LAZY = {"Friction": "friction", "StribeckSide": "friction", "TABLE1_J": "friction", "load_friction": "friction"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        from importlib import import_module
+
+        value = getattr(import_module(f"{__name__}.{_LAZY[name]}"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_LAZY})
 
 __all__ = [
     "Friction",

@@ -7,6 +7,7 @@ verification or spec, 1 anything unexpected. Errors are one line, never a traceb
 
 from __future__ import annotations
 
+import importlib
 import os
 import sys
 
@@ -16,26 +17,54 @@ from . import __version__
 from .errors import FrictuneError
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
+#: Each command lives beside the code it drives, in a module imported only when the command
+#: runs or its own help is asked for: name -> (module, its ``register(group)`` function or
+#: the command object's name, the one-line summary ``frictune --help`` lists; a test holds it
+#: to the first line of the command's own help)
+COMMANDS = {
+    "simulate": ("frictune.cli_simulate", "register",
+                 "Simulate a step response with the true, set-valued friction and print its metrics."),
+    "identify": ("frictune.identify.cli", "identify", "Identify friction (and inertia) from measurements."),
+    "tune": ("frictune.tune.cli", "register",
+             "Tune SCHEME's gains over an inertia set; re-verify them by exact stick-slip simulation."),
+    "verify": ("frictune.cli_verify", "register",
+               "Robustness study of the gains in GAINS.json: Monte Carlo or grid over inertias, friction and steps."),
+    "demo": ("frictune.cli_demo", "register",
+             "Fit shipped measurements, tune both schemes over an inertia set, verify, write tables and plots."),
+}
+
+
+class LazyGroup(click.Group):
+    """click's lazy-loading group (click docs, "Lazily Loading Subcommands"): a command's
+    module is imported when the command is looked up, and the command list shows the
+    summaries of :data:`COMMANDS`, so ``frictune --help`` imports none of them."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted({*super().list_commands(ctx), *COMMANDS})
+
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        if name in COMMANDS and name not in self.commands:
+            module, attr, _ = COMMANDS[name]
+            mod = importlib.import_module(module)
+            if attr == "register":
+                mod.register(self)
+            else:
+                self.add_command(getattr(mod, attr), name)
+        return super().get_command(ctx, name)
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        names = self.list_commands(ctx)
+        limit = formatter.width - 6 - max(len(n) for n in names)  # one line each, as click's own list
+        rows = [(n, (click.Command(n, help=COMMANDS[n][2]) if n in COMMANDS else self.commands[n])
+                 .get_short_help_str(limit)) for n in names]
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
 @click.version_option(__version__, prog_name="frictune")
 def app() -> None:
     """Identify friction, tune friction-compensating servo controllers, re-verify by exact simulation."""
-
-
-def _register() -> None:
-    # Each command lives beside the code it drives; this only collects them.
-    from . import cli_demo, cli_simulate, cli_verify
-    from .identify import cli as identify_cli
-    from .tune import cli as tune_cli
-
-    cli_simulate.register(app)
-    app.add_command(identify_cli.identify)
-    tune_cli.register(app)
-    cli_verify.register(app)
-    cli_demo.register(app)
-
-
-_register()
 
 
 def main(argv: list[str] | None = None) -> int:
