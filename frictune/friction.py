@@ -316,6 +316,8 @@ class Friction:
             v = np.asarray(v, dtype=float)
             return np.asarray(sign, dtype=float), np.abs(v)
         if eps is None:
+            if _is_symbolic(v):  # the exact law on symbols (the C export generates it)
+                return _ops(v).sign(v), _ops(v).fabs(v)
             v = np.asarray(v, dtype=float)
             return np.sign(v), np.abs(v)
         # the tiny floor keeps d/dbeta of (s/vs)^beta finite at v == 0

@@ -16,6 +16,17 @@ Definitions (``e = q - qr``, ``step = qr - q0``):
   reverses direction at least twice, its peak-to-peak error exceeds ``stuck_tol``, and the
   amplitude does not decay: the second half of the tail keeps at least half of the first
   half's peak-to-peak. A decaying oscillation, a creep or a final stick are not cycles.
+- ``chatter`` and ``torque_rms``: the torque after settling, i.e. over the samples from the
+  settling time to the end (NaN when the run never settles). ``chatter`` counts strict
+  sign reversals of the torque between consecutive samples, per second of that window
+  [1/s]; a torque within ``1e-6 max |tau|`` of zero has no sign and carries the last
+  one, so round-off around an exact zero is no reversal. A sampled controller holds its
+  torque between samples, so its reversals happen at sample instants and each is
+  counted once. ``torque_rms`` is ``sqrt(sum tau_k^2 dt_k / window)`` over the same
+  samples (left rectangles: exact for a held torque) [N m]. A design that has come to
+  rest holding its position has ``chatter = 0``; Mallon's exact compensation at
+  standstill toggles between about ``+Fs`` and ``-Fs`` (tens of reversals a second at
+  1 kHz, RMS about ``Fs``).
 """
 
 from __future__ import annotations
@@ -28,8 +39,11 @@ __all__ = ["Metrics", "step_metrics", "METRIC_NAMES"]
 
 METRIC_NAMES = (
     "settling_time", "overshoot", "final_error", "max_torque", "ise", "itae",
-    "at_rest", "stuck", "limit_cycle", "diverged",
+    "at_rest", "stuck", "limit_cycle", "diverged", "chatter", "torque_rms",
 )
+
+#: A torque within this fraction of the run's largest |tau| has no sign (chatter count).
+CHATTER_FLOOR = 1e-6
 
 
 @dataclass(frozen=True)
@@ -47,6 +61,8 @@ class Metrics:
     limit_cycle: bool
     diverged: bool
     band: float
+    chatter: float = float("nan")
+    torque_rms: float = float("nan")
 
     def to_dict(self) -> dict:
         return {k: getattr(self, k) for k in (*METRIC_NAMES, "band")}
@@ -64,6 +80,8 @@ class Metrics:
             ("stuck with error", str(self.stuck)),
             ("limit cycle", str(self.limit_cycle)),
             ("diverged", str(self.diverged)),
+            ("chatter", f"{self.chatter:.3g} sign changes/s after settling"),
+            ("torque RMS", f"{self.torque_rms:.4g} N m after settling"),
         ]
         return "\n".join(f"{k:18} {v}" for k, v in rows)
 
@@ -72,9 +90,9 @@ def _trapz(y: np.ndarray, t: np.ndarray) -> np.ndarray:
     return np.sum(0.5 * (y[..., 1:] + y[..., :-1]) * np.diff(t), axis=-1)
 
 
-def _reversals(v: np.ndarray) -> np.ndarray:
-    """Number of direction changes of the motion, rest phases skipped (batch)."""
-    s = np.sign(v)
+def _reversals(v: np.ndarray, floor=0.0) -> np.ndarray:
+    """Number of sign changes of ``v``, entries with ``|v| <= floor`` skipped (batch)."""
+    s = np.where(np.abs(v) > floor, np.sign(v), 0.0)
     # carry the last non-zero direction across rest phases
     idx = np.where(s != 0, np.arange(s.shape[-1]), 0)
     idx = np.maximum.accumulate(idx, axis=-1)
@@ -164,6 +182,16 @@ def _step_metrics(t, q, v, tau, qr, q0, band, stuck_tol, rest_window, tail):
     stuck = stuck & ~diverged
     at_rest = at_rest & ~diverged
 
+    # the torque after settling: samples from the settling time on (index nxt)
+    after = (np.arange(t.size)[None, :] >= nxt[:, None]) & settled[:, None]
+    floor = CHATTER_FLOOR * np.max(np.where(np.isfinite(tau), np.abs(tau), 0.0), axis=1, keepdims=True)
+    flips = _reversals(np.where(after, tau, 0.0), floor)
+    window = np.where(settled, t[-1] - t[nxt], np.nan)
+    chatter = np.where(window > 0, flips / np.where(window > 0, window, 1.0), 0.0)
+    dt = np.diff(t)
+    sq = np.sum(np.where(after[:, :-1], tau[:, :-1] ** 2 * dt, 0.0), axis=1)
+    rms = np.where(window > 0, np.sqrt(sq / np.where(window > 0, window, 1.0)), np.abs(tau[:, -1]))
+
     out = {
         "settling_time": settling,
         "overshoot": overshoot,
@@ -176,6 +204,8 @@ def _step_metrics(t, q, v, tau, qr, q0, band, stuck_tol, rest_window, tail):
         "limit_cycle": limit_cycle,
         "diverged": diverged,
         "band": band,
+        "chatter": np.where(settled, chatter, np.nan),
+        "torque_rms": np.where(settled, rms, np.nan),
     }
     return out
 
@@ -195,4 +225,6 @@ def metrics_of(arrays: dict[str, np.ndarray], i: int = 0) -> Metrics:
         limit_cycle=bool(arrays["limit_cycle"][i]),
         diverged=bool(arrays["diverged"][i]),
         band=float(arrays["band"][i]),
+        chatter=float(arrays["chatter"][i]),
+        torque_rms=float(arrays["torque_rms"][i]),
     )

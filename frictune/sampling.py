@@ -22,7 +22,7 @@ has ``a = -(bhat/Jhat + L) - n2/Jhat``: forward Euler is unstable once ``|a| Ts 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -117,7 +117,7 @@ class SampledController:
         self.c = tuple(full(x) for x in scheme.initial_state(q0, 0.0, qr))
         self.q_prev = sampling.measure(full(q0))
         self.v_f = full(0.0)
-        self.pending = None
+        self.pending = full(0.0)  # with a delay, the torque of the first sample is 0
         Ts = sampling.Ts
         if sampling.observer == "euler":
             self.phi = full(Ts)
@@ -134,17 +134,20 @@ class SampledController:
             return self._sample(q)
 
     def _sample(self, q):
-        qm = self.s.measure(q)
+        return self.step(self.s.measure(q))
+
+    def step(self, qm):
+        """One sample from the encoder reading ``qm`` [rad] (already quantised, as the drive
+        reads it): update the state and return the torque to hold. Numbers, arrays or
+        CasADi symbols: :mod:`frictune.export` generates the drive's C code from this."""
         v_raw = (qm - self.q_prev) / self.s.Ts
         self.v_f = self.v_f + self.alpha * (v_raw - self.v_f)
         self.q_prev = qm
-        tau = np.asarray(self.sch.torque(qm, self.v_f, self.c, self.qr), float)
+        tau = self.sch.torque(qm, self.v_f, self.c, self.qr)
         dc = self.sch.controller_rhs(qm, self.v_f, self.c, self.qr)
-        self.c = tuple(ci + self.phi * np.asarray(d, float) for ci, d in zip(self.c, dc))
+        self.c = tuple(ci + self.phi * d for ci, d in zip(self.c, dc))
         if self.s.delay:
-            out = tau * 0.0 if self.pending is None else self.pending
-            self.pending = tau
-            return out
+            tau, self.pending = self.pending, tau
         return tau
 
 
@@ -174,9 +177,7 @@ def linear_matrix(scheme, plant) -> list:
     column ``j`` is exactly ``f(e_j) - f(0)``: no finite differences, and the gains may be
     CasADi symbols (the tuning NLP bounds these poles with :func:`disk_conditions`).
     """
-    sch = scheme.for_plant(plant)
-    if sch.switches:
-        sch = replace(sch, r=0.0)
+    sch = scheme.for_plant(plant).linear_part()
     J = plant.J
     B = 0.5 * (plant.friction.positive.B + plant.friction.negative.B)
     n = 2 + sch.n_ctrl

@@ -19,7 +19,8 @@ Mallon et al., PD + reduced-order velocity observer + friction compensation (onl
 
     vhat = z + L q
     uc   = n1 (qr - q) - n2 vhat
-    ufc  = r g(vhat) sgn(vhat)
+    ufc  = r g(vhat) sgn(vhat)                          (standstill w = 0)
+         = r g(vhat) clip(vhat / w, -1, 1)              (standstill band w > 0)
     tau  = uc + ufc
     z'   = -(bhat/Jhat + L)(z + L q) + uc/Jhat
 """
@@ -33,7 +34,7 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 
 from .errors import InputError
-from .friction import TABLE1_B_OBSERVER, TABLE1_J, Friction, check_number
+from .friction import TABLE1_B_OBSERVER, TABLE1_J, Friction, _is_symbolic, _ops, check_number, smooth_abs
 
 __all__ = ["Plant", "Indri", "Mallon", "Scheme", "make_scheme", "parse_gains", "SCHEMES", "DEFAULT_GAINS", "table1_plant", "load_gains"]
 
@@ -90,6 +91,13 @@ class Plant:
         return axis_acceleration(tau, F, f.offset, self.J)
 
 
+def _number(x):
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        raise InputError(f"--standstill {x!r}: give a band width in rad/s or 'auto'") from None
+
+
 class Scheme:
     """Common interface of a control scheme (see :class:`Indri`, :class:`Mallon`).
 
@@ -126,6 +134,17 @@ class Scheme:
     def switching_signal(self, q, c):
         """Signal whose sign the control law switches on (None when it does not switch)."""
         return None
+
+    def linear_part(self) -> "Scheme":
+        """The scheme without its non-linear (friction-compensation) torque term."""
+        return self
+
+    def with_standstill(self, width, final_error: float = 1e-3, resolution: float = 0.0) -> "Scheme":
+        """A standstill band on a switching compensation (see :meth:`Mallon.with_standstill`)."""
+        if width is None or (isinstance(width, str) and width.strip().lower() == "auto") or _number(width) == 0.0:
+            return self  # nothing switches: no band is needed
+        raise InputError(f"--standstill: the {self.name} scheme has no switching friction compensation to blend "
+                         f"(the option is for mallon)")
 
     def compensation(self) -> "Compensation | None":
         """The torque's non-affine term (None: torque and controller are affine in q, v, c)."""
@@ -223,6 +242,27 @@ class Mallon(Scheme):
         the seed's ``b = 0.0809``).
     model_friction : Friction or None
         Friction model used in the compensation ``g(vhat)`` (``None``: the plant's).
+    standstill : float
+        Standstill band ``w`` [rad/s] (0: the exact set-valued law). With ``w > 0`` the
+        compensation is ``r g(vhat) clip(vhat/w, -1, 1)``: continuous, so it does not
+        toggle between ``+-Fs`` while the axis stands still; it creates a stuck band of
+        final errors of half-width about ``w (bhat + n2 + Jhat L) / n1`` (see
+        :meth:`stuck_band`, :meth:`standstill_width` and :meth:`with_standstill`).
+
+    Notes
+    -----
+    Why a continuous blend and how wide (derived; docs/design.md, "Standstill band"). At
+    rest the observer settles at ``vhat = n1 e_m / (bhat + n2 + Jhat L)`` (``e_m`` the
+    measured error) and the applied torque is ``(bhat + Jhat L) vhat + r g(vhat) s(vhat)``.
+    With ``s = sgn`` and the observer rule ``Jhat L + bhat > max|g'|`` that torque exceeds
+    ``Fs`` for every ``e_m != 0``, so the axis cannot rest anywhere but at ``e_m = 0``; on
+    an encoder whose counts miss the target (almost always) it creeps count by count and
+    the compensation flips between ``+-Fs`` for ever. With ``s = clip(vhat/w)`` the torque
+    at rest is ``(bhat + Jhat L + r g/w) vhat`` for ``|vhat| < w``: below ``Fs`` up to
+    ``vhat_b < w``, a stuck band ``|e_m| < vhat_b (bhat + n2 + Jhat L)/n1`` in which the
+    torque settles to a constant (no sign change, no hum). A dead zone would leave a torque
+    jump at its edge (chatter moved, not removed) and hysteresis a state the export and the
+    simulators would all have to carry; the blend is a plain function of ``vhat``.
     """
 
     n1: Any
@@ -232,10 +272,16 @@ class Mallon(Scheme):
     Jhat: Any = None
     bhat: Any = None
     model_friction: Friction | None = field(default=None, repr=False)
+    standstill: Any = 0.0
 
     name: ClassVar[str] = "mallon"
     gain_names: ClassVar[tuple[str, ...]] = ("n1", "n2", "L")
-    switches: ClassVar[bool] = True
+
+    @property
+    def switches(self) -> bool:
+        """The exact law switches on ``sgn(vhat)`` (an event) unless a standstill band blends it."""
+        w = self.standstill
+        return not (_is_symbolic(w) or bool(np.any(np.asarray(w) > 0)))
 
     def __post_init__(self) -> None:
         for k in self.gain_names:
@@ -243,9 +289,13 @@ class Mallon(Scheme):
         object.__setattr__(self, "r", _positive("compensation scale r", self.r, allow_zero=True))
         object.__setattr__(self, "Jhat", _positive("Jhat", self.Jhat))
         object.__setattr__(self, "bhat", _positive("bhat", self.bhat, allow_zero=True))
+        object.__setattr__(self, "standstill", _positive("standstill band", self.standstill, allow_zero=True))
 
     def _model_params(self) -> dict[str, Any]:
-        return {"r": self.r, "Jhat": self.Jhat, "bhat": self.bhat}
+        p = {"r": self.r, "Jhat": self.Jhat, "bhat": self.bhat}
+        if not self.switches:  # written (and printed) only when set: 0 is the exact law
+            p["standstill"] = self.standstill
+        return p
 
     def for_plant(self, plant: Plant) -> "Mallon":
         return replace(
@@ -267,7 +317,29 @@ class Mallon(Scheme):
 
     def torque(self, q, v, c, qr, eps=None, switch=None):
         vh = self.vhat(q, c)
-        return self._uc(q, c, qr) + self.r * self.model_friction.coulomb_stribeck(vh, eps, switch)
+        return self._uc(q, c, qr) + self.r * self.compensation_shape(vh, eps, switch)
+
+    def compensation_shape(self, vh, eps=None, switch=None):
+        """``g(|vhat|) sgn(vhat)``, or ``g(|vhat|) clip(vhat/w, -1, 1)`` with a standstill
+        band ``w`` (the compensation before its scale ``r``).
+
+        ``g sgn(vhat) min(1, |vhat|/w)`` is that clip. With ``eps`` (an NLP) the sign is
+        ``tanh(vhat/eps)`` and the ramp ``min(1, |vhat|/w)`` becomes ``tanh(|vhat|_eps / w)``
+        (``|.|_eps`` = :func:`~frictune.friction.smooth_abs`): smooth, the same slope
+        ``1/w`` at 0 and within 24 % of the ramp (at ``|vhat| = w``), and invisible when
+        ``w << eps``, as the width rule makes it.
+        """
+        g_sgn = self.model_friction.coulomb_stribeck(vh, eps, switch)
+        if self.switches:
+            return g_sgn
+        w = self.standstill
+        if eps is not None:
+            return g_sgn * _ops(vh, w).tanh(smooth_abs(vh, eps) / w)
+        if _is_symbolic(vh, w):
+            return g_sgn * _ops(vh, w).fmin(1.0, _ops(vh, w).fabs(vh) / w)
+        w = np.asarray(w, dtype=float)
+        on = w > 0  # a batch may mix blended (w > 0) and exact (w = 0) scenarios
+        return g_sgn * np.where(on, np.minimum(1.0, np.abs(vh) / np.where(on, w, 1.0)), 1.0)
 
     def controller_rhs(self, q, v, c, qr, eps=None):
         a = self.bhat / self.Jhat + self.L
@@ -275,6 +347,79 @@ class Mallon(Scheme):
 
     def switching_signal(self, q, c):
         return self.vhat(q, c)
+
+    def linear_part(self) -> "Mallon":
+        return replace(self, r=0.0, standstill=0.0)
+
+    def standstill_width(self, stuck_error):
+        """Band width ``w`` [rad/s] whose stuck band is at most ``stuck_error`` [rad] wide
+        each side: ``w = stuck_error n1 / (bhat + n2 + Jhat L)`` (gains may be symbols).
+
+        At rest the observer settles at ``vhat = n1 e_m/(bhat + n2 + Jhat L)`` and the axis
+        breaks away once ``|vhat|`` passes ``vhat_b < w`` (the torque reaches ``Fs`` inside
+        the blend: :meth:`stuck_band`), so ``|e_m| < stuck_error``.
+        """
+        return stuck_error * self.n1 / (self.bhat + self.n2 + self.Jhat * self.L)
+
+    def with_standstill(self, width, final_error: float = 1e-3, resolution: float = 0.0) -> "Mallon":
+        """This scheme with a standstill band: a width [rad/s], or ``"auto"``.
+
+        ``auto`` keeps the final-error spec: the measured error at rest stays inside the
+        stuck band and the true position within one count of it, so the band's half-width
+        is half of what the spec leaves after one count, ``(final_error - resolution)/2``
+        (:meth:`standstill_width`), which must cover at least half a count (some count
+        then lies in the band whatever the target). Needs ``Jhat`` and ``bhat`` (see
+        :meth:`for_plant`).
+        """
+        if isinstance(width, str) and width.strip().lower() == "auto":
+            if self.Jhat is None or self.bhat is None:
+                raise InputError("standstill 'auto' needs the observer model Jhat and bhat (call for_plant first)")
+            res = float(resolution)
+            half = 0.5 * (float(final_error) - res)
+            if not (half > 0 and half >= 0.5 * res):
+                raise InputError(
+                    f"--standstill auto: a final-error spec of {final_error:g} rad leaves no stuck band of at least "
+                    f"half an encoder count ({res:.3g} rad/count): it needs --final-error >= {2 * res:.3g} rad, "
+                    f"or give the band width in rad/s")
+            return replace(self, standstill=self.standstill_width(half))
+        return replace(self, standstill=_positive("--standstill", _number(width), allow_zero=True))
+
+    def stuck_band(self, friction: Friction | None = None, qr: float = 0.0) -> tuple[float, float]:
+        """Half-widths ``(below, above)`` [rad] of the band of measured errors ``e_m = qr -
+        q_m`` in which the axis, at rest with the observer settled, stays stuck (derived).
+
+        Computed from this scheme's own equations: the settled observer state solves
+        ``controller_rhs = 0`` (affine in ``c``), the torque there is ``torque(q, 0, c)``,
+        and the axis sticks while that torque minus the offset is inside the friction band
+        ``[-Fs-, +Fs+]`` of ``friction`` (default: the model's). The band is the interval
+        around ``e_m = 0`` where that holds (0 when the exact law breaks away at once).
+        """
+        f = friction if friction is not None else self.model_friction
+        if f is None or self.Jhat is None or self.bhat is None:
+            raise InputError("stuck_band needs the observer model and a friction model (call for_plant first)")
+
+        def load(e):
+            q = qr - e
+            c0 = self.controller_rhs(q, 0.0, (0.0,), qr)[0]
+            a = self.controller_rhs(q, 0.0, (1.0,), qr)[0] - c0
+            return float(self.torque(q, 0.0, (-c0 / a,), qr)) - float(f.offset)
+
+        def side(d, limit):
+            inside = lambda e: d * load(d * e) <= limit  # noqa: E731
+            hi = 1e-12
+            while inside(hi):
+                hi *= 2.0
+                if hi > 1e6:
+                    return math.inf
+            lo = hi / 2.0 if hi > 1e-12 else 0.0
+            if not inside(lo):
+                return 0.0
+            for _ in range(200):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if inside(mid) else (lo, mid)
+            return lo
+
+        return side(-1.0, float(f.negative.Fs)), side(1.0, float(f.positive.Fs))
 
     def compensation(self) -> Compensation:
         """``r g(|vhat|) s(vhat)`` of the model friction (call on :meth:`for_plant`'s result)."""
@@ -329,11 +474,12 @@ def parse_gains(text: str | None, scheme: str) -> dict[str, float]:
 
 
 def make_scheme(name: str, gains: dict[str, float], **model: Any) -> Scheme:
-    """Build a scheme by name from gains and model parameters (``Jhat``, ``bhat``, ``r``)."""
+    """Build a scheme by name from gains and model parameters (``Jhat``, ``bhat``, ``r``,
+    ``standstill``)."""
     if name not in SCHEMES:
         raise InputError(f"unknown scheme '{name}': use one of {', '.join(SCHEMES)}")
     cls = SCHEMES[name]
-    allowed = {"indri": ("Jhat",), "mallon": ("Jhat", "bhat", "r", "model_friction")}[name]
+    allowed = {"indri": ("Jhat",), "mallon": ("Jhat", "bhat", "r", "model_friction", "standstill")}[name]
     kwargs = {k: v for k, v in model.items() if k in allowed and v is not None}
     return cls(**gains, **kwargs)
 
@@ -347,7 +493,7 @@ def load_gains(spec: "str | dict") -> tuple[Scheme, dict]:
     """Read a GAINS.json (from ``frictune tune``) or an equivalent dict.
 
     The file holds ``scheme``, ``gains`` and optionally the model parameters ``Jhat``,
-    ``bhat``, ``r`` and anything else (``verification``, ``task``, ``friction``), which is
+    ``bhat``, ``r``, ``standstill`` and anything else (``verification``, ``task``, ``friction``), which is
     returned as the second element.
 
     Returns
@@ -371,7 +517,7 @@ def load_gains(spec: "str | dict") -> tuple[Scheme, dict]:
     missing = [k for k in SCHEMES[scheme].gain_names if k not in gains]
     if missing:
         raise InputError(f"{name}: gains lack {', '.join(missing)} for the {scheme} scheme")
-    model = {k: doc.get(k) for k in ("Jhat", "bhat", "r")}
+    model = {k: doc.get(k) for k in ("Jhat", "bhat", "r", "standstill")}
     try:
         sch = make_scheme(scheme, {k: float(gains[k]) for k in SCHEMES[scheme].gain_names}, **model)
     except (TypeError, ValueError) as exc:
