@@ -8,6 +8,8 @@ wrong index or a missed term shows up as a mismatch.
 
 from __future__ import annotations
 
+import dataclasses
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -23,23 +25,26 @@ J_SET = f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:2"
 
 
 def _problem(scheme, **kw):
-    return TuneProblem(scheme, TABLE1, J_SET, Jhat=TABLE1_J, intervals=14,
+    return TuneProblem(scheme, TABLE1, J_SET, Jhat=TABLE1_J, intervals=20,
                        spec=Spec(settle=0.5 if scheme == "indri" else 1.0), **kw)
 
 
 def _point(nlp: RobustNLP, rng) -> np.ndarray:
-    """A trajectory-consistent point, then perturbed (so no term is zero by accident)."""
+    """A trajectory-consistent point, then perturbed (so no term is zero by accident); the
+    design variables T and lambda perturbed too (they are free in the frontier problems)."""
     g = nlp.problem.linear_design()
-    ng = len(nlp.names)
-    w, _ = nlp._simulated_point(np.concatenate([np.log([g[k] for k in nlp.names]), [1.0], np.zeros(nlp.nw - ng - 1)]),
-                                0.02)
-    return w + 0.01 * rng.standard_normal(w.size) * np.maximum(np.abs(w), 1.0) * (np.arange(w.size) >= ng)
+    tg = nlp.default_targets()
+    w = np.zeros(nlp.nw)
+    w[: nlp.lay.nth] = nlp._theta(g, tg)
+    w, _ = nlp._simulated_point(w, 0.02, tg)
+    keep = np.arange(w.size) >= len(nlp.names)
+    return w + 0.01 * rng.standard_normal(w.size) * np.maximum(np.abs(w), 1.0) * keep
 
 
 @pytest.mark.parametrize("scheme, kw", [
     ("indri", {}),
     ("mallon", {}),
-    ("indri", {"cost": "itae", "objective": "mean", "friction_scales": (0.9, 1.1)}),
+    ("indri", {"cost": "itae", "objective": "mean", "friction_scales": (0.9, 1.1), "friction_corners": True}),
     ("mallon", {"cost": "itae", "effort": 0.1}),
     ("indri", {"sampling": Sampling(Ts=1e-3, counts=65536)}),
 ])
@@ -48,7 +53,7 @@ def test_block_derivatives_equal_casadi_ad(scheme, kw):
     blocks, ad = RobustNLP(pr, derivatives="blocks"), RobustNLP(pr, derivatives="casadi")
     rng = np.random.default_rng(1)
     w = _point(ad, rng)
-    p = [0.02, 0.3, 0.9]  # eps, cost scale, torque back-off
+    p = [0.02, 0.3, 0.7, 0.2, 0.3, 55.0]  # eps, cost scale, weights of cost, T, lambda, band slack
     lam_g = rng.standard_normal(len(ad._lbg))
     for name, args in (("nlp_jac_g", (w, p)), ("nlp_hess_l", (w, p, 0.7, lam_g))):
         got = blocks.solver.get_function(name)(*args)
@@ -80,8 +85,9 @@ def test_every_stage_starts_on_its_own_collocation_equations():
     st = nlp._state
     G = nlp.solver.get_function("nlp_g")
     n_res = 6 * nlp.S * nlp.N
-    old = np.asarray(G(st["w"], [0.01, st["cref"], 1.0])).ravel()[:n_res]
-    new = np.asarray(G(nlp._resimulate(st["w"], 0.01), [0.01, st["cref"], 1.0])).ravel()[:n_res]
+    p = [0.01, st["cref"], 1.0, 0.0, 0.0, 1.0]
+    old = np.asarray(G(st["w"], p)).ravel()[:n_res]
+    new = np.asarray(G(nlp._resimulate(st["w"], 0.01, st["targets"]), p)).ravel()[:n_res]
     assert np.max(np.abs(new)) < 1e-8
     assert np.max(np.abs(old)) > 1e3 * np.max(np.abs(new))
 
@@ -97,3 +103,33 @@ def test_another_start_reaches_the_same_optimum():
     assert a.success and b.success
     for k in a.gains:
         assert b.gains[k] == pytest.approx(a.gains[k], rel=1e-3)
+
+
+# ---------------------------------------------------------------- the frontier problems
+def test_settle_frontier_is_where_fixed_settling_times_stop_being_feasible():
+    """Mallon, tau_max = 2 N m over [0.5, 2] x 0.026: the NLP with its settling time free
+    finds T*; checked by the ordinary problem at fixed T (elastic band): 5 % above T* it
+    meets every band, 5 % below it cannot (a second method: bisection's two sides)."""
+    pr = TuneProblem("mallon", TABLE1, J_SET, Jhat=TABLE1_J, tau_max=2.0, spec=Spec(settle=1.0))
+    nlp = RobustNLP(pr)
+    base = nlp.solve()
+    assert base.success and not base.met_band  # 1 s is out of reach at 2 N m
+    tg = nlp.default_targets()
+    star = nlp.resolve(dataclasses.replace(tg, objective="settle"))
+    assert star.success and star.met_band and star.settle > 1.0
+    above = RobustNLP(pr).solve(start=star.gains, targets=dataclasses.replace(tg, settle=1.05 * star.settle))
+    below = RobustNLP(pr).solve(start=star.gains, targets=dataclasses.replace(tg, settle=0.95 * star.settle))
+    assert above.success and above.met_band
+    assert not below.met_band
+
+
+def test_torque_frontier_is_where_fixed_limits_stop_being_feasible():
+    pr = TuneProblem("mallon", TABLE1, J_SET, Jhat=TABLE1_J, tau_max=2.0, spec=Spec(settle=1.0))
+    nlp = RobustNLP(pr)
+    nlp.solve()
+    tg = nlp.default_targets()
+    star = nlp.resolve(dataclasses.replace(tg, objective="torque"))
+    assert star.success and star.met_band and star.torque > 1.0
+    above = RobustNLP(pr).solve(start=star.gains, targets=dataclasses.replace(tg, torque=1.05 * star.torque))
+    below = RobustNLP(pr).solve(start=star.gains, targets=dataclasses.replace(tg, torque=0.95 * star.torque))
+    assert above.met_band and not below.met_band

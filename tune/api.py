@@ -1,19 +1,22 @@
-"""``frictune.tune.tune``: tune, re-verify, compare, report."""
+"""``frictune.tune.tune``: tune, re-verify, refine, and answer with the frontier when a
+request cannot be met."""
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
 import numpy as np
 import pandas as pd
 
 from ..friction import load_friction
-from ..sampling import POLE_LIMIT, Sampling, linear_poles
+from ..sampling import Sampling, linear_poles
 from ..schemes import Scheme
+from .frontier import Frontier, settle_frontier, spec_that_holds, torque_frontier, tradeoff
 from .nlp import NLPSolution, RobustNLP
 from .problem import Spec, TuneProblem, parse_scale_set
+from .refine import Round, Tuner
 from .verify import Verification, side_by_side, verify
 
 __all__ = ["tune", "TuneResult", "Comparison"]
@@ -35,8 +38,8 @@ class Comparison:
     """
 
     table: pd.DataFrame
-    reference: Verification
-    label: str
+    reference: Verification = field(repr=False)
+    label: str = ""
 
     @property
     def improvement(self) -> float:
@@ -46,6 +49,11 @@ class Comparison:
     def to_dict(self) -> dict:
         return {"reference": self.label, "table": self.table.to_dict(orient="records"),
                 "improvement": self.improvement, "reference_failures": self.reference.failures}
+
+    def summary(self) -> str:
+        ref = self.table.iloc[1]
+        return (f"comparison with the {self.label}: reference worst cost / tuned = {self.improvement:.3g}; the "
+                f"reference fails {int(ref.failed)} of {int(ref['of'])} scenarios")
 
     def __str__(self) -> str:
         with pd.option_context("display.width", 160, "display.float_format", "{:.4g}".format):
@@ -70,26 +78,38 @@ class TuneResult:
     Attributes
     ----------
     problem : TuneProblem
-        The task as validated.
+        The task as validated (resolved).
     scheme : Scheme
         The scheme with the tuned gains and the nominal controller model.
     gains : dict
         Tuned gains.
     nlp : NLPSolution
-        The NLP's solution and prediction.
+        The last NLP solution of the design.
     verification : Verification
         Exact re-verification of the tuned gains in continuous time.
     comparison : Comparison or None
         Tuned vs seed / hand gains (on the sampled loop when the problem has one).
     passed : bool
-        The NLP converged and every verified scenario meets the spec (in the continuous
-        and, with a sampled implementation, the sampled loop).
+        Every verified scenario (grid and interval search) meets the spec, in the
+        continuous and, with a sampled implementation, the sampled loop.
     reason : str
         Why it did not pass ("" when it did).
     seconds : dict
-        Wall times: ``tune`` (NLP), ``verify``, ``verify_sampled``, ``compare``.
+        Wall times: ``tune`` (NLP solves), ``verify``, ``verify_sampled``, ``search``,
+        ``frontier``, ``compare``, ``total``.
     sampled : Verification or None
-        Re-verification in the drive's sampled, quantised loop (``problem.sampling``).
+        Re-verification in the drive's sampled, quantised loop.
+    rounds : list of Round
+        Verification-in-the-loop rounds (empty when the first solve verified).
+    search : list of Verification
+        The interval search's simulations between the grid points (per loop).
+    certificates : list
+        Linear-loop stability certificates over the inertia interval (per loop).
+    frontier : Frontier or None
+        What is achievable, when the request is not.
+    note : str
+        How the design was reached when it is not the requested problem's own optimum
+        (e.g. the frontier design, which meets the request).
     """
 
     problem: TuneProblem
@@ -102,24 +122,48 @@ class TuneResult:
     reason: str
     seconds: dict = field(default_factory=dict)
     sampled: Verification | None = None
+    rounds: list = field(default_factory=list)
+    search: list = field(default_factory=list)
+    certificates: list = field(default_factory=list)
+    frontier: Frontier | None = None
+    note: str = ""
 
     @property
     def final(self) -> Verification:
         """The verification that decides for the drive: sampled when there is one."""
         return self.sampled if self.sampled is not None else self.verification
 
+    @property
+    def loops(self) -> list[Verification]:
+        return [v for v in (self.verification, self.sampled) if v is not None]
+
     def side_by_side(self) -> pd.DataFrame | None:
         """Continuous and sampled verification per scenario (None without sampling)."""
         return None if self.sampled is None else side_by_side(self.verification, self.sampled)
+
+    def to_pandas(self) -> pd.DataFrame:
+        """Every verified scenario of every loop (grid and interval search), one row each."""
+        parts = [v.table.assign(loop=v.loop) for v in self.loops + list(self.search)]
+        return pd.concat(parts, ignore_index=True)
 
     def to_dict(self) -> dict:
         """The GAINS.json document (readable by :func:`frictune.schemes.load_gains`)."""
         d = self.scheme.to_dict()
         d["passed"] = self.passed
         d["reason"] = self.reason
+        if self.note:
+            d["note"] = self.note
         d["verification"] = self.final.to_dict()
         if self.sampled is not None:
             d["continuous_verification"] = self.verification.to_dict()
+        d["search"] = [{"loop": s.loop, "passed": s.passed, "failures": s.failures,
+                        "worst_margin": float(s.table.margin.min()),
+                        "worst_at": float(s.table.J.iloc[int(s.table.margin.to_numpy().argmin())]),
+                        "points": len(s.table)} for s in self.search]
+        d["refinement"] = [r.to_dict() for r in self.rounds]
+        d["certificate"] = [c.to_dict() for c in self.certificates]
+        if self.frontier is not None:
+            d["frontier"] = self.frontier.to_dict()
         d["task"] = self.problem.to_dict()
         d["friction"] = self.problem.friction.to_dict()
         d["nlp"] = self.nlp.to_dict()
@@ -147,8 +191,9 @@ class TuneResult:
             lw = 1.2 if r.grid == "tuning" else 0.6
             ax[0].plot(res.t, (res.q - res.qr) / pr.step, color=col, lw=lw)
             ax[1].plot(res.t, res.tau, color=col, lw=lw)
-        for i in range(self.nlp.q.shape[0]):
-            qr = ver.table.qr.iloc[i]
+        tun = ver.table[ver.table.grid == "tuning"]
+        for i in range(min(self.nlp.q.shape[0], len(tun))):
+            qr = tun.qr.iloc[i]
             ax[0].plot(self.nlp.t, (self.nlp.q[i] - qr) / pr.step, "k--", lw=0.7)
             ax[1].plot(self.nlp.t, self.nlp.tau[i], "k--", lw=0.7)
         b = pr.spec.band
@@ -165,74 +210,112 @@ class TuneResult:
                      f"{ver.loop} loop" + ("" if ver.sampling is None else f" ({ver.sampling.describe()})"), fontsize=9)
         return finish(fig, path)
 
-    def __str__(self) -> str:
+    def plot_frontier(self, path=None):
+        """The trade-off curve: verified worst settling time against the torque limit."""
+        from ..plotting import finish, stacked
+
+        if self.frontier is None or self.frontier.curve is None:
+            raise ValueError("no trade-off curve: tune with frontier=True (--frontier settle:tau_max)")
+        fig, ax = stacked(1, path)
+        ax = np.atleast_1d(ax)[0]
+        c = self.frontier.curve
+        ax.plot(c.tau_max, c.settle, "o-", label="verified (exact simulation)")
+        ax.plot(c.tau_max, c.nlp_settle, "x--", lw=0.8, label="NLP (smoothed model)")
+        pr = self.problem
+        ax.plot([pr.tau_max], [pr.spec.settle], "r*", ms=10, label="request")
+        bound = [pr.settle_bound(t) for t in c.tau_max]
+        ax.plot(c.tau_max, bound, ":", color="grey", label="physical bound (full torque, no gains)")
+        ax.set_xlabel("tau_max [N m]")
+        ax.set_ylabel("worst settling time [s]")
+        ax.legend(fontsize=8)
+        ax.set_title(f"{pr.scheme}: settling time vs torque limit over J in [{pr.inertias[0]:.4g}, "
+                     f"{pr.inertias[-1]:.4g}]", fontsize=9)
+        return finish(fig, path)
+
+    def summary_lines(self) -> list[str]:
         pr = self.problem
         lines = [
             f"robust tuning of the {pr.scheme} scheme over J in [{pr.inertias[0]:.4g}, {pr.inertias[-1]:.4g}] "
-            f"({pr.inertias.size} inertias x {pr.friction_scales.size} friction levels x {len(pr.directions)} "
-            f"directions), Jhat={pr.Jhat:.4g}, step {pr.step:g} rad, tau_max {pr.tau_max:g} N m",
-            f"objective: {pr.objective} {pr.cost.upper()} + {pr.effort:g} effort over {pr.horizon:g} s; "
+            f"({pr.inertias.size} inertias x {len(pr.friction_levels())} friction level(s) x {len(pr.directions)} "
+            f"direction(s)), Jhat={pr.Jhat:.4g}, step {pr.step:g} rad, tau_max {pr.tau_max:g} N m",
             f"spec: settle <= {pr.spec.settle:g} s (band {100 * pr.spec.band:g} %), |final error| <= "
-            f"{pr.spec.final_error:g} rad after {pr.verify_horizon:g} s, no limit cycle, |tau| <= tau_max",
-            "gain bounds: " + ", ".join(f"{k} in [{lo:.3g}, {hi:.3g}]" for k, (lo, hi) in pr.bounds.items())
-            + f" (drive {pr.drive_rate:g} Hz)",
+            f"{pr.spec.final_error:g} rad after {pr.verify_horizon:g} s, no limit cycle, |tau| <= tau_max"
+            + ("" if pr.sampling is None else f"; drive: {pr.sampling.describe()}"),
         ]
-        if pr.scheme == "mallon" and pr.r == 1.0:
-            lines.append(f"observer rule: L >= {pr.rule_margin:g} x {pr.observer_rule():.4g} 1/s = "
-                         f"{pr.rule_margin * pr.observer_rule():.4g} 1/s (Jhat L + bhat > max|g'|)")
         n = self.nlp
-        lines.append(f"NLP: {n.status} after {n.iterations} iterations, {n.seconds:.2f} s "
-                     f"(eps {' -> '.join(format(s['eps'], 'g') for s in n.stages if s.get('backoff', 1.0) == 1.0)}); "
-                     "start " + ", ".join(f"{k}={v:.4g}" for k, v in n.start_gains.items()))
-        backoffs = [s["backoff"] for s in n.stages if s.get("backoff", 1.0) != 1.0]
-        if backoffs:
-            lines.append(f"torque limit in the NLP backed off to {backoffs[-1]:.4g} x tau_max = "
-                         f"{backoffs[-1] * pr.tau_max:.4g} N m after verification found |tau| peaks above tau_max "
-                         f"({len(set(backoffs))} re-solve{'s' if len(set(backoffs)) > 1 else ''})")
-        lines.append("tuned gains: " + ", ".join(f"{k}={v:.5g}" for k, v in self.gains.items()))
-        tun = self.verification.table[self.verification.table.grid == "tuning"]
-        if tun.cost_gap.notna().any():
-            lines.append(f"NLP prediction vs exact simulation (tuning scenarios, eps={pr.eps[-1]:g}): "
-                         f"max cost gap {100 * tun.cost_gap.max():.2f} % (tolerance {100 * pr.spec.gap_tol:g} %), "
-                         f"max |q_nlp - q_sim| {tun.q_gap.max():.2e} rad")
-        if pr.sampling is not None:
-            R = pr.pole_radius
-            worst = max(np.abs(linear_poles(self.scheme, pr.plant(J))).max() for J in pr.inertias)
-            lines.append(f"sampled implementation: {pr.sampling.describe()}; NLP kept every linear pole within "
-                         f"|s| <= {POLE_LIMIT} / Ts = {R:.4g} 1/s (fastest tuned pole {worst:.4g} 1/s)")
-        lines.append(str(self.verification))
+        lines.append(f"NLP: {n.status}, {n.iterations} iterations, {n.seconds:.2f} s; tuned gains "
+                     + ", ".join(f"{k}={v:.5g}" for k, v in self.gains.items()))
+        if self.rounds:
+            lines.append(f"verification in the loop: {len(self.rounds)} round(s)")
+            lines += [f"  {r}" for r in self.rounds]
+        for v in self.loops:
+            lines.append(f"verification, {v.loop} loop: {v.summary()}")
+        for s in self.search:
+            t = s.table
+            i = int(t.margin.to_numpy().argmin())
+            lines.append(f"interval search ({s.loop}): {len(t)} points between the grid points, worst margin "
+                         f"{t.margin.iloc[i]:+.3g} at J={t.J.iloc[i]:.4g} step {t.qr.iloc[i]:+g}"
+                         + ("" if s.passed else f"; {len(s.failures)} violation(s)"))
+        lines += [str(c) for c in self.certificates]
+        if self.comparison is not None:
+            lines.append(self.comparison.summary())
+        if self.frontier is not None and self.frontier.curve is not None:
+            c = self.frontier.curve
+            lines.append("trade-off (tau_max [N m] -> verified worst settling [s]): "
+                         + ", ".join(f"{a:.3g} -> {b:.3g}" for a, b in zip(c.tau_max, c.settle)))
+        if self.note:
+            lines.append(f"note: {self.note}")
+        lines.append(f"VERDICT: {'PASSED' if self.passed else 'FAILED: ' + self.reason}")
+        return lines
+
+    def __str__(self) -> str:
+        return "\n".join(self.summary_lines())
+
+    def __repr__(self) -> str:
+        g = ", ".join(f"{k}={v:.4g}" for k, v in self.gains.items())
+        return (f"TuneResult({self.problem.scheme}, {'PASSED' if self.passed else 'FAILED'}, {g}, "
+                f"{len(self.rounds)} round(s), worst verified cost {self.final.worst_cost:.4g})")
+
+    def report(self) -> str:
+        """The summary and every table (each verification, the side-by-side, the comparison)."""
+        lines = self.summary_lines()[:-1]
+        for v in self.loops + list(self.search):
+            lines.append(str(v))
         if self.sampled is not None:
-            lines.append(str(self.sampled))
             with pd.option_context("display.width", 200, "display.max_rows", 200, "display.float_format", "{:.4g}".format):
                 lines.append("continuous vs sampled, per scenario:\n" + self.side_by_side().to_string(index=False))
         if self.comparison is not None:
             lines.append(str(self.comparison))
-        lines.append(f"VERDICT: {'PASSED' if self.passed else 'FAILED: ' + self.reason}")
+        lines.append(self.summary_lines()[-1])
         return "\n".join(lines)
 
 
-#: Largest verified torque excess (|tau| / tau_max) answered by backing off the NLP's limit:
-#: beyond it the peaks are not the NLP's node spacing or the hold but, e.g., quantisation
-#: chatter of a differenced coarse encoder, which a lower limit only trades for slowness.
-MAX_EXCESS = 1.15
+def _certificates(pr: TuneProblem, scheme: Scheme, sampling: Sampling | None) -> list:
+    try:
+        from ..certificate import certify
+    except ImportError:  # pragma: no cover - the module lands separately
+        return []
+    ival = (float(pr.inertias[0]), float(pr.inertias[-1]))
+    out = [certify(scheme, pr.friction, ival)]
+    if sampling is not None:
+        out.append(certify(scheme, pr.friction, ival, sampling=sampling))
+    return out
 
 
-def _torque_excess(pr: TuneProblem, *vers: Verification | None) -> float | None:
-    """``max |tau| / tau_max`` when every failing row fails by torque alone, else None."""
-    rows = pd.concat([v.table for v in vers if v is not None], ignore_index=True)
-    bad = rows[~rows.passed]
-    if bad.empty or not bad.reason.str.match(r"^\|tau\| reaches [^;]*$").all():
-        return None
-    return float(bad.max_torque.max()) / float(pr.tau_max)
+def _final_error_kind(vers: list[Verification], spec: Spec) -> bool:
+    """Whether every failing row fails by its final error alone (a stuck band)."""
+    bad = pd.concat([v.table[~v.table.passed] for v in vers], ignore_index=True)
+    return bool(len(bad)) and bool((bad.final_error.abs() > spec.final_error).all()) and not (
+        bad.diverged.any() or bad.limit_cycle.any())
 
 
-def _explain_nlp_failure(pr: TuneProblem, status: str) -> str:
-    if "Infeasible" in status or "Restoration" in status:
-        return (f"the NLP found no gains within the bounds that meet the constraints on every scenario "
-                f"(IPOPT: {status}): settling within {pr.spec.settle:g} s with |tau| <= {pr.tau_max:g} N m over "
-                f"J in [{pr.inertias[0]:.4g}, {pr.inertias[-1]:.4g}] looks impossible; relax --settle, raise "
-                f"--tau-max, narrow --inertia or widen --bounds")
-    return f"the NLP did not converge (IPOPT: {status}); try more --intervals, another --eps homotopy or --start gains"
+def _settle_kind(vers: list[Verification], spec: Spec) -> bool:
+    """Whether some failing row fails by settling (late or never)."""
+    for v in vers:
+        t = v.table[~v.table.passed]
+        if ((t.settling_time > spec.settle) | (t.settling_time.isna() & ~t.stuck)).any():
+            return True
+    return False
 
 
 def tune(
@@ -251,10 +334,20 @@ def tune(
     workers: int | None = None,
     progress: Callable[[str], None] | None = None,
     sampling: Sampling | None = None,
-    max_backoffs: int = 2,
+    max_rounds: int = 4,
+    search: bool = True,
+    frontier: bool = False,
     **options: Any,
 ) -> TuneResult:
-    """Tune the gains of ``scheme`` over an inertia set and re-verify them exactly.
+    """Tune the gains of ``scheme`` over an inertia set; verify them exactly and act on it.
+
+    The NLP's design is verified by exact simulation on a dense grid (continuous and, with
+    ``sampling``, the drive's sampled loop) and between the grid points (an interval
+    search); every failure changes the next solve by the measured excess
+    (:mod:`frictune.tune.refine`), for up to ``max_rounds`` rounds. When the request cannot
+    be met, the result holds the verified frontier (:mod:`frictune.tune.frontier`): the
+    smallest settling time reachable with ``tau_max`` and the smallest ``tau_max`` that
+    meets the settling time, each with its gains.
 
     Parameters
     ----------
@@ -267,7 +360,8 @@ def tune(
     spec : Spec, optional
         Verification requirements; ``settle`` / ``final_error`` override its fields.
     friction_uncertainty : str or float, optional
-        E.g. ``"10%"``: the plant's Fs and Fc also take 0.9 and 1.1 of the nominal values.
+        E.g. ``"10%"``: the plant's Fs and Fc also take 0.9 and 1.1 of the nominal values
+        (and, with more than one level, the corners where they move apart).
     start : dict, optional
         Starting gains (default: the linear design of :meth:`TuneProblem.linear_design`).
     compare : bool
@@ -277,16 +371,19 @@ def tune(
     hessian : {"exact", "limited-memory"}
         IPOPT Hessian.
     workers : int, optional
-        Processes for the verification simulations.
+        Workers of the verification simulations.
     progress : callable, optional
         Receives one-line progress messages.
     sampling : Sampling, optional
         The drive's implementation (sample time, encoder, delay): the NLP bounds every
-        pole to ``POLE_LIMIT / Ts`` and the gains are also verified in the sampled loop.
-    max_backoffs : int
-        When the only failures are torque peaks above ``tau_max`` (the NLP imposes the
-        limit on its nodes, in continuous time), re-solve up to this many times with the
-        NLP's limit lowered by the measured excess.
+        pole to ``pole_limit / Ts`` and the gains are also verified in the sampled loop.
+    max_rounds : int
+        Verification-in-the-loop rounds after the first solve (>= 1).
+    search : bool
+        Search the inertia interval between the grid points once the grid passes.
+    frontier : bool
+        Also compute the trade-off curve (verified worst settling time against tau_max);
+        only for a request that cannot be met.
     **options
         Any other :class:`TuneProblem` field (``Jhat``, ``tau_max``, ``step``, ``horizon``,
         ``cost``, ``objective``, ``effort``, ``bounds``, ``intervals``, ``eps``, ...).
@@ -299,62 +396,117 @@ def tune(
     Raises
     ------
     InputError
-        Invalid or infeasible input, before any solve.
+        Invalid input, before any solve; ``frontier=True`` on a request that turns out
+        feasible.
+    VerificationError
+        A settling spec that no gains can meet by a physical bound (before any solve).
 
     Examples
     --------
     >>> res = tune("indri", "table1", "0.013:0.052:3", settle=0.5)  # doctest: +SKIP
     >>> res.passed, res.gains  # doctest: +SKIP
     """
+    from ..errors import InputError
+
+    t_all = time.perf_counter()
     say = progress or (lambda msg: None)
+    if isinstance(max_rounds, bool) or not isinstance(max_rounds, (int, np.integer)) or max_rounds < 1:
+        raise InputError(f"--max-rounds {max_rounds!r} must be an integer >= 1 (rounds of verification in the loop)")
     sp = spec or Spec()
     changes = {k: v for k, v in (("settle", settle), ("final_error", final_error)) if v is not None}
     if changes:
-        sp = Spec(**{**{k: getattr(sp, k) for k in ("settle", "final_error", "band", "overshoot", "tau_tol", "gap_tol")},
-                     **changes})
-    pr = TuneProblem(scheme, load_friction(friction), inertia, spec=sp,
-                     friction_scales=parse_scale_set(friction_uncertainty), sampling=sampling, **options)
+        sp = replace(sp, **changes)
+    levels = parse_scale_set(friction_uncertainty)
+    pr = TuneProblem(scheme, load_friction(friction), inertia, spec=sp, friction_scales=levels,
+                     friction_corners=levels.size > 1, sampling=sampling, **options).resolve()
     pr.check_reachable()
+    tuner = Tuner(pr, sampling=sampling, workers=workers, hessian=hessian, progress=say, dense=dense, search=search)
     say(f"{len(pr.scenarios())} tuning scenarios; building the NLP ({pr.intervals} intervals each)")
-    t0 = time.perf_counter()
-    if start is None and pr.friction_scales.size > 1:
+    if start is None and len(pr.friction_levels()) > 1:
         # homotopy in the uncertainty set: the nominal-friction optimum starts the full problem
-        # (from the linear design IPOPT can start far infeasible and wander in restoration for
-        # minutes: docs/performance.md, session 2)
         say("solving the nominal-friction problem first, for a starting point")
-        start = RobustNLP(pr.with_(friction_scales=np.array([1.0])), hessian=hessian).solve(progress=say).gains
-    nlp = RobustNLP(pr, hessian=hessian)
-    sol = nlp.solve(start=start, progress=say)
-    t_tune = time.perf_counter() - t0
-    t_ver = t_sv = 0.0
-    for attempt in range(max_backoffs + 1):
-        say(f"verifying the tuned gains by exact simulation ({pr.verify_horizon:g} s horizon)")
-        t1 = time.perf_counter()
-        ver = verify(pr, sol.gains, sol, dense=dense, workers=workers, label="tuned gains")
-        t_ver += time.perf_counter() - t1
-        sv = None
-        if sampling is not None:
-            say(f"verifying the tuned gains in the sampled loop ({sampling.describe()})")
-            t1 = time.perf_counter()
-            sv = verify(pr, sol.gains, sol, dense=dense, workers=workers, label="tuned gains", check_gap=False,
-                        sampling=sampling)
-            t_sv += time.perf_counter() - t1
-        excess = _torque_excess(pr, ver, sv)
-        if excess is None or attempt == max_backoffs or not sol.success:
-            break
-        if excess > MAX_EXCESS:
-            say(f"verified |tau| peaks at {excess:.4g} tau_max: more than a back-off of the NLP's limit should absorb "
-                f"(> {MAX_EXCESS:g}); not re-solving")
-            break
-        # the only failures are torque peaks the NLP did not see (between its nodes, or made
-        # by the sampled controller): back the NLP's limit off by the measured excess
-        backoff = sol.stages[-1].get("backoff", 1.0) / excess * 0.995
-        say(f"verified |tau| peaks at {excess:.4g} tau_max: re-solving with the NLP's limit at {backoff:.4g} tau_max")
         t0 = time.perf_counter()
-        sol = nlp.tighten(backoff, progress=say)
-        t_tune += time.perf_counter() - t0
+        start = RobustNLP(pr.with_(friction_scales=np.array([1.0]), friction_corners=False),
+                          hessian=hessian).solve(progress=say).gains
+        tuner.seconds["tune"] += time.perf_counter() - t0
+    sol = tuner.solve(start=start)
+    rounds: list[Round] = []
+    vers: list[Verification] = []
+    found: list[Verification] = []
+    passed = infeasible = False
+    for k in range(max_rounds + 1):
+        if not sol.met_band:
+            infeasible = True
+            say(f"the NLP cannot meet the settling band (slack {sol.slack:.3g} rad): the request looks impossible")
+            break
+        t0 = time.perf_counter()
+        vers = tuner.verify(sol.gains, sol)
+        failing = [v for v in vers if not v.passed]
+        found = []
+        if not failing:
+            found = tuner.search(sol.gains, vers)
+            failing = [v for v in found if not v.passed]
+        if rounds:
+            rounds[-1].seconds += time.perf_counter() - t0
+        if not failing:
+            passed = True
+            break
+        if k == max_rounds:
+            break
+        rnd = tuner.act(failing, k + 1)
+        if rnd is None:
+            break
+        say(str(rnd).split(" -> ")[0])
+        sol = tuner.resolve_after(rnd, sol.gains)
+        rounds.append(rnd)
+        say(f"round {rnd.index}: gains " + ", ".join(f"{a}={b:.4g}" for a, b in sol.gains.items()))
+    gains, design_sol = sol.gains, sol
+    note = ""
+    front = None
+    t_front = time.perf_counter()
+    if not passed and (infeasible or frontier or _settle_kind(vers + found, pr.spec)):
+        front = Frontier()
+        front.settle = settle_frontier(tuner, start=gains)
+        s = front.settle
+        if not s.solution.met_band:
+            # no settling time meets the band: a stuck band no gains remove (e.g. a friction
+            # spread under model-based compensation); the answer is the spec that holds
+            say("no settling time meets the band: measuring the spec that holds")
+            hold = spec_that_holds(pr, s.gains, s.verification)
+            front = Frontier(hold=hold) if hold is not None else None
+            if front is not None:
+                gains, design_sol, vers = s.gains, s.solution, s.verification
+        else:
+            front.tau_max = torque_frontier(tuner, start=gains)
+        if front is not None and front.settle is not None and s.passes_rest and s.value <= pr.spec.settle:
+            # the fastest design meets the request: it is the answer (e.g. a rerun with the
+            # settling time the frontier printed)
+            sv = tuner.search(s.gains, s.verification)
+            if all(v.passed for v in sv):
+                gains, design_sol, vers, found = s.gains, s.solution, s.verification, sv
+                passed, front = True, None
+                note = "the design is the settling-time frontier's (the fastest verified design), which meets the request"
+        if front is not None and frontier and front.tau_max is not None:
+            lo = max(1.1 * pr.static_friction * float(pr.friction_scales.max()), 0.5 * pr.tau_max)
+            hi = max(2.0 * pr.tau_max, 1.2 * (front.tau_max.value or pr.tau_max))
+            front.curve = tradeoff(tuner, np.geomspace(lo, hi, 6), start=gains)
+    elif not passed and _final_error_kind(vers + found, pr.spec):
+        hold = spec_that_holds(pr, gains, vers + found)
+        if hold is not None:
+            front = Frontier(hold=hold)
+    if frontier and passed:
+        raise InputError("--frontier: the request is met (verified), so there is no frontier to trace; drop "
+                         "--frontier, or ask for a tighter --settle / lower --tau-max")
+    if frontier and (front is None or front.curve is None):
+        raise InputError("--frontier settle:tau_max: this request fails by its final error (a stuck band), which no "
+                         "torque limit changes, so there is no settling-time trade-off; rerun without --frontier for "
+                         "the spec that holds")
+    t_front = time.perf_counter() - t_front
+    if not vers:  # an infeasible first solve: verify its design all the same (it is what the file holds)
+        vers = tuner.verify(gains, design_sol)
+    ver = vers[0]
+    sv = vers[1] if len(vers) > 1 else None
     final = sv if sv is not None else ver
-    loops = [v for v in (ver, sv) if v is not None]
     comp = None
     t_cmp = 0.0
     if compare:
@@ -363,22 +515,39 @@ def tune(
         t2 = time.perf_counter()
         rv = verify(pr, ref, None, dense=dense, workers=workers, label=label, sampling=sampling)
         t_cmp = time.perf_counter() - t2
-        table = pd.DataFrame([_design_row("tuned", sol.gains, final), _design_row(label.split(" (")[0], ref, rv)])
+        table = pd.DataFrame([_design_row("tuned", gains, final), _design_row(label.split(" (")[0], ref, rv)])
         comp = Comparison(table, rv, label)
+    design = pr.make_scheme(gains)
+    certs = _certificates(pr, design, sampling)
     reasons = []
-    if not sol.success:
-        reasons.append(_explain_nlp_failure(pr, sol.status))
-    for v in loops:
-        if not v.passed:
-            reasons.append(f"{len(v.failures)} of {len(v.table)} scenarios fail the spec in the {v.loop} loop "
-                           f"(first: {v.failures[0]})"
-                           + (f"; {v.realisability[0]}" if v.realisability else ""))
-    if pr.scheme == "mallon" and any(((v.table.scale != 1.0) & ~v.table.passed).any() for v in loops):
-        reasons.append("Mallon's compensation uses the nominal friction model, so a plant with less friction is "
-                       "over-compensated (hunting) and one with more under-compensated (a stuck band); narrow "
-                       "--friction-uncertainty or relax --final-error")
+    if front is not None:
+        if front.hold is not None:
+            spread = "" if len(pr.friction_levels()) == 1 else (
+                f" at friction x{pr.friction_scales.min():g}-{pr.friction_scales.max():g}")
+            request = (f"|final error| <= {pr.spec.final_error:g} rad over J in [{pr.inertias[0]:.4g}, "
+                       f"{pr.inertias[-1]:.4g}]{spread}")
+        else:
+            request = (f"settling <= {pr.spec.settle:g} s over J in [{pr.inertias[0]:.4g}, {pr.inertias[-1]:.4g}] with "
+                       f"|tau| <= {pr.tau_max:g} N m")
+        reasons.append(front.message(pr, request))
+    elif not passed:
+        for v in vers + found:
+            if not v.passed:
+                reasons.append(f"{len(v.failures)} of {len(v.table)} {'searched points' if v in found else 'scenarios'} "
+                               f"fail the spec in the {v.loop} loop (first: {v.failures[0]})"
+                               + (f"; {v.realisability[0]}" if v.realisability else ""))
+        if rounds:
+            reasons.append(f"after {len(rounds)} round(s) of verification in the loop (limit {max_rounds})")
+        if pr.scheme == "mallon" and any(((v.table.scale != 1.0) & ~v.table.passed).any() for v in vers):
+            reasons.append("Mallon's compensation uses the nominal friction model, so a plant with less friction is "
+                           "over-compensated (hunting) and one with more under-compensated (a stuck band); narrow "
+                           "--friction-uncertainty or relax --final-error")
+    for c in certs:
+        if not c.linear_stable:
+            reasons.append(str(c))
+    seconds = dict(tuner.seconds, frontier=t_front, compare=t_cmp, total=time.perf_counter() - t_all)
     return TuneResult(
-        problem=pr, scheme=pr.make_scheme(sol.gains), gains=sol.gains, nlp=sol, verification=ver,
-        comparison=comp, passed=not reasons, reason="; ".join(reasons),
-        seconds={"tune": t_tune, "verify": t_ver, "verify_sampled": t_sv, "compare": t_cmp}, sampled=sv,
+        problem=pr, scheme=design, gains=gains, nlp=design_sol, verification=ver, comparison=comp,
+        passed=passed and not any(not c.linear_stable for c in certs), reason="; ".join(reasons), seconds=seconds,
+        sampled=sv, rounds=rounds, search=found, certificates=certs, frontier=front, note=note,
     )

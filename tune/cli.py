@@ -12,7 +12,7 @@ import click
 
 from ..cli_simulate import make_sampling, sampling_options
 from ..errors import InputError
-from ..outputs import check_writable, write_json
+from ..outputs import OutputPlan
 from ..schemes import parse_gains
 
 
@@ -29,7 +29,8 @@ def _eps(text: str) -> tuple[float, ...]:
 @click.option("--inertia", required=True, help="Inertia set: lo:hi:n (geometric), a list a,b,c or a file.")
 @click.option("--jhat", type=float, default=None, help="Controller's model inertia [default: geometric mean of the set's ends].")
 @click.option("--bhat", type=float, default=None, help="Mallon: observer viscous coefficient [default: mean of B+ and B-].")
-@click.option("--r", "r", type=float, default=1.0, show_default=True, help="Mallon: compensation scale.")
+@click.option("--r", "r", type=float, default=None,
+              help="Mallon: compensation scale [default: 1; with --friction-uncertainty the lowest level].")
 @click.option("--friction-uncertainty", default=None, help="Also vary the plant's Fs, Fc, e.g. 10% (or a list 0.9,1,1.1).")
 @click.option("--step", type=float, default=1.0, show_default=True, help="Step size [rad].")
 @click.option("--direction", type=click.Choice(["both", "+", "-"]), default="both", show_default=True,
@@ -45,6 +46,7 @@ def _eps(text: str) -> tuple[float, ...]:
 @click.option("--rule-margin", type=float, default=1.2, show_default=True, help="Margin on the design rules.")
 @click.option("--settle", type=float, default=0.5, show_default=True, help="Spec: settling time [s] (2 % band).")
 @click.option("--final-error", type=float, default=1e-3, show_default=True, help="Spec: |final error| [rad].")
+@click.option("--band", type=float, default=2.0, show_default=True, help="Spec: settling band [% of the step].")
 @click.option("--overshoot", type=float, default=None, help="Spec: largest overshoot [%].")
 @click.option("--gap-tol", type=float, default=0.15, show_default=True, help="Largest NLP-vs-simulation cost gap.")
 @click.option("--intervals", type=int, default=60, show_default=True, help="Shooting intervals per scenario.")
@@ -52,6 +54,13 @@ def _eps(text: str) -> tuple[float, ...]:
 @click.option("--verify-horizon", type=float, default=None, help="Exact verification horizon [s] [default: max(5, 2.5 horizon)].")
 @click.option("--start", default=None, help="Starting gains KEY=VALUE,... [default: linear design].")
 @click.option("--no-compare", is_flag=True, help="Skip the comparison with the seed / hand gains.")
+@click.option("--max-rounds", type=int, default=4, show_default=True,
+              help="Rounds of verification in the loop: re-solves acting on what exact verification found.")
+@click.option("--no-search", is_flag=True, help="Skip the search between the verification grid's inertias.")
+@click.option("--frontier", "frontier", default=None, metavar="AXES",
+              help="For a request that cannot be met: trace the trade-off settle:tau_max (worst verified settling "
+                   "time against the torque limit); with --plot, plot it.")
+@click.option("--verbose", "-v", is_flag=True, help="Print every verification table, not only the summary.")
 @click.option("--out", "out", default=None, help="Write the gains JSON here.")
 @click.option("--table", "table", default=None, help="Write the per-scenario verification table (CSV) here.")
 @click.option("--plot", "plot", default=None, help="Plot all verified responses and torques to this file.")
@@ -60,9 +69,9 @@ def _eps(text: str) -> tuple[float, ...]:
 @sampling_options
 @click.pass_context
 def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty, step, direction, horizon, tau_max,
-             cost, objective, effort, bounds, drive_rate, rule_margin, settle, final_error, overshoot, gap_tol,
-             intervals, eps, verify_horizon, start, no_compare, out, table, plot, force, quiet,
-             sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer):
+             cost, objective, effort, bounds, drive_rate, rule_margin, settle, final_error, band, overshoot, gap_tol,
+             intervals, eps, verify_horizon, start, no_compare, max_rounds, no_search, frontier, verbose, out, table,
+             plot, force, quiet, sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer):
     """Tune SCHEME's gains over an inertia set; re-verify them by exact stick-slip simulation.
 
     With --sample-time the NLP keeps every pole of the loop within 0.6/TS and the gains are
@@ -75,12 +84,35 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
     from . import tune as run_tune
     from .problem import Spec, default_bounds, parse_bounds
 
-    for p in (out, table, plot):
-        check_writable(p, force)
-    if out and (out == table or out == plot) or (table and table == plot):
-        raise InputError("--out, --table and --plot must be different files")
+    from ..validate import check_tuning_size, option
+    from .problem import parse_inertia_set, parse_scale_set
+
+    plan = OutputPlan(force, inputs=(friction, inertia))
+    plan.add("--out", out, suffixes=(".json",))
+    plan.add("--table", table, suffixes=(".csv",))
+    plan.add("--plot", plot, figure=True)
+    for name, val in (("--jhat", jhat), ("--step", step), ("--horizon", horizon), ("--tau-max", tau_max),
+                      ("--drive-rate", drive_rate), ("--settle", settle), ("--final-error", final_error),
+                      ("--gap-tol", gap_tol), ("--verify-horizon", verify_horizon)):
+        option(name, val, positive=True)
+    for name, val in (("--bhat", bhat), ("--r", r), ("--effort", effort), ("--overshoot", overshoot)):
+        option(name, val, nonnegative=True)
+    option("--rule-margin", rule_margin, lo=1.0)
+    option("--max-rounds", max_rounds, lo=1, hi=100, integer_=True, what="rounds of verification")
+    check_tuning_size(len(parse_inertia_set(inertia)) * len(parse_scale_set(friction_uncertainty))
+                      * (2 if direction == "both" else 1), intervals)
+    if max_rounds < 1:
+        raise InputError(f"--max-rounds {max_rounds}: give at least 1 round of verification in the loop")
+    if frontier is not None:
+        from .frontier import AXES
+
+        axes = [a.strip() for a in frontier.split(":")]
+        if len(axes) != 2 or any(a not in AXES for a in axes) or axes[0] == axes[1]:
+            raise InputError(f"--frontier '{frontier}': the trade-off curve is settle:tau_max (axes: {', '.join(AXES)})")
     sampling = make_sampling(sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer)
-    spec = Spec(settle=settle, final_error=final_error, overshoot=overshoot, gap_tol=gap_tol)
+    if not 0 < band < 100:
+        raise InputError(f"--band {band:g}: the settling band is a percentage of the step in (0, 100)")
+    spec = Spec(settle=settle, final_error=final_error, band=band / 100.0, overshoot=overshoot, gap_tol=gap_tol)
     dirs = {"both": (1.0, -1.0), "+": (1.0,), "-": (-1.0,)}[direction]
     start_gains = parse_gains(start, scheme) if start else None
     console = Console(stderr=True, quiet=quiet)
@@ -100,22 +132,17 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
             status.update(msg[:100])
 
         res = run_tune(scheme, friction, inertia, spec=spec, friction_uncertainty=friction_uncertainty,
-                       start=start_gains, compare=not no_compare, progress=progress, sampling=sampling, **opts)
-    click.echo(str(res))
+                       start=start_gains, compare=not no_compare, progress=progress, sampling=sampling,
+                       max_rounds=max_rounds, search=not no_search, frontier=frontier is not None, **opts)
+    click.echo(res.report() if verbose else str(res))
     if out:
-        write_json(out, res.to_dict(), force)
-        click.echo(f"wrote {out}")
+        plan.put_json("--out", res.to_dict())
     if table:
-        from ..outputs import atomic_write
-
         tab = res.verification.table if res.sampled is None else res.side_by_side()
-        atomic_write(table, lambda tmp: tab.to_csv(tmp, index=False), force)
-        click.echo(f"wrote {table}")
-    if plot:
-        from ..outputs import atomic_write
-
-        atomic_write(plot, lambda tmp: res.plot(tmp), force)
-        click.echo(f"wrote {plot}")
+        plan.put("--table", lambda tmp: tab.to_csv(tmp, index=False))
+    plan.put("--plot", lambda tmp: res.plot_frontier(tmp) if frontier is not None else res.plot(tmp))
+    for p in plan.commit():
+        click.echo(f"wrote {p}")
     sys.stdout.flush()
     return 0 if res.passed else 3
 

@@ -1,88 +1,142 @@
 """Multiple-shooting transcription of a :class:`~frictune.tune.problem.TuneProblem`.
 
 One NLP over all scenarios; every scenario has its own trajectory of the closed loop
-``x = (q, v, c)`` on ``N`` intervals of the tuning horizon, and all share the gains.
+``x = (q, v, y)`` on ``N`` intervals of the tuning horizon, and all share the gains.
+:class:`~frictune.tune.layout.Layout` says where every variable and row lives.
 
-- **Gains** are decision variables in log space, ``theta = log(gains)``, inside the
-  problem's bounds (so every gain stays positive and realisable on the drive).
+- **Design variables** shared by all intervals, ``theta``: the gains in log space (inside
+  the problem's bounds, so every gain stays positive and realisable on the drive), the
+  settling time ``T`` and the torque limit ``lambda tau_max``, both in log space. ``T`` and
+  ``lambda`` are fixed (equal bounds) when gains are tuned for a requested spec; freeing one
+  of them gives the frontier problems "smallest settling time at this torque limit" and
+  "smallest torque limit for this settling time" with the same NLP (:class:`Targets`).
+- **Time grid**: two phases, ``[0, T]`` (``N1`` intervals, the first uniform interval split
+  geometrically into 8, where the torque changes fastest) and ``[T, H]`` (uniform). Node
+  times are affine in ``T`` (``t = a_t + b_t T``, ``h = a_h + b_h T``, parameters of each
+  interval), so the settling band applies exactly from ``T`` on whatever ``T`` is.
 - **Step function**: one interval is one step of the 2-stage Radau IIA method (order 3,
   L-stable, stiffly accurate), so the stiffness of the smoothed friction (velocity pole
-  ``~ -(Fs/eps)/J``) costs no substeps; its inner stage is lifted into the NLP
-  (``K1``) and the end of the step is the next node. The closed-loop right-hand side is
-  the scheme's own :meth:`~frictune.schemes.Scheme.torque` /
+  ``~ -(Fs/eps)/J``) costs no substeps; its inner stage is lifted into the NLP (``K1``)
+  and the end of the step is the next node. The closed-loop right-hand side is the
+  scheme's own :meth:`~frictune.schemes.Scheme.torque` /
   :meth:`~frictune.schemes.Scheme.controller_rhs` and the plant's
   :meth:`~frictune.schemes.Plant.acceleration` with smoothed friction, evaluated on
   CasADi symbols: the equations are not re-typed here. The step, written once in SX, is
   mapped over all ``S x N`` intervals (``Function.map``).
-- **Constraints**: Radau collocation/continuity equations, ``|tau| <= backoff * tau_max``
-  at every node and inner stage (``backoff`` is 1 unless verification asks for less, see
-  :meth:`RobustNLP.tighten`),
-  the design rules of DESIGN.md section 2 (Indri: frozen-coefficient Routh-Hurwitz at
+- **Constraints**: Radau collocation/continuity equations; ``|tau| <= lambda tau_max`` at
+  every node and inner stage; the design rules (Indri: frozen-coefficient Routh-Hurwitz at
   ``d = 0`` and at the steepest Stribeck slope of every scenario, with a margin; Mallon:
-  ``L >= margin * L_rule`` as a bound), with a sampled implementation every linearised
-  pole inside ``|s| <= POLE_LIMIT / Ts`` (Jury's test on the characteristic polynomial),
-  the settling band on the nodes after the settling time (bounds on ``q``, with a
-  margin), and the epigraph ``cost_s <= gamma`` for the worst-case objective.
+  ``L >= margin * L_rule`` as a bound); with a sampled implementation every linearised pole
+  inside ``|s| <= POLE_LIMIT / Ts`` (Jury's test on the characteristic polynomial); the
+  settling band ``|q - qr| <= band + sigma`` on every node from ``T`` on, tighter
+  (``final_error``) on the last quarter of ``[T, H]``, with one elastic slack ``sigma >= 0``
+  priced by an exact penalty: the start is always feasible, a feasible request ends with
+  ``sigma = 0`` and an impossible one is detected in the time of an ordinary solve with
+  ``sigma > 0`` (instead of IPOPT wandering in restoration); the epigraph ``cost_s <= gamma``
+  for the worst-case objective.
 - **Cost** per scenario: ISE or ITAE by the trapezoidal rule on the nodes, as
   :mod:`frictune.metrics` computes it on a simulated trajectory, plus
-  ``effort * int (tau/tau_max)^2 dt``.
-- **Homotopy** in the smoothing width ``eps`` (a parameter of the one NLP, so it is built
-  once): solved for each ``eps`` in turn. Every stage starts from a forward simulation of
-  every scenario with the same Radau step (so the continuity constraints hold at the
-  start), never from zeros: the first at the starting gains, the later ones at the
-  previous stage's gains, with its multipliers; the intermediate stages stop on IPOPT's
-  central path (``MU_CENTER``) so that the next warm start is well centred.
+  ``effort * int (tau/tau_max)^2 dt``. Objective: ``w_cost * (worst or mean cost) + w_T T /
+  T_ref + w_lambda lambda + rho sigma`` with the weights parameters of the one NLP.
+- **Homotopy** in the smoothing width ``eps`` (a parameter, so the NLP is built once):
+  solved for each ``eps`` in turn. Every stage starts from a forward simulation of every
+  scenario with the same Radau step (the continuity constraints hold at the start), never
+  from zeros: the first at the starting gains, the later ones at the previous stage's
+  gains, with its multipliers; the intermediate stages stop on IPOPT's central path
+  (``MU_CENTER``) so that the next warm start is well centred.
 - **Derivatives**: IPOPT's constraint Jacobian and Lagrangian Hessian are assembled from
   per-interval SX blocks (:mod:`frictune.tune.blocks`), the same matrices as CasADi's MX
-  AD gives, 4-5x cheaper to evaluate and to build.
+  AD gives, several times cheaper to evaluate and to build.
 """
 
 from __future__ import annotations
 
+import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Callable
 
 import casadi as ca
 import numpy as np
+import pandas as pd
 
 from ..sampling import char_poly3, disk_conditions, linear_matrix, own_pole
 from ..schemes import Plant
 from .blocks import assemble, interval_blocks
-from .problem import TuneProblem
+from .layout import NX, Layout
 
-__all__ = ["RobustNLP", "NLPSolution"]
+__all__ = ["RobustNLP", "NLPSolution", "Targets", "phase_grid"]
 
 # 2-stage Radau IIA: c = (1/3, 1)
 _A = ((5.0 / 12.0, -1.0 / 12.0), (3.0 / 4.0, 1.0 / 4.0))
-_C1 = 1.0 / 3.0
 #: smoothing of |e| in ITAE [rad] (ITAE only)
 _ABS_DELTA = 1e-5
-#: parameters of one interval: J, qr, friction scale, t_k, eps, h
-_NP = 6
-#: barrier parameter at which the intermediate eps stages stop (on the central path).
-#: Measured on Table 1 (1-9 inertias, 40-60 intervals, starts with 1-3x the observer gain):
-#: 1e-5 lets the middle stage wander (380 iterations, Mallon), 1e-4 and up lose the last
-#: stage on some starts (the central path moves too far below it: full Newton steps off
-#: the stiff eps = 0.01 trajectory, 380 iterations, not converged), 3e-5 converges on all.
+#: rows of the interval parameters P: plant inertia, target, friction factors on Fs and Fc,
+#: eps, and the interval's start time and length as affine functions of T
+PARAMS = ("J", "qr", "fs", "fc", "eps", "at", "bt", "ah", "bh")
+_P = {k: i for i, k in enumerate(PARAMS)}
+#: barrier parameter at which the intermediate eps stages stop (on the central path);
+#: how it was chosen: docs/performance.md
 MU_CENTER = 3e-5
+#: intervals of the geometric split of the first uniform interval
+_N_FINE = 8
+#: the final-error band applies on this last fraction of [T, H]
+_FINAL_FRACTION = 0.25
+#: exact-penalty weight of the band slack (per band width, in units of the start's cost)
+_RHO = 100.0
+#: a band slack above this fraction of the band at an intermediate eps ends the homotopy
+_INFEASIBLE = 1e-3
 
 
-def _grid(horizon: float, n: int) -> np.ndarray:
-    """Node times: uniform, except the first uniform interval split geometrically.
+def phase_grid(N: int, N1: int) -> tuple[np.ndarray, np.ndarray]:
+    """Normalised node positions of the two phases.
 
-    Right after the step the torque changes fastest (Mallon's compensation switches in on
-    the observer's time scale, ``1/L``), and ``|tau| <= tau_max`` is only imposed on nodes;
-    the first interval is therefore split into 8 intervals, from ``h/64`` up. ``n`` is the
-    total number of intervals.
+    Returns ``s`` (``N1 + 1`` values in [0, 1]: phase 1 is ``t = T s``; its first uniform
+    interval split geometrically into 8 from 1/64 up) and ``r`` (``N - N1 + 1`` uniform
+    values in [0, 1]: phase 2 is ``t = T + (H - T) r``).
     """
-    n_fine = 8
-    h = horizon / (n - n_fine + 1)
+    n_fine = min(_N_FINE, N1 - 1)
+    h = 1.0 / (N1 - n_fine + 1)
     fine = h * np.geomspace(1.0 / 64.0, 1.0, n_fine)
     fine = fine / fine.sum() * h
-    t = np.concatenate([[0.0], np.cumsum(fine), h + h * np.arange(1, n - n_fine + 1)])
-    t[-1] = horizon
-    return t
+    s = np.concatenate([[0.0], np.cumsum(fine), h + h * np.arange(1, N1 - n_fine + 1)])
+    s[-1] = 1.0
+    return s, np.linspace(0.0, 1.0, N - N1 + 1)
+
+
+@dataclass(frozen=True)
+class Targets:
+    """What one solve asks of the NLP (changed between solves without a rebuild).
+
+    Parameters
+    ----------
+    settle : float
+        ``T`` [s]: the settling band holds from here on (the start value when
+        ``objective="settle"``).
+    torque : float
+        ``lambda``: the NLP's torque limit as a fraction of ``tau_max`` (the start value when
+        ``objective="torque"``).
+    band : float
+        ``|q - qr| <= band`` [rad] on every node from ``T`` on.
+    final_error : float or None
+        ``|q - qr| <= final_error`` [rad] on the last quarter of ``[T, H]`` (None: the band).
+    objective : {"cost", "settle", "torque"}
+        Minimise the tracking cost (tuning), or ``T``, or ``lambda`` (the frontier); the
+        cost stays in the last two with a small weight, so their gains are unique.
+    elastic : bool
+        Price band violations by the exact penalty (``sigma >= 0``) instead of forbidding
+        them (``sigma = 0``; then the start should meet the band).
+    """
+
+    settle: float
+    torque: float = 1.0
+    band: float = 0.0
+    final_error: float | None = None
+    objective: str = "cost"
+    elastic: bool = True
+
+    def to_dict(self) -> dict:
+        return asdict(self)
 
 
 @dataclass
@@ -94,7 +148,7 @@ class NLPSolution:
     gains : dict
         Optimal gains.
     start_gains : dict
-        The starting gains (linear design).
+        The starting gains.
     success : bool
         IPOPT's success flag at the final eps.
     status : str
@@ -102,7 +156,7 @@ class NLPSolution:
     stages : list of dict
         Per homotopy stage: ``eps``, ``iterations``, ``status``, ``seconds``, ``objective``.
     t : ndarray (N+1,)
-        Node times [s].
+        Node times [s] (at the solution's ``T``).
     q, v, tau : ndarray (S, N+1)
         Predicted trajectories at the nodes, per scenario.
     cost : ndarray (S,)
@@ -113,6 +167,14 @@ class NLPSolution:
         Wall time of build + initial guess + all solves.
     build_seconds : float
         Wall time of the NLP construction.
+    settle : float
+        ``T`` at the solution [s].
+    torque : float
+        ``lambda`` at the solution (the torque limit is ``lambda tau_max``).
+    slack : float
+        Band slack ``sigma`` at the solution [rad]: 0 when the NLP met every band.
+    targets : Targets
+        What was asked.
     """
 
     gains: dict
@@ -129,89 +191,121 @@ class NLPSolution:
     seconds: float
     build_seconds: float
     iterations: int = 0
+    settle: float = math.nan
+    torque: float = 1.0
+    slack: float = 0.0
+    targets: Targets | None = None
     info: dict = field(default_factory=dict)
 
     @property
     def worst_cost(self) -> float:
         return float(np.max(self.cost))
 
+    @property
+    def met_band(self) -> bool:
+        """Whether the NLP met every settling band (zero slack, to its tolerance)."""
+        return self.slack <= 1e-6 * max(self.targets.band if self.targets else 1.0, 1e-12) + 1e-9
+
     def to_dict(self) -> dict:
         return {
             "gains": self.gains, "start_gains": self.start_gains, "success": self.success,
             "status": self.status, "stages": self.stages, "iterations": self.iterations,
             "predicted_cost": self.cost.tolist(), "predicted_tracking": self.tracking.tolist(),
+            "settle": self.settle, "torque": self.torque, "slack": self.slack,
+            "targets": None if self.targets is None else self.targets.to_dict(),
             "seconds": self.seconds, "build_seconds": self.build_seconds,
         }
 
+    def __repr__(self) -> str:
+        g = ", ".join(f"{k}={v:.4g}" for k, v in self.gains.items())
+        return (f"NLPSolution({self.status}, {self.iterations} it, {self.seconds:.2f} s; {g}; "
+                f"worst cost {self.worst_cost:.4g}, T={self.settle:.3g} s, lambda={self.torque:.3g}, "
+                f"slack {self.slack:.2g} rad)")
+
+
+def scenario_table(J, scale=1.0, qr=1.0, fc_scale=None) -> pd.DataFrame:
+    """A scenario table (columns ``J``, ``scale``, ``fc_scale``, ``qr``) from arrays."""
+    df = pd.DataFrame({"J": np.atleast_1d(J).astype(float)})
+    df["scale"] = np.broadcast_to(np.asarray(scale, float), len(df))
+    df["fc_scale"] = df["scale"] if fc_scale is None else np.broadcast_to(np.asarray(fc_scale, float), len(df))
+    df["qr"] = np.broadcast_to(np.asarray(qr, float), len(df))
+    return df
+
 
 class RobustNLP:
-    """The multiple-shooting NLP of a tuning problem (built once, solved per eps).
+    """The multiple-shooting NLP of a tuning problem (built once, solved per eps and target).
 
     Parameters
     ----------
     problem : TuneProblem
         The task.
+    scenarios : DataFrame, optional
+        The scenarios (columns ``J``, ``scale``, ``qr`` and optionally ``fc_scale``, the
+        factor on Fc when it differs from the one on Fs); default: the problem's.
     hessian : {"exact", "limited-memory"}
         IPOPT's Hessian approximation.
     max_iter : int
         IPOPT iteration limit per homotopy stage.
-    expand : bool
-        Expand the MX graph to SX (measured: slower to build, ~25 s for 6 scenarios).
-    jit : bool
-        Compile the NLP functions with gcc (measured: iterations ~2x faster, but the
-        compilation costs ~8 s per build, more than a whole solve).
     max_seconds : float
-        Wall-time limit of one IPOPT call: a stage that wanders (seen in restoration on
-        infeasible problems, with MUMPS growing its memory) ends as not converged instead
-        of running on for many minutes.
+        Wall-time limit of one IPOPT call: a stage that wanders ends as not converged
+        instead of running on for many minutes.
     derivatives : {"blocks", "casadi"}
         How IPOPT's Jacobian and Hessian are formed: assembled from per-interval blocks
         (default; exact Hessian only) or CasADi's MX AD of the whole NLP (the reference
         the blocks are tested against).
     """
 
-    def __init__(self, problem: TuneProblem, hessian: str = "exact", max_iter: int = 300, expand: bool = False,
-                 jit: bool = False, max_seconds: float = 60.0, derivatives: str = "blocks"):
+    def __init__(self, problem, scenarios: pd.DataFrame | None = None, hessian: str = "exact",
+                 max_iter: int = 300, max_seconds: float = 60.0, derivatives: str = "blocks"):
+        t0 = time.perf_counter()
+        self.problem = pr = problem.resolve()
         self.max_seconds = max_seconds
         self.derivatives = derivatives
-        self.expand = expand
-        self.jit = jit
-        t0 = time.perf_counter()
-        self.problem = problem
         self.hessian = hessian
         self.max_iter = max_iter
-        self.names = problem.make_scheme(problem.linear_design()).gain_names
-        self.scen = problem.scenarios()
+        self.names = pr.make_scheme(pr.linear_design()).gain_names
+        scen = pr.scenarios() if scenarios is None else scenarios
+        if "fc_scale" not in scen:
+            scen = scen.assign(fc_scale=scen["scale"])
+        self.scen = scen.reset_index(drop=True)
         self.S = len(self.scen)
-        self.N = problem.intervals
-        self.grid = _grid(problem.horizon, self.N)
+        self.N = pr.intervals
+        self.N1 = int(np.clip(round(self.N * pr.spec.settle / pr.horizon), 10, self.N - 10))
+        self.lay = Layout(len(self.names), self.S, self.N)
+        self._s, self._r = phase_grid(self.N, self.N1)
         self._build_step()
         self._build_nlp()
         self.build_seconds = time.perf_counter() - t0
 
+    # ------------------------------------------------------------------ grid
+    def node_times(self, T: float) -> np.ndarray:
+        """Node times [s] for the settling time ``T``."""
+        H = self.problem.horizon
+        return np.concatenate([T * self._s, T + (H - T) * self._r[1:]])
+
+    def _interval_affine(self) -> np.ndarray:
+        """``(4, N)``: ``a_t, b_t, a_h, b_h`` of every interval of one scenario."""
+        H, N1 = self.problem.horizon, self.N1
+        s, r = self._s, self._r
+        at = np.concatenate([np.zeros(N1), H * r[:-1]])
+        bt = np.concatenate([s[:-1], 1.0 - r[:-1]])
+        ah = np.concatenate([np.zeros(N1), H * np.diff(r)])
+        bh = np.concatenate([np.diff(s), -np.diff(r)])
+        return np.vstack([at, bt, ah, bh])
+
     # ------------------------------------------------------------------ step
     def _closed_loop(self, theta, p):
-        """Symbolic scheme and plant of one scenario; ``p = (J, qr, scale, t, eps)``."""
+        """Symbolic scheme and plant of one interval's scenario."""
         pr = self.problem
         gains = {k: ca.exp(theta[i]) for i, k in enumerate(self.names)}
         sch = pr.make_scheme(gains)
-        fr = pr.friction.scaled(Fs=p[2], Fc=p[2])
-        return sch, Plant(p[0], fr)
+        fr = pr.friction.scaled(Fs=p[_P["fs"]], Fc=p[_P["fc"]])
+        return sch, Plant(p[_P["J"]], fr)
 
     @staticmethod
-    def _lift_gain(sch):
-        """NLP coordinate of the controller state: ``y = c + k * (q or v)``.
-
-        Mallon's ``z`` and Indri's ``xi`` are large differences of large numbers (``z =
-        vhat - L q``, ``xi = dhat - mu v``); the NLP uses the physical signal instead
-        (``vhat``, ``dhat``), a constant linear change of coordinates that commutes with
-        the Radau step and keeps the constraints well scaled.
-        """
-        return (sch.L, 0) if sch.name == "mallon" else (sch.mu, 1)
-
-    def _to_c(self, sch, y):
-        k, which = self._lift_gain(sch)
-        return y[2] - k * y[which]
+    def _to_c(sch, y):
+        k, i = sch.state_signal()
+        return y[2] - k * y[i]
 
     def _rhs(self, sch, plant, y, qr, eps):
         q, v = y[0], y[1]
@@ -219,8 +313,8 @@ class RobustNLP:
         tau = sch.torque(q, v, c, qr, eps=eps)
         acc = plant.acceleration(v, tau, eps=eps)
         dc = sch.controller_rhs(q, v, c, qr, eps=eps)
-        k, which = self._lift_gain(sch)
-        return ca.vertcat(v, acc, dc[0] + k * (v if which == 0 else acc)), tau
+        k, i = sch.state_signal()
+        return ca.vertcat(v, acc, dc[0] + k * (v if i == 0 else acc)), tau
 
     def _integrand(self, x, tau, t, qr):
         e = x[0] - qr
@@ -228,12 +322,15 @@ class RobustNLP:
         return track, (tau / self.problem.tau_max) ** 2
 
     def _build_step(self) -> None:
-        nx = 3
-        xk, K1, xn = ca.SX.sym("xk", nx), ca.SX.sym("K1", nx), ca.SX.sym("xn", nx)
-        th = ca.SX.sym("theta", len(self.names))
-        p = ca.SX.sym("p", _NP)
+        lay = self.lay
+        xk, K1, xn = ca.SX.sym("xk", NX), ca.SX.sym("K1", NX), ca.SX.sym("xn", NX)
+        th = ca.SX.sym("theta", lay.nth)
+        p = ca.SX.sym("p", len(PARAMS))
         sch, plant = self._closed_loop(th, p)
-        qr, tk, eps, h = p[1], p[3], p[4], p[5]
+        T = ca.exp(th[lay.i_T])
+        qr, eps = p[_P["qr"]], p[_P["eps"]]
+        tk = p[_P["at"]] + p[_P["bt"]] * T
+        h = p[_P["ah"]] + p[_P["bh"]] * T
         f0, tau0 = self._rhs(sch, plant, xk, qr, eps)
         f1, tau1 = self._rhs(sch, plant, K1, qr, eps)
         f2, tau2 = self._rhs(sch, plant, xn, qr, eps)
@@ -252,107 +349,117 @@ class RobustNLP:
         resf = ca.Function("res", [z, xk, th, p], [res])
         rf = ca.rootfinder("radau_solve", "newton", resf, {"abstol": 1e-12, "max_iter": 60, "error_on_fail": False})
         sol = rf(ca.vertcat(xk, xk), xk, th, p)
-        self._fwd = ca.Function("fwd", [xk, th, p], [sol[nx:], sol[:nx]]).mapaccum(self.N)
-        # initial state and the Indri design rule (functions of the gains)
+        self._fwd = ca.Function("fwd", [xk, th, p], [sol[NX:], sol[:NX]]).mapaccum(self.N)
+        # initial state: at rest at q0 = 0, the controller's own initial state, lifted
+        k, i = sch.state_signal()
         c0 = sch.initial_state(0.0, 0.0, qr)[0]
-        x0 = ca.vertcat(0.0, 0.0, c0 + self._lift_gain(sch)[0] * 0.0)  # y = c + k (q0 or v0), q0 = v0 = 0
-        self._x0 = ca.Function("x0", [th, p], [x0])
+        self._x0 = ca.Function("x0", [th, p], [ca.vertcat(0.0, 0.0, c0 + k * 0.0)])
 
     # ------------------------------------------------------------------ NLP
-    def _params(self, eps) -> np.ndarray:
-        """Interval parameters, shape (_NP, S*N): scenario-major, interval-minor."""
-        tk = self.grid[:-1]
-        hk = np.diff(self.grid)
+    def _params(self) -> np.ndarray:
+        """Interval parameters, shape (len(PARAMS), S*N): scenario-major, interval-minor."""
+        aff = self._interval_affine()
+        N = self.N
         cols = []
-        for _, row in self.scen.iterrows():
-            blk = np.vstack([np.full(self.N, row.J), np.full(self.N, row.qr), np.full(self.N, row.scale),
-                             tk, np.full(self.N, 1.0), hk])
-            cols.append(blk)
-        P = np.hstack(cols)
-        return P
+        for row in self.scen.itertuples():
+            fix = np.array([[row.J], [row.qr], [row.scale], [row.fc_scale], [1.0]]) * np.ones((1, N))
+            cols.append(np.vstack([fix, aff]))
+        return np.hstack(cols)
+
+    def _band_nodes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Nodes under the settling band: interval index ``j`` (node = its end), the target,
+        and whether the node is in the final-error part."""
+        N, N1 = self.N, self.N1
+        N2 = N - N1
+        k = np.arange(N1 - 1, N)  # node at the end of interval N1-1 is t = T
+        final = k >= N1 - 1 + math.ceil((1.0 - _FINAL_FRACTION) * N2)
+        js, qrs, fin = [], [], []
+        for s in range(self.S):
+            js.append(s * N + k)
+            qrs.append(np.full(k.size, float(self.scen.qr.iloc[s])))
+            fin.append(final)
+        return np.concatenate(js), np.concatenate(qrs), np.concatenate(fin)
 
     def _build_nlp(self) -> None:
-        pr, S, N = self.problem, self.S, self.N
-        M = S * N
-        ng = len(self.names)
-        theta = ca.MX.sym("theta", ng)
+        pr, S, N, lay = self.problem, self.S, self.N, self.lay
+        M = lay.M
+        theta = ca.MX.sym("theta", lay.nth)
         gamma = ca.MX.sym("gamma")
-        K = ca.MX.sym("K", 3, M)
-        X = ca.MX.sym("X", 3, M)
+        sigma = ca.MX.sym("sigma")
+        K = ca.MX.sym("K", NX, M)
+        X = ca.MX.sym("X", NX, M)
         C = ca.MX.sym("C", 1, M)  # running cost at the end of each interval (lifted)
         eps = ca.MX.sym("eps")
         cref = ca.MX.sym("cref")  # cost scale (cost at the starting point)
-        backoff = ca.MX.sym("backoff")  # the NLP's torque limit as a fraction of tau_max
-        P0 = ca.DM(self._params(1.0))
-        P = ca.vertcat(P0[:4, :], ca.repmat(eps, 1, M), P0[5:, :])
+        wts = ca.MX.sym("weights", 4)  # w_cost, w_T, w_lambda, rho
+        P0 = ca.DM(self._params())
+        ie = _P["eps"]
+        P = ca.vertcat(P0[:ie, :], ca.repmat(eps, 1, M), P0[ie + 1:, :])
         x0s = [self._x0(theta, P0[:, s * N]) for s in range(S)]
         Xk = ca.horzcat(*[ca.horzcat(x0s[s], X[:, s * N: s * N + N - 1]) for s in range(S)])
-        fmap = self.step.map(M)
-        res, tau_k, tau_1, tau_n, dtrack, deff = fmap(Xk, K, X, theta, P)
+        res, tau_k, tau_1, tau_n, dtrack, deff = self.step.map(M)(Xk, K, X, theta, P)
         track = ca.sum1(ca.reshape(dtrack, N, S)).T
         # running cost as a lifted chain: keeps every constraint row local (sparse Jacobian)
         Ck = ca.horzcat(*[ca.horzcat(0, C[:, s * N: s * N + N - 1]) for s in range(S)])
         last = [s * N + N - 1 for s in range(S)]
         cost = C[:, last].T
-        g = [ca.vec(res), (C - Ck - dtrack - pr.effort * deff).T]
-        lbg = [np.zeros(6 * M), np.zeros(M)]
-        ubg = [np.zeros(6 * M), np.zeros(M)]
-        tm = pr.tau_max * backoff
-        for tau in (tau_k, tau_1):
-            g.append(ca.vec(tau) / tm)
-            lbg.append(-np.ones(M))
-            ubg.append(np.ones(M))
-        g.append(ca.vec(tau_n[last]) / tm)
-        lbg.append(-np.ones(S))
-        ubg.append(np.ones(S))
-        n_local = len(g)  # the groups of rows that belong to single intervals (see _block_derivatives)
-        settle = []  # the settling spec on the nodes, |q - qr| <= margin * band for t >= settle: bounds on q
-        if pr.settle_constraint:
-            tn = self.grid[1:]
-            band = pr.settle_constraint * pr.spec.band * pr.step
-            settle = [(s * N + k, float(P0[1, s * N + k])) for s in range(S) for k in range(N)
-                      if tn[k] >= pr.spec.settle - 1e-12]
-        rules, rule_names = self._design_rules(theta)
+        tmi = 1.0 / pr.tau_max
+        scale = tmi * ca.exp(-theta[lay.i_lam])
+        g = [ca.vec(res), (C - Ck - dtrack - pr.effort * deff).T, ca.vec(tau_k) * scale, ca.vec(tau_1) * scale,
+             ca.vec(tau_n[last]) * scale]
+        lbg = [np.zeros(2 * NX * M), np.zeros(M), -np.ones(2 * M), -np.ones(S)]
+        ubg = [np.zeros(2 * NX * M), np.zeros(M), np.ones(2 * M), np.ones(S)]
+        n_local = lay.n_local
+        rest = []
+        # the design rules and pole bounds (gains only)
+        rules, self.rule_names = self._design_rules(theta)
         if rules:
-            g.append(ca.vertcat(*rules))
+            rest.append(ca.vertcat(*rules))
             lbg.append(np.zeros(len(rules)))
             ubg.append(np.full(len(rules), np.inf))
-        self.rule_names = rule_names
+        # the settling band with its elastic slack, in units of the spec's band
+        j, qr_b, self._band_final = self._band_nodes()
+        self._bscale = float(pr.spec.band * pr.step)
+        e = (X[0, j.tolist()].T - ca.DM(qr_b)) / self._bscale
+        self._row_band = sum(len(a) for a in lbg)
+        rest += [e - sigma, e + sigma]
+        nb = len(j)
+        lbg += [np.full(nb, -np.inf), np.zeros(nb)]  # filled per solve
+        ubg += [np.zeros(nb), np.full(nb, np.inf)]
+        self._nb = nb
         if pr.objective == "worst":
-            g.append(cost / cref - gamma)
+            rest.append(cost / cref - gamma)
             lbg.append(np.full(S, -np.inf))
             ubg.append(np.zeros(S))
-            obj = gamma
+            obj_cost = gamma
         else:
-            obj = ca.sum1(cost) / (S * cref)
-        w = ca.vertcat(theta, gamma, ca.vec(K), ca.vec(X), ca.vec(C))
-        self.nw = w.shape[0]
+            obj_cost = ca.sum1(cost) / (S * cref)
+        obj = (wts[0] * obj_cost + wts[1] * ca.exp(theta[lay.i_T]) / pr.spec.settle
+               + wts[2] * ca.exp(theta[lay.i_lam]) + wts[3] * sigma)
+        w = ca.vertcat(theta, gamma, sigma, ca.vec(K), ca.vec(X), ca.vec(C))
+        assert w.shape[0] == lay.nw
+        self.nw = lay.nw
         self._lbg = np.concatenate(lbg)
         self._ubg = np.concatenate(ubg)
-        nlp = {"x": w, "f": obj, "g": ca.vertcat(*g), "p": ca.vertcat(eps, cref, backoff)}
+        gall = ca.vertcat(*g, *rest)
+        nlp = {"x": w, "f": obj, "g": gall, "p": ca.vertcat(eps, cref, wts)}
         opts = {
             "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-            "ipopt.max_iter": self.max_iter, "ipopt.max_wall_time": float(self.max_seconds), "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
+            "ipopt.max_iter": self.max_iter, "ipopt.max_wall_time": float(self.max_seconds), "ipopt.tol": 1e-6,
+            "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
             "ipopt.mu_strategy": "adaptive",
-            "ipopt.hessian_approximation": self.hessian, "expand": self.expand,
-            # MUMPS ordering QAMD: with block derivatives the KKT solve is ~2/3 of an iteration;
-            # measured (Table 1, 5 inertias, min of 2 runs): 0.82 -> 0.71 s Indri, 0.83 -> 0.69 s
-            # Mallon, 9 inertias 1.80 -> 1.56 s and 1.89 -> 1.47 s; same iterations
+            "ipopt.hessian_approximation": self.hessian,
+            # QAMD ordering: the KKT solve is most of an iteration (docs/performance.md)
             "ipopt.mumps_pivot_order": 6,
         }
-        if self.jit:  # measured: ~2x faster iterations, but ~8 s of gcc per build (does not pay)
-            opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}})
         if self.derivatives == "blocks" and self.hessian == "exact" and not ca.depends_on(x0s[0], theta):
-            opts.update(self._block_derivatives(w, nlp, ca.vertcat(*g[n_local:]), Xk, K, X, C, Ck, theta, P, tm))
+            opts.update(self._block_derivatives(w, nlp, ca.vertcat(*rest), Xk, K, X, C, Ck, theta, P, tmi))
         self.solver = ca.nlpsol("robust_tuning", "ipopt", nlp, opts)
-        # The eps homotopy with IPOPT (measured on Table 1, 1-9 inertias, 40-60 intervals):
-        # warm starts from a fully converged stage (complementarity ~1e-9) need 10-60
-        # iterations and sometimes hundreds; from a point held on the central path at
-        # mu = MU_CENTER (``mu_target``) and restarted there, the middle stage takes 4-11.
-        # So every stage but the last stops centred, and the last starts from that mu.
-        # Each has a fallback for when it does not converge: the plain solver from the same
-        # point (cold) or an adaptive barrier from mu = 1e-3 (warm).
-        # All instances reuse the first one's derivative functions.
+        # The eps homotopy with IPOPT: every stage but the last stops centred on the central
+        # path (mu_target = MU_CENTER) and the last starts from that mu; each has a fallback
+        # when it does not converge: the plain solver from the same point (cold) or an
+        # adaptive barrier from mu = 1e-3 (warm). All instances reuse the first one's
+        # derivative functions. (Why: docs/performance.md.)
         shared = {k: self.solver.get_function(f"nlp_{k.replace('lag', 'l')}") for k in ("grad_f", "jac_g", "hess_lag")}
         warm = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": MU_CENTER, "ipopt.mu_strategy": "monotone",
                 "ipopt.warm_start_bound_push": 1e-8, "ipopt.warm_start_mult_bound_push": 1e-8,
@@ -372,10 +479,11 @@ class RobustNLP:
             ("warm", True): [make("warm", warm), fallback],
         }
         self._outputs = ca.Function("outputs", [w, eps], [cost, track, tau_k, tau_n[last], X])
-        # running cost of a trajectory (to initialise the lifted chain)
+        # running cost and band violation of a trajectory (to initialise the chain and sigma)
         inc = ca.reshape(dtrack + pr.effort * deff, N, S)
         run = ca.vertcat(*[ca.cumsum(inc[:, s]) for s in range(S)])
         self._running = ca.Function("running", [w, eps], [run])
+        self._band_e = ca.Function("band_e", [w], [e])
         lbw = np.full(self.nw, -np.inf)
         ubw = np.full(self.nw, np.inf)
         for i, k in enumerate(self.names):
@@ -383,29 +491,27 @@ class RobustNLP:
             if k == "L" and pr.r == 1.0:
                 lo = max(lo, pr.rule_margin * pr.observer_rule())
             lbw[i], ubw[i] = np.log(lo), np.log(hi)
-        for j, qr_j in settle:  # q at node j (X[0, j])
-            i = len(self.names) + 1 + 3 * M + 3 * j
-            lbw[i], ubw[i] = qr_j - band, qr_j + band
+        lbw[lay.i_sigma] = 0.0
         self._lbw, self._ubw = lbw, ubw
 
-    def _block_derivatives(self, w, nlp, rest, Xk, K, X, C, Ck, theta, P, tm):
+    def _block_derivatives(self, w, nlp, rest, Xk, K, X, C, Ck, theta, P, tmi):
         """``jac_g`` and ``hess_lag`` for IPOPT from per-interval blocks (:mod:`.blocks`);
         the same matrices as CasADi's, cheaper to evaluate."""
-        ng = len(self.names)
-        jac, hess = interval_blocks(self.step, ng, self.problem.effort)
-        Z = ca.vertcat(Xk, K, X, ca.repmat(theta, 1, self.S * self.N), Ck, C)
+        lay = self.lay
+        jac, hess = interval_blocks(self.step, lay, self.problem.effort)
+        Z = ca.vertcat(Xk, K, X, ca.repmat(theta, 1, lay.M), Ck, C)
         g, p = nlp["g"], nlp["p"]
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.shape[0])
-        n_step = g.shape[0] - rest.shape[0]  # the per-interval rows come first
-        J1, H1 = assemble(jac, hess, Z, P, 1 / tm, lam_g[:n_step], self.S, self.N, ng, self.nw)
-        J = ca.vertcat(J1, ca.jacobian(rest, w))
-        H = H1 + ca.triu(ca.hessian(lam_f * nlp["f"] + ca.dot(lam_g[n_step:], rest), w)[0])
-        return {"jac_g": ca.Function("nlp_jac_g", [w, p], [g, J], ["x", "p"], ["g", "jac_g_x"]),
+        n_local = lay.n_local
+        J1, H1 = assemble(jac, hess, Z, P, tmi, lam_g[:n_local], lay)
+        Jg = ca.vertcat(J1, ca.jacobian(rest, w))
+        H = H1 + ca.triu(ca.hessian(lam_f * nlp["f"] + ca.dot(lam_g[n_local:], rest), w)[0])
+        return {"jac_g": ca.Function("nlp_jac_g", [w, p], [g, Jg], ["x", "p"], ["g", "jac_g_x"]),
                 "hess_lag": ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [H],
                                         ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])}
 
     def _design_rules(self, theta):
-        """Constraints ``>= 0`` on the gains alone: DESIGN.md's rules and the sampled pole bound."""
+        """Constraints ``>= 0`` on the gains alone: the design rules and the sampled pole bound."""
         out, names = self._indri_rules(theta)
         if self.problem.sampling is not None:
             o, n = self._pole_bounds(theta)
@@ -413,42 +519,43 @@ class RobustNLP:
             names += n
         return out, names
 
+    def _levels(self):
+        """Distinct (J, Fs factor, Fc factor) of the scenarios."""
+        return list(dict.fromkeys((float(r.J), float(r.scale), float(r.fc_scale)) for r in self.scen.itertuples()))
+
     def _indri_rules(self, theta):
-        """Indri: frozen Routh-Hurwitz (a2 > 0, a2 a1 >= margin a0) per scenario inertia."""
+        """Schemes with a frozen-coefficient polynomial (Indri): Routh-Hurwitz (a2 > 0,
+        a2 a1 >= margin a0) per scenario inertia and friction level, at d = 0 and on the
+        steepest Stribeck slope."""
         pr = self.problem
-        if pr.scheme != "indri":
+        sch = pr.make_scheme({k: ca.exp(theta[i]) for i, k in enumerate(self.names)})
+        if not hasattr(sch, "frozen_polynomial"):
             return [], []
-        Kp, Kv, mu = (ca.exp(theta[i]) for i in range(3))
         out, names = [], []
-        for J in pr.inertias:
-            for s in pr.friction_scales:
-                rho = pr.Jhat / J
-                ds = [0.0]
-                if pr.stribeck_rule:
-                    f = pr.friction if s == 1.0 else pr.friction.scaled(Fs=s, Fc=s)
-                    slope = max(float(f.positive.B) - f.positive.max_slope(),
-                                float(f.negative.B) - f.negative.max_slope())
-                    ds.append(min(slope, 0.0) / J)
-                for d in ds:
-                    a2 = rho * (Kv + mu) + d
-                    a1 = rho * (Kp + mu * Kv)
-                    a0 = rho * mu * Kp
-                    scale = rho * (Kv + mu)
-                    out.append(a2 / scale - 0.05)
-                    out.append(a2 * a1 / a0 - pr.rule_margin)
-                    names += [f"a2>0 (J={J:.4g}, d={d:.3g})", f"a2 a1 >= {pr.rule_margin:g} a0 (J={J:.4g}, d={d:.3g})"]
+        for J, fs, fc in self._levels():
+            ds = [0.0]
+            if pr.stribeck_rule:
+                f = pr.friction.scaled(Fs=fs, Fc=fc)
+                slope = max(float(f.positive.B) - f.positive.max_slope(), float(f.negative.B) - f.negative.max_slope())
+                ds.append(min(slope, 0.0) / J)
+            a2_nominal = sch.frozen_polynomial(J, 0.0)[1]
+            for d in dict.fromkeys(ds):
+                _, a2, a1, a0 = sch.frozen_polynomial(J, d)
+                out.append(a2 / a2_nominal - 0.05)
+                out.append(a2 * a1 / a0 - pr.rule_margin)
+                names += [f"a2>0 (J={J:.4g}, d={d:.3g})", f"a2 a1 >= {pr.rule_margin:g} a0 (J={J:.4g}, d={d:.3g})"]
         return out, names
 
     def _pole_bounds(self, theta):
-        """Sampled controller: every pole of the linearised loop of every tuning inertia, and
-        the controller state's own pole, inside ``|s| <= POLE_LIMIT / Ts`` (Jury's test on the
+        """Sampled controller: every pole of the linearised loop of every scenario inertia, and
+        the controller state's own pole, inside ``|s| <= pole_radius`` (Jury's test on the
         characteristic polynomial, smooth in the gains; :mod:`frictune.sampling`)."""
         pr = self.problem
         R = pr.pole_radius
         sch = pr.make_scheme({k: ca.exp(theta[i]) for i, k in enumerate(self.names)})
         out, names = [], []
-        for J in pr.inertias:
-            coeffs = char_poly3(linear_matrix(sch, Plant(float(J), pr.friction)))
+        for J in dict.fromkeys(float(j) for j in self.scen.J):
+            coeffs = char_poly3(linear_matrix(sch, Plant(J, pr.friction)))
             for i, c in enumerate(disk_conditions(coeffs, R)):
                 out.append(c)
                 names.append(f"closed-loop poles |s| <= {R:.4g} 1/s (J={J:.4g}, Jury {i + 1})")
@@ -458,88 +565,137 @@ class RobustNLP:
             names.append(f"observer's own pole |a| <= {R:.4g} 1/s")
         return out, names
 
-    def _running_cost(self, w, eps) -> np.ndarray:
-        return np.asarray(self._running(w, eps)).ravel()
-
     # ------------------------------------------------------------------ solve
-    def forward(self, gains: dict, eps: float):
-        """Forward simulation of every scenario with the Radau step (the initial guess).
+    def default_targets(self) -> Targets:
+        """The problem's own request: band from the spec's settling time, torque at tau_max."""
+        pr = self.problem
+        return Targets(settle=pr.spec.settle, torque=1.0, band=pr.settle_constraint * pr.spec.band * pr.step)
+
+    def forward(self, theta: np.ndarray, eps: float):
+        """Forward simulation of every scenario with the Radau step at ``theta`` (gains, T,
+        lambda in log space).
 
         Returns
         -------
         K, X : ndarray (3, S*N)
             Inner stages and nodes, scenario-major.
         """
-        th = np.log([gains[k] for k in self.names])
-        P = self._params(1.0)
-        P[4, :] = eps
+        P = self._params()
+        P[_P["eps"], :] = eps
         Ks, Xs = [], []
         for s in range(self.S):
             blk = P[:, s * self.N:(s + 1) * self.N]
-            x0 = self._x0(th, blk[:, 0])
-            Xn, K1 = self._fwd(x0, th, blk)
+            Xn, K1 = self._fwd(self._x0(theta, blk[:, 0]), theta, blk)
             Ks.append(np.asarray(K1))
             Xs.append(np.asarray(Xn))
         return np.hstack(Ks), np.hstack(Xs)
 
-    def solve(self, start: dict | None = None, progress: Callable[[str], None] | None = None) -> NLPSolution:
+    def _theta(self, gains: dict, targets: Targets) -> np.ndarray:
+        th = np.log([gains[k] for k in self.names] + [targets.settle, targets.torque])
+        lo, hi = self._lbw[: len(self.names)], self._ubw[: len(self.names)]
+        th[: len(self.names)] = np.clip(th[: len(self.names)], lo, hi)
+        return th
+
+    def solve(self, start: dict | None = None, targets: Targets | None = None,
+              progress: Callable[[str], None] | None = None) -> NLPSolution:
         """Run the eps homotopy from ``start`` (default: the linear design).
 
         Parameters
         ----------
         start : dict, optional
             Starting gains.
+        targets : Targets, optional
+            What to ask (default :meth:`default_targets`).
         progress : callable, optional
             Called with a one-line message at each stage.
         """
         t0 = time.perf_counter()
         pr = self.problem
         say = progress or (lambda msg: None)
+        tg = targets or self.default_targets()
         start = dict(start or pr.linear_design())
-        th0 = np.log([start[k] for k in self.names])
-        th0 = np.clip(th0, self._lbw[: len(self.names)], self._ubw[: len(self.names)])
+        th0 = self._theta(start, tg)
         start = {k: float(np.exp(v)) for k, v in zip(self.names, th0)}
         say(f"forward simulation of {self.S} scenarios at the starting gains "
             + ", ".join(f"{k}={v:.4g}" for k, v in start.items()))
-        w0, cost0 = self._simulated_point(np.concatenate([th0, [1.0], np.zeros(self.nw - len(th0) - 1)]), pr.eps[0])
+        w = np.zeros(self.nw)
+        w[: self.lay.nth] = th0
+        w0, cost0 = self._simulated_point(w, pr.eps[0], tg)
         if not np.all(np.isfinite(w0)):
             raise RuntimeError("the forward simulation at the starting gains diverged")
         cref = float(np.max(cost0)) if pr.objective == "worst" else float(np.mean(cost0))
-        w0[len(self.names)] = float(np.max(cost0)) / cref
-        self._state = {"w": w0, "w_eps": pr.eps[0], "lam_x": None, "lam_g": None, "cref": cref, "start": start, "stages": [],
-                       "iterations": 0, "elapsed": time.perf_counter() - t0}
-        for i, eps in enumerate(pr.eps):
-            self._stage(eps, 1.0, f"eps={eps:g} ({i + 1}/{len(pr.eps)})", say)
+        w0[self.lay.i_gamma] = float(np.max(cost0)) / cref
+        self._state = {"w": w0, "w_eps": pr.eps[0], "lam_x": None, "lam_g": None, "cref": cref, "start": start,
+                       "stages": [], "iterations": 0, "elapsed": time.perf_counter() - t0, "targets": tg}
+        self._homotopy(tg, "", say)
         return self._solution()
 
-    def tighten(self, backoff: float, progress: Callable[[str], None] | None = None) -> NLPSolution:
-        """Re-solve with the torque limit ``backoff * tau_max`` (< 1), the eps homotopy
-        again from the last solution's trajectory.
+    def _homotopy(self, tg: Targets, what: str, say) -> None:
+        """The eps stages; stopped early when a stage cannot meet the band: the smoothed
+        friction sticks more at a smaller eps, so a band missed at a larger eps is missed at
+        the final one too, and the infeasible request is known in one stage's time."""
+        pr = self.problem
+        for i, eps in enumerate(pr.eps):
+            self._stage(eps, tg, f"{what}eps={eps:g} ({i + 1}/{len(pr.eps)})", say)
+            st = self._state["stages"][-1]
+            if tg.elastic and eps != pr.eps[-1] and st["slack"] > _INFEASIBLE * max(tg.band, 1e-12):
+                self._state["status"] = f"band not met at eps={eps:g} ({st['status']})"
+                self._state["success"] = bool(self._state["success"])
+                say(f"{what}the band is not met at eps={eps:g} (slack {st['slack']:.3g} rad): stopping the homotopy")
+                break
 
-        For when verification shows a torque peak the NLP did not see (from the sampled
-        controller, or between nodes): the NLP's limit is backed off by the measured excess.
-        Measured on Table 1: a dual warm start at the final eps needs ~250 iterations after
-        such a change, the homotopy from the old primal point ~70 in all.
-        """
+    def resolve(self, targets: Targets, progress: Callable[[str], None] | None = None) -> NLPSolution:
+        """Re-solve for other targets from the last solution: the eps homotopy again from its
+        primal point (a dual warm start at the final eps after such a change takes several
+        times more iterations: docs/performance.md)."""
         if not getattr(self, "_state", None):
             raise RuntimeError("solve() first")
         say = progress or (lambda msg: None)
-        self._state.update(lam_x=None, lam_g=None)
-        for i, eps in enumerate(self.problem.eps):
-            self._stage(eps, backoff, f"torque limit {backoff:.3g} tau_max, eps={eps:g} ({i + 1}/{len(self.problem.eps)})",
-                        say)
+        st = self._state
+        # fixed design variables are set by their bounds (the start is clipped into them)
+        st.update(lam_x=None, lam_g=None, targets=targets, w_eps=None)
+        self._homotopy(targets, f"{targets.objective} (T={targets.settle:.3g} s, lambda={targets.torque:.3g}), ", say)
         return self._solution()
 
-    def _stage(self, eps: float, backoff: float, what: str, say) -> None:
+    def _bounds(self, tg: Targets) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list]:
+        lay = self.lay
+        lbw, ubw = self._lbw.copy(), self._ubw.copy()
+        H = self.problem.horizon
+        if tg.objective == "settle":
+            lbw[lay.i_T], ubw[lay.i_T] = math.log(0.02 * H), math.log(0.9 * H)
+        else:
+            lbw[lay.i_T] = ubw[lay.i_T] = math.log(tg.settle)
+        if tg.objective == "torque":
+            lbw[lay.i_lam], ubw[lay.i_lam] = math.log(0.05), math.log(20.0)
+        else:
+            lbw[lay.i_lam] = ubw[lay.i_lam] = math.log(tg.torque)
+        if not tg.elastic:
+            ubw[lay.i_sigma] = 0.0
+        b = np.full(self._nb, tg.band)
+        if tg.final_error is not None:
+            b[self._band_final] = np.minimum(b[self._band_final], tg.final_error)
+        b = b / self._bscale
+        lbg, ubg = self._lbg.copy(), self._ubg.copy()
+        r0, nb = self._row_band, self._nb
+        ubg[r0:r0 + nb] = b
+        lbg[r0 + nb:r0 + 2 * nb] = -b
+        small = 1e-3
+        wts = {"cost": [1.0, 0.0, 0.0], "settle": [small, 1.0, 0.0], "torque": [small, 0.0, 1.0]}[tg.objective]
+        rho = _RHO * self._bscale / max(tg.band, 1e-12)  # per band width
+        return lbw, ubw, lbg, ubg, wts + [rho]
+
+    def _stage(self, eps: float, tg: Targets, what: str, say) -> None:
         st_ = self._state
         ts = time.perf_counter()
         cref = st_["cref"]
-        args = dict(x0=st_["w"], lbx=self._lbw, ubx=self._ubw, lbg=self._lbg, ubg=self._ubg, p=[eps, cref, backoff])
+        lbw, ubw, lbg, ubg, wts = self._bounds(tg)
+        x0 = np.clip(st_["w"], lbw, ubw)
+        args = dict(x0=x0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg, p=[eps, cref, *wts])
         warm = st_["lam_x"] is not None
         if warm:
             args.update(lam_x0=st_["lam_x"], lam_g0=st_["lam_g"])
         if st_["w_eps"] != eps:
-            args["x0"] = self._resimulate(st_["w"], eps)
+            args["x0"] = self._resimulate(x0, eps, tg)
         n_it = 0
         final = eps == self.problem.eps[-1]
         for solver in self._solvers[("warm" if warm else "cold", final)]:
@@ -551,54 +707,65 @@ class RobustNLP:
                 break
         w0 = np.asarray(sol["x"]).ravel()
         gains = {k: float(np.exp(w0[j])) for j, k in enumerate(self.names)}
-        obj = float(sol["f"]) * cref
+        obj = float(sol["f"])
         secs = time.perf_counter() - ts
         st_.update(w=w0, w_eps=eps, lam_x=sol["lam_x"], lam_g=sol["lam_g"], status=status, success=success, eps=eps,
                    gains=gains, iterations=st_["iterations"] + n_it, elapsed=st_["elapsed"] + secs)
-        st_["stages"].append({"eps": eps, "backoff": backoff, "iterations": n_it, "status": status,
-                              "seconds": secs, "objective": obj, "gains": gains})
+        T, lam, sig = (float(np.exp(w0[self.lay.i_T])), float(np.exp(w0[self.lay.i_lam])),
+                       float(w0[self.lay.i_sigma]) * self._bscale)
+        st_["stages"].append({"eps": eps, "objective": tg.objective, "settle": T, "torque": lam, "slack": sig,
+                              "iterations": n_it, "status": status, "seconds": secs, "value": obj, "gains": gains})
         say(f"{what}: {status}, {n_it} iterations, {secs:.2f} s, "
-            f"{'worst' if self.problem.objective == 'worst' else 'mean'} cost {obj:.5g}, "
-            + ", ".join(f"{k}={v:.4g}" for k, v in gains.items()))
+            + ", ".join(f"{k}={v:.4g}" for k, v in gains.items())
+            + (f", T={T:.3g} s" if tg.objective == "settle" else "")
+            + (f", tau limit {lam:.3g} tau_max" if tg.objective == "torque" else "")
+            + (f", band slack {sig:.2g} rad" if sig > 1e-9 else ""))
 
-    def _simulated_point(self, w: np.ndarray, eps: float) -> tuple[np.ndarray, np.ndarray]:
+    def _simulated_point(self, w: np.ndarray, eps: float, tg: Targets) -> tuple[np.ndarray, np.ndarray]:
         """``w`` with its trajectories and running costs replaced by a forward simulation at
-        its gains and ``eps``; and the cost per scenario of that point."""
-        ng, M = len(self.names), self.S * self.N
-        K, X = self.forward({k: float(np.exp(v)) for k, v in zip(self.names, w[:ng])}, eps)
+        its ``theta`` and ``eps``, the slack raised to cover the band violation of that
+        trajectory; and the cost per scenario of that point."""
+        lay = self.lay
+        K, X = self.forward(w[: lay.nth], eps)
         w1 = np.array(w, dtype=float)
-        w1[ng + 1: ng + 1 + 3 * M] = K.ravel(order="F")
-        w1[ng + 1 + 3 * M: ng + 1 + 6 * M] = X.ravel(order="F")
-        w1[-M:] = self._running_cost(w1, eps)
+        w1[lay.K()] = K.ravel(order="F")
+        w1[lay.X()] = X.ravel(order="F")
+        w1[lay.C()] = np.asarray(self._running(w1, eps)).ravel()
+        e = np.abs(np.asarray(self._band_e(w1)).ravel())
+        _, _, _, ubg, _ = self._bounds(tg)
+        b = ubg[self._row_band:self._row_band + self._nb]
+        w1[lay.i_sigma] = max(float(w1[lay.i_sigma]), float(np.max(e - b, initial=0.0))) + 1e-3 if tg.elastic else 0.0
         return w1, np.asarray(self._outputs(w1, eps)[0]).ravel()
 
-    def _resimulate(self, w: np.ndarray, eps: float) -> np.ndarray:
-        """The warm start of a stage at ``eps``: :meth:`_simulated_point` at ``w``'s gains,
-        with the epigraph variable raised to the new worst cost.
+    def _resimulate(self, w: np.ndarray, eps: float, tg: Targets) -> np.ndarray:
+        """The warm start of a stage at ``eps``: :meth:`_simulated_point` at ``w``'s design
+        variables, with the epigraph variable raised to the new worst cost.
 
-        A stage's solution violates the next eps's collocation equations by 30-50 at 48-60
-        intervals (measured, Indri, Table 1) where the smoothed friction changes near v = 0;
-        the simulated trajectory satisfies them (where Newton converges on every step: at
-        60 intervals, not on every stick transition of much longer ones), and only
-        inequality constraints are a little off.
-        """
-        w1, cost = self._simulated_point(w, eps)
-        w1[len(self.names)] = max(w1[len(self.names)], float(np.max(cost)) / self._state["cref"])
+        A stage's solution violates the next eps's collocation equations where the smoothed
+        friction changes near v = 0; the simulated trajectory satisfies them (where Newton
+        converges on every step), and only inequality constraints are a little off."""
+        w1, cost = self._simulated_point(w, eps, tg)
+        i = self.lay.i_gamma
+        w1[i] = max(w1[i], float(np.max(cost)) / self._state["cref"])
         return w1
 
     def _solution(self) -> NLPSolution:
         st_ = self._state
-        w0, eps = st_["w"], st_["eps"]
+        w0, eps, lay = st_["w"], st_["eps"], self.lay
         cost, track, tau_k, tau_last, Xs = (np.asarray(a) for a in self._outputs(w0, eps))
         S, N = self.S, self.N
-        Xs = Xs.reshape(3, S, N)
-        x0 = np.hstack([np.asarray(self._x0(w0[: len(self.names)], self._params(1.0)[:, s * N])) for s in range(S)])
+        Xs = Xs.reshape(NX, S, N)
+        P0 = self._params()
+        x0 = np.hstack([np.asarray(self._x0(w0[: lay.nth], P0[:, s * N])) for s in range(S)])
         q = np.hstack([x0[0][:, None], Xs[0]])
         v = np.hstack([x0[1][:, None], Xs[1]])
         tau = np.hstack([tau_k.reshape(S, N), tau_last.reshape(S, 1)])
+        T = float(np.exp(w0[lay.i_T]))
         return NLPSolution(
             gains=st_["gains"], start_gains=st_["start"], success=st_["success"], status=st_["status"],
-            stages=list(st_["stages"]), t=self.grid.copy(), q=q, v=v, tau=tau, cost=cost.ravel(),
+            stages=list(st_["stages"]), t=self.node_times(T), q=q, v=v, tau=tau, cost=cost.ravel(),
             tracking=track.ravel(), seconds=st_["elapsed"] + self.build_seconds,
-            build_seconds=self.build_seconds, iterations=st_["iterations"],
+            build_seconds=self.build_seconds, iterations=st_["iterations"], settle=T,
+            torque=float(np.exp(w0[lay.i_lam])), slack=float(w0[lay.i_sigma]) * self._bscale,
+            targets=st_["targets"],
         )

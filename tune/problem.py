@@ -12,7 +12,7 @@ and is the same in every scenario.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import InputError, VerificationError
+from ..validate import MAX_SET_SIZE, real
 from ..friction import Friction
 from ..sampling import POLE_LIMIT, Sampling
 from ..schemes import DEFAULT_GAINS, SCHEMES, Indri, Mallon, Plant, Scheme
@@ -42,7 +43,7 @@ def _float(text: str, what: str) -> float:
         raise InputError(f"{what}: '{text}' is not a number") from None
     if not math.isfinite(x):
         raise InputError(f"{what}: '{text}' must be finite")
-    return x
+    return real(x, what)  # also refuses magnitudes no drive has (1e300)
 
 
 def parse_inertia_set(text: "str | float | list | np.ndarray") -> np.ndarray:
@@ -81,7 +82,13 @@ def parse_inertia_set(text: "str | float | list | np.ndarray") -> np.ndarray:
         s = str(text).strip()
         p = Path(s)
         if s and not any(ch in s for ch in ":,") and p.is_file():
-            lines = [ln.split("#", 1)[0] for ln in p.read_text().splitlines()]
+            try:
+                text_ = p.read_text(encoding="utf-8-sig") if p.stat().st_size <= 2**20 else None
+            except (OSError, UnicodeDecodeError):
+                text_ = None
+            if text_ is None:
+                raise InputError(f"inertia file {p}: not a text file of at most 1 MiB with one inertia a line")
+            lines = [ln.split("#", 1)[0] for ln in text_.splitlines()]
             s = ",".join(tok for ln in lines for tok in ln.replace(";", ",").split(",") if tok.strip())
             what = f"inertia file {p}"
         if not s:
@@ -94,6 +101,9 @@ def parse_inertia_set(text: "str | float | list | np.ndarray") -> np.ndarray:
             n = 5 if len(parts) == 2 else _float(parts[2], what)
             if n != int(n) or n < 1:
                 raise InputError(f"{what} '{s}': the count n must be a positive integer")
+            if n > MAX_SET_SIZE:  # refused before the values are made
+                raise InputError(f"{what} '{s}': {int(n):,} inertias; a set holds at most {MAX_SET_SIZE} (each one is "
+                                 "an exact simulation and, when tuning, an NLP scenario); give a smaller n")
             if lo <= 0 or hi <= 0:
                 raise InputError(f"{what} '{s}': inertias must be > 0")
             if hi < lo:
@@ -103,6 +113,8 @@ def parse_inertia_set(text: "str | float | list | np.ndarray") -> np.ndarray:
             vals = [_float(tok.strip(), what) for tok in s.split(",") if tok.strip()]
     if not vals:
         raise InputError(f"{what} is empty: give a range lo:hi:n, a list a,b,c or a file")
+    if len(vals) > MAX_SET_SIZE:
+        raise InputError(f"{what}: {len(vals):,} inertias; a set holds at most {MAX_SET_SIZE}")
     arr = np.unique(np.asarray(vals, float))
     if np.any(arr <= 0):
         raise InputError(f"{what}: inertias must be > 0 (got {arr.min():g})")
@@ -209,11 +221,20 @@ class Spec:
         if self.overshoot is not None and not (math.isfinite(self.overshoot) and self.overshoot >= 0):
             raise InputError(f"spec overshoot={self.overshoot!r} must be >= 0")
 
+    def to_dict(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in (f.name for f in fields(self))}
+
 
 # --------------------------------------------------------------------------- problem
-@dataclass
+@dataclass(frozen=True)
 class TuneProblem:
-    """A robust tuning problem (validated on construction).
+    """A robust tuning problem: a frozen specification.
+
+    Fields left ``None`` take their defaults in :meth:`resolve`, which validates the whole
+    task (construction runs it once, so bad input fails here, before any solve) and returns
+    the problem with every derived value filled in; the NLP, the verification and the
+    reports work on that. :meth:`with_` changes fields of the *specification* and resolves
+    again, so derived defaults (``Jhat``, ``verify_horizon``, ...) follow the change.
 
     Parameters
     ----------
@@ -227,8 +248,11 @@ class TuneProblem:
         The controller's model inertia; default: the geometric mean of the set's ends.
     bhat : float, optional
         Mallon's observer viscous coefficient; default: the mean of ``B+`` and ``B-``.
-    r : float
-        Mallon's compensation scale (1: exact).
+    r : float, optional
+        Mallon's compensation scale (1: exact). Default: 1 for one friction level; with
+        friction uncertainty the lowest level, so that no plant of the set is
+        over-compensated (over-compensation has no equilibrium and cycles; under-compensation
+        leaves a stuck band: docs/design.md).
     step : float
         Step size [rad] (> 0); ``directions`` (+1, -1) gives the signs tuned for.
     horizon : float
@@ -243,6 +267,10 @@ class TuneProblem:
         Weight of the effort term ``int (tau/tau_max)^2 dt`` added to each scenario cost.
     friction_scales : array-like
         Plant friction levels (Fs and Fc multiplied) in the set; ``[1]`` by default.
+    friction_corners : bool
+        With more than one level, also tune for the corners where Fs and Fc move apart
+        (Fs at the lowest level with Fc at the highest, capped at Fs, and the reverse): a
+        Monte Carlo study draws the two factors independently.
     bounds : dict, optional
         Gain bounds ``{name: (lo, hi)}``; default :func:`default_bounds`.
     drive_rate : float, optional
@@ -258,7 +286,7 @@ class TuneProblem:
         Verification requirements.
     settle_constraint : float
         Impose the settling spec in the NLP: ``|q - qr| <= settle_constraint * band *
-        |step|`` at every node after ``spec.settle`` (0 switches it off).
+        |step|`` at every node after ``spec.settle`` (must be in (0, 1]).
     intervals : int
         Shooting intervals over the horizon.
     eps : tuple of float
@@ -270,8 +298,10 @@ class TuneProblem:
     sampling : Sampling, optional
         The drive's digital implementation (:mod:`frictune.sampling`). The NLP then keeps
         every pole of the linearised closed loop of every tuning inertia, and the
-        observer's own pole, inside ``|s| <= POLE_LIMIT / Ts``; the gains are verified in
+        observer's own pole, inside ``|s| <= pole_limit / Ts``; the gains are verified in
         the sampled, quantised loop besides the continuous one.
+    pole_limit : float
+        ``|pole| Ts`` allowed with ``sampling`` (default :data:`frictune.sampling.POLE_LIMIT`).
     """
 
     scheme: str
@@ -279,7 +309,7 @@ class TuneProblem:
     inertias: Any
     Jhat: float | None = None
     bhat: float | None = None
-    r: float = 1.0
+    r: float | None = None
     step: float = 1.0
     directions: tuple = (1.0, -1.0)
     horizon: float = 2.0
@@ -288,6 +318,7 @@ class TuneProblem:
     objective: str = "worst"
     effort: float = 1e-3
     friction_scales: Any = (1.0,)
+    friction_corners: bool = False
     bounds: dict | None = None
     drive_rate: float | None = None
     rule_margin: float = 1.2
@@ -299,47 +330,80 @@ class TuneProblem:
     verify_horizon: float | None = None
     dense_factor: int = 4
     sampling: Sampling | None = None
+    pole_limit: float = POLE_LIMIT
+    _source: Any = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
+        if self._source is None:
+            self.resolve()  # a specification: validated once, here
+
+    # ------------------------------------------------------------------ resolution
+    def resolve(self) -> "TuneProblem":
+        """The problem with every default filled in, validated (idempotent, cached)."""
+        if self._source is not None:
+            return self
+        cached = self.__dict__.get("_resolved")
+        if cached is None:
+            cached = self._resolve()
+            object.__setattr__(self, "_resolved", cached)
+        return cached
+
+    def with_(self, **changes: Any) -> "TuneProblem":
+        """The resolved problem of this specification with some fields changed."""
+        spec = self._source if self._source is not None else self
+        return replace(spec, **changes).resolve()
+
+    @property
+    def is_resolved(self) -> bool:
+        return self._source is not None
+
+    def _resolve(self) -> "TuneProblem":
         if self.scheme not in SCHEMES:
             raise InputError(f"unknown scheme '{self.scheme}': use one of {', '.join(SCHEMES)}")
         if not isinstance(self.friction, Friction):
             raise InputError("friction must be a Friction model (see frictune.load_friction)")
-        self.inertias = parse_inertia_set(self.inertias)
-        self.friction_scales = np.unique(np.asarray(self.friction_scales, float))
-        if self.friction_scales.size == 0 or np.any(self.friction_scales <= 0):
+        if not isinstance(self.spec, Spec):
+            raise InputError("spec must be a frictune.tune.Spec")
+        d = {}
+        d["inertias"] = parse_inertia_set(self.inertias)
+        scales = np.unique(np.asarray(self.friction_scales, float))
+        if scales.size == 0 or not np.all(np.isfinite(scales)) or np.any(scales <= 0):
             raise InputError("friction scales must be a non-empty set of positive numbers")
-        self._check_positive("step", self.step, "a step of zero (or negative size) has nothing to tune; give --step > 0")
-        self._check_positive("horizon", self.horizon)
-        dirs = tuple(float(np.sign(d)) for d in self.directions)
+        d["friction_scales"] = scales
+        _check_positive("step", self.step, "a step of zero (or negative size) has nothing to tune; give --step > 0")
+        _check_positive("horizon", self.horizon)
+        dirs = tuple(float(np.sign(x)) for x in self.directions)
         if not dirs or 0.0 in dirs:
             raise InputError("step directions must be +1 and/or -1")
-        self.directions = tuple(dict.fromkeys(dirs))
-        if self.Jhat is None:
-            self.Jhat = float(np.sqrt(self.inertias[0] * self.inertias[-1]))
-        self._check_positive("Jhat", self.Jhat)
+        d["directions"] = tuple(dict.fromkeys(dirs))
+        Js = d["inertias"]
+        Jhat = float(np.sqrt(Js[0] * Js[-1])) if self.Jhat is None else self.Jhat
+        _check_positive("Jhat", Jhat)
+        d["Jhat"] = float(Jhat)
         f = self.friction
-        if self.bhat is None:
-            self.bhat = 0.5 * (float(f.positive.B) + float(f.negative.B))
-        if not (math.isfinite(self.bhat) and self.bhat >= 0):
-            raise InputError(f"bhat={self.bhat} must be >= 0")
-        if not (math.isfinite(self.r) and self.r >= 0):
-            raise InputError(f"compensation scale r={self.r} must be >= 0")
-        fs_max = self.static_friction * float(self.friction_scales.max())
-        if self.tau_max is None:
-            self.tau_max = round(5.0 * fs_max, 3)
-        self._check_positive("tau_max", self.tau_max)
-        if self.tau_max <= fs_max:
+        bhat = 0.5 * (float(f.positive.B) + float(f.negative.B)) if self.bhat is None else self.bhat
+        if not (_is_real(bhat) and bhat >= 0):
+            raise InputError(f"bhat={bhat!r} must be a number >= 0")
+        d["bhat"] = float(bhat)
+        r = (1.0 if scales.size == 1 else float(min(scales.min(), 1.0))) if self.r is None else self.r
+        if not (_is_real(r) and r >= 0):
+            raise InputError(f"compensation scale r={r!r} must be a number >= 0")
+        d["r"] = float(r)
+        fs_max = _static_friction(f) * float(scales.max())
+        tau_max = round(5.0 * fs_max, 3) if self.tau_max is None else self.tau_max
+        _check_positive("tau_max", tau_max)
+        if tau_max <= fs_max:
             raise InputError(
-                f"tau_max={self.tau_max:g} N m is not above the static friction max(Fs)={fs_max:.4g} N m "
+                f"tau_max={tau_max:g} N m is not above the static friction max(Fs)={fs_max:.4g} N m "
                 f"(+ offset): the axis could never break away"
             )
+        d["tau_max"] = float(tau_max)
         if self.cost not in ("ise", "itae"):
             raise InputError(f"cost '{self.cost}' must be 'ise' or 'itae'")
         if self.objective not in ("worst", "mean"):
             raise InputError(f"objective '{self.objective}' must be 'worst' or 'mean'")
-        if not (math.isfinite(self.effort) and self.effort >= 0):
-            raise InputError(f"effort weight {self.effort} must be >= 0")
+        if not (_is_real(self.effort) and self.effort >= 0):
+            raise InputError(f"effort weight {self.effort!r} must be a number >= 0")
         if self.sampling is not None and not isinstance(self.sampling, Sampling):
             raise InputError("sampling must be a frictune.sampling.Sampling")
         if self.sampling is not None and self.sampling.step > self.spec.final_error:
@@ -349,61 +413,58 @@ class TuneProblem:
                 f"controller cannot see the error it is asked to remove; relax --final-error to >= {res:.3g} or use "
                 f"an encoder with more than {2 * math.pi / self.spec.final_error:.0f} counts/rev"
             )
-        if self.drive_rate is None:
-            self.drive_rate = 1000.0 if self.sampling is None else 1.0 / self.sampling.Ts
-        base = default_bounds(self.scheme, self.Jhat, self.drive_rate)
+        if not (_is_real(self.pole_limit) and 0 < self.pole_limit <= POLE_LIMIT * 2):
+            raise InputError(f"pole limit {self.pole_limit!r} must be in (0, {2 * POLE_LIMIT:g}]")
+        rate = (1000.0 if self.sampling is None else 1.0 / self.sampling.Ts) if self.drive_rate is None else self.drive_rate
+        d["drive_rate"] = float(rate)
+        base = default_bounds(self.scheme, d["Jhat"], d["drive_rate"])
         if self.bounds:
             for k, (lo, hi) in self.bounds.items():
                 if k not in base:
                     raise InputError(f"bounds: '{k}' is not a gain of the {self.scheme} scheme")
-                if not 0 < lo <= hi:
+                if not (_is_real(lo) and _is_real(hi) and 0 < lo <= hi):
                     raise InputError(f"bounds {k}=({lo}, {hi}): need 0 < lo <= hi")
-            base.update(self.bounds)
-        self.bounds = base
-        if self.rule_margin < 1:
-            raise InputError(f"rule margin {self.rule_margin} must be >= 1")
-        if not (0 <= self.settle_constraint <= 1):
-            raise InputError(f"settle_constraint={self.settle_constraint} must be in [0, 1]")
-        if self.settle_constraint and self.spec.settle >= self.horizon:
-            raise InputError(f"the settling spec {self.spec.settle:g} s must be shorter than the tuning horizon {self.horizon:g} s")
-        if int(self.intervals) != self.intervals or self.intervals < 10:
-            raise InputError(f"intervals={self.intervals} must be an integer >= 10")
-        self.intervals = int(self.intervals)
-        eps = tuple(float(e) for e in np.atleast_1d(self.eps))
-        if not eps or any(not (math.isfinite(e) and e > 0) for e in eps):
+            base.update({k: (float(lo), float(hi)) for k, (lo, hi) in self.bounds.items()})
+        d["bounds"] = base
+        if not (_is_real(self.rule_margin) and self.rule_margin >= 1):
+            raise InputError(f"rule margin {self.rule_margin!r} must be >= 1")
+        if not (_is_real(self.settle_constraint) and 0 < self.settle_constraint <= 1):
+            raise InputError(f"settle_constraint={self.settle_constraint!r} must be in (0, 1]")
+        if self.spec.settle >= 0.9 * self.horizon:
+            raise InputError(f"the settling spec {self.spec.settle:g} s must be shorter than 0.9 x the tuning horizon "
+                             f"{self.horizon:g} s: raise --horizon to at least {self.spec.settle / 0.8:.3g} s")
+        if not (_is_real(self.intervals) and int(self.intervals) == self.intervals and 20 <= self.intervals <= 2000):
+            raise InputError(f"intervals={self.intervals!r} must be an integer in [20, 2000]")
+        d["intervals"] = int(self.intervals)
+        eps = tuple(np.atleast_1d(self.eps))
+        if not eps or any(not (_is_real(e) and e > 0) for e in eps):
             raise InputError(f"eps homotopy {self.eps} must be positive numbers")
-        self.eps = eps
-        if self.verify_horizon is None:
-            self.verify_horizon = max(5.0, 2.5 * self.horizon)
-        self._check_positive("verify_horizon", self.verify_horizon)
-        if self.verify_horizon < self.horizon:
+        d["eps"] = tuple(float(e) for e in eps)
+        vh = max(5.0, 2.5 * float(self.horizon)) if self.verify_horizon is None else self.verify_horizon
+        _check_positive("verify_horizon", vh)
+        if vh < self.horizon:
             raise InputError("the verification horizon must not be shorter than the tuning horizon")
-        if int(self.dense_factor) < 4:
+        d["verify_horizon"] = float(vh)
+        if not (_is_real(self.dense_factor) and int(self.dense_factor) >= 4):
             raise InputError("the dense verification grid must have at least 4x the tuning inertias")
-        if self.scheme == "mallon" and self.r == 1.0:
-            lo, hi = self.bounds["L"]
-            need = self.rule_margin * self.observer_rule()
+        out = replace(self, **d, _source=self)
+        if self.scheme == "mallon" and out.r == 1.0:
+            lo, hi = out.bounds["L"]
+            need = out.rule_margin * out.observer_rule()
             if need > hi:
                 raise InputError(
-                    f"Mallon's observer rule needs L >= {need:.4g} 1/s (margin {self.rule_margin:g}) but the "
+                    f"Mallon's observer rule needs L >= {need:.4g} 1/s (margin {out.rule_margin:g}) but the "
                     f"bound is L <= {hi:g}: raise --drive-rate or --bounds L=..., or lower --rule-margin"
                 )
-            if self.sampling is not None and need > self.pole_radius:
-                Ts = self.sampling.Ts
+            if out.sampling is not None and need > out.pole_radius:
+                Ts = out.sampling.Ts
                 raise InputError(
                     f"not realisable at Ts = {Ts * 1e3:g} ms: Mallon's observer rule needs L >= {need:.4g} 1/s, so an "
-                    f"observer pole at least that fast, but |pole| Ts <= {POLE_LIMIT} allows only {self.pole_radius:.4g} "
-                    f"1/s; it needs Ts <= {POLE_LIMIT / need:.3g} s (a {need / POLE_LIMIT:.0f} Hz sampling rate)"
+                    f"observer pole at least that fast, but |pole| Ts <= {out.pole_limit:g} allows only "
+                    f"{out.pole_radius:.4g} 1/s; it needs Ts <= {out.pole_limit / need:.3g} s (a "
+                    f"{need / out.pole_limit:.0f} Hz sampling rate)"
                 )
-
-    @staticmethod
-    def _check_positive(name: str, val: Any, msg: str | None = None) -> None:
-        try:
-            ok = math.isfinite(float(val)) and float(val) > 0
-        except (TypeError, ValueError):
-            ok = False
-        if not ok:
-            raise InputError(msg or f"{name}={val!r} must be a positive number")
+        return out
 
     def check_reachable(self) -> None:
         """Raise :class:`VerificationError` when no gains at all can meet the settling spec.
@@ -413,63 +474,99 @@ class TuneProblem:
         least Fc), so covering ``(1 - band) |step|`` from rest takes at least
         ``sqrt(2 (1 - band) |step| J / (tau_max - Fc_min))``.
         """
-        f = self.friction
-        fc = min(float(f.positive.Fc), float(f.negative.Fc)) * float(self.friction_scales.min())
-        fc = max(fc - abs(float(f.offset)), 0.0)
-        J = float(self.inertias[-1])
-        d = (1.0 - self.spec.band) * float(self.step)
-        t_min = math.sqrt(2.0 * d * J / (float(self.tau_max) - fc))
-        if t_min > self.spec.settle:
+        t_min = self.settle_bound()
+        pr = self.resolve()
+        if t_min > pr.spec.settle:
+            J = float(pr.inertias[-1])
             raise VerificationError(
-                f"no gains can settle within {self.spec.settle:g} s over this inertia set: at J={J:.4g} even full "
-                f"torque tau_max={self.tau_max:g} N m needs {t_min:.3g} s to cover {d:.3g} rad; narrow --inertia, "
-                f"raise --tau-max or relax --settle"
+                f"no gains can settle within {pr.spec.settle:g} s over this inertia set: at J={J:.4g} even full "
+                f"torque tau_max={pr.tau_max:g} N m needs {t_min:.3g} s to cover {(1 - pr.spec.band) * pr.step:.3g} "
+                f"rad; narrow --inertia, raise --tau-max or relax --settle"
             )
+
+    def settle_bound(self, tau_max: float | None = None) -> float:
+        """The physical lower bound on the worst settling time [s] (:meth:`check_reachable`)."""
+        pr = self.resolve()
+        f = pr.friction
+        fc = min(float(f.positive.Fc), float(f.negative.Fc)) * float(pr.friction_scales.min())
+        fc = max(fc - abs(float(f.offset)), 0.0)
+        J = float(pr.inertias[-1])
+        d = (1.0 - pr.spec.band) * float(pr.step)
+        tm = pr.tau_max if tau_max is None else tau_max
+        return math.sqrt(2.0 * d * J / max(float(tm) - fc, 1e-300))
 
     # ------------------------------------------------------------------ derived
     @property
     def pole_radius(self) -> float:
-        """Fastest pole the sampled controller may have, ``POLE_LIMIT / Ts`` [1/s] (inf: continuous)."""
-        return math.inf if self.sampling is None else POLE_LIMIT / self.sampling.Ts
+        """Fastest pole the sampled controller may have, ``pole_limit / Ts`` [1/s] (inf: continuous)."""
+        return math.inf if self.sampling is None else self.pole_limit / self.sampling.Ts
 
     @property
     def static_friction(self) -> float:
         """Largest breakaway load of the nominal friction, offset included [N m]."""
-        f = self.friction
-        off = float(f.offset)
-        return max(float(f.positive.Fs) + off, float(f.negative.Fs) - off)
+        return _static_friction(self.friction)
 
     def observer_rule(self) -> float:
         """Mallon: the smallest ``L`` with ``Jhat L + bhat > max |g'|`` [1/s]."""
-        return Mallon(1.0, 1.0, 1.0, Jhat=self.Jhat, bhat=self.bhat).observer_gain_rule(self.friction, self.Jhat)
+        pr = self.resolve()
+        return Mallon(1.0, 1.0, 1.0, Jhat=pr.Jhat, bhat=pr.bhat).observer_gain_rule(pr.friction, pr.Jhat)
 
-    def plant(self, J: float, scale: float = 1.0) -> Plant:
-        """The plant of one scenario (inertia ``J``, friction level ``scale``)."""
-        f = self.friction if scale == 1.0 else self.friction.scaled(Fs=scale, Fc=scale)
+    def plant(self, J: float, scale: float = 1.0, fc_scale: float | None = None) -> Plant:
+        """The plant of one scenario (inertia ``J``, friction factors on Fs and Fc)."""
+        fc = scale if fc_scale is None else fc_scale
+        f = self.friction if scale == 1.0 and fc == 1.0 else self.friction.scaled(Fs=scale, Fc=fc)
         return Plant(J, f)
 
     def make_scheme(self, gains: dict[str, Any]) -> Scheme:
         """The scheme with ``gains`` (numbers or symbols) and the nominal controller model."""
-        if self.scheme == "indri":
-            return Indri(**gains, Jhat=self.Jhat)
-        return Mallon(**gains, r=self.r, Jhat=self.Jhat, bhat=self.bhat, model_friction=self.friction)
+        pr = self.resolve()
+        if pr.scheme == "indri":
+            return Indri(**gains, Jhat=pr.Jhat)
+        return Mallon(**gains, r=pr.r, Jhat=pr.Jhat, bhat=pr.bhat, model_friction=pr.friction)
+
+    def friction_levels(self) -> list[tuple[float, float]]:
+        """``(Fs factor, Fc factor)`` of every plant friction level in the set."""
+        pr = self.resolve()
+        levels = [(float(s), float(s)) for s in pr.friction_scales]
+        if pr.friction_corners and pr.friction_scales.size > 1:
+            lo, hi = float(pr.friction_scales.min()), float(pr.friction_scales.max())
+            f = pr.friction
+            cap = min(float(f.positive.Fs) / float(f.positive.Fc) if float(f.positive.Fc) else math.inf,
+                      float(f.negative.Fs) / float(f.negative.Fc) if float(f.negative.Fc) else math.inf)
+            levels += [(hi, lo), (lo, min(hi, lo * cap * (1 - 1e-12)))]
+        return list(dict.fromkeys(levels))
 
     def scenarios(self, inertias: Any = None) -> pd.DataFrame:
-        """One row per scenario: ``J``, friction ``scale``, target ``qr`` (from ``q0 = 0``)."""
-        Js = self.inertias if inertias is None else np.asarray(inertias, float)
+        """One row per scenario: ``J``, friction factors ``scale`` (Fs) and ``fc_scale``
+        (Fc), target ``qr`` (from ``q0 = 0``).
+
+        Given ``inertias`` (a verification grid): every level at every inertia. The tuning
+        set (no argument): the nominal level at every inertia of the set, the other levels
+        at its two ends only, which keeps the NLP small (its KKT factorisation grows faster
+        than the scenario count); the dense verification and the interval search check
+        every level everywhere, and verification in the loop adds what fails.
+        """
+        pr = self.resolve()
+        tuning = inertias is None
+        Js = pr.inertias if tuning else np.asarray(inertias, float)
+        ends = {float(pr.inertias[0]), float(pr.inertias[-1])}
+        levels = pr.friction_levels()
+        nominal = min(levels, key=lambda lv: abs(lv[0] - 1.0) + abs(lv[1] - 1.0))
         rows = [
-            {"J": float(J), "scale": float(s), "qr": d * float(self.step)}
-            for J in Js for s in self.friction_scales for d in self.directions
+            {"J": float(J), "scale": fs, "fc_scale": fc, "qr": d * float(pr.step)}
+            for J in Js for fs, fc in levels for d in pr.directions
+            if not tuning or (fs, fc) == nominal or float(J) in ends
         ]
         return pd.DataFrame(rows)
 
     def dense_inertias(self) -> np.ndarray:
         """Verification inertias: ``dense_factor`` x as many, geometric, ends included."""
-        lo, hi = float(self.inertias[0]), float(self.inertias[-1])
-        n = max(int(self.dense_factor) * self.inertias.size, 4)
+        pr = self.resolve()
+        lo, hi = float(pr.inertias[0]), float(pr.inertias[-1])
+        n = max(int(pr.dense_factor) * pr.inertias.size, 4)
         if lo == hi:
             return np.array([lo])
-        return np.unique(np.concatenate([np.geomspace(lo, hi, n), self.inertias]))
+        return np.unique(np.concatenate([np.geomspace(lo, hi, n), pr.inertias]))
 
     def linear_design(self) -> dict[str, float]:
         """Starting gains from a linear design (friction-free loop at ``Jhat``).
@@ -480,22 +577,23 @@ class TuneProblem:
         ``n1 = Jhat w^2``, ``n2 = 2 Jhat w - bhat`` and ``L`` the larger of ``5 w`` and
         the observer rule with its margin. Clipped into the bounds.
         """
-        J, step, tmax = float(self.Jhat), float(self.step), float(self.tau_max)
-        if self.scheme == "indri":
+        pr = self.resolve()
+        J, step, tmax = float(pr.Jhat), float(pr.step), float(pr.tau_max)
+        if pr.scheme == "indri":
             w = math.sqrt(0.5 * tmax / (J * step))
             g = {"Kp": w * w, "Kv": 2 * w, "mu": 2 * w}
         else:
-            avail = max(0.5 * tmax - self.static_friction, 0.1 * tmax)
+            avail = max(0.5 * tmax - pr.static_friction, 0.1 * tmax)
             w = math.sqrt(avail / (J * step))
-            n2 = max(2 * J * w - self.bhat, 0.2 * J * w)
-            L = max(5 * w, 1.5 * self.rule_margin * self.observer_rule() if self.r == 1.0 else 0.0)
+            n2 = max(2 * J * w - pr.bhat, 0.2 * J * w)
+            L = max(5 * w, 1.5 * pr.rule_margin * pr.observer_rule() if pr.r == 1.0 else 0.0)
             g = {"n1": J * w * w, "n2": n2, "L": L}
-        if self.sampling is not None:  # start well inside the sampled pole bound
-            cap = 0.5 * self.pole_radius
+        if pr.sampling is not None:  # start well inside the sampled pole bound
+            cap = 0.5 * pr.pole_radius
             for k in ("mu", "L"):
                 if k in g:
                     g[k] = min(g[k], cap)
-        return {k: float(np.clip(v, *self.bounds[k])) for k, v in g.items()}
+        return {k: float(np.clip(v, *pr.bounds[k])) for k, v in g.items()}
 
     def reference_gains(self) -> tuple[dict[str, float], str]:
         """Gains to compare against: the seed's (Mallon) or the hand-tuned set (Indri).
@@ -505,11 +603,12 @@ class TuneProblem:
         the step; when that exceeds ``tau_max`` the same rule is used at the largest
         ``w`` the limit allows, so the comparison is between admissible designs.
         """
-        g = dict(DEFAULT_GAINS[self.scheme])
-        if self.scheme == "mallon":
+        pr = self.resolve()
+        g = dict(DEFAULT_GAINS[pr.scheme])
+        if pr.scheme == "mallon":
             return g, "seed (n1=0.4, n2=0.02, L=80)"
         w = math.sqrt(g["Kp"])
-        w_lim = math.sqrt(float(self.tau_max) / (float(self.Jhat) * float(self.step)))
+        w_lim = math.sqrt(float(pr.tau_max) / (float(pr.Jhat) * float(pr.step)))
         if w <= w_lim:
             return g, "hand-tuned (Kp=900, Kv=60, mu=50)"
         w = w_lim
@@ -518,19 +617,38 @@ class TuneProblem:
 
     def to_dict(self) -> dict[str, Any]:
         """The task, for GAINS.json."""
+        pr = self.resolve()
         return {
-            "scheme": self.scheme, "inertias": self.inertias.tolist(), "Jhat": self.Jhat, "bhat": self.bhat,
-            "r": self.r, "step": self.step, "directions": list(self.directions), "horizon": self.horizon,
-            "tau_max": self.tau_max, "cost": self.cost, "objective": self.objective, "effort": self.effort,
-            "friction_scales": self.friction_scales.tolist(),
-            "bounds": {k: list(v) for k, v in self.bounds.items()}, "drive_rate": self.drive_rate,
-            "rule_margin": self.rule_margin, "stribeck_rule": self.stribeck_rule,
-            "settle_constraint": self.settle_constraint,
-            "intervals": self.intervals, "eps": list(self.eps), "verify_horizon": self.verify_horizon,
-            "spec": {k: getattr(self.spec, k) for k in ("settle", "final_error", "band", "overshoot", "tau_tol", "gap_tol")},
-            "sampling": None if self.sampling is None else {**self.sampling.to_dict(), "pole_limit": POLE_LIMIT},
+            "scheme": pr.scheme, "inertias": pr.inertias.tolist(), "Jhat": pr.Jhat, "bhat": pr.bhat,
+            "r": pr.r, "step": pr.step, "directions": list(pr.directions), "horizon": pr.horizon,
+            "tau_max": pr.tau_max, "cost": pr.cost, "objective": pr.objective, "effort": pr.effort,
+            "friction_scales": pr.friction_scales.tolist(), "friction_corners": pr.friction_corners,
+            "bounds": {k: list(v) for k, v in pr.bounds.items()}, "drive_rate": pr.drive_rate,
+            "rule_margin": pr.rule_margin, "stribeck_rule": pr.stribeck_rule,
+            "settle_constraint": pr.settle_constraint,
+            "intervals": pr.intervals, "eps": list(pr.eps), "verify_horizon": pr.verify_horizon,
+            "spec": pr.spec.to_dict(),
+            "sampling": None if pr.sampling is None else {**pr.sampling.to_dict(), "pole_limit": pr.pole_limit},
         }
 
-    def with_(self, **changes: Any) -> "TuneProblem":
-        """A copy with some fields changed (re-validated)."""
-        return replace(self, **changes)
+    def __repr__(self) -> str:
+        pr = self.resolve()
+        return (f"TuneProblem({pr.scheme}, J in [{pr.inertias[0]:.4g}, {pr.inertias[-1]:.4g}] ({pr.inertias.size}), "
+                f"{len(pr.friction_levels())} friction level(s), step {pr.step:g} rad, tau_max {pr.tau_max:g} N m, "
+                f"settle <= {pr.spec.settle:g} s, |final error| <= {pr.spec.final_error:g} rad"
+                + ("" if pr.sampling is None else f", {pr.sampling.describe()}") + ")")
+
+
+def _is_real(x: Any) -> bool:
+    """A real, finite number (not a bool)."""
+    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _check_positive(name: str, val: Any, msg: str | None = None) -> None:
+    if not (_is_real(val) and val > 0):
+        raise InputError(msg or f"{name}={val!r} must be a positive number")
+
+
+def _static_friction(f: Friction) -> float:
+    off = float(f.offset)
+    return max(float(f.positive.Fs) + off, float(f.negative.Fs) - off)

@@ -25,7 +25,7 @@ from ..sampling import Sampling, realisability
 from ..simulate import simulate
 from .problem import TuneProblem
 
-__all__ = ["Verification", "verify", "scenario_cost", "side_by_side"]
+__all__ = ["Verification", "verify", "verification_grid", "spec_margin", "scenario_cost", "side_by_side"]
 
 
 def scenario_cost(problem: TuneProblem, t, q, tau, qr, q0=0.0) -> float:
@@ -146,8 +146,27 @@ class Verification:
         return "\n".join(lines)
 
 
+def verification_grid(problem: TuneProblem, scenarios: pd.DataFrame | None = None, dense: bool = True) -> pd.DataFrame:
+    """The scenarios verification simulates: the tuning ones (``scenarios``, default the
+    problem's) as grid "tuning", and the dense inertia grid over every friction level and
+    direction as grid "dense" (those not already tuned for)."""
+    pr = problem.resolve()
+    tun = (pr.scenarios() if scenarios is None else scenarios).copy()
+    if "fc_scale" not in tun:
+        tun["fc_scale"] = tun["scale"]
+    frames = [tun[["J", "scale", "fc_scale", "qr"]].assign(grid="tuning")]
+    if dense:
+        d = pr.scenarios(pr.dense_inertias())
+        key = set(zip(*(np.round(tun[c].to_numpy(float), 12) for c in ("J", "scale", "fc_scale", "qr"))))
+        keep = [k not in key for k in zip(*(np.round(d[c].to_numpy(float), 12) for c in ("J", "scale", "fc_scale", "qr")))]
+        if any(keep):
+            frames.append(d[keep].assign(grid="dense"))
+    return pd.concat(frames, ignore_index=True)
+
+
 def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, workers: int | None = None,
-           label: str = "", check_gap: bool = True, sampling: Sampling | None = None) -> Verification:
+           label: str = "", check_gap: bool = True, sampling: Sampling | None = None,
+           scenarios: pd.DataFrame | None = None, grid: pd.DataFrame | None = None) -> Verification:
     """Simulate ``gains`` exactly on every scenario and judge them against the spec.
 
     Parameters
@@ -157,12 +176,13 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
     gains : dict
         Gains of ``problem.scheme``.
     nlp : NLPSolution, optional
-        The NLP's prediction on the tuning scenarios; its cost and trajectory are
-        compared with the simulation (``cost_gap`` relative, ``q_gap`` max |dq| [rad]).
+        The NLP's prediction on the tuning scenarios (in the order of ``scenarios``); its
+        cost and trajectory are compared with the simulation (``cost_gap`` relative,
+        ``q_gap`` max |dq| [rad]).
     dense : bool
         Also verify on the dense grid (:meth:`TuneProblem.dense_inertias`).
     workers : int, optional
-        Processes for the simulations (default: up to 2).
+        Workers for the simulations (default: up to 2).
     label : str
         Name of the design (for the report).
     check_gap : bool
@@ -170,24 +190,25 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
     sampling : Sampling, optional
         Simulate the drive's sampled, quantised loop instead of the continuous one (the
         plant and its set-valued friction stay exact between samples).
+    scenarios : DataFrame, optional
+        The tuning scenarios (default: the problem's); the NLP's when it was given more.
+    grid : DataFrame, optional
+        Exactly these rows instead (columns ``J``, ``scale``, ``fc_scale``, ``qr``,
+        ``grid``), e.g. the points of an interval search.
 
     Returns
     -------
     Verification
     """
-    pr, spec = problem, problem.spec
+    pr = problem.resolve()
+    spec = pr.spec
     scheme = pr.make_scheme(gains)
-    tun = pr.scenarios().assign(grid="tuning")
-    frames = [tun]
-    if dense:
-        extra = [J for J in pr.dense_inertias() if not np.any(np.isclose(J, pr.inertias, rtol=1e-9))]
-        if extra:
-            frames.append(pr.scenarios(extra).assign(grid="dense"))
-    table = pd.concat(frames, ignore_index=True)
+    table = verification_grid(pr, scenarios, dense) if grid is None else grid.reset_index(drop=True)
     dt = min(1e-3, pr.horizon / pr.intervals / 4)
     if sampling is not None:  # output on the samples (or a divisor of Ts)
         dt = sampling.output_step(dt)
-    jobs = [(scheme, pr.plant(r.J, r.scale), r.qr, pr.verify_horizon, dt, sampling) for r in table.itertuples()]
+    jobs = [(scheme, pr.plant(r.J, r.scale, r.fc_scale), r.qr, pr.verify_horizon, dt, sampling)
+            for r in table.itertuples()]
     if workers is None:
         workers = min(2, os.cpu_count() or 1)
     results = _simulate_all(jobs, workers)
@@ -197,8 +218,7 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
     for i, (r, res) in enumerate(zip(table.itertuples(), results)):
         if isinstance(res, str):
             rows.append({**{k: np.nan for k in _NUMBERS}, "at_rest": False, "stuck": False, "limit_cycle": False,
-                         "diverged": False,
-                         "passed": False, "reason": f"simulation stopped: {res}"})
+                         "diverged": False, "margin": -1.0, "passed": False, "reason": f"simulation stopped: {res}"})
             continue
         m = res.metrics(band=spec.band * step, stuck_tol=spec.final_error).to_dict()
         m["settling_time"] = np.nan if m["settling_time"] is None else m["settling_time"]
@@ -227,17 +247,15 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
         if check_gap and nlp is not None and r.grid == "tuning" and m["cost_gap"] > spec.gap_tol:
             reasons.append(f"NLP cost {m['nlp_cost']:.4g} vs simulation {m['cost']:.4g} "
                            f"({100 * m['cost_gap']:.1f} % > {100 * spec.gap_tol:g} %)")
+        m["margin"] = spec_margin(m, pr)
         m["passed"] = not reasons
         m["reason"] = "; ".join(reasons)
         rows.append(m)
     mt = pd.DataFrame(rows)
     keep = ["settling_time", "overshoot", "final_error", "max_torque", "ise", "itae", "at_rest", "stuck",
-            "limit_cycle", "diverged", "cost", "nlp_cost", "cost_gap", "q_gap", "passed", "reason"]
+            "limit_cycle", "diverged", "cost", "nlp_cost", "cost_gap", "q_gap", "margin", "passed", "reason"]
     table = pd.concat([table, mt[keep]], axis=1)
-    failures = [
-        f"{r.grid} J={r.J:.4g}{'' if r.scale == 1 else f' friction x{r.scale:g}'} step {r.qr:+g}: {r.reason}"
-        for r in table.itertuples() if not r.passed
-    ]
+    failures = [f"{describe_row(r)}: {r.reason}" for r in table.itertuples() if not r.passed]
     results = [None if isinstance(res, str) else res for res in results]
     notes = []
     if sampling is not None:
@@ -247,6 +265,31 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
                         results=results, label=label, sampling=sampling, realisability=notes)
 
 
+def describe_row(r) -> str:
+    """``tuning J=0.013 friction x0.8 step -1``: one scenario row, for messages."""
+    fs, fc = float(r.scale), float(getattr(r, "fc_scale", r.scale))
+    fr = "" if fs == fc == 1.0 else (f" friction x{fs:g}" if fs == fc else f" friction Fs x{fs:g} Fc x{fc:g}")
+    return f"{r.grid} J={r.J:.4g}{fr} step {r.qr:+g}"
+
+
+def spec_margin(m: dict, problem: TuneProblem) -> float:
+    """The smallest relative spec margin of one verified scenario (< 0: a violation).
+
+    ``min((settle - t_s)/settle, (final_error - |e|)/final_error, (tau_max (1 + tau_tol) -
+    max|tau|)/tau_max, overshoot margin)``; -1 for a diverged run, a limit cycle or a run
+    that never settles (no finite measure of how far it is).
+    """
+    sp = problem.spec
+    if m["diverged"] or m["limit_cycle"] or not np.isfinite(m["settling_time"]):
+        return -1.0
+    out = [(sp.settle - m["settling_time"]) / sp.settle,
+           (sp.final_error - abs(m["final_error"])) / sp.final_error,
+           (problem.tau_max * (1 + sp.tau_tol) - m["max_torque"]) / problem.tau_max]
+    if sp.overshoot is not None:
+        out.append((sp.overshoot - m["overshoot"]) / max(sp.overshoot, 1e-12))
+    return float(min(out))
+
+
 def side_by_side(continuous: Verification, sampled: Verification) -> pd.DataFrame:
     """Continuous and sampled verification of the same gains, one row per scenario.
 
@@ -254,7 +297,7 @@ def side_by_side(continuous: Verification, sampled: Verification) -> pd.DataFram
     time, final error, max |tau|, limit cycle, cost and verdict (suffixes ``_cont`` and
     ``_sampled``).
     """
-    key = ["grid", "J", "scale", "qr"]
+    key = ["grid", "J", "scale", "fc_scale", "qr"]
     cols = ["settling_time", "final_error", "max_torque", "limit_cycle", "cost", "passed"]
     a = continuous.table[key + cols]
     b = sampled.table[key + cols]

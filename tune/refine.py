@@ -1,0 +1,308 @@
+"""Verification in the loop: solve, verify exactly, act on what failed, solve again.
+
+The NLP sees a smoothed model on its nodes; the verification sees exact stick-slip on a
+dense grid, in continuous time and in the drive's sampled loop. When verification fails,
+:class:`Tuner` turns every failure into a change of the NLP, by the measured excess:
+
+=====================  ===================================================================
+failure                what the next solve gets
+=====================  ===================================================================
+``|tau|`` above limit  the NLP's torque limit ``lambda`` lowered by the excess ratio
+settles late           the NLP's settling time ``T`` shortened by the excess ratio
+never settles          ``T`` shortened by 10 %
+final error / stuck    the final-error band of the NLP narrowed by the excess ratio
+limit cycle            the design-rule margin raised by 1.5x
+diverges               the design-rule margin raised, and for a drive the pole bound (``|pole|
+                       Ts``) lowered by 20 %
+NLP prediction gap     50 % more shooting intervals (at most 150)
+=====================  ===================================================================
+
+and the failing scenarios (its inertia, friction level and direction; the worst four) join
+the NLP's scenarios. Each round is recorded as a :class:`Round`. The frontier problems of
+:mod:`frictune.tune.frontier` use the same machinery with the settling time or the torque
+limit free.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import Callable
+
+import numpy as np
+import pandas as pd
+
+from .nlp import NLPSolution, RobustNLP, Targets
+from .problem import TuneProblem
+from .search import interval_search
+from .verify import Verification, describe_row, verify
+
+__all__ = ["Round", "Tuner", "MAX_EXCESS"]
+
+#: Largest verified torque excess (|tau| / tau_max) answered by lowering the NLP's limit:
+#: beyond it the peaks are not the NLP's node spacing or the hold but, e.g., quantisation
+#: chatter of a differenced coarse encoder, which a lower limit only trades for slowness.
+MAX_EXCESS = 1.15
+#: scenarios added to the NLP per round (the worst failing ones)
+_ADD_PER_ROUND = 4
+#: the largest number of shooting intervals a prediction gap may ask for
+_MAX_INTERVALS = 150
+
+
+@dataclass
+class Round:
+    """One refinement round: what verification found and what the next solve got.
+
+    Attributes
+    ----------
+    index : int
+        1 for the first re-solve.
+    failed : list of str
+        The failures that started it (scenario, loop and reason).
+    added : list of dict
+        Scenarios added to the NLP (``J``, ``scale``, ``fc_scale``, ``qr``, ``loop``).
+    tightened : dict
+        Quantity -> ``{"from": ..., "to": ..., "why": ...}``.
+    gains : dict
+        The gains the round's solve found.
+    seconds : float
+        Wall time of the round (solve and verification).
+    """
+
+    index: int
+    failed: list
+    added: list
+    tightened: dict
+    gains: dict = field(default_factory=dict)
+    seconds: float = 0.0
+
+    def to_dict(self) -> dict:
+        return {"round": self.index, "failed": self.failed, "added": self.added, "tightened": self.tightened,
+                "gains": self.gains, "seconds": self.seconds}
+
+    def __str__(self) -> str:
+        what = [f"{k} {v['from']:.4g} -> {v['to']:.4g} ({v['why']})" for k, v in self.tightened.items()]
+        if self.added:
+            what.append("added " + ", ".join(f"J={a['J']:.4g} step {a['qr']:+g} ({a['loop']})" for a in self.added))
+        g = ", ".join(f"{k}={v:.4g}" for k, v in self.gains.items())
+        return (f"round {self.index}: {len(self.failed)} failure(s), first: {self.failed[0] if self.failed else '-'}; "
+                f"{'; '.join(what) or 'nothing to change'} -> {g} ({self.seconds:.2f} s)")
+
+
+def _key(r) -> tuple:
+    return tuple(round(float(getattr(r, c)), 12) for c in ("J", "scale", "fc_scale", "qr"))
+
+
+class Tuner:
+    """A tuning task with its current NLP, knobs and solution (the loop's state).
+
+    Parameters
+    ----------
+    problem : TuneProblem
+        The task (resolved).
+    sampling : Sampling or None
+        The drive's implementation; verification then also runs the sampled loop.
+    workers : int, optional
+        Workers of the verification simulations.
+    hessian : str
+        IPOPT's Hessian (see :class:`RobustNLP`).
+    progress : callable, optional
+        One-line progress messages.
+    dense : bool
+        Verify on the dense grid.
+    search : bool
+        Search between the grid points once the grid passes.
+    """
+
+    def __init__(self, problem: TuneProblem, sampling=None, workers: int | None = None, hessian: str = "exact",
+                 progress: Callable[[str], None] | None = None, dense: bool = True, search: bool = True):
+        self.problem = problem.resolve()
+        self.sampling = sampling
+        self.workers = workers
+        self.hessian = hessian
+        self.say = progress or (lambda msg: None)
+        self.dense = dense
+        self.search_enabled = search
+        self.extra: list[dict] = []
+        self.nlp: RobustNLP | None = None
+        self.targets: Targets | None = None
+        self.seconds = {"tune": 0.0, "verify": 0.0, "verify_sampled": 0.0, "search": 0.0}
+
+    # ------------------------------------------------------------------ solving
+    def scenarios(self) -> pd.DataFrame:
+        """The NLP's scenarios: the problem's and the ones verification added."""
+        base = self.problem.scenarios()
+        if not self.extra:
+            return base
+        add = pd.DataFrame([{k: a[k] for k in ("J", "scale", "fc_scale", "qr")} for a in self.extra])
+        return pd.concat([base, add], ignore_index=True)
+
+    def build(self) -> RobustNLP:
+        self.nlp = RobustNLP(self.problem, scenarios=self.scenarios(), hessian=self.hessian)
+        if self.targets is None:
+            self.targets = self.nlp.default_targets()
+        return self.nlp
+
+    def solve(self, start: dict | None = None, targets: Targets | None = None, rebuild: bool = False) -> NLPSolution:
+        """Solve the NLP for ``targets`` (default: the current ones): from ``start`` with a
+        new NLP when asked or when none exists, else from the last solution."""
+        if targets is not None:
+            self.targets = targets
+        t0 = time.perf_counter()
+        if self.nlp is None or rebuild:
+            self.build()
+        if not getattr(self.nlp, "_state", None):
+            sol = self.nlp.solve(start=start, targets=self.targets, progress=self.say)
+        else:
+            sol = self.nlp.resolve(self.targets, progress=self.say)
+        self.seconds["tune"] += time.perf_counter() - t0
+        self.solution = sol
+        return sol
+
+    # ------------------------------------------------------------------ checking
+    def verify(self, gains: dict, nlp: NLPSolution | None = None, problem: TuneProblem | None = None,
+               label: str = "tuned gains") -> list[Verification]:
+        """Exact verification of ``gains`` in every loop (continuous, and sampled for a drive)."""
+        pr = problem or self.problem
+        scen = self.scenarios() if nlp is not None else None
+        out = []
+        for loop, sampling in (("verify", None), ("verify_sampled", self.sampling)):
+            if loop == "verify_sampled" and sampling is None:
+                continue
+            what = "continuous loop" if sampling is None else f"sampled loop ({sampling.describe()})"
+            self.say(f"verifying {label} by exact simulation, {what}, {pr.verify_horizon:g} s horizon")
+            t0 = time.perf_counter()
+            out.append(verify(pr, gains, nlp, dense=self.dense, workers=self.workers, label=label,
+                              check_gap=sampling is None, sampling=sampling, scenarios=scen))
+            self.seconds[loop] += time.perf_counter() - t0
+        return out
+
+    def search(self, gains: dict, vers: list[Verification], problem: TuneProblem | None = None) -> list[Verification]:
+        """The interval search in every loop; the verifications of the points it simulated."""
+        if not self.search_enabled:
+            return []
+        pr = problem or self.problem
+        out = []
+        t0 = time.perf_counter()
+        for v in vers:
+            self.say(f"searching the inertia interval between the grid points ({v.loop} loop)")
+            s = interval_search(pr, gains, v, sampling=v.sampling, workers=self.workers)
+            if s is not None:
+                out.append(s)
+        self.seconds["search"] += time.perf_counter() - t0
+        return out
+
+    # ------------------------------------------------------------------ acting
+    def act(self, vers: list[Verification], index: int, ignore: tuple = ()) -> Round | None:
+        """Turn the failures of ``vers`` into the next solve's changes (see the module
+        docstring); None when nothing can be changed. ``ignore``: failure kinds left alone
+        (a frontier's own quantity)."""
+        pr, tg = self.problem, self.targets
+        sp = pr.spec
+        rows = []
+        for v in vers:
+            t = v.table[~v.table.passed]
+            for r in t.itertuples():
+                rows.append((v.loop, r))
+        if not rows:
+            return None
+        failed = [f"{describe_row(r)} ({loop}): {r.reason}" for loop, r in rows]
+        tight, changes, rebuild = {}, {}, False
+        new = replace(tg)
+
+        def kind(r) -> set:
+            k = set()
+            if r.diverged:
+                k.add("diverged")
+            if r.limit_cycle:
+                k.add("limit_cycle")
+            if not r.diverged and abs(r.final_error) > sp.final_error:
+                k.add("final_error")
+            if not r.diverged and np.isnan(r.settling_time) and not r.stuck:
+                k.add("never_settles")
+            elif not np.isnan(r.settling_time) and r.settling_time > sp.settle:
+                k.add("settle")
+            if r.max_torque > pr.tau_max * (1 + sp.tau_tol):
+                k.add("torque")
+            if isinstance(r.reason, str) and "NLP cost" in r.reason:
+                k.add("gap")
+            if isinstance(r.reason, str) and r.reason.startswith("simulation stopped"):
+                k.add("stopped")
+            return k - set(ignore)
+
+        kinds = {}
+        for loop, r in rows:
+            for k in kind(r):
+                kinds.setdefault(k, []).append(r)
+        if "torque" in kinds:
+            x = max(r.max_torque for r in kinds["torque"]) / pr.tau_max
+            if x <= MAX_EXCESS:
+                new = replace(new, torque=tg.torque / x * 0.995)
+                tight["torque limit [tau_max]"] = {"from": tg.torque, "to": new.torque,
+                                                   "why": f"verified |tau| peaks at {x:.4g} tau_max"}
+            else:
+                self.say(f"verified |tau| peaks at {x:.4g} tau_max: more than lowering the NLP's limit should absorb "
+                         f"(> {MAX_EXCESS:g})")
+        if "settle" in kinds or "never_settles" in kinds:
+            t_v = max((r.settling_time for r in kinds.get("settle", [])), default=0.0)
+            ratio = sp.settle / t_v * 0.99 if t_v > 0 else 1.0
+            if "never_settles" in kinds:
+                ratio = min(ratio, 0.9)
+            T_new = max(tg.settle * ratio, 0.05 * pr.horizon)
+            if T_new < tg.settle:
+                new = replace(new, settle=T_new)
+                why = f"verified settling {t_v:.4g} s > {sp.settle:g} s" if t_v > 0 else "a scenario never settles"
+                tight["settling time in the NLP [s]"] = {"from": tg.settle, "to": T_new, "why": why}
+        if "final_error" in kinds:
+            e = max(abs(r.final_error) for r in kinds["final_error"])
+            x = e / sp.final_error
+            cur = tg.final_error if tg.final_error is not None else min(sp.final_error, tg.band)
+            fe = cur / x * 0.9
+            new = replace(new, final_error=fe)
+            tight["final-error band in the NLP [rad]"] = {"from": cur, "to": fe,
+                                                         "why": f"verified |final error| {e:.3g} rad > {sp.final_error:g}"}
+        if "limit_cycle" in kinds or "diverged" in kinds or "stopped" in kinds:
+            m = pr.rule_margin * 1.5
+            changes["rule_margin"] = m
+            tight["design-rule margin"] = {"from": pr.rule_margin, "to": m,
+                                           "why": "limit cycle" if "limit_cycle" in kinds else "divergence"}
+        if ("diverged" in kinds or "stopped" in kinds) and self.sampling is not None:
+            pl = pr.pole_limit * 0.8
+            changes["pole_limit"] = pl
+            tight["pole bound |pole| Ts"] = {"from": pr.pole_limit, "to": pl, "why": "divergence in the sampled loop"}
+        if "gap" in kinds and pr.intervals < _MAX_INTERVALS:
+            n = min(int(pr.intervals * 1.5), _MAX_INTERVALS)
+            changes["intervals"] = n
+            tight["shooting intervals"] = {"from": pr.intervals, "to": n, "why": "NLP prediction gap"}
+        # the failing scenarios join the NLP (the worst first), once each
+        have = {_key(r) for r in self.scenarios().itertuples()}
+        bad = sorted(((r.margin, loop, r) for loop, r in rows if kind(r)), key=lambda x: x[0])
+        added = []
+        for _, loop, r in bad:
+            k = _key(r)
+            if k in have or len(added) >= _ADD_PER_ROUND:
+                continue
+            have.add(k)
+            added.append({"J": float(r.J), "scale": float(r.scale), "fc_scale": float(r.fc_scale), "qr": float(r.qr),
+                          "loop": loop})
+        if not tight and not added:
+            return None
+        if changes:
+            self.problem = pr.with_(**changes)
+            rebuild = True
+        if added:
+            self.extra += added
+            rebuild = True
+        self.targets = new
+        self._rebuild = rebuild
+        return Round(index=index, failed=failed, added=added, tightened=tight)
+
+    def resolve_after(self, rnd: Round, gains: dict) -> NLPSolution:
+        """The solve a round asked for: a new NLP (more scenarios, other rules) from the
+        current gains, or the same NLP with new targets."""
+        t0 = time.perf_counter()
+        sol = self.solve(start=gains, rebuild=getattr(self, "_rebuild", False))
+        rnd.gains = dict(sol.gains)
+        rnd.seconds = time.perf_counter() - t0
+        return sol
