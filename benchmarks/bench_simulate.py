@@ -2,8 +2,10 @@
 
 Vectorised batch simulator on 1,000 and 10,000 scenarios (2 s horizon, 1 kHz: 2,000 steps
 each; inertias spread over [0.5, 2] x 0.026), both schemes; and the event-driven exact
-simulator on single runs (its steps are adaptive: reported per simulated 1 kHz sample so
-the figures compare). Target: >= 5 million scenario-steps/s for the batch simulator.
+simulator on single runs (its compiled engine; steps are adaptive: reported per simulated
+1 kHz sample so the figures compare). Target: >= 5 million scenario-steps/s for the batch
+simulator. The event-driven engines before/after, with compile and load costs:
+benchmarks/bench_exact.py.
 
 Run: python benchmarks/bench_simulate.py
 """
@@ -44,6 +46,7 @@ def main() -> None:
             rate = n * steps / el
             print(f"{'batch':12} {name:7} {n:9d} {el:9.3f} {rate / 1e6:9.2f} {rate / TARGET:8.2f}x")
         runs = 5
+        simulate(mk(), Plant(0.026, f), horizon=0.01)  # compile or load the engine before timing
         el = best_of(lambda: [simulate(mk(), Plant(0.026 * (0.5 + 1.5 * i / (runs - 1)), f), qr=1.0, horizon=horizon)
                               for i in range(runs)], repeat=1)
         rate = runs * steps / el
