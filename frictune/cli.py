@@ -31,6 +31,8 @@ COMMANDS = {
                "Robustness study of the gains in GAINS.json: Monte Carlo or grid over inertias, friction and steps."),
     "demo": ("frictune.cli_demo", "register",
              "Fit shipped measurements, tune both schemes over an inertia set, verify, write tables and plots."),
+    "export": ("frictune.cli_export", "register",
+               "Write the sampled controller that verification ran as self-contained C99 code."),
 }
 
 
