@@ -70,7 +70,27 @@ def app() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the CLI with ``argv`` and return the exit code (never raises)."""
+    """Run the CLI with ``argv`` and return the exit code (never raises).
+
+    Library warnings (numpy, scipy, ...) are not printed raw: each kind is said once, in
+    the tool's words, after the command (not after a bad-input error: its one line is the
+    answer).
+    """
+    from .notices import translated_warnings
+
+    with translated_warnings() as notes:
+        code = _run(argv)
+    if code != 2:
+        for line in notes:
+            click.echo(line, err=True)
+    return code
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def _run(argv: list[str] | None) -> int:
     try:
         rv = app.main(args=argv, prog_name="frictune", standalone_mode=False)
         return int(rv) if isinstance(rv, int) else 0
@@ -87,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
         click.echo("aborted", err=True)
         return 1
     except FrictuneError as exc:
-        click.echo(f"error: {exc}", err=True)
+        click.echo(f"error: {_one_line(exc)}", err=True)
         return exc.exit_code
     except KeyboardInterrupt:
         click.echo("interrupted", err=True)
@@ -95,7 +115,8 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # noqa: BLE001 - the contract is: no traceback
         if os.environ.get("FRICTUNE_DEBUG"):
             raise
-        click.echo(f"unexpected error: {type(exc).__name__}: {exc} (set FRICTUNE_DEBUG=1 for a traceback)", err=True)
+        click.echo(f"unexpected error: {type(exc).__name__}: {_one_line(exc)[:300]} (set FRICTUNE_DEBUG=1 for a "
+                   "traceback)", err=True)
         return 1
 
 

@@ -1,18 +1,32 @@
-"""Writing results safely: never half a file, never over the user's file unless asked."""
+"""Writing results safely: never half a file, never over the user's file unless asked.
+
+:class:`OutputPlan` is what the commands use: every output path is checked when the
+command starts (folder exists and is writable, not a folder itself, no clash with another
+output or an input, an existing file only with ``--force``, a figure format matplotlib can
+write), and at the end all outputs are written to temporary files beside their targets and
+then moved into place together, so a failure in any of them leaves none.
+"""
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterable
 
 import numpy as np
 
 from .errors import InputError
 
-__all__ = ["check_writable", "atomic_write", "write_text", "write_json", "to_jsonable"]
+__all__ = ["OutputPlan", "figure_formats", "check_writable", "atomic_write", "write_text", "write_json",
+           "to_jsonable", "read_json"]
+
+#: Largest JSON input read: friction and gains files are a few KiB; anything this big is
+#: the wrong file, and reading it would only fill the memory.
+MAX_JSON_BYTES = 64 * 2**20
 
 
 def check_writable(path: str | Path | None, force: bool = False) -> Path | None:
@@ -74,11 +88,282 @@ def write_json(path: str | Path, data: Any, force: bool = False) -> Path:
 def read_json(path: str | Path, what: str, hint: str) -> Any:
     """Load a JSON input file; one-line errors naming the file (``what``: e.g. "gains file")."""
     p = Path(path)
+    if p.is_dir():
+        raise InputError(f"{p}: is a folder, not a {what} ({hint})")
     if not p.is_file():
         raise InputError(f"{p}: {what} not found ({hint})")
     try:
-        return json.loads(p.read_text())
-    except json.JSONDecodeError as exc:
-        raise InputError(f"{p}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+        size = p.stat().st_size
+        if size > MAX_JSON_BYTES:
+            raise InputError(f"{p}: {size / 2**20:.0f} MiB is far too large for a {what} (a few KiB); is it the right file?")
+        text = p.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError:
         raise InputError(f"{p}: not a text (JSON) file") from None
+    except OSError as exc:
+        raise InputError(f"{p}: cannot read the {what} ({exc.strerror})") from None
+    if not text.strip():
+        raise InputError(f"{p}: the {what} is empty ({hint})")
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{p}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
+    except RecursionError:
+        raise InputError(f"{p}: not a {what}: its JSON is nested thousands of levels deep") from None
+
+
+# --------------------------------------------------------------------------- output plan
+def figure_formats() -> dict[str, str]:
+    """File suffixes matplotlib can write here (``{"png": "Portable Network Graphics", ...}``).
+
+    PGF is left out when its TeX engine is not installed (matplotlib would fail only at
+    the end, after the work).
+    """
+    from matplotlib import rcParams
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    fmts = dict(FigureCanvasBase.get_supported_filetypes())
+    if "pgf" in fmts and shutil.which(str(rcParams.get("pgf.texsystem", "xelatex"))) is None:
+        fmts.pop("pgf")
+    return fmts
+
+
+def _key(p: Path) -> str:
+    """One spelling per file (symlinks, '..' and case on case-insensitive systems resolved)."""
+    return os.path.normcase(os.path.realpath(p))
+
+
+@dataclass
+class _Output:
+    option: str
+    path: Path
+    existed: bool
+    store: bool
+    writer: Callable[[Path], None] | None = None
+
+
+class OutputPlan:
+    """Every output file of one command: checked before any work, written together at the end.
+
+    Parameters
+    ----------
+    force : bool
+        Existing files may be replaced (``--force``); without it they are refused up front.
+    inputs : iterable of path, optional
+        The command's input files: an output on one of them is refused even with ``force``.
+    folder : path, optional
+        All outputs go into this folder (``frictune demo --out DIR``); it is created at the
+        end, with the outputs in it, when it does not exist.
+    folder_option : str
+        The option that named ``folder`` (for messages).
+
+    Examples
+    --------
+    >>> plan = OutputPlan(force=False)                                  # doctest: +SKIP
+    >>> plan.add("--out", "fit.json", suffixes=(".json",))              # doctest: +SKIP
+    >>> plan.add("--plot", "fit.png", figure=True)                      # doctest: +SKIP
+    >>> ...  # the work                                                 # doctest: +SKIP
+    >>> plan.put_json("--out", fit.to_dict())                           # doctest: +SKIP
+    >>> plan.put("--plot", fit.plot)                                    # doctest: +SKIP
+    >>> plan.commit()                                                   # doctest: +SKIP
+    [PosixPath('fit.json'), PosixPath('fit.png')]
+    """
+
+    def __init__(self, force: bool = False, inputs: Iterable[str | Path | None] = (),
+                 folder: str | Path | None = None, folder_option: str = "--out") -> None:
+        self.force = bool(force)
+        self._outputs: dict[str, _Output] = {}
+        self._inputs: dict[str, str] = {}
+        for item in inputs:
+            if item is not None and str(item) and Path(str(item)).is_file():
+                self._inputs[_key(Path(str(item)))] = str(item)
+        self.folder = None if folder is None else Path(folder)
+        self.folder_option = folder_option
+        if self.folder is not None:
+            f = self.folder
+            if f.exists() and not f.is_dir():
+                raise InputError(f"{folder_option} {f}: exists and is not a folder; choose another {folder_option}")
+            self._probe(self._existing_ancestor(f), folder_option, f)
+
+    # ------------------------------------------------------------------ checks
+    @staticmethod
+    def _existing_ancestor(p: Path) -> Path:
+        p = p.absolute()
+        while not p.exists() and p != p.parent:
+            p = p.parent
+        return p
+
+    @staticmethod
+    def _probe(folder: Path, option: str, path: Path) -> None:
+        """Create and remove a file in ``folder``: the one test of writability that also
+        covers ACLs, read-only mounts and full disks."""
+        if not folder.is_dir():
+            raise InputError(f"{option} {path}: {folder} is a file, not a folder; choose another path")
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=".frictune-probe.", dir=folder)
+            os.close(fd)
+            os.unlink(tmp)
+        except OSError as exc:
+            raise InputError(f"{option} {path}: cannot write in the folder {folder} ({exc.strerror}); "
+                             "choose a writable folder") from None
+
+    def add(self, option: str, path: str | Path | None, *, suffixes: tuple[str, ...] | None = None,
+            figure: bool = False, store: bool = False, label: str | None = None) -> Path | None:
+        """Check one output path now (``None``: the option was not given).
+
+        Parameters
+        ----------
+        option : str
+            The option naming it (``"--out"``), for messages and :meth:`put`.
+        path : path or None
+            The file (relative to ``folder`` in folder mode).
+        suffixes : tuple of str, optional
+            Accepted suffixes (``(".json", ".csv")``).
+        figure : bool
+            A figure: the suffix must be a format matplotlib can write.
+        store : bool
+            Written by its owner as the work goes (the resumable results table of
+            ``verify``): checked like the others, but an existing file is the owner's to
+            judge (resume or refuse) and it is not written by :meth:`commit`.
+        label : str, optional
+            How messages name the output (default ``option``; the demo's files are keyed
+            by name and labelled ``--out``).
+
+        Returns
+        -------
+        Path or None
+        """
+        if path is None:
+            return None
+        key_option, option = option, label or option
+        if not str(path).strip():
+            raise InputError(f"{option}: the file name is empty")
+        p = Path(path) if self.folder is None else self.folder / path
+        if p.is_dir():
+            raise InputError(f"{option} {p}: is a folder; give a file name inside it (e.g. {p / ('result' + (suffixes[0] if suffixes else '.png' if figure else '.json'))})")
+        suffix = p.suffix.lower()
+        if suffixes is not None and suffix not in suffixes:
+            raise InputError(f"{option} {p}: use a {' or '.join(suffixes)} file name")
+        if figure:
+            fmts = figure_formats()
+            if not suffix:
+                raise InputError(f"{option} {p}: give the figure's format as the file suffix (.png, .pdf, .svg, ...)")
+            if suffix[1:] not in fmts:
+                tex = " (PGF needs a TeX installation)" if suffix == ".pgf" else ""
+                raise InputError(f"{option} {p}: '{suffix[1:]}' is not a figure format matplotlib can write here{tex}; "
+                                 f"use one of {', '.join(sorted(fmts))}")
+        parent = p.parent if str(p.parent) else Path(".")
+        if self.folder is None or self.folder.exists():
+            if not parent.exists():
+                raise InputError(f"{option} {p}: the folder {parent} does not exist; create it or choose another path")
+            self._probe(parent, option, p)
+        key = _key(p)
+        for other in self._outputs.values():
+            if _key(other.path) == key:
+                raise InputError(f"{option} {p} is also the {other.option} file; give each output its own file name")
+        if key in self._inputs:
+            raise InputError(f"{option} {p} is the input file {self._inputs[key]}; an input is never overwritten, "
+                             "choose another name")
+        existed = p.exists()
+        if existed and not store and not self.force:
+            raise InputError(f"{option} {p}: file exists; pass --force to overwrite it or choose another name")
+        self._outputs[key_option] = _Output(option, p, existed, store)
+        return p
+
+    def path(self, option: str) -> Path | None:
+        """The checked path of ``option`` (None when not given)."""
+        o = self._outputs.get(option)
+        return None if o is None else o.path
+
+    def __contains__(self, option: str) -> bool:
+        return option in self._outputs
+
+    # ------------------------------------------------------------------ writing
+    def put(self, option: str, writer: Callable[[Path], Any]) -> None:
+        """Register ``writer(tmp_path)`` that writes the output of ``option`` (run by :meth:`commit`;
+        nothing happens when the option was not given)."""
+        o = self._outputs.get(option)
+        if o is None:
+            return
+        if o.store:
+            raise ValueError(f"{option} is a store written by its owner, not by the plan")
+        o.writer = writer
+
+    def put_text(self, option: str, text: str) -> None:
+        self.put(option, lambda t: t.write_text(text))
+
+    def put_json(self, option: str, data: Any) -> None:
+        text = json.dumps(to_jsonable(data), indent=2) + "\n"
+        self.put_text(option, text)
+
+    def commit(self) -> list[Path]:
+        """Write every registered output to a temporary file, then move them all into place.
+
+        Returns
+        -------
+        list of Path
+            The files written, in the order they were added.
+
+        Raises
+        ------
+        InputError
+            A file appeared meanwhile (without ``--force``) or one could not be written; no
+            output is left then (files that existed before stay as they were unless the
+            move of all outputs had already begun).
+        """
+        todo = [o for o in self._outputs.values() if o.writer is not None]
+        if not todo:
+            return []
+        staging = None
+        new_folder = self.folder is not None and not self.folder.exists()
+        if new_folder:
+            staging = Path(tempfile.mkdtemp(prefix=f".{self.folder.name}.", dir=self._existing_ancestor(self.folder)))
+        temps: list[tuple[_Output, Path]] = []
+        try:
+            for o in todo:
+                if staging is not None:
+                    tmp = staging / o.path.name
+                else:
+                    fd, name = tempfile.mkstemp(prefix=f".{o.path.name}.", suffix=o.path.suffix, dir=o.path.parent)
+                    os.close(fd)
+                    tmp = Path(name)
+                temps.append((o, tmp))
+                o.writer(tmp)
+                if not tmp.exists():
+                    raise RuntimeError(f"the writer of {o.option} {o.path} produced no file")
+                _normal_mode(tmp)
+            for o in todo:
+                if o.path.exists() and not o.existed and not self.force:
+                    raise InputError(f"{o.option} {o.path}: the file appeared while this command ran; nothing was "
+                                     "written (pass --force to overwrite it)")
+            moved: list[_Output] = []
+            try:
+                if staging is not None:
+                    _normal_mode(staging, folder=True)
+                    self.folder.parent.mkdir(parents=True, exist_ok=True)
+                    os.rename(staging, self.folder)
+                    staging = None
+                    moved = list(todo)
+                else:
+                    for o, tmp in temps:
+                        os.replace(tmp, o.path)
+                        moved.append(o)
+            except OSError as exc:
+                for o in moved:
+                    if not o.existed:
+                        o.path.unlink(missing_ok=True)
+                raise InputError(f"could not move the outputs into place ({exc.strerror}: {exc.filename}); "
+                                 "no new output was left") from None
+        finally:
+            for _, tmp in temps:
+                if staging is None and tmp.exists() and tmp.name.startswith("."):
+                    tmp.unlink()
+            if staging is not None:
+                shutil.rmtree(staging, ignore_errors=True)
+        return [o.path for o in todo]
+
+
+def _normal_mode(p: Path, folder: bool = False) -> None:
+    """mkstemp makes 0600 (mkdtemp 0700); a result is an ordinary file (folder)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(p, (0o777 if folder else 0o666) & ~umask)
