@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError
+from .validate import describe, number, real
 
 __all__ = [
     "StribeckSide",
@@ -118,17 +119,7 @@ def check_number(label: str, value: Any, *, positive: bool = False, nonnegative:
     """
     if value is None or _is_symbolic(value):
         return value
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"{label}={value!r} is not a number") from None
-    if not np.all(np.isfinite(arr)):
-        raise InputError(f"{label}={value!r} must be finite (got NaN or inf)")
-    if positive and not np.all(arr > 0):
-        raise InputError(f"{label}={value!r} must be > 0")
-    if nonnegative and not np.all(arr >= 0):
-        raise InputError(f"{label}={value!r} must be >= 0")
-    return float(arr) if arr.ndim == 0 else arr
+    return number(label, value, positive=positive, nonnegative=nonnegative)
 
 
 def _check_number(name: str, value: Any, *, positive: bool = False, where: str = "") -> Any:
@@ -206,14 +197,22 @@ def _side(d: Any, where: str) -> StribeckSide:
     if isinstance(d, StribeckSide):
         return d
     if not isinstance(d, dict):
-        raise InputError(f"friction '{where}' must be an object with keys {', '.join(SIDE_KEYS)}")
+        raise InputError(f"{where}: {describe(d)} is not an object; give {{\"Fs\": ..., \"Fc\": ..., \"vs\": ...}} "
+                         "(beta and B optional)")
     missing = [k for k in ("Fs", "Fc", "vs") if k not in d]
     if missing:
-        raise InputError(f"friction '{where}' lacks {', '.join(missing)} (needs Fs, Fc, vs; beta and B optional)")
+        raise InputError(f"{where} lacks {', '.join(missing)} (needs Fs, Fc, vs; beta and B optional)")
+    unknown = [k for k in d if k not in SIDE_KEYS]
+    if unknown:
+        raise InputError(f"{where}: unknown key '{unknown[0]}' (the keys of a side are {', '.join(SIDE_KEYS)})")
     obj = StribeckSide.__new__(StribeckSide)
     object.__setattr__(obj, "_where", f"{where}.")
     for k in SIDE_KEYS:
-        object.__setattr__(obj, k, d.get(k, 1.0 if k == "beta" else 0.0))
+        # strict: a JSON true, "0.5" or [0.5] is refused here, not coerced by numpy later;
+        # beta <= 10: beyond it the curve is a step and (s/vs)^beta overflows
+        val = real(d.get(k, 1.0 if k == "beta" else 0.0), f"{where}.{k}", positive=k in ("vs", "beta"),
+                   nonnegative=k in ("Fs", "Fc", "B"), hi=10.0 if k == "beta" else None, unit=UNITS[k])
+        object.__setattr__(obj, k, val)
     obj.__post_init__()
     return obj
 
@@ -373,13 +372,16 @@ class Friction:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "Friction":
+        """A model from its JSON document; every number is checked strictly (a one-line
+        :class:`InputError` naming the key path, e.g. ``positive.Fs``)."""
         if not isinstance(d, dict):
-            raise InputError("friction JSON must be an object with 'positive' and 'negative'")
+            raise InputError(f"friction JSON must be an object with 'positive' and 'negative', not {describe(d)}")
         for key in ("positive", "negative"):
             if key not in d:
                 raise InputError(f"friction JSON lacks '{key}' (needs positive, negative and optional offset)")
         meta = {k: v for k, v in d.items() if k not in ("positive", "negative", "offset")}
-        return cls(d["positive"], d["negative"], d.get("offset", 0.0), meta)
+        offset = real(d.get("offset", 0.0), "offset", unit="N m")
+        return cls(_side(d["positive"], "positive"), _side(d["negative"], "negative"), offset, meta)
 
     def to_json(self, path: str | Path | None = None, indent: int = 2) -> str:
         """Serialise to a JSON string; also write it to ``path`` when given."""

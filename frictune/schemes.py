@@ -34,6 +34,7 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 
 from .errors import InputError
+from .validate import MAX_SET_SIZE, describe, real
 from .friction import TABLE1_B_OBSERVER, TABLE1_J, Friction, _is_symbolic, _ops, check_number, smooth_abs
 
 __all__ = ["Plant", "Indri", "Mallon", "Scheme", "make_scheme", "parse_gains", "SCHEMES", "DEFAULT_GAINS", "table1_plant", "load_gains"]
@@ -467,9 +468,10 @@ def parse_gains(text: str | None, scheme: str) -> dict[str, float]:
         if k not in names:
             raise InputError(f"--gains: '{k}' is not a gain of the {scheme} scheme (use {', '.join(names)})")
         try:
-            gains[k] = float(val)
+            x = float(val)
         except ValueError:
             raise InputError(f"--gains: {k}={val!r} is not a number") from None
+        gains[k] = real(x, f"--gains {k}", positive=True)
     return gains
 
 
@@ -508,21 +510,70 @@ def load_gains(spec: "str | dict") -> tuple[Scheme, dict]:
     else:
         doc = read_json(spec, "gains file", f"write one with 'frictune tune --out {spec}'")
     name = str(spec) if not isinstance(spec, dict) else "gains"
-    if not isinstance(doc, dict) or "scheme" not in doc or "gains" not in doc:
-        raise InputError(f"{name}: a gains file needs 'scheme' and 'gains' (as written by 'frictune tune')")
-    scheme = doc["scheme"]
-    if scheme not in SCHEMES:
-        raise InputError(f"{name}: unknown scheme '{scheme}' (use one of {', '.join(SCHEMES)})")
-    gains = doc["gains"]
-    missing = [k for k in SCHEMES[scheme].gain_names if k not in gains]
-    if missing:
-        raise InputError(f"{name}: gains lack {', '.join(missing)} for the {scheme} scheme")
-    model = {k: doc.get(k) for k in ("Jhat", "bhat", "r", "standstill")}
+    doc, gain_values, model = _checked_gains_doc(doc, name)
     try:
-        sch = make_scheme(scheme, {k: float(gains[k]) for k in SCHEMES[scheme].gain_names}, **model)
+        sch = make_scheme(doc["scheme"], gain_values, **model)
     except (TypeError, ValueError) as exc:
         raise InputError(f"{name}: {exc}") from None
     return sch, doc
+
+
+def _checked_gains_doc(doc: Any, name: str) -> tuple[dict, dict, dict]:
+    """Validate a GAINS.json document strictly (key paths in the messages).
+
+    Returns the document with its ``task`` numbers as floats, the gains and the model
+    parameters; ``friction`` is checked as a friction JSON.
+    """
+    if not isinstance(doc, dict) or "scheme" not in doc or "gains" not in doc:
+        raise InputError(f"{name}: a gains file needs 'scheme' and 'gains' (as written by 'frictune tune')")
+    scheme = doc["scheme"]
+    if not isinstance(scheme, str) or scheme not in SCHEMES:
+        raise InputError(f"{name}: scheme: {describe(scheme)} is not a scheme (use one of {', '.join(SCHEMES)})")
+    gains = doc["gains"]
+    names = SCHEMES[scheme].gain_names
+    if not isinstance(gains, dict):
+        raise InputError(f"{name}: gains: {describe(gains)} is not an object of gains {', '.join(names)}")
+    missing = [k for k in names if k not in gains]
+    if missing:
+        raise InputError(f"{name}: gains lack {', '.join(missing)} for the {scheme} scheme")
+    unknown = [k for k in gains if k not in names]
+    if unknown:
+        raise InputError(f"{name}: gains.{unknown[0]} is not a gain of the {scheme} scheme (its gains: {', '.join(names)})")
+    values = {k: real(gains[k], f"{name}: gains.{k}", positive=True) for k in names}
+    model = {k: doc.get(k) for k in ("Jhat", "bhat", "r", "standstill")}
+    for k, pos in (("Jhat", True), ("bhat", False), ("r", False)):
+        if model[k] is not None:
+            model[k] = real(model[k], f"{name}: {k}", positive=pos, nonnegative=not pos)
+    doc = dict(doc)
+    task = doc.get("task")
+    if task is not None:
+        if not isinstance(task, dict):
+            raise InputError(f"{name}: task: {describe(task)} is not an object")
+        task = dict(task)
+        for k in ("step", "horizon", "verify_horizon", "tau_max", "J", "Jhat"):
+            if task.get(k) is not None:
+                task[k] = real(task[k], f"{name}: task.{k}", positive=k != "step")
+        if task.get("step") == 0.0:
+            raise InputError(f"{name}: task.step: 0 is not a step; give a non-zero size in rad")
+        if task.get("inertias") is not None:
+            inertias = task["inertias"]
+            if not isinstance(inertias, list) or not inertias or len(inertias) > MAX_SET_SIZE:
+                raise InputError(f"{name}: task.inertias: {describe(inertias)} is not a list of 1 to "
+                                 f"{MAX_SET_SIZE} inertias")
+            task["inertias"] = [real(x, f"{name}: task.inertias[{i}]", positive=True) for i, x in enumerate(inertias)]
+        sampling = task.get("sampling")
+        if sampling is not None:
+            if not isinstance(sampling, dict) or "Ts" not in sampling:
+                raise InputError(f"{name}: task.sampling: {describe(sampling)} is not an object with Ts")
+            task["sampling"] = dict(sampling, Ts=real(sampling["Ts"], f"{name}: task.sampling.Ts", positive=True,
+                                                      unit="s"))
+        doc["task"] = task
+    if doc.get("friction") is not None:
+        try:
+            Friction.from_dict(doc["friction"])
+        except InputError as exc:
+            raise InputError(f"{name}: friction: {exc}") from None
+    return doc, values, model
 
 
 @dataclass(frozen=True)
