@@ -102,18 +102,15 @@ def _side_branch(v, sign, S, at):
 
 @_inline
 def _compensation(W, K, q, c, sigma):
-    """``scale g_d(|w|) s(w)``; ``sigma`` = +-1 holds the switch, 0 takes ``sgn(w)``."""
+    """``scale g_d(|w|) sgn(w) min(1, |w|/band)`` (band 0: no ramp); ``sigma`` = +-1 holds
+    the sign (and side), 0 takes ``sgn(w)``."""
     if K[_HAS] == 0.0:
         return 0.0
     w = _affine(W, q, 0.0, c)
-    if K[_BAND] > 0.0:
-        s = np.sign(w)
-        blend = min(abs(w) / K[_BAND], 1.0)
-    else:
-        s = sigma if sigma != 0.0 else np.sign(w)
-        blend = 1.0
+    s = sigma if sigma != 0.0 else np.sign(w)
     if s == 0.0:
         return 0.0
+    blend = min(abs(w) / K[_BAND], 1.0) if K[_BAND] > 0.0 else 1.0  # the standstill band's ramp
     # g_d(|w|) sgn: a sliding branch of the model friction without its viscous part
     at = _KPOS if s > 0 else _KNEG
     return K[_SCALE] * sliding_branch(w, s, K[at], K[at + 1], K[at + 2], K[at + 3], 0.0) * blend

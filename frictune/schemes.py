@@ -424,8 +424,7 @@ class Mallon(Scheme):
 
     def compensation(self) -> Compensation:
         """``r g(|vhat|) s(vhat)`` of the model friction (call on :meth:`for_plant`'s result)."""
-        return Compensation(replace(self, r=0.0), self.model_friction, float(self.r),
-                            float(getattr(self, "standstill", 0.0)))
+        return Compensation(self.linear_part(), self.model_friction, float(self.r), float(self.standstill))
 
     def observer_gain_rule(self, friction: Friction | None = None, J: float | None = None) -> float:
         """Smallest ``L`` [1/s] with ``J L + b > max |g'|`` (derived stuck analysis, r = 1).

@@ -129,26 +129,10 @@ def test_zeno_switching_and_event_limit():
             simulate(sch, plant, qr=-1.0, horizon=5.0, max_events=50, engine=engine)
 
 
-@dataclass(frozen=True)
-class _Blended(Mallon):
-    """Mallon with a standstill band written here from its specification (issue 17):
-    ``r g(|vhat|) clip(vhat/w, -1, 1)``, continuous, so it never switches."""
-
-    standstill: float = 0.05
-
-    @property
-    def switches(self) -> bool:
-        return False
-
-    def torque(self, q, v, c, qr, eps=None, switch=None):
-        vh = self.vhat(q, c)
-        g = np.where(vh >= 0, self.model_friction.positive.curve(np.abs(vh)),
-                     self.model_friction.negative.curve(np.abs(vh)))
-        return self._uc(q, c, qr) + self.r * g * np.clip(vh / self.standstill, -1.0, 1.0)
-
-
 def test_standstill_blend_runs_compiled_without_switch_events():
-    sch, plant = _Blended(0.4, 0.02, 150.0), table1_plant()
+    """Mallon with a standstill band: the compiled blend r g(|vhat|) clip(vhat/w) (checked
+    against the scheme's own torque when the loop is built) runs without switch events."""
+    sch, plant = Mallon(0.4, 0.02, 150.0, standstill=0.05), table1_plant()
     loop = compile_loop(sch.for_plant(plant), plant, 1.0)
     assert not loop.switches
     for qr in (1.0, -1.0):
