@@ -5,7 +5,8 @@ from __future__ import annotations
 import click
 
 from frictune.errors import InputError
-from frictune.outputs import check_writable, write_json
+from frictune.outputs import OutputPlan
+from frictune.validate import option, real
 
 from .models import MODELS, ModelSpec
 from .timeseries import emps_record, read_timeseries
@@ -35,8 +36,10 @@ def _fixed(items: tuple[str, ...]) -> dict[str, float]:
     for it in items:
         name, _, val = it.partition("=")
         try:
-            out[name.strip()] = float(val)
-        except ValueError:
+            out[name.strip()] = real(float(val), f"--fix {name.strip()}")
+        except ValueError as exc:
+            if isinstance(exc, InputError):
+                raise
             raise InputError(f"--fix must be NAME=VALUE (e.g. J=95 or offset=0), got '{it}'") from None
     return out
 
@@ -104,10 +107,19 @@ def dynamic(data, out, time_col, position_col, torque_col, velocity_col, torque_
 
     from .dynamic import fit_dynamic
 
-    for p in (out, plot):
-        check_writable(p, force)
-    if out is not None and plot is not None and out == plot:
-        raise InputError("--out and --plot must be different files")
+    plan = OutputPlan(force, inputs=(*data, init, validate))
+    plan.add("--out", out, suffixes=(".json",))
+    plan.add("--plot", plot, figure=True)
+    # solver options checked before a solver sees them (0 is not "automatic", -5 not an IPOPT dump)
+    option("--max-iter", max_iter, lo=1, hi=100_000, integer_=True, what="IPOPT iterations")
+    option("--substeps", substeps, lo=1, hi=1000, integer_=True, what="RK4 steps per sample",
+           hint="leave it out to choose it from the stiffness")
+    option("--decimate", decimate, lo=1, hi=1_000_000, integer_=True, what="keep every n-th sample")
+    option("--J0", J0, positive=True, what="initial inertia")
+    option("--eps", eps, positive=True, what="smoothing width of sgn(v)")
+    option("--torque-scale", torque_scale, what="factor on the torque column")
+    if torque_scale == 0:
+        raise InputError("--torque-scale 0 would make the torque vanish; give the drive's factor (e.g. N/V)")
     spec = ModelSpec(kind=model, beta=_beta(beta), offset=symmetric if offset is None else offset, symmetric=symmetric)
     cols = {"time": time_col, "position": position_col, "torque": torque_col, "velocity": velocity_col}
     records = [_read(d, cols, torque_scale) for d in data]
@@ -131,14 +143,10 @@ def dynamic(data, out, time_col, position_col, torque_col, velocity_col, torque_
             f"{report['position']:.4g} %, velocity {report['velocity']:.4g} %, force {report['force']:.4g} % "
             f"(inverse model force {report['inverse_force']:.4g} %)"
         )
-    if plot is not None:
-        from frictune.outputs import atomic_write
-
-        atomic_write(plot, lambda tmp: fit.plot(tmp, validation=report), force)
-        click.echo(f"plot written to {plot}")
-    if out is not None:
-        write_json(out, result, force)
-        click.echo(f"parameters written to {out}")
+    plan.put("--plot", lambda tmp: fit.plot(tmp, validation=report))
+    plan.put_json("--out", result)
+    for p in plan.commit():
+        click.echo(f"{'plot' if p == plan.path('--plot') else 'parameters'} written to {p}")
     return 0
 
 

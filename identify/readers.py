@@ -35,6 +35,7 @@ import numpy as np
 import pandas as pd
 
 from frictune.errors import InputError
+from frictune.validate import MAX_MAGNITUDE, check_memory, format_bytes, real, real_array
 
 __all__ = [
     "StaticData",
@@ -43,6 +44,9 @@ __all__ = [
     "read_epos",
     "steady_plateaus",
     "read_emps",
+    "load_mat",
+    "mat_scalar",
+    "suspicious_units",
     "VELOCITY_UNITS",
     "TORQUE_UNITS",
 ]
@@ -243,11 +247,16 @@ def read_csv_table(path: str | Path, *, velocity_col: str | None = None, torque_
     p = Path(path)
     where = str(p)
     try:
+        # pandas holds a table of strings about 20 times the size of the text
+        check_memory(20 * p.stat().st_size, f"{where}: reading this {format_bytes(p.stat().st_size)} table",
+                     "give one row per steady-state point (a table of means), not the raw samples")
         text = p.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         raise InputError(f"{where}: file not found") from None
     except UnicodeDecodeError:
         raise InputError(f"{where}: not a text (UTF-8) CSV file") from None
+    except OSError as exc:
+        raise InputError(f"{where}: cannot read the file ({exc.strerror})") from None
     lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
     if not lines:
         raise InputError(f"{where}: the file is empty; it needs a header row and one row per steady-state point")
@@ -273,7 +282,7 @@ def read_csv_table(path: str | Path, *, velocity_col: str | None = None, torque_
     tu = torque_unit(torque_unit_ or _split_name(tcol)[1], f"{where}: column '{tcol}': ")
     cols = {}
     for col in (vcol, tcol):
-        raw = df[col].str.strip()
+        raw = df[col].fillna("").str.strip()  # a short row has no cell: an empty one
         num = pd.to_numeric(raw, errors="coerce")
         bad = np.flatnonzero(num.isna().to_numpy() & ~raw.str.lower().isin(["nan", "inf", "-inf", "+inf"]).to_numpy())
         if bad.size:
@@ -285,6 +294,10 @@ def read_csv_table(path: str | Path, *, velocity_col: str | None = None, torque_
         if nonfinite.size:
             raise InputError(f"{where}: column '{col}' data row {nonfinite[0] + 1} is {raw.iloc[nonfinite[0]]}; "
                              "remove or fix the rows with NaN or inf")
+        big = np.flatnonzero(np.abs(vals) > MAX_MAGNITUDE)
+        if big.size:
+            raise InputError(f"{where}: column '{col}' data row {big[0] + 1} is {raw.iloc[big[0]]}, beyond "
+                             f"{MAX_MAGNITUDE:g}: no steady-state speed or torque is that large; fix that row")
         cols[col] = vals
     fv = VELOCITY_UNITS[vu]
     ft = _torque_factor(tu, nominal_torque, f"{where}: ")
@@ -314,6 +327,8 @@ def _read_epos_file(path: Path) -> tuple[np.ndarray, np.ndarray, str, str]:
     unit_row = next((i for i, ln in enumerate(lines[:40]) if _epos_cell(ln).lower().startswith("ms;")), None)
     if unit_row is None:
         raise InputError(f"{where}: EPOS recorder file without the 'ms;<unit>;<unit>' row; is it a complete export?")
+    if unit_row == 0:
+        raise InputError(f"{where}: EPOS recorder file without the channel-name row above its unit row")
     names = [_epos_cell(c) for c in lines[unit_row - 1].split(";")]
     units = [_epos_cell(c) for c in lines[unit_row].split(";")]
     try:
@@ -329,8 +344,14 @@ def _read_epos_file(path: Path) -> tuple[np.ndarray, np.ndarray, str, str]:
         t = np.array([float(r[it]) for r in rows])
     except (ValueError, IndexError):
         bad = next(k for k, r in enumerate(rows) if not _floatable(r, (iv, it)))
-        raise InputError(f"{where}: line {unit_row + 2 + bad}: '{';'.join(rows[bad])}' is not a sample "
+        raise InputError(f"{where}: line {unit_row + 2 + bad}: '{';'.join(rows[bad])[:60]}' is not a sample "
                          "'time;velocity;torque'") from None
+    for name, x in (("velocity", v), ("torque", t)):
+        bad = np.flatnonzero(~np.isfinite(x) | (np.abs(x) > MAX_MAGNITUDE))
+        if bad.size:
+            raise InputError(f"{where}: line {unit_row + 2 + bad[0]}: {name} sample {x[bad[0]]:g} is "
+                             + ("NaN or inf" if not np.isfinite(x[bad[0]]) else f"beyond {MAX_MAGNITUDE:g}")
+                             + "; remove or fix that line")
     return v, t, units[iv], units[it]
 
 
@@ -428,6 +449,8 @@ def read_epos(paths: str | Path | Sequence[str | Path], *, nominal_torque: float
         fv, ft = VELOCITY_UNITS[vu], _torque_factor(tu, nominal_torque, f"{f}: ")
         sign = -1.0 if negate else 1.0
         m = _steady_mask(v, t)
+        if not m.any():
+            raise InputError(f"{f}: no steady samples (the run never settles at a constant speed); drop this file")
         if m.sum() < len(v):
             dropped.append(f"{f.name}: {len(v) - m.sum()}")
         v, t = sign * fv * v[m], sign * ft * t[m]
@@ -504,23 +527,101 @@ def read_emps(path: str | Path | None = None, *, cutoff_hz: float = 20.0, **kwar
     path : str or Path, optional
         ``DATA_EMPS.mat``; default: the copy shipped in ``frictune.data``.
     """
-    from scipy.io import loadmat
     from scipy.signal import butter, filtfilt
 
     if path is None:
         from frictune.data import path as shipped
 
         path = shipped("emps/DATA_EMPS.mat")
-    try:
-        d = loadmat(str(path))
-        t, q = d["t"].ravel(), d["qm"].ravel()
-        force = d["vir"].ravel() * float(np.ravel(d["gtau"])[0])
-    except (OSError, KeyError, ValueError) as exc:
-        raise InputError(f"{path}: not an EMPS record with t, qm, vir, gtau ({exc})") from None
+    d = load_mat(path, ("t", "qm", "vir", "gtau"), "an EMPS record")
+    t, q, vir = (real_array(d[k], f"{path}: variable '{k}'", min_size=2) for k in ("t", "qm", "vir"))
+    gtau = mat_scalar(d["gtau"], f"{path}: variable 'gtau' (drive gain, N/V)", positive=True)
+    if not (t.size == q.size == vir.size):
+        raise InputError(f"{path}: variables t, qm and vir have {t.size}, {q.size} and {vir.size} samples; they "
+                         "must be of one length")
+    if np.any(np.diff(t) <= 0):
+        raise InputError(f"{path}: variable 't' is not strictly increasing; sort the record")
+    if t.size < 16:  # the zero-phase 4th-order filter needs 3 x (order + 1) samples and more
+        raise InputError(f"{path}: only {t.size} samples; a record for plateaus needs many more")
+    force = vir * gtau
     dt = float(np.median(np.diff(t)))
+    if not 0 < 2 * cutoff_hz * dt < 1:
+        raise InputError(f"{path}: the filter cut-off {cutoff_hz:g} Hz must lie below the Nyquist frequency "
+                         f"{0.5 / dt:g} Hz of the record")
     b, a = butter(4, 2 * cutoff_hz * dt)
     v = np.gradient(filtfilt(b, a, q), dt)
     return steady_plateaus(t, v, force, source=str(path), units={"velocity": "m/s", "torque": "N"}, **kwargs)
+
+
+# --------------------------------------------------------------------------- plausibility
+#: Fastest plausible motor speed [rad/s] of a rotary axis: about 14,300 rpm. Positioning
+#: servo motors are rated at 3000-6000 rpm (314-628 rad/s) and reach 10,000 rpm at most;
+#: a "rad/s" column going beyond this is far more likely in rpm (1500 rpm = 157 rad/s).
+MAX_ROTARY_SPEED = 1500.0
+
+
+def suspicious_units(data: StaticData) -> list[str]:
+    """Why the velocity of a rotary axis labelled (or defaulted to) rad/s looks like rpm:
+    empty when it does not. The caller skips this when the user gave ``--velocity-unit``.
+
+    Two signs, each enough: speeds beyond :data:`MAX_ROTARY_SPEED`; or set-points that
+    are all whole numbers, at least four of them and up to 20 or more (a sweep typed in
+    rpm: 10, 20, 50, 100 ...), which measured means in rad/s never are. Speeds that are
+    merely rescaled by 60/(2 pi) are not detectable from the data (a friction curve
+    stretched along the speed axis is still a friction curve).
+    """
+    if data.units.get("velocity") != "rad/s" or data.n == 0:
+        return []
+    s = np.abs(data.velocity[data.velocity != 0])
+    if s.size == 0:
+        return []
+    fix = ("if they are rpm pass --velocity-unit rpm (factor 2 pi/60 = 0.105); if they really are rad/s pass "
+           "--velocity-unit rad/s")
+    vmax = float(s.max())
+    if vmax > MAX_ROTARY_SPEED:
+        return [f"{data.source}: speeds up to {vmax:.6g} under rad/s would be {vmax * 60 / (2 * math.pi):,.0f} rpm, "
+                f"beyond any servo motor: they look like rpm; {fix}"]
+    sp = np.unique(s)
+    if sp.size >= 4 and vmax >= 20 and np.all(np.abs(sp - np.round(sp)) <= 1e-9 * sp):
+        shown = ", ".join(f"{x:g}" for x in sp[:5]) + (" ..." if sp.size > 5 else "")
+        return [f"{data.source}: the speeds are whole-number set-points ({shown}) under rad/s, like a sweep typed in "
+                f"rpm; {fix}"]
+    return []
+
+
+# --------------------------------------------------------------------------- .mat files
+def load_mat(path: str | Path, needed: Sequence[str] = (), what: str = "a MATLAB record") -> dict:
+    """The variables of a MATLAB ``.mat`` file (``__header__`` and the like dropped).
+
+    Every failure is a one-line :class:`InputError`: not a .mat file (or a v7.3/HDF5 one,
+    which scipy cannot read), or a ``needed`` variable missing.
+    """
+    from scipy.io import loadmat
+
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"{p}: file not found")
+    try:
+        raw = loadmat(str(p))
+    except NotImplementedError:
+        raise InputError(f"{p}: a MATLAB v7.3 (HDF5) file; save it with -v7 (or older) to read it") from None
+    except Exception as exc:  # noqa: BLE001 - scipy raises many types for a damaged file
+        first = str(exc).strip().splitlines()[0][:80] if str(exc).strip() else type(exc).__name__
+        raise InputError(f"{p}: cannot read as a MATLAB .mat file ({first})") from None
+    data = {k: v for k, v in raw.items() if not k.startswith("__")}
+    missing = [k for k in needed if k not in data]
+    if missing:
+        have = ", ".join(list(data)[:12]) or "none"
+        raise InputError(f"{p}: not {what}: lacks the variable(s) {', '.join(missing)} (variables: {have})")
+    return data
+
+
+def mat_scalar(value, where: str, *, positive: bool = False) -> float:
+    """One real number stored as a MATLAB scalar (a 1 x 1 array): not text, empty, complex."""
+    arr = real_array(value, where)
+    if arr.size != 1:
+        raise InputError(f"{where}: {arr.size} values where one number is expected")
+    return real(float(arr[0]), where, positive=positive)
 
 
 # --------------------------------------------------------------------------- dispatch

@@ -341,6 +341,10 @@ class StaticFit:
         Parameter pairs with ``|corr| > 0.98``.
     warnings : list of str
         Identifiability problems (also printed).
+    implausible : list of str
+        Why the fit, although it exists, is implausible (a Stribeck velocity outside the
+        measured speeds); also the first entries of ``warnings``. ``identify static``
+        exits with 3 when it is not empty.
     friction : Friction
         The asymmetric model with fit statistics in ``meta`` (what ``--out`` writes).
     symmetric_friction : Friction
@@ -356,6 +360,7 @@ class StaticFit:
     solutions: dict[str, _Solution] = field(repr=False)
     friction: Friction = field(repr=False, default=None)
     symmetric_friction: Friction = field(repr=False, default=None)
+    implausible: list[str] = field(default_factory=list)
 
     # -- convenience
     @property
@@ -644,7 +649,136 @@ def _check(data: StaticData, spec: ModelSpec, symmetric_only: bool) -> np.ndarra
     if spec.offset and (npos == 0 or nneg == 0):
         raise InputError(f"{where}: an offset cannot be told from Coulomb friction with data in one direction only; "
                          "drop --offset or measure both directions")
+    _check_degenerate(data, spec, symmetric_only, k)
     return moving
+
+
+#: Two speeds within this ratio count as one set-point (see :func:`distinct_speeds`).
+SPEED_TOL = 0.01
+
+
+def distinct_speeds(speeds: np.ndarray, tol: float = SPEED_TOL) -> np.ndarray:
+    """The distinct set-points among speed magnitudes (the slowest speed of each group).
+
+    A group starts at the slowest speed not yet grouped and takes every speed up to
+    ``(1 + tol)`` times it. The means of repeated runs at one set-point differ by far less
+    than 1 %, while the speeds of a sweep step by 10 % or more (the screw-drive runs:
+    2 ... 200 rpm, at least 10 % apart; Table 1: 27 % steps), so 1 % separates "the same
+    speed again" from "another speed". A group's width is bounded (it is not a chain of
+    neighbours), so a dense cloud of raw samples never collapses into one "speed".
+    """
+    s = np.sort(np.abs(np.asarray(speeds, dtype=float)))
+    s = s[s > 0]
+    starts = []
+    i = 0
+    while i < s.size:
+        starts.append(s[i])
+        i = int(np.searchsorted(s, s[i] * (1.0 + tol), side="right"))
+    return np.array(starts)
+
+
+def _check_degenerate(data: StaticData, spec: ModelSpec, symmetric_only: bool, k: int) -> None:
+    """Refuse data from which the model cannot be determined (one-line :class:`InputError`).
+
+    * **no torque variation**: the same torque at every speed (to 1e-9 of its size) holds
+      no friction curve: friction changes sign with the direction and, within one, has a
+      shape to fit; it is most often the wrong column;
+    * **friction opposing the wrong way**: the median torque at positive speeds below the
+      median at negative speeds (whatever the offset), or, without ``--offset``, the
+      median of ``sgn(v) tau`` negative on a side: a fit would put friction at its bound
+      0 (the seed's sign convention flipped, suggest ``--flip-torque``; or a load larger
+      than friction on one side, suggest ``--offset``);
+    * **fewer distinct speeds than parameters per side**: a curve with ``k`` parameters
+      through fewer than ``k`` distinct speeds is not unique (repeating a speed only
+      averages its noise; 4 parameters through 2 speeds put Fc off by 2x), counted by
+      :func:`distinct_speeds`.
+    """
+    where = data.source or "data"
+    v, tau = data.velocity, data.torque
+    mov = v != 0
+    tm = tau[mov]
+    scale = float(np.max(np.abs(tm))) if tm.size else 0.0
+    if tm.size and float(np.ptp(tm)) <= 1e-9 * max(scale, 1e-300):
+        raise InputError(f"{where}: the torque is {tm[0]:.6g} at every speed: no friction curve to fit (friction "
+                         "changes with speed and direction); check --torque-col and the data")
+    pos, neg = v > 0, v < 0
+    flip = "pass --flip-torque if the torque is recorded with the opposite sign (the velocity's sign is right)"
+    if pos.any() and neg.any():
+        mp, mn = float(np.median(tau[pos])), float(np.median(tau[neg]))
+        if mp <= mn:
+            raise InputError(f"{where}: friction opposes the wrong way: the median torque at q'>0 ({mp:.4g}) is not "
+                             f"above the one at q'<0 ({mn:.4g}), so the fit would find friction 0; {flip}")
+        if not spec.offset:
+            for title, m, other in (("q'>0", mp, "q'<0"), ("q'<0", -mn, "q'>0")):
+                if m < 0:
+                    raise InputError(f"{where}: at {title} the torque has the sign opposite to friction (median "
+                                     f"{m:.4g} along the motion) while at {other} it does not: a constant load such "
+                                     "as gravity larger than the friction? pass --offset to fit it")
+    else:
+        m = float(np.median(np.sign(v[mov]) * tm)) if tm.size else 0.0
+        if m < 0:
+            raise InputError(f"{where}: friction opposes the wrong way: along the motion the median torque is "
+                             f"{m:.4g} < 0, so the fit would find friction 0; {flip}")
+    names = ", ".join(spec.side_names()).replace("dF", "Fs-Fc")
+    simpler = "use --model coulomb-viscous (2 parameters)" if spec.kind != "coulomb-viscous" else "measure more speeds"
+    sides = [("q'>0", pos), ("q'<0", neg)] if not symmetric_only else [("|q'|", mov)]
+    for title, mask in sides:
+        if not mask.any():
+            continue
+        d = distinct_speeds(v[mask])
+        if d.size < k:
+            shown = ", ".join(f"{x:.4g}" for x in d)
+            raise InputError(f"{where}: {title} has {d.size} distinct speed(s) ({shown} {data.units['velocity']}) for "
+                             f"the {k} parameters of a side ({names}): the curve through them is not unique; measure "
+                             f"at least {k} different speeds, or {simpler}")
+
+
+#: Fraction of the Stribeck rise Fs - Fc still present at the slowest measured speed below
+#: which Fs is an extrapolation (the rise is not seen in the data): 5 %, i.e. the slowest
+#: speed is 3 vs or more for beta = 1.
+RISE_SEEN = 0.05
+#: Fraction of the rise still present at the fastest measured speed above which the
+#: Coulomb level is an extrapolation: exp(-1) = 37 %, i.e. vs beyond the fastest speed.
+RISE_LEFT = math.exp(-1.0)
+
+
+def _plausibility(fit: "StaticFit", symmetric_only: bool) -> list[str]:
+    """Why the fitted model, although it exists, is implausible as a friction model of
+    the measured axis (empty when it is not): a Stribeck velocity outside the measured
+    speed range, decided from the fraction of the rise each end of the range sees.
+
+    * ``vs`` above the fastest speed (``exp(-(vmax/vs)^beta) > exp(-1)``): the decay to
+      Coulomb friction is not complete within the data, so ``Fc`` (the sliding friction a
+      controller compensates) is an extrapolation;
+    * the rise almost gone at the slowest speed (``exp(-(vmin/vs)^beta) < 5 %``): ``Fs``
+      (the breakaway torque) is an extrapolation below the data.
+
+    A side whose fit has no rise (``Fs = Fc``) is a Coulomb + viscous curve and is fine.
+    """
+    if fit.spec.kind != "stribeck":
+        return []
+    out = []
+    v = fit.data.velocity
+    unit = fit.units["vs"]
+    cols = ("symmetric",) if symmetric_only else ("positive", "negative")
+    for col in cols:
+        val = fit.columns[col].value
+        speeds = {"positive": v[v > 0], "negative": -v[v < 0], "symmetric": np.abs(v[v != 0])}[col]
+        rise = val["Fs"] - val["Fc"]
+        if speeds.size == 0 or rise <= 1e-6 * max(val["Fs"], 1e-300):
+            continue
+        vs, beta = val["vs"], val["beta"]
+        title = COLUMN_TITLES[col]
+        vmin, vmax = float(speeds.min()), float(speeds.max())
+        if math.exp(-((vmax / vs) ** beta)) > RISE_LEFT:
+            out.append(f"{title}: vs = {vs:.3g} {unit} is beyond the fastest measured speed {vmax:.3g} {unit}: the "
+                       "decay to Coulomb friction is not in the data, Fc is extrapolated; measure faster speeds, fix "
+                       "--beta or use --model coulomb-viscous")
+        elif math.exp(-((vmin / vs) ** beta)) < RISE_SEEN:
+            out.append(f"{title}: vs = {vs:.3g} {unit} is far below the slowest measured speed {vmin:.3g} {unit}: "
+                       f"less than {100 * RISE_SEEN:g} % of the Stribeck rise is left there, Fs is extrapolated; "
+                       "measure slower speeds or use --model coulomb-viscous")
+    return out
 
 
 def fit_static(data: StaticData, model: str = "stribeck", beta: float | None = 1.0, offset: bool = False,
@@ -710,7 +844,8 @@ def fit_static(data: StaticData, model: str = "stribeck", beta: float | None = 1
             offs[which] = {"value": 0.0, "stderr": None, "ci95": None}
     fit = StaticFit(d, spec, columns, offs, [], [], sols)
     fit.correlations = _correlations(sols, symmetric_only)
-    fit.warnings = _warnings(fit, symmetric_only, dropped)
+    fit.implausible = _plausibility(fit, symmetric_only)
+    fit.warnings = fit.implausible + _warnings(fit, symmetric_only, dropped)
     fit.friction = _friction(fit, sols["asymmetric"], symmetric_only)
     fit.symmetric_friction = sym_spec.friction(sols["symmetric"].theta, {"source": d.source})
     return fit

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import click
 
-from frictune.errors import InputError
-from frictune.outputs import atomic_write, check_writable, write_json
+from frictune.errors import InputError, VerificationError
+from frictune.outputs import OutputPlan
+from frictune.validate import option
 
 from .models import MODELS
-from .readers import TORQUE_UNITS, VELOCITY_UNITS, read_static
+from .readers import TORQUE_UNITS, VELOCITY_UNITS, read_static, suspicious_units
 from .static import fit_static
 
 
@@ -19,8 +20,8 @@ def _beta(value: str) -> float | None:
         b = float(value)
     except ValueError:
         raise InputError(f"--beta must be 'free' or a positive number, got '{value}'") from None
-    if not (b > 0 and b < float("inf")):
-        raise InputError(f"--beta must be 'free' or a positive number, got '{value}'")
+    if not (0 < b <= 10):  # beyond 10 the curve is a step and (v/vs)^beta overflows
+        raise InputError(f"--beta must be 'free' or a number in (0, 10], got '{value}'")
     return b
 
 
@@ -41,42 +42,56 @@ def _beta(value: str) -> float | None:
 @click.option("--nominal-torque", type=float, help="Nominal torque [N m] for torque in % (screw-drive data: 9.84e-3).")
 @click.option("--delimiter", help="CSV field separator (default: sniffed).")
 @click.option("--negate", is_flag=True, help="Flip the sign of velocity and torque (e.g. recorder sign conventions).")
+@click.option("--flip-torque", is_flag=True,
+              help="Flip the sign of the torque only (a drive that records it opposite to the velocity).")
 @click.option("--samples", type=click.Choice(["mean", "all"]), default="mean", show_default=True,
               help="Recorder runs: one mean point per run, or every steady sample.")
 @click.option("--force", is_flag=True, help="Overwrite existing output files.")
 @click.option("--quiet", "-q", is_flag=True, help="Do not print the table.")
 def static(data, out, csv_out, plot_out, model, beta_, offset, symmetric, velocity_col, torque_col, velocity_unit,
-           torque_unit, nominal_torque, delimiter, negate, samples, force, quiet) -> int:
+           torque_unit, nominal_torque, delimiter, negate, flip_torque, samples, force, quiet) -> int:
     """Fit asymmetric Stribeck friction to steady-state (velocity, torque) points.
 
     DATA is a CSV table (one row per steady speed), or EPOS recorder runs: a folder, a
     glob or several files, one constant speed each. Prints the Table 1 layout (per
     direction and symmetric, +- 95 % intervals) and writes the friction JSON that
     'frictune simulate' and 'tune' read.
+
+    Exit 2 when the data cannot determine the model (constant torque, friction opposing
+    the motion, fewer distinct speeds than parameters); exit 3 when the fit exists but is
+    implausible (a Stribeck velocity outside the measured speeds, speeds that look like
+    rpm under rad/s): the outputs are written and the reason is printed.
     """
-    outs = [p for p in (out, csv_out, plot_out) if p]
-    if len(set(outs)) < len(outs):
-        raise InputError("--out, --csv and --plot must be different files")
-    for p in outs:
-        check_writable(p, force)
+    plan = OutputPlan(force, inputs=data)
+    plan.add("--out", out, suffixes=(".json",))
+    plan.add("--csv", csv_out, suffixes=(".csv",))
+    plan.add("--plot", plot_out, figure=True)
+    option("--nominal-torque", nominal_torque, positive=True, what="N m")
     b = _beta(beta_)
     points = read_static(list(data), velocity_col=velocity_col, torque_col=torque_col, velocity_unit=velocity_unit,
                          torque_unit=torque_unit, nominal_torque=nominal_torque, delimiter=delimiter, negate=negate,
                          reduce=samples)
+    if flip_torque:
+        points.torque = -points.torque
+        points.notes.append("torque sign flipped (--flip-torque)")
     fit = fit_static(points, model=model, beta=b, offset=offset, symmetric_only=symmetric)
+    units = [] if velocity_unit else suspicious_units(points)
+    if units:  # kept with the model, like the fit's own warnings
+        fit.friction.meta["warnings"] = list(fit.friction.meta.get("warnings", [])) + units
+    implausible = list(fit.implausible) + units
     if not quiet:
         click.echo(str(fit))
         for note in points.notes:
             click.echo(f"note: {note}")
-    if out:
-        write_json(out, fit.to_dict(), force)
-    if csv_out:
-        atomic_write(csv_out, lambda tmp: fit.to_frame().to_csv(tmp, index=False), force)
-    if plot_out:
-        atomic_write(plot_out, lambda tmp: fit.plot(tmp), force)
+    plan.put_json("--out", fit.to_dict())
+    plan.put("--csv", lambda tmp: fit.to_frame().to_csv(tmp, index=False))
+    plan.put("--plot", lambda tmp: fit.plot(tmp))
+    written = plan.commit()
     if not quiet:
-        for p in outs:
+        for p in written:
             click.echo(f"wrote {p}")
+    if implausible:
+        raise VerificationError("the fit is implausible: " + "; ".join(implausible))
     return 0
 
 

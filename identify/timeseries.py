@@ -223,13 +223,17 @@ def check_record(rec: TimeSeries, n_params: int = 0, tol: float = SAMPLING_TOL) 
 # --------------------------------------------------------------------------- reading
 def _emps(data: dict, name: str) -> TimeSeries:
     """An EMPS benchmark file: force = gtau * vir (pulses are already inside ``vir``)."""
-    col = {k: np.asarray(data[k], dtype=float).ravel() for k in ("t", "qm", "qg", "vir")}
-    gtau = float(np.asarray(data["gtau"]).ravel()[0])
-    extra = np.asarray(data["pulses_N"], dtype=float).ravel() if "pulses_N" in data else None
+    from frictune.validate import real_array  # the boundary checks: real numbers, no text or complex
+
+    from .readers import mat_scalar
+
+    col = {k: real_array(data[k], f"{name}: variable '{k}'") for k in ("t", "qm", "qg", "vir")}
+    gtau = mat_scalar(data["gtau"], f"{name}: variable 'gtau' (drive gain, N/V)", positive=True)
+    extra = real_array(data["pulses_N"], f"{name}: variable 'pulses_N'") if "pulses_N" in data else None
     loop = PDLoop(
         qr=col["qg"],
-        kp=float(np.asarray(data["kp"]).ravel()[0]),
-        kv=float(np.asarray(data["kv"]).ravel()[0]),
+        kp=mat_scalar(data["kp"], f"{name}: variable 'kp'", positive=True),
+        kv=mat_scalar(data["kv"], f"{name}: variable 'kv'", positive=True),
         gain=gtau,
         extra=extra,
         limit=10.0,
@@ -270,10 +274,18 @@ def _column(data: dict, key: str, path: Path, what: str) -> np.ndarray:
         have = ", ".join(list(data)[:12])
         raise InputError(f"{path}: no column '{key}' for the {what} (columns: {have}); choose one with --{what}-col")
     val = np.asarray(data[key])
+    if np.iscomplexobj(val):  # never drop an imaginary part silently
+        raise InputError(f"{path}: column '{key}' ({what}) holds complex values; only real data are accepted")
     try:
         val = val.astype(float).ravel()
     except (TypeError, ValueError):
         raise InputError(f"{path}: column '{key}' ({what}) is not numeric") from None
+    from frictune.validate import MAX_MAGNITUDE
+
+    big = np.flatnonzero(np.isfinite(val) & (np.abs(val) > MAX_MAGNITUDE))
+    if big.size:
+        raise InputError(f"{path}: column '{key}' ({what}) row {big[0] + 1} is {val[big[0]]:g}, beyond "
+                         f"{MAX_MAGNITUDE:g}; fix the export")
     return val
 
 
