@@ -7,15 +7,15 @@ from pathlib import Path
 import click
 
 from .errors import InputError
-from .friction import TABLE1_J, load_friction
-from .outputs import atomic_write, check_writable, write_json
+from .friction import PRESETS, TABLE1_J, Friction, load_friction
+from .outputs import OutputPlan
 from .schemes import SCHEMES, Plant, load_gains, make_scheme, parse_gains
+from .validate import check_simulation, option, real
 
 
 def positive_float(name: str, value: float | None) -> float | None:
-    if value is not None and not (value == value and value > 0 and value != float("inf")):
-        raise InputError(f"--{name} must be a positive number, got {value}")
-    return value
+    """``--name`` is a positive finite number of sensible magnitude (or not given)."""
+    return option(f"--{name}", value, positive=True)
 
 
 def resolve_scheme(scheme: str | None, gains: str | None, jhat, bhat, r):
@@ -33,11 +33,24 @@ def resolve_scheme(scheme: str | None, gains: str | None, jhat, bhat, r):
     return make_scheme(scheme, parse_gains(gains, scheme), Jhat=jhat, bhat=bhat, r=r), {}
 
 
-def default_inertia(friction, doc: dict) -> float:
-    for src in (doc.get("task", {}), doc, friction.meta):
-        if isinstance(src, dict) and isinstance(src.get("J"), (int, float)):
-            return float(src["J"])
+def default_inertia(friction, doc: dict, where: str = "") -> float:
+    """The plant inertia when ``--inertia`` is not given: the gains file's ``task.J`` or
+    ``J``, else the friction file's ``J``, else the seed's 0.026 (checked like any number)."""
+    for src, key in ((doc.get("task") or {}, "task.J"), (doc, "J"), (friction.meta, "friction J")):
+        if isinstance(src, dict) and src.get("J") is not None:
+            return real(src["J"], f"{where}{key}", positive=True, unit="kg m^2")
     return TABLE1_J
+
+
+def resolve_friction(spec: str | None, doc: dict, gains: str | None):
+    """The plant's friction and where it came from: ``--friction``, else the friction stored
+    in the gains file (the model the gains were tuned for, as ``verify`` reads it), else
+    the seed's Table 1."""
+    if spec is not None:
+        return load_friction(spec), (f"preset {spec}" if spec in PRESETS else str(spec))
+    if isinstance(doc.get("friction"), dict):
+        return Friction.from_dict(doc["friction"]), f"stored in {gains} (the model it was tuned for)"
+    return load_friction("table1"), "preset table1 (default)"
 
 
 def sampling_options(fn):
@@ -61,6 +74,14 @@ def make_sampling(sample_time, encoder_counts, encoder_resolution, delay, veloci
     """A :class:`frictune.sampling.Sampling` from the CLI options, or None for continuous time."""
     from .sampling import Sampling
 
+    option("--sample-time", sample_time, positive=True, what="seconds")
+    option("--encoder-counts", encoder_counts, lo=2, hi=2**32, integer_=True, what="counts per revolution")
+    option("--encoder-resolution", encoder_resolution, positive=True, what="rad per count")
+    option("--velocity-filter", velocity_filter, positive=True, what="cut-off in Hz")
+    if sample_time is not None and velocity_filter is not None and velocity_filter >= 0.5 / sample_time:
+        raise InputError(f"--velocity-filter {velocity_filter:g} Hz is at or above the Nyquist frequency "
+                         f"{0.5 / sample_time:g} Hz of --sample-time {sample_time:g} s; give a lower cut-off")
+
     if sample_time is None:
         given = [n for n, v in (("--encoder-counts", encoder_counts), ("--encoder-resolution", encoder_resolution),
                                 ("--velocity-filter", velocity_filter)) if v is not None]
@@ -75,8 +96,9 @@ def register(app: click.Group) -> None:
     @click.option("--scheme", type=click.Choice(sorted(SCHEMES)), help="Control scheme.")
     @click.option("--gains", help="KEY=VAL,... (e.g. Kp=900,Kv=60,mu=50 or n1=0.4,n2=0.02,L=150) or a GAINS.json; "
                   "missing gains take the defaults (seed's for Mallon).")
-    @click.option("--friction", "friction_spec", default="table1", show_default=True,
-                  help="Friction JSON file or preset (table1, table1-symmetric).")
+    @click.option("--friction", "friction_spec", default=None,
+                  help="Friction JSON file or preset (table1, table1-symmetric)  [default: the one stored in "
+                  "GAINS.json, else table1]")
     @click.option("--inertia", type=float, help="Plant inertia J [kg m^2/rad]  [default: from the friction/gains file, else 0.026]")
     @click.option("--jhat", type=float, help="Controller's model inertia [kg m^2/rad]  [default: the plant's]")
     @click.option("--bhat", type=float, help="Mallon observer's viscous coefficient [N m s/rad]  [default: 0.0809]")
@@ -94,31 +116,38 @@ def register(app: click.Group) -> None:
     def simulate_cmd(scheme, gains, friction_spec, inertia, jhat, bhat, r, step, horizon, dt, simulator, band,
                      plot_path, out_path, force, sample_time, encoder_counts, encoder_resolution, delay,
                      velocity_filter, observer):
-        """Simulate a step response with the true, set-valued friction and print its metrics."""
+        """Simulate a step response with the true, set-valued friction and print its metrics.
+
+        With --gains GAINS.json the plant's friction is the one stored in that file (the
+        model the gains were tuned for) unless --friction is given; the first line says
+        which friction was used.
+        """
         from .batch import simulate_batch
         from .simulate import simulate
 
-        for name, val in (("inertia", inertia), ("jhat", jhat), ("bhat", bhat), ("horizon", horizon),
-                          ("dt", dt), ("band", band)):
+        for name, val in (("inertia", inertia), ("jhat", jhat), ("horizon", horizon), ("dt", dt), ("band", band)):
             positive_float(name, val)
-        if r is not None and not (r >= 0):
-            raise InputError(f"--r must be >= 0, got {r}")
-        if not (step == step) or step == 0:
+        option("--bhat", bhat, nonnegative=True, what="N m s/rad")
+        option("--r", r, nonnegative=True, what="compensation scale")
+        option("--step", step, what="rad")
+        if step == 0:
             raise InputError("--step must be a non-zero number of radians")
-        if out_path and Path(out_path).suffix.lower() not in (".json", ".csv"):
-            raise InputError(f"--out {out_path}: use a .json or .csv file name")
-        check_writable(out_path, force)
-        check_writable(plot_path, force)
+        gains_file = gains if gains and (gains.endswith(".json") or Path(gains).is_file()) else None
+        plan = OutputPlan(force, inputs=(gains_file, friction_spec))
+        plan.add("--out", out_path, suffixes=(".json", ".csv"))
+        plan.add("--plot", plot_path, figure=True)
         sampling = make_sampling(sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer)
         sch, doc = resolve_scheme(scheme, gains, jhat, bhat, r)
-        friction = load_friction(friction_spec)
-        J = inertia if inertia is not None else default_inertia(friction, doc)
+        friction, source = resolve_friction(friction_spec, doc, gains_file)
+        J = inertia if inertia is not None else default_inertia(friction, doc, f"{gains_file}: " if doc else "")
         plant = Plant(J, friction)
+        if sampling is not None:
+            dt = min(dt, sampling.Ts / 10) if simulator == "batch" else dt
+            dt = sampling.output_step(min(dt, horizon))
+        check_simulation(horizon, dt, sampling=sampling, n_signals=3 + sch.n_ctrl + 1, fixed_step=simulator == "batch")
         if sampling is not None:
             from .sampling import realisability
 
-            dt = min(dt, sampling.Ts / 10) if simulator == "batch" else dt
-            dt = sampling.output_step(dt)
             for msg in realisability(sch, plant, sampling):
                 click.echo(f"warning: {msg}", err=True)
         if simulator == "event":
@@ -128,16 +157,15 @@ def register(app: click.Group) -> None:
         m = res.metrics(band=band)
         mode = "continuous" if sampling is None else sampling.describe()
         click.echo(f"{sch.for_plant(plant)} on J = {J:.4g} kg m^2, step {step:g} rad, {horizon:g} s ({simulator}; {mode})")
+        click.echo(f"friction: {source}")
         click.echo(str(m))
-        if out_path:
-            if out_path.lower().endswith(".csv"):
-                atomic_write(out_path, lambda p: res.to_pandas().to_csv(p), force)
-            else:
-                write_json(out_path, {**sch.to_dict(), "plant": {"J": J, "friction": friction.to_dict()},
-                                      "task": {"step": step, "horizon": horizon, "simulator": simulator,
-                                               "sampling": None if sampling is None else sampling.to_dict()},
-                                      "metrics": m.to_dict(), "events": len(res.events)}, force)
-            click.echo(f"wrote {out_path}")
-        if plot_path:
-            atomic_write(plot_path, lambda p: res.plot(p), force)
-            click.echo(f"wrote {plot_path}")
+        if out_path and out_path.lower().endswith(".csv"):
+            plan.put("--out", lambda p: res.to_pandas().to_csv(p))
+        elif out_path:
+            plan.put_json("--out", {**sch.to_dict(), "plant": {"J": J, "friction": friction.to_dict()},
+                                    "task": {"step": step, "horizon": horizon, "simulator": simulator,
+                                             "sampling": None if sampling is None else sampling.to_dict()},
+                                    "metrics": m.to_dict(), "events": len(res.events)})
+        plan.put("--plot", lambda p: res.plot(p))
+        for p in plan.commit():
+            click.echo(f"wrote {p}")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import click
 import numpy as np
 
@@ -9,8 +11,9 @@ from .cli_simulate import make_sampling, sampling_options
 from .errors import InputError, VerificationError
 from .friction import Friction, load_friction
 from .metrics import METRIC_NAMES
-from .outputs import atomic_write, check_writable, write_json
+from .outputs import OutputPlan
 from .study import SYMPTOMS, Criteria, Study, summary_dict
+from .validate import MAX_SET_SIZE, check_disk, check_simulation, option, real
 
 
 def parse_gain_grid(items: tuple[str, ...]) -> dict[str, np.ndarray]:
@@ -23,11 +26,24 @@ def parse_gain_grid(items: tuple[str, ...]) -> dict[str, np.ndarray]:
         try:
             if ":" in spec:
                 lo, hi, n = spec.split(":")
-                vals = np.geomspace(float(lo), float(hi), int(n))
+                lo, hi, n = float(lo), float(hi), int(n)
+                if not 1 <= n <= MAX_SET_SIZE:  # refused before the values are made
+                    raise InputError(f"--gain-grid '{item}': the count {n:,} must be from 1 to {MAX_SET_SIZE}")
+                real(lo, f"--gain-grid '{item}': lo", positive=True)
+                real(hi, f"--gain-grid '{item}': hi", positive=True)
+                vals = np.geomspace(lo, hi, n)
             else:
                 vals = np.array([float(x) for x in spec.split(",") if x.strip()])
-        except ValueError:
+                if vals.size > MAX_SET_SIZE:
+                    raise InputError(f"--gain-grid '{item}': {vals.size:,} values; a grid axis holds at most {MAX_SET_SIZE}")
+                for x in vals:
+                    real(x, f"--gain-grid '{item}'", positive=True)
+        except ValueError as exc:
+            if isinstance(exc, InputError):
+                raise
             raise InputError(f"--gain-grid '{item}': use NAME=lo:hi:n (positive lo, hi; integer n) or NAME=a,b,c") from None
+        if vals.size == 0:
+            raise InputError(f"--gain-grid '{item}': no values; use NAME=lo:hi:n or NAME=a,b,c")
         grid[name] = vals
     return grid
 
@@ -39,7 +55,20 @@ def _step(text: str | None, task: dict) -> float | tuple[float, float]:
         parts = [float(x) for x in text.split(":")]
     except ValueError:
         raise InputError(f"--step {text!r}: give a size (1.0) or a range lo:hi (0.1:2)") from None
+    if len(parts) > 2:
+        raise InputError(f"--step {text!r}: give a size (1.0) or a range lo:hi (0.1:2)")
+    for x in parts:
+        real(x, f"--step {text}", unit="rad")
+        if x == 0:
+            raise InputError(f"--step {text!r}: a step of 0 rad has no response; give a non-zero size")
+    if len(parts) == 2 and (parts[0] >= parts[1] or parts[0] * parts[1] < 0):
+        raise InputError(f"--step {text!r}: a range lo:hi needs lo < hi of one sign (e.g. 0.1:2)")
     return parts[0] if len(parts) == 1 else tuple(parts)
+
+
+#: Bytes per results row of --out on disk (about 30 columns of up to 20 characters),
+#: for the free-space check before a study starts.
+ROW_BYTES = 600
 
 
 def register(app: click.Group) -> None:
@@ -94,8 +123,20 @@ def register(app: click.Group) -> None:
         """
         from .schemes import load_gains
 
-        for p in (summary_path, plot_path, map_path):
-            check_writable(p, force)
+        option("--samples", samples, lo=1, integer_=True, what="cases")
+        option("--chunk-size", chunk_size, lo=1, hi=1_000_000, integer_=True, what="cases per chunk")
+        option("--workers", workers, lo=1, hi=1024, integer_=True, what="processes",
+               hint="leave it out for one per CPU")
+        option("--seed", seed, lo=0, hi=2**63 - 1, integer_=True, what="study seed")
+        for name, val in (("--horizon", horizon), ("--dt", dt), ("--max-settling-time", max_settling_time),
+                          ("--max-final-error", max_final_error), ("--tau-max", tau_max)):
+            option(name, val, positive=True)
+        option("--max-overshoot", max_overshoot, nonnegative=True, what="%")
+        plan = OutputPlan(force, inputs=(gains_path, friction_spec, inertia))
+        plan.add("--out", out_path, suffixes=(".csv",), store=True)
+        plan.add("--summary", summary_path, suffixes=(".json",))
+        plan.add("--plot", plot_path, figure=True)
+        plan.add("--map-plot", map_path, figure=True)
         if not 0 < confidence < 1:
             raise InputError(f"--confidence must be in (0, 1), got {confidence}")
         if max_failure_rate is not None and not 0 <= max_failure_rate <= 1:
@@ -127,22 +168,29 @@ def register(app: click.Group) -> None:
             friction = load_friction("table1")
         criteria = Criteria(tuple(s.strip() for s in fail_on.split(",") if s.strip()), max_settling_time,
                             max_overshoot, tau_max if tau_max is not None else task.get("tau_max"), max_final_error)
+        horizon = horizon if horizon is not None else float(task.get("verify_horizon") or 2.0)
+        if sampling is not None and sampling.Ts > horizon:
+            raise InputError(f"--sample-time {sampling.Ts:g} s is longer than the verification horizon {horizon:g} s; "
+                             "give a longer --horizon")
+        # a chunk's trajectories are held at once in every worker process
+        procs = workers or (2 if (backend == "dask" or scheduler) else (os.cpu_count() or 1))
+        check_simulation(horizon, dt, sampling=sampling, n_runs=min(chunk_size, samples) * max(1, procs),
+                         fixed_step=True, dt_option="--dt")
+        check_disk(samples * ROW_BYTES, plan.path("--out").parent, f"--samples {samples:,} result rows",
+                   "give fewer --samples or an --out on a larger disk")
         study = Study(scheme, inertia, samples, friction, friction_spread, _step(step_text, task),
-                      horizon if horizon is not None else float(task.get("verify_horizon") or 2.0), dt, design,
-                      grid, seed, chunk_size, criteria, inertia_sampling, sampling)
+                      horizon, dt, design, grid, seed, chunk_size, criteria, inertia_sampling, sampling)
         click.echo(f"verify: {study.samples} cases in {study.n_chunks} chunks -> {out_path}")
         res = study.run(out_path, backend, workers, scheduler, progress, force)
         click.echo(str(res))
         if summary_path:
-            write_json(summary_path, summary_dict(res, confidence, ci), force)
-            click.echo(f"wrote {summary_path}")
-        if plot_path:
-            atomic_write(plot_path, lambda p: res.plot(metric, path=p), force)
-            click.echo(f"wrote {plot_path}")
+            plan.put_json("--summary", summary_dict(res, confidence, ci))
+        plan.put("--plot", lambda p: res.plot(metric, path=p))
         if map_path:
             x, y = grid
-            atomic_write(map_path, lambda p: res.plot_map(x, y, path=p), force)
-            click.echo(f"wrote {map_path}")
+            plan.put("--map-plot", lambda p: res.plot_map(x, y, path=p))
+        for p in plan.commit():
+            click.echo(f"wrote {p}")
         fr = res.failure_rate(confidence, ci)
         if (confidence, ci) != (0.95, "wilson"):
             click.echo(f"failure rate: {fr}")

@@ -17,9 +17,8 @@ from typing import Callable
 import numpy as np
 
 from . import data as shipped
-from .errors import InputError
 from .friction import TABLE1_J
-from .outputs import atomic_write, write_json, write_text
+from .outputs import OutputPlan
 from .sampling import Sampling
 
 #: Inertia set of the demo: the seed's J = 0.026 with a payload range of 0.5x to 2x
@@ -60,12 +59,11 @@ def run_demo(out_dir: str | Path = "frictune-demo", force: bool = False, echo: C
     from .tune import tune
 
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out}: exists and is not a folder; choose another --out")
-    out.mkdir(parents=True, exist_ok=True)
-    clash = [p for p in _outputs(out, schemes) if p.exists()]
-    if clash and not force:
-        raise InputError(f"{clash[0]}: exists from an earlier run; pass --force to overwrite or choose another --out")
+    # every file checked now and written together at the end (the folder is created then):
+    # a failure on the way leaves no half-filled demo folder
+    plan = OutputPlan(force, folder=out)
+    for p in _outputs(out, schemes):
+        plan.add(p.name, p.name, figure=p.suffix == ".png", label="--out")
     t_start = time.perf_counter()
     report = ["# frictune demo", ""]
 
@@ -74,9 +72,9 @@ def run_demo(out_dir: str | Path = "frictune-demo", force: bool = False, echo: C
     echo(f"[1/3] identifying friction from {src.name} ...")
     fit = fit_static(read_static(src), beta=1.0)
     friction = fit.friction
-    write_json(out / "friction.json", fit.to_dict(), force)
-    write_text(out / "identification.txt", str(fit) + "\n", force)
-    atomic_write(out / "identification.png", lambda p: fit.plot(p), force)
+    plan.put_json("friction.json", fit.to_dict())
+    plan.put_text("identification.txt", str(fit) + "\n")
+    plan.put("identification.png", fit.plot)
     echo(str(fit))
     report += ["## 1. Identified friction (steady-state data, beta = 1)", "", "```", str(fit), "```", ""]
 
@@ -87,9 +85,9 @@ def run_demo(out_dir: str | Path = "frictune-demo", force: bool = False, echo: C
              f"for a drive at {DEMO_SAMPLING.describe()} ...")
         res = tune(name, friction, list(DEMO_INERTIAS), settle=DEMO_SETTLE[name], Jhat=TABLE1_J,
                    sampling=DEMO_SAMPLING)
-        write_json(out / f"gains_{name}.json", res.to_dict(), force)
-        atomic_write(out / f"verification_{name}.csv", lambda p: res.side_by_side().to_csv(p, index=False), force)
-        atomic_write(out / f"responses_{name}.png", lambda p: res.plot(p), force)
+        plan.put_json(f"gains_{name}.json", res.to_dict())
+        plan.put(f"verification_{name}.csv", lambda p, table=res.side_by_side(): table.to_csv(p, index=False))
+        plan.put(f"responses_{name}.png", res.plot)
         echo(str(res))
         verdicts[name] = bool(res.passed)
         report += [f"## {2 + i}. {name}: tuned gains and verification", "", "```", str(res), "```", ""]
@@ -98,6 +96,7 @@ def run_demo(out_dir: str | Path = "frictune-demo", force: bool = False, echo: C
     report += ["## Verdict", ""]
     report += [f"- {k}: {'verified' if v else 'FAILED verification'}" for k, v in verdicts.items()]
     report += ["", f"Total time {elapsed:.1f} s.", ""]
-    write_text(out / "report.md", "\n".join(report), force)
-    echo(f"wrote {len(_outputs(out, schemes))} files to {out}/ in {elapsed:.1f} s")
+    plan.put_text("report.md", "\n".join(report))
+    written = plan.commit()
+    echo(f"wrote {len(written)} files to {out}/ in {elapsed:.1f} s")
     return 0 if all(verdicts.values()) else 3
