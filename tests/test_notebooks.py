@@ -32,6 +32,26 @@ def test_notebook_is_stored_clean(path):
         assert not MACHINE_PATH.search(cell.source), "no machine paths"
 
 
+#: Notebooks whose conclusion cells do not assert yet (their owner adds them): strict, so the
+#: mark must go when they do.
+NOT_YET_ASSERTED = {"05_emps": "notebook 05 belongs to the identification work (issue 15)"}
+
+
+def _asserting(path):
+    mark = pytest.mark.xfail(strict=True, reason=NOT_YET_ASSERTED[path.stem]) if path.stem in NOT_YET_ASSERTED else ()
+    return pytest.param(path, marks=mark, id=path.stem)
+
+
+@pytest.mark.parametrize("path", [_asserting(p) for p in NOTEBOOKS])
+def test_conclusions_are_asserted(path):
+    """The cell that prints the conclusions also asserts them (run by the test below), so a
+    conclusion that no longer holds fails CI instead of printing a wrong sentence."""
+    nb = nbformat.read(path, as_version=4)
+    cells = [c.source for c in nb.cells if c.cell_type == "code" and "Conclusions" in c.source]
+    assert cells, "no conclusions cell"
+    assert all(re.search(r"^\s*assert ", c, re.M) for c in cells), "a conclusions cell that asserts nothing"
+
+
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
 def test_notebook_runs_top_to_bottom(path, tmp_path):
     nb = nbformat.read(path, as_version=4)
