@@ -1,0 +1,158 @@
+"""The documentation travels with the code: no reference outside the repository, links and
+named tests that exist, data files that match their documented provenance."""
+
+from __future__ import annotations
+
+import ast
+import hashlib
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SKIP_DIRS = {".git", ".venv", "venv", "build", "dist", "__pycache__", ".pytest_cache", ".ipynb_checkpoints"}
+#: markdown pages whose links are checked
+PAGES = [ROOT / "README.md", ROOT / "notebooks" / "README.md", ROOT / "data" / "README.md",
+         *sorted((ROOT / "docs").glob("*.md"))]
+
+# patterns built from pieces, so that this file does not contain what it looks for
+OUTSIDE = re.compile("|".join([
+    re.escape("../" + "shared"), re.escape("shared" + "/DESIGN"), re.escape("shared" + "/seeds"),
+    *(re.escape(f"/{d}/") for d in ("work", "tmp", "home", "root", "Users", "mnt")),
+    r"\b[A-Z]:\\\\",
+]))
+
+
+def _repo_text_files():
+    for p in sorted(ROOT.rglob("*")):
+        rel = p.relative_to(ROOT)
+        if not p.is_file() or any(part in SKIP_DIRS or part.endswith(".egg-info") for part in rel.parts):
+            continue
+        if p.stat().st_size > 2_000_000:
+            continue
+        try:
+            text = p.read_text(encoding="utf-8")
+        except UnicodeDecodeError:
+            continue  # binary (the .mat records)
+        yield rel, text
+
+
+def test_nothing_refers_outside_the_repository():
+    """Code, tests, README, docs, notebooks, benchmarks, data: no path of a machine or of the
+    project's private working folders."""
+    hits = [f"{rel}:{text.count(chr(10), 0, m.start()) + 1}: {m.group(0)}"
+            for rel, text in _repo_text_files() for m in OUTSIDE.finditer(text)]
+    assert not hits, "references outside the repository:\n" + "\n".join(hits)
+
+
+def _slug(heading: str) -> str:
+    """GitHub's anchor of a markdown heading."""
+    s = heading.strip().lower()
+    s = re.sub(r"[^\w\- ]", "", s)
+    return s.replace(" ", "-")
+
+
+def _headings(page: Path) -> list[str]:
+    text = re.sub(r"```.*?```", "", page.read_text(), flags=re.S)
+    return [m.group(1).strip() for m in re.finditer(r"^#{1,6}\s+(.+)$", text, re.M)]
+
+
+LINK = re.compile(r"\[[^\]]*\]\(([^)\s]+)\)")
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_relative_links_resolve(page):
+    """Every relative link of a page points to an existing file (and heading, for #anchors)."""
+    bad = []
+    for target in LINK.findall(re.sub(r"```.*?```", "", page.read_text(), flags=re.S)):
+        if re.match(r"[a-z]+:", target):  # http:, https:, mailto:
+            continue
+        path, _, anchor = target.partition("#")
+        dest = (page.parent / path).resolve() if path else page
+        if not dest.exists():
+            bad.append(f"{target}: no such file")
+        elif anchor and dest.suffix == ".md" and anchor not in {_slug(h) for h in _headings(dest)}:
+            bad.append(f"{target}: no heading with that anchor")
+    assert not bad, f"{page.relative_to(ROOT)}: " + "; ".join(bad)
+
+
+DOC_REF = re.compile(r"docs/(\w+\.md)")
+SECTION_REF = re.compile(r"docs/(\w+\.md)[,:]?[ \t]*\(?[ \t]*\"([^\"\n]+)\"")
+
+
+def test_references_to_docs_name_existing_pages_and_sections():
+    """``docs/<page>.md`` in code, tests and notebooks names a page that exists, and a quoted
+    section name after it (as in ``docs/design.md, "Plant and friction"``) is part of one of
+    its headings."""
+    bad = []
+    for rel, text in _repo_text_files():
+        text = text.replace('\\"', '"')  # notebooks store their sources JSON-escaped
+        for name in set(DOC_REF.findall(text)):
+            if not (ROOT / "docs" / name).exists():
+                bad.append(f"{rel}: docs/{name}")
+        for name, section in SECTION_REF.findall(text):
+            page = ROOT / "docs" / name
+            if page.exists() and not any(section.lower() in h.lower() for h in _headings(page)):
+                bad.append(f'{rel}: docs/{name}, "{section}"')
+    assert not bad, "\n".join(bad)
+
+
+def _test_functions(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text())
+    return {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
+
+
+def test_named_tests_and_files_in_the_docs_exist():
+    """The design page says which test confirms each derived result: those tests (and every
+    repository file the docs name in backticks) must exist."""
+    bad = []
+    for page in PAGES:
+        text = page.read_text()
+        for path, name in re.findall(r"`(tests/[\w/]+\.py)::(\w+)`", text):
+            if not (ROOT / path).exists() or name not in _test_functions(ROOT / path):
+                bad.append(f"{page.name}: {path}::{name}")
+        for path in re.findall(r"`((?:frictune|identify|tune|tests|benchmarks|data|notebooks)/[\w/.\-]+)`", text):
+            if "*" not in path and "{" not in path and not (ROOT / path).exists() and not (ROOT / "data" / path).exists():
+                bad.append(f"{page.name}: {path}")
+    assert not bad, "\n".join(bad)
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _folder_digest(folder: Path) -> str:
+    lines = "".join(f"{_sha256(f)}  {f.name}\n" for f in sorted(folder.glob("*.csv")))
+    return hashlib.sha256(lines.encode()).hexdigest()
+
+
+def _documented_checksums() -> dict[str, str]:
+    text = (ROOT / "docs" / "data.md").read_text().split("## Checksums", 1)[1]
+    return dict(re.findall(r"^\| `([^`]+)` \| `([0-9a-f]{64})` \|", text, re.M))
+
+
+def test_shipped_data_match_their_documented_checksums():
+    """docs/data.md records the SHA-256 of every shipped file as taken from its source
+    (unchanged originals); a drive folder by the digest of its files' digests."""
+    sums = _documented_checksums()
+    assert sums, "no checksum table in docs/data.md"
+    data = ROOT / "data"
+    got = {name: (_folder_digest(data / name) if name.endswith("/") else _sha256(data / name)) for name in sums}
+    assert got == sums
+
+
+def test_every_shipped_data_file_has_its_provenance():
+    """Every data file of the package is covered by a row of the checksum table (itself or
+    its folder), so none ships without its provenance in docs/data.md."""
+    sums = _documented_checksums()
+    code = {"__init__.py", "README.md", "make_table1_data.py"}
+    data = ROOT / "data"
+    missing = []
+    for p in sorted(data.rglob("*")):
+        rel = p.relative_to(data).as_posix()
+        if p.is_dir() or p.name in code or "__pycache__" in rel:
+            continue
+        if rel not in sums and f"{p.parent.relative_to(data).as_posix()}/" not in sums:
+            missing.append(rel)
+    assert not missing, f"shipped without provenance in docs/data.md: {missing}"
