@@ -4,14 +4,19 @@ named tests that exist, data files that match their documented provenance."""
 from __future__ import annotations
 
 import ast
+import functools
 import hashlib
+import os
 import re
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SKIP_DIRS = {".git", ".venv", "venv", "build", "dist", "__pycache__", ".pytest_cache", ".ipynb_checkpoints"}
+#: not the repository's own files: environments, caches, build output (hidden folders other
+#: than these are caches of tools, e.g. .pytest_cache, .hypothesis)
+SKIP_DIRS = {"venv", "build", "dist", "__pycache__"}
+KEPT_HIDDEN = {".ci", ".github"}
 #: markdown pages whose links are checked
 PAGES = [ROOT / "README.md", ROOT / "notebooks" / "README.md", ROOT / "data" / "README.md",
          *sorted((ROOT / "docs").glob("*.md"))]
@@ -24,18 +29,24 @@ OUTSIDE = re.compile("|".join([
 ]))
 
 
-def _repo_text_files():
-    for p in sorted(ROOT.rglob("*")):
-        rel = p.relative_to(ROOT)
-        if not p.is_file() or any(part in SKIP_DIRS or part.endswith(".egg-info") for part in rel.parts):
-            continue
-        if p.stat().st_size > 2_000_000:
-            continue
-        try:
-            text = p.read_text(encoding="utf-8")
-        except UnicodeDecodeError:
-            continue  # binary (the .mat records)
-        yield rel, text
+def _skipped(d: str) -> bool:
+    return d in SKIP_DIRS or d.endswith(".egg-info") or (d.startswith(".") and d not in KEPT_HIDDEN)
+
+
+@functools.lru_cache(maxsize=1)
+def _repo_text_files() -> tuple:
+    out = []
+    for top, dirs, files in os.walk(ROOT):
+        dirs[:] = sorted(d for d in dirs if not _skipped(d))
+        for name in sorted(files):
+            p = Path(top) / name
+            if p.stat().st_size > 2_000_000:
+                continue
+            try:
+                out.append((p.relative_to(ROOT), p.read_text(encoding="utf-8")))
+            except UnicodeDecodeError:
+                continue  # binary (the .mat records)
+    return tuple(out)
 
 
 def test_nothing_refers_outside_the_repository():
