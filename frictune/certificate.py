@@ -282,6 +282,8 @@ class _Sampled:
         if any(csb):
             raise RuntimeError("the sampled characteristic polynomial is not affine in the plant's ZOH terms")
         self.c00, self.cs, self.cb = c00, cs, cb
+        # their Moebius images as integer vectors (one positive scale): the edges' families
+        self.N = [_mobius(c) for c in _integer_family([c00, cs, cb])]
 
     def _s_r(self, w):
         """``s`` and ``r = b1/s`` of the plant's exact ZOH at ``w = 1/J`` (floats or arrays)."""
@@ -315,8 +317,9 @@ class _Sampled:
     def _edge(self, P, Q) -> bool:
         """Schur stable along the segment ``P -> Q`` in the ``(s, b1)`` plane?"""
         (sp, bp), (sq, bq) = P, Q
-        p = [[a + sp * c + bp * d, (sq - sp) * c + (bq - bp) * d] for a, c, d in zip(self.c00, self.cs, self.cb)]
-        return _family_stable(_mobius_family(p))
+        L = _lcm_den((sp, bp, sq, bq))  # the family times L: integers, same roots and signs
+        s0, b0, s1, b1 = int(sp * L), int(bp * L), int((sq - sp) * L), int((bq - bp) * L)
+        return _family_stable([[L * a + s0 * c + b0 * d, s1 * c + b1 * d] for a, c, d in zip(*self.N)])
 
     def _trapezoid(self, wa: Fraction, wb: Fraction):
         """Vertices of a quadrilateral in ``(s, b1)`` that holds the ZOH curve for w in [wa, wb]."""
@@ -440,19 +443,19 @@ class _Scan:
         return min(Js, key=lambda j: float(self.f.margins(np.array([j]))[0]))
 
     def crossings(self) -> tuple:
-        """Sign changes of the margin on the grid, located by bisection (sampled loop)."""
+        """Sign changes of the margin on the grid, each located by zooming 33-point grids to
+        1e-13 relative (sampled loop; the continuous loop has exact ones)."""
         out = []
-        for k in np.nonzero(np.diff(np.sign(self.m)) != 0)[0]:
+        for k in np.nonzero(np.diff(self.m > 0))[0]:
             a, b = float(self.J[k]), float(self.J[k + 1])
-            sa = self.m[k] > 0
-            for _ in range(60):
-                c = 0.5 * (a + b)
-                if (float(self.f.margins(np.array([c]))[0]) > 0) == sa:
-                    a = c
-                else:
-                    b = c
+            for _ in range(12):
                 if b - a <= 1e-13 * b:
                     break
+                J = np.linspace(a, b, 33)
+                flips = np.nonzero(np.diff(self.f.margins(J) > 0))[0]
+                if not flips.size:  # the change is below the eigenvalues' rounding
+                    break
+                a, b = float(J[flips[0]]), float(J[flips[0] + 1])
             out.append(0.5 * (a + b))
         return tuple(out)
 
