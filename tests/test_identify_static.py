@@ -19,7 +19,7 @@ from frictune.identify import StaticData, fit_static, read_emps, read_static
 REPO = Path(__file__).resolve().parent.parent
 DATA = REPO / "data"
 DRIVES = DATA / "screw_drives"
-NOMINAL = 9.84e-3  # N m, Maxon motor of the screw-drive data (data/README.md)
+NOMINAL = 9.84e-3  # N m, Maxon motor of the screw-drive data (docs/data.md)
 TABLE1 = Friction.preset("table1")
 ROWS = ("Fs", "Fc", "vs", "B")
 TABLE_ROWS = ("beta",) + ROWS
