@@ -51,11 +51,11 @@ _kernel = nb.njit(cache=True, nogil=True)
 #: helpers, compiled into the entry points that call them (one cache file per entry point)
 _inline = register_jitable
 
-for _f in (_fr.stribeck_curve, _fr.sliding_branch, _sc.axis_acceleration, _sim._breakaway):
-    register_jitable(_f)
-
-stribeck_curve, sliding_branch = _fr.stribeck_curve, _fr.sliding_branch
-axis_acceleration, breakaway = _sc.axis_acceleration, _sim._breakaway
+# the equations written once elsewhere, compiled as they stand
+stribeck_curve = _inline(_fr.stribeck_curve)
+sliding_branch = _inline(_fr.sliding_branch)
+axis_acceleration = _inline(_sc.axis_acceleration)
+breakaway = _inline(_sim._breakaway)
 
 #: event kinds, by the codes the kernels record
 EVENT_KINDS = ("breakaway+", "breakaway-", "stick", "reversal", "switch")
@@ -70,12 +70,8 @@ _HAS, _SCALE, _BAND, _SWITCHES, _KPOS, _KNEG = 0, 1, 2, 3, 4, 9
 # affine rows (torque T, switching signal W, controller rows C): q, v, constant, then c
 _Q, _V, _1, _C = 0, 1, 2, 3
 
-_A = _tab.A
-_B = _tab.B
-_Cn = _tab.C
-_E3 = _tab.E3
-_E5 = _tab.E5
-_D = _tab.D
+# (the loop is autonomous, so the stages' nodes C are not needed)
+_A, _B, _E3, _E5, _D = _tab.A, _tab.B, _tab.E3, _tab.E5, _tab.D
 _NS = _tab.N_STAGES
 _NSX = _tab.N_STAGES_EXTENDED
 _NI = _tab.INTERPOLATOR_POWER
@@ -843,7 +839,7 @@ def _refresh_cache() -> None:
     the next call)."""
     kernels = (_run_continuous, _run_sampled, _run_held, _controller_sample, _loop_values)
     parts = [inspect.getsource(f) for f in (_fr._exp, stribeck_curve, sliding_branch, axis_acceleration, breakaway)]
-    parts += [repr(_sim._BREAKAWAY_HYSTERESIS)] + [repr(a.tolist()) for a in (_A, _B, _Cn, _E3, _E5, _D)]
+    parts += [repr(_sim._BREAKAWAY_HYSTERESIS)] + [repr(a.tolist()) for a in (_A, _B, _E3, _E5, _D)]
     fingerprint = hashlib.sha256("\n".join(parts).encode()).hexdigest()
     try:
         path = os.path.join(_run_continuous._cache.cache_path, "engine.dependencies")

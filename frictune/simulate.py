@@ -13,7 +13,9 @@ method (scipy ``solve_ivp``, DOP853) with the discrete mode held fixed:
   the discontinuity (no chattering).
 
 This simulator shares no integrator with the NLPs; it is the reference the batch
-simulator and the tuned designs are checked against.
+simulator and the tuned designs are checked against. It runs on one of two engines with
+the same algorithm: the compiled one (:mod:`frictune.engine`, numba; the default) and the
+reference (scipy's ``solve_ivp`` with Python callbacks), kept as the independent check.
 """
 
 from __future__ import annotations
