@@ -47,7 +47,7 @@ def _exp_compiled(x, *like):
 
 #: entry points called from Python: compiled once, cached on disk (``cache=True``) and
 #: releasing the GIL so verification can run scenarios on threads
-_kernel = nb.njit(cache=True, nogil=True)
+_kernel = nb.njit(cache=True, nogil=True, error_model="numpy")
 #: helpers, compiled into the entry points that call them (one cache file per entry point)
 _inline = register_jitable
 
