@@ -11,18 +11,18 @@ Method (the same exact core for both loops)
 * **Polynomial families.** With ``w = 1/J`` the continuous matrix is ``A0 + w A1`` (only
   rows that contain ``J`` vary). Its characteristic polynomial is multilinear in the rows,
   so its coefficients are polynomials in ``w`` of degree at most the number of varying
-  rows: they are computed exactly, in rational arithmetic from the matrix entries (every
-  float is a rational), by exact characteristic polynomials at a few ``w`` and
-  interpolation.
+  rows: they are computed exactly from the matrix entries (every float is a rational),
+  by exact characteristic polynomials at a few ``w`` and interpolation, in integer
+  arithmetic after one common positive scaling.
 * **Guardian map.** A Hurwitz family ``q(lam)`` can only change stability where a root
   crosses the imaginary axis: at ``s = 0`` (``q_0 = 0``), at ``s = +-j omega`` (the Hurwitz
   determinant ``Delta_{n-1} = 0``, Orlando's formula ``prod_{i<j} (s_i + s_j)``) or through
   infinity (``q_n = 0``). Schur stability is mapped onto Hurwitz stability by
   ``z = (1 + s)/(1 - s)``. The guardians' real roots on the interval are counted and
-  isolated exactly with Sturm sequences (rational or primitive integer pseudo-remainders;
-  a Bernstein form of one strict sign is a shortcut to "no root"); between roots the
-  verdict is constant and is decided by an exact Routh test at one rational point per
-  piece. No tolerance enters the decision.
+  isolated exactly with Sturm sequences (integer pseudo-remainders; a Bernstein form of
+  one strict sign is a shortcut to "no root"); between roots the verdict is constant and
+  is decided by an exact Routh test at one rational point per piece. No tolerance enters
+  the decision.
 * **Sampled loop.** Over one sample the plant ``J v' = tau - B v`` under a held torque is
   ``q+ = q + (Ts - B b1) v + b1 tau``, ``v+ = (1 - B s/Ts) v + (s/Ts) tau`` with
   ``s = Ts^2 w phi1(-x)``, ``b1 = Ts^2 w phi2(-x)``, ``x = B Ts w``,
@@ -278,7 +278,7 @@ class _Sampled:
         c00 = _charpoly(F)
         cs = _psub(_charpoly(_madd(F, Ms)), c00)
         cb = _psub(_charpoly(_madd(F, Mb)), c00)
-        csb = _psub(_psub(_charpoly(_madd(_madd(F, Ms), Mb)), c00), _padd(cs, cb))
+        csb = _psub(_psub(_psub(_charpoly(_madd(_madd(F, Ms), Mb)), c00), cs), cb)
         if any(csb):
             raise RuntimeError("the sampled characteristic polynomial is not affine in the plant's ZOH terms")
         self.c00, self.cs, self.cb = c00, cs, cb
@@ -468,7 +468,9 @@ class _Scan:
 
 
 # ---------------------------------------------------------------------------- exact core
-# Polynomials are lists of Fractions, lowest degree first.
+# Polynomials are lists of integers or Fractions, lowest degree first. A family is a list,
+# one entry per power of z (or s), of polynomials in the family's parameter. Integer
+# versions are positive multiples of the rational ones: the same roots and signs.
 
 def _fmat(A) -> list:
     return [[Fraction(float(x)) for x in row] for row in np.asarray(A, float)]
@@ -478,17 +480,12 @@ def _madd(A, B) -> list:
     return [[a + b for a, b in zip(ra, rb)] for ra, rb in zip(A, B)]
 
 
-def _padd(p, q):
-    n = max(len(p), len(q))
-    return [(p[i] if i < len(p) else 0) + (q[i] if i < len(q) else 0) for i in range(n)]
-
-
 def _psub(p, q):
-    return _padd(p, [-c for c in q])
+    return [a - b for a, b in zip(p, q)]
 
 
 def _pmul(p, q):
-    out = [Fraction(0)] * (len(p) + len(q) - 1)
+    out = [0] * (len(p) + len(q) - 1)
     for i, a in enumerate(p):
         if a:
             for j, b in enumerate(q):
@@ -504,7 +501,8 @@ def _trim(p):
 
 
 def _peval(p, x):
-    acc = Fraction(0)
+    """``p(x)``: exact for integer or rational coefficients and ``x``."""
+    acc = 0
     for c in reversed(p):
         acc = acc * x + c
     return acc
@@ -515,6 +513,25 @@ def _lcm_den(values) -> int:
     for v in values:
         d = d * v.denominator // math.gcd(d, v.denominator)
     return d
+
+
+def _integers(values) -> list:
+    """Rationals times one positive integer, as integers."""
+    values = list(values)
+    if all(isinstance(v, int) for v in values):
+        return values
+    D = _lcm_den(Fraction(v) for v in values)
+    return [int(v * D) for v in values]
+
+
+def _integer_family(q: list) -> list:
+    """A family (or a list of polynomials) times one positive integer."""
+    flat = _integers([c for poly in q for c in poly])
+    out, i = [], 0
+    for poly in q:
+        out.append(flat[i:i + len(poly)])
+        i += len(poly)
+    return out
 
 
 def _charpoly(M) -> list:
@@ -536,26 +553,31 @@ def _charpoly(M) -> list:
 
 
 def _charpoly_family(M0, M1) -> list:
-    """Coefficients of ``det(z I - M0 - lam M1)`` as polynomials in ``lam`` (exact).
+    """``det(z I - M0 - lam M1)`` as a family: coefficients polynomial in ``lam`` (exact,
+    integer, times a positive constant).
 
     The determinant is linear in each row, so the degree is at most the number of rows of
     ``M1`` that are not zero: evaluate at that many + 1 integers and interpolate."""
     d = sum(any(x != 0 for x in row) for row in M1)
-    vals = [_charpoly([[a + t * b for a, b in zip(r0, r1)] for r0, r1 in zip(M0, M1)]) for t in range(d + 1)]
+    vals = _integer_family([_charpoly([[a + t * b for a, b in zip(r0, r1)] for r0, r1 in zip(M0, M1)])
+                            for t in range(d + 1)])
     return [_interpolate([v[k] for v in vals]) for k in range(len(M0) + 1)]
 
 
-def _interpolate(values) -> list:
-    """Polynomial through ``(t, values[t])``, ``t = 0 .. d`` (Newton's forward differences)."""
+def _interpolate(values: list) -> list:
+    """``d!`` times the polynomial through ``(t, values[t])``, ``t = 0 .. d`` (integers;
+    Newton's forward differences)."""
     d = len(values) - 1
     diffs, row = [], list(values)
-    for k in range(d + 1):
+    for _ in range(d + 1):
         diffs.append(row[0])
         row = [row[i + 1] - row[i] for i in range(len(row) - 1)]
-    out, basis = [Fraction(0)], [Fraction(1)]  # basis = t (t-1) ... (t-k+1) / k!
+    out, basis = [0] * (d + 1), [1]  # basis = t (t-1) ... (t-k+1)
     for k in range(d + 1):
-        out = _padd(out, [diffs[k] * b for b in basis])
-        basis = [b / (k + 1) for b in _pmul(basis, [Fraction(-k), Fraction(1)])]
+        f = diffs[k] * (math.factorial(d) // math.factorial(k))
+        for i, b in enumerate(basis):
+            out[i] += f * b
+        basis = [a - k * b for a, b in zip([0] + basis, basis + [0])]
     return out
 
 
@@ -575,21 +597,7 @@ def _mobius_matrix(n: int) -> tuple:
 
 
 def _mobius(p: list) -> list:
-    T = _mobius_matrix(len(p) - 1)
-    return [sum(t * c for t, c in zip(row, p) if t) for row in T]
-
-
-def _mobius_family(p: list) -> list:
-    """Möbius map of a family (``p[k]`` a polynomial in the parameter)."""
-    T = _mobius_matrix(len(p) - 1)
-    out = []
-    for row in T:
-        acc = [Fraction(0)]
-        for t, c in zip(row, p):
-            if t:
-                acc = _padd(acc, [t * x for x in c])
-        out.append(acc)
-    return out
+    return [sum(t * c for t, c in zip(row, p) if t) for row in _mobius_matrix(len(p) - 1)]
 
 
 def _hurwitz(q: list) -> bool:
@@ -610,15 +618,6 @@ def _hurwitz(q: list) -> bool:
         g = math.gcd(*nxt)
         r0, r1 = r1, [c // g for c in nxt] if g > 1 else nxt
     return r1[0] > 0
-
-
-def _integers(values) -> list:
-    """Positive multiples of rationals as integers (same signs and ratios)."""
-    values = list(values)
-    if all(isinstance(v, int) for v in values):
-        return values
-    D = _lcm_den(Fraction(v) for v in values)
-    return [int(v * D) for v in values]
 
 
 def _schur(p: list) -> bool:
@@ -659,107 +658,74 @@ def _hurwitz_minor(q: list):
     return _det([[coef(2 * j + 1 - i) for j in range(n - 1)] for i in range(n - 1)])
 
 
-def _integer_family(q: list) -> list:
-    """The family ``q`` (coefficients polynomial in the parameter) times a positive integer."""
-    flat = _integers([c for poly in q for c in poly])
-    out, i = [], 0
-    for poly in q:
-        out.append(flat[i:i + len(poly)])
-        i += len(poly)
-    return out
-
-
 def _guardians(q: list) -> list:
-    """Polynomials (in the family's parameter, integer coefficients up to a positive
-    factor) whose roots are the only places where the Hurwitz family ``q`` can change
-    stability: ``q_0``, ``q_n`` and ``Delta_{n-1}``."""
+    """Integer polynomials in the family's parameter whose roots are the only places where
+    the Hurwitz family ``q`` can change stability: ``q_0``, ``q_n`` and ``Delta_{n-1}``."""
     q = _integer_family(q)
     n = len(q) - 1
     deg = max(len(c) for c in q) - 1
     out = [q[0], q[n]]
     if n >= 2:
-        d = (n - 1) * deg
-        vals = [_hurwitz_minor([_ieval(c, t) for c in q]) for t in range(d + 1)]
-        out.append(_interpolate_int(vals))
+        vals = [_hurwitz_minor([_peval(c, t) for c in q]) for t in range((n - 1) * deg + 1)]
+        out.append(_interpolate(vals))
     return [_trim(g) for g in out]
 
 
-def _ieval(p: list, t: int) -> int:
-    acc = 0
-    for c in reversed(p):
-        acc = acc * t + c
-    return acc
+def _prem(a: list, b: list) -> list:
+    """A positive multiple of the remainder of ``a / b`` (integers), made primitive."""
+    if b[-1] < 0:
+        b = [-c for c in b]  # the same remainder
+    a = list(a)
+    while len(a) >= len(b) and a:
+        la, shift = a[-1], len(a) - len(b)
+        a = [b[-1] * c for c in a]
+        for i, c in enumerate(b):
+            a[shift + i] -= la * c
+        a = _trim(a)
+    g = math.gcd(*a) if a else 1
+    return [c // g for c in a] if g > 1 else a
 
 
-def _interpolate_int(values: list) -> list:
-    """``d!`` times the polynomial through ``(t, values[t])``, ``t = 0 .. d`` (integers)."""
-    d = len(values) - 1
-    diffs, row = [], list(values)
-    for _ in range(d + 1):
-        diffs.append(row[0])
-        row = [row[i + 1] - row[i] for i in range(len(row) - 1)]
-    out, basis = [0] * (d + 1), [1]  # basis = t (t-1) ... (t-k+1)
-    for k in range(d + 1):
-        f = diffs[k] * (math.factorial(d) // math.factorial(k))
-        for i, b in enumerate(basis):
-            out[i] += f * b
-        basis = [a - k * b for a, b in zip([0] + basis, basis + [0])]
-    return out
+def _derivative(p: list) -> list:
+    return _trim([k * c for k, c in enumerate(p)][1:])
 
 
 def _sturm(p: list) -> list:
-    seq = [p, _trim([k * c for k, c in enumerate(p)][1:])]
+    """Sturm sequence of an integer polynomial (members positive multiples of the classical)."""
+    seq = [p, _derivative(p)]
     while len(seq[-1]) > 1:
         r = _prem(seq[-2], seq[-1])
         if not r:
             break
-        seq.append([-c / abs(r[-1]) for c in r])
+        seq.append([-c for c in r])
     return seq
 
 
-def _prem(p, d):
-    """Remainder of ``p / d``."""
-    p = list(p)
-    while len(p) >= len(d) and p:
-        f = p[-1] / d[-1]
-        shift = len(p) - len(d)
-        for i, c in enumerate(d):
-            p[shift + i] -= f * c
-        p = _trim(p)
-    return p
-
-
-def _pquo(p, d):
-    """Exact quotient ``p / d``."""
-    p, out = list(p), [Fraction(0)] * max(len(p) - len(d) + 1, 1)
-    while len(p) >= len(d) and p:
-        f = p[-1] / d[-1]
-        shift = len(p) - len(d)
-        out[shift] = f
-        for i, c in enumerate(d):
-            p[shift + i] -= f * c
-        p = _trim(p)
-    return out
-
-
-def _squarefree(p: list) -> list:
-    """``p / gcd(p, p')``: the same real roots, all simple."""
-    a, b = p, _trim([k * c for k, c in enumerate(p)][1:])
-    while b:
-        a, b = b, _prem(a, b)
-    return _pquo(p, a) if len(a) > 1 else p
-
-
-def _variations(seq, x) -> int:
-    signs = [s for s in (_peval(p, x) for p in seq) if s != 0]
+def _variations(seq: list, x) -> int:
+    signs = [v for v in (_peval(p, x) for p in seq) if v != 0]
     return sum((a > 0) != (b > 0) for a, b in zip(signs, signs[1:]))
 
 
+def _squarefree(p: list) -> list:
+    """``p / gcd(p, p')`` as integers: the same real roots, all simple."""
+    a, b = p, _derivative(p)
+    while b:
+        a, b = b, _prem(a, b)
+    if len(a) <= 1:
+        return p
+    q, r = [Fraction(0)] * (len(p) - len(a) + 1), [Fraction(c) for c in p]
+    for i in range(len(q) - 1, -1, -1):  # exact long division by a
+        q[i] = r[i + len(a) - 1] / a[-1]
+        for j, c in enumerate(a):
+            r[i + j] -= q[i] * c
+    return _integers(q)
+
+
 def _roots(p: list, lo: Fraction, hi: Fraction) -> list:
-    """The distinct real roots of ``p`` in ``[lo, hi]``, each as an exact rational bracket
-    ``(l, u)`` with the root in ``[l, u]`` (``l == u``: an exact root); sorted, disjoint,
-    refined to about 1e-16 relative."""
-    p = _squarefree(_trim([Fraction(c) for c in p]))
+    """The distinct real roots of the integer polynomial ``p`` in ``[lo, hi]``, each as an
+    exact rational bracket ``(l, u)`` with the root in ``[l, u]`` (``l == u``: an exact
+    root); sorted, disjoint, refined to about 1e-16 relative."""
+    p = _squarefree(_trim(p))
     if len(p) <= 1:
         return []
     seq = _sturm(p)
@@ -807,18 +773,16 @@ def _roots(p: list, lo: Fraction, hi: Fraction) -> list:
     return out
 
 
-def _family_verdict(p: list, lo: Fraction, hi: Fraction, schur: bool = False):
-    """Exact verdict for the family ``p(lam)``, ``lam in [lo, hi]``.
+def _family_verdict(p: list, lo: Fraction, hi: Fraction):
+    """Exact verdict for the Hurwitz family ``p(lam)``, ``lam in [lo, hi]``.
 
     Returns ``(stable everywhere, samples, roots)``: ``samples`` are ``(point, stable)``,
-    one per piece between the guardian's roots, in order; ``roots`` are ``(root, changes)``
+    one per piece between the guardians' roots, in order; ``roots`` are ``(root, changes)``
     with ``changes`` true when the verdict differs on its two sides."""
-    q = _mobius_family(p) if schur else p
-    test = _schur if schur else _hurwitz
-    guard = [g for g in _guardians(q) if len(g) != 1]  # a non-zero constant never vanishes
+    guard = [g for g in _guardians(p) if len(g) != 1]  # a non-zero constant never vanishes
     if any(not g for g in guard):  # a guardian vanishes identically: on the boundary everywhere
         return False, [(lo, False)], []
-    prod = [Fraction(1)]
+    prod = [1]
     for g in guard:
         prod = _pmul(prod, g)
     roots = _roots(prod, lo, hi)
@@ -827,7 +791,7 @@ def _family_verdict(p: list, lo: Fraction, hi: Fraction, schur: bool = False):
     points += [(u + l) / 2 for (_, u), (l, _) in zip(roots, roots[1:])]
     if roots:
         points.append(hi if _peval(prod, hi) != 0 else None)
-    verdict = [None if t is None else test([_peval(c, t) for c in p]) for t in points]
+    verdict = [None if t is None else _hurwitz([_peval(c, t) for c in p]) for t in points]
     samples = [(t, ok) for t, ok in zip(points, verdict) if t is not None]
     if not roots:
         return verdict[0], samples, []
@@ -837,11 +801,9 @@ def _family_verdict(p: list, lo: Fraction, hi: Fraction, schur: bool = False):
 
 
 def _family_stable(q: list) -> bool:
-    """Whether the Hurwitz family ``q(lam)`` is stable for every ``lam`` in ``[0, 1]``:
-    stable at 0, and no guardian has a root in ``[0, 1]``."""
-    if not _hurwitz([c[0] for c in q]):
-        return False
-    return not any(_has_root01(g) for g in _guardians(q))
+    """Whether the Hurwitz family ``q(lam)`` (integers) is stable for every ``lam`` in
+    ``[0, 1]``: stable at 0, and no guardian has a root in ``[0, 1]``."""
+    return _hurwitz([c[0] for c in q]) and not any(_has_root01(g) for g in _guardians(q))
 
 
 def _has_root01(g: list) -> bool:
@@ -860,31 +822,5 @@ def _has_root01(g: list) -> bool:
             for i in range(d + 1)]
     if all(b > 0 for b in bern) or all(b < 0 for b in bern):
         return False
-    seq = _sturm_int(g)  # distinct roots in (0, 1]: V(0) - V(1); 0 and 1 are not roots
-    return _int_variations(seq, 0) != _int_variations(seq, 1)
-
-
-def _sturm_int(p: list) -> list:
-    """Sturm sequence of an integer polynomial, each member a positive multiple of the
-    classical one (primitive pseudo-remainders), so signs and roots are the same."""
-    seq = [p, _trim([k * c for k, c in enumerate(p)][1:])]
-    while len(seq[-1]) > 1:
-        a, b = list(seq[-2]), seq[-1]
-        if b[-1] < 0:
-            b = [-c for c in b]  # same remainder up to sign of the quotient only
-        while len(a) >= len(b) and a:
-            la, shift = a[-1], len(a) - len(b)
-            a = [b[-1] * c for c in a]
-            for i, c in enumerate(b):
-                a[shift + i] -= la * c
-            a = _trim(a)
-        if not a:
-            break
-        g = math.gcd(*a)
-        seq.append([-c // g for c in a])
-    return seq
-
-
-def _int_variations(seq: list, x: int) -> int:
-    signs = [v for v in (_ieval(p, x) for p in seq) if v != 0]
-    return sum((a > 0) != (b > 0) for a, b in zip(signs, signs[1:]))
+    seq = _sturm(g)  # distinct roots in (0, 1]; 0 and 1 are not roots
+    return _variations(seq, 0) != _variations(seq, 1)

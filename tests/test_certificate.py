@@ -68,16 +68,14 @@ LOOPS = {
 }
 
 
-@pytest.mark.parametrize("loop", list(LOOPS))
-def test_certificate_agrees_with_brute_force(loop):
-    """10,000 inertias per interval, random gains for both schemes and random viscous B
-    (0, Table 1, and heavy damping up to B Ts/J ~ 5): the exact verdict equals np's
-    eigenvalues wherever their margin is not within rounding of zero; ``where`` is
-    unstable by the eigenvalues."""
-    rng = np.random.default_rng(list(LOOPS).index(loop))
+def agreement(loop, designs, seed):
+    """Random designs (both schemes) on random intervals, random viscous B (0, Table 1,
+    heavy damping up to B Ts/J ~ 5): certificate vs eigenvalues on 10,000 inertias.
+    Returns the verdicts of the cases not within rounding of zero."""
+    rng = np.random.default_rng(seed)
     sampling = LOOPS[loop]
     verdicts = []
-    for trial in range(24):
+    for trial in range(designs):
         name = ("indri", "mallon", "indri")[trial % 3] if sampling is None else ("indri", "mallon")[trial % 2]
         Jlo = float(np.exp(rng.uniform(np.log(0.005), np.log(0.05))))
         Jhi = Jlo * float(np.exp(rng.uniform(np.log(1.5), np.log(10))))
@@ -94,10 +92,26 @@ def test_certificate_agrees_with_brute_force(loop):
         assert cert.linear_stable == bool(np.all(m > 0)), (sch, B, (Jlo, Jhi), cert, m.min())
         assert cert.margin <= m.min() + 1e-9  # the margin found is at least as small as the grid's
         verdicts.append(cert.linear_stable)
+    return verdicts
+
+
+@pytest.mark.parametrize("loop", list(LOOPS))
+def test_certificate_agrees_with_brute_force(loop):
+    """The exact verdict equals np's eigenvalues on 10,000 inertias wherever their margin
+    is not within rounding of zero, and ``where`` is unstable by the eigenvalues; both
+    verdicts occur in every loop (Mallon's continuous linear loop is stable for every J,
+    see below: there the unstable cases are Indri's)."""
+    verdicts = agreement(loop, 24, seed=list(LOOPS).index(loop))
     assert len(verdicts) >= 20
-    # (Mallon's continuous linear loop is stable for every J, see below: there the
-    # unstable cases are Indri's)
-    assert sum(verdicts) >= 4 and len(verdicts) - sum(verdicts) >= 4, verdicts  # both verdicts, every loop
+    assert sum(verdicts) >= 4 and len(verdicts) - sum(verdicts) >= 4, verdicts
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("loop", list(LOOPS))
+def test_certificate_agrees_with_brute_force_many(loop):
+    """The same on 200 more designs per loop (about 1,000 in all, a few minutes)."""
+    verdicts = agreement(loop, 200, seed=100 + list(LOOPS).index(loop))
+    assert len(verdicts) >= 180 and 0.2 < np.mean(verdicts) < 0.9, np.mean(verdicts)
 
 
 def test_routh_crossing_computed_by_hand():
