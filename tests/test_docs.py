@@ -8,6 +8,8 @@ import functools
 import hashlib
 import os
 import re
+import shlex
+import shutil
 from pathlib import Path
 
 import pytest
@@ -167,3 +169,52 @@ def test_every_shipped_data_file_has_its_provenance():
         if rel not in sums and f"{p.parent.relative_to(data).as_posix()}/" not in sums:
             missing.append(rel)
     assert not missing, f"shipped without provenance in docs/data.md: {missing}"
+
+
+def _readme_commands() -> list[str]:
+    """The ``frictune ...`` lines of the README's bash blocks (continuations joined; the demo
+    has its own test)."""
+    text = (ROOT / "README.md").read_text()
+    cmds = []
+    for block in re.findall(r"```bash\n(.*?)```", text, re.S):
+        for line in block.replace("\\\n", " ").splitlines():
+            words = shlex.split(line, comments=True)
+            if words[:1] == ["frictune"] and words[1:2] != ["demo"]:
+                cmds.append(line)
+    return cmds
+
+
+def test_readme_commands_parse(monkeypatch):
+    """Every README command names existing commands and options with valid values (click
+    parses it, from the repository root so the data paths resolve); running them all is the
+    slow test below."""
+    import click
+
+    from frictune.cli import app
+
+    cmds = _readme_commands()
+    assert len(cmds) >= 8
+    monkeypatch.chdir(ROOT)
+    for line in cmds:
+        args = shlex.split(line, comments=True)[1:]
+        cmd, ctx = app, app.make_context("frictune", list(args))
+        while isinstance(cmd, click.Group):
+            name, cmd, args = cmd.resolve_command(ctx, args)
+            ctx = cmd.make_context(name, list(args), parent=ctx)
+        assert ctx.command is cmd, line
+
+
+@pytest.mark.slow
+def test_readme_commands_run_as_written(tmp_path, monkeypatch):
+    """Every command of the README, in order, on the shipped data (a copy of data/ in an
+    empty folder): exit 0, and every file it names with --out/--plot/--table written
+    (about 1.5 minutes)."""
+    from frictune.cli import main
+
+    shutil.copytree(ROOT / "data", tmp_path / "data", ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.chdir(tmp_path)
+    for line in _readme_commands():
+        words = shlex.split(line, comments=True)
+        assert main(words[1:]) == 0, line
+        outs = [words[i + 1] for i, w in enumerate(words[:-1]) if w in ("--out", "--plot", "--table")]
+        assert all(Path(o).exists() for o in outs), line
