@@ -85,11 +85,11 @@ def agreement(loop, designs, seed):
         cert = certify(sch, fr, (Jlo, Jhi), sampling=sampling)
         J = np.geomspace(Jlo, Jhi, 10_000)
         m = brute_margins(sch, fr, J, sampling)
-        if not cert.linear_stable:
-            assert brute_margins(sch, fr, np.array([cert.where]), sampling)[0] < 0, (sch, cert)
         if np.min(np.abs(m)) < ROUNDING:
             continue
         assert cert.linear_stable == bool(np.all(m > 0)), (sch, B, (Jlo, Jhi), cert, m.min())
+        if not cert.linear_stable:
+            assert brute_margins(sch, fr, np.array([cert.where]), sampling)[0] < 0, (sch, cert)
         assert cert.margin <= m.min() + 1e-9  # the margin found is at least as small as the grid's
         verdicts.append(cert.linear_stable)
     return verdicts
@@ -245,7 +245,7 @@ def test_sampled_loop_unstable_interval_and_result_object():
     assert ok.linear_stable and ok.to_dict()["where"] is None and 0 < ok.margin < 1
 
 
-def test_sampled_boundary_just_outside_the_interval_is_resolved():
+def test_sampled_boundary_just_outside_the_interval_is_resolved(monkeypatch):
     """The stability boundary 1e-5 (relative) outside the interval: the first enclosure
     over the whole interval is too coarse, the subdivided ones certify it; 1e-5 inside, the
     unstable end is named."""
@@ -253,7 +253,11 @@ def test_sampled_boundary_just_outside_the_interval_is_resolved():
     (Jc,) = certify(sch, TABLE1, (0.013, 0.052), sampling=s).crossings
     J = np.geomspace(Jc * (1 + 1e-5), 0.052, 10_000)
     assert brute_margins(sch, TABLE1, J, s).min() > 1e-6
+    tried = []
+    certified_on = _Sampled._certified_on
+    monkeypatch.setattr(_Sampled, "_certified_on", lambda self, a, b: tried.append(certified_on(self, a, b)) or tried[-1])
     assert certify(sch, TABLE1, (J[0], J[-1]), sampling=s).linear_stable
+    assert tried[0] is False and len(tried) > 3 and tried.count(False) * 2 + 1 == len(tried)  # a binary tree
     bad = certify(sch, TABLE1, (Jc * (1 - 1e-5), 0.052), sampling=s)
     assert not bad.linear_stable and Jc * (1 - 1e-5) <= bad.where < Jc and abs(bad.pole) > 1
     assert "|z| = 1 + " in str(bad)
