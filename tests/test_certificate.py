@@ -115,7 +115,7 @@ def test_certificate_agrees_with_brute_force_many(loop):
 
 
 def test_routh_crossing_computed_by_hand():
-    """Indri with its own Jhat, plant J: the frozen cubic (DESIGN.md 2, with rho = Jhat/J
+    """Indri with its own Jhat, plant J: the frozen cubic (docs/design.md, "Indri"; rho = Jhat/J
     and d = B/J) has a2 = (Jhat (Kv + mu) + B)/J, a1 = Jhat (Kp + mu Kv)/J, a0 = Jhat mu Kp/J,
     so a2 a1 = a0 at J* = (Jhat (Kv + mu) + B)(Kp + mu Kv)/(mu Kp): stable below, unstable above."""
     Kp, Kv, mu, Jhat = 102.0, 1.0, 100.0, 0.02
@@ -136,7 +136,7 @@ def test_routh_crossing_computed_by_hand():
 
 def test_known_inertia_poles_are_mu_and_the_pd_pair():
     """Indri with Jhat = J and no viscous friction: the poles are -mu and the roots of
-    s^2 + Kv s + Kp at every J (DESIGN.md 2), so the margin is min(1, Kv / (2 sqrt(Kp)))."""
+    s^2 + Kv s + Kp at every J (docs/design.md, "Indri"), so the margin is min(1, Kv / (2 sqrt(Kp)))."""
     for Kp, Kv, mu in ((900.0, 30.0, 50.0), (400.0, 60.0, 10.0), (2500.0, 5.0, 300.0)):
         cert = certify(Indri(Kp, Kv, mu), viscous(0.0), (0.013, 0.052))
         assert cert.linear_stable and cert.where is None
