@@ -230,3 +230,16 @@ def test_readme_commands_run_as_written(tmp_path, monkeypatch):
         assert main(words[1:]) == 0, line
         outs = [words[i + 1] for i, w in enumerate(words[:-1]) if w in ("--out", "--plot", "--table")]
         assert all(Path(o).exists() for o in outs), line
+
+
+@pytest.mark.slow
+def test_readme_python_example_runs(tmp_path, monkeypatch):
+    """The README's Python API example runs as written (figures to a file, no display)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    monkeypatch.chdir(tmp_path)
+    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S)
+    assert blocks
+    for code in blocks:
+        exec(compile(code, "README.md", "exec"), {})
