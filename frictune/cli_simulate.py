@@ -33,12 +33,14 @@ def resolve_scheme(scheme: str | None, gains: str | None, jhat, bhat, r):
     return make_scheme(scheme, parse_gains(gains, scheme), Jhat=jhat, bhat=bhat, r=r), {}
 
 
-def default_inertia(friction, doc: dict, where: str = "") -> float:
+def default_inertia(friction, doc: dict, gains_where: str = "gains", friction_where: str = "friction") -> float:
     """The plant inertia when ``--inertia`` is not given: the gains file's ``task.J`` or
-    ``J``, else the friction file's ``J``, else the seed's 0.026 (checked like any number)."""
-    for src, key in ((doc.get("task") or {}, "task.J"), (doc, "J"), (friction.meta, "friction J")):
+    ``J``, else the friction's ``J``, else the seed's 0.026 (checked like any number; the
+    ``*_where`` name the files in messages)."""
+    for src, key in ((doc.get("task") or {}, f"{gains_where}: task.J"), (doc, f"{gains_where}: J"),
+                     (friction.meta, f"{friction_where}: J")):
         if isinstance(src, dict) and src.get("J") is not None:
-            return real(src["J"], f"{where}{key}", positive=True, unit="kg m^2")
+            return real(src["J"], key, positive=True, unit="kg m^2")
     return TABLE1_J
 
 
@@ -139,7 +141,7 @@ def register(app: click.Group) -> None:
         sampling = make_sampling(sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer)
         sch, doc = resolve_scheme(scheme, gains, jhat, bhat, r)
         friction, source = resolve_friction(friction_spec, doc, gains_file)
-        J = inertia if inertia is not None else default_inertia(friction, doc, f"{gains_file}: " if doc else "")
+        J = inertia if inertia is not None else default_inertia(friction, doc, str(gains_file), source)
         plant = Plant(J, friction)
         if sampling is not None:
             dt = min(dt, sampling.Ts / 10) if simulator == "batch" else dt

@@ -29,13 +29,14 @@ import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
+from struct import error as struct_error
 from typing import Sequence
 
 import numpy as np
 import pandas as pd
 
 from frictune.errors import InputError
-from frictune.validate import MAX_MAGNITUDE, check_memory, format_bytes, real, real_array
+from frictune.validate import MAX_MAGNITUDE, check_memory, format_bytes, memory_budget, real, real_array
 
 __all__ = [
     "StaticData",
@@ -590,17 +591,131 @@ def suspicious_units(data: StaticData) -> list[str]:
 
 
 # --------------------------------------------------------------------------- .mat files
+#: MAT v5 data types (miINT8 ... miUTF32) and their item sizes; 14 miMATRIX, 15 miCOMPRESSED.
+_MI_SIZE = {1: 1, 2: 1, 3: 2, 4: 2, 5: 4, 6: 4, 7: 4, 9: 8, 12: 8, 13: 8, 16: 1, 17: 2, 18: 4}
+#: Array classes: 1 cell, 2 struct, 3 object, 4 char, 5 sparse, 6-15 numeric.
+_NUMERIC_CLASSES = set(range(6, 16))
+
+
+class _MatDamage(Exception):
+    """A MAT v5 structure that scipy's reader would misread (or crash on)."""
+
+
+def _mat_elements(buf: bytes, pos: int, end: int, order: str):
+    """Yield ``(type, data_start, size)`` of the data elements in ``buf[pos:end]``."""
+    import struct
+
+    while pos < end:
+        if end - pos < 8:
+            raise _MatDamage(f"{end - pos} stray bytes at offset {pos}")
+        word, size = struct.unpack_from(order + "II", buf, pos)
+        if word >> 16:  # small data element: 2-byte size, 2-byte type, data in the next 4 bytes
+            typ, size, start, step = word & 0xFFFF, word >> 16, pos + 4, 8
+            if size > 4:
+                raise _MatDamage(f"a small element of {size} bytes at offset {pos}")
+        else:
+            typ, start = word, pos + 8
+            step = 8 + size + (0 if typ == 15 else (-size) % 8)
+        if typ not in _MI_SIZE and typ not in (14, 15):
+            raise _MatDamage(f"unknown data type {typ} at offset {pos}")
+        if start + size > end:
+            raise _MatDamage(f"an element of {size} bytes at offset {pos} runs past its end")
+        yield typ, start, size
+        pos += step
+
+
+def _check_matrix(buf: bytes, start: int, size: int, order: str, budget: int, depth: int = 0) -> None:
+    """Check one miMATRIX element: flags, dimensions, name and data sizes consistent."""
+    import struct
+
+    if depth > 20:
+        raise _MatDamage("arrays nested more than 20 levels deep")
+    if size == 0:
+        return  # an empty cell element
+    subs = list(_mat_elements(buf, start, start + size, order))
+    if len(subs) < 3 or subs[0][0] != 6 or subs[0][2] != 8 or subs[1][0] != 5 or subs[1][2] < 8 or subs[1][2] % 4:
+        raise _MatDamage(f"an array at offset {start} without valid flags and dimensions")
+    flags = struct.unpack_from(order + "I", buf, subs[0][1])[0]
+    cls, is_complex = flags & 0xFF, bool(flags & 0x0800)
+    dims = struct.unpack_from(order + f"{subs[1][2] // 4}i", buf, subs[1][1])
+    if any(d < 0 for d in dims):
+        raise _MatDamage(f"negative dimensions {dims}")
+    n = math.prod(dims)
+    if n > budget:
+        raise _MatDamage(f"an array of {n:,} elements, more than this run's memory allows")
+    data = subs[3:]
+    if cls in _NUMERIC_CLASSES or cls == 4:
+        if len(data) != (2 if is_complex and cls != 4 else 1):  # real part, and the imaginary one when flagged
+            raise _MatDamage(f"an array at offset {start} with {len(data)} data parts "
+                             f"({'complex' if is_complex else 'real'} flagged)")
+        for typ, s0, sz in data:
+            # UTF-8 text has no fixed size per character; everything else must fill its dimensions
+            if typ not in _MI_SIZE or (sz != n * _MI_SIZE[typ] and not (cls == 4 and typ == 16)):
+                raise _MatDamage(f"array data of {sz} bytes at offset {s0} for {n} elements")
+    elif cls in (1, 2, 3):
+        for typ, s0, sz in data:
+            if typ == 14:
+                _check_matrix(buf, s0, sz, order, budget, depth + 1)
+            elif typ not in _MI_SIZE:
+                raise _MatDamage(f"a cell or struct element of type {typ} at offset {s0}")
+    elif cls != 5:  # sparse matrices keep their index vectors; function handles etc. are refused
+        raise _MatDamage(f"array class {cls} (not numeric data)")
+
+
+def _check_mat_structure(p: Path) -> None:
+    """Walk a MAT v5 file's elements before scipy reads it.
+
+    scipy's compiled MAT reader trusts the element tags: a damaged type or size made it
+    read out of bounds and kill the process (a segmentation fault, found by the
+    property-based test), which no error handling can turn into a one-line answer. Other
+    versions (v4, v7.3/HDF5) are left to scipy's own checks.
+    """
+    import zlib
+
+    buf = p.read_bytes()
+    if len(buf) < 128 or not buf.startswith(b"MATLAB 5.0 MAT-file"):
+        return
+    order = {b"IM": "<", b"MI": ">"}.get(buf[126:128])
+    if order is None:
+        raise _MatDamage("the byte-order mark of the header is damaged")
+    budget = max(memory_budget() // 8, 1)
+    for typ, start, size in _mat_elements(buf, 128, len(buf), order):
+        if typ == 15:
+            inflater = zlib.decompressobj()
+            try:
+                inner = inflater.decompress(buf[start:start + size], 8 * budget)
+            except zlib.error as exc:
+                raise _MatDamage(f"a compressed variable that does not inflate ({exc})") from None
+            if inflater.unconsumed_tail:
+                raise _MatDamage("a compressed variable larger than this run's memory allows")
+            for ityp, istart, isize in _mat_elements(inner, 0, len(inner), order):
+                if ityp != 14:
+                    raise _MatDamage(f"a compressed element of type {ityp}")
+                _check_matrix(inner, istart, isize, order, budget)
+        elif typ == 14:
+            _check_matrix(buf, start, size, order, budget)
+        else:
+            raise _MatDamage(f"a top-level element of type {typ} at offset {start - 8}")
+
+
 def load_mat(path: str | Path, needed: Sequence[str] = (), what: str = "a MATLAB record") -> dict:
     """The variables of a MATLAB ``.mat`` file (``__header__`` and the like dropped).
 
     Every failure is a one-line :class:`InputError`: not a .mat file (or a v7.3/HDF5 one,
-    which scipy cannot read), or a ``needed`` variable missing.
+    which scipy cannot read), a damaged structure (checked before scipy reads it, see
+    :func:`_check_mat_structure`), or a ``needed`` variable missing.
     """
     from scipy.io import loadmat
 
     p = Path(path)
     if not p.is_file():
         raise InputError(f"{p}: file not found")
+    try:
+        _check_mat_structure(p)
+    except _MatDamage as exc:
+        raise InputError(f"{p}: a damaged MATLAB .mat file ({exc}); export it again") from None
+    except (OSError, struct_error) as exc:
+        raise InputError(f"{p}: cannot read as a MATLAB .mat file ({exc})") from None
     try:
         raw = loadmat(str(p))
     except NotImplementedError:

@@ -249,13 +249,9 @@ def _is_emps(keys: Sequence[str]) -> bool:
 
 
 def _load_mat(path: Path) -> dict:
-    import scipy.io
+    from .readers import load_mat  # structure checked first: a damaged file crashed scipy's reader
 
-    try:
-        raw = scipy.io.loadmat(str(path))
-    except Exception as exc:  # scipy raises several types for a bad file
-        raise InputError(f"{path}: cannot read as a MATLAB .mat file ({exc})") from None
-    return {k: v for k, v in raw.items() if not k.startswith("__")}
+    return load_mat(path)
 
 
 def _load_csv(path: Path) -> dict:

@@ -1,0 +1,352 @@
+"""Property-based: the CSV, EPOS, .mat and JSON readers against random malformed input (issue 14).
+
+Each property starts from a valid input, applies one to three random defects (a cell
+replaced by text, NaN, 1e300, a boolean...; rows deleted or duplicated; a separator
+changed; the file truncated or spliced with random bytes; a key deleted, added or given a
+random JSON value; a MATLAB variable made complex, text, empty, a cell, the wrong size)
+and runs the command that reads it. The contract, whatever the input:
+
+* exit 2 with exactly one stderr line ``error: ...`` naming the file or the option, and
+  no output file; or
+* a clean result: exit 0 (or 3 for a fit the tool judges implausible) with its output;
+* never a traceback, never a library's raw warning, never exit 1.
+
+The default run keeps 25 examples per reader (a few seconds each); the ``slow`` variants
+run 300.
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.io
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from frictune.cli import main
+from frictune.data import make_table1_data as t1
+from frictune.errors import VerificationError
+from frictune.friction import Friction
+
+REPO = Path(__file__).resolve().parent.parent
+EPOS_TEMPLATE = REPO / "data" / "screw_drives" / "driveNo1" / "10.csv"
+EMPS = REPO / "data" / "emps" / "DATA_EMPS.mat"
+FAST, LONG = 25, 300
+
+TOKENS = ["", " ", "nan", "NaN", "inf", "-inf", "1e300", "-1e309", "1e-320", "abc", "0x10", "1,5", "true", "null",
+          "--", "\u00b5", "1e12", "-0", "3.0.1", "\"0.5\""]
+token = st.one_of(st.sampled_from(TOKENS), st.text(max_size=6), st.floats(allow_nan=True).map(repr))
+
+
+def _settings(n: int):
+    return settings(max_examples=n, deadline=None, database=None, derandomize=True,
+                    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+
+
+def check_contract(capsys, args: list[str], out_dir: Path, names: tuple[str, ...], clean_codes=(0,)) -> int:
+    """Run the CLI and assert the contract; return the exit code."""
+    before = sorted(p.name for p in out_dir.iterdir())
+    rc = main([str(a) for a in args])
+    _, err = capsys.readouterr()
+    lines = err.strip().splitlines()
+    assert "Traceback" not in err and "Warning:" not in err, err
+    errors = [ln for ln in lines if not ln.startswith("warning: ")]
+    if rc == 2:
+        assert len(lines) == 1 and lines[0].startswith("error: "), err
+        assert any(n in lines[0] for n in names) or "--" in lines[0], lines[0]
+        assert sorted(p.name for p in out_dir.iterdir()) == before, "an output appeared on bad input"
+    else:
+        assert rc in clean_codes, (rc, err)
+        assert len(errors) <= 1 and all(ln.startswith("error: ") for ln in errors), err
+    return rc
+
+
+# --------------------------------------------------------------------------- text mutations
+def _mutate_lines(lines: list[str], ops, sep: str) -> list[str]:
+    lines = list(lines)
+    for kind, i, j, tok in ops:
+        if not lines:
+            break
+        i %= len(lines)
+        if kind == "cell":
+            cells = lines[i].split(sep)
+            cells[j % len(cells)] = tok
+            lines[i] = sep.join(cells)
+        elif kind == "delete":
+            del lines[i]
+        elif kind == "duplicate":
+            lines.insert(i, lines[i])
+        elif kind == "separator":
+            lines[i] = lines[i].replace(sep, tok[:1] or " ")
+        elif kind == "extra":
+            lines[i] = lines[i] + sep + tok
+        elif kind == "header":
+            lines[0] = tok
+        elif kind == "truncate":
+            lines = lines[:i]
+    return lines
+
+
+line_ops = st.lists(st.tuples(st.sampled_from(["cell", "cell", "delete", "duplicate", "separator", "extra", "header",
+                                               "truncate"]),
+                              st.integers(0, 200), st.integers(0, 5), token), min_size=1, max_size=3)
+byte_ops = st.one_of(st.none(), st.tuples(st.integers(0, 4000), st.binary(min_size=1, max_size=8)))
+
+
+def _splice(text: str, bop) -> bytes:
+    data = text.encode()
+    if bop is None:
+        return data
+    at, junk = bop
+    at %= max(len(data), 1)
+    return data[:at] + junk + data[at:]
+
+
+# --------------------------------------------------------------------------- CSV
+def _csv_base() -> list[str]:
+    speeds = np.geomspace(0.01, 3.0, 8)
+    v, tau = t1.make(speeds=speeds)
+    return ["velocity [rad/s],torque [N m]"] + [f"{a:.6f},{b:.6f}" for a, b in zip(v, tau)]
+
+
+def _csv_property(n: int, capsys):
+    base = _csv_base()
+
+    @_settings(n)
+    @given(ops=line_ops, bop=byte_ops)
+    def prop(ops, bop):
+        with tempfile.TemporaryDirectory() as d:
+            d = Path(d)
+            (d / "out").mkdir()
+            data = d / "data.csv"
+            data.write_bytes(_splice("\n".join(_mutate_lines(base, ops, ",")) + "\n", bop))
+            check_contract(capsys, ["identify", "static", data, "-q", "--out", d / "out" / "f.json"], d / "out",
+                           ("data.csv",), clean_codes=(0, 3))
+
+    prop()
+
+
+def test_csv_reader_contract(capsys):
+    _csv_property(FAST, capsys)
+
+
+@pytest.mark.slow
+def test_csv_reader_contract_long(capsys):
+    _csv_property(LONG, capsys)
+
+
+# --------------------------------------------------------------------------- EPOS
+def _epos_files() -> dict[str, list[str]]:
+    head = EPOS_TEMPLATE.read_text().splitlines()[:14]  # header block, channel names, unit row
+    files = {}
+    rng = np.random.default_rng(0)
+    for rpm in (10, 30, 80, 150):
+        for sign in (1, -1):
+            pct = sign * (30 + 0.05 * rpm) + rng.normal(0, 0.5, 40)
+            rows = [f"{51.2 * k:.3f};{sign * rpm};{p:.1f}" for k, p in enumerate(pct)]
+            files[f"{'n' if sign < 0 else ''}{rpm}.csv"] = head + rows
+    return files
+
+
+def _epos_property(n: int, capsys):
+    base = _epos_files()
+    names = sorted(base)
+
+    @_settings(n)
+    @given(which=st.integers(0, len(names) - 1), ops=line_ops, bop=byte_ops)
+    def prop(which, ops, bop):
+        with tempfile.TemporaryDirectory() as d:
+            d = Path(d)
+            (d / "out").mkdir()
+            runs = d / "runs"
+            runs.mkdir()
+            for k, name in enumerate(names):
+                lines = _mutate_lines(base[name], ops, ";") if k == which else base[name]
+                (runs / name).write_bytes(_splice("\n".join(lines) + "\n", bop if k == which else None))
+            check_contract(capsys, ["identify", "static", runs, "--nominal-torque", "9.84e-3", "-q", "--out",
+                                    d / "out" / "f.json"], d / "out", ("runs", *names), clean_codes=(0, 3))
+
+    prop()
+
+
+def test_epos_reader_contract(capsys):
+    _epos_property(FAST, capsys)
+
+
+@pytest.mark.slow
+def test_epos_reader_contract_long(capsys):
+    _epos_property(LONG, capsys)
+
+
+# --------------------------------------------------------------------------- .mat
+def _mat_base() -> dict:
+    d = {k: v for k, v in scipy.io.loadmat(str(EMPS)).items() if not k.startswith("__")}
+    return {k: (v[:400] if v.shape[0] > 1 else v) for k, v in d.items()}
+
+
+def _bad_value(kind: str, like: np.ndarray, rng_val: float):
+    if kind == "complex":
+        return like + 1j * (1 + abs(rng_val))
+    if kind == "text":
+        return "not a number"
+    if kind == "empty":
+        return np.zeros((0, 0))
+    if kind == "cell":
+        return np.array([["a"], ["b"]], dtype=object)
+    if kind == "nan":
+        out = np.array(like, dtype=float)
+        out.flat[0] = np.nan
+        return out
+    if kind == "huge":
+        return np.full(like.shape, 1e300)
+    if kind == "short":
+        return like[: max(1, like.shape[0] // 2)]
+    if kind == "bool":
+        return np.ones(like.shape, dtype=bool)
+    if kind == "3d":
+        return np.zeros((2, 2, 2))
+    return np.full(like.shape, rng_val)
+
+
+MAT_KINDS = ["complex", "text", "empty", "cell", "nan", "huge", "short", "bool", "3d", "value", "delete"]
+
+
+def _mat_property(n: int, capsys, monkeypatch):
+    import frictune.identify.dynamic as dyn
+
+    def reached(*a, **k):
+        raise VerificationError("reached the fit: the record was read cleanly")
+
+    monkeypatch.setattr(dyn, "fit_dynamic", reached)
+    base = _mat_base()
+    keys = sorted(base)
+
+    @_settings(n)
+    @given(changes=st.lists(st.tuples(st.sampled_from(keys), st.sampled_from(MAT_KINDS),
+                                      st.floats(-1e3, 1e3)), min_size=1, max_size=2),
+           raw=st.one_of(st.none(), st.tuples(st.integers(0, 20000), st.binary(min_size=1, max_size=16))))
+    def prop(changes, raw):
+        d = dict(base)
+        for key, kind, val in changes:
+            if kind == "delete":
+                d.pop(key, None)
+            elif key in d:
+                d[key] = _bad_value(kind, base[key], val)  # each defect on the valid variable
+        with tempfile.TemporaryDirectory() as tmp:
+            tmp = Path(tmp)
+            (tmp / "out").mkdir()
+            p = tmp / "rec.mat"
+            scipy.io.savemat(str(p), d)
+            if raw is not None:  # damage the file itself
+                b = p.read_bytes()
+                at = raw[0] % len(b)
+                p.write_bytes(b[:at] + raw[1] + b[at + len(raw[1]):])
+            rc = check_contract(capsys, ["identify", "dynamic", p, "--out", tmp / "out" / "d.json"], tmp / "out",
+                                ("rec.mat",), clean_codes=(3,))
+            # the static plateau reader of the same file: a one-line InputError or finite points
+            from frictune.errors import InputError
+            from frictune.identify import read_emps
+
+            try:
+                pts = read_emps(p)
+            except InputError as exc:
+                assert "\n" not in str(exc) and "rec.mat" in str(exc)
+            else:
+                assert np.all(np.isfinite(pts.velocity)) and np.all(np.isfinite(pts.torque))
+            assert rc in (2, 3)
+
+    prop()
+
+
+def test_mat_reader_contract(capsys, monkeypatch):
+    _mat_property(FAST, capsys, monkeypatch)
+
+
+@pytest.mark.slow
+def test_mat_reader_contract_long(capsys, monkeypatch):
+    _mat_property(LONG, capsys, monkeypatch)
+
+
+# --------------------------------------------------------------------------- JSON
+json_leaf = st.one_of(st.none(), st.booleans(), st.floats(-1e3, 1e3), st.integers(-10, 10),
+                      st.sampled_from([1e300, -1e300, 0.0, float("nan"), float("inf"), 1e-320]), st.text(max_size=5))
+json_value = st.recursive(json_leaf, lambda c: st.lists(c, max_size=3) | st.dictionaries(st.text(max_size=4), c,
+                                                                                          max_size=3), max_leaves=6)
+
+
+def _paths(doc, prefix=()):
+    """Every key path of a JSON document (objects only)."""
+    out = []
+    if isinstance(doc, dict):
+        for k, v in doc.items():
+            out.append(prefix + (k,))
+            out += _paths(v, prefix + (k,))
+    return out
+
+
+def _mutate_json(doc, ops):
+    doc = json.loads(json.dumps(doc))
+    for kind, i, val in ops:
+        paths = _paths(doc)
+        if kind == "whole" or not paths:
+            doc = val
+            continue
+        path = paths[i % len(paths)]
+        parent = doc
+        for k in path[:-1]:
+            parent = parent[k]
+        if kind == "replace":
+            parent[path[-1]] = val
+        elif kind == "delete":
+            del parent[path[-1]]
+        elif kind == "add" and isinstance(parent, dict):
+            parent[f"{path[-1]}x"] = val
+    return doc
+
+
+json_ops = st.lists(st.one_of(
+    st.tuples(st.sampled_from(["replace", "replace", "delete", "add", "whole"]), st.integers(0, 100), json_value),
+    st.tuples(st.just("replace"), st.integers(0, 100), st.floats(0.01, 10.0)),  # a plausible number: often clean
+), min_size=1, max_size=3)
+text_damage = st.one_of(st.none(), st.integers(0, 400))
+
+
+def _json_property(n: int, capsys, base: dict, option: str, extra: list[str]):
+    @_settings(n)
+    @given(ops=json_ops, cut=text_damage)
+    def prop(ops, cut):
+        text = json.dumps(_mutate_json(base, ops), allow_nan=True)
+        if cut is not None:
+            text = text[: cut % (len(text) + 1)]
+        with tempfile.TemporaryDirectory() as d:
+            d = Path(d)
+            (d / "out").mkdir()
+            f = d / "in.json"
+            f.write_text(text)
+            check_contract(capsys, ["simulate", option, f, *extra, "--horizon", "0.05", "--out",
+                                    d / "out" / "r.json"], d / "out", ("in.json",))
+
+    prop()
+
+
+FRICTION = Friction.preset("table1").to_dict()
+GAINS = {"scheme": "mallon", "gains": {"n1": 0.4, "n2": 0.02, "L": 80.0}, "r": 1.0, "Jhat": 0.026, "bhat": 0.08,
+         "task": {"step": 1.0, "inertias": [0.02, 0.03], "verify_horizon": 2.0}, "friction": FRICTION}
+
+
+def test_friction_json_reader_contract(capsys):
+    _json_property(FAST, capsys, FRICTION, "--friction", ["--scheme", "indri"])
+
+
+def test_gains_json_reader_contract(capsys):
+    _json_property(FAST, capsys, GAINS, "--gains", [])
+
+
+@pytest.mark.slow
+def test_json_readers_contract_long(capsys):
+    _json_property(LONG, capsys, FRICTION, "--friction", ["--scheme", "indri"])
+    _json_property(LONG, capsys, GAINS, "--gains", [])
