@@ -82,6 +82,9 @@ def check_task(horizon: float, dt_out: float, qr=1.0, q0=0.0) -> None:
         raise InputError(f"output step {dt_out} s is longer than the horizon {horizon} s")
     if not (np.all(np.isfinite(qr)) and np.all(np.isfinite(q0))):
         raise InputError("step target and initial position must be finite")
+    from .validate import check_simulation  # memory of the outputs, before they are allocated
+
+    check_simulation(horizon, dt_out, n_runs=int(np.size(qr)), horizon_option="horizon", dt_option="output step")
 
 
 def simulate(

@@ -32,6 +32,7 @@ from .errors import InputError
 __all__ = [
     "MAX_MAGNITUDE",
     "MAX_CONTROL_SAMPLES",
+    "MAX_FIXED_STEPS",
     "MAX_SET_SIZE",
     "describe",
     "real",
@@ -57,23 +58,25 @@ MAX_MAGNITUDE = 1e12
 #: Smallest accepted value of a quantity that must be positive (a Stribeck velocity, a
 #: time, an inertia): below it the same products overflow from the other side.
 MIN_POSITIVE = 1e-12
-#: Largest number of controller samples (or fixed steps) of one simulation. The sampled
-#: simulator costs 15-25 us per sample and the fixed-step batch simulator about 30 us per
-#: step for one scenario (preliminary, docs/performance.md 2026-12-15): 2e7 is 5-10
-#: minutes, the longest run a command-line call should start without being split.
-MAX_CONTROL_SAMPLES = 20_000_000
+#: Largest number of controller samples of one sampled simulation, and of fixed steps of
+#: one batch simulation: about 5 minutes each, the longest run a command-line call should
+#: start without being split. The compiled sampled simulator costs about 0.7 us per
+#: sample, the batch simulator 65-90 us per step for one scenario (preliminary,
+#: docs/performance.md 2026-12-15). --sample-time 1e-9 over 5 s was 5e9 samples.
+MAX_CONTROL_SAMPLES = 300_000_000
+MAX_FIXED_STEPS = 5_000_000
 #: Largest number of values in a set given by a count (``lo:hi:n`` inertias or gains):
 #: every value is at least one exact simulation (tuning: one NLP scenario each), so a
 #: thousand is already hours of work; a million was a run that never printed anything.
 MAX_SET_SIZE = 1000
 #: Fraction of the memory available now that one command may plan to use.
 MEMORY_FRACTION = 0.5
-#: Largest tuning NLP, in scenarios x shooting intervals. Tuning costs about 0.5 s and
-#: 4.5 MB per scenario of 60 intervals, verification included (preliminary,
-#: docs/performance.md 2026-12-15): 24,000 (400 scenarios of 60 intervals) is a few
+#: Largest tuning NLP, in scenarios x shooting intervals. Tuning costs about 0.6 s and
+#: 5 MB per scenario of 60 intervals, verification included (preliminary,
+#: docs/performance.md 2026-12-15): 24,000 (400 scenarios of 60 intervals) is about four
 #: minutes; 2e6 scenarios (a million inertias, both directions) was days.
 MAX_TUNING_NODES = 24_000
-#: Planned memory per scenario-interval of the tuning NLP: twice the measured 75 KB.
+#: Planned memory per scenario-interval of the tuning NLP: about twice the measured 83 KB.
 TUNING_NODE_BYTES = 150_000
 
 
@@ -376,8 +379,8 @@ def check_simulation(horizon: float, dt: float, *, sampling: Any = None, n_signa
     n_runs : int
         Simulations held in memory at once (a batch chunk).
     fixed_step : bool
-        ``dt`` is the integration step of the batch simulator (its steps are bounded
-        like controller samples).
+        ``dt`` is the integration step of the batch simulator (bounded by
+        :data:`MAX_FIXED_STEPS`).
     """
     for name, val in ((horizon_option, horizon), (dt_option, dt)):
         option(name, val, positive=True, what="seconds")
@@ -386,13 +389,15 @@ def check_simulation(horizon: float, dt: float, *, sampling: Any = None, n_signa
                          f"no sample after the start; give {dt_option} <= {horizon:g}")
     if sampling is not None:
         Ts = float(sampling.Ts)
+        if dt >= Ts * (1 - 1e-9):  # the output step is the sample time: that is the option to change
+            dt_option = "--sample-time"
         if Ts > horizon:
             raise InputError(f"--sample-time {Ts:g} s is longer than {horizon_option} {horizon:g} s: the controller "
                              f"would not run once; give --sample-time <= {horizon:g} or a longer {horizon_option}")
         check_count(horizon / Ts, MAX_CONTROL_SAMPLES, f"{horizon_option} {horizon:g} s at --sample-time {Ts:g} s is "
                     "a number of controller samples", "use a longer --sample-time or a shorter " + horizon_option)
     if fixed_step:
-        check_count(horizon / dt, MAX_CONTROL_SAMPLES, f"{horizon_option} {horizon:g} s at {dt_option} {dt:g} s is a "
+        check_count(horizon / dt, MAX_FIXED_STEPS, f"{horizon_option} {horizon:g} s at {dt_option} {dt:g} s is a "
                     "number of fixed steps", f"use a longer {dt_option} or a shorter {horizon_option}")
     n_out = horizon / dt + 1
     # the results are assembled from pieces and copied once or twice (concatenation, a

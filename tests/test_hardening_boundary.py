@@ -22,6 +22,7 @@ import scipy.io
 from frictune.cli import main
 from frictune.friction import Friction
 from frictune.outputs import OutputPlan
+from frictune.validate import MAX_CONTROL_SAMPLES
 
 REPO = Path(__file__).resolve().parent.parent
 TABLE1_CSV = REPO / "data" / "table1_steady_state.csv"
@@ -321,7 +322,9 @@ def test_class4_horizon_beyond_memory(work, capsys):
 
 def test_class4_sample_time_too_fine(work, capsys):
     run, _ = work
-    refused(capsys, run, [*SIM, "--sample-time", "1e-9"], "--sample-time", "controller samples", "20,000,000")
+    refused(capsys, run, [*SIM, "--horizon", "5", "--sample-time", "1e-9"], "--sample-time", "controller samples",
+            "5,000,000,000", f"{MAX_CONTROL_SAMPLES:,}")
+    refused(capsys, run, [*SIM, "--sample-time", "1e-9"], "--sample-time 1e-09", "memory", "raise --sample-time")
 
 
 def test_class4_sample_time_longer_than_horizon(work, capsys):
