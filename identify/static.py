@@ -60,7 +60,9 @@ COLUMNS = ("positive", "negative", "symmetric")
 COLUMN_TITLES = {"positive": "q'>0", "negative": "q'<0", "symmetric": "symmetric"}
 CORR_LIMIT = 0.98
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.tol": 1e-10,
-                 "ipopt.acceptable_tol": 1e-8, "ipopt.max_iter": 300}
+                 "ipopt.acceptable_tol": 1e-8, "ipopt.max_iter": 300,
+                 # CasADi's raw "NaN detected" lines never reach the user; the status says it
+                 "show_eval_warnings": False}
 #: solver endings that are a converged optimum (the last: steps below machine precision)
 CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level", "Search_Direction_Becomes_Too_Small")
 
