@@ -124,7 +124,8 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
         from ..friction import load_friction
         from .problem import TuneProblem
 
-        pr0 = TuneProblem(scheme, load_friction(friction), inertia, Jhat=jhat, drive_rate=drive_rate, sampling=sampling)
+        pr0 = TuneProblem(scheme, load_friction(friction), inertia, Jhat=jhat, drive_rate=drive_rate,
+                          sampling=sampling).resolve()  # the defaults filled in (a spec keeps them None)
         opts["bounds"] = parse_bounds(bounds, scheme, default_bounds(scheme, pr0.Jhat, pr0.drive_rate))
     with console.status("tuning...", spinner="dots") as status:
         def progress(msg: str) -> None:
