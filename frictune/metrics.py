@@ -16,17 +16,20 @@ Definitions (``e = q - qr``, ``step = qr - q0``):
   reverses direction at least twice, its peak-to-peak error exceeds ``stuck_tol``, and the
   amplitude does not decay: the second half of the tail keeps at least half of the first
   half's peak-to-peak. A decaying oscillation, a creep or a final stick are not cycles.
-- ``chatter`` and ``torque_rms``: the torque after settling, i.e. over the samples from the
-  settling time to the end (NaN when the run never settles). ``chatter`` counts strict
-  sign reversals of the torque between consecutive samples, per second of that window
-  [1/s]; a torque within ``1e-6 max |tau|`` of zero has no sign and carries the last
-  one, so round-off around an exact zero is no reversal. A sampled controller holds its
-  torque between samples, so its reversals happen at sample instants and each is
-  counted once. ``torque_rms`` is ``sqrt(sum tau_k^2 dt_k / window)`` over the same
-  samples (left rectangles: exact for a held torque) [N m]. A design that has come to
-  rest holding its position has ``chatter = 0``; Mallon's exact compensation at
-  standstill toggles between about ``+Fs`` and ``-Fs`` (tens of reversals a second at
-  1 kHz, RMS about ``Fs``).
+- ``chatter`` and ``torque_rms``: the torque after settling, over the samples from the
+  time the axis is in position for good (``|e| <= stuck_tol`` from then to the end, as
+  a drive's in-position window) or, for a run that does not end in position, from the
+  settling time; NaN when it never settles. The 2 % band alone would count the
+  corrections of an approach that is still moving (an overshoot of 5 mrad reversing).
+  ``chatter`` counts strict sign reversals of the torque between consecutive samples,
+  per second of that window [1/s]; a torque within ``1e-6 max |tau|`` of zero has no
+  sign and carries the last one, so round-off around an exact zero is no reversal. A
+  sampled controller holds its torque between samples, so its reversals happen at
+  sample instants and each is counted once. ``torque_rms`` is ``sqrt(sum tau_k^2 dt_k /
+  window)`` over the same samples (left rectangles: exact for a held torque) [N m]. A
+  design that has come to rest holding its position has ``chatter = 0``; Mallon's exact
+  compensation at standstill toggles between about ``+Fs`` and ``-Fs`` (tens of
+  reversals a second at 1 kHz, RMS about ``Fs``).
 """
 
 from __future__ import annotations
@@ -182,11 +185,14 @@ def _step_metrics(t, q, v, tau, qr, q0, band, stuck_tol, rest_window, tail):
     stuck = stuck & ~diverged
     at_rest = at_rest & ~diverged
 
-    # the torque after settling: samples from the settling time on (index nxt)
-    after = (np.arange(t.size)[None, :] >= nxt[:, None]) & settled[:, None]
+    # the torque after settling: from the in-position time (else the settling time) on
+    off = ~(ae <= stuck_tol[:, None])
+    last_off = np.where(off.any(axis=1), off.shape[1] - 1 - np.argmax(off[:, ::-1], axis=1), -1)
+    start = np.where(~off[:, -1], np.clip(last_off + 1, 0, t.size - 1), nxt)
+    after = (np.arange(t.size)[None, :] >= start[:, None]) & settled[:, None]
     floor = CHATTER_FLOOR * np.max(np.where(np.isfinite(tau), np.abs(tau), 0.0), axis=1, keepdims=True)
     flips = _reversals(np.where(after, tau, 0.0), floor)
-    window = np.where(settled, t[-1] - t[nxt], np.nan)
+    window = np.where(settled, t[-1] - t[start], np.nan)
     chatter = np.where(window > 0, flips / np.where(window > 0, window, 1.0), 0.0)
     dt = np.diff(t)
     sq = np.sum(np.where(after[:, :-1], tau[:, :-1] ** 2 * dt, 0.0), axis=1)

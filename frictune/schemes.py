@@ -35,7 +35,7 @@ import numpy as np
 
 from .errors import InputError
 from .validate import MAX_SET_SIZE, describe, real
-from .friction import TABLE1_B_OBSERVER, TABLE1_J, Friction, _is_symbolic, _ops, check_number, smooth_abs
+from .friction import TABLE1_B_OBSERVER, TABLE1_J, Friction, _is_symbolic, _ops, check_number
 
 __all__ = ["Plant", "Indri", "Mallon", "Scheme", "make_scheme", "parse_gains", "SCHEMES", "DEFAULT_GAINS", "table1_plant", "load_gains"]
 
@@ -324,18 +324,18 @@ class Mallon(Scheme):
         """``g(|vhat|) sgn(vhat)``, or ``g(|vhat|) clip(vhat/w, -1, 1)`` with a standstill
         band ``w`` (the compensation before its scale ``r``).
 
-        ``g sgn(vhat) min(1, |vhat|/w)`` is that clip. With ``eps`` (an NLP) the sign is
-        ``tanh(vhat/eps)`` and the ramp ``min(1, |vhat|/w)`` becomes ``tanh(|vhat|_eps / w)``
-        (``|.|_eps`` = :func:`~frictune.friction.smooth_abs`): smooth, the same slope
-        ``1/w`` at 0 and within 24 % of the ramp (at ``|vhat| = w``), and invisible when
-        ``w << eps``, as the width rule makes it.
+        ``g sgn(vhat) min(1, |vhat|/w)`` is that clip. With ``eps`` (an NLP) both are
+        smoothings of ``sgn``, so they merge into one: the smooth law of width
+        ``sqrt(eps^2 + w^2)`` (``tanh``, within 24 % of the clip at ``|vhat| = w`` when
+        ``w >> eps``; the NLP's own law when ``w << eps``, as the width rule makes it: a
+        separate ramp that sharp only makes the NLP stiff, docs/performance.md).
         """
-        g_sgn = self.model_friction.coulomb_stribeck(vh, eps, switch)
         if self.switches:
-            return g_sgn
+            return self.model_friction.coulomb_stribeck(vh, eps, switch)
         w = self.standstill
         if eps is not None:
-            return g_sgn * _ops(vh, w).tanh(smooth_abs(vh, eps) / w)
+            return self.model_friction.coulomb_stribeck(vh, (eps * eps + w * w) ** 0.5)
+        g_sgn = self.model_friction.coulomb_stribeck(vh, eps, switch)
         if _is_symbolic(vh, w):
             return g_sgn * _ops(vh, w).fmin(1.0, _ops(vh, w).fabs(vh) / w)
         w = np.asarray(w, dtype=float)

@@ -141,21 +141,27 @@ def test_blend_stops_the_standstill_chatter_of_the_sampled_loop():
 
 
 def test_chatter_metric_definition():
-    """Sign reversals of the torque from the settling time on, per second; zeros (and values
+    """Sign reversals of the torque after settling, per second: from the time the axis is in
+    position for good (|e| <= stuck_tol), else from the settling time; zeros (and values
     below 1e-6 max|tau|) carry the previous sign; NaN when the run never settles."""
     t = np.arange(0.0, 2.001, 0.01)
-    q = np.where(t < 0.45, t / 0.5, 1.0)  # settles at t = 0.45
-    tau = np.where(t < 0.45, 5.0 * np.cos(40 * t), 0.3)  # reversals before settling do not count
+    # settles into the 2 % band at 0.45, still correcting (1 % off) until 0.8, in position after
+    q = np.where(t < 0.45, t / 0.5, np.where(t < 0.8, 0.99, 1.0))
+    tau = np.where(t < 0.8, 5.0 * np.cos(40 * t), 0.3)  # reversals before in position do not count
     after = t >= 1.0
     k = np.nonzero(after)[0]
     tau[k] = np.where((k // 10) % 2 == 0, 0.5, -0.5)  # a reversal every 0.1 s over [1, 2]
     tau[k[:-1:10] + 1] = 0.0  # exact zeros: no sign
     tau[k[:-1:10] + 2] = -1e-8 * np.sign(tau[k[:-1:10]])  # round-off around zero: no sign either
-    m = step_metrics(t, q, np.zeros_like(t), tau, 1.0, 0.0)
-    ts = float(m["settling_time"][0])
-    assert ts == pytest.approx(0.45)
-    assert m["chatter"][0] == pytest.approx(10 / (2.0 - ts))
-    held = tau[(t >= ts - 1e-12)][:-1]
+    m = step_metrics(t, q, np.zeros_like(t), tau, 1.0, 0.0, stuck_tol=1e-3)
+    assert float(m["settling_time"][0]) == pytest.approx(0.45)
+    assert m["chatter"][0] == pytest.approx(10 / (2.0 - 0.8))
+    held = tau[(t >= 0.8 - 1e-12)][:-1]
     assert m["torque_rms"][0] == pytest.approx(np.sqrt(np.mean(held**2)), rel=1e-12)
+    # a run that ends outside the in-position band: counted from the settling time
+    short = step_metrics(t, np.minimum(q, 0.99), np.zeros_like(t), tau, 1.0, 0.0, stuck_tol=1e-3)
+    signs = [np.sign(x) for x in tau[t >= 0.45 - 1e-12] if abs(x) > 1e-6 * 5.0]
+    flips = sum(a * b < 0 for a, b in zip(signs, signs[1:]))
+    assert flips > 10 and short["chatter"][0] == pytest.approx(flips / (2.0 - 0.45))
     never = step_metrics(t, 0.5 * q, np.zeros_like(t), tau, 1.0, 0.0)
     assert np.isnan(never["chatter"][0]) and np.isnan(never["torque_rms"][0])
