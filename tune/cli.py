@@ -10,6 +10,7 @@ import sys
 
 import click
 
+from ..cli_export import standstill_option
 from ..cli_simulate import make_sampling, sampling_options
 from ..errors import InputError
 from ..outputs import OutputPlan
@@ -48,6 +49,8 @@ def _eps(text: str) -> tuple[float, ...]:
 @click.option("--final-error", type=float, default=1e-3, show_default=True, help="Spec: |final error| [rad].")
 @click.option("--band", type=float, default=2.0, show_default=True, help="Spec: settling band [% of the step].")
 @click.option("--overshoot", type=float, default=None, help="Spec: largest overshoot [%].")
+@click.option("--chatter", type=float, default=None,
+              help="Spec: largest torque sign changes per second after settling, in the sampled loop.")
 @click.option("--gap-tol", type=float, default=0.15, show_default=True, help="Largest NLP-vs-simulation cost gap.")
 @click.option("--intervals", type=int, default=60, show_default=True, help="Shooting intervals per scenario.")
 @click.option("--eps", "eps", default="0.05,0.02,0.01", show_default=True, help="Smoothing homotopy [rad/s].")
@@ -66,12 +69,14 @@ def _eps(text: str) -> tuple[float, ...]:
 @click.option("--plot", "plot", default=None, help="Plot all verified responses and torques to this file.")
 @click.option("--force", is_flag=True, help="Overwrite existing output files.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress display.")
+@standstill_option
 @sampling_options
 @click.pass_context
 def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty, step, direction, horizon, tau_max,
-             cost, objective, effort, bounds, drive_rate, rule_margin, settle, final_error, band, overshoot, gap_tol,
-             intervals, eps, verify_horizon, start, no_compare, max_rounds, no_search, frontier, verbose, out, table,
-             plot, force, quiet, sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer):
+             cost, objective, effort, bounds, drive_rate, rule_margin, settle, final_error, band, overshoot, chatter,
+             gap_tol, intervals, eps, verify_horizon, start, no_compare, max_rounds, no_search, frontier, verbose, out,
+             table, plot, force, quiet, standstill, sample_time, encoder_counts, encoder_resolution, delay,
+             velocity_filter, observer):
     """Tune SCHEME's gains over an inertia set; re-verify them by exact stick-slip simulation.
 
     With --sample-time the NLP keeps every pole of the loop within 0.6/TS and the gains are
@@ -95,7 +100,8 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
                       ("--drive-rate", drive_rate), ("--settle", settle), ("--final-error", final_error),
                       ("--gap-tol", gap_tol), ("--verify-horizon", verify_horizon)):
         option(name, val, positive=True)
-    for name, val in (("--bhat", bhat), ("--r", r), ("--effort", effort), ("--overshoot", overshoot)):
+    for name, val in (("--bhat", bhat), ("--r", r), ("--effort", effort), ("--overshoot", overshoot),
+                      ("--chatter", chatter)):
         option(name, val, nonnegative=True)
     option("--rule-margin", rule_margin, lo=1.0)
     option("--max-rounds", max_rounds, lo=1, hi=100, integer_=True, what="rounds of verification")
@@ -112,13 +118,14 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
     sampling = make_sampling(sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer)
     if not 0 < band < 100:
         raise InputError(f"--band {band:g}: the settling band is a percentage of the step in (0, 100)")
-    spec = Spec(settle=settle, final_error=final_error, band=band / 100.0, overshoot=overshoot, gap_tol=gap_tol)
+    spec = Spec(settle=settle, final_error=final_error, band=band / 100.0, overshoot=overshoot, chatter=chatter,
+                gap_tol=gap_tol)
     dirs = {"both": (1.0, -1.0), "+": (1.0,), "-": (-1.0,)}[direction]
     start_gains = parse_gains(start, scheme) if start else None
     console = Console(stderr=True, quiet=quiet)
     opts = dict(Jhat=jhat, bhat=bhat, r=r, step=step, directions=dirs, horizon=horizon, tau_max=tau_max, cost=cost,
                 objective=objective, effort=effort, drive_rate=drive_rate, rule_margin=rule_margin,
-                intervals=intervals, eps=_eps(eps), verify_horizon=verify_horizon)
+                intervals=intervals, eps=_eps(eps), verify_horizon=verify_horizon, standstill=standstill or 0.0)
     if bounds:
         # parse against the default bounds so the names and ranges are checked before the solve
         from ..friction import load_friction

@@ -198,6 +198,12 @@ class Spec:
         Settling band as a fraction of |step| (default 2 %).
     overshoot : float or None
         Largest overshoot [%] (None: not checked).
+    chatter : float or None
+        Largest torque chatter after settling [sign changes/s] (:mod:`frictune.metrics`;
+        None: not checked), judged on the sampled loop: the held torque is what the motor
+        gets, while in continuous time the exact law's sliding mode at ``vhat = 0`` toggles
+        as often as the simulator's output grid. Mallon's exact law at standstill flips
+        tens of times a second on a quantised drive; its standstill band brings it to 0.
     tau_tol : float
         Relative tolerance on |tau| <= tau_max (the NLP enforces it on its nodes only).
     gap_tol : float
@@ -210,6 +216,7 @@ class Spec:
     final_error: float = 1e-3
     band: float = 0.02
     overshoot: float | None = None
+    chatter: float | None = None
     tau_tol: float = 0.02
     gap_tol: float = 0.15
 
@@ -220,6 +227,9 @@ class Spec:
                 raise InputError(f"spec {k}={v!r} must be a positive number")
         if self.overshoot is not None and not (math.isfinite(self.overshoot) and self.overshoot >= 0):
             raise InputError(f"spec overshoot={self.overshoot!r} must be >= 0")
+        if self.chatter is not None and not (isinstance(self.chatter, (int, float)) and self.chatter >= 0
+                                             and math.isfinite(self.chatter)):
+            raise InputError(f"spec chatter={self.chatter!r} must be a number of sign changes per second >= 0")
 
     def to_dict(self) -> dict[str, Any]:
         return {k: getattr(self, k) for k in (f.name for f in fields(self))}
@@ -302,6 +312,12 @@ class TuneProblem:
         the sampled, quantised loop besides the continuous one.
     pole_limit : float
         ``|pole| Ts`` allowed with ``sampling`` (default :data:`frictune.sampling.POLE_LIMIT`).
+    standstill : float or "auto"
+        Mallon's standstill band [rad/s] (0: the exact switching law;
+        :meth:`frictune.schemes.Mallon.with_standstill`). ``"auto"`` ties it to the gains,
+        ``w = (final_error - resolution)/2 * n1 / (bhat + n2 + Jhat L)``, evaluated on the
+        NLP's symbols as on numbers: tuned with the other gains, its stuck band keeps the
+        final-error spec.
     """
 
     scheme: str
@@ -331,6 +347,7 @@ class TuneProblem:
     dense_factor: int = 4
     sampling: Sampling | None = None
     pole_limit: float = POLE_LIMIT
+    standstill: Any = 0.0
     _source: Any = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -448,6 +465,7 @@ class TuneProblem:
         if not (_is_real(self.dense_factor) and int(self.dense_factor) >= 4):
             raise InputError("the dense verification grid must have at least 4x the tuning inertias")
         out = replace(self, **d, _source=self)
+        out.make_scheme({k: 1.0 for k in SCHEMES[out.scheme].gain_names})  # checks the standstill band
         if self.scheme == "mallon" and out.r == 1.0:
             lo, hi = out.bounds["L"]
             need = out.rule_margin * out.observer_rule()
@@ -520,9 +538,11 @@ class TuneProblem:
     def make_scheme(self, gains: dict[str, Any]) -> Scheme:
         """The scheme with ``gains`` (numbers or symbols) and the nominal controller model."""
         pr = self.resolve()
+        res = 0.0 if pr.sampling is None else pr.sampling.step
         if pr.scheme == "indri":
-            return Indri(**gains, Jhat=pr.Jhat)
-        return Mallon(**gains, r=pr.r, Jhat=pr.Jhat, bhat=pr.bhat, model_friction=pr.friction)
+            return Indri(**gains, Jhat=pr.Jhat).with_standstill(pr.standstill)
+        return Mallon(**gains, r=pr.r, Jhat=pr.Jhat, bhat=pr.bhat, model_friction=pr.friction).with_standstill(
+            pr.standstill, pr.spec.final_error, res)
 
     def friction_levels(self) -> list[tuple[float, float]]:
         """``(Fs factor, Fc factor)`` of every plant friction level in the set."""
@@ -629,6 +649,7 @@ class TuneProblem:
             "intervals": pr.intervals, "eps": list(pr.eps), "verify_horizon": pr.verify_horizon,
             "spec": pr.spec.to_dict(),
             "sampling": None if pr.sampling is None else {**pr.sampling.to_dict(), "pole_limit": pr.pole_limit},
+            "standstill": pr.standstill,
         }
 
     def __repr__(self) -> str:

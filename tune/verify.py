@@ -45,10 +45,17 @@ def scenario_cost(problem: TuneProblem, t, q, tau, qr, q0=0.0) -> float:
     return float(m[problem.cost][0]) + problem.effort * effort
 
 
+#: Integrator tolerances. Mallon's observer state z = vhat - L q is about L |q|, so a
+#: relative tolerance on z is a much coarser one on vhat, and a standstill band's steep
+#: slope Fs/w turns that into torque noise at rest (false chatter): docs/design.md,
+#: "Standstill band", and docs/performance.md for the measurement.
+RTOL, ATOL = 1e-12, 1e-15
+
+
 def _run(args):
     scheme, plant, qr, horizon, dt, sampling = args
     try:
-        return simulate(scheme, plant, qr=qr, horizon=horizon, dt_out=dt, sampling=sampling)
+        return simulate(scheme, plant, qr=qr, horizon=horizon, dt_out=dt, sampling=sampling, rtol=RTOL, atol=ATOL)
     except RuntimeError as e:  # e.g. a Zeno cascade of switches: a failed scenario, not a crash
         return str(e)
 
@@ -64,8 +71,8 @@ def _simulate_all(jobs, workers: int):
 
 
 #: numeric columns of a verification row (NaN when the simulation could not be completed)
-_NUMBERS = ("settling_time", "overshoot", "final_error", "max_torque", "ise", "itae", "cost", "nlp_cost", "cost_gap",
-            "q_gap")
+_NUMBERS = ("settling_time", "overshoot", "final_error", "max_torque", "ise", "itae", "chatter", "torque_rms", "cost",
+            "nlp_cost", "cost_gap", "q_gap")
 
 
 @dataclass
@@ -125,12 +132,13 @@ class Verification:
         return (
             f"{len(t)} scenarios ({int((t.grid == 'tuning').sum())} tuning + {int((t.grid == 'dense').sum())} dense), "
             f"{n_fail} failed; {settle}, max |final error| {t.final_error.abs().max():.2e} rad, "
-            f"max |tau| {t.max_torque.max():.3g} N m, verified worst cost {self.worst_cost:.5g}"
+            f"max |tau| {t.max_torque.max():.3g} N m, max chatter {t.chatter.max():.3g} sign changes/s after "
+            f"settling, verified worst cost {self.worst_cost:.5g}"
         )
 
     def __str__(self) -> str:
         cols = ["grid", "J", "scale", "qr", "settling_time", "overshoot", "final_error", "max_torque", "stuck",
-                "limit_cycle", "diverged", "cost", "cost_gap", "q_gap", "passed"]
+                "limit_cycle", "diverged", "chatter", "cost", "cost_gap", "q_gap", "passed"]
         cols = [c for c in cols if c in self.table]
         with pd.option_context("display.width", 160, "display.max_rows", 200, "display.float_format", "{:.4g}".format):
             body = self.table[cols].to_string(index=False)
@@ -244,6 +252,9 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
             reasons.append(f"|tau| reaches {m['max_torque']:.3g} > tau_max {pr.tau_max:g} N m")
         if spec.overshoot is not None and m["overshoot"] > spec.overshoot:
             reasons.append(f"overshoot {m['overshoot']:.3g} % > {spec.overshoot:g} %")
+        if spec.chatter is not None and sampling is not None and m["chatter"] > spec.chatter:
+            reasons.append(f"torque chatters after settling: {m['chatter']:.3g} sign changes/s > {spec.chatter:g} "
+                           f"(RMS {m['torque_rms']:.3g} N m)")
         if check_gap and nlp is not None and r.grid == "tuning" and m["cost_gap"] > spec.gap_tol:
             reasons.append(f"NLP cost {m['nlp_cost']:.4g} vs simulation {m['cost']:.4g} "
                            f"({100 * m['cost_gap']:.1f} % > {100 * spec.gap_tol:g} %)")
@@ -253,7 +264,7 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
         rows.append(m)
     mt = pd.DataFrame(rows)
     keep = ["settling_time", "overshoot", "final_error", "max_torque", "ise", "itae", "at_rest", "stuck",
-            "limit_cycle", "diverged", "cost", "nlp_cost", "cost_gap", "q_gap", "margin", "passed", "reason"]
+            "limit_cycle", "diverged", "chatter", "torque_rms", "cost", "nlp_cost", "cost_gap", "q_gap", "margin", "passed", "reason"]
     table = pd.concat([table, mt[keep]], axis=1)
     failures = [f"{describe_row(r)}: {r.reason}" for r in table.itertuples() if not r.passed]
     results = [None if isinstance(res, str) else res for res in results]
@@ -294,11 +305,11 @@ def side_by_side(continuous: Verification, sampled: Verification) -> pd.DataFram
     """Continuous and sampled verification of the same gains, one row per scenario.
 
     Columns: the scenario (``grid``, ``J``, ``scale``, ``qr``) and, for each loop, settling
-    time, final error, max |tau|, limit cycle, cost and verdict (suffixes ``_cont`` and
+    time, final error, max |tau|, limit cycle, chatter, cost and verdict (suffixes ``_cont`` and
     ``_sampled``).
     """
     key = ["grid", "J", "scale", "fc_scale", "qr"]
-    cols = ["settling_time", "final_error", "max_torque", "limit_cycle", "cost", "passed"]
+    cols = ["settling_time", "final_error", "max_torque", "limit_cycle", "chatter", "cost", "passed"]
     a = continuous.table[key + cols]
     b = sampled.table[key + cols]
     return a.merge(b, on=key, suffixes=("_cont", "_sampled"))
