@@ -7,13 +7,30 @@ from pathlib import Path
 import click
 
 
+def parse_standstill(text):
+    """``--standstill``: None, ``"auto"`` or a band width >= 0 [rad/s] (one-line error otherwise)."""
+    from .errors import InputError
+
+    if text is None or isinstance(text, float):
+        return text
+    if str(text).strip().lower() == "auto":
+        return "auto"
+    try:
+        w = float(text)
+    except ValueError:
+        raise InputError(f"--standstill {text!r}: give a band width in rad/s (0: the exact law) or 'auto'") from None
+    if not (w >= 0 and w != float("inf")):
+        raise InputError(f"--standstill {text!r}: the band width must be a finite number >= 0 rad/s")
+    return w
+
+
 def standstill_option(fn):
     """``--standstill W|auto``: Mallon's standstill band (shared by simulate, tune, verify, export)."""
     return click.option(
-        "--standstill", default=None, metavar="W|auto",
+        "--standstill", default=None, metavar="W|auto", callback=lambda ctx, param, value: parse_standstill(value),
         help="Mallon: band [rad/s] around vhat = 0 in which the compensation blends linearly instead of "
-             "switching (no chatter at standstill); 'auto' sizes it to keep the final-error spec "
-             "[default: the gains file's, else 0: the exact switching law].")(fn)
+             "switching (no torque chatter at standstill); 'auto' sizes it from the gains so that its stuck "
+             "band keeps the final-error spec [default: the gains file's, else 0: the exact switching law].")(fn)
 
 
 def register(app: click.Group) -> None:

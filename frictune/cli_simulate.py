@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from .cli_export import standstill_option
 from .errors import InputError
 from .friction import PRESETS, TABLE1_J, Friction, load_friction
 from .outputs import OutputPlan
@@ -114,9 +115,10 @@ def register(app: click.Group) -> None:
     @click.option("--plot", "plot_path", type=click.Path(dir_okay=False), help="Write a figure (PNG/PDF/SVG).")
     @click.option("--out", "out_path", type=click.Path(dir_okay=False), help="Write the result: .json (metrics) or .csv (trajectory).")
     @click.option("--force", is_flag=True, help="Overwrite existing output files.")
+    @standstill_option
     @sampling_options
     def simulate_cmd(scheme, gains, friction_spec, inertia, jhat, bhat, r, step, horizon, dt, simulator, band,
-                     plot_path, out_path, force, sample_time, encoder_counts, encoder_resolution, delay,
+                     plot_path, out_path, force, standstill, sample_time, encoder_counts, encoder_resolution, delay,
                      velocity_filter, observer):
         """Simulate a step response with the true, set-valued friction and print its metrics.
 
@@ -143,6 +145,10 @@ def register(app: click.Group) -> None:
         friction, source = resolve_friction(friction_spec, doc, gains_file)
         J = inertia if inertia is not None else default_inertia(friction, doc, str(gains_file), source)
         plant = Plant(J, friction)
+        if standstill is not None:
+            from .export import standstill_from_doc
+
+            sch = standstill_from_doc(sch.for_plant(plant), standstill, doc, 0.0 if sampling is None else sampling.step)
         if sampling is not None:
             dt = min(dt, sampling.Ts / 10) if simulator == "batch" else dt
             dt = sampling.output_step(min(dt, horizon))

@@ -7,6 +7,7 @@ import os
 import click
 import numpy as np
 
+from .cli_export import standstill_option
 from .cli_simulate import make_sampling, sampling_options
 from .errors import InputError, VerificationError
 from .friction import Friction, load_friction
@@ -109,12 +110,13 @@ def register(app: click.Group) -> None:
     @click.option("--map-plot", "map_path", type=click.Path(dir_okay=False), help="Stability map over the two --gain-grid gains.")
     @click.option("--force", is_flag=True, help="Start --out afresh and overwrite --summary/--plot files.")
     @click.option("--progress/--no-progress", default=None, help="Progress bar  [default: on a terminal]")
+    @standstill_option
     @sampling_options
     def verify_cmd(gains_path, inertia, friction_spec, friction_spread, samples, out_path, seed, scheduler, backend,
                    workers, design, inertia_sampling, gain_grid, step_text, horizon, dt, chunk_size, fail_on,
                    max_settling_time, max_overshoot, max_final_error, tau_max, confidence, ci, max_failure_rate,
                    summary_path, plot_path, metric, map_path, force, progress, sample_time, encoder_counts,
-                   encoder_resolution, delay, velocity_filter, observer):
+                   encoder_resolution, delay, velocity_filter, observer, standstill):
         """Robustness study of the gains in GAINS.json: Monte Carlo or grid over inertias, friction and steps.
 
         One row per case (its parameters and metrics) goes to --out as each chunk finishes;
@@ -150,6 +152,10 @@ def register(app: click.Group) -> None:
         if map_path and len(grid) != 2:
             raise InputError("--map-plot needs exactly two --gain-grid gains")
         scheme, doc = load_gains(gains_path)
+        if standstill is not None:  # 'auto': the width rule at the file's gains (also for a --gain-grid)
+            from .export import standstill_from_doc
+
+            scheme = standstill_from_doc(scheme, standstill, doc, 0.0 if sampling is None else sampling.step)
         task = doc.get("task") if isinstance(doc.get("task"), dict) else {}
         tuned_for = task.get("sampling") if isinstance(task.get("sampling"), dict) else None
         if sampling is None and tuned_for:

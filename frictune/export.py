@@ -52,7 +52,7 @@ from .friction import Friction, load_friction
 from .sampling import OBSERVERS, SampledController, Sampling, realisability
 from .schemes import Plant, Scheme, load_gains
 
-__all__ = ["CController", "ExportResult", "generate", "export_gains", "test_vectors", "FILES"]
+__all__ = ["CController", "ExportResult", "generate", "export_gains", "test_vectors", "standstill_from_doc", "FILES"]
 
 #: file names of an export with the default prefix (``{name}.h``, ``{name}.c`` otherwise)
 FILES = ("frictune_ctrl.h", "frictune_ctrl.c", "test_vectors.csv", "README.md")
@@ -322,6 +322,17 @@ class ExportResult:
         return "\n".join(lines)
 
 
+def standstill_from_doc(scheme: Scheme, width, doc: dict, resolution: float = 0.0) -> Scheme:
+    """``scheme`` with a standstill band ``width`` (None: unchanged; ``"auto"``: the width
+    rule for the gains file's final-error spec, default 1e-3 rad, and the encoder
+    ``resolution``). Call on a scheme with its model (``for_plant``)."""
+    if width is None:
+        return scheme
+    task = doc.get("task") if isinstance(doc.get("task"), dict) else {}
+    spec = task.get("spec") if isinstance(task.get("spec"), dict) else {}
+    return scheme.with_standstill(width, float(spec.get("final_error") or 1e-3), resolution)
+
+
 def check_out_dir(out: Path, force: bool) -> None:
     """Refuse an output folder that exists (unless ``force``, and then only an earlier
     export: a folder holding nothing but ``.h``, ``.c``, ``test_vectors.csv`` and
@@ -422,9 +433,7 @@ def export_gains(gains: "str | dict", sample_time: float | None = None, name: st
         raise InputError(f"{where}: no Jhat and no task inertias: the controller's model inertia is unknown")
     model_J = float(Jhat) if Jhat is not None else float(np.sqrt(inertias[0] * inertias[-1]))
     sch = scheme.for_plant(Plant(model_J, fr))
-    spec = task.get("spec") if isinstance(task.get("spec"), dict) else {}
-    if standstill is not None:
-        sch = sch.with_standstill(standstill, float(spec.get("final_error", 1e-3)), sampling.step)
+    sch = standstill_from_doc(sch, standstill, doc, sampling.step)
     plants = [Plant(J, fr) for J in inertias]
     for p in plants:
         msgs = realisability(sch, p, sampling)
