@@ -29,6 +29,13 @@ DEMO_INERTIAS = TABLE1_J * np.array([0.5, 1.0, 2.0])
 DEMO_SETTLE = {"indri": 0.5, "mallon": 1.0}
 #: The drive: controller every 1 ms, 65,536 counts/rev encoder, torque held between samples.
 DEMO_SAMPLING = Sampling(1e-3, counts=65536)
+#: Mallon's standstill band: "auto" sizes it from the tuned gains so that the axis rests
+#: within the final-error spec instead of creeping a count at a time with its compensation
+#: flipping between +-Fs (Indri's law does not switch).
+DEMO_STANDSTILL = {"indri": 0.0, "mallon": "auto"}
+#: Chatter spec [torque sign changes per second after settling, sampled loop]: Mallon's
+#: exact law flips tens of times a second at standstill on this drive; with the band, none.
+DEMO_CHATTER = {"indri": None, "mallon": 1.0}
 
 FILES = ("friction.json", "identification.txt", "identification.png", "report.md")
 
@@ -56,7 +63,7 @@ def run_demo(out_dir: str | Path = "frictune-demo", force: bool = False, echo: C
         Schemes to tune.
     """
     from .identify import fit_static, read_static
-    from .tune import tune
+    from .tune import Spec, tune
 
     out = Path(out_dir)
     # every file checked now and written together at the end (the folder is created then):
@@ -83,8 +90,8 @@ def run_demo(out_dir: str | Path = "frictune-demo", force: bool = False, echo: C
     for i, name in enumerate(schemes):
         echo(f"[{2 + i}/{1 + len(schemes)}] tuning {name} over J = {', '.join(f'{j:.4g}' for j in DEMO_INERTIAS)} "
              f"for a drive at {DEMO_SAMPLING.describe()} ...")
-        res = tune(name, friction, list(DEMO_INERTIAS), settle=DEMO_SETTLE[name], Jhat=TABLE1_J,
-                   sampling=DEMO_SAMPLING)
+        res = tune(name, friction, list(DEMO_INERTIAS), spec=Spec(chatter=DEMO_CHATTER[name]),
+                   settle=DEMO_SETTLE[name], Jhat=TABLE1_J, sampling=DEMO_SAMPLING, standstill=DEMO_STANDSTILL[name])
         plan.put_json(f"gains_{name}.json", res.to_dict())
         plan.put(f"verification_{name}.csv", lambda p, table=res.side_by_side(): table.to_csv(p, index=False))
         plan.put(f"responses_{name}.png", res.plot)

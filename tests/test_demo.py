@@ -20,6 +20,7 @@ def test_demo_pipeline_writes_verified_outputs(tmp_path, capsys):
         # tuned for the 1 kHz, 16-bit drive: verified in the sampled loop and in continuous time
         assert doc["verification"]["loop"] == "sampled" and doc["verification"]["passed"] is True
         assert doc["continuous_verification"]["passed"] is True
+    _mallon_rests_without_chatter(out / "gains_mallon.json")
     f = load_friction(str(out / "friction.json"))
     # identified from data generated from Table 1: close to it (the fit's own intervals are
     # tested in test_identify_static; here only that the demo used the fit)
@@ -30,3 +31,26 @@ def test_demo_pipeline_writes_verified_outputs(tmp_path, capsys):
     assert main(["demo", "--out", str(out)]) == 2
     assert "--force" in capsys.readouterr().err and (out / "friction.json").read_text() == before
     json.loads(before)
+
+
+def _mallon_rests_without_chatter(path):
+    """Issue 17: the demo's Mallon design carries the standstill band; on every scenario of
+    its sampled verification the torque has no sign change after settling and the final
+    error is within spec. The same gains with the exact law (today's behaviour) chatter."""
+    import numpy as np
+
+    from frictune.demo import DEMO_INERTIAS, DEMO_SAMPLING
+    from frictune.friction import TABLE1_J, Friction
+    from frictune.tune import Spec, TuneProblem
+    from frictune.tune.verify import verify
+
+    sch, doc = load_gains(str(path))
+    assert sch.standstill > 0
+    fe = doc["task"]["spec"]["final_error"]
+    rows = doc["verification"]["scenarios"]
+    assert len(rows) >= 20 and all(r["chatter"] == 0.0 for r in rows)
+    assert all(abs(r["final_error"]) <= fe for r in rows)
+    pr = TuneProblem("mallon", Friction.from_dict(doc["friction"]), list(DEMO_INERTIAS), Jhat=TABLE1_J,
+                     spec=Spec(settle=doc["task"]["spec"]["settle"], chatter=1.0), sampling=DEMO_SAMPLING)
+    exact = verify(pr, sch.gains(), dense=False, sampling=DEMO_SAMPLING).table
+    assert np.all(exact.chatter > 10) and not exact.passed.any()
