@@ -15,9 +15,12 @@ hand, which is exactly the second copy of an equation to avoid. Why not CasADi's
 generator: it emits its calling convention (argument/work arrays, sparsity tables as
 globals, unused parameters that ``-Wextra -Werror`` rejects) around a body that is this
 same instruction list. Translating the instructions keeps CasADi's operation order, so
-the C performs the very floating-point operations that numpy performs in the Python
-controller: the controller state evolves bit for bit, and the torque agrees to the last
-bit of ``exp`` (libm against numpy's), which the tests bound at 1e-12 relative.
+the C performs the floating-point operations that numpy performs in the Python
+controller, less the identities CasADi drops when it builds the graph (``x * 1``, and
+without a velocity filter ``v_f + (v_raw - v_f)``, which it reads as ``v_raw``: the
+documented backward difference, where numpy may round one ulp away). Besides those, only
+``exp`` differs (libm against numpy's, in its last bit); the tests bound the torque at
+1e-12 relative, and on the demo's 30,000 samples per scheme it is bit-equal but for 38.
 
 The generated code has no globals (every constant is a literal), no allocation (the
 caller owns the state, ``PREFIX_state`` in the header or ``PREFIX_state_size()`` bytes),
@@ -499,8 +502,9 @@ def _readme(name: str, sch: Scheme, s: Sampling, vec: pd.DataFrame, about: list[
         "## Check", "",
         f"Compile (`cc -std=c99 -Wall -Wextra -Werror -pedantic -O2 -c {name}.c` is warning-free), then for each "
         "`run` of `test_vectors.csv` call `init` with the first `q_meas` and `step` on every row: the torque "
-        "matches `tau` to 1e-12 relative (the frictune test suite does this). The controller state follows the "
-        "Python one bit for bit; only `exp` may differ in its last bit between libm and numpy. Keep IEEE double "
+        "matches `tau` to 1e-12 relative (the frictune test suite does this). The code does the Python "
+        "controller's floating-point operations in the same order, so nearly every torque is bit-equal; `exp` "
+        "(libm against numpy) and the identities CasADi simplifies may differ in the last bit. Keep IEEE double "
         "arithmetic without contraction (`-ffp-contract=off`, the default of `-std=c99`; no `-ffast-math`) to "
         "reproduce the vectors.", "",
     ]

@@ -338,6 +338,8 @@ class Mallon(Scheme):
         g_sgn = self.model_friction.coulomb_stribeck(vh, eps, switch)
         if _is_symbolic(vh, w):
             return g_sgn * _ops(vh, w).fmin(1.0, _ops(vh, w).fabs(vh) / w)
+        if isinstance(w, float):  # w > 0 here
+            return g_sgn * np.minimum(1.0, np.abs(vh) / w)
         w = np.asarray(w, dtype=float)
         on = w > 0  # a batch may mix blended (w > 0) and exact (w = 0) scenarios
         return g_sgn * np.where(on, np.minimum(1.0, np.abs(vh) / np.where(on, w, 1.0)), 1.0)
