@@ -109,7 +109,7 @@ def test_indri_gains_simulate_cli(indri_cli, capsys):
 
 def test_indri_hand_set_of_the_lead_violates_tau_max():
     """Why the Indri comparison uses the hand rule at the torque-limited bandwidth."""
-    pr = TuneProblem("indri", TABLE1, J_SET)
+    pr = TuneProblem("indri", TABLE1, J_SET).resolve()
     ref, label = pr.reference_gains()
     assert pr.Jhat * DEFAULT_GAINS["indri"]["Kp"] * pr.step > pr.tau_max
     assert "hand rule" in label and pr.Jhat * ref["Kp"] * pr.step == pytest.approx(pr.tau_max)
@@ -219,3 +219,20 @@ def test_mallon_settle_05_is_infeasible_and_says_so():
     assert not res.passed
     assert "Infeasible" in res.nlp.status or not res.verification.passed
     assert "settl" in res.reason
+
+
+def test_with_re_derives_the_defaults_from_the_changed_specification():
+    """Issue 14, defect 7b: the problem is a frozen specification; with_() changes the
+    specification and resolves again, so derived defaults follow (before: with_(horizon=6)
+    raised because the old verify_horizon 5 s < 6 s stayed, and a new inertia set kept the
+    old Jhat)."""
+    pr = TuneProblem("indri", TABLE1, "0.013:0.052:3").resolve()
+    assert pr.verify_horizon == 5.0 and pr.Jhat == pytest.approx(0.026)
+    longer = pr.with_(horizon=6.0)
+    assert longer.verify_horizon == pytest.approx(15.0)
+    heavier = pr.with_(inertias="0.02:0.08:3")
+    assert heavier.Jhat == pytest.approx(0.04) and heavier.inertias[-1] == pytest.approx(0.08)
+    explicit = TuneProblem("indri", TABLE1, "0.013:0.052:3", Jhat=0.03).with_(inertias="0.02:0.08:3")
+    assert explicit.Jhat == 0.03  # a value the user gave is kept
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        pr.horizon = 3.0

@@ -74,3 +74,124 @@ def test_bad_loop_options_exit_2_and_write_nothing(tmp_path, capsys, extra, word
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and words in err[0] and "Traceback" not in err[0]
     assert list(tmp_path.iterdir()) == []
+
+
+# ---------------------------------------------------------------- the worst case between the grid points
+SEED = {"n1": 0.4, "n2": 0.02, "L": 80.0}  # L below the observer rule: the axis sticks short of the target
+
+
+def _sawtooth_problem():
+    """Mallon with the seed's gains sticks short of the target by an amount that is a
+    sawtooth in J (where the last stick happens moves with the inertia): over [0.013,
+    0.031] its peaks fall between the 8 points of the verification grid. r = 0.999 (just
+    under exact compensation) keeps the seed's design from the breakaway-at-Fs hunting of
+    r = 1 with L below the rule, and the observer-rule bound (an r = 1 rule) out of the NLP."""
+    from frictune.friction import Friction
+    from frictune.tune import TuneProblem
+    from frictune.tune.problem import Spec
+
+    return TuneProblem("mallon", Friction.preset("table1"), "0.013,0.031", spec=Spec(settle=4.0, final_error=5.5e-3),
+                       horizon=5.0, r=0.999, directions=(1.0,), Jhat=0.026, bhat=0.0809).resolve()
+
+
+def test_interval_search_finds_the_worse_inertia_the_grid_misses():
+    import numpy as np
+    import pandas as pd
+
+    from frictune.tune import verify
+    from frictune.tune.search import interval_search
+
+    pr = _sawtooth_problem()
+    grid = verify(pr, SEED)
+    assert grid.passed  # every grid point ends within 5.5e-3 rad
+    found = interval_search(pr, SEED, grid)
+    assert not found.passed
+    worst = found.table.iloc[int(found.table.margin.to_numpy().argmin())]
+    assert abs(worst.final_error) > 5.5e-3
+    # brute force, 121 inertias: the worst point lies between two grid points, and the
+    # search comes within 1 % of its margin
+    fine = verify(pr, SEED, grid=pd.DataFrame({"J": np.geomspace(0.013, 0.031, 121), "scale": 1.0, "fc_scale": 1.0,
+                                               "qr": 1.0, "grid": "scan"})).table
+    j = int(fine.margin.to_numpy().argmin())
+    gJ = np.sort(grid.table.J.to_numpy())
+    k = np.searchsorted(gJ, fine.J.iloc[j])
+    assert 0 < k < gJ.size and gJ[k - 1] < worst.J < gJ[k]
+    assert worst.margin <= fine.margin.iloc[j] + 0.01
+
+
+def test_the_loop_adds_the_inertia_the_search_found_and_resolves():
+    """A violation found between the grid points is acted on like a grid failure: the
+    round adds that inertia to the NLP and narrows its final-error band by the measured
+    excess, and the re-solved design meets the spec where the search found the violation."""
+    import pandas as pd
+
+    from frictune.tune import verify
+    from frictune.tune.refine import Tuner
+    from frictune.tune.search import interval_search
+
+    pr = _sawtooth_problem()
+    tuner = Tuner(pr)
+    tuner.build()
+    found = interval_search(pr, SEED, verify(pr, SEED))
+    rnd = tuner.act([found], 1)
+    bad = found.table[~found.table.passed]
+    bad_J = float(found.table.J.iloc[int(found.table.margin.to_numpy().argmin())])
+    assert any(abs(a["J"] - bad_J) < 1e-12 for a in rnd.added)
+    fe = rnd.tightened["final-error band in the NLP [rad]"]
+    assert fe["to"] == pytest.approx(5.5e-3 / (bad.final_error.abs().max() / 5.5e-3) * 0.9)
+    sol = tuner.resolve_after(rnd, SEED)
+    assert sol.success and sol.met_band
+    assert any(abs(j - bad_J) < 1e-12 for j in tuner.nlp.scen.J)
+    again = verify(pr, sol.gains, grid=bad[["J", "scale", "fc_scale", "qr", "grid"]])
+    assert again.passed and (again.table.final_error.abs() <= 5.5e-3).all()
+
+
+# ---------------------------------------------------------------- the README's drive, 5 inertias
+def test_indri_sampled_five_inertias_passes_within_the_round_limit(tmp_path):
+    """Indri for a 1 kHz drive with a 16-bit encoder over 5 inertias (issue 13's first case:
+    one sampled scenario failed its spec and the tool handed that to the user)."""
+    rc, doc = _run(tmp_path, "gains", "--scheme", "indri", "--sample-time", "0.001", "--encoder-counts", "65536",
+                   "--max-rounds", "4")
+    assert rc == 0, doc["reason"]
+    assert doc["verification"]["loop"] == "sampled" and doc["verification"]["passed"]
+    assert doc["continuous_verification"]["passed"]
+    assert len(doc["refinement"]) <= 4
+    for r in doc["refinement"]:
+        assert r["failed"] and (r["added"] or r["tightened"]) and set(r["gains"]) == {"Kp", "Kv", "mu"}
+    assert {c["loop"] for c in doc["certificate"]} == {"continuous", "sampled"}
+    assert all(c["linear_stable"] and c["interval"] == pytest.approx([0.013, 0.052]) for c in doc["certificate"])
+    assert {s["loop"] for s in doc["search"]} == {"continuous", "sampled"} and all(s["passed"] for s in doc["search"])
+
+
+# ---------------------------------------------------------------- the other impossible request
+def test_mallon_2nm_default_settle_exits_3_and_the_printed_settle_passes(tmp_path, capsys):
+    rc, doc = _run(tmp_path, "g", "--scheme", "mallon", "--tau-max", "2")
+    assert rc == 3 and doc["frontier"]["settle"] > 0.5 and doc["frontier"]["tau_max"] > 2.0
+    out = capsys.readouterr().out
+    assert "settling <= 0.5 s" in out and "rerun with --settle" in out
+    rc2, doc2 = _run(tmp_path, "g2", "--scheme", "mallon", "--tau-max", "2", "--settle",
+                     f"{1.02 * doc['frontier']['settle']:.4g}")
+    assert rc2 == 0, doc2["reason"]
+
+
+@pytest.mark.slow
+def test_tradeoff_curve_printed_and_plotted(mallon_2nm, tmp_path, capsys):
+    plot = tmp_path / "frontier.png"
+    rc = main(BASE + ["--scheme", "mallon", "--tau-max", "2", "--settle", "1.0", "--frontier", "settle:tau_max",
+                      "--plot", str(plot), "--out", str(tmp_path / "f.json")])
+    out = capsys.readouterr().out
+    assert rc == 3 and plot.stat().st_size > 1000
+    curve = json.loads((tmp_path / "f.json").read_text())["frontier"]["curve"]
+    assert len(curve) >= 4 and "trade-off" in out
+    done = [c for c in curve if c["settle"] is not None]
+    # more torque never needs more time (verified): the curve is non-increasing within 2 %
+    for a, b in zip(done, done[1:]):
+        assert b["tau_max"] > a["tau_max"] and b["settle"] <= 1.02 * a["settle"]
+
+
+def test_frontier_on_a_feasible_request_is_refused_and_writes_nothing(tmp_path, capsys):
+    rc = main(BASE + ["--scheme", "indri", "--frontier", "settle:tau_max", "--out", str(tmp_path / "g.json"),
+                      "--plot", str(tmp_path / "f.png")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "--frontier" in err[0] and "met" in err[0]
+    assert list(tmp_path.iterdir()) == []

@@ -302,6 +302,26 @@ def _certificates(pr: TuneProblem, scheme: Scheme, sampling: Sampling | None) ->
     return out
 
 
+#: the round records of the quantities that are NLP targets (the rest change the problem)
+_TARGET_KEYS = ("torque limit [tau_max]", "settling time in the NLP [s]", "final-error band in the NLP [rad]")
+
+
+def _halfway(a, b):
+    """Targets half-way (geometrically) from the feasible ``a`` to the asked ``b``."""
+    out = b
+    for k in ("settle", "torque", "final_error"):
+        x, y = getattr(a, k), getattr(b, k)
+        if x is None or y is None:
+            x = x if x is not None else (a.band if k == "final_error" else None)
+        if x is not None and y is not None and x != y:
+            out = replace(out, **{k: float(np.sqrt(x * y))})
+    return out
+
+
+def _halved(v: dict):
+    return float(np.sqrt(v["from"] * v["to"])) if isinstance(v.get("from"), (int, float)) and v["from"] > 0 else v["to"]
+
+
 def _final_error_kind(vers: list[Verification], spec: Spec) -> bool:
     """Whether every failing row fails by its final error alone (a stuck band)."""
     bad = pd.concat([v.table[~v.table.passed] for v in vers], ignore_index=True)
@@ -433,12 +453,28 @@ def tune(
     rounds: list[Round] = []
     vers: list[Verification] = []
     found: list[Verification] = []
-    passed = infeasible = False
+    passed = False
+    first_infeasible = not sol.met_band
+    feasible_targets = None  # the targets of the last solve that met every band
+    last = None  # the last verified design: (solution, verifications, search)
     for k in range(max_rounds + 1):
+        if not sol.met_band and k > 0 and feasible_targets is not None:
+            # the round's tightening asked more than the NLP's model can give: try half of it
+            # (geometric mean of the last feasible and the asked value) before giving up
+            half = _halfway(feasible_targets, tuner.targets)
+            if half != tuner.targets:
+                say(f"the NLP cannot meet the band after round {k} (slack {sol.slack:.3g} rad): halving its tightening")
+                t0 = time.perf_counter()
+                sol = tuner.solve(targets=half)
+                rounds[-1].tightened = {q: dict(v, to=_halved(v) if q in _TARGET_KEYS else v["to"])
+                                        for q, v in rounds[-1].tightened.items()}
+                rounds[-1].gains = dict(sol.gains)
+                rounds[-1].seconds += time.perf_counter() - t0
         if not sol.met_band:
-            infeasible = True
-            say(f"the NLP cannot meet the settling band (slack {sol.slack:.3g} rad): the request looks impossible")
+            say(f"the NLP cannot meet the settling band (slack {sol.slack:.3g} rad)"
+                + (": the request looks impossible" if k == 0 else ": the last round asked too much"))
             break
+        feasible_targets = tuner.targets
         t0 = time.perf_counter()
         vers = tuner.verify(sol.gains, sol)
         failing = [v for v in vers if not v.passed]
@@ -448,6 +484,7 @@ def tune(
             failing = [v for v in found if not v.passed]
         if rounds:
             rounds[-1].seconds += time.perf_counter() - t0
+        last = (sol, vers, found)
         if not failing:
             passed = True
             break
@@ -460,11 +497,15 @@ def tune(
         sol = tuner.resolve_after(rnd, sol.gains)
         rounds.append(rnd)
         say(f"round {rnd.index}: gains " + ", ".join(f"{a}={b:.4g}" for a, b in sol.gains.items()))
+    if last is not None:  # an infeasible last round: the design is the last one verified
+        sol, vers, found = last
     gains, design_sol = sol.gains, sol
     note = ""
     front = None
     t_front = time.perf_counter()
-    if not passed and (infeasible or frontier or _settle_kind(vers + found, pr.spec)):
+    if not passed and (first_infeasible or frontier or _settle_kind(vers + found, pr.spec)):
+        if feasible_targets is not None:
+            tuner.targets = feasible_targets  # not the tightening that asked too much
         front = Frontier()
         front.settle = settle_frontier(tuner, start=gains)
         s = front.settle

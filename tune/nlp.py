@@ -84,8 +84,10 @@ _N_FINE = 8
 _FINAL_FRACTION = 0.25
 #: exact-penalty weight of the band slack (per band width, in units of the start's cost)
 _RHO = 100.0
-#: a band slack above this fraction of the band at an intermediate eps ends the homotopy
+#: a band slack above this fraction of the band means the band is not met
 _INFEASIBLE = 1e-3
+#: a band slack above this fraction of the band at an intermediate eps ends the homotopy
+_HOPELESS = 0.5
 
 
 def phase_grid(N: int, N1: int) -> tuple[np.ndarray, np.ndarray]:
@@ -195,6 +197,7 @@ class NLPSolution:
     torque: float = 1.0
     slack: float = 0.0
     targets: Targets | None = None
+    scenarios: pd.DataFrame | None = field(default=None, repr=False)
     info: dict = field(default_factory=dict)
 
     @property
@@ -203,8 +206,8 @@ class NLPSolution:
 
     @property
     def met_band(self) -> bool:
-        """Whether the NLP met every settling band (zero slack, to its tolerance)."""
-        return self.slack <= 1e-6 * max(self.targets.band if self.targets else 1.0, 1e-12) + 1e-9
+        """Whether the NLP met every settling band (its slack below ``_INFEASIBLE`` of the band)."""
+        return self.slack <= _INFEASIBLE * max(self.targets.band if self.targets else 1.0, 1e-12)
 
     def to_dict(self) -> dict:
         return {
@@ -631,14 +634,16 @@ class RobustNLP:
         return self._solution()
 
     def _homotopy(self, tg: Targets, what: str, say) -> None:
-        """The eps stages; stopped early when a stage cannot meet the band: the smoothed
-        friction sticks more at a smaller eps, so a band missed at a larger eps is missed at
-        the final one too, and the infeasible request is known in one stage's time."""
+        """The eps stages; stopped early when an intermediate stage misses the band by more
+        than half of it (``_HOPELESS``): a smaller eps sticks more, so a band missed that
+        widely is not met at the final eps either, and that request is known in one stage's
+        time. (A small miss at an intermediate eps is not conclusive: the smoothing changes
+        the compensation too, and the final stage can meet a band an earlier one missed.)"""
         pr = self.problem
         for i, eps in enumerate(pr.eps):
             self._stage(eps, tg, f"{what}eps={eps:g} ({i + 1}/{len(pr.eps)})", say)
             st = self._state["stages"][-1]
-            if tg.elastic and eps != pr.eps[-1] and st["slack"] > _INFEASIBLE * max(tg.band, 1e-12):
+            if tg.elastic and eps != pr.eps[-1] and st["slack"] > _HOPELESS * max(tg.band, 1e-12):
                 self._state["status"] = f"band not met at eps={eps:g} ({st['status']})"
                 self._state["success"] = bool(self._state["success"])
                 say(f"{what}the band is not met at eps={eps:g} (slack {st['slack']:.3g} rad): stopping the homotopy")
@@ -767,5 +772,5 @@ class RobustNLP:
             tracking=track.ravel(), seconds=st_["elapsed"] + self.build_seconds,
             build_seconds=self.build_seconds, iterations=st_["iterations"], settle=T,
             torque=float(np.exp(w0[lay.i_lam])), slack=float(w0[lay.i_sigma]) * self._bscale,
-            targets=st_["targets"],
+            targets=st_["targets"], scenarios=self.scen.copy(),
         )

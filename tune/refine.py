@@ -90,8 +90,13 @@ class Round:
                 f"{'; '.join(what) or 'nothing to change'} -> {g} ({self.seconds:.2f} s)")
 
 
-def _key(r) -> tuple:
-    return tuple(round(float(getattr(r, c)), 12) for c in ("J", "scale", "fc_scale", "qr"))
+#: relative inertia difference below which two scenarios of one level and direction are one
+_NEAR = 0.03
+
+
+def _near(a, b) -> bool:
+    return (abs(float(a.J) / float(b.J) - 1.0) < _NEAR and float(a.qr) == float(b.qr)
+            and abs(float(a.scale) - float(b.scale)) < 1e-9 and abs(float(a.fc_scale) - float(b.fc_scale)) < 1e-9)
 
 
 class Tuner:
@@ -165,7 +170,7 @@ class Tuner:
                label: str = "tuned gains") -> list[Verification]:
         """Exact verification of ``gains`` in every loop (continuous, and sampled for a drive)."""
         pr = problem or self.problem
-        scen = self.scenarios() if nlp is not None else None
+        scen = None if nlp is None else (nlp.scenarios if nlp.scenarios is not None else self.scenarios())
         out = []
         for loop, sampling in (("verify", None), ("verify_sampled", self.sampling)):
             if loop == "verify_sampled" and sampling is None:
@@ -275,15 +280,16 @@ class Tuner:
             n = min(int(pr.intervals * 1.5), _MAX_INTERVALS)
             changes["intervals"] = n
             tight["shooting intervals"] = {"from": pr.intervals, "to": n, "why": "NLP prediction gap"}
-        # the failing scenarios join the NLP (the worst first), once each
-        have = {_key(r) for r in self.scenarios().itertuples()}
+        # the failing scenarios join the NLP (the worst first), once each: one within
+        # _NEAR of a scenario of the same level and direction adds nothing but a nearly
+        # repeated trajectory (an ill-conditioned KKT system)
+        have = list(self.scenarios().itertuples())
         bad = sorted(((r.margin, loop, r) for loop, r in rows if kind(r)), key=lambda x: x[0])
         added = []
         for _, loop, r in bad:
-            k = _key(r)
-            if k in have or len(added) >= _ADD_PER_ROUND:
+            if len(added) >= _ADD_PER_ROUND or any(_near(r, h) for h in have):
                 continue
-            have.add(k)
+            have.append(r)
             added.append({"J": float(r.J), "scale": float(r.scale), "fc_scale": float(r.fc_scale), "qr": float(r.qr),
                           "loop": loop})
         if not tight and not added:
