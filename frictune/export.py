@@ -20,7 +20,7 @@ controller, less the identities CasADi drops when it builds the graph (``x * 1``
 without a velocity filter ``v_f + (v_raw - v_f)``, which it reads as ``v_raw``: the
 documented backward difference, where numpy may round one ulp away). Besides those, only
 ``exp`` differs (libm against numpy's, in its last bit); the tests bound the torque at
-1e-12 relative, and on the demo's 30,000 samples per scheme it is bit-equal but for 38.
+1e-12 relative; of the demo's 30,000 samples per scheme all but a few dozen are bit-equal.
 
 The generated code has no globals (every constant is a literal), no allocation (the
 caller owns the state, ``PREFIX_state`` in the header or ``PREFIX_state_size()`` bytes),
