@@ -563,17 +563,17 @@ def _measure(q, res):
     return q if res == 0.0 else math.floor(q / res) * res
 
 
-@_kernel
-def _controller_sample(T, W, K, Cm, S, state, c, q):
+@_inline
+def _sample_step(T, W, K, Cm, S, state, c, q, dc):
     """:meth:`frictune.sampling.SampledController.sample`, compiled. ``S`` = (Ts, res,
-    alpha, phi, delay); ``state`` = (q_prev, v_f, pending, has_pending); ``c`` updated."""
+    alpha, phi, delay); ``state`` = (q_prev, v_f, pending, has_pending); ``c`` updated;
+    ``dc`` is work space."""
     Ts, res, alpha, phi, delay = S[0], S[1], S[2], S[3], S[4]
     qm = _measure(q, res)
     v_raw = (qm - state[0]) / Ts
     state[1] = state[1] + alpha * (v_raw - state[1])
     state[0] = qm
     tau = _torque(T, W, K, qm, state[1], c, 0.0)
-    dc = np.empty(c.size)
     _ctrl_rhs(Cm, qm, state[1], c, dc, 0)
     for i in range(c.size):
         c[i] = c[i] + phi * dc[i]
@@ -583,6 +583,12 @@ def _controller_sample(T, W, K, Cm, S, state, c, q):
         state[3] = 1.0
         return out
     return tau
+
+
+@_kernel
+def _controller_sample(T, W, K, Cm, S, state, c, q):
+    """One sample of the compiled controller, called from Python (tests, :meth:`CompiledLoop.controller`)."""
+    return _sample_step(T, W, K, Cm, S, state, c, q, np.empty(c.size))
 
 
 @_inline
@@ -626,8 +632,9 @@ def _run_sampled(T, W, K, Cm, P, S, c0, q0, v0, n_samples, per, n_sub, rtol, ato
     state = np.zeros(4)
     state[0] = _measure(q0, S[1])
     q, v, ne, tau, Ts = q0, v0, 0, 0.0, S[0]
+    dc = np.empty(c.size)
     for k in range(n_samples):
-        tau = _controller_sample(T, W, K, Cm, S, state, c, q)
+        tau = _sample_step(T, W, K, Cm, S, state, c, q, dc)
         status, q, v, ne = _plant_sample(P, tau, q, v, Ts, per, n_sub, rtol, atol, qs, vs, k * per, k * Ts,
                                          ev_t, ev_k, ne)
         if status != 0:
