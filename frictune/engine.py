@@ -845,7 +845,10 @@ def _refresh_cache() -> None:
     those sources is kept beside the cache, and a change flushes the cache (recompiled on
     the next call)."""
     kernels = (_run_continuous, _run_sampled, _run_held, _controller_sample, _loop_values)
-    parts = [inspect.getsource(f) for f in (_fr._exp, stribeck_curve, sliding_branch, axis_acceleration, breakaway)]
+    try:
+        parts = [inspect.getsource(f) for f in (_fr._exp, stribeck_curve, sliding_branch, axis_acceleration, breakaway)]
+    except (OSError, TypeError):  # no sources (a frozen install): nothing to compare, nothing cached either
+        return
     parts += [repr(_sim._BREAKAWAY_HYSTERESIS)] + [repr(a.tolist()) for a in (_A, _B, _E3, _E5, _D)]
     fingerprint = hashlib.sha256("\n".join(parts).encode()).hexdigest()
     try:
