@@ -96,7 +96,8 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
     plan.add("--out", out, suffixes=(".json",))
     plan.add("--table", table, suffixes=(".csv",))
     plan.add("--plot", plot, figure=True)
-    for name, val in (("--jhat", jhat), ("--step", step), ("--horizon", horizon), ("--tau-max", tau_max),
+    option("--step", step, what="rad")  # its sign and zero: TuneProblem says what a step of 0 means
+    for name, val in (("--jhat", jhat), ("--horizon", horizon), ("--tau-max", tau_max),
                       ("--drive-rate", drive_rate), ("--settle", settle), ("--final-error", final_error),
                       ("--gap-tol", gap_tol), ("--verify-horizon", verify_horizon)):
         option(name, val, positive=True)
