@@ -18,11 +18,10 @@ from frictune.cli import main
 from frictune.data import make_table1_data as t1
 from frictune.errors import InputError
 from frictune.friction import Friction
-from frictune.identify import fit_static, read_emps, read_static
+from frictune.identify import fit_static, read_emps
 from frictune.identify.static import distinct_speeds
 
 REPO = Path(__file__).resolve().parent.parent
-DRIVES = REPO / "data" / "screw_drives"
 TABLE1 = Friction.preset("table1")
 
 
@@ -137,7 +136,7 @@ def test_implausible_fit_exit_3_with_the_reason(case, tmp_path, capsys):
 def test_rpm_confirmed_or_converted(tmp_path, capsys):
     rpm = np.r_[np.geomspace(20, 1000, 12).round(), -np.geomspace(20, 1000, 12).round()]
     data = table(tmp_path / "d.csv", rpm, TABLE1.sliding(rpm * 2 * np.pi / 60))
-    for unit, fc_scale in (("rpm", 1.0), ("rad/s", None)):
+    for unit in ("rpm", "rad/s"):  # converted, or confirmed as it stands: both exit 0
         rc = main(["identify", "static", str(data), "-q", "--velocity-unit", unit, "--out",
                    str(tmp_path / f"{unit.replace('/', '')}.json")])
         assert rc == 0, capsys.readouterr().err
