@@ -8,8 +8,11 @@ from frictune.errors import InputError
 from frictune.outputs import OutputPlan
 from frictune.validate import option, real
 
-from .models import MODELS, ModelSpec
-from .timeseries import emps_record, read_timeseries
+from .models import DYNAMIC_DEFAULT as DEFAULT
+from .models import LAWS, MODELS, ModelSpec
+from .protocol import check_validation_record
+from .timeseries import check_record, emps_record, read_timeseries
+
 
 #: Shorthands for the shipped EMPS benchmark records.
 SHIPPED = {"emps": "estimation", "emps-pulses": "validation"}
@@ -73,10 +76,15 @@ def _interval(text: str) -> int | None:
 @click.option("--torque-col", "--torque", "torque_col", default=None, help="Torque/force column (default 'tau').")
 @click.option("--velocity-col", "--velocity", "velocity_col", default=None, help="Measured velocity column, if any.")
 @click.option("--torque-scale", type=float, default=1.0, show_default=True, help="Factor on the torque column (e.g. N/V).")
-@click.option("--model", type=click.Choice(MODELS), default="coulomb-viscous", show_default=True)
-@click.option("--symmetric/--asymmetric", default=True, show_default=True, help="One parameter set for both directions.")
+@click.option("--model", type=click.Choice(MODELS), default=None,
+              help=f"Friction model (default {DEFAULT.kind}, {'symmetric' if DEFAULT.symmetric else 'asymmetric'}).")
+@click.option("--symmetric/--asymmetric", default=None, help="One parameter set for both directions (default asymmetric).")
 @click.option("--offset/--no-offset", default=None,
               help="Identify a constant offset torque (default: with --symmetric; an asymmetric model cannot have one).")
+@click.option("--law", type=click.Choice(LAWS), default="exact", show_default=True,
+              help="exact: set-valued stick reached by a homotopy; smooth: tanh(v/eps) as the tuning NLP.")
+@click.option("--start", type=click.Choice(["measured", "free"]), default="measured", show_default=True,
+              help="Initial state: measured position and first-difference velocity (as a simulation starts), or fitted.")
 @click.option("--beta", default="1", show_default=True, help="Stribeck exponent: a number (fixed) or 'free'.")
 @click.option("--fix", multiple=True, metavar="NAME=VALUE", help="Hold a parameter fixed (repeatable), e.g. J=95.")
 @click.option("--init", "init", default=None, help="Initial friction JSON (e.g. a static fit); its J is used too.")
@@ -84,19 +92,22 @@ def _interval(text: str) -> int | None:
 @click.option("--segment", default=None, metavar="START:STOP", help="Time window [s] of each record.")
 @click.option("--decimate", type=int, default=1, show_default=True, help="Keep every n-th sample.")
 @click.option("--interval", "interval", default="50", show_default=True, help="Samples per shooting interval, or 'single'.")
-@click.option("--eps", type=float, default=None, help="Smoothing width of sgn(v) (default 1 % of the 95th-percentile speed).")
-@click.option("--substeps", type=int, default=None, help="RK4 steps per sample (default from the stiffness).")
+@click.option("--eps", type=float, default=None,
+              help="--law smooth: width of tanh(v/eps) (default 1 % of the 95th-percentile speed).")
+@click.option("--substeps", type=int, default=None,
+              help="Steps per sample (default 1 for the exact law, from the stiffness for the smooth law).")
 @click.option("--hessian", type=click.Choice(["auto", "exact", "gauss-newton"]), default="auto", show_default=True,
               help="auto: exact open loop, Gauss-Newton with --closed-loop.")
 @click.option("--closed-loop", "closed_loop", is_flag=True,
               help="Fit in the record's known PD loop (EMPS): reference in, force fitted (input error).")
 @click.option("--max-iter", type=int, default=200, show_default=True)
 @click.option("--plot", "plot", type=click.Path(dir_okay=False), default=None, help="Save the fit plot here.")
-@click.option("--validate", "validate", default=None, help="A second record to validate on (same column options).")
+@click.option("--validate", "validate", default=None,
+              help="A second record (same columns, units, sampling): its open-loop exact-simulation score is printed and stored.")
 @click.option("--force", is_flag=True, help="Overwrite existing output files.")
-def dynamic(data, out, time_col, position_col, torque_col, velocity_col, torque_scale, model, symmetric, offset,
-            beta, fix, init, J0, segment, decimate, interval, eps, substeps, hessian, closed_loop, max_iter, plot, validate,
-            force):
+def dynamic(data, out, time_col, position_col, torque_col, velocity_col, torque_scale, model, symmetric, offset, law,
+            start, beta, fix, init, J0, segment, decimate, interval, eps, substeps, hessian, closed_loop, max_iter, plot,
+            validate, force):
     """Identify inertia and friction from time series DATA (.csv or .mat) by multiple shooting.
 
     Several DATA files are fitted together (shared parameters). EMPS benchmark files are
@@ -120,29 +131,39 @@ def dynamic(data, out, time_col, position_col, torque_col, velocity_col, torque_
     option("--torque-scale", torque_scale, what="factor on the torque column")
     if torque_scale == 0:
         raise InputError("--torque-scale 0 would make the torque vanish; give the drive's factor (e.g. N/V)")
-    spec = ModelSpec(kind=model, beta=_beta(beta), offset=symmetric if offset is None else offset, symmetric=symmetric)
+    symmetric = DEFAULT.symmetric if symmetric is None else symmetric
+    spec = ModelSpec(kind=model or DEFAULT.kind, beta=_beta(beta), offset=symmetric if offset is None else offset,
+                     symmetric=symmetric)
     cols = {"time": time_col, "position": position_col, "torque": torque_col, "velocity": velocity_col}
     records = [_read(d, cols, torque_scale) for d in data]
     val_rec = _read(validate, cols, torque_scale) if validate else None
+    if val_rec is not None:
+        check_record(val_rec)
+        check_validation_record(records[0], val_rec)
     err = Console(stderr=True)
     with err.status(f"multiple-shooting fit of {len(records)} record(s)..."):
         fit = fit_dynamic(
             records, spec, J0=J0, init=init, fixed=_fixed(fix), segment=_segment(segment), decimate=decimate,
-            interval=_interval(interval), eps=eps, substeps=substeps, hessian=hessian, max_iter=max_iter,
-            closed_loop=closed_loop,
+            interval=_interval(interval), law=law, eps=eps, substeps=substeps, hessian=hessian, max_iter=max_iter,
+            closed_loop=closed_loop, start=start,
         )
         report = fit.validate(val_rec) if val_rec is not None else None
     click.echo(fit.fit_report())
     result = fit.to_dict()
     if report is not None:
         summary = {k: report[k] for k in ("record", "closed_loop", "position", "velocity", "force", "inverse_force")}
+        summary["simulation"] = report["protocol"].summary()
+        summary["estimation_simulation"] = fit.score(records[0]).summary()
         result["validation"] = summary
-        how = "closed-loop (PD loop of the record)" if report["closed_loop"] else "open-loop (measured torque)"
-        click.echo(
-            f"validation on {report['record']}, {how} simulation, relative errors: position "
-            f"{report['position']:.4g} %, velocity {report['velocity']:.4g} %, force {report['force']:.4g} % "
-            f"(inverse model force {report['inverse_force']:.4g} %)"
-        )
+        click.echo(f"simulation score (exact simulator, open loop from the measured torque): "
+                   f"{summary['estimation_simulation']['score_x1000']:.4g} on {records[0].name}; "
+                   f"{report['protocol']}")
+        if report["closed_loop"]:
+            click.echo(
+                f"closed-loop simulation of the fitted model in the record's PD loop, relative errors: position "
+                f"{report['position']:.4g} %, velocity {report['velocity']:.4g} %, force {report['force']:.4g} % "
+                f"(inverse model force {report['inverse_force']:.4g} %)"
+            )
     plan.put("--plot", lambda tmp: fit.plot(tmp, validation=report))
     plan.put_json("--out", result)
     for p in plan.commit():

@@ -15,9 +15,12 @@ import numpy as np
 from frictune.errors import InputError
 from frictune.friction import Friction, StribeckSide
 
-__all__ = ["ModelSpec", "MODELS"]
+__all__ = ["ModelSpec", "MODELS", "LAWS", "DYNAMIC_DEFAULT"]
 
 MODELS = ("stribeck", "coulomb-viscous")
+#: Friction laws a dynamic fit can step (:mod:`frictune.identify.dynamic_model`): the exact,
+#: set-valued law (reached by a smoothing homotopy) or the tanh-smoothed law.
+LAWS = ("exact", "smooth")
 
 
 @dataclass(frozen=True)
@@ -110,3 +113,9 @@ class ModelSpec:
         ub = {"Fc": np.inf, "dF": np.inf, "vs": np.inf, "beta": 5.0, "B": np.inf}
         out = [ub[n] for _ in self.sides() for n in self.side_names()]
         return np.array(out + ([np.inf] if self.offset else []))
+
+
+#: The dynamic fit's default model: asymmetric like the static fit's (the friction this tool
+#: is about is asymmetric), Coulomb + viscous per direction, no offset (an asymmetric model
+#: cannot also have one: it trades exactly against the two Coulomb levels).
+DYNAMIC_DEFAULT = ModelSpec(kind="coulomb-viscous", offset=False, symmetric=False)

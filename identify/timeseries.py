@@ -20,6 +20,7 @@ file, the column and what to do:
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Sequence
@@ -101,6 +102,9 @@ class TimeSeries:
     loop : PDLoop or None
         The feedback loop the record was measured in, when known (enables the
         closed-loop validation of :meth:`DynamicFit.validate`).
+    units : dict
+        Units of ``t``, ``q``, ``tau`` when the file states them (EMPS: s, m, N; a CSV
+        header ``q [mm]``), so a validation record in other units is refused.
     """
 
     t: np.ndarray
@@ -110,6 +114,7 @@ class TimeSeries:
     name: str = "record"
     columns: dict = field(default_factory=dict)
     loop: PDLoop | None = None
+    units: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for k in ("t", "q", "tau", "v"):
@@ -240,7 +245,7 @@ def _emps(data: dict, name: str) -> TimeSeries:
     )
     return TimeSeries(
         col["t"], col["qm"], gtau * col["vir"], None, name,
-        {"t": "t", "q": "qm", "tau": "gtau*vir"}, loop,
+        {"t": "t", "q": "qm", "tau": "gtau*vir"}, loop, {"t": "s", "q": "m", "tau": "N"},
     )
 
 
@@ -328,7 +333,8 @@ def read_timeseries(
         cols["v"] = velocity
     what = {"t": "time", "q": "position", "tau": "torque", "v": "velocity"}
     vals = {k: _column(data, c, p, what[k]) for k, c in cols.items()}
-    return TimeSeries(vals["t"], vals["q"], torque_scale * vals["tau"], vals.get("v"), str(p), cols)
+    units = {k: m.group(1).strip() for k, c in cols.items() if (m := re.search(r"\[([^\]]+)\]\s*$", c))}
+    return TimeSeries(vals["t"], vals["q"], torque_scale * vals["tau"], vals.get("v"), str(p), cols, units=units)
 
 
 def emps_record(which: str = "estimation") -> TimeSeries:

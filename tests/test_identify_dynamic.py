@@ -27,6 +27,9 @@ J_TRUE = 1.0
 FR_TRUE = Friction.symmetric(Fs=1.0, Fc=1.0, vs=1.0, B=0.5, offset=0.2)
 EPS = 0.05
 SYM_CV = ModelSpec(kind="coulomb-viscous", offset=True, symmetric=True)
+#: The records below are made with the smoothed model (tanh) from a free start: fitted with it.
+SMOOTH = {"law": "smooth", "start": "free"}
+SMOOTH_CLI = ["--law", "smooth", "--start", "free", "--model", "coulomb-viscous", "--symmetric", "--offset"]
 
 
 def _torque(t):
@@ -65,13 +68,13 @@ def _truth(model=SYM_CV):
 
 
 def test_noise_free_recovery_to_1e6(clean):
-    fit = fit_dynamic(clean, SYM_CV, eps=EPS, substeps=4, interval=20, tol=1e-12)
+    fit = fit_dynamic(clean, SYM_CV, eps=EPS, **SMOOTH, substeps=4, interval=20, tol=1e-12)
     rel = np.abs(fit.values / _truth() - 1)
     assert rel.max() < 1e-6, dict(zip(fit.names, rel))
 
 
 def test_noisy_recovery_within_reported_95_intervals(noisy):
-    fit = fit_dynamic(noisy, SYM_CV, eps=EPS, interval=20)
+    fit = fit_dynamic(noisy, SYM_CV, eps=EPS, **SMOOTH, interval=20)
     iv = fit.interval95()
     truth = _truth()
     inside = (iv[:, 0] <= truth) & (truth <= iv[:, 1])
@@ -84,7 +87,7 @@ def test_noisy_recovery_within_reported_95_intervals(noisy):
 def test_multiple_experiments_share_parameters():
     a = synthetic(n=801, v0=0.0)[0]
     b = synthetic(n=801, v0=-0.5)[0]
-    fit = fit_dynamic([a, b], SYM_CV, eps=EPS, substeps=4, interval=20, tol=1e-12)
+    fit = fit_dynamic([a, b], SYM_CV, eps=EPS, **SMOOTH, substeps=4, interval=20, tol=1e-12)
     assert np.abs(fit.values / _truth() - 1).max() < 1e-5
     assert len(fit.trajectories) == 2
 
@@ -93,7 +96,7 @@ def test_measured_velocity_is_used():
     rec, X = synthetic(n=1001)
     noisy_v = X[1] + 1e-3 * np.random.default_rng(3).standard_normal(X.shape[1])
     rec = TimeSeries(rec.t, rec.q + 1e-4 * np.random.default_rng(4).standard_normal(X.shape[1]), rec.tau, noisy_v)
-    fit = fit_dynamic(rec, SYM_CV, eps=EPS, interval=20)
+    fit = fit_dynamic(rec, SYM_CV, eps=EPS, **SMOOTH, interval=20)
     truth = _truth()
     iv = fit.interval95()
     assert ((iv[:, 0] <= truth) & (truth <= iv[:, 1])).all(), fit.fit_report()
@@ -105,12 +108,12 @@ def test_asymmetric_stribeck_noise_free_recovery():
     fr = Friction(StribeckSide(1.3, 1.0, 0.3, 1.0, 0.5), StribeckSide(1.1, 0.8, 0.4, 1.0, 0.6), 0.0)
     rec = synthetic(n=2001, fr=fr)[0]
     spec = ModelSpec(kind="stribeck", beta=1.0, offset=False, symmetric=False)
-    fit = fit_dynamic(rec, spec, eps=EPS, substeps=4, interval=20, tol=1e-12)
+    fit = fit_dynamic(rec, spec, eps=EPS, **SMOOTH, substeps=4, interval=20, tol=1e-12)
     assert np.abs(fit.values / np.r_[J_TRUE, spec.theta(fr)] - 1).max() < 1e-6  # measured: 7e-9
 
 
 def test_fixed_parameter_and_segment_and_decimate(clean):
-    fit = fit_dynamic(clean, SYM_CV, eps=EPS, fixed={"J": J_TRUE}, segment=(0.0, 3.0), decimate=2, interval=10)
+    fit = fit_dynamic(clean, SYM_CV, eps=EPS, **SMOOTH, fixed={"J": J_TRUE}, segment=(0.0, 3.0), decimate=2, interval=10)
     assert fit.values[0] == J_TRUE and np.isnan(fit.stderr[0])
     assert fit.stats["samples"] <= 751
     # decimation averages the held torque: a small, bounded model error
@@ -120,7 +123,7 @@ def test_fixed_parameter_and_segment_and_decimate(clean):
 def test_multiple_shooting_converges_from_3x_off():
     rec = synthetic(n=3001, dt=2e-3, noise=1e-4, seed=2)[0]
     bad = Friction.symmetric(Fs=3.0, Fc=3.0, vs=1.0, B=0.5 / 3, offset=0.6)
-    ms = fit_dynamic(rec, SYM_CV, J0=3 * J_TRUE, init=bad, eps=EPS, interval=20)
+    ms = fit_dynamic(rec, SYM_CV, J0=3 * J_TRUE, init=bad, eps=EPS, **SMOOTH, interval=20)
     assert np.abs(ms.values / _truth() - 1).max() < 0.02
 
 
@@ -133,18 +136,18 @@ def test_emps_multiple_shooting_from_3x_off_where_single_shooting_stalls(emps_sy
     """Measured: MS 22 iterations to the optimum found from the data-driven guess (cost 7.697e12);
     single shooting (same NLP, one interval) stalls after 46 iterations at a worse point
     (M 90.99, cost 8.081e12, 'Search_Direction_Becomes_Too_Small')."""
-    ms = fit_dynamic(emps_record(), SYM_CV, **_emps_3x_off())
+    ms = fit_dynamic(emps_record(), SYM_CV, **SMOOTH, **_emps_3x_off())
     assert ms.stats["cost"] == pytest.approx(emps_sym.stats["cost"], rel=1e-8)
     assert np.allclose(ms.values, emps_sym.values, rtol=1e-5)
     try:
-        ss = fit_dynamic(emps_record(), SYM_CV, interval=None, **_emps_3x_off())
+        ss = fit_dynamic(emps_record(), SYM_CV, interval=None, **SMOOTH, **_emps_3x_off())
     except VerificationError:
         return  # single shooting diverged
     assert ss.stats["cost"] > 1.01 * ms.stats["cost"]
 
 
 def test_result_json_plot_and_table(clean, tmp_path):
-    fit = fit_dynamic(clean, SYM_CV, eps=EPS, interval=20)
+    fit = fit_dynamic(clean, SYM_CV, eps=EPS, **SMOOTH, interval=20)
     d = fit.to_dict()
     assert {"positive", "negative", "offset", "J", "stderr"} <= set(d)
     back = Friction.from_dict(json.loads(json.dumps(d)))
@@ -156,7 +159,7 @@ def test_result_json_plot_and_table(clean, tmp_path):
 
 
 def test_validation_on_second_record_open_loop(clean):
-    fit = fit_dynamic(clean, SYM_CV, eps=EPS, substeps=4, interval=20, tol=1e-12)
+    fit = fit_dynamic(clean, SYM_CV, eps=EPS, **SMOOTH, substeps=4, interval=20, tol=1e-12)
     other = synthetic(n=1001, v0=0.3)[0]
     rep = fit.validate(other)
     assert rep["closed_loop"] is False
@@ -167,7 +170,7 @@ def test_validation_on_second_record_open_loop(clean):
 # --------------------------------------------------------------------------- EMPS
 @pytest.fixture(scope="module")
 def emps_sym():
-    return fit_dynamic(emps_record(), SYM_CV)
+    return fit_dynamic(emps_record(), SYM_CV, **SMOOTH)  # the issue-4 open-loop fit of the smoothed law
 
 
 def test_emps_symmetric_mass_and_offset(emps_sym):
@@ -308,7 +311,7 @@ def test_cli_csv_roundtrip(tmp_path, capsys):
     _write_csv(csv, rec.t, rec.q, rec.tau)
     out, png = tmp_path / "p.json", tmp_path / "p.png"
     rc = main(["identify", "dynamic", str(csv), "--out", str(out), "--plot", str(png), "--eps", str(EPS),
-               "--interval", "20"])
+               "--interval", "20", *SMOOTH_CLI])
     assert rc == 0, capsys.readouterr().err
     d = json.loads(out.read_text())
     assert d["J"] == pytest.approx(J_TRUE, rel=1e-3)
@@ -324,7 +327,7 @@ def test_cli_init_from_json_fix_segment_decimate(tmp_path, capsys):
     init.write_text(json.dumps(dict(FR_TRUE.scaled(Fc=1.5, Fs=1.5, B=0.7).to_dict(), J=2.0)))
     out = tmp_path / "p.json"
     rc = main(["identify", "dynamic", str(csv), "--out", str(out), "--init", str(init), "--fix", "offset=0.2",
-               "--segment", "0:1.6", "--decimate", "2", "--eps", str(EPS), "--interval", "10"])
+               "--segment", "0:1.6", "--decimate", "2", "--eps", str(EPS), "--interval", "10", *SMOOTH_CLI])
     assert rc == 0, capsys.readouterr().err
     d = json.loads(out.read_text())
     assert d["offset"] == 0.2 and d["stderr"]["offset"] is None
@@ -332,7 +335,7 @@ def test_cli_init_from_json_fix_segment_decimate(tmp_path, capsys):
 
 
 def test_gauss_newton_hessian_reaches_the_same_optimum(noisy):
-    exact = fit_dynamic(noisy, SYM_CV, eps=EPS, interval=20)
-    gn = fit_dynamic(noisy, SYM_CV, eps=EPS, interval=20, hessian="gauss-newton")
+    exact = fit_dynamic(noisy, SYM_CV, eps=EPS, **SMOOTH, interval=20)
+    gn = fit_dynamic(noisy, SYM_CV, eps=EPS, **SMOOTH, interval=20, hessian="gauss-newton")
     assert np.allclose(gn.values, exact.values, rtol=1e-6)
     assert np.allclose(gn.stderr, exact.stderr, rtol=1e-4)
