@@ -78,7 +78,8 @@ def _interval(text: str) -> int | None:
 @click.option("--torque-scale", type=float, default=1.0, show_default=True, help="Factor on the torque column (e.g. N/V).")
 @click.option("--model", type=click.Choice(MODELS), default=None,
               help=f"Friction model (default {DEFAULT.kind}, {'symmetric' if DEFAULT.symmetric else 'asymmetric'}).")
-@click.option("--symmetric/--asymmetric", default=None, help="One parameter set for both directions (default asymmetric).")
+@click.option("--symmetric/--asymmetric", default=None,
+              help=f"One parameter set for both directions (default {'symmetric' if DEFAULT.symmetric else 'asymmetric'}).")
 @click.option("--offset/--no-offset", default=None,
               help="Identify a constant offset torque (default: with --symmetric; an asymmetric model cannot have one).")
 @click.option("--law", type=click.Choice(LAWS), default="exact", show_default=True,
@@ -98,8 +99,9 @@ def _interval(text: str) -> int | None:
               help="Steps per sample (default 1 for the exact law, from the stiffness for the smooth law).")
 @click.option("--hessian", type=click.Choice(["auto", "exact", "gauss-newton"]), default="auto", show_default=True,
               help="auto: exact open loop, Gauss-Newton with --closed-loop.")
-@click.option("--closed-loop", "closed_loop", is_flag=True,
-              help="Fit in the record's known PD loop (EMPS): reference in, force fitted (input error).")
+@click.option("--closed-loop/--open-loop", "closed_loop", default=None,
+              help="Fit in the record's known PD loop (reference in, force fitted: input error) or from the measured "
+                   "torque (position fitted). Default: closed loop when every record carries its loop (EMPS).")
 @click.option("--max-iter", type=int, default=200, show_default=True)
 @click.option("--plot", "plot", type=click.Path(dir_okay=False), default=None, help="Save the fit plot here.")
 @click.option("--validate", "validate", default=None,
@@ -136,6 +138,8 @@ def dynamic(data, out, time_col, position_col, torque_col, velocity_col, torque_
                      symmetric=symmetric)
     cols = {"time": time_col, "position": position_col, "torque": torque_col, "velocity": velocity_col}
     records = [_read(d, cols, torque_scale) for d in data]
+    if closed_loop is None:
+        closed_loop = all(r.loop is not None for r in records)
     val_rec = _read(validate, cols, torque_scale) if validate else None
     if val_rec is not None:
         check_record(val_rec)

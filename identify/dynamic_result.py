@@ -127,6 +127,14 @@ class DynamicFit:
         own RMS position residual.
         """
         out = []
+        if self.problem.closed_loop:  # the fitted model ran in the PD loop: score the open-loop prediction
+            for rec in self.problem.records:
+                sc = simulation_score(self.J, self.friction, rec)
+                out.append({"record": rec.name, "rms_fit": None, "rms_exact": sc.rmse, "difference": None,
+                            "tolerance": tol, "agrees": None, "q_exact": sc.q_sim, "score": sc.summary()})
+            self.exact = out
+            self._attach_meta()
+            return out
         for rec, tr in zip(self.problem.records, self.trajectories):
             n = len(tr["t"])
             x0 = (tr["q_sim"][0], tr["v_sim"][0])
@@ -170,6 +178,12 @@ class DynamicFit:
         if poor:
             lines.append("not determined by this record: " + "; ".join(f"{k} ({v})" for k, v in poor.items()))
         for e in self.exact:
+            if e["agrees"] is None:
+                lines.append(f"exact check on {e['record']}: open-loop simulation from the measured torque with the "
+                             f"exact event-driven simulator (the fit ran in the record's PD loop): position RMSE "
+                             f"{e['rms_exact']:.4g} ({1000 * e['rms_exact']:.4g} x 1e-3) after {e['score']['skip']} "
+                             "samples")
+                continue
             verdict = ("agrees" if e["agrees"] else
                        f"DIFFERS by more than {e['tolerance']:.0%} of the fit's residual: the fitted model is not the "
                        "exact law here (more --substeps, or the smoothing did not reach the exact law)")

@@ -115,7 +115,8 @@ class ModelSpec:
         return np.array(out + ([np.inf] if self.offset else []))
 
 
-#: The dynamic fit's default model: asymmetric like the static fit's (the friction this tool
-#: is about is asymmetric), Coulomb + viscous per direction, no offset (an asymmetric model
-#: cannot also have one: it trades exactly against the two Coulomb levels).
-DYNAMIC_DEFAULT = ModelSpec(kind="coulomb-viscous", offset=False, symmetric=False)
+#: The dynamic fit's default model: Coulomb + viscous with an offset, the EMPS description's
+#: model. Through the offset its Coulomb friction is asymmetric (``Fc + offset`` forwards,
+#: ``Fc - offset`` backwards); per-direction viscous coefficients (``--asymmetric``) fit
+#: DATA_EMPS better but predict DATA_EMPS_PULSES worse (docs/performance.md, 2026-12-15).
+DYNAMIC_DEFAULT = ModelSpec(kind="coulomb-viscous", offset=True, symmetric=True)

@@ -332,6 +332,10 @@ def read_timeseries(
     if velocity:
         cols["v"] = velocity
     what = {"t": "time", "q": "position", "tau": "torque", "v": "velocity"}
+    for k, c in cols.items():  # 'q' also names a column 'q [mm]' (its unit is then known)
+        if c not in data:
+            same = [name for name in data if re.sub(r"\s*\[[^\]]*\]\s*$", "", name) == c]
+            cols[k] = same[0] if len(same) == 1 else c
     vals = {k: _column(data, c, p, what[k]) for k, c in cols.items()}
     units = {k: m.group(1).strip() for k, c in cols.items() if (m := re.search(r"\[([^\]]+)\]\s*$", c))}
     return TimeSeries(vals["t"], vals["q"], torque_scale * vals["tau"], vals.get("v"), str(p), cols, units=units)

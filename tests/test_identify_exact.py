@@ -1,0 +1,154 @@
+"""The exact friction law in dynamic identification and the simulation score (issue 15).
+
+Independent references: the EMPS protocol figures of issue 15 (published IDIM-LS
+parameters of the EMPS description simulated with exact stiction: 5.27 / 8.39 mm; the
+asymmetric IDIM-LS: 12.7 mm; a brute-force Nelder-Mead 4-parameter model: 3.27 / 4.68 mm)
+and the event-driven simulator ``frictune.simulate.simulate_held``, which shares no code
+with the fit's implicit Euler step. Synthetic records are made by ``simulate_held``.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from frictune.cli import main
+from frictune.friction import Friction, StribeckSide
+from frictune.identify import emps_record, fit_dynamic
+from frictune.identify.dynamic_model import simulate
+from frictune.identify.models import ModelSpec
+from frictune.identify.protocol import simulation_score
+from frictune.identify.timeseries import TimeSeries
+from frictune.schemes import Plant
+from frictune.simulate import simulate_held
+
+IDIM = (95.1089, Friction.symmetric(20.3935, 20.3935, 1.0, 1.0, 203.5034, -3.1648))
+IDIM_ASYM = (95.1540, Friction(StribeckSide(20.1440, 20.1440, 1.0, 1.0, 166.7061),
+                               StribeckSide(20.6277, 20.6277, 1.0, 1.0, 240.4236), 0.0))
+BRUTE_FORCE = (92.2, Friction.symmetric(20.96, 20.96, 1.0, 1.0, 205.1, -3.30))
+
+
+@pytest.fixture(scope="module")
+def emps():
+    return emps_record(), emps_record("validation")
+
+
+def test_protocol_reproduces_the_published_idim_ls_scores(emps):
+    """Issue 15's table: published IDIM-LS 5.27 mm (DATA_EMPS), 8.39 mm (DATA_EMPS_PULSES)."""
+    train, test = emps
+    assert simulation_score(*IDIM, train).score == pytest.approx(5.27, abs=0.01)
+    assert simulation_score(*IDIM, test).score == pytest.approx(8.39, abs=0.01)
+
+
+@pytest.mark.slow
+def test_protocol_reproduces_the_other_rows(emps):
+    """Asymmetric IDIM-LS 12.7 mm on the test record; the brute-force 4-parameter model 3.27 / 4.68 mm
+    (its parameters are printed to 3-4 digits: measured 3.267 / 4.693)."""
+    train, test = emps
+    assert simulation_score(*IDIM_ASYM, test).score == pytest.approx(12.7, abs=0.05)
+    assert simulation_score(*BRUTE_FORCE, train).score == pytest.approx(3.27, abs=0.01)
+    assert simulation_score(*BRUTE_FORCE, test).score == pytest.approx(4.68, abs=0.02)
+
+
+# --------------------------------------------------------------------------- synthetic, exact stiction
+J_TRUE = 1.0
+FR_TRUE = Friction(StribeckSide(1.0, 1.0, 1.0, 1.0, 0.5), StribeckSide(0.8, 0.8, 1.0, 1.0, 0.7), 0.0)
+ASYM_CV = ModelSpec(kind="coulomb-viscous", offset=False, symmetric=False)
+
+
+def stick_slip_record(noise=2e-4, seed=1, n=4001, dt=1e-3, J=J_TRUE, fr=FR_TRUE):
+    """Exact stick-slip (simulate_held): long stick phases at the reversals, a stuck start."""
+    t = np.arange(n) * dt
+    tau = 1.6 * np.sin(2 * np.pi * 0.5 * t) + 0.5 * np.sin(2 * np.pi * 1.7 * t + 1.0)
+    tau[:50] = 0.3  # inside the stick band: at rest, so the first-difference start is exact
+    res = simulate_held(Plant(J, fr), tau, dt, 0.0, 0.0, per=1)
+    q = res.q[:n] + noise * np.random.default_rng(seed).standard_normal(n)
+    return TimeSeries(t, q, tau, None, "stick-slip"), res
+
+
+def test_exact_step_matches_the_event_driven_simulator():
+    rec, res = stick_slip_record(noise=0.0)
+    assert np.mean(res.v[: len(rec)] == 0.0) > 0.15  # long stick phases
+    sim = simulate(J_TRUE, FR_TRUE, rec, "exact", 0.0, substeps=4, x0=(0.0, 0.0))
+    err = np.max(np.abs(sim["q"] - res.q[: len(rec)]))
+    assert err < 2e-4 * np.ptp(rec.q)  # first order: measured 4.7e-5 on a 0.9 m range
+
+
+@pytest.fixture(scope="module")
+def stick_slip():
+    return stick_slip_record()[0]
+
+
+def test_homotopy_recovers_true_parameters_where_single_eps_does_not(stick_slip):
+    """Measured (noise 2e-4, 4 steps/sample): every parameter within 0.6 % of the truth, the exact
+    check agrees; the single-eps (tanh) fit has B+ 35 % low and its exact check fails."""
+    truth = np.r_[J_TRUE, ASYM_CV.theta(FR_TRUE)]
+    exact = fit_dynamic(stick_slip, ASYM_CV, interval=20, substeps=4, start="free")
+    assert np.abs(exact.values / truth - 1).max() < 1e-2, exact.fit_report()
+    assert exact.exact[0]["agrees"], exact.fit_report()
+    assert len(exact.stats["homotopy"]) >= 3 and exact.stats["homotopy"][-1]["move"] < 1e-3
+    smooth = fit_dynamic(stick_slip, ASYM_CV, interval=20, law="smooth", start="free")
+    assert np.abs(smooth.values / truth - 1).max() > 0.1, smooth.fit_report()
+    iv = smooth.interval95()
+    assert not ((iv[:, 0] <= truth) & (truth <= iv[:, 1])).any(), smooth.fit_report()
+    # the smoothed law creeps through the stick phases: the exact check notices it
+    assert not smooth.exact[0]["agrees"]
+
+
+@pytest.mark.xfail(strict=True, reason="J comes out 2-4 standard errors high on every seed tried (noise 2e-4 and "
+                   "5e-4, 2 to 8 steps/sample), so it is not the discretisation; source not found (issue 15 report)")
+def test_homotopy_truth_inside_the_95_percent_intervals(stick_slip):
+    exact = fit_dynamic(stick_slip, ASYM_CV, interval=20, substeps=4, start="free", exact_check=False)
+    truth = np.r_[J_TRUE, ASYM_CV.theta(FR_TRUE)]
+    iv = exact.interval95()
+    assert ((iv[:, 0] <= truth) & (truth <= iv[:, 1])).all(), exact.fit_report()
+
+
+def test_far_start_reaches_the_same_optimum(stick_slip):
+    good = fit_dynamic(stick_slip, ASYM_CV, interval=20, start="free", exact_check=False)
+    far = Friction(StribeckSide(10.0, 10.0, 1.0, 1.0, 5.0), StribeckSide(8.0, 8.0, 1.0, 1.0, 7.0), 0.0)
+    off = fit_dynamic(stick_slip, ASYM_CV, interval=20, J0=10 * J_TRUE, init=far, start="free", exact_check=False)
+    assert np.allclose(off.values, good.values, rtol=1e-4), (off.values, good.values)
+
+
+# --------------------------------------------------------------------------- CLI: --validate
+def _write_csv(path, rec, t_name="t"):
+    lines = [f"{t_name},q,tau"] + [f"{float(a)!r},{float(b)!r},{float(c)!r}" for a, b, c in zip(rec.t, rec.q, rec.tau)]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_cli_validate_prints_and_stores_the_simulation_score(tmp_path, capsys):
+    rec, _ = stick_slip_record(n=1501)
+    val, _ = stick_slip_record(n=1501, seed=2)
+    a, b, out = tmp_path / "a.csv", tmp_path / "b.csv", tmp_path / "f.json"
+    _write_csv(a, rec)
+    _write_csv(b, val)
+    rc = main(["identify", "dynamic", str(a), "--validate", str(b), "--interval", "20", "--start", "free", "--out",
+               str(out)])
+    text = capsys.readouterr().out
+    assert rc == 0 and "simulation score" in text
+    d = json.loads(out.read_text())
+    assert {"J", "positive", "negative", "offset", "exact_check"} <= set(d)
+    sc = d["validation"]["simulation"]
+    assert sc["skip"] == 20 and sc["per"] == 20 and sc["score_x1000"] == pytest.approx(1000 * sc["rmse"])
+
+
+@pytest.mark.parametrize("case, words", [("sampling", "resample"), ("units", "same units"), ("short", "too short")])
+def test_cli_bad_validation_record_exit_2_one_line_no_output(tmp_path, capsys, case, words):
+    rec, _ = stick_slip_record(n=1001)
+    a, b, out = tmp_path / "a.csv", tmp_path / "b.csv", tmp_path / "f.json"
+    _write_csv(a, rec, "t [s]")
+    val, unit = rec, "s"
+    if case == "sampling":
+        val = TimeSeries(rec.t * 2, rec.q, rec.tau)
+    elif case == "units":
+        val, unit = TimeSeries(rec.t * 1e3, rec.q, rec.tau), "ms"
+    elif case == "short":
+        val = rec.take(np.arange(15))
+    _write_csv(b, val, f"t [{unit}]")
+    rc = main(["identify", "dynamic", str(a), "--validate", str(b), "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and words in err and "\n" not in err, err
+    assert not out.exists()
