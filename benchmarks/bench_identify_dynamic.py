@@ -1,21 +1,28 @@
-"""Benchmark (issue 4): full DATA_EMPS identification, multiple shooting vs a scipy baseline.
+"""Benchmark (issue 15): dynamic identification judged by what the model predicts.
 
-Both fits solve the *same* problem: the symmetric Coulomb + viscous + offset model, the
-same smoothing ``eps``, the same RK4 discretisation (one CasADi step function, evaluated
-numerically for the baseline), the same residuals (every sample's position divided by
-the same noise level), the same free initial state and the same initial guess (the
-inverse-model least-squares guess from the data).
+1. **EMPS, the recommended fit** (``frictune identify dynamic emps``: closed loop, Coulomb +
+   viscous + offset, exact friction law by homotopy): wall time split into set-up and IPOPT,
+   and the EMPS protocol score (open-loop exact simulation from the measured force, 1000 x
+   position RMSE [mm], 20 samples skipped) on DATA_EMPS and DATA_EMPS_PULSES beside the
+   published IDIM-LS parameters' (5.27 / 8.39 mm) and the brute-force 4-parameter model's
+   (3.27 / 4.68 mm). Target: the fit under 3 s wall.
+2. **Far-start sweep**: ``--records`` EMPS-like synthetic records
+   (:mod:`frictune.identify.synthetic`: random parameters in physical ranges, multisine
+   force, exact stick-slip, encoder quantisation 1 um), each fitted from a start 10x off in
+   every parameter (J, Fc, offset x10, B / 10; no data-driven start) by
 
-* multiple shooting: :func:`frictune.identify.fit_dynamic` (CasADi + IPOPT), wall time
-  including building and compiling the NLP;
-* baseline: :func:`scipy.optimize.least_squares` (trust-region reflective, default
-  2-point finite-difference Jacobian, ``x_scale="jac"``) on a single-shooting
-  output-error residual, run to its own default tolerances.
+   * multiple shooting (``fit_dynamic``, exact law, open loop, 8-sample intervals, 4 steps
+     per sample: with one step the implicit Euler's first-order bias alone puts B 1-3 % off
+     on about half the records), and
+   * the peer: ``scipy.optimize.least_squares`` single shooting of the *same* discrete
+     model (the exact law's implicit Euler steps at the homotopy's final width, the same
+     measured start, residual = position at every sample), default finite-difference
+     Jacobian, ``x_scale="jac"``, from the same start.
 
-Three runs: the open-loop output-error fit from the data-driven guess and from a guess
-3x off the reference values, and the closed-loop (force-error) fit of both methods.
+   Success: every parameter within 1 % of the truth. Printed: success rates, median and
+   total wall time of each method.
 
-Run: ``python benchmarks/bench_identify_dynamic.py`` (a few minutes on 2 cores).
+Run: ``python benchmarks/bench_identify_dynamic.py [--records 50]`` (several minutes).
 """
 
 from __future__ import annotations
@@ -27,109 +34,102 @@ import time
 import numpy as np
 from scipy.optimize import least_squares
 
-from frictune.identify import dynamic as D
-from frictune.identify.models import ModelSpec
-from frictune.identify.timeseries import emps_record
+from frictune.friction import Friction
+from frictune.identify import emps_record, fit_dynamic
+from frictune.identify.dynamic_model import simulate
+from frictune.identify.dynamic_solve import HOMOTOPY
+from frictune.identify.models import DYNAMIC_DEFAULT as SPEC
+from frictune.identify.protocol import simulation_score
+from frictune.identify.synthetic import emps_like_record
 
-SPEC = ModelSpec(kind="coulomb-viscous", offset=True, symmetric=True)
-TARGET_S = 20.0
+TARGET_S = 3.0
+#: Steps per sample of the sweep's discrete model (both methods).
+SUBSTEPS = 4
+PUBLISHED = {"IDIM-LS (published)": (95.1089, Friction.symmetric(20.3935, 20.3935, 1.0, 1.0, 203.5034, -3.1648)),
+             "brute force, 4 parameters": (92.2, Friction.symmetric(20.96, 20.96, 1.0, 1.0, 205.1, -3.30))}
 
 
-#: A start 3x off the reference values (the PDF's IDIM-LS estimates): J, Fc, offset
-#: times 3, B divided by 3.
-OFF3 = {"J0": 3 * 95.11, "init": D.Friction.symmetric(Fs=3 * 20.39, Fc=3 * 20.39, vs=1.0, B=203.5 / 3, offset=-3 * 3.16)}
-
-
-def multiple_shooting(rec, start: dict, threads: int = 1, closed_loop: bool = False):
+def emps() -> dict:
+    train, test = emps_record(), emps_record("validation")
     t0 = time.perf_counter()
-    fit = D.fit_dynamic(rec, SPEC, threads=threads, closed_loop=closed_loop, **start)
-    return fit, time.perf_counter() - t0
-
-
-def scipy_closed_loop(rec, prob: D.DynamicProblem):
-    """Closed-loop (force-error) single shooting with scipy: the same criterion as MS closed loop."""
-    scale = prob.scale()
-    st = D._noise_level(rec.tau, rec.dt, prob.window)
-
-    def residual(z):
-        J, fr = D._split(SPEC, z * scale)
-        sim = D.simulate(float(J), D.Friction(fr.positive, fr.negative, fr.offset), rec, prob.eps, prob.substeps,
-                         closed_loop=True)
-        return (sim["tau"][:-1] - rec.tau[:-1]) / st
-
-    lb, ub = prob.bounds()
-    t0 = time.perf_counter()
-    out = least_squares(residual, prob.P0 / scale, bounds=(lb / scale, ub / scale), x_scale="jac")
-    return out.x * scale, float(out.cost), int(out.nfev), time.perf_counter() - t0, out.message
-
-
-def scipy_single_shooting(rec, prob: D.DynamicProblem, max_nfev: int | None = None):
-    """Output-error single shooting with scipy from ``prob``'s initial guess."""
-    step = D._step_function(SPEC, prob.eps, prob.substeps).expand()
-    sim = step.mapaccum("sim", len(rec) - 1)
-    P0 = prob.P0
-    scale = prob.scale()
-    sq = D._noise_level(rec.q, rec.dt, prob.window)
-    v0 = D._savgol(rec.q, rec.dt, prob.window, 1)[0]
-    U = rec.tau[:-1].reshape(1, -1)
-    vs = max(abs(v0), 1e-3)
-
-    calls = [0]
-
-    def residual(z):
-        calls[0] += 1
-        P = z[:4] * scale
-        x0 = np.array([rec.q[0] + z[4] * sq, z[5] * vs])
-        X = np.array(sim(x0, U, P, rec.dt))
-        return np.r_[x0[0] - rec.q[0], X[0] - rec.q[1:]] / sq
-
-    z0 = np.r_[P0 / scale, 0.0, v0 / vs]
-    lb, ub = prob.bounds()
-    lo = np.r_[lb / scale, -np.inf, -np.inf]
-    hi = np.r_[ub / scale, np.inf, np.inf]
-    t0 = time.perf_counter()
-    out = least_squares(residual, z0, bounds=(lo, hi), x_scale="jac", max_nfev=max_nfev)
+    fit = fit_dynamic(train, SPEC, closed_loop=True, exact_check=False)
     wall = time.perf_counter() - t0
-    return out.x[:4] * scale, float(out.cost), int(out.nfev), wall, f"{out.message} ({calls[0]} simulations with the " \
-        f"finite-difference Jacobian, {wall / calls[0] * 1e3:.0f} ms each)"
+    s = fit.stats
+    print(f"EMPS recommended fit (closed loop, exact law): wall {wall:.2f} s = set-up {s['setup_time']:.2f} s + IPOPT "
+          f"{s['solve_time']:.2f} s ({s['iterations']} iterations over {len(s['homotopy'])} stages) + rest "
+          f"{wall - s['setup_time'] - s['solve_time']:.2f} s; target < {TARGET_S:g} s")
+    rows = {"frictune (recommended)": (fit.J, fit.friction), **PUBLISHED}
+    out = {"wall": wall, "setup": s["setup_time"], "solve": s["solve_time"], "iterations": s["iterations"]}
+    print(f"{'parameters':30}{'DATA_EMPS [mm]':>16}{'DATA_EMPS_PULSES [mm]':>24}")
+    for name, (J, fr) in rows.items():
+        a, b = simulation_score(J, fr, train).score, simulation_score(J, fr, test).score
+        print(f"{name:30}{a:16.3f}{b:24.3f}")
+        out[name] = [a, b]
+    return out
+
+
+def _far(J, fr):
+    side = fr.positive
+    return 10 * J, Friction.symmetric(10 * side.Fc, 10 * side.Fc, 1.0, 1.0, side.B / 10, 10 * float(fr.offset))
+
+
+def scipy_single_shooting(rec, J0, fr0, width):
+    """least_squares on the same discrete model (exact law at ``width``), same measured start."""
+    P0 = np.r_[J0, SPEC.theta(fr0)]
+    scale = np.abs(P0)
+    x0 = (rec.q[0], (rec.q[1] - rec.q[0]) / rec.dt)
+
+    def residual(z):
+        P = z * scale
+        fr = SPEC.friction(list(P[1:]))
+        return simulate(P[0], fr, rec, "exact", width, SUBSTEPS, x0=x0)["q"] - rec.q
+
+    lb = np.r_[1e-6, SPEC.lower_bounds()] / scale
+    out = least_squares(residual, np.ones_like(P0), bounds=(lb, np.full_like(P0, np.inf)), x_scale="jac")
+    return out.x * scale
+
+
+def sweep(records: int, seed: int = 0) -> dict:
+    rng = np.random.default_rng(seed)
+    res = {"ms": [], "scipy": [], "t_ms": [], "t_scipy": []}
+    for i in range(records):
+        rec, J, fr = emps_like_record(rng, name=f"synthetic {i}")
+        truth = np.r_[J, SPEC.theta(fr)]
+        J0, fr0 = _far(J, fr)
+        t0 = time.perf_counter()
+        try:
+            fit = fit_dynamic(rec, SPEC, J0=J0, init=fr0, interval=8, substeps=SUBSTEPS, exact_check=False)
+            ok, width = bool(np.all(np.abs(fit.values / truth - 1) < 0.01)), fit.stats["width"]
+        except Exception:  # noqa: BLE001 - a failed fit is a failure of the sweep, counted
+            ok, width = False, float(np.std(rec.tau)) * HOMOTOPY[-1]
+        res["t_ms"].append(time.perf_counter() - t0)
+        res["ms"].append(ok)
+        t0 = time.perf_counter()
+        try:
+            P = scipy_single_shooting(rec, J0, fr0, width)
+            ok = bool(np.all(np.abs(P / truth - 1) < 0.01))
+        except Exception:  # noqa: BLE001
+            ok = False
+        res["t_scipy"].append(time.perf_counter() - t0)
+        res["scipy"].append(ok)
+        print(f"record {i:3d}: multiple shooting {'ok  ' if res['ms'][-1] else 'FAIL'} {res['t_ms'][-1]:6.2f} s;  "
+              f"scipy single shooting {'ok  ' if res['scipy'][-1] else 'FAIL'} {res['t_scipy'][-1]:6.2f} s", flush=True)
+    for key, name in (("ms", "multiple shooting (IPOPT)"), ("scipy", "scipy least_squares single shooting")):
+        t = np.array(res["t_" + key])
+        print(f"{name:38}: success {100 * np.mean(res[key]):5.1f} % of {records} (every parameter within 1 %), "
+              f"median {np.median(t):.2f} s, total {t.sum():.1f} s")
+    return res
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--records", type=int, default=50, help="synthetic records in the far-start sweep")
     ap.add_argument("--json", help="also write the numbers to this file")
-    ap.add_argument("--threads", type=int, default=1, help="threads for the mapped intervals")
     args = ap.parse_args()
-
-    rec = emps_record()
-    rec = rec.take(np.arange(24801))  # 496 intervals of 50 samples: both fits use the same samples
-    results = {}
-    for label, start, cl in (("data-driven guess", {}, False), ("3x-off guess", OFF3, False),
-                             ("closed loop (force fitted), data-driven guess", {}, True)):
-        fit, t_ms = multiple_shooting(rec, start, args.threads, cl)
-        baseline = scipy_closed_loop if cl else scipy_single_shooting
-        P_ss, cost_ss, nfev, t_ss, msg = baseline(rec, fit.problem)
-        cost_ms = fit.stats["cost"]
-        names = fit.names
-        print(f"\n== start: {label} ==  DATA_EMPS, {len(rec)} samples, {SPEC.kind} symmetric + offset, "
-              f"eps {fit.problem.eps:.3g}, {fit.problem.substeps} RK4 substep(s)/sample")
-        print(f"{'':22}" + "".join(f"{n:>14}" for n in names) + f"{'cost':>16}{'wall [s]':>10}")
-        print(f"{'multiple shooting':22}" + "".join(f"{v:14.6g}" for v in fit.values) + f"{cost_ms:16.6g}{t_ms:10.2f}")
-        print(f"{'scipy single shooting':22}" + "".join(f"{v:14.6g}" for v in P_ss) + f"{cost_ss:16.6g}{t_ss:10.2f}")
-        print(f"scipy: {nfev} residual evaluations, {msg}")
-        ratio = t_ss / t_ms
-        print(f"speed-up {ratio:.2f}x (target >= 10x at an equal or better cost); MS cost / scipy cost "
-              f"{cost_ms / cost_ss:.6f}; MS wall {t_ms:.2f} s (target < {TARGET_S:g} s); "
-              f"IPOPT {fit.stats['iterations']} iterations")
-        setup, solve = fit.stats["setup_time"], fit.stats["solve_time"]
-        print(f"MS wall = set-up {setup:.2f} s (transcription, derivatives, JIT) + IPOPT {solve:.2f} s "
-              f"({solve / max(fit.stats['iterations'], 1):.3f} s/iteration) + covariance, trajectories, any refit "
-              f"{t_ms - setup - solve:.2f} s; a 10x speed-up needs the whole fit in {t_ss / 10:.2f} s")
-        results[label] = {"ms": {"values": fit.values.tolist(), "cost": cost_ms, "wall": t_ms},
-                          "scipy": {"values": P_ss.tolist(), "cost": cost_ss, "wall": t_ss, "nfev": nfev},
-                          "ratio": ratio, "ms_setup": setup, "ms_solve": solve}
+    out = {"emps": emps(), "sweep": sweep(args.records)}
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump(results, fh, indent=2)
+            json.dump(out, fh, indent=2)
 
 
 if __name__ == "__main__":

@@ -152,3 +152,51 @@ def test_cli_bad_validation_record_exit_2_one_line_no_output(tmp_path, capsys, c
     err = capsys.readouterr().err.strip()
     assert rc == 2 and words in err and "\n" not in err, err
     assert not out.exists()
+
+
+# --------------------------------------------------------------------------- far-start sweep (slow)
+@pytest.mark.slow
+def test_far_start_sweep_of_50_synthetic_records():
+    """50 EMPS-like records (exact stick-slip, multisine, 1 um encoder), each from a start 10x off
+    in every parameter: every parameter within 1 % of the truth (measured on the first 8: at most
+    0.8 %, B). Single shooting from the same start does not move at all (benchmark)."""
+    from frictune.identify.models import DYNAMIC_DEFAULT as SPEC
+    from frictune.identify.synthetic import emps_like_record
+
+    rng = np.random.default_rng(0)
+    worst = []
+    for _ in range(50):
+        rec, J, fr = emps_like_record(rng)
+        truth = np.r_[J, SPEC.theta(fr)]
+        s = fr.positive
+        far = Friction.symmetric(10 * s.Fc, 10 * s.Fc, 1.0, 1.0, s.B / 10, 10 * float(fr.offset))
+        fit = fit_dynamic(rec, SPEC, J0=10 * J, init=far, interval=8, substeps=4, exact_check=False)
+        worst.append(float(np.max(np.abs(fit.values / truth - 1))))
+    assert max(worst) < 0.01, sorted(worst)[-5:]
+
+
+# --------------------------------------------------------------------------- EMPS (slow)
+@pytest.fixture(scope="module")
+def recommended(emps):
+    """``frictune identify dynamic emps`` with no other option: closed loop, Coulomb + viscous + offset."""
+    from frictune.identify.models import DYNAMIC_DEFAULT
+
+    return fit_dynamic(emps[0], DYNAMIC_DEFAULT, closed_loop=True)
+
+
+@pytest.mark.slow
+def test_recommended_emps_fit_beats_published_idim_ls_on_both_records(emps, recommended):
+    """Measured: 5.045 mm (DATA_EMPS), 8.229 mm (DATA_EMPS_PULSES) against 5.27 / 8.39."""
+    train, test = emps
+    assert simulation_score(recommended.J, recommended.friction, train).score < 5.27
+    assert simulation_score(recommended.J, recommended.friction, test).score < 8.39
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="measured 8.23 mm on DATA_EMPS_PULSES against the brute-force model's 4.68; "
+                   "the open-loop fit reaches a lower DATA_EMPS error than brute force (3.01 mm) but predicts "
+                   "DATA_EMPS_PULSES worse (10.7 mm): see the issue 15 report")
+def test_recommended_emps_fit_reaches_the_brute_force_model(emps, recommended):
+    train, test = emps
+    assert simulation_score(recommended.J, recommended.friction, train).score <= 3.27
+    assert simulation_score(recommended.J, recommended.friction, test).score <= 4.68
