@@ -1,6 +1,6 @@
 """Inertia and friction from time series by multiple shooting (CasADi + IPOPT).
 
-Model (DESIGN.md section 1), states ``x = (q, v)``::
+Model (docs/design.md, section 1), states ``x = (q, v)``::
 
     q' = v,     J v' = tau - F_f(v) - offset,     F_f(0) in [-Fs_-, +Fs_+] (stick)
 
