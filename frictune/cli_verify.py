@@ -14,39 +14,28 @@ from .friction import Friction, load_friction
 from .metrics import METRIC_NAMES
 from .outputs import OutputPlan
 from .study import SYMPTOMS, Criteria, Study, summary_dict
-from .validate import MAX_SET_SIZE, check_disk, check_simulation, option, real
+from .validate import MAX_SET_SIZE, check_disk, check_simulation, option, parse_pairs, real, real_text
 
 
 def parse_gain_grid(items: tuple[str, ...]) -> dict[str, np.ndarray]:
     """``("Kp=100:4000:8", "mu=10,50,200")`` -> gain -> values (``lo:hi:n`` geometric)."""
-    grid = {}
-    for item in items:
-        if "=" not in item:
-            raise InputError(f"--gain-grid '{item}': use NAME=lo:hi:n or NAME=a,b,c (e.g. Kp=100:4000:8)")
-        name, spec = (s.strip() for s in item.split("=", 1))
-        try:
-            if ":" in spec:
-                lo, hi, n = spec.split(":")
-                lo, hi, n = float(lo), float(hi), int(n)
-                if not 1 <= n <= MAX_SET_SIZE:  # refused before the values are made
-                    raise InputError(f"--gain-grid '{item}': the count {n:,} must be from 1 to {MAX_SET_SIZE}")
-                real(lo, f"--gain-grid '{item}': lo", positive=True)
-                real(hi, f"--gain-grid '{item}': hi", positive=True)
-                vals = np.geomspace(lo, hi, n)
-            else:
-                vals = np.array([float(x) for x in spec.split(",") if x.strip()])
-                if vals.size > MAX_SET_SIZE:
-                    raise InputError(f"--gain-grid '{item}': {vals.size:,} values; a grid axis holds at most {MAX_SET_SIZE}")
-                for x in vals:
-                    real(x, f"--gain-grid '{item}'", positive=True)
-        except ValueError as exc:
-            if isinstance(exc, InputError):
-                raise
-            raise InputError(f"--gain-grid '{item}': use NAME=lo:hi:n (positive lo, hi; integer n) or NAME=a,b,c") from None
-        if vals.size == 0:
-            raise InputError(f"--gain-grid '{item}': no values; use NAME=lo:hi:n or NAME=a,b,c")
-        grid[name] = vals
-    return grid
+    def values(spec: str, where: str) -> np.ndarray:
+        if ":" in spec:
+            lo, hi, n = spec.split(":")  # ValueError: not the form
+            n = int(n)
+            if not 1 <= n <= MAX_SET_SIZE:  # refused before the values are made
+                raise InputError(f"{where}={spec}: the count {n:,} must be from 1 to {MAX_SET_SIZE}")
+            return np.geomspace(real_text(lo, f"{where} lo", positive=True),
+                                real_text(hi, f"{where} hi", positive=True), n)
+        parts = [x for x in spec.split(",") if x.strip()]
+        if len(parts) > MAX_SET_SIZE:
+            raise InputError(f"{where}: {len(parts):,} values; a grid axis holds at most {MAX_SET_SIZE}")
+        if not parts:
+            raise InputError(f"{where}: no values; use NAME=lo:hi:n or NAME=a,b,c")
+        return np.array([real_text(x, where, positive=True) for x in parts])
+
+    return parse_pairs(items, "--gain-grid", None, values, form="NAME=lo:hi:n (positive lo, hi; integer n) or NAME=a,b,c",
+                       example="Kp=100:4000:8")
 
 
 def _step(text: str | None, task: dict) -> float | tuple[float, float]:

@@ -34,7 +34,7 @@ from typing import Any, ClassVar, NamedTuple
 import numpy as np
 
 from .errors import InputError
-from .validate import MAX_SET_SIZE, describe, real
+from .validate import MAX_SET_SIZE, describe, parse_pairs, real, real_text
 from .friction import TABLE1_B_OBSERVER, TABLE1_J, Friction, _is_symbolic, _ops, check_number
 
 __all__ = ["Plant", "Indri", "Mallon", "Scheme", "make_scheme", "parse_gains", "SCHEMES", "DEFAULT_GAINS", "table1_plant", "load_gains"]
@@ -452,28 +452,15 @@ DEFAULT_GAINS = {
 }
 
 
-def parse_gains(text: str | None, scheme: str) -> dict[str, float]:
-    """``"Kp=900,Kv=60,mu=50"`` -> dict; missing gains keep the defaults of the scheme."""
+def parse_gains(text: str | None, scheme: str, option: str = "--gains") -> dict[str, float]:
+    """``"Kp=900,Kv=60,mu=50"`` -> dict; missing gains keep the defaults of the scheme
+    (``option`` names the command-line option in messages, e.g. ``"--start"``)."""
     if scheme not in SCHEMES:
         raise InputError(f"unknown scheme '{scheme}': use one of {', '.join(SCHEMES)}")
     names = SCHEMES[scheme].gain_names
-    gains = dict(DEFAULT_GAINS[scheme])
-    if not text:
-        return gains
-    for item in text.split(","):
-        if not item.strip():
-            continue
-        if "=" not in item:
-            raise InputError(f"--gains item '{item}' is not KEY=VALUE (e.g. {names[0]}=1.0)")
-        k, val = (s.strip() for s in item.split("=", 1))
-        if k not in names:
-            raise InputError(f"--gains: '{k}' is not a gain of the {scheme} scheme (use {', '.join(names)})")
-        try:
-            x = float(val)
-        except ValueError:
-            raise InputError(f"--gains: {k}={val!r} is not a number") from None
-        gains[k] = real(x, f"--gains {k}", positive=True)
-    return gains
+    given = parse_pairs(text, option, names, lambda raw, where: real_text(raw, where, positive=True),
+                        unknown=f"is not a gain of the {scheme} scheme", example=f"{names[0]}=1.0")
+    return {**DEFAULT_GAINS[scheme], **given}
 
 
 def make_scheme(name: str, gains: dict[str, float], **model: Any) -> Scheme:

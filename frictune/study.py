@@ -54,6 +54,7 @@ from .outputs import atomic_write, to_jsonable, write_json
 from .plotting import finish, stacked
 from .sampling import Sampling
 from .schemes import Mallon, Plant, Scheme, load_gains
+from .validate import parse_pairs, real_text
 
 __all__ = ["Study", "Criteria", "StudyResult", "FailureRate", "parse_spread", "run_study", "summary_dict", "growing", "SPREAD_KEYS", "SYMPTOMS"]
 
@@ -69,35 +70,22 @@ def parse_spread(spec: "str | float | Mapping[str, float] | None") -> dict[str, 
     dict
         Parameter -> relative half-width ``s`` in ``[0, 1)`` (factor uniform in ``[1-s, 1+s]``).
     """
+    def spread(raw: Any, where: str) -> float:
+        s = real_text(raw, where, nonnegative=True)
+        if not s < 1.0:
+            raise InputError(f"{where}: {s:g} must be in [0, 1) (a relative half-width)")
+        return s
+
     if spec is None or spec == "":
         return {}
-    if isinstance(spec, Mapping):
-        items = dict(spec)
-    elif isinstance(spec, (int, float)):
-        items = {"Fs": spec, "Fc": spec}
+    if isinstance(spec, (Mapping, int, float)):
+        items = dict(spec) if isinstance(spec, Mapping) else {"Fs": spec, "Fc": spec}
+        text = ",".join(f"{k}={v}" for k, v in items.items())
     else:
         text = str(spec).strip()
-        if "=" not in text:
-            items = {"Fs": text, "Fc": text}
-        else:
-            items = {}
-            for part in filter(None, (p.strip() for p in text.split(","))):
-                if "=" not in part:
-                    raise InputError(f"--friction-spread item '{part}' is not KEY=VALUE (e.g. Fs=0.2)")
-                k, v = (s.strip() for s in part.split("=", 1))
-                items[k] = v
-    out = {}
-    for k, v in items.items():
-        if k not in SPREAD_KEYS:
-            raise InputError(f"--friction-spread: '{k}' cannot be spread (use {', '.join(SPREAD_KEYS)})")
-        try:
-            s = float(v)
-        except (TypeError, ValueError):
-            raise InputError(f"--friction-spread: {k}={v!r} is not a number") from None
-        if not 0.0 <= s < 1.0:
-            raise InputError(f"--friction-spread: {k}={s} must be in [0, 1) (a relative half-width)")
-        out[k] = s
-    return out
+        if "=" not in text:  # one spread for Fs and Fc
+            text = f"Fs={text},Fc={text}"
+    return parse_pairs(text, "--friction-spread", SPREAD_KEYS, spread, unknown="cannot be spread", example="Fs=0.2")
 
 
 #: Failure symptoms a :class:`Criteria` can count (columns of the result table).

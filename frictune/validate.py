@@ -23,7 +23,7 @@ import math
 import os
 import shutil
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -40,6 +40,9 @@ __all__ = [
     "number",
     "real_array",
     "option",
+    "real_text",
+    "parse_pairs",
+    "parse_beta",
     "available_memory",
     "memory_budget",
     "check_memory",
@@ -298,6 +301,96 @@ def option(name: str, value: Any, *, positive: bool = False, nonnegative: bool =
             must += f" of magnitude <= {MAX_MAGNITUDE:g}"
         raise InputError(f"{name} {shown}: must be {must}{about}{tail}")
     return int(x) if integer_ else value
+
+
+# --------------------------------------------------------------------------- option text
+def real_text(text: str, where: str, **bounds: Any) -> float:
+    """A number written in an option's text (``"1e-3"``), checked by :func:`real` with
+    ``bounds`` (``positive=True``, ``lo=...``, ``unit=...``); ``where`` names it in the message."""
+    try:
+        x = float(str(text).strip())
+    except ValueError:
+        x = str(text).strip()  # real() says what it is: text, not a number
+    return real(x, where, **bounds)
+
+
+def parse_pairs(text: "str | Sequence[str] | None", option: str, keys: "Sequence[str] | None" = None,
+                value: "Callable[[str, str], Any] | None" = None, *, unknown: str = "is not a valid name",
+                form: str = "KEY=VALUE", example: str = "") -> dict[str, Any]:
+    """``KEY=VALUE`` pairs of a command-line option -> ``{key: value}``, in the given order.
+
+    The one parser of the project's ``KEY=VALUE`` options (``--gains``, ``--start``,
+    ``--bounds``, ``--friction-spread``, ``--gain-grid``, ``--fix``); every message is one
+    line that names the option and the bad item.
+
+    Parameters
+    ----------
+    text : str, sequence of str or None
+        ``"Kp=900,Kv=60"`` (pairs separated by commas), or the values of a repeatable
+        option, one pair each (``("Kp=100:4000:8", "mu=10,50")``: a value may then hold
+        commas). None or empty: no pairs.
+    option : str
+        The option, e.g. ``"--gains"``.
+    keys : sequence of str, optional
+        The accepted keys; any key when None.
+    value : callable, optional
+        ``value(raw, where) -> object`` converts one value; ``where`` (``"--gains Kp"``) is
+        for its messages. It raises :class:`InputError` with its own message, or
+        ``ValueError`` for "item ... is not ``form``". Default: a real, finite number
+        (:func:`real_text`).
+    unknown : str
+        What an unknown key is, completing ``"<option>: '<key>' <unknown> (use <keys>)"``
+        (``"is not a gain of the indri scheme"``).
+    form : str
+        The shape of one item for messages (``"NAME=LO:HI"``).
+    example : str
+        A valid item for messages (default ``<first key>=1``).
+
+    Returns
+    -------
+    dict
+    """
+    if not text:
+        return {}
+    example = example or f"{keys[0] if keys else 'name'}=1"
+    items = str(text).split(",") if isinstance(text, str) else [str(t) for t in text]
+    convert = value or real_text
+    out: dict[str, Any] = {}
+    for item in items:
+        if not item.strip():
+            continue
+        key, eq, raw = (s.strip() for s in item.partition("="))
+        if not eq or not key:
+            raise InputError(f"{option} item '{item.strip()}' is not {form} (e.g. {example})")
+        if keys is not None and key not in keys:
+            raise InputError(f"{option}: '{key}' {unknown} (use {', '.join(keys)})")
+        if key in out:
+            raise InputError(f"{option}: '{key}' is given twice; give each once")
+        try:
+            out[key] = convert(raw, f"{option} {key}")
+        except InputError:
+            raise
+        except ValueError:
+            raise InputError(f"{option} item '{item.strip()}' is not {form} (e.g. {example})") from None
+    return out
+
+
+#: Largest fixed Stribeck exponent: beyond it the curve is a step and ``(v/vs)^beta``
+#: overflows for speeds a few ``vs`` away.
+MAX_BETA = 10.0
+
+
+def parse_beta(text: "str | float", option: str = "--beta") -> float | None:
+    """``--beta``: ``'free'`` (fitted) -> None, or a fixed Stribeck exponent in (0, 10]."""
+    if str(text).strip().lower() == "free":
+        return None
+    try:
+        b = float(str(text).strip())
+    except ValueError:
+        raise InputError(f"{option} '{text}': give 'free' (fitted) or a fixed exponent in (0, {MAX_BETA:g}]") from None
+    if not (0 < b <= MAX_BETA):  # NaN fails too
+        raise InputError(f"{option} {text}: give 'free' (fitted) or a fixed exponent in (0, {MAX_BETA:g}]")
+    return b
 
 
 # --------------------------------------------------------------------------- resources

@@ -6,7 +6,7 @@ import click
 
 from frictune.errors import InputError
 from frictune.outputs import OutputPlan
-from frictune.validate import option, real
+from frictune.validate import option, parse_beta, parse_pairs
 
 from .models import DYNAMIC_DEFAULT as DEFAULT
 from .models import LAWS, MODELS, ModelSpec
@@ -35,25 +35,7 @@ def _segment(text: str | None):
 
 
 def _fixed(items: tuple[str, ...]) -> dict[str, float]:
-    out = {}
-    for it in items:
-        name, _, val = it.partition("=")
-        try:
-            out[name.strip()] = real(float(val), f"--fix {name.strip()}")
-        except ValueError as exc:
-            if isinstance(exc, InputError):
-                raise
-            raise InputError(f"--fix must be NAME=VALUE (e.g. J=95 or offset=0), got '{it}'") from None
-    return out
-
-
-def _beta(text: str) -> float | None:
-    if text == "free":
-        return None
-    try:
-        return float(text)
-    except ValueError:
-        raise InputError(f"--beta must be 'free' or a number, got '{text}'") from None
+    return parse_pairs(items, "--fix", form="NAME=VALUE", example="J=95")
 
 
 def _interval(text: str) -> int | None:
@@ -134,7 +116,7 @@ def dynamic(data, out, time_col, position_col, torque_col, velocity_col, torque_
     if torque_scale == 0:
         raise InputError("--torque-scale 0 would make the torque vanish; give the drive's factor (e.g. N/V)")
     symmetric = DEFAULT.symmetric if symmetric is None else symmetric
-    spec = ModelSpec(kind=model or DEFAULT.kind, beta=_beta(beta), offset=symmetric if offset is None else offset,
+    spec = ModelSpec(kind=model or DEFAULT.kind, beta=parse_beta(beta), offset=symmetric if offset is None else offset,
                      symmetric=symmetric)
     cols = {"time": time_col, "position": position_col, "torque": torque_col, "velocity": velocity_col}
     records = [_read(d, cols, torque_scale) for d in data]

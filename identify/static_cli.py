@@ -4,25 +4,13 @@ from __future__ import annotations
 
 import click
 
-from frictune.errors import InputError, VerificationError
+from frictune.errors import VerificationError
 from frictune.outputs import OutputPlan
-from frictune.validate import option
+from frictune.validate import option, parse_beta
 
 from .models import MODELS
 from .readers import TORQUE_UNITS, VELOCITY_UNITS, read_static, suspicious_units
 from .static import fit_static
-
-
-def _beta(value: str) -> float | None:
-    if value.strip().lower() == "free":
-        return None
-    try:
-        b = float(value)
-    except ValueError:
-        raise InputError(f"--beta must be 'free' or a positive number, got '{value}'") from None
-    if not (0 < b <= 10):  # beyond 10 the curve is a step and (v/vs)^beta overflows
-        raise InputError(f"--beta must be 'free' or a number in (0, 10], got '{value}'")
-    return b
 
 
 @click.command("static")
@@ -67,7 +55,7 @@ def static(data, out, csv_out, plot_out, model, beta_, offset, symmetric, veloci
     plan.add("--csv", csv_out, suffixes=(".csv",))
     plan.add("--plot", plot_out, figure=True)
     option("--nominal-torque", nominal_torque, positive=True, what="N m")
-    b = _beta(beta_)
+    b = parse_beta(beta_)
     points = read_static(list(data), velocity_col=velocity_col, torque_col=torque_col, velocity_unit=velocity_unit,
                          torque_unit=torque_unit, nominal_torque=nominal_torque, delimiter=delimiter, negate=negate,
                          reduce=samples)

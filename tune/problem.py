@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import InputError, VerificationError
-from ..validate import MAX_SET_SIZE, real
+from ..validate import MAX_SET_SIZE, parse_pairs, real, real_text
 from ..friction import Friction
 from ..sampling import POLE_LIMIT, Sampling
 from ..schemes import DEFAULT_GAINS, SCHEMES, Indri, Mallon, Plant, Scheme
@@ -164,22 +164,18 @@ def default_bounds(scheme: str, Jhat: float, drive_rate: float = 1000.0) -> dict
 
 def parse_bounds(text: str | None, scheme: str, base: dict[str, tuple[float, float]]) -> dict[str, tuple[float, float]]:
     """Override bounds: ``"L=1:500,n1=0.01:5"``."""
-    out = dict(base)
-    if not text:
-        return out
-    for item in text.split(","):
-        if not item.strip():
-            continue
-        if "=" not in item or ":" not in item:
-            raise InputError(f"--bounds item '{item}' is not NAME=LO:HI (e.g. L=1:500)")
-        k, rng = (s.strip() for s in item.split("=", 1))
-        if k not in SCHEMES[scheme].gain_names:
-            raise InputError(f"--bounds: '{k}' is not a gain of the {scheme} scheme")
-        lo, hi = (_float(x, f"--bounds {k}") for x in rng.split(":", 1))
+    def bound(rng: str, where: str) -> tuple[float, float]:
+        lo, sep, hi = rng.partition(":")
+        if not sep:
+            raise ValueError(rng)
+        lo, hi = real_text(lo, where), real_text(hi, where)
         if not 0 < lo <= hi:
-            raise InputError(f"--bounds {k}={rng}: need 0 < lo <= hi")
-        out[k] = (lo, hi)
-    return out
+            raise InputError(f"{where}={rng}: need 0 < lo <= hi")
+        return lo, hi
+
+    given = parse_pairs(text, "--bounds", SCHEMES[scheme].gain_names, bound,
+                        unknown=f"is not a gain of the {scheme} scheme", form="NAME=LO:HI", example="L=1:500")
+    return {**base, **given}
 
 
 # --------------------------------------------------------------------------- spec
