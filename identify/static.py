@@ -33,22 +33,24 @@ direction. Coulomb + viscous starts from a line through the upper half of the sp
 Uncertainty: Gauss-Newton covariance ``sigma^2 (J^T J)^-1`` at the optimum (J the
 residual Jacobian); without an offset each direction has its own ``sigma^2 = SSR/(n-p)``
 (the same as two separate fits, like the seed's Table 1), with an offset a pooled one.
-95 % intervals use Student's t with the residual degrees of freedom.
+95 % intervals use Student's t with the residual degrees of freedom (:mod:`frictune.stats`,
+the interval of every fit in frictune).
 """
 
 from __future__ import annotations
 
 import functools
 import math
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
 import numpy as np
-from scipy import stats as _st
 
 from frictune.errors import InputError
 from frictune.friction import Friction
+from frictune.stats import half_width
 
 from .models import ModelSpec
 from .readers import StaticData
@@ -59,6 +61,7 @@ TABLE_ROWS = ("beta", "Fs", "Fc", "vs", "B")
 COLUMNS = ("positive", "negative", "symmetric")
 COLUMN_TITLES = {"positive": "q'>0", "negative": "q'<0", "symmetric": "symmetric"}
 CORR_LIMIT = 0.98
+_TO_FRAME_WARNED = False  # the deprecated to_frame() warns once per process
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.tol": 1e-10,
                  "ipopt.acceptable_tol": 1e-8, "ipopt.max_iter": 300,
                  # CasADi's raw "NaN detected" lines never reach the user; the status says it
@@ -384,8 +387,10 @@ class StaticFit:
         """The friction JSON (positive, negative, offset) plus ``symmetric``, ``stderr`` and fit statistics."""
         return self.friction.to_dict()
 
-    def to_frame(self):
-        """The table as a long pandas DataFrame (column, parameter, value, stderr, ci95 bounds, unit)."""
+    def to_pandas(self):
+        """The table as a long pandas DataFrame: ``column`` (q'>0, q'<0, symmetric as
+        ``positive``, ``negative``, ``symmetric``; ``asymmetric``/``symmetric`` for the
+        offset), ``parameter``, ``value``, ``stderr``, ``ci95_low``, ``ci95_high``, ``unit``."""
         import pandas as pd
 
         rows = []
@@ -403,12 +408,34 @@ class StaticFit:
                              "ci95_high": None if h is None else o["value"] + h, "unit": self.units["offset"]})
         return pd.DataFrame(rows)
 
+    def to_frame(self):
+        """Deprecated alias of :meth:`to_pandas` (the name every other result uses)."""
+        global _TO_FRAME_WARNED
+        if not _TO_FRAME_WARNED:
+            _TO_FRAME_WARNED = True
+            warnings.warn("StaticFit.to_frame() is deprecated: use to_pandas()", DeprecationWarning, stacklevel=2)
+        return self.to_pandas()
+
+    def __repr__(self) -> str:
+        u, p, n = self.units["Fs"], self.columns["positive"], self.columns["negative"]
+
+        def side(c):
+            return f"Fs={c.value['Fs']:.4g} Fc={c.value['Fc']:.4g} B={c.value['B']:.3g}"
+
+        return (f"StaticFit({self.spec.kind}, {self.data.n} points, q'>0 {side(p)}, q'<0 {side(n)}, RMSE "
+                f"{p.rmse:.2g}/{n.rmse:.2g} {u}, {len(self.warnings)} warning(s))")
+
     def __str__(self) -> str:
+        return self.report()
+
+    def report(self) -> str:
+        """The Table 1 layout: values +- 95 % half-widths per column, RMSE, R^2, warnings."""
         u = self.units
         width = 24
         head = f"{'':14}" + "".join(f"{COLUMN_TITLES[c]:>{width}}" for c in COLUMNS)
         lines = [f"Static friction fit ({self.spec.kind}{', offset' if self.spec.offset else ''}) of "
-                 f"{self.data.n} points from {self.data.source}", "values +- 95 % interval half-width", head]
+                 f"{self.data.n} points from {self.data.source}",
+                 "values +- 95 % interval half-width (Student t, residual degrees of freedom)", head]
         rows = list(TABLE_ROWS) + (["offset"] if self.spec.offset else [])
         for k in rows:
             label = f"{k} [{u[k]}]"
@@ -597,8 +624,8 @@ def _side_dofs(spec: ModelSpec, npos: int, nneg: int) -> dict[str, int]:
     return {"positive": npos - k, "negative": nneg - k}
 
 
-def _table(spec: ModelSpec, sol: _Solution, side: str, dof: int, tq: float) -> tuple[dict, dict, dict]:
-    """Table values, standard errors and 95 % half-widths of one side."""
+def _table(spec: ModelSpec, sol: _Solution, side: str, dof: int) -> tuple[dict, dict, dict]:
+    """Table values, standard errors and 95 % half-widths (Student t, ``dof``) of one side."""
     names = sol.spec.names()
     prefix = "symmetric" if sol.spec.symmetric else side
     idx = {n.split(".")[-1]: i for i, n in enumerate(names) if n.startswith(prefix + ".")}
@@ -618,7 +645,7 @@ def _table(spec: ModelSpec, sol: _Solution, side: str, dof: int, tq: float) -> t
             a[idx[c]] = w
         var = float(a @ sol.cov @ a)
         se = math.sqrt(var) if np.isfinite(var) and var >= 0 else math.inf
-        stderr[k], ci[k] = se, (tq * se if np.isfinite(tq) else math.inf)
+        stderr[k], ci[k] = se, half_width(se, dof)
     return value, stderr, ci
 
 
@@ -830,8 +857,7 @@ def fit_static(data: StaticData, model: str = "stribeck", beta: float | None = 1
         mask = {"positive": pos, "negative": neg, "symmetric": pos | neg}[col]
         dof = sol.dof if (col == "symmetric" or sol.spec.offset or sol.spec.symmetric) else \
             _side_dofs(sol.spec, int(pos.sum()), int(neg.sum()))[col]
-        tq = float(_st.t.ppf(0.975, dof)) if dof > 0 else math.inf
-        value, se, ci = _table(sol.spec, sol, col, dof, tq)
+        value, se, ci = _table(sol.spec, sol, col, dof)
         rmse, r2 = _stats(tau[mask], sol.residuals[mask])
         columns[col] = FitColumn(value, se, ci, int(mask.sum()), rmse, r2, int(dof))
     offs = {}
@@ -840,8 +866,7 @@ def fit_static(data: StaticData, model: str = "stribeck", beta: float | None = 1
             i = sol.spec.size - 1
             var = sol.cov[i, i]
             se = math.sqrt(var) if np.isfinite(var) and var >= 0 else math.inf
-            tq = float(_st.t.ppf(0.975, sol.dof)) if sol.dof > 0 else math.inf
-            offs[which] = {"value": float(sol.theta[i]), "stderr": se, "ci95": tq * se}
+            offs[which] = {"value": float(sol.theta[i]), "stderr": se, "ci95": half_width(se, sol.dof)}
         else:
             offs[which] = {"value": 0.0, "stderr": None, "ci95": None}
     fit = StaticFit(d, spec, columns, offs, [], [], sols)

@@ -72,7 +72,7 @@ def static(data, out, csv_out, plot_out, model, beta_, offset, symmetric, veloci
         for note in points.notes:
             click.echo(f"note: {note}")
     plan.put_json("--out", fit.to_dict())
-    plan.put("--csv", lambda tmp: fit.to_frame().to_csv(tmp, index=False))
+    plan.put("--csv", lambda tmp: fit.to_pandas().to_csv(tmp, index=False))
     plan.put("--plot", lambda tmp: fit.plot(tmp))
     written = plan.commit()
     if not quiet:
