@@ -1,11 +1,17 @@
-"""Execution backends for studies: one interface, three ways to run independent chunks.
+"""Execution backends: one interface, four ways to run independent work items.
 
-A backend maps a picklable function over items (chunk indices) and yields
-``(item, result)`` pairs as they finish, in any order. The study never relies on that
-order: every chunk draws its random numbers from a seed derived from the study seed and
-the chunk index, so the result table is the same on every backend.
+Every parallel run of frictune goes through this module: the studies' chunks
+(:mod:`frictune.study`) and the exact verification's scenarios
+(:func:`frictune.tune.verify`). A backend maps a function over items and either yields
+``(item, result)`` pairs as they finish, in any order (:meth:`Backend.imap_unordered`),
+or returns the results in item order (:meth:`Backend.map`). The study never relies on the
+completion order: every chunk draws its random numbers from a seed derived from the study
+seed and the chunk index, so the result table is the same on every backend.
 
 - :class:`InProcessBackend`: a plain loop in this process (debugging, small studies).
+- :class:`ThreadBackend`: a thread pool in this process, for work that releases the GIL
+  (the compiled event-driven simulator's kernels): no process start-up, no pickling of
+  arguments or results. The exact verification runs its scenarios on it.
 - :class:`ProcessPoolBackend`: a local process pool (the default). A worker that dies
   breaks the pool; the backend starts a new one and resubmits the unfinished chunks.
 - :class:`DaskBackend`: a ``dask.distributed`` cluster, either a ``LocalCluster`` started
@@ -19,17 +25,29 @@ Use :func:`get_backend` to build one from a CLI-style specification.
 from __future__ import annotations
 
 import os
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, ThreadPoolExecutor, as_completed, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Callable, Iterable, Iterator
 
 from .errors import InputError
 
-__all__ = ["Backend", "InProcessBackend", "ProcessPoolBackend", "DaskBackend", "get_backend"]
+__all__ = ["Backend", "InProcessBackend", "ThreadBackend", "ProcessPoolBackend", "DaskBackend", "get_backend"]
+
+
+class _Indexed:
+    """``fn`` of the item of an ``(index, item)`` pair: :meth:`Backend.map` puts results back
+    in order with it (picklable when ``fn`` is, so it runs on process pools and Dask too)."""
+
+    def __init__(self, fn: Callable[[Any], Any]) -> None:
+        self.fn = fn
+
+    def __call__(self, pair: tuple[int, Any]) -> Any:
+        return self.fn(pair[1])
 
 
 class Backend:
-    """Common interface: ``imap_unordered(fn, items)`` and ``close()`` (also a context manager)."""
+    """Common interface: ``imap_unordered(fn, items)``, ``map(fn, items)`` and ``close()``
+    (also a context manager)."""
 
     name: str = "backend"
     workers: int = 1
@@ -37,6 +55,15 @@ class Backend:
     def imap_unordered(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Iterator[tuple[Any, Any]]:
         """Yield ``(item, fn(item))`` for every item, in completion order."""
         raise NotImplementedError  # pragma: no cover - interface
+
+    def map(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> list:
+        """``[fn(item) for item in items]``, in item order, run on this backend (an
+        exception of ``fn`` propagates)."""
+        items = list(items)
+        out: list = [None] * len(items)
+        for (i, _), res in self.imap_unordered(_Indexed(fn), enumerate(items)):
+            out[i] = res
+        return out
 
     def close(self) -> None:
         """Release workers (idempotent)."""
@@ -59,6 +86,50 @@ class InProcessBackend(Backend):
     def imap_unordered(self, fn, items):
         for item in items:
             yield item, fn(item)
+
+
+class ThreadBackend(Backend):
+    """A :class:`concurrent.futures.ThreadPoolExecutor` in this process.
+
+    Threads overlap only work that releases the GIL (compiled kernels, most of numpy's);
+    for such work they avoid a process pool's start-up and the pickling of every argument
+    and result (measured for the exact verification: benchmarks/bench_backends.py).
+
+    Parameters
+    ----------
+    workers : int, optional
+        Number of threads (default: the number of CPUs).
+    """
+
+    name = "thread"
+
+    def __init__(self, workers: int | None = None) -> None:
+        self.workers = int(workers or os.cpu_count() or 1)
+        if self.workers < 1:
+            raise InputError(f"--workers must be >= 1, got {workers}")
+        self._pool: ThreadPoolExecutor | None = None
+
+    def _executor(self) -> ThreadPoolExecutor:
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(max_workers=self.workers)
+        return self._pool
+
+    def imap_unordered(self, fn, items):
+        futures = {self._executor().submit(fn, item): item for item in items}
+        try:
+            for fut in as_completed(futures):
+                yield futures[fut], fut.result()
+        finally:  # a consumer that stops early (or an exception) leaves nothing queued
+            for fut in futures:
+                fut.cancel()
+
+    def map(self, fn, items):
+        return list(self._executor().map(fn, items))
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
 
 
 class ProcessPoolBackend(Backend):
@@ -197,10 +268,11 @@ def get_backend(backend: str | Backend | None = None, workers: int | None = None
 
     Parameters
     ----------
-    backend : {"pool", "inprocess", "dask"} or Backend, optional
+    backend : {"pool", "thread", "inprocess", "dask"} or Backend, optional
         Default: ``"dask"`` when ``scheduler`` is given, else ``"pool"``.
     workers : int, optional
-        Pool processes or local Dask workers (default: the number of CPUs; 2 for Dask).
+        Pool processes, threads or local Dask workers (default: the number of CPUs; 2 for
+        Dask).
     scheduler : str, optional
         ``"local"`` (a Dask LocalCluster) or a scheduler address ``tcp://host:port``.
     """
@@ -214,6 +286,8 @@ def get_backend(backend: str | Backend | None = None, workers: int | None = None
         return InProcessBackend()
     if backend == "pool":
         return ProcessPoolBackend(workers)
+    if backend == "thread":
+        return ThreadBackend(workers)
     if backend == "dask":
         return DaskBackend(scheduler or "local", workers or 2)
-    raise InputError(f"unknown backend '{backend}': use inprocess, pool or dask")
+    raise InputError(f"unknown backend '{backend}': use inprocess, thread, pool or dask")

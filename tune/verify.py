@@ -14,12 +14,12 @@ with the exact simulation over the tuning horizon.
 from __future__ import annotations
 
 import os
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
 
+from ..backends import InProcessBackend, ThreadBackend
 from ..metrics import step_metrics
 from ..sampling import Sampling, realisability
 from ..simulate import simulate
@@ -61,13 +61,13 @@ def _run(args):
 
 
 def _simulate_all(jobs, workers: int):
-    """Run the scenarios on ``workers`` threads: the compiled engine's kernels release the
-    GIL, so threads overlap them without a process pool's start-up and the pickling of every
-    result (measured: docs/performance.md, "compiled event-driven engine")."""
-    if workers > 1 and len(jobs) > 1:
-        with ThreadPoolExecutor(max_workers=workers) as ex:
-            return list(ex.map(_run, jobs))
-    return [_run(j) for j in jobs]
+    """Run the scenarios in job order on ``workers`` threads (:class:`~frictune.backends.
+    ThreadBackend`): the compiled engine's kernels release the GIL, so threads overlap them
+    without a process pool's start-up and the pickling of every result (measured:
+    benchmarks/bench_backends.py)."""
+    backend = ThreadBackend(workers) if workers > 1 and len(jobs) > 1 else InProcessBackend()
+    with backend:
+        return backend.map(_run, jobs)
 
 
 #: numeric columns of a verification row (NaN when the simulation could not be completed)
