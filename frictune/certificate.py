@@ -126,6 +126,28 @@ class Certificate:
             return f"pole z = {p.real:.6g}{p.imag:+.6g}j, |z| = {mag}"
         return f"pole {p.real:.4g}{p.imag:+.4g}j 1/s"
 
+    def __repr__(self) -> str:
+        a, b = self.interval
+        verdict = "stable" if self.linear_stable else f"NOT stable at J={self.where:.4g}"
+        return (f"Certificate({self.loop}, J in [{a:.4g}, {b:.4g}]: {verdict}, margin {self.margin:.3g} at "
+                f"J={self.margin_at:.4g}, {len(self.crossings)} crossing(s))")
+
+    def to_pandas(self):
+        """One row: the verdict, the interval, the margin and where, the least stable pole."""
+        import pandas as pd
+
+        p = complex(self.pole)
+        return pd.DataFrame([{"loop": self.loop, "linear_stable": bool(self.linear_stable),
+                              "J_min": float(self.interval[0]), "J_max": float(self.interval[1]),
+                              "where": np.nan if self.where is None else float(self.where),
+                              "margin": float(self.margin), "margin_at": float(self.margin_at),
+                              "pole_real": p.real, "pole_imag": p.imag,
+                              "crossings": ", ".join(f"{j:.6g}" for j in self.crossings)}])
+
+    def report(self) -> str:
+        """The verdict in words (what ``str()`` prints)."""
+        return str(self)
+
     def __str__(self) -> str:
         a, b = self.interval
         span = f"[{a:.4g}, {b:.4g}] ({self.loop})"

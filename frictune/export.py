@@ -316,6 +316,10 @@ class ExportResult:
                 shutil.rmtree(tmp)
         return out
 
+    def __repr__(self) -> str:
+        return (f"ExportResult({self.name!r}, {self.scheme.name}, Ts {1e3 * self.sampling.Ts:g} ms, "
+                f"{len(self.files)} files, {len(self.vectors)} test-vector samples, {len(self.notes)} note(s))")
+
     def __str__(self) -> str:
         v = self.vectors
         lines = [f"exported {self.scheme} as C99 '{self.name}' ({self.sampling.describe()})",

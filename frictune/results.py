@@ -1,4 +1,10 @@
-"""Result objects of the simulators: trajectories, metrics, ``.to_pandas()``, ``.plot()``."""
+"""Result objects of the simulators: trajectories, metrics, ``.to_pandas()``, ``.plot()``.
+
+Every result object of frictune follows one pattern (lmfit's ``ModelResult``,
+python-control's response objects): ``repr()`` is one line with the key numbers,
+``str()`` and ``report()`` the readable multi-line report, ``to_pandas()`` the table and
+``plot(path=None)`` the figure (saved to ``path`` when given).
+"""
 
 from __future__ import annotations
 
@@ -84,9 +90,33 @@ class SimulationResult:
             d["trajectory"] = {"t": self.t, "q": self.q, "v": self.v, "tau": self.tau}
         return d
 
+    def _what(self) -> str:
+        """``indri, J=0.026``: the scheme and inertia of the run (from ``info``)."""
+        i = self.info
+        parts = [str(i["scheme"])] if "scheme" in i else []
+        if "J" in i:
+            parts.append(f"J={float(i['J']):.4g}")
+        return ", ".join(parts)
+
+    def __repr__(self) -> str:
+        m = self.metrics()
+        st = "never settles" if m.settling_time is None else f"settles in {m.settling_time:.3g} s"
+        head = self._what()
+        return (f"SimulationResult({head + ', ' if head else ''}step {self.q0:g} -> {self.qr:g} rad, "
+                f"{self.t.size} samples over {self.t[-1] - self.t[0]:.3g} s, {len(self.events)} events: {st}, "
+                f"final error {m.final_error:.2e} rad, max |tau| {m.max_torque:.3g} N m)")
+
     def __str__(self) -> str:
-        head = self.info.get("label", "simulation")
-        return f"{head}\n{self.metrics()}"
+        return self.report()
+
+    def report(self) -> str:
+        """What was simulated (scheme, gains, inertia, simulator) and every metric."""
+        i = self.info
+        sim = ", ".join(f"{k} {i[k]}" for k in ("simulator", "engine") if k in i)
+        head = [i.get("label", "simulation"),
+                f"step {self.q0:g} -> {self.qr:g} rad, {self.t.size} samples over {self.t[-1] - self.t[0]:.4g} s"
+                + (f", {sim}" if sim else "") + f", {len(self.events)} mode change(s)"]
+        return "\n".join(head + [str(self.metrics())])
 
 
 @dataclass
@@ -109,6 +139,40 @@ class BatchResult:
 
     def __len__(self) -> int:
         return self.q.shape[0]
+
+    def __repr__(self) -> str:
+        sc, i = self.scenarios, self.info
+        J = (f", J {sc['J'].min():.4g}-{sc['J'].max():.4g}" if sc["J"].nunique() > 1 else f", J={sc['J'].iloc[0]:.4g}") \
+            if "J" in sc and len(sc) else ""
+        return (f"BatchResult({i.get('scheme', '?')}, {len(self)} scenarios x {self.t.size} samples over "
+                f"{self.t[-1] - self.t[0]:.3g} s{J}, {i.get('simulator', 'batch')} simulator)")
+
+    def __str__(self) -> str:
+        return self.report()
+
+    def report(self, band=None, stuck_tol=None) -> str:
+        """What was simulated, how many scenarios show each symptom, and the spread of the
+        main metrics over the scenarios (min, median, max; NaN settling times left out)."""
+        df = self.metrics(band, stuck_tol)
+        i = self.info
+        dt = f", dt {i['dt']:g} s" if "dt" in i else ""
+        if i.get("sampling"):
+            dt += f", sampled loop Ts {1e3 * i['sampling']['Ts']:g} ms"
+        lines = [f"{i.get('scheme', 'batch')}: {len(self)} scenarios x {self.t.size} samples over "
+                 f"{self.t[-1] - self.t[0]:.4g} s ({i.get('simulator', 'batch')} simulator{dt})",
+                 f"not settled {int(df.settling_time.isna().sum())}, stuck {int(df.stuck.sum())}, limit cycle "
+                 f"{int(df.limit_cycle.sum())}, diverged {int(df.diverged.sum())}"]
+        rows = {}
+        for key, label, f in (("settling_time", "settling time [s]", None), ("overshoot", "overshoot [%]", None),
+                              ("final_error", "|final error| [rad]", np.abs), ("max_torque", "max |tau| [N m]", None),
+                              ("ise", "ISE [rad^2 s]", None)):
+            x = df[key].to_numpy(float)
+            x = x[np.isfinite(x)]
+            x = f(x) if f is not None else x
+            rows[label] = {"min": x.min(), "median": np.median(x), "max": x.max()} if x.size else \
+                {"min": np.nan, "median": np.nan, "max": np.nan}
+        lines.append(pd.DataFrame(rows).T.to_string(float_format=lambda v: f"{v:.4g}"))
+        return "\n".join(lines)
 
     def metrics(self, band=None, stuck_tol=None) -> pd.DataFrame:
         """One row per scenario: its parameters and all metrics."""

@@ -668,6 +668,11 @@ class StudyResult:
         return pd.DataFrame(rows)
 
     def __str__(self) -> str:
+        return self.report()
+
+    def report(self) -> str:
+        """The study, the failure rate with its interval, the symptoms, the metric
+        statistics (:meth:`summary`) and how it ran."""
         head = str(self.study) if self.study is not None else f"{len(self)} cases from {self.info.get('out')}"
         c = self.counts()
         lines = [head, f"failure rate: {self.failure_rate()}",
@@ -679,7 +684,12 @@ class StudyResult:
         return "\n".join(lines)
 
     def __repr__(self) -> str:
-        return f"<StudyResult {len(self)} cases, failure rate {self.failure_rate()}>"
+        if not len(self):
+            return "StudyResult(no cases)"
+        what = f"{self.study.scheme.name}, " if self.study is not None else ""
+        st = self.table["settling_time"]
+        settle = f", median settling {st.median():.3g} s" if st.notna().any() else ""
+        return f"StudyResult({what}{len(self)} cases, failure rate {self.failure_rate()}{settle})"
 
     # ------------------------------------------------------------------ plots
     def plot(self, metric: str = "settling_time", x: str = "J", path=None, bins: int = 12, title: str | None = None):

@@ -173,24 +173,14 @@ class TuneResult:
         return d
 
     def plot(self, path=None):
-        """Exact responses (error) and torques of every verified scenario; the NLP's
-        prediction dashed on the tuning scenarios. Saved to ``path`` when given."""
+        """Exact responses (error) and torques of every verified scenario (failed ones red,
+        :meth:`Verification.plot`'s drawing); the NLP's prediction dashed on the tuning
+        scenarios. Saved to ``path`` when given."""
         from ..plotting import finish, stacked
 
         fig, ax = stacked(2, path)
         ver, pr = self.final, self.problem
-        Js = ver.table.J.to_numpy()
-        lo, hi = np.log(Js.min()), np.log(Js.max())
-        import matplotlib
-
-        cmap = matplotlib.colormaps["viridis"]
-        for r, res in zip(ver.table.itertuples(), ver.results):
-            if res is None:
-                continue
-            col = cmap(0.5 if hi == lo else (np.log(r.J) - lo) / (hi - lo))
-            lw = 1.2 if r.grid == "tuning" else 0.6
-            ax[0].plot(res.t, (res.q - res.qr) / pr.step, color=col, lw=lw)
-            ax[1].plot(res.t, res.tau, color=col, lw=lw)
+        ver._draw(ax, pr.step)
         tun = ver.table[ver.table.grid == "tuning"]
         for i in range(min(self.nlp.q.shape[0], len(tun))):
             qr = tun.qr.iloc[i]
@@ -205,7 +195,7 @@ class TuneResult:
         ax[0].set_ylabel("(q - q_r)/|step|")
         ax[0].set_ylim(-1.05, 1.05)
         ax[1].set_ylabel("tau [N m]")
-        ax[1].set_xlabel("t [s]  (colour: J, light = large; dashed: NLP prediction)")
+        ax[1].set_xlabel("t [s]  (colour: J, light = large; red: failed; dashed: NLP prediction)")
         fig.suptitle(f"{self.scheme}: {'PASSED' if self.passed else 'FAILED'} on {len(ver.table)} scenarios, "
                      f"{ver.loop} loop" + ("" if ver.sampling is None else f" ({ver.sampling.describe()})"), fontsize=9)
         return finish(fig, path)

@@ -71,6 +71,21 @@ class FrontierPoint:
     passes_rest: bool = False
     seconds: float = 0.0
 
+    def measured(self) -> dict:
+        """The verified worst settling time [s], largest ``|tau|`` [N m] and largest
+        ``|final error|`` [rad] of the design over every loop (NaN without verification)."""
+        if not self.verification:
+            return {"settle": np.nan, "max_torque": np.nan, "final_error": np.nan}
+        t = pd.concat([v.table for v in self.verification], ignore_index=True)
+        return {"settle": float(t.settling_time.max()), "max_torque": float(t.max_torque.max()),
+                "final_error": float(t.final_error.abs().max())}
+
+    def __repr__(self) -> str:
+        g = ", ".join(f"{k}={v:.4g}" for k, v in (self.gains or {}).items())
+        value = "none found" if self.value is None else f"value={self.value:.4g}"
+        rest = "passes the rest" if self.passes_rest else "fails the rest"
+        return f"FrontierPoint({value}, {rest}{', ' + g if g else ''}, {len(self.rounds)} round(s))"
+
 
 @dataclass
 class Frontier:
@@ -103,16 +118,83 @@ class Frontier:
             d.update(self.hold)
         return d
 
+    def to_pandas(self) -> pd.DataFrame:
+        """One row per verified design: ``design`` ("settle": the fastest at the requested
+        torque limit, "tau_max": the smallest torque limit for the requested settling time,
+        "curve": a trade-off point, "hold": the spec a stuck band meets), ``passes_rest``,
+        the verified ``settle`` [s], ``max_torque`` [N m] and ``final_error`` [rad]
+        (NaN where not measured), ``tau_limit`` [N m] (curve points), and the gains."""
+        rows = []
+        for name, p in (("settle", self.settle), ("tau_max", self.tau_max)):
+            if p is not None:
+                m = p.measured()
+                if p.value is not None:
+                    m["settle" if name == "settle" else "max_torque"] = float(p.value)
+                rows.append({"design": name, "passes_rest": p.passes_rest, **m, **(p.gains or {})})
+        if self.curve is not None:
+            for r in self.curve.to_dict(orient="records"):
+                rows.append({"design": "curve", "passes_rest": bool(np.isfinite(r["settle"])),
+                             "tau_limit": r.pop("tau_max"), **r})
+        if self.hold is not None:
+            h = self.hold
+            rows.append({"design": "hold", "passes_rest": True, "settle": h["settle"], "final_error": h["final_error"],
+                         "band": h["band"], **h["final_error_gains"]})
+        cols = ["design", "passes_rest", "settle", "max_torque", "final_error", "tau_limit"]
+        df = pd.DataFrame(rows)
+        return df.reindex(columns=cols + [c for c in df.columns if c not in cols])
+
+    def __repr__(self) -> str:
+        parts = []
+        if self.settle is not None:
+            s = self.settle
+            parts.append(f"settle {s.value:.3g} s" if s.passes_rest else "settle: none found")
+        if self.tau_max is not None:
+            t = self.tau_max
+            parts.append(f"tau_max {t.value:.3g} N m" if t.passes_rest else "tau_max: none found")
+        if self.curve is not None:
+            parts.append(f"curve of {len(self.curve)} points")
+        if self.hold is not None:
+            h = self.hold
+            parts.append(f"holds |final error| <= {h['final_error']:.3g} rad, band {100 * h['band']:.3g} %, "
+                         f"settle {h['settle_in_band']:.3g} s")
+        return f"Frontier({', '.join(parts) or 'empty'})"
+
+    def __str__(self) -> str:
+        return self.report()
+
+    def report(self) -> str:
+        """Every verified frontier design and the trade-off curve as text (the words for a
+        request: :meth:`message`)."""
+        lines = ["frontier: what the exact verification measured"]
+        if self.hold is not None:
+            h = self.hold
+            lines.append(f"  spec that holds: |final error| <= {h['final_error']:.3g} rad, settling into a "
+                         f"{100 * h['band']:.3g} % band in {h['settle_in_band']:.3g} s")
+        for what, p, unit in (("fastest settling at the requested torque limit", self.settle, "s"),
+                              ("smallest torque limit for the requested settling time", self.tau_max, "N m")):
+            if p is None:
+                continue
+            if not p.passes_rest:
+                lines.append(f"  {what}: no design meeting the rest of the spec")
+                continue
+            g = ", ".join(f"{k}={v:.5g}" for k, v in p.gains.items())
+            lines.append(f"  {what}: {p.value:.4g} {unit} ({g}; {len(p.rounds)} round(s), {p.seconds:.3g} s)")
+        if self.curve is not None:
+            with pd.option_context("display.width", 160, "display.float_format", "{:.4g}".format):
+                lines.append("  trade-off curve (settle: verified worst settling time [s] at the torque limit "
+                             "tau_max [N m]):\n" + self.curve.to_string(index=False))
+        return "\n".join(lines)
+
     def message(self, problem, request: str) -> str:
         """The answer in words: what is not reachable, and what is (with the rerun)."""
         pr = problem
         if self.hold is not None:
             h = self.hold
             return (f"{request} does not hold with {pr.scheme.capitalize()}'s scheme: the verified design ends up to "
-                    f"{h['final_error']:.3g} rad from the target; the spec that holds: |final error| <= "
-                    f"{h['final_error']:.3g} rad, settling into a {100 * h['band']:.3g} % band in {h['settle']:.3g} s "
-                    f"(rerun with --final-error {h['final_error']:.3g} --band {100 * h['band']:.3g} --settle "
-                    f"{_ceil(1.02 * h['settle']):.3g})")
+                    f"{h['final_error']:.3g} rad from the target; these gains hold |final error| <= "
+                    f"{h['final_error']:.3g} rad, settling into a {100 * h['band']:.3g} % band in "
+                    f"{h['settle_in_band']:.3g} s (a study confirms it: --max-final-error {h['final_error']:.3g} --band "
+                    f"{100 * h['band']:.3g} --max-settling-time {_ceil(1.02 * h['settle_in_band']):.3g})")
         parts = [f"{request} is not reachable with {pr.scheme.capitalize()}'s scheme"]
         s, t = self.settle, self.tau_max
         if s is not None and s.passes_rest:
@@ -226,4 +308,4 @@ def spec_that_holds(problem, gains: dict, vers: list[Verification]) -> dict | No
             if st is None:
                 return None
             settle = max(settle, st)
-    return {"final_error": fe, "band": band, "settle": settle, "final_error_gains": dict(gains)}
+    return {"final_error": fe, "band": band, "settle_in_band": settle, "final_error_gains": dict(gains)}

@@ -136,7 +136,54 @@ class Verification:
             f"settling, verified worst cost {self.worst_cost:.5g}"
         )
 
+    def __repr__(self) -> str:
+        t = self.table
+        return (f"Verification({self.label + ', ' if self.label else ''}{self.loop} loop, "
+                f"{'PASSED' if self.passed else 'FAILED'}, {len(t)} scenarios, {int((~t['passed']).sum())} failed, "
+                f"worst cost {self.worst_cost:.4g})")
+
+    def to_pandas(self) -> pd.DataFrame:
+        """The verification table (a copy): one row per scenario, see ``table``."""
+        return self.table.copy()
+
+    def _draw(self, ax, scale=None) -> None:
+        """The exact responses on two axes: error over ``scale`` (default ``|q_r|`` of each
+        row) and torque; colour by J on a log scale, failed rows red, tuning rows thicker."""
+        import matplotlib
+
+        cmap = matplotlib.colormaps["viridis"]
+        Js = self.table.J.to_numpy(float)
+        lo, hi = np.log(Js.min()), np.log(Js.max())
+        for r, res in zip(self.table.itertuples(), self.results):
+            if res is None:
+                continue
+            col = "C3" if not r.passed else cmap(0.5 if hi == lo else (np.log(r.J) - lo) / (hi - lo))
+            lw = 1.2 if r.grid == "tuning" else 0.6
+            ax[0].plot(res.t, (res.q - res.qr) / (abs(r.qr) if scale is None else scale), color=col, lw=lw)
+            ax[1].plot(res.t, res.tau, color=col, lw=lw)
+
+    def plot(self, path=None):
+        """Exact error (relative to the step) and torque of every verified scenario, coloured
+        by J (light = large), failed scenarios red. Saved to ``path`` when given."""
+        from ..plotting import finish, stacked
+
+        fig, ax = stacked(2, path)
+        self._draw(ax)
+        ax[0].set_ylabel("(q - q_r)/|q_r|")
+        ax[0].set_ylim(-1.05, 1.05)
+        ax[1].set_ylabel("tau [N m]")
+        ax[1].set_xlabel("t [s]  (colour: J, light = large; red: failed)")
+        n_fail = int((~self.table["passed"]).sum())
+        loop = self.loop + ("" if self.sampling is None else f" ({self.sampling.describe()})")
+        fig.suptitle(f"verification{' of ' + self.label if self.label else ''}, {loop} loop: "
+                     f"{'PASSED' if self.passed else 'FAILED'}, {n_fail} of {len(self.table)} scenarios fail", fontsize=9)
+        return finish(fig, path)
+
     def __str__(self) -> str:
+        return self.report()
+
+    def report(self) -> str:
+        """Verdict, summary, the table of every scenario, realisability notes and failures."""
         cols = ["grid", "J", "scale", "qr", "settling_time", "overshoot", "final_error", "max_torque", "stuck",
                 "limit_cycle", "diverged", "chatter", "cost", "cost_gap", "q_gap", "passed"]
         cols = [c for c in cols if c in self.table]
