@@ -3,7 +3,9 @@
 Every result object of frictune follows one pattern (lmfit's ``ModelResult``,
 python-control's response objects): ``repr()`` is one line with the key numbers,
 ``str()`` and ``report()`` the readable multi-line report, ``to_pandas()`` the table and
-``plot(path=None)`` the figure (saved to ``path`` when given).
+``plot(path=None)`` the figure (saved to ``path`` when given). A tuning result is the one
+whose full report is long: ``str(TuneResult)`` is its summary (one screen) and
+``report()`` adds every verification table.
 """
 
 from __future__ import annotations
@@ -144,7 +146,8 @@ class BatchResult:
         sc, i = self.scenarios, self.info
         J = (f", J {sc['J'].min():.4g}-{sc['J'].max():.4g}" if sc["J"].nunique() > 1 else f", J={sc['J'].iloc[0]:.4g}") \
             if "J" in sc and len(sc) else ""
-        return (f"BatchResult({i.get('scheme', '?')}, {len(self)} scenarios x {self.t.size} samples over "
+        what = f"{i['scheme']}, " if "scheme" in i else ""
+        return (f"BatchResult({what}{len(self)} scenarios x {self.t.size} samples over "
                 f"{self.t[-1] - self.t[0]:.3g} s{J}, {i.get('simulator', 'batch')} simulator)")
 
     def __str__(self) -> str:

@@ -160,9 +160,9 @@ def test_frontier(objs):
     assert list(df.design) == ["settle", "tau_max", "curve", "curve"]
     assert df.settle[0] == 0.4321 and df.max_torque[0] == pytest.approx(objs["Verification"].table.max_torque.max())
     assert list(df.tau_limit[2:]) == [2.5, 3.0] and list(df.passes_rest) == [True, False, True, False]
-    hold = Frontier(hold={"final_error": 2e-3, "band": 0.03, "settle": 0.7, "final_error_gains": {"Kp": 1.0}})
+    hold = Frontier(hold={"final_error": 2e-3, "band": 0.03, "settle_in_band": 0.7, "final_error_gains": {"Kp": 1.0}})
     assert repr(hold) == "Frontier(holds |final error| <= 0.002 rad, band 3 %, settle 0.7 s)"
-    assert hold.to_pandas().final_error[0] == 2e-3
+    assert hold.to_pandas().final_error[0] == 2e-3 and hold.to_pandas().settle[0] == 0.7
 
 
 def test_export_result(objs):
