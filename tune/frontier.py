@@ -137,8 +137,8 @@ class Frontier:
                              "tau_limit": r.pop("tau_max"), **r})
         if self.hold is not None:
             h = self.hold
-            rows.append({"design": "hold", "passes_rest": True, "settle": h["settle_in_band"], "final_error": h["final_error"],
-                         "band": h["band"], **h["final_error_gains"]})
+            rows.append({"design": "hold", "passes_rest": True, "settle": h["settle_in_band"],
+                         "final_error": h["final_error"], "band": h["band"], **h["final_error_gains"]})
         cols = ["design", "passes_rest", "settle", "max_torque", "final_error", "tau_limit"]
         df = pd.DataFrame(rows)
         return df.reindex(columns=cols + [c for c in df.columns if c not in cols])
