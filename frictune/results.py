@@ -144,8 +144,9 @@ class BatchResult:
 
     def __repr__(self) -> str:
         sc, i = self.scenarios, self.info
-        J = (f", J {sc['J'].min():.4g}-{sc['J'].max():.4g}" if sc["J"].nunique() > 1 else f", J={sc['J'].iloc[0]:.4g}") \
-            if "J" in sc and len(sc) else ""
+        J = ""
+        if "J" in sc and len(sc):
+            J = f", J {sc.J.min():.4g}-{sc.J.max():.4g}" if sc.J.nunique() > 1 else f", J={sc.J.iloc[0]:.4g}"
         what = f"{i['scheme']}, " if "scheme" in i else ""
         return (f"BatchResult({what}{len(self)} scenarios x {self.t.size} samples over "
                 f"{self.t[-1] - self.t[0]:.3g} s{J}, {i.get('simulator', 'batch')} simulator)")

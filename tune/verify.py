@@ -176,7 +176,8 @@ class Verification:
         n_fail = int((~self.table["passed"]).sum())
         loop = self.loop + ("" if self.sampling is None else f" ({self.sampling.describe()})")
         fig.suptitle(f"verification{' of ' + self.label if self.label else ''}, {loop} loop: "
-                     f"{'PASSED' if self.passed else 'FAILED'}, {n_fail} of {len(self.table)} scenarios fail", fontsize=9)
+                     f"{'PASSED' if self.passed else 'FAILED'}, {n_fail} of {len(self.table)} scenarios fail",
+                     fontsize=9)
         return finish(fig, path)
 
     def __str__(self) -> str:
