@@ -195,3 +195,37 @@ def test_frontier_on_a_feasible_request_is_refused_and_writes_nothing(tmp_path, 
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "--frontier" in err[0] and "met" in err[0]
     assert list(tmp_path.iterdir()) == []
+
+
+# ---------------------------------------------------------------- friction uncertainty that holds
+def _study(gains, tmp_path, *extra):
+    """The Monte Carlo study at +-20 % on Fs and Fc, 1,000 cases, exact simulator; the
+    failure rate's exact (Clopper-Pearson) 95 % upper bound."""
+    summary = tmp_path / "summary.json"
+    rc = main(["verify", str(gains), "--friction-spread", "0.2", "--samples", "1000", "--out",
+               str(tmp_path / "mc.csv"), "--summary", str(summary), "--ci", "exact", "--no-progress", *extra])
+    assert rc == 0
+    fr = json.loads(summary.read_text())["failure_rate"]
+    return fr
+
+
+def test_indri_tuned_for_20_percent_friction_passes_the_study_at_that_spread(tmp_path):
+    rc, doc = _run(tmp_path, "g", "--scheme", "indri", "--friction-uncertainty", "20%")
+    assert rc == 0, doc["reason"]
+    fr = _study(tmp_path / "g.json", tmp_path)
+    assert fr["cases"] == 1000 and fr["method"] == "exact" and fr["high"] < 0.02, fr
+
+
+def test_mallon_at_20_percent_friction_says_what_spec_holds_and_the_study_confirms_it(tmp_path):
+    """Mallon's compensation uses the nominal friction: at +-20 % a plant with more friction
+    is under-compensated and sticks short of the target (r is the lowest level, so none is
+    over-compensated into a limit cycle). The tuner says which final error and band hold,
+    and the Monte Carlo study of those gains at that spread confirms it."""
+    rc, doc = _run(tmp_path, "g", "--scheme", "mallon", "--friction-uncertainty", "20%", "--settle", "1.0")
+    assert rc == 3 and doc["r"] == pytest.approx(0.8)
+    h = doc["frontier"]
+    assert h["final_error"] > 1e-3 and h["final_error_gains"] == doc["gains"]
+    assert "does not hold" in doc["reason"] and "a study confirms it" in doc["reason"]
+    fr = _study(tmp_path / "g.json", tmp_path, "--max-final-error", str(h["final_error"]), "--band",
+                str(100 * h["band"]), "--max-settling-time", str(1.02 * h["settle_in_band"]))
+    assert fr["cases"] == 1000 and fr["high"] < 0.02, fr

@@ -14,7 +14,7 @@ from ..friction import load_friction
 from ..sampling import Sampling, linear_poles
 from ..schemes import Scheme
 from .frontier import Frontier, settle_frontier, spec_that_holds, torque_frontier, tradeoff
-from .nlp import NLPSolution, RobustNLP
+from .nlp import _HOPELESS, NLPSolution, RobustNLP
 from .problem import Spec, TuneProblem, parse_scale_set
 from .refine import Round, Tuner
 from .verify import Verification, side_by_side, verify
@@ -487,13 +487,24 @@ def tune(
         sol = tuner.resolve_after(rnd, sol.gains)
         rounds.append(rnd)
         say(f"round {rnd.index}: gains " + ", ".join(f"{a}={b:.4g}" for a, b in sol.gains.items()))
+    hopeless = first_infeasible and sol.slack > _HOPELESS * sol.targets.band
     if last is not None:  # an infeasible last round: the design is the last one verified
         sol, vers, found = last
+    elif hopeless:
+        # the band is missed by more than half of it: no settling time or torque limit fixes a
+        # miss like that (a stuck band, e.g. a friction spread under model-based
+        # compensation), and the frontier NLPs would only wander; measure the spec that holds
+        say(f"the NLP misses the band by {sol.slack:.3g} rad (more than half of it): measuring the spec that holds")
+        vers = tuner.verify(sol.gains, sol)
+        found = tuner.search(sol.gains, vers)
     gains, design_sol = sol.gains, sol
     note = ""
     front = None
     t_front = time.perf_counter()
-    if not passed and (first_infeasible or frontier or _settle_kind(vers + found, pr.spec)):
+    if hopeless and last is None:
+        hold = spec_that_holds(pr, gains, vers + found)
+        front = Frontier(hold=hold) if hold is not None else None
+    elif not passed and (first_infeasible or frontier or _settle_kind(vers + found, pr.spec)):
         if feasible_targets is not None:
             tuner.targets = feasible_targets  # not the tightening that asked too much
         front = Frontier()

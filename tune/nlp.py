@@ -739,7 +739,11 @@ class RobustNLP:
         e = np.abs(np.asarray(self._band_e(w1)).ravel())
         _, _, _, ubg, _ = self._bounds(tg)
         b = ubg[self._row_band:self._row_band + self._nb]
-        w1[lay.i_sigma] = max(float(w1[lay.i_sigma]), float(np.max(e - b, initial=0.0))) + 1e-3 if tg.elastic else 0.0
+        # the slack starts just outside the start's violation (5 % and 0.05 band widths: IPOPT
+        # takes ~50 iterations from there, ~85 from a slack at the violation itself; measured
+        # over six tasks, docs/performance.md)
+        v = max(float(w1[lay.i_sigma]), float(np.max(e - b, initial=0.0)))
+        w1[lay.i_sigma] = 1.05 * v + 0.05 if tg.elastic else 0.0
         return w1, np.asarray(self._outputs(w1, eps)[0]).ravel()
 
     def _resimulate(self, w: np.ndarray, eps: float, tg: Targets) -> np.ndarray:
