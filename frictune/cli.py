@@ -27,8 +27,8 @@ COMMANDS = {
     "identify": ("frictune.identify.cli", "identify", "Identify friction (and inertia) from measurements."),
     "tune": ("frictune.tune.cli", "register",
              "Tune SCHEME's gains over an inertia set; re-verify them by exact stick-slip simulation."),
-    "verify": ("frictune.cli_verify", "register",
-               "Robustness study of the gains in GAINS.json: Monte Carlo or grid over inertias, friction and steps."),
+    "study": ("frictune.cli_verify", "register",
+              "Robustness study of the gains in GAINS.json: Monte Carlo or grid over inertias, friction and steps."),
     "demo": ("frictune.cli_demo", "register",
              "Fit shipped measurements, tune both schemes over an inertia set, verify, write tables and plots."),
     "export": ("frictune.cli_export", "register",
@@ -36,15 +36,36 @@ COMMANDS = {
 }
 
 
+#: Old command names, kept for one release: old name -> (new name, what the note adds). An
+#: old name runs the new command after a one-line note on stderr; ``frictune --help`` does
+#: not list it.
+ALIASES = {
+    "verify": ("study", "the Monte Carlo / grid robustness study; the exact verification of tuned gains is "
+                        "part of 'frictune tune'"),
+}
+#: The release from which old command names and option spellings stop working.
+UNTIL = "0.3"
+
+
 class LazyGroup(click.Group):
     """click's lazy-loading group (click docs, "Lazily Loading Subcommands"): a command's
     module is imported when the command is looked up, and the command list shows the
-    summaries of :data:`COMMANDS`, so ``frictune --help`` imports none of them."""
+    summaries of :data:`COMMANDS`, so ``frictune --help`` imports none of them. An old
+    name of :data:`ALIASES` resolves to its new command with a note."""
 
     def list_commands(self, ctx: click.Context) -> list[str]:
         return sorted({*super().list_commands(ctx), *COMMANDS})
 
+    def resolve_command(self, ctx: click.Context, args: list[str]):
+        name, cmd, rest = super().resolve_command(ctx, args)
+        if name in ALIASES:
+            new, what = ALIASES[name]
+            note(f"'frictune {name}' is now 'frictune {new}' ({what}); the old name works until {UNTIL}")
+        return name, cmd, rest
+
     def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
+        if name in ALIASES:
+            name = ALIASES[name][0]
         if name in COMMANDS and name not in self.commands:
             module, attr, _ = COMMANDS[name]
             mod = importlib.import_module(module)
@@ -69,19 +90,39 @@ def app() -> None:
     """Identify friction, tune friction-compensating servo controllers, re-verify by exact simulation."""
 
 
+#: Notes collected while :func:`main` runs a command (None: say them at once).
+_NOTES: list[str] | None = None
+
+
+def note(text: str) -> None:
+    """A one-line note about the command line itself (an old spelling, an old command
+    name, a default worth knowing). Under :func:`main` it is said once after the command,
+    with the warnings, so that a bad-input error stays the only line."""
+    line = f"note: {text}"
+    if _NOTES is None:
+        click.echo(line, err=True)
+    elif line not in _NOTES:
+        _NOTES.append(line)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI with ``argv`` and return the exit code (never raises).
 
     Library warnings (numpy, scipy, ...) are not printed raw: each kind is said once, in
-    the tool's words, after the command (not after a bad-input error: its one line is the
-    answer).
+    the tool's words, after the command, and so are the notes of :func:`note` (neither
+    after a bad-input error: its one line is the answer).
     """
     from .notices import translated_warnings
 
-    with translated_warnings() as notes:
-        code = _run(argv)
+    global _NOTES
+    _NOTES = []
+    try:
+        with translated_warnings() as warned:
+            code = _run(argv)
+    finally:
+        said, _NOTES = _NOTES, None
     if code != 2:
-        for line in notes:
+        for line in said + warned:
             click.echo(line, err=True)
     return code
 

@@ -4,14 +4,28 @@ from __future__ import annotations
 
 import click
 
+from .cli_options import Command, force_option, out_option, progress, quiet_option, verbose_option
+
 
 def register(app: click.Group) -> None:
-    @app.command("demo")
-    @click.option("--out", "out_dir", default="frictune-demo", show_default=True, type=click.Path(file_okay=False),
-                  help="Output folder (created; existing files are kept unless --force).")
-    @click.option("--force", is_flag=True, help="Overwrite files of an earlier demo in the folder.")
-    def demo_cmd(out_dir, force):
-        """Fit shipped measurements, tune both schemes over an inertia set, verify, write tables and plots."""
+    @app.command("demo", cls=Command)
+    @out_option("out_dir", "Output folder (created; existing files are kept unless --force).",
+                default="frictune-demo", show_default=True, type=click.Path(file_okay=False))
+    @force_option("Overwrite files of an earlier demo in the folder.")
+    @quiet_option("No progress lines (the summary is still printed).")
+    @verbose_option("Also print the full reports: the identification table and every verification table.")
+    def demo_cmd(out_dir, force, quiet, verbose):
+        """Fit shipped measurements, tune both schemes over an inertia set, verify, write tables and plots.
+
+        Prints one progress line per step (a live status on a terminal) and a summary of
+        what was found, with where the full reports were written (report-<scheme>.txt).
+        Exit 0 when every tuned design passes verification, 3 when one does not.
+        """
         from .demo import run_demo
 
-        return run_demo(out_dir, force=force, echo=click.echo)
+        lines: list[str] = []
+        with progress(quiet, "demo...") as prog:  # the summary after the live status has gone
+            code = run_demo(out_dir, force=force, echo=lines.append, progress=prog, verbose=verbose)
+        for line in lines:
+            click.echo(line)
+        return code

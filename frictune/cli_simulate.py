@@ -6,12 +6,15 @@ from pathlib import Path
 
 import click
 
-from .cli_export import standstill_option
+from .cli_options import (UNTIL, Choice, Command, force_option, make_sampling, note, out_option, sampling_options,
+                          standstill_option, verbose_option)
 from .errors import InputError
 from .friction import PRESETS, TABLE1_J, Friction, load_friction
 from .outputs import OutputPlan
 from .schemes import SCHEMES, Plant, load_gains, make_scheme, parse_gains
 from .validate import check_simulation, option, real
+
+__all__ = ["register", "resolve_scheme", "resolve_friction", "default_inertia", "make_sampling", "sampling_options"]
 
 
 def positive_float(name: str, value: float | None) -> float | None:
@@ -56,70 +59,43 @@ def resolve_friction(spec: str | None, doc: dict, gains: str | None):
     return load_friction("table1"), "preset table1 (default)"
 
 
-def sampling_options(fn):
-    """The digital-implementation options shared by simulate, tune and verify."""
-    opts = [
-        click.option("--sample-time", "sample_time", type=float,
-                     help="Run the controller every TS seconds with a zero-order hold (default: continuous time)."),
-        click.option("--encoder-counts", type=int, help="Encoder counts per revolution (quantised position)."),
-        click.option("--encoder-resolution", type=float, help="Encoder resolution [rad/count] (instead of counts)."),
-        click.option("--delay", type=int, default=0, show_default=True, help="Computation delay [samples], 0 or 1."),
-        click.option("--velocity-filter", type=float, help="Low-pass cut-off [Hz] on the differenced velocity (Indri)."),
-        click.option("--observer", type=click.Choice(["exact", "euler"]), default="exact", show_default=True,
-                     help="Discretisation of the controller/observer state."),
-    ]
-    for o in reversed(opts):
-        fn = o(fn)
-    return fn
-
-
-def make_sampling(sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer):
-    """A :class:`frictune.sampling.Sampling` from the CLI options, or None for continuous time."""
-    from .sampling import Sampling
-
-    option("--sample-time", sample_time, positive=True, what="seconds")
-    option("--encoder-counts", encoder_counts, lo=2, hi=2**32, integer_=True, what="counts per revolution")
-    option("--encoder-resolution", encoder_resolution, positive=True, what="rad per count")
-    option("--velocity-filter", velocity_filter, positive=True, what="cut-off in Hz")
-    if sample_time is not None and velocity_filter is not None and velocity_filter >= 0.5 / sample_time:
-        raise InputError(f"--velocity-filter {velocity_filter:g} Hz is at or above the Nyquist frequency "
-                         f"{0.5 / sample_time:g} Hz of --sample-time {sample_time:g} s; give a lower cut-off")
-
-    if sample_time is None:
-        given = [n for n, v in (("--encoder-counts", encoder_counts), ("--encoder-resolution", encoder_resolution),
-                                ("--velocity-filter", velocity_filter)) if v is not None]
-        if given or delay:
-            raise InputError(f"{(given or ['--delay'])[0]} needs --sample-time (the digital controller's period)")
-        return None
-    return Sampling(sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer)
-
-
 def register(app: click.Group) -> None:
-    @app.command("simulate")
-    @click.option("--scheme", type=click.Choice(sorted(SCHEMES)), help="Control scheme.")
-    @click.option("--gains", help="KEY=VAL,... (e.g. Kp=900,Kv=60,mu=50 or n1=0.4,n2=0.02,L=150) or a GAINS.json; "
-                  "missing gains take the defaults (seed's for Mallon).")
+    @app.command("simulate", cls=Command)
+    @click.option("--scheme", type=click.Choice(sorted(SCHEMES)),
+                  help="Control scheme  [default: the one in --gains GAINS.json; required with --gains K=V,...]")
+    @click.option("--gains", help="KEY=VALUE,... (e.g. Kp=900,Kv=60,mu=50 or n1=0.4,n2=0.02,L=150) or a GAINS.json "
+                  "from 'frictune tune'  [default: a missing gain takes the scheme's default (the seed's for "
+                  "Mallon)]")
     @click.option("--friction", "friction_spec", default=None,
-                  help="Friction JSON file or preset (table1, table1-symmetric)  [default: the one stored in "
-                  "GAINS.json, else table1]")
-    @click.option("--inertia", type=float, help="Plant inertia J [kg m^2/rad]  [default: from the friction/gains file, else 0.026]")
-    @click.option("--jhat", type=float, help="Controller's model inertia [kg m^2/rad]  [default: the plant's]")
-    @click.option("--bhat", type=float, help="Mallon observer's viscous coefficient [N m s/rad]  [default: 0.0809]")
-    @click.option("--r", "r", type=float, help="Mallon compensation scale (1 exact, <1 under, >1 over)  [default: 1]")
+                  help="Plant friction: a friction JSON (from 'frictune identify') or a preset (table1, "
+                  "table1-symmetric)  [default: the one stored in GAINS.json, else table1]")
+    @click.option("--inertia", type=float,
+                  help="Plant inertia J [kg m^2]  [default: GAINS.json's task, else the friction file's J, else 0.026]")
+    @click.option("--jhat", type=float, help="Controller's model inertia Jhat [kg m^2]  [default: GAINS.json's, else "
+                  "the plant's]")
+    @click.option("--bhat", type=float, help="Mallon: observer's viscous coefficient [N m s/rad]  [default: "
+                  "GAINS.json's, else the seed's 0.0809]")
+    @click.option("--r", "r", type=float, help="Mallon: compensation scale [-] (1 exact, <1 under, >1 over)  "
+                  "[default: GAINS.json's, else 1]")
     @click.option("--step", type=float, default=1.0, show_default=True, help="Step size q_r - q_0 [rad].")
     @click.option("--horizon", type=float, default=5.0, show_default=True, help="Simulated time [s].")
-    @click.option("--dt", type=float, default=1e-3, show_default=True, help="Output sample time (batch: step) [s].")
-    @click.option("--simulator", type=click.Choice(["event", "batch"]), default="event", show_default=True,
-                  help="Exact event-driven, or fixed-step batch.")
-    @click.option("--band", type=float, help="Settling band [rad]  [default: 2 % of the step]")
-    @click.option("--plot", "plot_path", type=click.Path(dir_okay=False), help="Write a figure (PNG/PDF/SVG).")
-    @click.option("--out", "out_path", type=click.Path(dir_okay=False), help="Write the result: .json (metrics) or .csv (trajectory).")
-    @click.option("--force", is_flag=True, help="Overwrite existing output files.")
+    @click.option("--dt", type=float, default=1e-3, show_default=True,
+                  help="Output step of the exact simulator, integration step of the batch one [s].")
+    @click.option("--simulator", type=Choice(["exact", "batch"], renamed={"event": "exact"}), default="exact",
+                  show_default=True, help="exact: event-driven with set-valued (stick-slip) friction; batch: the "
+                  "vectorised fixed-step one (torque peaks and event times off by O(dt)).")
+    @click.option("--band", type=float, default=2.0, show_default=True,
+                  help="Settling band [% of the step] of the settling time.")
+    @out_option("out_path", "Write the result: .json (metrics) or .csv (trajectory).")
+    @click.option("--plot", "plot_path", type=click.Path(dir_okay=False),
+                  help="Write a figure of q, v and tau (PNG, PDF or SVG).")
+    @force_option()
+    @verbose_option("Also print every mode change (stick, slip) of the exact simulator with its time.")
     @standstill_option
     @sampling_options
     def simulate_cmd(scheme, gains, friction_spec, inertia, jhat, bhat, r, step, horizon, dt, simulator, band,
-                     plot_path, out_path, force, standstill, sample_time, encoder_counts, encoder_resolution, delay,
-                     velocity_filter, observer):
+                     out_path, plot_path, force, verbose, standstill, sample_time, encoder_counts,
+                     encoder_resolution, delay, velocity_filter, observer):
         """Simulate a step response with the true, set-valued friction and print its metrics.
 
         With --gains GAINS.json the plant's friction is the one stored in that file (the
@@ -129,8 +105,12 @@ def register(app: click.Group) -> None:
         from .batch import simulate_batch
         from .simulate import simulate
 
-        for name, val in (("inertia", inertia), ("jhat", jhat), ("horizon", horizon), ("dt", dt), ("band", band)):
+        for name, val in (("inertia", inertia), ("jhat", jhat), ("horizon", horizon), ("dt", dt)):
             positive_float(name, val)
+        if not 0 < band < 100:
+            raise InputError(f"--band {band:g}: the settling band is a percentage of the step in (0, 100)")
+        if click.get_current_context().get_parameter_source("band") == click.core.ParameterSource.COMMANDLINE:
+            note(f"--band is now in % of the step, as in tune (it was in rad); this note is shown until {UNTIL}")
         option("--bhat", bhat, nonnegative=True, what="N m s/rad")
         option("--r", r, nonnegative=True, what="compensation scale")
         option("--step", step, what="rad")
@@ -158,15 +138,20 @@ def register(app: click.Group) -> None:
 
             for msg in realisability(sch, plant, sampling):
                 click.echo(f"warning: {msg}", err=True)
-        if simulator == "event":
+        if simulator == "exact":
             res = simulate(sch, plant, qr=step, horizon=horizon, dt_out=dt, sampling=sampling)
         else:
             res = simulate_batch(sch, plant, qr=step, horizon=horizon, dt=dt, sampling=sampling).result(0)
-        m = res.metrics(band=band)
+        m = res.metrics(band=band / 100.0 * abs(step))
         mode = "continuous" if sampling is None else sampling.describe()
         click.echo(f"{sch.for_plant(plant)} on J = {J:.4g} kg m^2, step {step:g} rad, {horizon:g} s ({simulator}; {mode})")
         click.echo(f"friction: {source}")
         click.echo(str(m))
+        if verbose:
+            click.echo(f"mode changes ({len(res.events)}):" if res.events else "mode changes: none (batch "
+                       "simulator, or no event)")
+            for t_e, what in res.events:
+                click.echo(f"  t = {t_e:.6g} s  {what}")
         if out_path and out_path.lower().endswith(".csv"):
             plan.put("--out", lambda p: res.to_pandas().to_csv(p))
         elif out_path:

@@ -1,4 +1,5 @@
-"""``frictune verify``: Monte Carlo / grid robustness study of a GAINS.json, resumable."""
+"""``frictune study`` (old name ``frictune verify``): Monte Carlo / grid robustness study of a
+GAINS.json, resumable."""
 
 from __future__ import annotations
 
@@ -7,8 +8,8 @@ import os
 import click
 import numpy as np
 
-from .cli_export import standstill_option
-from .cli_simulate import make_sampling, sampling_options
+from .cli_options import (Command, make_sampling, out_option, quiet_option, sampling_options, standstill_option,
+                          verbose_option)
 from .errors import InputError, VerificationError
 from .friction import Friction, load_friction
 from .metrics import METRIC_NAMES
@@ -62,55 +63,78 @@ ROW_BYTES = 600
 
 
 def register(app: click.Group) -> None:
-    @app.command("verify")
+    @app.command("study", cls=Command, renamed={"--max-settling-time": "--settle", "--max-overshoot": "--overshoot",
+                                                "--max-final-error": "--final-error", "--no-progress": "--quiet",
+                                                "--progress": None})
     @click.argument("gains_path", metavar="GAINS.json", type=click.Path(dir_okay=False))
-    @click.option("--inertia", help="Inertia set: lo:hi:n, a,b,c or a file  [default: the tuning set in GAINS.json]")
-    @click.option("--friction", "friction_spec", help="Nominal friction: JSON file or preset  [default: GAINS.json's, else table1]")
-    @click.option("--friction-spread", default="", help="Relative spreads: 0.2 (Fs and Fc) or Fs=0.2,Fc=0.2,B=0.3,vs=0.3.")
+    @click.option("--inertia", help="Inertia set [kg m^2]: lo:hi:n, a,b,c or a file  [default: the tuning set in "
+                  "GAINS.json]")
+    @click.option("--friction", "friction_spec", help="Nominal plant friction: a friction JSON or a preset  [default: the "
+                  "one stored in GAINS.json, else table1]")
+    @click.option("--friction-spread", default="", help="Relative spreads [-] of the plant friction: 0.2 (Fs and Fc) or "
+                  "Fs=0.2,Fc=0.2,B=0.3,vs=0.3  [default: none, the nominal friction]")
     @click.option("--samples", type=int, default=1000, show_default=True, help="Number of cases (result rows).")
-    @click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False),
-                  help="Results CSV, written chunk by chunk; an existing one of the same study is resumed.")
-    @click.option("--seed", type=int, default=0, show_default=True, help="Study seed.")
-    @click.option("--scheduler", help="Run on Dask: 'local' (a LocalCluster) or a scheduler address tcp://host:port.")
+    @out_option("out_path", "Results CSV (one row per case), written chunk by chunk; an existing one of the same "
+                "study is resumed.", required=True)
+    @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the random design.")
+    @click.option("--scheduler", help="Run on Dask: 'local' (a LocalCluster) or a scheduler address tcp://host:port  "
+                  "[default: none, --backend on this machine]")
     @click.option("--backend", type=click.Choice(["pool", "inprocess", "dask"]), help="Execution backend  [default: pool; dask with --scheduler]")
-    @click.option("--workers", type=int, help="Pool processes or local Dask workers  [default: CPUs; 2 for Dask]")
+    @click.option("--workers", type=int, help="Worker processes of the pool or local Dask workers  [default: one per "
+                  "CPU; 2 for Dask]")
     @click.option("--design", type=click.Choice(["random", "grid"]), default="random", show_default=True,
                   help="Inertias drawn over the set's range, or the set's values in turn.")
     @click.option("--inertia-sampling", type=click.Choice(["uniform", "log"]), default="uniform", show_default=True,
                   help="Distribution of random inertias over [min, max].")
-    @click.option("--gain-grid", multiple=True, help="Vary a gain over a grid, e.g. --gain-grid Kp=100:4000:8 --gain-grid mu=10:300:8.")
+    @click.option("--gain-grid", multiple=True, metavar="NAME=LO:HI:N|NAME=A,B,C",
+                  help="Vary a gain over a grid (repeatable; lo:hi:n geometric), e.g. --gain-grid Kp=100:4000:8 "
+                  "--gain-grid mu=10:300:8  [default: the gains of GAINS.json]")
     @click.option("--step", "step_text", help="Step size [rad] or a range lo:hi  [default: GAINS.json's task, else 1]")
-    @click.option("--horizon", type=float, help="Simulated time [s]  [default: GAINS.json's verify horizon, else 2]")
+    @click.option("--horizon", type=float, help="Simulated time [s]  [default: GAINS.json's verification horizon, "
+                  "else 5]")
     @click.option("--dt", type=float, help="Step of the batch simulator [s]  [default: 1e-3; sample time/10 with --sample-time]")
     @click.option("--chunk-size", type=int, default=500, show_default=True, help="Cases per chunk (unit of work and of the store).")
     @click.option("--fail-on", default=",".join(Criteria().symptoms), show_default=True,
                   help=f"Failure symptoms, from {', '.join(SYMPTOMS)}.")
-    @click.option("--max-settling-time", type=float, help="Fail cases settling later [s].")
-    @click.option("--max-overshoot", type=float, help="Fail cases with more overshoot [%].")
-    @click.option("--max-final-error", type=float, help="Fail cases ending farther from the target [rad].")
+    @click.option("--settle", "max_settling_time", type=float,
+                  help="Spec: fail cases settling later [s]  [default: GAINS.json's spec, else not checked]")
+    @click.option("--overshoot", "max_overshoot", type=float,
+                  help="Spec: fail cases with more overshoot [%]  [default: not checked]")
+    @click.option("--final-error", "max_final_error", type=float,
+                  help="Spec: fail cases ending farther from the target [rad]  [default: GAINS.json's spec, else "
+                  "not checked]")
     @click.option("--tau-max", type=float, help="Actuator limit [N m]  [default: GAINS.json's task tau_max, else none]")
-    @click.option("--confidence", type=float, default=0.95, show_default=True, help="Level of the failure-rate interval.")
+    @click.option("--confidence", type=float, default=0.95, show_default=True,
+                  help="Level [-] of the failure-rate interval.")
     @click.option("--ci", type=click.Choice(["wilson", "exact"]), default="wilson", show_default=True,
                   help="Interval: Wilson or exact (Clopper-Pearson).")
-    @click.option("--max-failure-rate", type=float, help="Exit 3 when the estimated failure rate exceeds this fraction.")
-    @click.option("--summary", "summary_path", type=click.Path(dir_okay=False), help="Write the summary JSON.")
-    @click.option("--plot", "plot_path", type=click.Path(dir_okay=False), help="Figure: metric vs inertia and failure rate per inertia bin.")
-    @click.option("--metric", default="settling_time", show_default=True, help="Metric of --plot.")
-    @click.option("--map-plot", "map_path", type=click.Path(dir_okay=False), help="Stability map over the two --gain-grid gains.")
+    @click.option("--max-failure-rate", type=float,
+                  help="Exit 3 when the estimated failure rate exceeds this fraction [-]  [default: never]")
+    @click.option("--summary", "summary_path", type=click.Path(dir_okay=False),
+                  help="Write the summary (failure rate, its interval, statistics) as JSON here.")
+    @click.option("--plot", "plot_path", type=click.Path(dir_okay=False),
+                  help="Figure of --metric against inertia and the failure rate per inertia bin (PNG, PDF or SVG).")
+    @click.option("--metric", default="settling_time", show_default=True,
+                  help=f"Metric of --plot: one of {', '.join(METRIC_NAMES)}.")
+    @click.option("--map-plot", "map_path", type=click.Path(dir_okay=False),
+                  help="Stability map over the two --gain-grid gains (PNG, PDF or SVG).")
     @click.option("--force", is_flag=True, help="Start --out afresh and overwrite --summary/--plot files.")
-    @click.option("--progress/--no-progress", default=None, help="Progress bar  [default: on a terminal]")
+    @quiet_option("No progress bar (it shows on a terminal only); the summary is still printed.")
+    @verbose_option("Also print the failure rate and median metrics per inertia bin.")
     @standstill_option
     @sampling_options
-    def verify_cmd(gains_path, inertia, friction_spec, friction_spread, samples, out_path, seed, scheduler, backend,
+    def study_cmd(gains_path, inertia, friction_spec, friction_spread, samples, out_path, seed, scheduler, backend,
                    workers, design, inertia_sampling, gain_grid, step_text, horizon, dt, chunk_size, fail_on,
                    max_settling_time, max_overshoot, max_final_error, tau_max, confidence, ci, max_failure_rate,
-                   summary_path, plot_path, metric, map_path, force, progress, sample_time, encoder_counts,
+                   summary_path, plot_path, metric, map_path, force, quiet, verbose, sample_time, encoder_counts,
                    encoder_resolution, delay, velocity_filter, observer, standstill):
         """Robustness study of the gains in GAINS.json: Monte Carlo or grid over inertias, friction and steps.
 
         One row per case (its parameters and metrics) goes to --out as each chunk finishes;
         rerunning the same command after an interruption resumes. Prints a summary and the
-        failure rate with its confidence interval.
+        failure rate with its confidence interval; -v adds the rate per inertia bin. This is
+        not the exact verification every tuned design passes in 'frictune tune' (a grid and
+        an interval search): it samples what the gains meet over a wider or random range.
         """
         from .schemes import load_gains
 
@@ -163,7 +187,7 @@ def register(app: click.Group) -> None:
             friction = load_friction("table1")
         criteria = Criteria(tuple(s.strip() for s in fail_on.split(",") if s.strip()), max_settling_time,
                             max_overshoot, tau_max if tau_max is not None else task.get("tau_max"), max_final_error)
-        horizon = horizon if horizon is not None else float(task.get("verify_horizon") or 2.0)
+        horizon = horizon if horizon is not None else float(task.get("verify_horizon") or 5.0)
         if sampling is not None and sampling.Ts > horizon:
             raise InputError(f"--sample-time {sampling.Ts:g} s is longer than the verification horizon {horizon:g} s; "
                              "give a longer --horizon")
@@ -175,9 +199,11 @@ def register(app: click.Group) -> None:
                    "give fewer --samples or an --out on a larger disk")
         study = Study(scheme, inertia, samples, friction, friction_spread, _step(step_text, task),
                       horizon, dt, design, grid, seed, chunk_size, criteria, inertia_sampling, sampling)
-        click.echo(f"verify: {study.samples} cases in {study.n_chunks} chunks -> {out_path}")
-        res = study.run(out_path, backend, workers, scheduler, progress, force)
+        click.echo(f"study: {study.samples} cases in {study.n_chunks} chunks -> {out_path}")
+        res = study.run(out_path, backend, workers, scheduler, False if quiet else None, force)
         click.echo(str(res))
+        if verbose:
+            click.echo("per inertia bin:\n" + res.by("J").to_string(index=False, float_format=lambda x: f"{x:.4g}"))
         if summary_path:
             plan.put_json("--summary", summary_dict(res, confidence, ci))
         plan.put("--plot", lambda p: res.plot(metric, path=p))

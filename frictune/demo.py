@@ -3,16 +3,17 @@
 The gains are tuned for a drive that runs the controller at 1 kHz on a 16-bit encoder
 (:data:`DEMO_SAMPLING`) and verified both in continuous time and in that sampled,
 quantised loop. Writes into one folder: the identified friction (JSON, table, Fig. 6-style
-plot), for each scheme the tuned gains (JSON), the per-scenario verification, continuous
-and sampled side by side (CSV), the responses (PNG), the comparison with the seed's/hand
-gains, and ``report.md`` summarising it all.
+plot), for each scheme the tuned gains (JSON), the full tuning report with every
+verification table (``report-<scheme>.txt``), the per-scenario verification, continuous
+and sampled side by side (CSV), the responses (PNG), and ``report.md`` summarising it all.
+What it prints is a summary of at most about 25 lines (:func:`run_demo`).
 """
 
 from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -43,12 +44,20 @@ FILES = ("friction.json", "identification.txt", "identification.png", "report.md
 def _outputs(out: Path, schemes) -> list[Path]:
     names = list(FILES)
     for s in schemes:
-        names += [f"gains_{s}.json", f"verification_{s}.csv", f"responses_{s}.png"]
+        names += [f"gains_{s}.json", f"report-{s}.txt", f"verification_{s}.csv", f"responses_{s}.png"]
     return [out / n for n in names]
 
 
+class _Lines:
+    """Progress as plain lines through ``echo`` (the library default; the CLI passes a
+    :class:`frictune.cli_options.Progress`)."""
+
+    def __init__(self, echo: Callable) -> None:
+        self.step, self.detail = echo, (lambda msg: None)
+
+
 def run_demo(out_dir: str | Path = "frictune-demo", force: bool = False, echo: Callable = print,
-             schemes: tuple[str, ...] = ("mallon", "indri")) -> int:
+             schemes: tuple[str, ...] = ("mallon", "indri"), progress: Any = None, verbose: bool = False) -> int:
     """Run the demo pipeline; returns the exit code (0 when every tuned design verifies).
 
     Parameters
@@ -58,13 +67,21 @@ def run_demo(out_dir: str | Path = "frictune-demo", force: bool = False, echo: C
     force : bool
         Overwrite the files of an earlier demo.
     echo : callable
-        Where progress lines go.
+        Where the summary goes (at most about 25 lines: what was found and where the full
+        reports were written).
     schemes : tuple of str
         Schemes to tune.
+    progress : object, optional
+        ``progress.step(msg)`` gets one line per step, ``progress.detail(msg)`` the tuning's
+        own messages within a step (a :class:`frictune.cli_options.Progress`). Default:
+        the step lines through ``echo``.
+    verbose : bool
+        Also print the full reports (the identification table, every verification table).
     """
     from .identify import fit_static, read_static
     from .tune import Spec, tune
 
+    progress = progress or _Lines(echo)
     out = Path(out_dir)
     # every file checked now and written together at the end (the folder is created then):
     # a failure on the way leaves no half-filled demo folder
@@ -72,38 +89,70 @@ def run_demo(out_dir: str | Path = "frictune-demo", force: bool = False, echo: C
     for p in _outputs(out, schemes):
         plan.add(p.name, p.name, figure=p.suffix == ".png", label="--out")
     t_start = time.perf_counter()
-    report = ["# frictune demo", ""]
+    n = 1 + len(schemes)
 
     # 1. identify friction from the shipped Table-1-style steady-state measurements
     src = shipped.path("table1_steady_state.csv")
-    echo(f"[1/3] identifying friction from {src.name} ...")
+    progress.step(f"[1/{n}] identifying friction from {src.name} ...")
     fit = fit_static(read_static(src), beta=1.0)
     friction = fit.friction
     plan.put_json("friction.json", fit.to_dict())
     plan.put_text("identification.txt", str(fit) + "\n")
     plan.put("identification.png", fit.plot)
-    echo(str(fit))
-    report += ["## 1. Identified friction (steady-state data, beta = 1)", "", "```", str(fit), "```", ""]
+    full = [str(fit)]
 
     # 2.-3. tune each scheme over the inertia set, verify by exact simulation
-    verdicts = {}
+    results = {}
     for i, name in enumerate(schemes):
-        echo(f"[{2 + i}/{1 + len(schemes)}] tuning {name} over J = {', '.join(f'{j:.4g}' for j in DEMO_INERTIAS)} "
-             f"for a drive at {DEMO_SAMPLING.describe()} ...")
+        progress.step(f"[{2 + i}/{n}] tuning {name} over J = {', '.join(f'{j:.4g}' for j in DEMO_INERTIAS)} "
+                      f"for a drive at {DEMO_SAMPLING.describe()} ...")
         res = tune(name, friction, list(DEMO_INERTIAS), spec=Spec(chatter=DEMO_CHATTER[name]),
-                   settle=DEMO_SETTLE[name], Jhat=TABLE1_J, sampling=DEMO_SAMPLING, standstill=DEMO_STANDSTILL[name])
+                   settle=DEMO_SETTLE[name], Jhat=TABLE1_J, sampling=DEMO_SAMPLING, standstill=DEMO_STANDSTILL[name],
+                   progress=progress.detail)
         plan.put_json(f"gains_{name}.json", res.to_dict())
+        plan.put_text(f"report-{name}.txt", res.report() + "\n")
         plan.put(f"verification_{name}.csv", lambda p, table=res.side_by_side(): table.to_csv(p, index=False))
         plan.put(f"responses_{name}.png", res.plot)
-        echo(str(res))
-        verdicts[name] = bool(res.passed)
-        report += [f"## {2 + i}. {name}: tuned gains and verification", "", "```", str(res), "```", ""]
+        results[name] = res
+        full.append(res.report())
 
     elapsed = time.perf_counter() - t_start
+    summary = _summary(fit, results, out, elapsed)
+    report = ["# frictune demo", "", "```", *summary, "```", ""]
+    for name, res in results.items():
+        report += [f"## {name}: tuned gains and verification", "", "```", str(res), "```", "",
+                   f"Every verification table: report-{name}.txt.", ""]
     report += ["## Verdict", ""]
-    report += [f"- {k}: {'verified' if v else 'FAILED verification'}" for k, v in verdicts.items()]
+    report += [f"- {k}: {'verified' if r.passed else 'FAILED verification: ' + r.reason}" for k, r in results.items()]
     report += ["", f"Total time {elapsed:.1f} s.", ""]
     plan.put_text("report.md", "\n".join(report))
     written = plan.commit()
-    echo(f"wrote {len(written)} files to {out}/ in {elapsed:.1f} s")
-    return 0 if all(verdicts.values()) else 3
+    for line in (full if verbose else []) + summary:
+        echo(line)
+    echo(f"wrote {len(written)} files to {out}/")
+    return 0 if all(r.passed for r in results.values()) else 3
+
+
+def _summary(fit, results: dict, out: Path, elapsed: float) -> list[str]:
+    """What the demo found, in a screen: the friction, per scheme the verdict, the gains,
+    each loop's verification and the comparison with the reference gains; where the full
+    reports are."""
+    J = ", ".join(f"{j:.4g}" for j in DEMO_INERTIAS)
+    lines = [f"frictune demo ({elapsed:.1f} s): friction identified from shipped data; both schemes tuned over "
+             f"J = {J} kg m^2 (Jhat = {TABLE1_J:g}) for a drive at {DEMO_SAMPLING.describe()}, each design "
+             "verified by exact simulation, continuous and sampled",
+             f"friction: static fit of {len(fit.data.velocity)} steady-state points, beta = 1, per direction [N m, "
+             "rad/s, N m s/rad]:"]
+    lines += [f"  {row}" for row in str(fit.friction).splitlines()]
+    for name, res in results.items():
+        lines.append(f"{name}: {'PASSED' if res.passed else 'FAILED: ' + res.reason}; {res.scheme}")
+        lines += [f"  {v.loop} loop: {v.summary()}" for v in res.loops]
+        if res.comparison is not None:
+            lines.append(f"  {res.comparison.summary()}")
+        if res.note:
+            lines.append(f"  note: {res.note}")
+    names = list(results)
+    lines.append(f"full reports: {out / 'identification.txt'}, "
+                 + ", ".join(str(out / f"report-{s}.txt") for s in names) + f" (every verification table); "
+                 f"summary {out / 'report.md'}; tables verification_<scheme>.csv and figures *.png in {out}/")
+    return lines

@@ -387,7 +387,7 @@ def parse_beta(text: "str | float", option: str = "--beta") -> float | None:
     try:
         b = float(str(text).strip())
     except ValueError:
-        raise InputError(f"{option} '{text}': give 'free' (fitted) or a fixed exponent in (0, {MAX_BETA:g}]") from None
+        raise InputError(f"{option} {text}: give 'free' (fitted) or a fixed exponent in (0, {MAX_BETA:g}]") from None
     if not (0 < b <= MAX_BETA):  # NaN fails too
         raise InputError(f"{option} {text}: give 'free' (fitted) or a fixed exponent in (0, {MAX_BETA:g}]")
     return b

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from frictune.cli_options import Command
 from frictune.errors import InputError
 from frictune.outputs import OutputPlan
 from frictune.validate import option, parse_beta, parse_pairs
@@ -50,14 +51,17 @@ def _interval(text: str) -> int | None:
     return k
 
 
-@click.command("dynamic", no_args_is_help=True)
+@click.command("dynamic", no_args_is_help=True, cls=Command,
+               renamed={"--J0": "--jhat", "--start": "--initial-state", "--time": "--time-col",
+                        "--position": "--position-col", "--torque": "--torque-col", "--velocity": "--velocity-col"})
 @click.argument("data", nargs=-1, required=True)
 @click.option("--out", "-o", "out", type=click.Path(dir_okay=False), help="Write the friction JSON (+ J, stderr) here.")
-@click.option("--time-col", "--time", "time_col", default=None, help="Time column [s] (default 't').")
-@click.option("--position-col", "--position", "position_col", default=None, help="Position column (default 'q').")
-@click.option("--torque-col", "--torque", "torque_col", default=None, help="Torque/force column (default 'tau').")
-@click.option("--velocity-col", "--velocity", "velocity_col", default=None, help="Measured velocity column, if any.")
-@click.option("--torque-scale", type=float, default=1.0, show_default=True, help="Factor on the torque column (e.g. N/V).")
+@click.option("--time-col", "time_col", default=None, help="Time column [s]  [default: t]")
+@click.option("--position-col", "position_col", default=None, help="Position column [rad or m]  [default: q]")
+@click.option("--torque-col", "torque_col", default=None, help="Torque/force column [N m or N]  [default: tau]")
+@click.option("--velocity-col", "velocity_col", default=None,
+              help="Measured velocity column, if any  [default: none, differenced position]")
+@click.option("--torque-scale", type=float, default=1.0, show_default=True, help="Factor on the torque column [-, or e.g. N/V].")
 @click.option("--model", type=click.Choice(MODELS), default=None,
               help=f"Friction model (default {DEFAULT.kind}, {'symmetric' if DEFAULT.symmetric else 'asymmetric'}).")
 @click.option("--symmetric/--asymmetric", default=None,
@@ -66,17 +70,22 @@ def _interval(text: str) -> int | None:
               help="Identify a constant offset torque (default: with --symmetric; an asymmetric model cannot have one).")
 @click.option("--law", type=click.Choice(LAWS), default="exact", show_default=True,
               help="exact: set-valued stick reached by a homotopy; smooth: tanh(v/eps) as the tuning NLP.")
-@click.option("--start", type=click.Choice(["measured", "free"]), default="measured", show_default=True,
+@click.option("--initial-state", "start", type=click.Choice(["measured", "free"]), default="measured", show_default=True,
               help="Initial state: measured position and first-difference velocity (as a simulation starts), or fitted.")
-@click.option("--beta", default="1", show_default=True, help="Stribeck exponent: a number (fixed) or 'free'.")
+@click.option("--beta", default="1", show_default=True,
+              help="Stribeck exponent [-]: a fixed number in (0, 10] or 'free' (fitted).")
 @click.option("--fix", multiple=True, metavar="NAME=VALUE", help="Hold a parameter fixed (repeatable), e.g. J=95.")
-@click.option("--init", "init", default=None, help="Initial friction JSON (e.g. a static fit); its J is used too.")
-@click.option("--J0", "J0", type=float, default=None, help="Initial inertia (default: from the data).")
-@click.option("--segment", default=None, metavar="START:STOP", help="Time window [s] of each record.")
+@click.option("--init", "init", default=None,
+              help="Starting friction JSON (e.g. a static fit); its J is used too  [default: a guess from the data]")
+@click.option("--jhat", "J0", type=float, default=None,
+              help="Starting value of the inertia being fitted [kg m^2, or kg]  [default: --init's J, else from "
+                   "the data]")
+@click.option("--segment", default=None, metavar="START:STOP",
+              help="Time window [s] of each record (either end may be empty)  [default: the whole record]")
 @click.option("--decimate", type=int, default=1, show_default=True, help="Keep every n-th sample.")
 @click.option("--interval", "interval", default="50", show_default=True, help="Samples per shooting interval, or 'single'.")
 @click.option("--eps", type=float, default=None,
-              help="--law smooth: width of tanh(v/eps) (default 1 % of the 95th-percentile speed).")
+              help="--law smooth: width of tanh(v/eps) [rad/s or m/s] (default 1 % of the 95th-percentile speed).")
 @click.option("--substeps", type=int, default=None,
               help="Steps per sample (default 1 for the exact law, from the stiffness for the smooth law).")
 @click.option("--hessian", type=click.Choice(["auto", "exact", "gauss-newton"]), default="auto", show_default=True,
@@ -84,8 +93,10 @@ def _interval(text: str) -> int | None:
 @click.option("--closed-loop/--open-loop", "closed_loop", default=None,
               help="Fit in the record's known PD loop (reference in, force fitted: input error) or from the measured "
                    "torque (position fitted). Default: closed loop when every record carries its loop (EMPS).")
-@click.option("--max-iter", type=int, default=200, show_default=True)
-@click.option("--plot", "plot", type=click.Path(dir_okay=False), default=None, help="Save the fit plot here.")
+@click.option("--max-iter", type=int, default=200, show_default=True, help="Largest number of IPOPT iterations per "
+              "solve.")
+@click.option("--plot", "plot", type=click.Path(dir_okay=False), default=None,
+              help="Save the fit plot here (PNG, PDF or SVG).")
 @click.option("--validate", "validate", default=None,
               help="A second record (same columns, units, sampling): its open-loop exact-simulation score is printed and stored.")
 @click.option("--force", is_flag=True, help="Overwrite existing output files.")
@@ -110,7 +121,7 @@ def dynamic(data, out, time_col, position_col, torque_col, velocity_col, torque_
     option("--substeps", substeps, lo=1, hi=1000, integer_=True, what="RK4 steps per sample",
            hint="leave it out to choose it from the stiffness")
     option("--decimate", decimate, lo=1, hi=1_000_000, integer_=True, what="keep every n-th sample")
-    option("--J0", J0, positive=True, what="initial inertia")
+    option("--jhat", J0, positive=True, what="starting inertia")
     option("--eps", eps, positive=True, what="smoothing width of sgn(v)")
     option("--torque-scale", torque_scale, what="factor on the torque column")
     if torque_scale == 0:

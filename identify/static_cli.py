@@ -5,6 +5,7 @@ from __future__ import annotations
 import click
 
 from frictune.errors import VerificationError
+from frictune.cli_options import Command
 from frictune.outputs import OutputPlan
 from frictune.validate import option, parse_beta
 
@@ -13,29 +14,37 @@ from .readers import TORQUE_UNITS, VELOCITY_UNITS, read_static, suspicious_units
 from .static import fit_static
 
 
-@click.command("static")
+@click.command("static", cls=Command, renamed={"--csv": "--table", "--samples": "--points"})
 @click.argument("data", nargs=-1, required=True, metavar="DATA...")
-@click.option("--out", "-o", type=click.Path(dir_okay=False), help="Write the friction JSON here.")
-@click.option("--csv", "csv_out", type=click.Path(dir_okay=False), help="Write the parameter table as CSV here.")
-@click.option("--plot", "plot_out", type=click.Path(dir_okay=False), help="Draw data, fits and residuals (PNG, PDF, SVG).")
+@click.option("--out", "-o", type=click.Path(dir_okay=False),
+              help="Write the friction JSON here (read by simulate, tune and study).")
+@click.option("--table", "csv_out", type=click.Path(dir_okay=False), help="Write the parameter table (CSV) here.")
+@click.option("--plot", "plot_out", type=click.Path(dir_okay=False),
+              help="Draw data, fits and residuals (PNG, PDF or SVG).")
 @click.option("--model", type=click.Choice(MODELS), default="stribeck", show_default=True,
-              help="Stribeck + Coulomb + viscous, or Coulomb + viscous.")
-@click.option("--beta", "beta_", default="1", show_default=True, help="Stribeck exponent: a number (fixed) or 'free'.")
-@click.option("--offset/--no-offset", default=False, show_default=True, help="Fit a constant offset torque.")
-@click.option("--symmetric", is_flag=True, help="One curve for both directions (also for one-direction data).")
-@click.option("--velocity-col", help="Velocity column (default: velocity, vel, v, qd, dq, omega, speed ...).")
-@click.option("--torque-col", help="Torque column (default: torque, tau, force, f, u ...).")
-@click.option("--velocity-unit", help=f"Velocity unit: {', '.join(VELOCITY_UNITS)} (default: from the header, else rad/s).")
-@click.option("--torque-unit", help=f"Torque unit: {', '.join(TORQUE_UNITS)} (default: from the header, else N m).")
-@click.option("--nominal-torque", type=float, help="Nominal torque [N m] for torque in % (screw-drive data: 9.84e-3).")
-@click.option("--delimiter", help="CSV field separator (default: sniffed).")
+              help="Friction model: stribeck (Stribeck + Coulomb + viscous) or coulomb-viscous.")
+@click.option("--beta", "beta_", default="1", show_default=True,
+              help="Stribeck exponent [-]: a fixed number in (0, 10] or 'free' (fitted).")
+@click.option("--offset/--no-offset", default=False, show_default=True, help="Fit a constant offset torque [N m].")
+@click.option("--symmetric/--asymmetric", default=False, show_default=True,
+              help="One curve for both directions (also for one-direction data), or one per direction.")
+@click.option("--velocity-col", help="Velocity column  [default: the first of velocity, vel, v, qd, dq, omega, speed "
+              "...]")
+@click.option("--torque-col", help="Torque column  [default: the first of torque, tau, force, f, u ...]")
+@click.option("--velocity-unit", help=f"Velocity unit: {', '.join(VELOCITY_UNITS)}  [default: from the header, else "
+              "rad/s]")
+@click.option("--torque-unit", help=f"Torque unit: {', '.join(TORQUE_UNITS)}  [default: from the header, else N m]")
+@click.option("--nominal-torque", type=float,
+              help="Nominal torque [N m] for torque in % (screw-drive data: 9.84e-3)  [default: none]")
+@click.option("--delimiter", help="CSV field separator  [default: sniffed]")
 @click.option("--negate", is_flag=True, help="Flip the sign of velocity and torque (e.g. recorder sign conventions).")
 @click.option("--flip-torque", is_flag=True,
               help="Flip the sign of the torque only (a drive that records it opposite to the velocity).")
-@click.option("--samples", type=click.Choice(["mean", "all"]), default="mean", show_default=True,
+@click.option("--points", "samples", type=click.Choice(["mean", "all"]), default="mean", show_default=True,
               help="Recorder runs: one mean point per run, or every steady sample.")
 @click.option("--force", is_flag=True, help="Overwrite existing output files.")
-@click.option("--quiet", "-q", is_flag=True, help="Do not print the table.")
+@click.option("--quiet", "-q", is_flag=True, help="Do not print the table (only warnings, errors and the files "
+              "written).")
 def static(data, out, csv_out, plot_out, model, beta_, offset, symmetric, velocity_col, torque_col, velocity_unit,
            torque_unit, nominal_torque, delimiter, negate, flip_torque, samples, force, quiet) -> int:
     """Fit asymmetric Stribeck friction to steady-state (velocity, torque) points.
@@ -52,7 +61,7 @@ def static(data, out, csv_out, plot_out, model, beta_, offset, symmetric, veloci
     """
     plan = OutputPlan(force, inputs=data)
     plan.add("--out", out, suffixes=(".json",))
-    plan.add("--csv", csv_out, suffixes=(".csv",))
+    plan.add("--table", csv_out, suffixes=(".csv",))
     plan.add("--plot", plot_out, figure=True)
     option("--nominal-torque", nominal_torque, positive=True, what="N m")
     b = parse_beta(beta_)
@@ -72,12 +81,10 @@ def static(data, out, csv_out, plot_out, model, beta_, offset, symmetric, veloci
         for note in points.notes:
             click.echo(f"note: {note}")
     plan.put_json("--out", fit.to_dict())
-    plan.put("--csv", lambda tmp: fit.to_pandas().to_csv(tmp, index=False))
+    plan.put("--table", lambda tmp: fit.to_frame().to_csv(tmp, index=False))
     plan.put("--plot", lambda tmp: fit.plot(tmp))
-    written = plan.commit()
-    if not quiet:
-        for p in written:
-            click.echo(f"wrote {p}")
+    for p in plan.commit():
+        click.echo(f"wrote {p}")
     if implausible:
         raise VerificationError("the fit is implausible: " + "; ".join(implausible))
     return 0

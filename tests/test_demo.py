@@ -10,8 +10,19 @@ from frictune.schemes import load_gains
 def test_demo_pipeline_writes_verified_outputs(tmp_path, capsys):
     out = tmp_path / "demo"
     code = main(["demo", "--out", str(out)])
-    text = capsys.readouterr().out
+    text, err = capsys.readouterr()
     assert code == 0, text[-2000:]
+    # issue 16: one progress line per step on stderr (plain: not a terminal), a summary of at
+    # most ~25 lines naming the full reports; the tables only in report-<scheme>.txt (and -v)
+    steps = err.strip().splitlines()
+    assert len(steps) == 3 and all(s.startswith(f"[{i + 1}/3]") for i, s in enumerate(steps)), err
+    lines = text.strip().splitlines()
+    assert len(lines) <= 25 and lines[-1] == f"wrote 12 files to {out}/", text
+    for scheme in ("mallon", "indri"):
+        report = out / f"report-{scheme}.txt"
+        assert any(ln.startswith(f"{scheme}: PASSED") for ln in lines) and str(report) in text
+        assert "continuous vs sampled, per scenario:" in report.read_text()
+    assert "continuous vs sampled, per scenario:" not in text
     names = {p.name for p in out.iterdir()}
     for scheme in ("mallon", "indri"):
         assert {f"gains_{scheme}.json", f"verification_{scheme}.csv", f"responses_{scheme}.png"} <= names

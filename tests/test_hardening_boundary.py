@@ -119,7 +119,7 @@ def test_class1_identify_failing_plot_leaves_neither_json_nor_csv(work, capsys, 
 
     monkeypatch.setattr(StaticFit, "plot", broken)
     run, _ = work
-    refused(capsys, run, ["identify", "static", TABLE1_CSV, "-q", "--out", "f.json", "--csv", "f.csv", "--plot",
+    refused(capsys, run, ["identify", "static", TABLE1_CSV, "-q", "--out", "f.json", "--table", "f.csv", "--plot",
                           "f.png"], "could not be drawn", code=1)
 
 
@@ -216,13 +216,13 @@ def test_class2_existing_output_refused_before_the_work(work, capsys, no_solve):
 def test_class2_output_over_an_input_refused_even_with_force(work, capsys, no_solve):
     run, _ = work
     (run / "t.csv").write_bytes(TABLE1_CSV.read_bytes())
-    refused(capsys, run, ["identify", "static", "t.csv", "--csv", "t.csv", "--force"], "--csv", "input file")
+    refused(capsys, run, ["identify", "static", "t.csv", "--table", "t.csv", "--force"], "--table", "input file")
 
 
 def test_class2_verify_summary_in_missing_folder(work, capsys):
     run, inputs = work
     g = write_json(inputs / "g.json", {**GAINS, "task": {"inertias": [0.02, 0.03]}})
-    refused(capsys, run, ["verify", g, "--out", "r.csv", "--summary", "none/s.json"], "--summary", "does not exist")
+    refused(capsys, run, ["study", g, "--out", "r.csv", "--summary", "none/s.json"], "--summary", "does not exist")
 
 
 # --------------------------------------------------------------------------- class 3
@@ -350,14 +350,14 @@ def test_class4_tuning_nlp_too_large(work, capsys, no_solve):
 def test_class4_verify_gain_grid_count(work, capsys):
     run, inputs = work
     g = write_json(inputs / "g.json", {**GAINS, "task": {"inertias": [0.02, 0.03]}})
-    refused(capsys, run, ["verify", g, "--out", "r.csv", "--gain-grid", "Kp=100:4000:100000000"],
+    refused(capsys, run, ["study", g, "--out", "r.csv", "--gain-grid", "Kp=100:4000:100000000"],
             "--gain-grid", "100,000,000")
 
 
 def test_class4_verify_chunk_memory(work, capsys):
     run, inputs = work
     g = write_json(inputs / "g.json", {**GAINS, "task": {"inertias": [0.02, 0.03]}})
-    refused(capsys, run, ["verify", g, "--out", "r.csv", "--samples", "1000000", "--chunk-size", "1000000",
+    refused(capsys, run, ["study", g, "--out", "r.csv", "--samples", "1000000", "--chunk-size", "1000000",
                           "--horizon", "100", "--workers", "1"], "memory", "runs")
 
 
@@ -378,7 +378,7 @@ def test_class5_dynamic_solver_options(work, capsys, no_solve, args, words):
 def test_class5_verify_workers_zero(work, capsys):
     run, inputs = work
     g = write_json(inputs / "g.json", {**GAINS, "task": {"inertias": [0.02, 0.03]}})
-    refused(capsys, run, ["verify", g, "--out", "r.csv", "--workers", "0"], "--workers 0", ">= 1",
+    refused(capsys, run, ["study", g, "--out", "r.csv", "--workers", "0"], "--workers 0", ">= 1",
             "leave it out")
 
 

@@ -297,7 +297,7 @@ def test_column_detection_and_units(tmp_path):
 # ------------------------------------------------------------------ CLI
 def test_cli_writes_json_csv_plot_that_load_back(tmp_path, capsys):
     out, csv, png = tmp_path / "f.json", tmp_path / "f.csv", tmp_path / "f.png"
-    rc = main(["identify", "static", str(DATA / "table1_steady_state.csv"), "--out", str(out), "--csv", str(csv),
+    rc = main(["identify", "static", str(DATA / "table1_steady_state.csv"), "--out", str(out), "--table", str(csv),
                "--plot", str(png)])
     text = capsys.readouterr().out
     assert rc == 0 and "q'>0" in text and "symmetric" in text and "RMSE" in text

@@ -180,14 +180,14 @@ def _gains_file(tmp_path, scheme=None):
 
 N_KILL = 2400
 VERIFY = ["--inertia", "0.013,0.052", "--friction-spread", "0.2", "--samples", str(N_KILL), "--chunk-size", "60",
-          "--horizon", "1.0", "--seed", "11", "--backend", "inprocess", "--no-progress"]
+          "--horizon", "1.0", "--seed", "11", "--backend", "inprocess", "-q"]
 
 
 def test_killed_study_resumes_to_the_same_table(tmp_path):
     gains = _gains_file(tmp_path)
     full, cut = tmp_path / "full.csv", tmp_path / "cut.csv"
-    assert main(["verify", str(gains), *VERIFY, "--out", str(full)]) == 0
-    cmd = [sys.executable, "-m", "frictune", "verify", str(gains), *VERIFY, "--out", str(cut)]
+    assert main(["study", str(gains), *VERIFY, "--out", str(full)]) == 0
+    cmd = [sys.executable, "-m", "frictune", "study", str(gains), *VERIFY, "--out", str(cut)]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.monotonic() + 120
@@ -203,7 +203,7 @@ def test_killed_study_resumes_to_the_same_table(tmp_path):
             proc.kill()
     partial = pd.read_csv(cut)
     assert 5 * 60 <= len(partial) < N_KILL
-    assert main(["verify", str(gains), *VERIFY, "--out", str(cut)]) == 0
+    assert main(["study", str(gains), *VERIFY, "--out", str(cut)]) == 0
     a, b = pd.read_csv(full), pd.read_csv(cut)
     assert b["case"].tolist() == list(range(N_KILL))  # none missing, none twice
     assert cut.read_bytes() == full.read_bytes()
@@ -312,8 +312,8 @@ def test_stability_map_over_two_gains(tmp_path):
 def test_cli_verify_outputs_and_exit_codes(tmp_path, capsys):
     gains = _gains_file(tmp_path, Mallon(0.4, 0.02, 80.0))
     out, summ, fig = tmp_path / "r.csv", tmp_path / "s.json", tmp_path / "p.png"
-    args = ["verify", str(gains), "--inertia", "0.013:0.052:5", "--friction-spread", "0.1", "--samples", "60",
-            "--chunk-size", "20", "--horizon", "3", "--backend", "inprocess", "--no-progress", "--out", str(out)]
+    args = ["study", str(gains), "--inertia", "0.013:0.052:5", "--friction-spread", "0.1", "--samples", "60",
+            "--chunk-size", "20", "--horizon", "3", "--backend", "inprocess", "-q", "--out", str(out)]
     code = main([*args, "--summary", str(summ), "--plot", str(fig), "--max-failure-rate", "0.0"])
     text = capsys.readouterr()
     # the seed's L = 80 ends stuck short of the target (docs/design.md, Mallon's observer rule): failures, exit 3
@@ -326,7 +326,7 @@ def test_cli_verify_outputs_and_exit_codes(tmp_path, capsys):
     # bad input: one line, exit 2
     assert main([*args[:-1], str(tmp_path / "x.csv"), "--friction-spread", "mu=0.1"]) == 2
     assert main([*args[:-2], "--out", str(tmp_path / "y.txt")]) == 2
-    assert main(["verify", str(tmp_path / "missing.json"), "--inertia", "0.02", "--out", str(tmp_path / "z.csv")]) == 2
+    assert main(["study", str(tmp_path / "missing.json"), "--inertia", "0.02", "--out", str(tmp_path / "z.csv")]) == 2
     err = capsys.readouterr().err
     assert err.count("error:") == 3 and "Traceback" not in err
 
@@ -338,8 +338,8 @@ def test_cli_takes_inertias_friction_and_tau_max_from_a_tuned_gains_file(tmp_pat
     gains = tmp_path / "tuned.json"
     gains.write_text(json.dumps(doc))
     out = tmp_path / "r.csv"
-    assert main(["verify", str(gains), "--samples", "40", "--chunk-size", "20", "--horizon", "1",
-                 "--backend", "inprocess", "--no-progress", "--out", str(out)]) == 0
+    assert main(["study", str(gains), "--samples", "40", "--chunk-size", "20", "--horizon", "1",
+                 "--backend", "inprocess", "-q", "--out", str(out)]) == 0
     capsys.readouterr()
     meta = json.loads((tmp_path / "r.csv.study.json").read_text())
     assert meta["inertia"] == [0.013, 0.026, 0.052] and meta["step"] == 0.5

@@ -10,8 +10,7 @@ import sys
 
 import click
 
-from ..cli_export import standstill_option
-from ..cli_simulate import make_sampling, sampling_options
+from ..cli_options import Command, make_sampling, note, sampling_options, standstill_option
 from ..errors import InputError
 from ..outputs import OutputPlan
 from ..schemes import parse_gains
@@ -24,38 +23,43 @@ def _eps(text: str) -> tuple[float, ...]:
         raise InputError(f"--eps '{text}' must be a comma-separated list of numbers, e.g. 0.05,0.02,0.01") from None
 
 
-@click.command("tune")
+@click.command("tune", cls=Command)
 @click.option("--scheme", type=click.Choice(["indri", "mallon"]), required=True, help="Control scheme.")
-@click.option("--friction", "friction", required=True, help="Friction JSON (from 'frictune identify') or a preset (table1).")
-@click.option("--inertia", required=True, help="Inertia set: lo:hi:n (geometric), a list a,b,c or a file.")
-@click.option("--jhat", type=float, default=None, help="Controller's model inertia [default: geometric mean of the set's ends].")
-@click.option("--bhat", type=float, default=None, help="Mallon: observer viscous coefficient [default: mean of B+ and B-].")
+@click.option("--friction", "friction", default="table1", show_default=True,
+              help="Plant friction: a friction JSON (from 'frictune identify') or a preset (table1, table1-symmetric).")
+@click.option("--inertia", required=True, help="Inertia set [kg m^2]: lo:hi:n (geometric), a list a,b,c or a file.")
+@click.option("--jhat", type=float, default=None, help="Controller's model inertia Jhat [kg m^2]  [default: geometric mean of the set's ends]")
+@click.option("--bhat", type=float, default=None, help="Mallon: observer's viscous coefficient [N m s/rad]  [default: mean of the friction's B+ and B-]")
 @click.option("--r", "r", type=float, default=None,
-              help="Mallon: compensation scale [default: 1; with --friction-uncertainty the lowest level].")
-@click.option("--friction-uncertainty", default=None, help="Also vary the plant's Fs, Fc, e.g. 10% (or a list 0.9,1,1.1).")
-@click.option("--step", type=float, default=1.0, show_default=True, help="Step size [rad].")
+              help="Mallon: compensation scale [-]  [default: 1; with --friction-uncertainty the lowest level]")
+@click.option("--friction-uncertainty", default=None, help="Also tune for the plant's Fs, Fc scaled: 10% (factors 0.9, 1, 1.1) or a list of factors 0.9,1,1.1  "
+                   "[default: the nominal friction only]")
+@click.option("--step", type=float, default=1.0, show_default=True, help="Step size q_r - q_0 [rad].")
 @click.option("--direction", type=click.Choice(["both", "+", "-"]), default="both", show_default=True,
               help="Step directions tuned and verified (friction is asymmetric).")
-@click.option("--horizon", type=float, default=2.0, show_default=True, help="Tuning horizon [s].")
-@click.option("--tau-max", type=float, default=None, help="Actuator limit [N m] [default: 5 max(Fs)].")
-@click.option("--cost", type=click.Choice(["ise", "itae"]), default="ise", show_default=True)
-@click.option("--objective", type=click.Choice(["worst", "mean"]), default="worst", show_default=True)
-@click.option("--effort", type=float, default=1e-3, show_default=True, help="Weight of int (tau/tau_max)^2 dt.")
-@click.option("--bounds", default=None, help="Gain bounds NAME=LO:HI,... [default: from --drive-rate].")
+@click.option("--horizon", type=float, default=2.0, show_default=True, help="Horizon of the tuning NLP [s] (verification runs --verify-horizon).")
+@click.option("--tau-max", type=float, default=None, help="Actuator limit [N m]  [default: 5 max(Fs)]")
+@click.option("--cost", type=click.Choice(["ise", "itae"]), default="ise", show_default=True,
+              help="Cost of a scenario: ise (integral of e^2 dt) or itae (integral of t |e| dt), plus --effort.")
+@click.option("--objective", type=click.Choice(["worst", "mean"]), default="worst", show_default=True,
+              help="What is minimised over the scenarios: the worst cost (min-max) or the mean cost.")
+@click.option("--effort", type=float, default=1e-3, show_default=True, help="Weight [-] of the effort term int (tau/tau_max)^2 dt.")
+@click.option("--bounds", default=None, help="Gain bounds NAME=LO:HI,... (e.g. L=1:500)  [default: from --drive-rate]")
 @click.option("--drive-rate", type=float, default=None,
-              help="Drive sampling rate [Hz] for the gain bounds [default: 1/TS with --sample-time, else 1000].")
-@click.option("--rule-margin", type=float, default=1.2, show_default=True, help="Margin on the design rules.")
+              help="Drive sampling rate [Hz] for the gain bounds  [default: 1/TS with --sample-time, else 1000]")
+@click.option("--rule-margin", type=float, default=1.2, show_default=True, help="Margin [-] on the design rules (observer rule, frozen poles).")
 @click.option("--settle", type=float, default=0.5, show_default=True, help="Spec: settling time [s] (2 % band).")
 @click.option("--final-error", type=float, default=1e-3, show_default=True, help="Spec: |final error| [rad].")
 @click.option("--band", type=float, default=2.0, show_default=True, help="Spec: settling band [% of the step].")
-@click.option("--overshoot", type=float, default=None, help="Spec: largest overshoot [%].")
+@click.option("--overshoot", type=float, default=None, help="Spec: largest overshoot [%]  [default: not checked]")
 @click.option("--chatter", type=float, default=None,
-              help="Spec: largest torque sign changes per second after settling, in the sampled loop.")
-@click.option("--gap-tol", type=float, default=0.15, show_default=True, help="Largest NLP-vs-simulation cost gap.")
+              help="Spec: largest number of torque sign changes per second [1/s] after settling, in the sampled loop  "
+                   "[default: not checked]")
+@click.option("--gap-tol", type=float, default=0.15, show_default=True, help="Largest relative gap [-] between the NLP's cost and the verified one.")
 @click.option("--intervals", type=int, default=60, show_default=True, help="Shooting intervals per scenario.")
-@click.option("--eps", "eps", default="0.05,0.02,0.01", show_default=True, help="Smoothing homotopy [rad/s].")
-@click.option("--verify-horizon", type=float, default=None, help="Exact verification horizon [s] [default: max(5, 2.5 horizon)].")
-@click.option("--start", default=None, help="Starting gains KEY=VALUE,... [default: linear design].")
+@click.option("--eps", "eps", default="0.05,0.02,0.01", show_default=True, help="Smoothing widths of sgn(v) [rad/s], largest first (the homotopy).")
+@click.option("--verify-horizon", type=float, default=None, help="Simulated time of the exact verification [s]  [default: max(5, 2.5 --horizon)]")
+@click.option("--start", default=None, help="Starting gains KEY=VALUE,... (e.g. Kp=900,Kv=60,mu=50)  [default: a linear design]")
 @click.option("--no-compare", is_flag=True, help="Skip the comparison with the seed / hand gains.")
 @click.option("--max-rounds", type=int, default=4, show_default=True,
               help="Rounds of verification in the loop: re-solves acting on what exact verification found.")
@@ -64,11 +68,14 @@ def _eps(text: str) -> tuple[float, ...]:
               help="For a request that cannot be met: trace the trade-off settle:tau_max (worst verified settling "
                    "time against the torque limit); with --plot, plot it.")
 @click.option("--verbose", "-v", is_flag=True, help="Print every verification table, not only the summary.")
-@click.option("--out", "out", default=None, help="Write the gains JSON here.")
-@click.option("--table", "table", default=None, help="Write the per-scenario verification table (CSV) here.")
-@click.option("--plot", "plot", default=None, help="Plot all verified responses and torques to this file.")
+@click.option("--out", "-o", "out", default=None,
+              help="Write the gains JSON here (GAINS.json: read by simulate, study and export).")
+@click.option("--table", "table", default=None,
+              help="Write the per-scenario verification table (CSV) here.")
+@click.option("--plot", "plot", default=None,
+              help="Plot all verified responses and torques to this file (PNG, PDF or SVG).")
 @click.option("--force", is_flag=True, help="Overwrite existing output files.")
-@click.option("--quiet", "-q", is_flag=True, help="No progress display.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress display (the summary is still printed).")
 @standstill_option
 @sampling_options
 @click.pass_context
@@ -92,6 +99,9 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
     from ..validate import check_tuning_size, option
     from .problem import parse_inertia_set, parse_scale_set
 
+    if ctx.get_parameter_source("friction") == click.core.ParameterSource.DEFAULT:
+        note("tuning for the seed's Table 1 friction (preset table1, the default); give --friction FILE from "
+             "'frictune identify' for your drive")
     plan = OutputPlan(force, inputs=(friction, inertia))
     plan.add("--out", out, suffixes=(".json",))
     plan.add("--table", table, suffixes=(".csv",))
@@ -122,7 +132,7 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
     spec = Spec(settle=settle, final_error=final_error, band=band / 100.0, overshoot=overshoot, chatter=chatter,
                 gap_tol=gap_tol)
     dirs = {"both": (1.0, -1.0), "+": (1.0,), "-": (-1.0,)}[direction]
-    start_gains = parse_gains(start, scheme) if start else None
+    start_gains = parse_gains(start, scheme, option="--start") if start else None
     console = Console(stderr=True, quiet=quiet)
     opts = dict(Jhat=jhat, bhat=bhat, r=r, step=step, directions=dirs, horizon=horizon, tau_max=tau_max, cost=cost,
                 objective=objective, effort=effort, drive_rate=drive_rate, rule_margin=rule_margin,

@@ -1,0 +1,228 @@
+"""The command line's shared vocabulary: options that every command spells, documents and
+checks the same way (docs/cli.md has the table), the old spellings kept for one release,
+and the progress display.
+
+Commands are built with ``cls=Command`` so that ``renamed={"--J0": "--jhat"}`` accepts an
+old spelling with a one-line note on stderr ("--J0 is now --jhat; the old name works until
+0.3"); :class:`Choice` does the same for a renamed value (``--simulator event``).
+"""
+
+from __future__ import annotations
+
+import sys
+from contextlib import contextmanager
+from typing import Any, Callable, Iterator
+
+import click
+
+from .cli import UNTIL  # the release from which the old spellings stop working
+
+__all__ = ["UNTIL", "Command", "Choice", "note", "rename_args", "out_option", "force_option", "quiet_option",
+           "verbose_option", "sampling_options", "make_sampling", "standstill_option", "parse_standstill",
+           "Progress", "progress"]
+
+
+def note(text: str) -> None:
+    """A one-line note about the command line (said after the command: :func:`frictune.cli.note`)."""
+    from . import cli
+
+    cli.note(text)
+
+
+def rename_args(args: list[str], renamed: dict[str, str | None]) -> list[str]:
+    """``args`` with old option spellings replaced by the new ones, a note for each.
+
+    ``renamed`` maps an old spelling to the new one, or to None for an option that is no
+    longer needed (it is dropped). Giving both spellings of one option is a usage error.
+    Everything after ``--`` is left alone.
+    """
+    out: list[str] = []
+    given = {a.split("=", 1)[0] for a in args}
+    for i, arg in enumerate(args):
+        if arg == "--":
+            out += args[i:]
+            break
+        name, eq, val = arg.partition("=")
+        if name not in renamed:
+            out.append(arg)
+            continue
+        new = renamed[name]
+        if new is None:
+            note(f"{name} is no longer needed and is ignored; the old name is accepted until {UNTIL}")
+            continue
+        if new in given:
+            raise click.UsageError(f"{name} and {new} are one option ({name} is its old name): give {new} only")
+        note(f"{name} is now {new}; the old name works until {UNTIL}")
+        out.append(new + eq + val)
+    return out
+
+
+class Command(click.Command):
+    """A click command that accepts the old spellings of renamed options for one release.
+
+    Parameters
+    ----------
+    renamed : dict, optional
+        Old spelling -> new spelling (None: the option is no longer needed and is ignored).
+    """
+
+    def __init__(self, *args: Any, renamed: dict[str, str | None] | None = None, **kwargs: Any) -> None:
+        self.renamed = dict(renamed or {})
+        super().__init__(*args, **kwargs)
+
+    def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
+        return super().parse_args(ctx, rename_args(list(args), self.renamed))
+
+
+class Choice(click.Choice):
+    """``click.Choice`` that also takes renamed values (``renamed={"event": "exact"}``) with a note."""
+
+    def __init__(self, choices, renamed: dict[str, str] | None = None, **kwargs: Any) -> None:
+        self.renamed = dict(renamed or {})
+        super().__init__(choices, **kwargs)
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        if isinstance(value, str) and value in self.renamed:
+            opt = param.opts[0] if param is not None and param.opts else "the option"
+            note(f"{opt} {value} is now {opt} {self.renamed[value]}; the old value works until {UNTIL}")
+            value = self.renamed[value]
+        return super().convert(value, param, ctx)
+
+
+# --------------------------------------------------------------------------- files and verbosity
+def out_option(dest: str, help: str, **kwargs: Any) -> Callable:
+    """``-o/--out``: the command's main output (a file, or a folder with ``file_okay=False``)."""
+    kwargs.setdefault("type", click.Path(dir_okay=False))
+    return click.option("--out", "-o", dest, help=help, **kwargs)
+
+
+def force_option(help: str = "Overwrite existing output files.") -> Callable:
+    return click.option("--force", is_flag=True, help=help)
+
+
+def quiet_option(help: str = "No progress display (the summary is still printed).") -> Callable:
+    return click.option("--quiet", "-q", is_flag=True, help=help)
+
+
+def verbose_option(help: str) -> Callable:
+    return click.option("--verbose", "-v", is_flag=True, help=help)
+
+
+# --------------------------------------------------------------------------- the digital drive
+def sampling_options(fn: Callable) -> Callable:
+    """The digital-implementation options shared by simulate, tune and study."""
+    opts = [
+        click.option("--sample-time", "sample_time", type=float,
+                     help="Controller sample time [s]; the torque is held between samples  [default: continuous "
+                          "time]"),
+        click.option("--encoder-counts", type=int,
+                     help="Encoder counts per revolution (quantised position)  [default: none, exact position]"),
+        click.option("--encoder-resolution", type=float,
+                     help="Encoder resolution [rad/count], instead of --encoder-counts  [default: none]"),
+        click.option("--delay", type=int, default=0, show_default=True,
+                     help="Computation delay [samples]: 0 or 1."),
+        click.option("--velocity-filter", type=float,
+                     help="Indri: low-pass cut-off [Hz] on the differenced velocity  [default: none]"),
+        click.option("--observer", type=click.Choice(["exact", "euler"]), default="exact", show_default=True,
+                     help="Discretisation of the controller/observer state: exact (zero-order hold) or forward "
+                          "Euler."),
+    ]
+    for o in reversed(opts):
+        fn = o(fn)
+    return fn
+
+
+def make_sampling(sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer):
+    """A :class:`frictune.sampling.Sampling` from the CLI options, or None for continuous time."""
+    from .errors import InputError
+    from .sampling import Sampling
+    from .validate import option
+
+    option("--sample-time", sample_time, positive=True, what="seconds")
+    option("--encoder-counts", encoder_counts, lo=2, hi=2**32, integer_=True, what="counts per revolution")
+    option("--encoder-resolution", encoder_resolution, positive=True, what="rad per count")
+    option("--velocity-filter", velocity_filter, positive=True, what="cut-off in Hz")
+    if sample_time is not None and velocity_filter is not None and velocity_filter >= 0.5 / sample_time:
+        raise InputError(f"--velocity-filter {velocity_filter:g} Hz is at or above the Nyquist frequency "
+                         f"{0.5 / sample_time:g} Hz of --sample-time {sample_time:g} s; give a lower cut-off")
+
+    if sample_time is None:
+        given = [n for n, v in (("--encoder-counts", encoder_counts), ("--encoder-resolution", encoder_resolution),
+                                ("--velocity-filter", velocity_filter)) if v is not None]
+        if given or delay:
+            raise InputError(f"{(given or ['--delay'])[0]} needs --sample-time (the digital controller's period)")
+        return None
+    return Sampling(sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer)
+
+
+def parse_standstill(text):
+    """``--standstill``: None, ``"auto"`` or a band width >= 0 [rad/s] (one-line error otherwise)."""
+    from .errors import InputError
+
+    if text is None or isinstance(text, float):
+        return text
+    if str(text).strip().lower() == "auto":
+        return "auto"
+    try:
+        w = float(text)
+    except ValueError:
+        raise InputError(f"--standstill {text!r}: give a band width in rad/s (0: the exact law) or 'auto'") from None
+    if not (w >= 0 and w != float("inf")):
+        raise InputError(f"--standstill {text!r}: the band width must be a finite number >= 0 rad/s")
+    return w
+
+
+def standstill_option(fn: Callable) -> Callable:
+    """``--standstill W|auto``: Mallon's standstill band (shared by simulate, tune, study, export)."""
+    return click.option(
+        "--standstill", default=None, metavar="W|auto", callback=lambda ctx, param, value: parse_standstill(value),
+        help="Mallon: band [rad/s] around vhat = 0 in which the compensation blends linearly instead of "
+             "switching (no torque chatter at standstill); 'auto' sizes it from the gains so that its stuck "
+             "band keeps the final-error spec  [default: the gains file's, else 0: the exact switching law]")(fn)
+
+
+# --------------------------------------------------------------------------- progress
+class Progress:
+    """Progress of a long command on stderr: on a terminal a live status line (rich) under
+    the finished steps, otherwise one plain line per step; nothing when ``quiet``.
+
+    ``step(msg)`` starts a step (a line of its own); ``detail(msg)`` updates the status
+    line within a step (shown on a terminal only, so logs get one line per step).
+    """
+
+    def __init__(self, quiet: bool = False, console: Any = None) -> None:
+        self.quiet = quiet
+        self._console = console
+        self._status = None
+
+    @property
+    def live(self) -> bool:
+        return not self.quiet and self._console is not None and self._console.is_terminal
+
+    def step(self, msg: str) -> None:
+        if self.quiet:
+            return
+        if self.live:
+            self._console.log(msg)
+            self.detail(msg)
+        else:
+            click.echo(msg, err=True)
+
+    def detail(self, msg: str) -> None:
+        if self.live and self._status is not None:  # one line: the status must not wrap
+            self._status.update(" ".join(str(msg).split())[:max(20, self._console.width - 6)])
+
+
+@contextmanager
+def progress(quiet: bool = False, what: str = "working...") -> Iterator[Progress]:
+    """A :class:`Progress` for the duration of the block (a rich status on a terminal)."""
+    if quiet or not sys.stderr.isatty():
+        yield Progress(quiet)
+        return
+    from rich.console import Console
+
+    console = Console(stderr=True)
+    p = Progress(False, console)
+    with console.status(what, spinner="dots") as status:
+        p._status = status
+        yield p
