@@ -226,3 +226,59 @@ def progress(quiet: bool = False, what: str = "working...") -> Iterator[Progress
     with console.status(what, spinner="dots") as status:
         p._status = status
         yield p
+
+
+# --------------------------------------------------------------------------- reference
+def markdown_reference(order: tuple[str, ...] = ("identify static", "identify dynamic", "simulate", "tune", "study",
+                                                 "export", "demo")) -> str:
+    """The per-command option tables of docs/cli.md, from the commands' own help (option,
+    meaning, unit, default): ``python -m frictune.cli_options`` prints them."""
+    import re
+
+    from .cli import app
+
+    ctx = click.Context(app)
+    cmds: dict[str, click.Command] = {}
+    for name in app.list_commands(ctx):
+        cmd = app.get_command(ctx, name)
+        subs = cmd.commands.items() if isinstance(cmd, click.Group) else [(None, cmd)]
+        cmds.update({f"{name} {s}" if s else name: c for s, c in subs})
+    out = []
+    for path in order:
+        c = cmds[path]
+        args = " ".join(p.human_readable_name for p in c.params if isinstance(p, click.Argument))
+        out += [f"### `frictune {path}`{' ' + args if args else ''}", "", "| option | meaning | unit | default |",
+                "|---|---|---|---|"]
+        for p in c.params:
+            if not isinstance(p, click.Option) or p.hidden:
+                continue
+            names = ", ".join(f"`{o}`" for o in sorted(p.opts, key=len)) + "".join(f" / `{o}`" for o in p.secondary_opts)
+            text = p.help or ""
+            m = re.search(r"\s*\[default: (.*)\]\.?\s*$", text)
+            default = m.group(1) if m else None
+            text = text[:m.start()] if m else text
+            if default is None:
+                d = p.default
+                if p.required:
+                    default = "required"
+                elif p.is_flag and not p.secondary_opts:
+                    default = "off"
+                elif d is None or d == "" or d == () or "UNSET" in repr(d):
+                    default = "none"
+                else:
+                    if p.secondary_opts and isinstance(d, bool):
+                        d = p.opts[0] if d else p.secondary_opts[0]
+                    default = f"`{d}`"
+            um = re.search(r"\[([^\]]*)\]", text)
+            unit = um.group(1) if um and not re.match(r"min, max|default", um.group(1)) else ""
+            text = text.replace(f" [{unit}]", "") if unit else text
+            if isinstance(p.type, click.Choice):
+                text = text.rstrip(". ") + " (" + " | ".join(p.type.choices) + ")"
+            cells = [names, text.strip().rstrip("."), unit, default]
+            out.append("| " + " | ".join(c.replace("|", "\\|") if i else c for i, c in enumerate(cells)) + " |")
+        out.append("")
+    return "\n".join(out)
+
+
+if __name__ == "__main__":  # pragma: no cover - a documentation helper
+    print(markdown_reference())

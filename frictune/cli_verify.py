@@ -143,10 +143,10 @@ def register(app: click.Group) -> None:
         option("--workers", workers, lo=1, hi=1024, integer_=True, what="processes",
                hint="leave it out for one per CPU")
         option("--seed", seed, lo=0, hi=2**63 - 1, integer_=True, what="study seed")
-        for name, val in (("--horizon", horizon), ("--dt", dt), ("--max-settling-time", max_settling_time),
-                          ("--max-final-error", max_final_error), ("--tau-max", tau_max)):
+        for name, val in (("--horizon", horizon), ("--dt", dt), ("--settle", max_settling_time),
+                          ("--final-error", max_final_error), ("--tau-max", tau_max)):
             option(name, val, positive=True)
-        option("--max-overshoot", max_overshoot, nonnegative=True, what="%")
+        option("--overshoot", max_overshoot, nonnegative=True, what="%")
         plan = OutputPlan(force, inputs=(gains_path, friction_spec, inertia))
         plan.add("--out", out_path, suffixes=(".csv",), store=True)
         plan.add("--summary", summary_path, suffixes=(".json",))

@@ -510,7 +510,7 @@ def run_study(study: Study, out: "str | Path | None" = None, backend: Any = None
         raise
     try:
         with _progress(progress) as bar:
-            task = bar.add_task("verify", total=study.n_chunks, completed=len(done))
+            task = bar.add_task("study", total=study.n_chunks, completed=len(done))
             if todo:
                 for _, df in be.imap_unordered(study.run_chunk, todo):
                     if store is not None:

@@ -162,3 +162,20 @@ def test_demo_quiet_and_verbose_flags_reach_the_pipeline(tmp_path, capsys, monke
     monkeypatch.setattr(demo, "run_demo", fake)
     assert run(capsys, "demo", "-o", tmp_path / "d")[1:] == ("summary\n", "[1/1] a step\n")
     assert run(capsys, "demo", "-o", tmp_path / "d", "-q", "-v")[1:] == ("full tables\n", "")
+
+
+def test_docs_cli_lists_every_option_of_every_command():
+    """docs/cli.md's reference (``python -m frictune.cli_options``) names every option in its
+    command's section: a new option without documentation fails here."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "cli.md").read_text()
+    sections = {}
+    for part in text.split("\n### ")[1:]:
+        head, _, body = part.partition("\n")
+        sections[head.split("`")[1].removeprefix("frictune ")] = body
+    for path, cmd in COMMANDS_BY_PATH.items():
+        assert path in sections, f"docs/cli.md has no section for frictune {path}"
+        for p in cmd.params:
+            if isinstance(p, click.Option) and not p.hidden:
+                assert f"`{max(p.opts, key=len)}`" in sections[path], f"docs/cli.md: frictune {path} {p.opts}"

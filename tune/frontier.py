@@ -193,8 +193,8 @@ class Frontier:
             return (f"{request} does not hold with {pr.scheme.capitalize()}'s scheme: the verified design ends up to "
                     f"{h['final_error']:.3g} rad from the target; these gains hold |final error| <= "
                     f"{h['final_error']:.3g} rad, settling into a {100 * h['band']:.3g} % band in "
-                    f"{h['settle_in_band']:.3g} s (a study confirms it: --max-final-error {h['final_error']:.3g} --band "
-                    f"{100 * h['band']:.3g} --max-settling-time {_ceil(1.02 * h['settle_in_band']):.3g})")
+                    f"{h['settle_in_band']:.3g} s (a study confirms it: --final-error {h['final_error']:.3g} --band "
+                    f"{100 * h['band']:.3g} --settle {_ceil(1.02 * h['settle_in_band']):.3g})")
         parts = [f"{request} is not reachable with {pr.scheme.capitalize()}'s scheme"]
         s, t = self.settle, self.tau_max
         if s is not None and s.passes_rest:
