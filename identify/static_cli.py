@@ -81,7 +81,7 @@ def static(data, out, csv_out, plot_out, model, beta_, offset, symmetric, veloci
         for note in points.notes:
             click.echo(f"note: {note}")
     plan.put_json("--out", fit.to_dict())
-    plan.put("--table", lambda tmp: fit.to_frame().to_csv(tmp, index=False))
+    plan.put("--table", lambda tmp: fit.to_pandas().to_csv(tmp, index=False))
     plan.put("--plot", lambda tmp: fit.plot(tmp))
     for p in plan.commit():
         click.echo(f"wrote {p}")
