@@ -40,7 +40,7 @@ SETTLE = {"indri": 0.5, "mallon": 1.0}
 
 def problem(scheme: str, n: int) -> TuneProblem:
     J = f"{TABLE1_J}" if n == 1 else f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:{n}"
-    return TuneProblem(scheme, Friction.preset("table1"), J, Jhat=TABLE1_J, spec=Spec(settle=SETTLE[scheme]))
+    return TuneProblem(scheme, Friction.preset("table1"), J, Jhat=TABLE1_J, spec=Spec(settle=SETTLE[scheme])).resolve()
 
 
 def time_nlp(pr: TuneProblem) -> tuple[float, object]:
@@ -54,8 +54,8 @@ def peer(pr: TuneProblem, dt: float = 5e-4, maxfev: int = 600):
     names = list(pr.bounds)
     lo = np.log([pr.bounds[k][0] for k in names])
     hi = np.log([pr.bounds[k][1] for k in names])
-    if pr.scheme == "mallon" and pr.r == 1.0:
-        lo[names.index("L")] = max(lo[names.index("L")], np.log(pr.rule_margin * pr.observer_rule()))
+    for k, (v, _) in pr.rule_bounds().items():  # the design rules as bounds, as the NLP has them
+        lo[names.index(k)] = max(lo[names.index(k)], np.log(pr.rule_margin * v))
     sc = pr.scenarios()
     plant = Plant(sc.J.to_numpy(), pr.friction)
     qr = sc.qr.to_numpy()

@@ -92,7 +92,10 @@ def register(app: click.Group) -> None:
     @click.option("--step", "step_text", help="Step size [rad] or a range lo:hi  [default: GAINS.json's task, else 1]")
     @click.option("--horizon", type=float, help="Simulated time [s]  [default: GAINS.json's verification horizon, "
                   "else 5]")
-    @click.option("--dt", type=float, help="Step of the batch simulator [s]  [default: 1e-3; sample time/10 with --sample-time]")
+    @click.option("--simulator", type=click.Choice(["exact", "batch"]), default="exact", show_default=True,
+                  help="exact: the event-driven simulator every tuning answer is verified with; batch: the "
+                       "vectorised first-order one (fast for large maps; torque peaks and event times off by O(dt)).")
+    @click.option("--dt", type=float, help="Output step (exact) or step (batch) [s]  [default: 1e-3; sample time/10 with --sample-time]")
     @click.option("--chunk-size", type=int, default=500, show_default=True, help="Cases per chunk (unit of work and of the store).")
     @click.option("--fail-on", default=",".join(Criteria().symptoms), show_default=True,
                   help=f"Failure symptoms, from {', '.join(SYMPTOMS)}.")
@@ -103,6 +106,8 @@ def register(app: click.Group) -> None:
     @click.option("--final-error", "max_final_error", type=float,
                   help="Spec: fail cases ending farther from the target [rad]  [default: GAINS.json's spec, else "
                   "not checked]")
+    @click.option("--band", "band_pct", type=float, default=None,
+                  help="Settling band [% of the step]  [default: GAINS.json's spec, else 2].")
     @click.option("--tau-max", type=float, help="Actuator limit [N m]  [default: GAINS.json's task tau_max, else none]")
     @click.option("--confidence", type=float, default=0.95, show_default=True,
                   help="Level [-] of the failure-rate interval.")
@@ -124,8 +129,8 @@ def register(app: click.Group) -> None:
     @standstill_option
     @sampling_options
     def study_cmd(gains_path, inertia, friction_spec, friction_spread, samples, out_path, seed, scheduler, backend,
-                   workers, design, inertia_sampling, gain_grid, step_text, horizon, dt, chunk_size, fail_on,
-                   max_settling_time, max_overshoot, max_final_error, tau_max, confidence, ci, max_failure_rate,
+                   workers, design, inertia_sampling, gain_grid, step_text, horizon, simulator, dt, chunk_size, fail_on,
+                   max_settling_time, max_overshoot, max_final_error, band_pct, tau_max, confidence, ci, max_failure_rate,
                    summary_path, plot_path, metric, map_path, force, quiet, verbose, sample_time, encoder_counts,
                    encoder_resolution, delay, velocity_filter, observer, standstill):
         """Robustness study of the gains in GAINS.json: Monte Carlo or grid over inertias, friction and steps.
@@ -185,8 +190,21 @@ def register(app: click.Group) -> None:
             friction = Friction.from_dict(doc["friction"])
         else:
             friction = load_friction("table1")
+        spec = task.get("spec") if isinstance(task.get("spec"), dict) else {}
+        if spec:  # judged by the spec the gains were tuned for, unless told otherwise
+            tol = 1.0 + float(spec.get("tau_tol") or 0.0)
+            max_settling_time = spec.get("settle") if max_settling_time is None else max_settling_time
+            max_final_error = spec.get("final_error") if max_final_error is None else max_final_error
+            if tau_max is None and task.get("tau_max") is not None:
+                tau_max = float(task["tau_max"]) * tol
+            band_shown = band_pct if band_pct is not None else 100 * float(spec.get("band", 0.02))
+            click.echo(f"judged by the spec of {gains_path}: settle <= {max_settling_time:g} s in a {band_shown:g} % "
+                       f"band, |final error| <= {max_final_error:g} rad, |tau| <= {tau_max:g} N m (options "
+                       f"--settle, --band, --final-error, --tau-max override)", err=True)
         criteria = Criteria(tuple(s.strip() for s in fail_on.split(",") if s.strip()), max_settling_time,
-                            max_overshoot, tau_max if tau_max is not None else task.get("tau_max"), max_final_error)
+                            max_overshoot, tau_max if tau_max is not None else task.get("tau_max"), max_final_error,
+                            band=band_pct / 100.0 if band_pct is not None else spec.get("band"),
+                            stuck_tol=max_final_error if spec else None)
         horizon = horizon if horizon is not None else float(task.get("verify_horizon") or 5.0)
         if sampling is not None and sampling.Ts > horizon:
             raise InputError(f"--sample-time {sampling.Ts:g} s is longer than the verification horizon {horizon:g} s; "
@@ -198,7 +216,8 @@ def register(app: click.Group) -> None:
         check_disk(samples * ROW_BYTES, plan.path("--out").parent, f"--samples {samples:,} result rows",
                    "give fewer --samples or an --out on a larger disk")
         study = Study(scheme, inertia, samples, friction, friction_spread, _step(step_text, task),
-                      horizon, dt, design, grid, seed, chunk_size, criteria, inertia_sampling, sampling)
+                      horizon, dt, design, grid, seed, chunk_size, criteria, inertia_sampling, sampling,
+                      simulator=simulator)
         click.echo(f"study: {study.samples} cases in {study.n_chunks} chunks -> {out_path}")
         res = study.run(out_path, backend, workers, scheduler, False if quiet else None, force)
         click.echo(str(res))

@@ -28,7 +28,7 @@ Mallon et al., PD + reduced-order velocity observer + friction compensation (onl
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
@@ -112,6 +112,30 @@ class Scheme:
     n_ctrl: ClassVar[int] = 1
     #: whether the torque switches on the sign of a controller signal (an event)
     switches: ClassVar[bool] = False
+    #: the gain that sets the controller state's pole (capped by a sampled drive's pole bound)
+    observer_gain: ClassVar[str] = ""
+
+    @classmethod
+    def gain_bounds(cls, Jhat: float, drive_rate: float) -> dict[str, tuple[float, float]]:
+        """Gain bounds a digital drive sampling at ``drive_rate`` Hz can realise."""
+        raise NotImplementedError
+
+    @classmethod
+    def linear_design(cls, Jhat: float, step: float, tau_max: float, static_friction: float, bhat: float,
+                      lower: dict[str, float]) -> dict[str, float]:
+        """Starting gains from a friction-free linear design at ``Jhat`` (``lower``: the design
+        rules' lower bounds on gains, with their margin)."""
+        raise NotImplementedError
+
+    @classmethod
+    def reference_gains(cls, Jhat: float, step: float, tau_max: float) -> tuple[dict[str, float], str]:
+        """Published or hand gains to compare a tuned design with, and what they are."""
+        raise NotImplementedError
+
+    def design_rule_bounds(self) -> dict[str, tuple[float, str]]:
+        """Lower bounds on gains from the scheme's design rules, ``{gain: (value, rule)}``
+        (the model parameters of this instance decide them; its gains do not)."""
+        return {}
 
     def gains(self) -> dict[str, Any]:
         return {k: getattr(self, k) for k in self.gain_names}
@@ -151,6 +175,12 @@ class Scheme:
         """The torque's non-affine term (None: torque and controller are affine in q, v, c)."""
         return None
 
+    def state_signal(self) -> tuple[Any, int]:
+        """``(k, i)``: the controller state is ``c = y - k x_i`` for a physical signal ``y``
+        (``x = (q, v)``); ``y`` is a well-scaled coordinate for an NLP (``c`` is a difference
+        of large numbers)."""
+        raise NotImplementedError
+
     def to_dict(self) -> dict[str, Any]:
         d = {"scheme": self.name, "gains": {k: float(v) for k, v in self.gains().items()}}
         d.update({k: (None if v is None else float(v)) for k, v in self._model_params().items()})
@@ -181,6 +211,36 @@ class Indri(Scheme):
 
     name: ClassVar[str] = "indri"
     gain_names: ClassVar[tuple[str, ...]] = ("Kp", "Kv", "mu")
+    observer_gain: ClassVar[str] = "mu"
+
+    @classmethod
+    def gain_bounds(cls, Jhat: float, drive_rate: float) -> dict[str, tuple[float, float]]:
+        """The observer pole ``mu`` below ``drive_rate`` rad/s (``|s| T <= 1``), the PD poles
+        below a fifth of it: ``sqrt(Kp) <= 0.2 fs``, ``Kv <= 0.4 fs``; lower bounds three
+        (Kp: six) decades lower."""
+        w = 0.2 * drive_rate
+        ub = {"Kp": w**2, "Kv": 2 * w, "mu": drive_rate}
+        return {k: (u * (1e-6 if k == "Kp" else 1e-3), u) for k, u in ub.items()}
+
+    @classmethod
+    def linear_design(cls, Jhat: float, step: float, tau_max: float, static_friction: float, bhat: float,
+                      lower: dict[str, float]) -> dict[str, float]:
+        """``Jhat Kp |step| = tau_max/2`` with ``Kp = w^2``, ``Kv = 2 w`` (critically damped)
+        and the observer at ``mu = 2 w``."""
+        w = math.sqrt(0.5 * tau_max / (Jhat * step))
+        return {"Kp": w * w, "Kv": 2 * w, "mu": 2 * w}
+
+    @classmethod
+    def reference_gains(cls, Jhat: float, step: float, tau_max: float) -> tuple[dict[str, float], str]:
+        """The hand set (critically damped PD at ``w`` = 30 rad/s, observer at ``5 w/3``); when
+        its step torque ``Jhat w^2 |step|`` exceeds ``tau_max``, the same rule at the largest
+        ``w`` the limit allows, so that the comparison is between admissible designs."""
+        g = dict(DEFAULT_GAINS[cls.name])
+        w, w_lim = math.sqrt(g["Kp"]), math.sqrt(tau_max / (Jhat * step))
+        if w <= w_lim:
+            return g, "hand-tuned (Kp=900, Kv=60, mu=50)"
+        g = {"Kp": w_lim**2, "Kv": 2 * w_lim, "mu": 5 * w_lim / 3}
+        return g, f"hand rule at w={w_lim:.3g} rad/s (Kp=w^2, Kv=2w, mu=5w/3; 900/60/50 exceeds tau_max)"
 
     def __post_init__(self) -> None:
         for k in self.gain_names:
@@ -208,15 +268,21 @@ class Indri(Scheme):
         u = self._u(q, v, c, qr)
         return (-self.mu * c[0] - self.mu**2 * v - self.mu * u,)
 
+    def state_signal(self) -> tuple[Any, int]:
+        """``xi = dhat - mu v``: the disturbance estimate ``dhat`` is the physical signal."""
+        return self.mu, 1
+
     def frozen_polynomial(self, J: float, d: float = 0.0) -> np.ndarray:
         """Coefficients of the frozen-coefficient characteristic polynomial (derived).
 
         ``s^3 + [rho (Kv + mu) + d] s^2 + rho (Kp + mu Kv) s + rho mu Kp`` with
         ``rho = Jhat/J`` and ``d = F_f'(v)/J`` (<= 0 on a Stribeck branch).
         """
-        rho = float(self.Jhat if self.Jhat is not None else J) / J
-        Kp, Kv, mu = float(self.Kp), float(self.Kv), float(self.mu)
-        return np.array([1.0, rho * (Kv + mu) + d, rho * (Kp + mu * Kv), rho * mu * Kp])
+        rho = (self.Jhat if self.Jhat is not None else J) / J
+        Kp, Kv, mu = self.Kp, self.Kv, self.mu
+        coeffs = [1.0, rho * (Kv + mu) + d, rho * (Kp + mu * Kv), rho * mu * Kp]
+        # numbers -> an array for np.roots; CasADi symbols (the tuning NLP's rule) -> a list
+        return coeffs if any(not isinstance(c, (int, float, np.floating)) for c in coeffs) else np.array(coeffs)
 
     def frozen_stable(self, J: float, d: float = 0.0) -> bool:
         """Routh-Hurwitz for the frozen cubic: all coefficients > 0 and a2 a1 > a0."""
@@ -277,6 +343,38 @@ class Mallon(Scheme):
 
     name: ClassVar[str] = "mallon"
     gain_names: ClassVar[tuple[str, ...]] = ("n1", "n2", "L")
+    observer_gain: ClassVar[str] = "L"
+
+    @classmethod
+    def gain_bounds(cls, Jhat: float, drive_rate: float) -> dict[str, tuple[float, float]]:
+        """The observer pole ``L`` below ``drive_rate`` rad/s, the PD poles below a fifth of
+        it: ``n1 <= Jhat (0.2 fs)^2``, ``n2 <= 0.4 fs Jhat``; lower bounds three (n1: six)
+        decades lower."""
+        w = 0.2 * drive_rate
+        ub = {"n1": Jhat * w**2, "n2": 2 * w * Jhat, "L": drive_rate}
+        return {k: (u * (1e-6 if k == "n1" else 1e-3), u) for k, u in ub.items()}
+
+    @classmethod
+    def linear_design(cls, Jhat: float, step: float, tau_max: float, static_friction: float, bhat: float,
+                      lower: dict[str, float]) -> dict[str, float]:
+        """``n1 |step| + max(Fs) = tau_max/2`` with ``n1 = Jhat w^2``, ``n2 = 2 Jhat w - bhat``,
+        and ``L`` the larger of ``5 w`` and 1.5 x the observer rule's bound."""
+        avail = max(0.5 * tau_max - static_friction, 0.1 * tau_max)
+        w = math.sqrt(avail / (Jhat * step))
+        n2 = max(2 * Jhat * w - bhat, 0.2 * Jhat * w)
+        return {"n1": Jhat * w * w, "n2": n2, "L": max(5 * w, 1.5 * lower.get("L", 0.0))}
+
+    @classmethod
+    def reference_gains(cls, Jhat: float, step: float, tau_max: float) -> tuple[dict[str, float], str]:
+        """The seed's gains (n1 = 0.4, n2 = 0.02, L = 80)."""
+        return dict(DEFAULT_GAINS[cls.name]), "seed (n1=0.4, n2=0.02, L=80)"
+
+    def design_rule_bounds(self) -> dict[str, tuple[float, str]]:
+        """With exact compensation (r = 1), ``L`` above the observer rule ``Jhat L + bhat >
+        max|g'|`` (below it a stuck state with an error exists: docs/design.md)."""
+        if self.r != 1.0:
+            return {}
+        return {"L": (self.observer_gain_rule(), "observer rule (Jhat L + bhat > max|g'|)")}
 
     @property
     def switches(self) -> bool:
@@ -312,6 +410,10 @@ class Mallon(Scheme):
 
     def vhat(self, q, c):
         return c[0] + self.L * q
+
+    def state_signal(self) -> tuple[Any, int]:
+        """``z = vhat - L q``: the velocity estimate ``vhat`` is the physical signal."""
+        return self.L, 0
 
     def _uc(self, q, c, qr):
         return self.n1 * (qr - q) - self.n2 * self.vhat(q, c)
@@ -469,7 +571,7 @@ def make_scheme(name: str, gains: dict[str, float], **model: Any) -> Scheme:
     if name not in SCHEMES:
         raise InputError(f"unknown scheme '{name}': use one of {', '.join(SCHEMES)}")
     cls = SCHEMES[name]
-    allowed = {"indri": ("Jhat",), "mallon": ("Jhat", "bhat", "r", "model_friction", "standstill")}[name]
+    allowed = {f.name for f in fields(cls)} - set(cls.gain_names)  # the scheme's own model parameters
     kwargs = {k: v for k, v in model.items() if k in allowed and v is not None}
     return cls(**gains, **kwargs)
 

@@ -48,11 +48,12 @@ import pandas as pd
 
 from .batch import simulate_batch
 from .errors import InputError
-from .friction import Friction
+from .friction import Friction, StribeckSide
 from .metrics import METRIC_NAMES
 from .outputs import atomic_write, to_jsonable, write_json
 from .plotting import finish, stacked
 from .sampling import Sampling
+from .results import BatchResult
 from .schemes import Mallon, Plant, Scheme, load_gains
 from .validate import parse_pairs, real_text
 
@@ -130,6 +131,12 @@ class Criteria:
         Largest acceptable ``|final_error|`` [rad] at the end of the horizon (a tuning
         spec's ``final_error``; then leave ``stuck`` out of ``symptoms`` to accept a final
         stick within it).
+    band : float, optional
+        Settling band as a fraction of ``|step|`` for ``settling_time`` and ``not_settled``
+        (default 2 %, :mod:`frictune.metrics`).
+    stuck_tol : float, optional
+        Final error [rad] above which a final rest counts as ``stuck`` (default 1e-4
+        ``|step|``); a tuning spec's ``final_error``.
 
     A non-finite result always fails.
     """
@@ -139,6 +146,8 @@ class Criteria:
     max_overshoot: float | None = None
     max_torque: float | None = None
     max_final_error: float | None = None
+    band: float | None = None
+    stuck_tol: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "symptoms", tuple(self.symptoms))
@@ -165,7 +174,7 @@ class Criteria:
     def to_dict(self) -> dict[str, Any]:
         return {"symptoms": list(self.symptoms), "max_settling_time": self.max_settling_time,
                 "max_overshoot": self.max_overshoot, "max_torque": self.max_torque,
-                "max_final_error": self.max_final_error}
+                "max_final_error": self.max_final_error, "band": self.band, "stuck_tol": self.stuck_tol}
 
 
 def _inertia_values(inertia: Any) -> tuple[float, ...]:
@@ -219,6 +228,12 @@ class Study:
         Verify the digital controller (:mod:`frictune.sampling`: period ``Ts``, encoder,
         delay); ``dt`` is then the plant's substep and must divide ``Ts``. Default: the
         continuous-time controller.
+    simulator : {"batch", "exact"}
+        ``"batch"``: the vectorised first-order simulator (:func:`frictune.batch.
+        simulate_batch`, step ``dt``): fast for large maps, but its torque peaks and event
+        times carry an O(dt) error. ``"exact"``: the event-driven simulator with exact
+        set-valued friction (:func:`frictune.simulate.simulate`, outputs every ``dt``),
+        case by case: the reference every tuning answer is verified with.
     """
 
     scheme: Scheme
@@ -236,9 +251,12 @@ class Study:
     criteria: Criteria = field(default_factory=Criteria)
     inertia_sampling: str = "uniform"
     sampling: Sampling | None = None
+    simulator: str = "batch"
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
+        if self.simulator not in ("batch", "exact"):
+            raise InputError(f"--simulator '{self.simulator}': use batch or exact")
         set_(self, "inertia", _inertia_values(self.inertia))
         set_(self, "friction_spread", parse_spread(self.friction_spread))
         if len({"Fs", "Fc"} & set(self.friction_spread)) == 1:
@@ -338,9 +356,14 @@ class Study:
             scheme = replace(scheme, model_friction=self.friction)
         plant = Plant(cases["J"].to_numpy(), friction)
         with np.errstate(over="ignore", invalid="ignore"):
-            res = simulate_batch(scheme, plant, qr=cases["step"].to_numpy(), q0=0.0, horizon=self.horizon,
-                                 dt=self.dt, scenarios=cases, sampling=self.sampling)
-            df = res.metrics()
+            if self.simulator == "exact":
+                res = _exact_batch(scheme, plant, cases, self)
+            else:
+                res = simulate_batch(scheme, plant, qr=cases["step"].to_numpy(), q0=0.0, horizon=self.horizon,
+                                     dt=self.dt, scenarios=cases, sampling=self.sampling)
+            crit = self.criteria
+            band = None if crit.band is None else crit.band * np.abs(cases["step"].to_numpy())
+            df = res.metrics(band=band, stuck_tol=crit.stuck_tol)
             df["growing"] = growing(res.t, res.q, res.qr)
         df["failed"] = self.criteria.failed(df)
         return df
@@ -353,7 +376,7 @@ class Study:
             "horizon": self.horizon, "dt": self.dt, "design": self.design, "gain_grid": self.gain_grid,
             "seed": int(self.seed), "chunk_size": int(self.chunk_size), "criteria": self.criteria.to_dict(),
             "inertia_sampling": self.inertia_sampling,
-            "sampling": None if self.sampling is None else self.sampling.to_dict(),
+            "sampling": None if self.sampling is None else self.sampling.to_dict(), "simulator": self.simulator,
         })
 
     @classmethod
@@ -380,6 +403,48 @@ class Study:
 
 
 # ---------------------------------------------------------------------- incremental store
+def _exact_batch(scheme: Scheme, plant: Plant, cases: pd.DataFrame, study: "Study") -> BatchResult:
+    """The cases of a chunk with the exact event-driven simulator, one by one, as one
+    :class:`~frictune.results.BatchResult` on the common output grid (a run that stops, e.g.
+    on a Zeno cascade of events, is NaN: a failed case)."""
+    from .simulate import simulate
+
+    n = len(cases)
+    qr = cases["step"].to_numpy(float)
+    t = None
+    Q = V = T = C = None
+    for i in range(n):
+        sch = scheme.with_gains(**{g: float(np.ravel(getattr(scheme, g))[i] if np.ndim(getattr(scheme, g)) else
+                                            getattr(scheme, g)) for g in scheme.gain_names})
+        pl = Plant(float(plant.J[i]), _pick(plant.friction, i))
+        try:
+            r = simulate(sch, pl, qr=float(qr[i]), horizon=study.horizon, dt_out=study.dt, sampling=study.sampling)
+        except RuntimeError:
+            r = None
+        if t is None and r is not None:
+            t = r.t
+            Q, V, T = (np.full((n, t.size), np.nan) for _ in range(3))
+            C = np.full((n, t.size, r.ctrl.shape[1]), np.nan)
+        if r is not None:
+            m = min(t.size, r.t.size)
+            Q[i, :m], V[i, :m], T[i, :m], C[i, :m] = r.q[:m], r.v[:m], r.tau[:m], r.ctrl[:m]
+    if t is None:  # every case stopped
+        t = np.arange(0.0, study.horizon + 0.5 * study.dt, study.dt)
+        Q = V = T = np.full((n, t.size), np.nan)
+        C = np.full((n, t.size, 1), np.nan)
+    return BatchResult(t, Q, V, T, C, qr, np.zeros(n), cases, info={"simulator": "event-driven"})
+
+
+def _pick(friction: Friction, i: int) -> Friction:
+    """Case ``i`` of a friction model whose parameters may be arrays (one per case)."""
+    def one(x):
+        return float(np.ravel(x)[i]) if np.ndim(x) else float(x)
+
+    sides = [StribeckSide(*(one(getattr(getattr(friction, d), k)) for k in ("Fs", "Fc", "vs", "beta", "B")))
+             for d in ("positive", "negative")]
+    return Friction(sides[0], sides[1], one(friction.offset))
+
+
 def _read_csv(path: Path) -> pd.DataFrame:
     """Read a results CSV with floats exactly as written (pandas >= 3 does by default)."""
     if int(pd.__version__.split(".")[0]) < 3:

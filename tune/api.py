@@ -50,6 +50,11 @@ class Comparison:
         return {"reference": self.label, "table": self.table.to_dict(orient="records"),
                 "improvement": self.improvement, "reference_failures": self.reference.failures}
 
+    def __repr__(self) -> str:
+        ref = self.table.iloc[1]
+        return (f"Comparison({self.label.split(' (')[0]}: worst cost reference/tuned {self.improvement:.3g}, "
+                f"reference fails {int(ref.failed)} of {int(ref['of'])})")
+
     def summary(self) -> str:
         ref = self.table.iloc[1]
         return (f"comparison with the {self.label}: reference worst cost / tuned = {self.improvement:.3g}; the "
@@ -312,6 +317,12 @@ def _halved(v: dict):
     return float(np.sqrt(v["from"] * v["to"])) if isinstance(v.get("from"), (int, float)) and v["from"] > 0 else v["to"]
 
 
+def _stuck_band(vers: list[Verification], pr: TuneProblem) -> bool:
+    """Whether some scenario ends stuck outside the settling band (no settling time helps)."""
+    band = pr.spec.band * pr.step
+    return any((v.table.stuck & (v.table.final_error.abs() > band)).any() for v in vers)
+
+
 def _final_error_kind(vers: list[Verification], spec: Spec) -> bool:
     """Whether every failing row fails by its final error alone (a stuck band)."""
     bad = pd.concat([v.table[~v.table.passed] for v in vers], ignore_index=True)
@@ -487,18 +498,24 @@ def tune(
         sol = tuner.resolve_after(rnd, sol.gains)
         rounds.append(rnd)
         say(f"round {rnd.index}: gains " + ", ".join(f"{a}={b:.4g}" for a, b in sol.gains.items()))
-    hopeless = first_infeasible and sol.slack > _HOPELESS * sol.targets.band
+    hopeless = False
+    note = ""
     if last is not None:  # an infeasible last round: the design is the last one verified
         sol, vers, found = last
-    elif hopeless:
-        # the band is missed by more than half of it: no settling time or torque limit fixes a
-        # miss like that (a stuck band, e.g. a friction spread under model-based
-        # compensation), and the frontier NLPs would only wander; measure the spec that holds
-        say(f"the NLP misses the band by {sol.slack:.3g} rad (more than half of it): measuring the spec that holds")
+    elif first_infeasible:
+        # what the exact verification of the NLP's best effort says decides which frontier:
+        # settling too late (a settling time or torque limit trades for it) or stuck short
+        # of the target (a stuck band, e.g. a friction spread under model-based compensation,
+        # that no settling time fixes and on which the frontier NLPs only wander)
         vers = tuner.verify(sol.gains, sol)
-        found = tuner.search(sol.gains, vers)
+        found = tuner.search(sol.gains, vers) if all(v.passed for v in vers) else []
+        hopeless = _final_error_kind(vers + found, pr.spec) or _stuck_band(vers + found, pr)
+        if vers and all(v.passed for v in vers) and found and all(v.passed for v in found):
+            passed = True  # the NLP's smoothed model missed its band, the exact loop meets the spec
+            note = "the NLP missed its settling band in its smoothed model, but the exact verification passes"
+        elif hopeless:
+            say("verification of the NLP's best effort: a stuck band, not a late settling; measuring the spec that holds")
     gains, design_sol = sol.gains, sol
-    note = ""
     front = None
     t_front = time.perf_counter()
     if hopeless and last is None:
@@ -580,10 +597,10 @@ def tune(
                                + (f"; {v.realisability[0]}" if v.realisability else ""))
         if rounds:
             reasons.append(f"after {len(rounds)} round(s) of verification in the loop (limit {max_rounds})")
-        if pr.scheme == "mallon" and any(((v.table.scale != 1.0) & ~v.table.passed).any() for v in vers):
-            reasons.append("Mallon's compensation uses the nominal friction model, so a plant with less friction is "
-                           "over-compensated (hunting) and one with more under-compensated (a stuck band); narrow "
-                           "--friction-uncertainty or relax --final-error")
+        if design.compensation() is not None and any(((v.table.scale != 1.0) & ~v.table.passed).any() for v in vers):
+            reasons.append(f"{pr.scheme.capitalize()}'s compensation uses the nominal friction model, so a plant with "
+                           "less friction is over-compensated (hunting) and one with more under-compensated (a stuck "
+                           "band); narrow --friction-uncertainty or relax --final-error")
     for c in certs:
         if not c.linear_stable:
             reasons.append(str(c))

@@ -42,8 +42,9 @@ One NLP over all scenarios; every scenario has its own trajectory of the closed 
   solved for each ``eps`` in turn. Every stage starts from a forward simulation of every
   scenario with the same Radau step (the continuity constraints hold at the start), never
   from zeros: the first at the starting gains, the later ones at the previous stage's
-  gains, with its multipliers; the intermediate stages stop on IPOPT's central path
-  (``MU_CENTER``) so that the next warm start is well centred.
+  gains, with its multipliers; the first (cold) stage converges with IPOPT's adaptive
+  barrier, the intermediate warm stages stop on the central path (``MU_CENTER``) so that
+  the next warm start is well centred.
 - **Derivatives**: IPOPT's constraint Jacobian and Lagrangian Hessian are assembled from
   per-interval SX blocks (:mod:`frictune.tune.blocks`), the same matrices as CasADi's MX
   AD gives, several times cheaper to evaluate and to build.
@@ -78,6 +79,11 @@ _P = {k: i for i, k in enumerate(PARAMS)}
 #: barrier parameter at which the intermediate eps stages stop (on the central path);
 #: how it was chosen: docs/performance.md
 MU_CENTER = 3e-5
+#: largest Hessian regularisation the first stage's solvers may add before they give up to
+#: the next (far from the optimum the exact Hessian of the stiff loop is very indefinite and
+#: IPOPT's inertia correction refactorises the KKT matrix up to delta_w ~ 1e8, at ~20x the
+#: cost of an iteration: docs/performance.md)
+_MAX_PERTURBATION = 1e3
 #: intervals of the geometric split of the first uniform interval
 _N_FINE = 8
 #: the final-error band applies on this last fraction of [T, H]
@@ -458,8 +464,8 @@ class RobustNLP:
         if self.derivatives == "blocks" and self.hessian == "exact" and not ca.depends_on(x0s[0], theta):
             opts.update(self._block_derivatives(w, nlp, ca.vertcat(*rest), Xk, K, X, C, Ck, theta, P, tmi))
         self.solver = ca.nlpsol("robust_tuning", "ipopt", nlp, opts)
-        # The eps homotopy with IPOPT: every stage but the last stops centred on the central
-        # path (mu_target = MU_CENTER) and the last starts from that mu; each has a fallback
+        # The eps homotopy with IPOPT: every warm stage but the last stops centred on the
+        # central path (mu_target = MU_CENTER) and the last starts from that mu; each has a fallback
         # when it does not converge: the plain solver from the same point (cold) or an
         # adaptive barrier from mu = 1e-3 (warm). All instances reuse the first one's
         # derivative functions. (Why: docs/performance.md.)
@@ -475,8 +481,17 @@ class RobustNLP:
 
         fallback = make("warm_fallback", loose)
         self._solvers = {
+            # the first stage cold with the adaptive barrier, converged, and a monotone barrier
+            # aimed at MU_CENTER as its fallback: each fails where the other does not (the
+            # monotone one blew up on a friction-spread task: dual infeasibility 1e10, MUMPS
+            # reallocating its memory every iteration, 290 s; the adaptive one wandered from
+            # a start 12x too slow in the observer gain; docs/performance.md)
             ("cold", False): [make("centred", {"ipopt.mu_target": MU_CENTER, "ipopt.mu_strategy": "monotone",
-                                               "ipopt.max_iter": min(self.max_iter, 150)}), self.solver],
+                                               "ipopt.max_iter": min(self.max_iter, 150),
+                                               "ipopt.max_hessian_perturbation": _MAX_PERTURBATION}),
+                              make("adaptive", {"ipopt.max_iter": min(self.max_iter, 150),
+                                                "ipopt.max_hessian_perturbation": _MAX_PERTURBATION}),
+                              self.solver],
             ("cold", True): [self.solver],
             ("warm", False): [make("warm_centred", dict(warm, **{"ipopt.mu_target": MU_CENTER})), fallback],
             ("warm", True): [make("warm", warm), fallback],
@@ -489,10 +504,11 @@ class RobustNLP:
         self._band_e = ca.Function("band_e", [w], [e])
         lbw = np.full(self.nw, -np.inf)
         ubw = np.full(self.nw, np.inf)
+        rules = pr.rule_bounds()
         for i, k in enumerate(self.names):
             lo, hi = pr.bounds[k]
-            if k == "L" and pr.r == 1.0:
-                lo = max(lo, pr.rule_margin * pr.observer_rule())
+            if k in rules:  # a design rule as a bound (Mallon's observer rule)
+                lo = max(lo, pr.rule_margin * rules[k][0])
             lbw[i], ubw[i] = np.log(lo), np.log(hi)
         lbw[lay.i_sigma] = 0.0
         self._lbw, self._ubw = lbw, ubw
@@ -515,7 +531,7 @@ class RobustNLP:
 
     def _design_rules(self, theta):
         """Constraints ``>= 0`` on the gains alone: the design rules and the sampled pole bound."""
-        out, names = self._indri_rules(theta)
+        out, names = self._frozen_rules(theta)
         if self.problem.sampling is not None:
             o, n = self._pole_bounds(theta)
             out += o
@@ -526,7 +542,7 @@ class RobustNLP:
         """Distinct (J, Fs factor, Fc factor) of the scenarios."""
         return list(dict.fromkeys((float(r.J), float(r.scale), float(r.fc_scale)) for r in self.scen.itertuples()))
 
-    def _indri_rules(self, theta):
+    def _frozen_rules(self, theta):
         """Schemes with a frozen-coefficient polynomial (Indri): Routh-Hurwitz (a2 > 0,
         a2 a1 >= margin a0) per scenario inertia and friction level, at d = 0 and on the
         steepest Stribeck slope."""

@@ -23,7 +23,7 @@ from ..errors import InputError, VerificationError
 from ..validate import MAX_SET_SIZE, parse_pairs, real, real_text
 from ..friction import Friction
 from ..sampling import POLE_LIMIT, Sampling
-from ..schemes import DEFAULT_GAINS, SCHEMES, Indri, Mallon, Plant, Scheme
+from ..schemes import SCHEMES, Plant, Scheme, make_scheme
 
 __all__ = [
     "parse_inertia_set",
@@ -152,14 +152,9 @@ def default_bounds(scheme: str, Jhat: float, drive_rate: float = 1000.0) -> dict
     fs = float(drive_rate)
     if not (math.isfinite(fs) and fs > 0):
         raise InputError(f"drive rate must be a positive number of Hz, got {drive_rate}")
-    w = 0.2 * fs
-    if scheme == "indri":
-        ub = {"Kp": w**2, "Kv": 2 * w, "mu": fs}
-    elif scheme == "mallon":
-        ub = {"n1": Jhat * w**2, "n2": 2 * w * Jhat, "L": fs}
-    else:
+    if scheme not in SCHEMES:
         raise InputError(f"unknown scheme '{scheme}': use one of {', '.join(SCHEMES)}")
-    return {k: (u * 1e-3 if k != "Kp" and k != "n1" else u * 1e-6, u) for k, u in ub.items()}
+    return SCHEMES[scheme].gain_bounds(float(Jhat), fs)
 
 
 def parse_bounds(text: str | None, scheme: str, base: dict[str, tuple[float, float]]) -> dict[str, tuple[float, float]]:
@@ -462,18 +457,17 @@ class TuneProblem:
             raise InputError("the dense verification grid must have at least 4x the tuning inertias")
         out = replace(self, **d, _source=self)
         out.make_scheme({k: 1.0 for k in SCHEMES[out.scheme].gain_names})  # checks the standstill band
-        if self.scheme == "mallon" and out.r == 1.0:
-            lo, hi = out.bounds["L"]
-            need = out.rule_margin * out.observer_rule()
-            if need > hi:
+        for k, (lo_rule, rule) in out.rule_bounds().items():
+            need = out.rule_margin * lo_rule
+            if need > out.bounds[k][1]:
                 raise InputError(
-                    f"Mallon's observer rule needs L >= {need:.4g} 1/s (margin {out.rule_margin:g}) but the "
-                    f"bound is L <= {hi:g}: raise --drive-rate or --bounds L=..., or lower --rule-margin"
+                    f"the {rule} needs {k} >= {need:.4g} (margin {out.rule_margin:g}) but the bound is "
+                    f"{k} <= {out.bounds[k][1]:g}: raise --drive-rate or --bounds {k}=..., or lower --rule-margin"
                 )
-            if out.sampling is not None and need > out.pole_radius:
+            if out.sampling is not None and k == SCHEMES[out.scheme].observer_gain and need > out.pole_radius:
                 Ts = out.sampling.Ts
                 raise InputError(
-                    f"not realisable at Ts = {Ts * 1e3:g} ms: Mallon's observer rule needs L >= {need:.4g} 1/s, so an "
+                    f"not realisable at Ts = {Ts * 1e3:g} ms: the {rule} needs {k} >= {need:.4g} 1/s, so an "
                     f"observer pole at least that fast, but |pole| Ts <= {out.pole_limit:g} allows only "
                     f"{out.pole_radius:.4g} 1/s; it needs Ts <= {out.pole_limit / need:.3g} s (a "
                     f"{need / out.pole_limit:.0f} Hz sampling rate)"
@@ -520,10 +514,11 @@ class TuneProblem:
         """Largest breakaway load of the nominal friction, offset included [N m]."""
         return _static_friction(self.friction)
 
-    def observer_rule(self) -> float:
-        """Mallon: the smallest ``L`` with ``Jhat L + bhat > max |g'|`` [1/s]."""
+    def rule_bounds(self) -> dict[str, tuple[float, str]]:
+        """The scheme's design-rule lower bounds on gains for the nominal model,
+        ``{gain: (value, rule)}`` (without the margin): e.g. Mallon's observer rule."""
         pr = self.resolve()
-        return Mallon(1.0, 1.0, 1.0, Jhat=pr.Jhat, bhat=pr.bhat).observer_gain_rule(pr.friction, pr.Jhat)
+        return pr.make_scheme({k: 1.0 for k in SCHEMES[pr.scheme].gain_names}).design_rule_bounds()
 
     def plant(self, J: float, scale: float = 1.0, fc_scale: float | None = None) -> Plant:
         """The plant of one scenario (inertia ``J``, friction factors on Fs and Fc)."""
@@ -535,10 +530,8 @@ class TuneProblem:
         """The scheme with ``gains`` (numbers or symbols) and the nominal controller model."""
         pr = self.resolve()
         res = 0.0 if pr.sampling is None else pr.sampling.step
-        if pr.scheme == "indri":
-            return Indri(**gains, Jhat=pr.Jhat).with_standstill(pr.standstill)
-        return Mallon(**gains, r=pr.r, Jhat=pr.Jhat, bhat=pr.bhat, model_friction=pr.friction).with_standstill(
-            pr.standstill, pr.spec.final_error, res)
+        sch = make_scheme(pr.scheme, gains, Jhat=pr.Jhat, bhat=pr.bhat, r=pr.r, model_friction=pr.friction)
+        return sch.with_standstill(pr.standstill, pr.spec.final_error, res)
 
     def friction_levels(self) -> list[tuple[float, float]]:
         """``(Fs factor, Fc factor)`` of every plant friction level in the set."""
@@ -585,30 +578,16 @@ class TuneProblem:
         return np.unique(np.concatenate([np.geomspace(lo, hi, n), pr.inertias]))
 
     def linear_design(self) -> dict[str, float]:
-        """Starting gains from a linear design (friction-free loop at ``Jhat``).
-
-        The bandwidth ``w`` puts the initial step torque at half the limit: Indri
-        ``Jhat Kp |step| = tau_max/2`` with ``Kp = w^2``, ``Kv = 2 w`` (critically damped)
-        and the observer ``mu = 2 w``; Mallon ``n1 |step| + max(Fs) = tau_max/2`` with
-        ``n1 = Jhat w^2``, ``n2 = 2 Jhat w - bhat`` and ``L`` the larger of ``5 w`` and
-        the observer rule with its margin. Clipped into the bounds.
-        """
+        """Starting gains from the scheme's linear design (friction-free loop at ``Jhat``,
+        :meth:`Scheme.linear_design <frictune.schemes.Scheme.linear_design>`), the observer
+        gain kept inside half a sampled drive's pole bound, clipped into the bounds."""
         pr = self.resolve()
-        J, step, tmax = float(pr.Jhat), float(pr.step), float(pr.tau_max)
-        if pr.scheme == "indri":
-            w = math.sqrt(0.5 * tmax / (J * step))
-            g = {"Kp": w * w, "Kv": 2 * w, "mu": 2 * w}
-        else:
-            avail = max(0.5 * tmax - pr.static_friction, 0.1 * tmax)
-            w = math.sqrt(avail / (J * step))
-            n2 = max(2 * J * w - pr.bhat, 0.2 * J * w)
-            L = max(5 * w, 1.5 * pr.rule_margin * pr.observer_rule() if pr.r == 1.0 else 0.0)
-            g = {"n1": J * w * w, "n2": n2, "L": L}
+        lower = {k: pr.rule_margin * v for k, (v, _) in pr.rule_bounds().items()}
+        cls = SCHEMES[pr.scheme]
+        g = cls.linear_design(float(pr.Jhat), float(pr.step), float(pr.tau_max), pr.static_friction, float(pr.bhat),
+                              lower)
         if pr.sampling is not None:  # start well inside the sampled pole bound
-            cap = 0.5 * pr.pole_radius
-            for k in ("mu", "L"):
-                if k in g:
-                    g[k] = min(g[k], cap)
+            g[cls.observer_gain] = min(g[cls.observer_gain], 0.5 * pr.pole_radius)
         return {k: float(np.clip(v, *pr.bounds[k])) for k, v in g.items()}
 
     def reference_gains(self) -> tuple[dict[str, float], str]:
@@ -620,16 +599,7 @@ class TuneProblem:
         ``w`` the limit allows, so the comparison is between admissible designs.
         """
         pr = self.resolve()
-        g = dict(DEFAULT_GAINS[pr.scheme])
-        if pr.scheme == "mallon":
-            return g, "seed (n1=0.4, n2=0.02, L=80)"
-        w = math.sqrt(g["Kp"])
-        w_lim = math.sqrt(float(pr.tau_max) / (float(pr.Jhat) * float(pr.step)))
-        if w <= w_lim:
-            return g, "hand-tuned (Kp=900, Kv=60, mu=50)"
-        w = w_lim
-        g = {"Kp": w * w, "Kv": 2 * w, "mu": 5 * w / 3}
-        return g, f"hand rule at w={w:.3g} rad/s (Kp=w^2, Kv=2w, mu=5w/3; 900/60/50 exceeds tau_max)"
+        return SCHEMES[pr.scheme].reference_gains(float(pr.Jhat), float(pr.step), float(pr.tau_max))
 
     def to_dict(self) -> dict[str, Any]:
         """The task, for GAINS.json."""

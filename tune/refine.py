@@ -81,6 +81,10 @@ class Round:
         return {"round": self.index, "failed": self.failed, "added": self.added, "tightened": self.tightened,
                 "gains": self.gains, "seconds": self.seconds}
 
+    def __repr__(self) -> str:
+        return (f"Round({self.index}: {len(self.failed)} failure(s), tightened {', '.join(self.tightened) or 'nothing'}, "
+                f"{len(self.added)} scenario(s) added, {self.seconds:.2f} s)")
+
     def __str__(self) -> str:
         what = [f"{k} {v['from']:.4g} -> {v['to']:.4g} ({v['why']})" for k, v in self.tightened.items()]
         if self.added:
