@@ -27,7 +27,7 @@ COMMANDS = {
     "identify": ("frictune.identify.cli", "identify", "Identify friction (and inertia) from measurements."),
     "tune": ("frictune.tune.cli", "register",
              "Tune SCHEME's gains over an inertia set; re-verify them by exact stick-slip simulation."),
-    "study": ("frictune.cli_verify", "register",
+    "study": ("frictune.cli_study", "register",
               "Robustness study of the gains in GAINS.json: Monte Carlo or grid over inertias, friction and steps."),
     "demo": ("frictune.cli_demo", "register",
              "Fit shipped measurements, tune both schemes over an inertia set, verify, write tables and plots."),
