@@ -45,17 +45,21 @@ def scenario_cost(problem: TuneProblem, t, q, tau, qr, q0=0.0) -> float:
     return float(m[problem.cost][0]) + problem.effort * effort
 
 
-#: Integrator tolerances. Mallon's observer state z = vhat - L q is about L |q|, so a
-#: relative tolerance on z is a much coarser one on vhat, and a standstill band's steep
-#: slope Fs/w turns that into torque noise at rest (false chatter): docs/design.md,
-#: "Standstill band", and docs/performance.md for the measurement.
+#: Integrator tolerances with a standstill band. Mallon's observer state z = vhat - L q is
+#: about L |q|, so a relative tolerance on z is a much coarser one on vhat, and the band's
+#: steep slope Fs/w turns that into torque noise at rest (false chatter): docs/design.md,
+#: "Standstill band", and docs/performance.md for the measurement. Without a band (the
+#: exact switching law) the simulator's own tolerances hold (1e-9, 1e-12): the tight ones
+#: made Mallon's verification twice as slow for nothing.
 RTOL, ATOL = 1e-12, 1e-15
 
 
 def _run(args):
     scheme, plant, qr, horizon, dt, sampling = args
+    tight = float(getattr(scheme, "standstill", 0.0) or 0.0) > 0.0
+    tol = {"rtol": RTOL, "atol": ATOL} if tight else {}
     try:
-        return simulate(scheme, plant, qr=qr, horizon=horizon, dt_out=dt, sampling=sampling, rtol=RTOL, atol=ATOL)
+        return simulate(scheme, plant, qr=qr, horizon=horizon, dt_out=dt, sampling=sampling, **tol)
     except RuntimeError as e:  # e.g. a Zeno cascade of switches: a failed scenario, not a crash
         return str(e)
 
