@@ -202,8 +202,8 @@ def _study(gains, tmp_path, *extra):
     """The Monte Carlo study at +-20 % on Fs and Fc, 1,000 cases, exact simulator; the
     failure rate's exact (Clopper-Pearson) 95 % upper bound."""
     summary = tmp_path / "summary.json"
-    rc = main(["verify", str(gains), "--friction-spread", "0.2", "--samples", "1000", "--out",
-               str(tmp_path / "mc.csv"), "--summary", str(summary), "--ci", "exact", "--no-progress", *extra])
+    rc = main(["study", str(gains), "--friction-spread", "0.2", "--samples", "1000", "--out",
+               str(tmp_path / "mc.csv"), "--summary", str(summary), "--ci", "exact", "-q", *extra])
     assert rc == 0
     fr = json.loads(summary.read_text())["failure_rate"]
     return fr
@@ -226,6 +226,6 @@ def test_mallon_at_20_percent_friction_says_what_spec_holds_and_the_study_confir
     h = doc["frontier"]
     assert h["final_error"] > 1e-3 and h["final_error_gains"] == doc["gains"]
     assert "does not hold" in doc["reason"] and "a study confirms it" in doc["reason"]
-    fr = _study(tmp_path / "g.json", tmp_path, "--max-final-error", str(h["final_error"]), "--band",
-                str(100 * h["band"]), "--max-settling-time", str(1.02 * h["settle_in_band"]))
+    fr = _study(tmp_path / "g.json", tmp_path, "--final-error", str(h["final_error"]), "--band",
+                str(100 * h["band"]), "--settle", str(1.02 * h["settle_in_band"]))
     assert fr["cases"] == 1000 and fr["high"] < 0.02, fr
