@@ -16,7 +16,7 @@ from ..schemes import Scheme
 from .frontier import Frontier, settle_frontier, spec_that_holds, torque_frontier, tradeoff
 from .nlp import _HOPELESS, NLPSolution, RobustNLP
 from .problem import Spec, TuneProblem, parse_scale_set
-from .refine import Round, Tuner
+from .refine import Round, Tuner, channels
 from .verify import Verification, side_by_side, verify
 
 __all__ = ["tune", "TuneResult", "Comparison"]
@@ -393,8 +393,9 @@ def tune(
         IPOPT Hessian.
     workers : int, optional
         Workers of the verification simulations.
-    progress : callable, optional
-        Receives one-line progress messages.
+    progress : callable or object, optional
+        Receives one-line progress messages; an object with ``step`` and ``detail`` methods
+        gets the main steps and the NLP's stages apart.
     sampling : Sampling, optional
         The drive's implementation (sample time, encoder, delay): the NLP bounds every
         pole to ``pole_limit / Ts`` and the gains are also verified in the sampled loop.
@@ -430,7 +431,7 @@ def tune(
     from ..errors import InputError
 
     t_all = time.perf_counter()
-    say = progress or (lambda msg: None)
+    say, detail = channels(progress)
     if isinstance(max_rounds, bool) or not isinstance(max_rounds, (int, np.integer)) or max_rounds < 1:
         raise InputError(f"--max-rounds {max_rounds!r} must be an integer >= 1 (rounds of verification in the loop)")
     sp = spec or Spec()
@@ -441,14 +442,14 @@ def tune(
     pr = TuneProblem(scheme, load_friction(friction), inertia, spec=sp, friction_scales=levels,
                      friction_corners=levels.size > 1, sampling=sampling, **options).resolve()
     pr.check_reachable()
-    tuner = Tuner(pr, sampling=sampling, workers=workers, hessian=hessian, progress=say, dense=dense, search=search)
+    tuner = Tuner(pr, sampling=sampling, workers=workers, hessian=hessian, progress=progress, dense=dense, search=search)
     say(f"{len(pr.scenarios())} tuning scenarios; building the NLP ({pr.intervals} intervals each)")
     if start is None and len(pr.friction_levels()) > 1:
         # homotopy in the uncertainty set: the nominal-friction optimum starts the full problem
         say("solving the nominal-friction problem first, for a starting point")
         t0 = time.perf_counter()
         start = RobustNLP(pr.with_(friction_scales=np.array([1.0]), friction_corners=False),
-                          hessian=hessian).solve(progress=say).gains
+                          hessian=hessian).solve(progress=detail).gains
         tuner.seconds["tune"] += time.perf_counter() - t0
     sol = tuner.solve(start=start)
     rounds: list[Round] = []

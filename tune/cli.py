@@ -10,7 +10,7 @@ import sys
 
 import click
 
-from ..cli_options import Command, make_sampling, note, sampling_options, standstill_option
+from ..cli_options import Command, make_sampling, note, progress, sampling_options, standstill_option
 from ..errors import InputError
 from ..outputs import OutputPlan
 from ..schemes import parse_gains
@@ -91,8 +91,6 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
     Exit code 0 when every verified scenario meets the spec, 3 when not (the report says
     which scenarios fail and why), 2 for bad input.
     """
-    from rich.console import Console
-
     from . import tune as run_tune
     from .problem import Spec, default_bounds, parse_bounds
 
@@ -133,7 +131,6 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
                 gap_tol=gap_tol)
     dirs = {"both": (1.0, -1.0), "+": (1.0,), "-": (-1.0,)}[direction]
     start_gains = parse_gains(start, scheme, option="--start") if start else None
-    console = Console(stderr=True, quiet=quiet)
     opts = dict(Jhat=jhat, bhat=bhat, r=r, step=step, directions=dirs, horizon=horizon, tau_max=tau_max, cost=cost,
                 objective=objective, effort=effort, drive_rate=drive_rate, rule_margin=rule_margin,
                 intervals=intervals, eps=_eps(eps), verify_horizon=verify_horizon, standstill=standstill or 0.0)
@@ -145,13 +142,9 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
         pr0 = TuneProblem(scheme, load_friction(friction), inertia, Jhat=jhat, drive_rate=drive_rate,
                           sampling=sampling).resolve()  # the defaults filled in (a spec keeps them None)
         opts["bounds"] = parse_bounds(bounds, scheme, default_bounds(scheme, pr0.Jhat, pr0.drive_rate))
-    with console.status("tuning...", spinner="dots") as status:
-        def progress(msg: str) -> None:
-            console.log(msg)
-            status.update(msg[:100])
-
+    with progress(quiet, "tuning...") as shown:
         res = run_tune(scheme, friction, inertia, spec=spec, friction_uncertainty=friction_uncertainty,
-                       start=start_gains, compare=not no_compare, progress=progress, sampling=sampling,
+                       start=start_gains, compare=not no_compare, progress=shown, sampling=sampling,
                        max_rounds=max_rounds, search=not no_search, frontier=frontier is not None, **opts)
     click.echo(res.report() if verbose else str(res))
     if out:

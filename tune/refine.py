@@ -98,6 +98,16 @@ class Round:
 _NEAR = 0.03
 
 
+def channels(progress) -> tuple[Callable[[str], None], Callable[[str], None]]:
+    """``(step, detail)`` from a progress callback, or from an object with ``step`` and
+    ``detail`` methods (steps: verification, rounds, frontier; details: NLP stages)."""
+    if progress is None:
+        return (lambda msg: None), (lambda msg: None)
+    if hasattr(progress, "step"):
+        return progress.step, getattr(progress, "detail", progress.step)
+    return progress, progress
+
+
 def _near(a, b) -> bool:
     return (abs(float(a.J) / float(b.J) - 1.0) < _NEAR and float(a.qr) == float(b.qr)
             and abs(float(a.scale) - float(b.scale)) < 1e-9 and abs(float(a.fc_scale) - float(b.fc_scale)) < 1e-9)
@@ -130,7 +140,8 @@ class Tuner:
         self.sampling = sampling
         self.workers = workers
         self.hessian = hessian
-        self.say = progress or (lambda msg: None)
+        self.progress = progress
+        self.say, self.detail = channels(progress)
         self.dense = dense
         self.search_enabled = search
         self.extra: list[dict] = []
@@ -162,9 +173,9 @@ class Tuner:
         if self.nlp is None or rebuild:
             self.build()
         if not getattr(self.nlp, "_state", None):
-            sol = self.nlp.solve(start=start, targets=self.targets, progress=self.say)
+            sol = self.nlp.solve(start=start, targets=self.targets, progress=self.detail)
         else:
-            sol = self.nlp.resolve(self.targets, progress=self.say)
+            sol = self.nlp.resolve(self.targets, progress=self.detail)
         self.seconds["tune"] += time.perf_counter() - t0
         self.solution = sol
         return sol
