@@ -219,7 +219,8 @@ def test_readme_commands_parse(monkeypatch):
 @pytest.mark.slow
 def test_readme_commands_run_as_written(tmp_path, monkeypatch):
     """Every command of the README, in order, on the shipped data (a copy of data/ in an
-    empty folder): exit 0, and every file it names with --out/--plot/--table written
+    empty folder): exit 0 (or the exit code a trailing ``# exit N`` comment names), and every
+    file it names with --out/--plot/--table written
     (about 1.5 minutes)."""
     from frictune.cli import main
 
@@ -227,7 +228,8 @@ def test_readme_commands_run_as_written(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     for line in _readme_commands():
         words = shlex.split(line, comments=True)
-        assert main(words[1:]) == 0, line
+        expected = re.search(r"#\s*exit (\d)\s*$", line)  # a request the README shows failing
+        assert main(words[1:]) == (int(expected.group(1)) if expected else 0), line
         outs = [words[i + 1] for i, w in enumerate(words[:-1]) if w in ("--out", "--plot", "--table")]
         assert all(Path(o).exists() for o in outs), line
 
