@@ -4,20 +4,24 @@ Two friction laws, each one CasADi step ``step(x, tau, P, dt, s) -> x(t + dt)`` 
 torque held over the sample (``x = (q, v)``, ``P = [J, theta]`` of a
 :class:`~frictune.identify.models.ModelSpec`, ``s`` the smoothing width):
 
-``"exact"`` (default): implicit Euler of the set-valued law (Moreau's time stepping). With
-``p = J v_k + h (tau - offset)`` the momentum the step must absorb, the new velocity is::
+``"exact"`` (default): Moreau-Jean time stepping of the set-valued law: the velocity by
+implicit Euler, the position by the trapezoidal rule. With ``p = J v_k + h (tau - offset)``
+the momentum the step must absorb, the new velocity is::
 
     v_{k+1} = [p - h g_+(|v_k|)]_+ / (J + h B_+)  -  [-p - h g_-(|v_k|)]_+ / (J + h B_-)
 
 ``[.]_+ = max(., 0)``, ``g_d`` the Stribeck curve of each side (``g(0) = Fs``, so a mass at
 rest sticks exactly while ``|tau - offset| <= Fs``; the Stribeck drop is taken at the
-step's start velocity, it is not stiff), then ``q_{k+1} = q_k + h v_{k+1}``. In the fit
+step's start velocity, it is not stiff), then ``q_{k+1} = q_k + h (v_k + v_{k+1}) / 2``
+(``q_k + h v_{k+1}`` puts the position half a step ahead of the velocity: that lead biased
+the fitted inertia by 1-2 standard errors and the viscous coefficients by up to 0.8 % at
+4 steps per sample: docs/performance.md). In the fit
 ``[x]_+`` is smoothed as ``(x + sqrt(x^2 + (h s)^2)) / 2`` with ``s`` a force and
 ``|v| ~ sqrt(v^2 + (h s / J)^2)``; ``s -> 0`` is the exact law, and the creep a smoothed
 stick allows falls as ``s^2`` (``tanh`` smoothing creeps as ``s``). No stiffness: one
 step per sample is stable for every ``s``; ``substeps`` steps per sample for accuracy
-(on EMPS one step per sample is within 0.1 mm RMS of the event-driven simulation at
-1/20 of the sample, two within 0.08 mm: docs/performance.md).
+(open loop over a whole EMPS record, one step per sample is within 0.08-0.11 mm RMS of the
+event-driven simulation at 1/20 of the sample, four within 0.04 mm: docs/performance.md).
 
 ``"smooth"``: the friction of :meth:`frictune.friction.Friction.smooth` (``sgn ->
 tanh(v/s)``, ``s`` a velocity) integrated by explicit RK4, ``substeps`` per sample chosen
@@ -36,8 +40,6 @@ from typing import Any, Sequence
 
 import casadi as ca
 import numpy as np
-from scipy.signal import savgol_filter
-
 from frictune.errors import InputError
 from frictune.friction import Friction
 from frictune.schemes import Plant
@@ -58,11 +60,31 @@ def relative_error(measured: np.ndarray, estimate: np.ndarray) -> float:
     return float(100.0 * np.linalg.norm(y - np.asarray(estimate, dtype=float)) / np.linalg.norm(y))
 
 
-def savgol(x: np.ndarray, dt: float, window: int, deriv: int = 0) -> np.ndarray:
-    """Savitzky-Golay smoothing or derivative (cubic, ``window`` samples, clipped to the record)."""
+def savgol(x: np.ndarray, dt: float, window: int, deriv: int = 0, order: int = 3) -> np.ndarray:
+    """Savitzky-Golay smoothing or derivative (cubic, ``window`` samples, clipped to the record).
+
+    The ``deriv``-th derivative of the least-squares polynomial of degree ``order`` through
+    each window, taken at its centre; the first and last half windows from the polynomial
+    of the first and last window (``scipy.signal.savgol_filter``'s default ``interp`` mode,
+    to rounding: tests/test_identify_dynamic.py). Written here because importing
+    ``scipy.signal`` costs a command line run about 0.5 s (it imports ``scipy.stats``).
+    """
+    x = np.asarray(x, dtype=float)
     w = min(window, len(x) - (1 - len(x) % 2))
     w = max(w if w % 2 else w - 1, 5)
-    return savgol_filter(x, w, 3, deriv=deriv, delta=dt)
+    half = w // 2
+    pos = np.arange(-half, half + 1, dtype=float)
+    fit = np.linalg.pinv(np.vander(pos, order + 1, increasing=True))  # window -> polynomial coefficients
+    scale = math.factorial(deriv) / dt ** deriv
+    out = np.empty_like(x)
+    out[half: len(x) - half] = scale * np.correlate(x, fit[deriv], "valid")
+    # the edges: derivative of the edge window's polynomial at its first / last half samples
+    powers = np.arange(deriv, order + 1)
+    coef = math.factorial(deriv) * np.array([math.comb(p, deriv) for p in powers]) / dt ** deriv
+    edge = pos[:half, None] ** (powers - deriv)[None, :] * coef  # (half, terms) at positions -half..-1
+    out[:half] = edge @ (fit[deriv:] @ x[:w])
+    out[len(x) - half:] = (edge[::-1] * (-1.0) ** (powers - deriv)) @ (fit[deriv:] @ x[-w:])
+    return out
 
 
 def noise_level(x: np.ndarray, dt: float, window: int) -> float:
@@ -86,14 +108,14 @@ def _pos(x, width):
 
 
 def _moreau(J, fr: Friction, z, u, h, s):
-    """One implicit Euler step of the set-valued law (module docstring), smoothing ``s``."""
+    """One Moreau-Jean step of the set-valued law (module docstring), smoothing ``s``."""
     q, v = z[0], z[1]
     p = J * v + h * (u - fr.offset)
     speed = ca.sqrt(v * v + (h * s / J) ** 2)
     up = _pos(p - h * fr.positive.curve(speed), h * s) / (J + h * fr.positive.B)
     down = _pos(-p - h * fr.negative.curve(speed), h * s) / (J + h * fr.negative.B)
     v1 = up - down
-    return ca.vertcat(q + h * v1, v1)
+    return ca.vertcat(q + h * (v + v1) / 2, v1)
 
 
 def _rk4(J, fr: Friction, z, u, h, s):
