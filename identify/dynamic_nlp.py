@@ -5,21 +5,31 @@ Transcription of a :class:`~.dynamic_problem.DynamicProblem` (the pattern of Cas
 
 * the torque is held at its measured value over each sampling step (zero-order hold);
 * one sampling step is the problem's step (:func:`~.dynamic_model.step_function`: the
-  exact law's implicit Euler, or RK4 of the smoothed law), chained over the ``interval``
-  samples of a shooting interval with ``mapaccum`` and mapped over all intervals with
-  ``map``; the smoothing width ``s`` is a parameter of the NLP, so a homotopy re-solves
-  the one NLP it builds;
+  exact law's time stepping, or RK4 of the smoothed law); a shooting interval chains
+  ``interval`` of them into one function, expanded to scalar operations (SX) unless it
+  has more than ``EXPAND_STEPS`` steps (single shooting keeps CasADi's ``mapaccum``
+  graph), and mapped over all intervals; the smoothing width ``s`` is a parameter of the
+  NLP, so a homotopy re-solves the one NLP it builds;
 * decision variables: the parameters, scaled by their initial values (so all are ~1),
-  and the state ``(q, v)`` at every shooting node, initialised from the measurements
-  (position as measured, velocity by a Savitzky-Golay derivative, or the measured
-  velocity when there is one): a start far off in the parameters still starts on the
-  data;
+  and the state ``(q, v)`` at every shooting node (in closed loop also the controller's
+  two previous positions), initialised from the measurements (position as measured,
+  velocity by a Savitzky-Golay derivative, or the measured velocity when there is one):
+  a start far off in the parameters still starts on the data;
 * continuity constraints ``x_end(interval i) = x_node(i + 1)``;
 * residuals: the predicted position (and velocity, when measured) at *every* sample,
   each channel divided by its noise level (the residual of a Savitzky-Golay smoothing),
-  so the cost is a sum of squares of standardised errors; in closed loop the force;
-* IPOPT with CasADi's exact Hessian of the Lagrangian, or the Gauss-Newton Hessian
-  ``J_r^T J_r`` given through ``hess_lag`` (constraint curvature dropped).
+  so the cost is a sum of squares of standardised errors; in closed loop the force.
+
+**Derivatives from per-interval blocks.** An interval's continuity gap and residuals
+depend only on its node ``x_i``, the next node ``x_{i+1}`` and the parameters ``z``. So
+the constraint Jacobian and the Hessian of the Lagrangian are built from one interval's
+Jacobian and Hessian triangle (SX functions of ``(z, x_i, x_{i+1})``), mapped over the
+intervals and scattered into the global sparse matrices with constant index arrays (the
+entries of ``z``, shared by all intervals, summed by a constant sparse matrix). The
+Hessian is exact (of ``0.5 |r_i|^2 + lambda_i^T gap_i``) or Gauss-Newton
+(``J_r_i^T J_r_i``, the constraints' curvature dropped). They are the matrices CasADi
+derives from the mapped graph (tests/test_identify_dynamic.py), several times cheaper to
+evaluate (docs/performance.md).
 
 With the continuity constraints met the optimum does not depend on ``interval``: the same
 model and residuals as a single-shooting output-error fit (``interval=None``), far better
@@ -36,55 +46,83 @@ assume white residuals.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import casadi as ca
 import numpy as np
 
 from frictune.errors import InputError, VerificationError
 
-from .dynamic_model import closed_loop_step, loop_inputs, noise_level, savgol, step_function
+from .dynamic_model import JIT, closed_loop_step, loop_inputs, noise_level, savgol, step_function
 from .dynamic_problem import DynamicProblem
 from .protocol import initial_velocity
 from .timeseries import TimeSeries
 
-__all__ = ["Transcription", "IPOPT_QUIET"]
+__all__ = ["Transcription", "IPOPT_QUIET", "EXPAND_STEPS", "WARM"]
 
 IPOPT_QUIET = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes"}
+#: IPOPT options of a homotopy stage started from the previous stage's solution: a small
+#: initial barrier (the parameters are far inside their bounds; the default 0.1 spends
+#: half of a warm stage's iterations walking the barrier down: docs/performance.md).
+WARM = {"ipopt.mu_init": 1e-6}
+#: Intervals of at most this many plant steps (samples x substeps) are expanded to SX.
+EXPAND_STEPS = 1000
+
+
+@dataclass
+class _Record:
+    """One record's part of the NLP: where its variables and gaps live, its blocks' data."""
+
+    k: int  # samples per interval
+    m: int  # intervals
+    nx: int  # states per node
+    offset: int  # index of its first node state in w
+    goff: int  # index of its first gap in g
+    inputs: np.ndarray  # interval inputs, side by side
+    Y: np.ndarray  # measured values of the residual rows, one column per interval
+    interval: ca.Function  # (x0, U, P, dt, s) -> (x_end, outputs at the k samples)
+    blocks: dict  # SX/MX functions of one interval (value, jac, hess, gn)
 
 
 class Transcription:
-    """The multiple-shooting NLP of a :class:`DynamicProblem`."""
+    """The multiple-shooting NLP of a :class:`DynamicProblem`.
 
-    def __init__(self, prob: DynamicProblem, interval: int | None, hessian: str, threads: int = 1, jit: bool = True):
-        self.prob = prob
-        self.step = step_function(prob.model, prob.law, prob.substeps, jit)
+    Parameters
+    ----------
+    prob : DynamicProblem
+    interval : int or None
+        Samples per shooting interval; ``None``: one interval per record.
+    hessian : {"exact", "gauss-newton"}
+        The Hessian of the Lagrangian given to IPOPT.
+    threads : int
+        Threads for the mapped interval evaluations.
+    jit : bool
+        Compile the per-interval functions with the system C compiler.
+    """
+
+    def __init__(self, prob: DynamicProblem, interval: int | None, hessian: str, threads: int = 1, jit: bool = False):
+        if hessian not in ("gauss-newton", "exact"):
+            raise InputError(f"--hessian must be 'gauss-newton' or 'exact', got '{hessian}'")
+        self.prob, self.hessian, self.threads, self.jit = prob, hessian, int(threads), bool(jit)
+        self.step = step_function(prob.model, prob.law, prob.substeps)
         self.scale = prob.scale()
         free = prob.free
-        nz = int(free.sum())
+        self.nz = nz = int(free.sum())
         z = ca.MX.sym("z", nz)
-        P0 = prob.P0
-        elems, j = [], 0
-        for i in range(len(P0)):
-            if free[i]:
-                elems.append(z[j] * self.scale[i])
-                j += 1
-            else:
-                elems.append(ca.MX(P0[i]))
-        P = ca.vertcat(*elems)
         self.s = ca.MX.sym("s")  # smoothing width: the homotopy's parameter
-        self.nz = nz
-        w = [z]
-        w0 = [P0[free] / self.scale[free]]
-        res, gaps = [], []
-        self.layout = []
+        w, w0 = [z], [prob.P0[free] / self.scale[free]]
+        res, gaps, last = [], [], []
+        self.layout, self.records = [], []
         self.start = {}  # index in w of a fixed initial state -> its value
-        offset = nz
+        offset, goff = nz, 0
+        cl = prob.closed_loop
+        nx = 4 if cl else 2
         for rec in prob.records:
             n = len(rec)
             k = n - 1 if interval is None else max(1, min(int(interval), n - 1))
             m = (n - 1) // k  # shooting intervals; trailing samples beyond m*k are dropped
             used = m * k + 1
-            cl = prob.closed_loop
-            X = ca.MX.sym("X", 4 if cl else 2, m + 1)
+            X = ca.MX.sym("X", nx, m + 1)
             w.append(ca.vec(X))
             vel = rec.v if rec.v is not None else savgol(rec.q, rec.dt, prob.window, 1)
             nodes = np.arange(m + 1) * k
@@ -93,85 +131,168 @@ class Transcription:
                 init[1] = init[1].copy()
                 init[1][0] = initial_velocity(rec)
                 self.start.update({offset: rec.q[0], offset + 1: init[1][0]})
-            offset += (4 if cl else 2) * (m + 1)
             if cl:  # controller memory: the two previous sampled positions
                 init += [rec.q[np.maximum(nodes - 1, 0)], rec.q[np.maximum(nodes - 2, 0)]]
             w0.append(np.vstack(init).ravel(order="F"))
-            interval_f = self._interval(k, rec.loop if cl else None)
-            F = interval_f.map(m, "thread", threads) if threads > 1 else interval_f.map(m)
-            outs = F(X[:, :-1], _interval_inputs(rec, m, k, cl), ca.repmat(P, 1, m), rec.dt, self.s)
-            Xend, Xin = outs[0], outs[1]
-            gaps.append(ca.vec(Xend - X[:, 1:]))
+            # the residual rows of an interval's outputs (q, v[, tau] at its k samples), their
+            # noise levels and measured values
+            idx = nodes[:-1][None, :] + np.arange(k)[:, None]  # (k, m): the samples of each interval
             sq = noise_level(rec.q, rec.dt, prob.window)
-            sv = noise_level(rec.v, rec.dt, prob.window) if rec.v is not None else None
-            # predictions in sample order: node sample, then the k-1 inner samples
-            idx = (nodes[:-1][None, :] + np.arange(k)[:, None]).ravel(order="F")  # samples, in order
+            lay = {"k": k, "m": m, "used": used}
             if cl:
                 st = noise_level(rec.tau, rec.dt, prob.window)
-                res.append((ca.vec(outs[2]) - rec.tau[idx]) / st)
-                self.layout.append({"k": k, "m": m, "used": used, "sigma_tau": st})
-                continue
-            qpred = ca.vertcat(X[0, :-1], Xin[0 : k - 1, :])
-            res.append((ca.vec(qpred) - rec.q[idx]) / sq)
-            res.append((X[0, -1] - rec.q[nodes[-1]]) / sq)
-            if sv is not None:
-                vpred = ca.vertcat(X[1, :-1], Xin[k - 1 :, :])
-                res.append((ca.vec(vpred) - rec.v[idx]) / sv)
-                res.append((X[1, -1] - rec.v[nodes[-1]]) / sv)
-            self.layout.append({"k": k, "m": m, "used": used, "sigma_q": sq, "sigma_v": sv})
+                rows, sig, Y = np.arange(2 * k, 3 * k), np.full(k, st), rec.tau[idx]
+                lay["sigma_tau"] = st
+            else:
+                sv = noise_level(rec.v, rec.dt, prob.window) if rec.v is not None else None
+                rows, sig, Y = np.arange(k), np.full(k, sq), rec.q[idx]
+                if sv is not None:
+                    rows, sig, Y = np.r_[rows, k + np.arange(k)], np.r_[sig, np.full(k, sv)], np.vstack([Y, rec.v[idx]])
+                last.append((X[0, -1] - rec.q[nodes[-1]]) / sq)
+                if sv is not None:
+                    last.append((X[1, -1] - rec.v[nodes[-1]]) / sv)
+                lay.update(sigma_q=sq, sigma_v=sv)
+            f_int = self._interval(k, rec.loop if cl else None)
+            part = _Record(k, m, nx, offset, goff, _interval_inputs(rec, m, k, cl), Y, f_int,
+                           self._blocks(f_int, rows, sig, rec.dt))
+            xend, R = self._map(part.blocks["value"], m)(X[:, :-1], part.inputs, part.Y, z, self.s)
+            gaps.append(ca.vec(xend - X[:, 1:]))
+            res.append(ca.vec(R))
+            self.records.append(part)
+            self.layout.append(lay)
+            offset += nx * (m + 1)
+            goff += nx * m
         self.w = ca.vertcat(*w)
         self.w0 = np.concatenate(w0)
-        self.r = ca.vertcat(*res)
+        self.r = ca.vertcat(*res, *last)
         self.g = ca.vertcat(*gaps)
-        self.P = P
-        self.hessian = hessian
+        self._last = ca.vertcat(*last) if last else ca.MX(0, 1)
+        self._derivatives = None
+
+    # ------------------------------------------------------------------ the pieces
+    def params(self, z):
+        """The full parameter vector ``[J, theta]`` of the scaled free ones (any symbolic type)."""
+        P0, free, out, j = self.prob.P0, self.prob.free, [], 0
+        for i in range(len(P0)):
+            if free[i]:
+                out.append(z[j] * self.scale[i])
+                j += 1
+            else:
+                out.append(type(z)(P0[i]))
+        return ca.vertcat(*out)
+
+    def _map(self, f: ca.Function, m: int) -> ca.Function:
+        return f.map(m, "thread", self.threads) if self.threads > 1 else f.map(m)
 
     def _interval(self, k: int, loop=None) -> ca.Function:
-        """``interval(x0, U, P, dt, s) -> (x_end, inner[, tau])``: ``k`` chained sample steps.
+        """``interval(x0, U, P, dt, s) -> (x_end, Y)``: ``k`` chained sample steps.
 
-        ``inner`` stacks the positions (rows ``0..k-2``) then velocities (rows
-        ``k-1..2k-3``) at the ``k - 1`` inner samples. Open loop, ``U`` is the ``k``
-        held torques; in the record's PD ``loop`` it is ``k x 2`` (reference, extra
-        controller input), the state has the controller memory too and the torque at
-        each of the ``k`` samples is a third output.
+        ``Y`` stacks the position, the velocity and, in the record's PD ``loop``, the
+        torque at each of the ``k`` samples (the node first). Open loop, ``U`` is the
+        ``k`` held torques; in the loop it is ``k x 2`` (reference, extra controller input)
+        and the state has the controller memory too.
         """
-        if loop is not None:
-            return self._cl_interval(k, loop)
-        x0 = ca.MX.sym("x0", 2)
-        U = ca.MX.sym("U", k)
+        nx = 2 if loop is None else 4
+        x0 = ca.MX.sym("x0", nx)
+        U = ca.MX.sym("U", k, 1 if loop is None else 2)
         P = ca.MX.sym("P", self.step.size1_in(2))
         dt = ca.MX.sym("dt")
         s = ca.MX.sym("s")
-        if k == 1:
-            return ca.Function("interval", [x0, U, P, dt, s], [self.step(x0, U, P, dt, s), ca.MX(0, 1)])
-        Xs = self.step.mapaccum("acc", k)(x0, U.T, ca.repmat(P, 1, k), ca.repmat(dt, 1, k), ca.repmat(s, 1, k))
-        inner = ca.vertcat(Xs[0, : k - 1].T, Xs[1, : k - 1].T)
-        return ca.Function("interval", [x0, U, P, dt, s], [Xs[:, -1], inner])
+        rep = [ca.repmat(a, 1, k) for a in (P, dt, s)]
+        if loop is None:
+            Xs, tau = self.step.mapaccum("acc", k)(x0, U.T, *rep), []
+        else:
+            Xs, T = closed_loop_step(self.step, loop).mapaccum("cl_acc", k)(x0, U.T, *rep)
+            tau = [T.T]
+        S = ca.horzcat(x0, Xs[:, : k - 1])  # the state at each of the k samples
+        f = ca.Function("interval", [x0, U, P, dt, s], [Xs[:, -1], ca.vertcat(S[0, :].T, S[1, :].T, *tau)])
+        return f.expand() if k * self.prob.substeps <= EXPAND_STEPS else f
 
-    def _cl_interval(self, k: int, loop) -> ca.Function:
-        x0 = ca.MX.sym("x0", 4)
-        U = ca.MX.sym("U", k, 2)
-        P = ca.MX.sym("P", self.step.size1_in(2))
-        dt = ca.MX.sym("dt")
-        s = ca.MX.sym("s")
-        S, T = closed_loop_step(self.step, loop).mapaccum("cl_acc", k)(x0, U.T, ca.repmat(P, 1, k), ca.repmat(dt, 1, k),
-                                                                       ca.repmat(s, 1, k))
-        inner = ca.vertcat(S[0, : k - 1].T, S[1, : k - 1].T) if k > 1 else ca.MX(0, 1)
-        return ca.Function("cl_interval", [x0, U, P, dt, s], [S[:, -1], inner, T.T])
+    def _blocks(self, f_int: ca.Function, rows: np.ndarray, sig: np.ndarray, dt: float) -> dict:
+        """One interval's value, constraint Jacobian and Hessian triangles, of ``v = (z, x_i, x_{i+1})``.
 
-    def solver(self, max_iter: int, tol: float) -> ca.Function:
+        ``z`` first, then the nodes: the order of ``w``, so a local upper triangle is a
+        global one.
+        """
+        sym = ca.SX if f_int.is_a("SXFunction") else ca.MX
+        nz, nx = self.nz, f_int.size1_in(0)
+        k = f_int.size1_in(1)
+        v = sym.sym("v", nz + 2 * nx)
+        z, x0, x1 = v[:nz], v[nz: nz + nx], v[nz + nx:]
+        U = sym.sym("U", k, f_int.size2_in(1))
+        Y = sym.sym("Y", len(rows))
+        s = sym.sym("s")
+        lam_f, lam = sym.sym("lam_f"), sym.sym("lam", nx)
+        xend, out = f_int(x0, U, self.params(z), dt, s)
+        r = (out[rows.tolist()] - Y) / sig
+        gap = xend - x1
+        Jr = ca.jacobian(r, v)
+        opts = dict(JIT, der_options=dict(JIT)) if self.jit else {}
+        zs, x0s = sym.sym("z", nz), sym.sym("x0", nx)
+        xe, o = f_int(x0s, U, self.params(zs), dt, s)
+        return {
+            "value": ca.Function("interval_value", [x0s, U, Y, zs, s], [xe, (o[rows.tolist()] - Y) / sig], opts),
+            "jac": ca.Function("interval_jac", [v, U, s], [ca.jacobian(gap, v)], opts),
+            "hess": ca.Function("interval_hess", [v, U, Y, s, lam_f, lam],
+                                [ca.triu(ca.hessian(lam_f * 0.5 * ca.sumsqr(r) + ca.dot(lam, gap), v)[0])], opts),
+            "gn": ca.Function("interval_gn", [v, U, s], [ca.triu(ca.mtimes(Jr.T, Jr))], opts),
+            "grad": ca.Function("interval_grad", [v, U, Y, s], [ca.gradient(0.5 * ca.sumsqr(r), v)], opts),
+        }
+
+    def _local(self, part: _Record) -> tuple[np.ndarray, np.ndarray]:
+        """Global columns of every interval's ``v = (z, x_i, x_{i+1})`` and rows of its gap, ``(m, .)``."""
+        nz, nx, m = self.nz, part.nx, part.m
+        i = np.arange(m)[:, None]
+        node = part.offset + i * nx + np.arange(nx)[None, :]
+        cols = np.hstack([np.tile(np.arange(nz), (m, 1)), node, node + nx])
+        rows = part.goff + i * nx + np.arange(nx)[None, :]
+        return cols, rows
+
+    def derivatives(self) -> dict[str, ca.Function]:
+        """``grad_f``, ``jac_g`` and ``hess_lag`` for IPOPT, and the Gauss-Newton Hessian ``gn(w, s)``
+        (upper triangle of ``J_r^T J_r``, for the covariance), from the per-interval blocks."""
+        if self._derivatives is not None:
+            return self._derivatives
+        w, s = self.w, self.s
+        nw, ng = self.w.numel(), self.g.numel()
+        z = w[: self.nz]
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", ng)
+        Jl = ca.jacobian(self._last, w)  # the open-loop end-node residuals: linear in w
+        H_last = ca.triu(ca.mtimes(Jl.T, Jl))
+        Jg, H, GN = ca.MX(ng, nw), lam_f * H_last, H_last
+        grad = ca.gradient(0.5 * ca.sumsqr(self._last), w)
+        for part in self.records:
+            b, m, nx = part.blocks, part.m, part.nx
+            cols, rows = self._local(part)
+            Xn = ca.reshape(w[part.offset: part.offset + nx * (m + 1)], nx, m + 1)
+            V = ca.vertcat(ca.repmat(z, 1, m), Xn[:, :-1], Xn[:, 1:])
+            lam = ca.reshape(lam_g[part.goff: part.goff + nx * m], nx, m)
+            Jg += _scatter(b["jac"].sparsity_out(0), self._map(b["jac"], m)(V, part.inputs, s), rows, cols, (ng, nw))
+            grad += _scatter(b["grad"].sparsity_out(0), self._map(b["grad"], m)(V, part.inputs, part.Y, s), cols,
+                             np.zeros((m, 1), np.int64), (nw, 1))
+            gn = _scatter(b["gn"].sparsity_out(0), self._map(b["gn"], m)(V, part.inputs, s), cols, cols, (nw, nw))
+            GN += gn
+            if self.hessian == "exact":
+                hv = self._map(b["hess"], m)(V, part.inputs, part.Y, s, lam_f, lam)
+                H += _scatter(b["hess"].sparsity_out(0), hv, cols, cols, (nw, nw))
+            else:
+                H += lam_f * gn
+        f = 0.5 * ca.sumsqr(self.r)
+        self._derivatives = {
+            "grad_f": ca.Function("nlp_grad_f", [w, s], [f, grad], ["x", "p"], ["f", "grad_f_x"]),
+            "jac_g": ca.Function("nlp_jac_g", [w, s], [self.g, Jg], ["x", "p"], ["g", "jac_g_x"]),
+            "hess_lag": ca.Function("nlp_hess_l", [w, s, lam_f, lam_g], [H],
+                                    ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
+            "gn": ca.Function("gauss_newton", [w, s], [self.r, Jg, GN]),
+        }
+        return self._derivatives
+
+    def solver(self, max_iter: int, tol: float, warm: bool = False) -> ca.Function:
+        """IPOPT on the NLP (``warm``: the options of a stage started from a solution)."""
         nlp = {"x": self.w, "f": 0.5 * ca.sumsqr(self.r), "g": self.g, "p": self.s}
-        opts = dict(IPOPT_QUIET)
-        opts.update({"ipopt.max_iter": max_iter, "ipopt.tol": tol})
-        if self.hessian == "gauss-newton":
-            Jr = ca.jacobian(self.r, self.w)
-            lf = ca.MX.sym("lam_f")
-            lg = ca.MX.sym("lam_g", self.g.numel())
-            H = ca.triu(lf * ca.mtimes(Jr.T, Jr))
-            opts["hess_lag"] = ca.Function("nlp_hess_l", [self.w, self.s, lf, lg], [H],
-                                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
-        elif self.hessian != "exact":
-            raise InputError(f"--hessian must be 'gauss-newton' or 'exact', got '{self.hessian}'")
+        d = self.derivatives()
+        opts = dict(IPOPT_QUIET, **{"ipopt.max_iter": max_iter, "ipopt.tol": tol, "grad_f": d["grad_f"], "jac_g": d["jac_g"],
+                                    "hess_lag": d["hess_lag"]}, **(WARM if warm else {}))
         return ca.nlpsol("dynamic_fit", "ipopt", nlp, opts)
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
@@ -189,11 +310,11 @@ class Transcription:
         import scipy.sparse as sp
         from scipy.sparse.linalg import splu
 
-        f = ca.Function("rjg", [self.w, self.s], [self.r, ca.jacobian(self.r, self.w), ca.jacobian(self.g, self.w)])
-        r, Jr, G = f(w, s)
+        r, G, U = self.derivatives()["gn"](w, s)
         r = np.array(r).ravel()
-        Jr, G = sp.csc_matrix(Jr.sparse()), sp.csc_matrix(G.sparse())
-        nw = Jr.shape[1]
+        G, U = sp.csc_matrix(G.sparse()), sp.csc_matrix(U.sparse())
+        H = (U + U.T - sp.diags(U.diagonal())).tocsc()
+        nw = H.shape[0]
         fixed_rows = [sp.csr_matrix(([1.0], ([0], [i])), shape=(1, nw)) for i in np.flatnonzero(at_bound)]
         if fixed_rows:
             G = sp.vstack([G, *fixed_rows]).tocsc()
@@ -201,7 +322,6 @@ class Transcription:
         dof = len(r) - n_free
         ssr = float(r @ r)
         s2 = ssr / max(dof, 1)
-        H = (Jr.T @ Jr).tocsc()
         K = sp.bmat([[H, G.T], [G, None]], format="csc")
         try:
             lu = splu(K)
@@ -212,6 +332,21 @@ class Transcription:
         E[np.arange(self.nz), np.arange(self.nz)] = 1.0
         C = lu.solve(E)[: self.nz, :]
         return s2 * (C + C.T) / 2, ssr, s2, dof
+
+
+def _scatter(sp: ca.Sparsity, values: ca.MX, rows: np.ndarray, cols: np.ndarray, shape) -> ca.MX:
+    """The global sparse matrix of a mapped block: interval ``i``'s nonzero ``(a, b)`` of the
+    block sparsity ``sp`` goes to ``(rows[i, a], cols[i, b])``; entries that recur (the
+    parameters' rows and columns) are summed."""
+    a, b = (np.array(x, dtype=np.int64) for x in sp.get_triplet())
+    gr, gc = rows[:, a].ravel(), cols[:, b].ravel()  # interval i's nonzeros are contiguous in the map's output
+    lin, inv = np.unique(gc * shape[0] + gr, return_inverse=True)  # column-major order
+    target = ca.Sparsity.triplet(shape[0], shape[1], (lin % shape[0]).tolist(), (lin // shape[0]).tolist())
+    nz = values.nz[:]
+    if len(lin) == len(inv):  # no entry recurs: a permutation
+        return ca.MX(target, nz[np.argsort(inv).tolist()])
+    add = ca.DM(ca.Sparsity.triplet(len(lin), len(inv), inv.tolist(), list(range(len(inv)))), 1.0)
+    return ca.MX(target, ca.mtimes(add, nz))
 
 
 def _interval_inputs(rec: TimeSeries, m: int, k: int, closed_loop: bool) -> np.ndarray:
@@ -225,22 +360,17 @@ def _interval_inputs(rec: TimeSeries, m: int, k: int, closed_loop: bool) -> np.n
 def trajectories(prob: DynamicProblem, P: np.ndarray, w: np.ndarray, tr: Transcription, s: float):
     """Node-wise (multiple-shooting) predictions at every used sample of each record."""
     out, eq, ev = [], [], []
-    off = tr.nz
-    for rec, lay in zip(prob.records, tr.layout):
-        k, m, used = lay["k"], lay["m"], lay["used"]
-        nx = 4 if prob.closed_loop else 2
-        X = w[off: off + nx * (m + 1)].reshape(nx, m + 1, order="F")
-        off += nx * (m + 1)
-        F = tr._interval(k, rec.loop if prob.closed_loop else None).map(m)
-        outs = F(X[:, :-1], _interval_inputs(rec, m, k, prob.closed_loop), np.tile(P.reshape(-1, 1), (1, m)), rec.dt, s)
-        Xin = np.array(outs[1]).reshape(2 * (k - 1), m) if k > 1 else np.zeros((0, m))
-        q = np.vstack([X[0, :-1], Xin[: k - 1]]).ravel(order="F")
-        v = np.vstack([X[1, :-1], Xin[k - 1:]]).ravel(order="F")
-        q, v = np.r_[q, X[0, -1]], np.r_[v, X[1, -1]]
+    for rec, part in zip(prob.records, tr.records):
+        k, m, nx = part.k, part.m, part.nx
+        used = m * k + 1
+        X = w[part.offset: part.offset + nx * (m + 1)].reshape(nx, m + 1, order="F")
+        Y = np.array(part.interval.map(m)(X[:, :-1], part.inputs, P, rec.dt, s)[1])
+        q = np.r_[Y[:k].ravel(order="F"), X[0, -1]]
+        v = np.r_[Y[k: 2 * k].ravel(order="F"), X[1, -1]]
         v_ref = rec.v[:used] if rec.v is not None else savgol(rec.q, rec.dt, prob.window, 1)[:used]
         tr_ = {"name": rec.name, "t": rec.t[:used], "q": rec.q[:used], "q_sim": q, "v_sim": v, "v_ref": v_ref}
         if prob.closed_loop:
-            tr_.update(tau=rec.tau[: used - 1], tau_sim=np.array(outs[2]).ravel(order="F"))
+            tr_.update(tau=rec.tau[: used - 1], tau_sim=Y[2 * k:].ravel(order="F"))
         out.append(tr_)
         eq.append(q - rec.q[:used])
         ev.append(v - v_ref)
