@@ -9,7 +9,7 @@ A dynamic fit is four things, each in its own module:
 * :mod:`.dynamic_problem`: *what* is fitted (records, friction model, free and fixed
   parameters, the data-driven start);
 * :mod:`.dynamic_model`: the discrete plant the fit steps (the exact set-valued law's
-  implicit Euler step with a smoothing width, or the tanh-smoothed law by RK4);
+  Moreau-Jean time stepping with a smoothing width, or the tanh-smoothed law by RK4);
 * :mod:`.dynamic_nlp`: *how* it is transcribed (multiple shooting, IPOPT, covariance);
 * :mod:`.dynamic_solve`: how it is driven to the answer (the homotopy in the smoothing
   width, the exact check with the event-driven simulator);

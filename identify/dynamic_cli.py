@@ -89,7 +89,8 @@ def _interval(text: str) -> int | None:
 @click.option("--substeps", type=int, default=None,
               help="Steps per sample (default 1 for the exact law, from the stiffness for the smooth law).")
 @click.option("--hessian", type=click.Choice(["auto", "exact", "gauss-newton"]), default="auto", show_default=True,
-              help="auto: exact open loop, Gauss-Newton with --closed-loop.")
+              help="Hessian given to IPOPT: exact, or Gauss-Newton J_r^T J_r; auto is exact (fewest iterations "
+                   "open and closed loop).")
 @click.option("--closed-loop/--open-loop", "closed_loop", default=None,
               help="Fit in the record's known PD loop (reference in, force fitted: input error) or from the measured "
                    "torque (position fitted). Default: closed loop when every record carries its loop (EMPS).")

@@ -7,9 +7,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from frictune.friction import Friction
+from frictune.stats import half_width
 
 from .dynamic_model import relative_error, savgol, simulate
 from .dynamic_problem import DynamicProblem
+from .models import DYNAMIC_DEFAULT
 from .protocol import SimulationScore, check_validation_record, simulate_record, simulation_score
 from .timeseries import TimeSeries, check_record
 
@@ -38,12 +40,13 @@ class DynamicFit:
         Covariance of the free parameters (physical units), in ``free_names`` order.
     stats : dict
         ``cost`` (0.5 sum of squared standardised residuals), ``sigma2``, ``dof``,
-        ``iterations`` (all homotopy stages), ``status``, ``solve_time`` [s] (IPOPT),
+        ``iterations`` (all stages), ``status``, ``solve_time`` [s] (IPOPT),
         ``setup_time`` [s] (transcription, derivatives, JIT), ``rms_position`` and
         ``rms_velocity`` (physical units), ``relerr_*`` [%] per eq. (11) of the EMPS
-        description, ``law``, ``width`` (final smoothing width), ``homotopy`` (one dict
-        per stage: width, iterations, status, seconds, cost, move), ``substeps``,
-        ``interval``.
+        description, ``law``, ``width`` (final smoothing width), ``prediction_start``
+        (the prediction-error stage: width, iterations, status, seconds, cost, converged;
+        None without one), ``homotopy`` (one dict per stage: width, iterations, status,
+        seconds, cost, move), ``substeps``, ``interval``.
     trajectories : list of dict
         Per record: ``t``, measured ``q``, the fitted model's ``q_sim``, ``v_sim``,
         velocity reference ``v_ref`` (measured or filtered derivative).
@@ -86,8 +89,10 @@ class DynamicFit:
 
     # ------------------------------------------------------------------ table
     def interval95(self) -> np.ndarray:
-        """95 % confidence intervals ``(lo, hi)`` per parameter (normal approximation)."""
-        return np.column_stack([self.values - 1.96 * self.stderr, self.values + 1.96 * self.stderr])
+        """95 % confidence intervals ``(lo, hi)`` per parameter (:func:`frictune.stats.half_width`:
+        Student t with the fit's residual degrees of freedom)."""
+        hw = half_width(self.stderr, self.stats["dof"])
+        return np.column_stack([self.values - hw, self.values + hw])
 
     def table(self) -> list[dict]:
         """Rows ``name, value, stderr, lo95, hi95, fixed``."""
@@ -113,8 +118,8 @@ class DynamicFit:
                 continue
             if not np.isfinite(row["stderr"]):
                 out[row["name"]] = "on a bound"
-            elif 1.96 * row["stderr"] > POORLY_DETERMINED * abs(row["value"]):
-                out[row["name"]] = f"95 % interval +-{1.96 * row['stderr']:.3g} on {row['value']:.3g}"
+            elif row["hi95"] - row["value"] > POORLY_DETERMINED * abs(row["value"]):
+                out[row["name"]] = f"95 % interval +-{row['hi95'] - row['value']:.3g} on {row['value']:.3g}"
         return out
 
     # ------------------------------------------------------------------ exact check
@@ -164,16 +169,25 @@ class DynamicFit:
             f"cost {s['cost']:.6g}, sigma^2 {s['sigma2']:.4g}, dof {s['dof']}, {s['iterations']} iterations, "
             f"{s['solve_time']:.2f} s ({s['status']})"
         )
-        law = (f"exact friction law (implicit Euler, set-valued stick), homotopy to width {s['width']:.3g}"
+        law = (f"exact friction law (set-valued stick, Moreau-Jean steps), homotopy to width {s['width']:.3g}"
                if s["law"] == "exact" else f"smoothed friction law (tanh, eps {s['width']:.3g}, RK4)")
         stages = ", ".join(f"{h['width']:.2g}: {h['iterations']} it" + ("" if h["converged"] else " FAILED")
                            for h in s["homotopy"])
+        pe = s.get("prediction_start")
+        if pe is not None:
+            stages = (f"prediction error {pe['iterations']} it" + ("" if pe["converged"] else " (not converged: "
+                      "started from the initial guess)") + ", " + stages)
         lines.append(f"{law}; {s['substeps']} step(s)/sample, interval {s['interval']} sample(s); stages {stages}")
         force = f", force {s['relerr_force']:.4g} %" if s["closed_loop"] else ""
         lines.append(
             f"{'closed-loop (force fitted)' if s['closed_loop'] else 'open-loop (position fitted)'}; relative error "
             f"(EMPS eq. 11): position {s['relerr_position']:.4g} %, velocity {s['relerr_velocity']:.4g} %{force}"
         )
+        if self.problem.model == DYNAMIC_DEFAULT:
+            f = self.friction
+            lines.append(f"model: the default, Coulomb + viscous + offset (Coulomb {f.positive.Fc + f.offset:.4g} "
+                         f"forwards, {f.negative.Fc - f.offset:.4g} backwards; per-direction viscous coefficients, "
+                         "--asymmetric, predicted the EMPS validation record worse: docs/design.md)")
         poor = self.not_excited()
         if poor:
             lines.append("not determined by this record: " + "; ".join(f"{k} ({v})" for k, v in poor.items()))

@@ -4,16 +4,30 @@
 NLP once (:mod:`.dynamic_nlp`), and solves it over a homotopy in the smoothing width:
 
 * ``law="exact"`` (default): widths ``s = torque_std x (1e-1, 1e-2, 1e-3, 1e-4)`` [force]
-  of the set-valued law's implicit Euler step (:mod:`.dynamic_model`), each stage started
-  from the previous stage's solution; the homotopy stops when the parameters stop moving
-  (largest change of a scaled parameter below ``HOMOTOPY_TOL``) or at the last width. The
-  last stage is the exact law to within a creep of ``~ s^2``.
+  of the set-valued law's time-stepping (:mod:`.dynamic_model`), from ``1e-2`` in closed
+  loop (the PD loop holds the simulated axis on the reference, so the widest smoothing
+  is not needed to converge: the same optimum from the data-driven and from 10x-off
+  starts, docs/performance.md); each stage starts from the previous stage's solution;
+  the homotopy stops when the parameters stop moving (largest change of a scaled
+  parameter below ``HOMOTOPY_TOL``) or at the last width. The last stage is the exact law
+  to within a creep of ``~ s^2``.
 * ``law="smooth"``: one stage at ``eps`` (``sgn -> tanh(v/eps)``, RK4), the model of the
   earlier fits and of the tuning NLP.
 
 The start is data-driven (inverse-model least squares, :func:`.initial_guess`) unless
-``init``/``J0`` are given; the node states always start on the measurements, which is
-what makes multiple shooting converge from starts far off in the parameters.
+``init``/``J0`` are given; the node states always start on the measurements. From a
+user's start (which may be far off) the homotopy is preceded by a **prediction-error
+stage** (``prediction_start``, nlgreyfast's "prediction error, then simulation error"):
+the same NLP with every node held at its measured state and no continuity constraints,
+so each shooting interval predicts its samples from the measurement. That short-horizon
+fit is nearly linear in the parameters; from its answer the simulation-error stages
+converge from starts 10x off (50 of 50 synthetic records, where the homotopy alone took
+up to 195 iterations or failed; the EMPS closed-loop fit with the exact Hessian failed
+from 10x off without it). The inverse-model start is already an equation-error estimate
+of that kind: there the stage only adds iterations (EMPS closed loop 8 -> 14). A stage
+that starts from an estimate (the inverse-model or prediction-error fit, or the previous
+stage's solution) starts IPOPT warm (:data:`~.dynamic_nlp.WARM`); a user's start without
+the prediction-error stage starts cold (IPOPT's defaults).
 
 Then the **exact check** (:mod:`.protocol`): the estimate is simulated with the exact
 event-driven simulator from the measured torque (open loop) and the fitted initial
@@ -39,10 +53,12 @@ from .dynamic_result import DynamicFit
 from .models import DYNAMIC_DEFAULT, LAWS, ModelSpec
 from .timeseries import TimeSeries, check_record
 
-__all__ = ["fit_dynamic", "HOMOTOPY", "HOMOTOPY_TOL", "EXACT_TOL"]
+__all__ = ["fit_dynamic", "HOMOTOPY", "HOMOTOPY_CLOSED_LOOP", "HOMOTOPY_TOL", "EXACT_TOL"]
 
 #: Smoothing widths of the exact law's homotopy, relative to the torque's standard deviation.
 HOMOTOPY = (1e-1, 1e-2, 1e-3, 1e-4)
+#: The closed-loop fit's homotopy: without the widest stage (module docstring).
+HOMOTOPY_CLOSED_LOOP = HOMOTOPY[1:]
 #: The homotopy stops when no scaled parameter moves by more than this between stages.
 HOMOTOPY_TOL = 1e-4
 #: The exact simulation may differ from the fitted model's by this fraction of the fit's
@@ -88,10 +104,11 @@ def fit_dynamic(
     tol: float = 1e-8,
     window: int = 21,
     threads: int = 1,
-    jit: bool = True,
+    jit: bool = False,
     closed_loop: bool = False,
     start: str = "measured",
     exact_check: bool = True,
+    prediction_start: bool | None = None,
 ) -> DynamicFit:
     """Identify inertia and friction from one or more time series by multiple shooting.
 
@@ -123,7 +140,8 @@ def fit_dynamic(
         reached by a homotopy (default), or one ``tanh`` smoothing ``eps``.
     widths : sequence of float, optional
         The exact law's homotopy widths [force], largest first; default
-        ``HOMOTOPY x`` the torque's standard deviation.
+        ``HOMOTOPY`` (closed loop ``HOMOTOPY_CLOSED_LOOP``) x the torque's standard
+        deviation.
     eps, eps_rel : float
         ``law="smooth"``: smoothing width of ``sgn(v)``; default ``eps_rel`` times the
         95th percentile of the measured speed.
@@ -131,9 +149,11 @@ def fit_dynamic(
         Steps per sample; default 1 for the exact law, from the stiffness for the smooth
         law.
     hessian : {"auto", "exact", "gauss-newton"}
-        Hessian given to IPOPT. ``auto``: exact for the open-loop fit (an output-error
-        fit of an integrating plant is a *large*-residual problem), Gauss-Newton for the
-        closed-loop fit (small residuals).
+        Hessian of the Lagrangian given to IPOPT. ``auto`` is ``exact``: an open-loop
+        output-error fit of an integrating plant is a *large*-residual problem where
+        Gauss-Newton needs hundreds of iterations, and in closed loop the exact Hessian
+        converges in half of Gauss-Newton's iterations, faster overall
+        (docs/performance.md). ``gauss-newton``: ``J_r^T J_r``.
     max_iter, tol : int, float
         IPOPT iteration limit (per homotopy stage) and tolerance.
     window : int
@@ -141,8 +161,9 @@ def fit_dynamic(
     threads : int
         Threads for the mapped interval evaluations.
     jit : bool
-        Compile the step with the system C compiler (falls back to CasADi's virtual
-        machine without one).
+        Compile the per-interval functions with the system C compiler (falls back to
+        CasADi's virtual machine without one): about 2x faster evaluations for ~20 s of
+        compilation on EMPS, so off by default (docs/performance.md).
     closed_loop : bool
         Fit in the records' known PD loops (EMPS): simulate from the reference and fit
         the force, the input-error criterion of Gautier et al. (2013). Needs records with
@@ -153,6 +174,9 @@ def fit_dynamic(
         fitted criterion is the simulation error a user gets), or estimate the start.
     exact_check : bool
         Simulate the estimate with the exact event-driven simulator (module docstring).
+    prediction_start : bool, optional
+        Start the homotopy from a prediction-error fit (module docstring); default: when
+        ``init`` or ``J0`` is given (a user's start), not from the data-driven start.
 
     Returns
     -------
@@ -188,6 +212,7 @@ def fit_dynamic(
         r = r.decimate(decimate)
         recs.append(check_record(r, n_free))
     window = max(5, int(window) | 1)
+    user_start = init is not None or J0 is not None
     J_data, fr_data = initial_guess(recs, model, window)
     if init is not None:
         fr0 = load_friction(init)
@@ -205,7 +230,8 @@ def fit_dynamic(
     dt = max(r.dt for r in recs)
     if law == "exact":
         if widths is None:
-            widths = float(np.std(np.concatenate([r.tau for r in recs]))) * np.asarray(HOMOTOPY)
+            rel = HOMOTOPY_CLOSED_LOOP if closed_loop else HOMOTOPY
+            widths = float(np.std(np.concatenate([r.tau for r in recs]))) * np.asarray(rel)
         widths = tuple(float(w) for w in widths)
         if not widths or not all(w > 0 for w in widths):
             raise InputError(f"homotopy widths must be positive forces, got {widths}")
@@ -224,14 +250,15 @@ def fit_dynamic(
     if law == "smooth" and not substeps:
         prob.substeps = smooth_substeps(model, prob.P0, eps, dt)
     if hessian == "auto":
-        hessian = "gauss-newton" if closed_loop else "exact"
-    fit = _solve(prob, interval, hessian, max_iter, tol, threads, jit)
+        hessian = "exact"
+    pe = user_start if prediction_start is None else bool(prediction_start)
+    fit = _solve(prob, interval, hessian, max_iter, tol, threads, jit, pe, not user_start)
     if law == "smooth" and not substeps:
         need = smooth_substeps(model, fit.values, eps, dt)
         if need > prob.substeps:  # the estimate is stiffer than the guess: refit, warm-started
             J1, fr1 = split(model, fit.values)
             prob2 = replace(prob, J0=float(J1), init=Friction(fr1.positive, fr1.negative, fr1.offset), substeps=need)
-            fit = _solve(prob2, interval, hessian, max_iter, tol, threads, jit)
+            fit = _solve(prob2, interval, hessian, max_iter, tol, threads, jit, pe, True)
     if exact_check:
         fit.check_exact(EXACT_TOL)
     return fit
@@ -242,15 +269,45 @@ def _converged(st: dict, gap: float, prob: DynamicProblem) -> bool:
     return bool(st["success"] or (st["return_status"] in _CONVERGED_ENOUGH and gap < 1e-8 * span))
 
 
-def _solve(prob: DynamicProblem, interval, hessian, max_iter, tol, threads, jit) -> DynamicFit:
+def _prediction_start(tr: Transcription, solver, w: np.ndarray, lbw: np.ndarray, ubw: np.ndarray, s: float):
+    """The parameters by prediction error: the same NLP with every node held at its measured
+    state and the continuity constraints dropped, so each interval predicts its samples
+    from the measurement (a short-horizon, nearly linear fit). Returns the start for the
+    simulation-error stages (these parameters, the measured nodes) and the stage's record;
+    the given start when it does not converge."""
+    lb, ub = lbw.copy(), ubw.copy()
+    lb[tr.nz:] = ub[tr.nz:] = w[tr.nz:]
+    t0 = time.perf_counter()
+    sol = solver(x0=w, lbx=lb, ubx=ub, lbg=-np.inf, ubg=np.inf, p=s)
+    st = solver.stats()
+    ok = bool(st["success"])
+    out = w.copy()
+    if ok:
+        out[: tr.nz] = np.array(sol["x"]).ravel()[: tr.nz]
+    return out, {"iterations": int(st["iter_count"]), "status": st["return_status"], "converged": ok,
+                 "seconds": time.perf_counter() - t0, "cost": float(sol["f"]), "width": s}
+
+
+def _solve(prob: DynamicProblem, interval, hessian, max_iter, tol, threads, jit, prediction_start: bool,
+           estimate: bool) -> DynamicFit:
+    """Solve the problem; ``estimate``: its start is an estimate (the first stage starts warm)."""
     t_setup = time.perf_counter()
     tr = Transcription(prob, interval, hessian, threads, jit)
-    solver = tr.solver(max_iter, tol)
+    cold = tr.solver(max_iter, tol)
+    warm = tr.solver(max_iter, tol, warm=True)
     t_setup = time.perf_counter() - t_setup
     lbw, ubw = tr.bounds()
     w = np.clip(tr.w0, lbw, ubw)
     stages, elapsed, iters, best = [], 0.0, 0, None
+    pe = None
+    if prediction_start:
+        t0 = time.perf_counter()
+        w, pe = _prediction_start(tr, cold, w, lbw, ubw, prob.widths[0])
+        elapsed += time.perf_counter() - t0
+        iters += pe["iterations"]
     for s in prob.widths:
+        # warm from an estimate: the previous stage's, the prediction-error or the inverse-model fit
+        solver = warm if best is not None or estimate or (pe is not None and pe["converged"]) else cold
         t0 = time.perf_counter()
         sol = solver(x0=w, lbx=lbw, ubx=ubw, lbg=0, ubg=0, p=s)
         sec = time.perf_counter() - t0
@@ -308,6 +365,7 @@ def _solve(prob: DynamicProblem, interval, hessian, max_iter, tol, threads, jit)
         "law": prob.law,
         "width": best,
         "homotopy": stages,
+        "prediction_start": pe,
         "substeps": prob.substeps,
         "interval": tr.layout[0]["k"] if len(tr.layout) == 1 else [lay["k"] for lay in tr.layout],
         "samples": int(sum(lay["used"] for lay in tr.layout)),

@@ -117,6 +117,9 @@ class ModelSpec:
 
 #: The dynamic fit's default model: Coulomb + viscous with an offset, the EMPS description's
 #: model. Through the offset its Coulomb friction is asymmetric (``Fc + offset`` forwards,
-#: ``Fc - offset`` backwards); per-direction viscous coefficients (``--asymmetric``) fit
-#: DATA_EMPS better but predict DATA_EMPS_PULSES worse (docs/performance.md, 2026-12-15).
+#: ``Fc - offset`` backwards, as the static fit's per-direction levels); per-direction
+#: viscous coefficients (``--asymmetric``) fit DATA_EMPS better but predict
+#: DATA_EMPS_PULSES worse, in closed loop 12.2 mm against 7.70 and open loop 7.66 against
+#: 6.87, and the record does not determine a Stribeck drop (docs/design.md,
+#: "Identification"; docs/performance.md).
 DYNAMIC_DEFAULT = ModelSpec(kind="coulomb-viscous", offset=True, symmetric=True)
