@@ -21,8 +21,8 @@ import os
 import time
 
 from frictune.backends import InProcessBackend, ProcessPoolBackend, ThreadBackend
-from frictune.friction import TABLE1_J, Friction
-from frictune.sampling import Sampling
+from frictune.model.friction import TABLE1_J, Friction
+from frictune.model.sampling import Sampling
 from frictune.tune import TuneProblem, verify
 
 V = importlib.import_module("frictune.tune.verify")  # the module (``verify`` is also its function)

@@ -19,10 +19,10 @@ import time
 
 import numpy as np
 
-from frictune.certificate import _margin, certify, sampled_matrix
-from frictune.friction import TABLE1_J, Friction
-from frictune.sampling import Sampling, linear_matrix
-from frictune.schemes import Indri, Mallon, Plant
+from frictune.verification.certificate import _margin, certify, sampled_matrix
+from frictune.model.friction import TABLE1_J, Friction
+from frictune.model.sampling import Sampling, linear_matrix
+from frictune.model.schemes import Indri, Mallon, Plant
 
 TARGET_MS = 20.0
 INTERVAL = (0.013, 0.052)

@@ -1,6 +1,6 @@
 """Throughput of the exact event-driven simulator: the scipy/DOP853 reference ("before",
 Python callbacks, the implementation verification used until the compiled engine) against
-the compiled engine ("after", frictune.engine), in one run, on the same scenarios.
+the compiled engine ("after", frictune.simulation.engine), in one run, on the same scenarios.
 
 Both schemes (Mallon 0.4/0.02/150, Indri 900/60/50), the Table 1 plant at J = 0.013,
 0.026, 0.052, steps +1 and -1 rad, 5 s each; continuous loop and the drive's sampled loop
@@ -26,10 +26,10 @@ import time
 
 import numpy as np
 
-from frictune.friction import Friction
-from frictune.sampling import Sampling
-from frictune.schemes import Indri, Mallon, Plant
-from frictune.simulate import simulate
+from frictune.model.friction import Friction
+from frictune.model.sampling import Sampling
+from frictune.model.schemes import Indri, Mallon, Plant
+from frictune.simulation.simulate import simulate
 
 TARGET = 20.0
 HORIZON = 5.0
@@ -41,10 +41,10 @@ import time
 t0 = time.perf_counter()
 import numba
 t1 = time.perf_counter()
-from frictune.schemes import Mallon, table1_plant
-from frictune.sampling import Sampling
-from frictune.simulate import simulate
-import frictune.engine
+from frictune.model.schemes import Mallon, table1_plant
+from frictune.model.sampling import Sampling
+from frictune.simulation.simulate import simulate
+import frictune.simulation.engine
 t2 = time.perf_counter()
 simulate(Mallon(0.4, 0.02, 150.0), table1_plant(), horizon=0.01)
 t3 = time.perf_counter()

@@ -23,10 +23,10 @@ import time
 from pathlib import Path
 
 
-from frictune.export import export_gains
-from frictune.friction import Friction
-from frictune.sampling import SampledController
-from frictune.schemes import Indri, Mallon
+from frictune.codegen.export import export_gains
+from frictune.model.friction import Friction
+from frictune.model.sampling import SampledController
+from frictune.model.schemes import Indri, Mallon
 
 CALLS, REPEATS, TARGET_NS = 1_000_000, 5, 1000.0
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]

@@ -20,11 +20,11 @@ import time
 
 import numpy as np
 
-from frictune.batch import simulate_batch
-from frictune.friction import TABLE1_J, Friction
-from frictune.sampling import Sampling
-from frictune.schemes import Indri, Mallon, Plant
-from frictune.simulate import simulate
+from frictune.simulation.batch import simulate_batch
+from frictune.model.friction import TABLE1_J, Friction
+from frictune.model.sampling import Sampling
+from frictune.model.schemes import Indri, Mallon, Plant
+from frictune.simulation.simulate import simulate
 from frictune.tune import tune
 
 from bench_simulate import best_of  # noqa: E402  (benchmarks/ is on sys.path when run as a script)

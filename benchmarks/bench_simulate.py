@@ -16,10 +16,10 @@ import time
 
 import numpy as np
 
-from frictune.batch import simulate_batch
-from frictune.friction import Friction
-from frictune.schemes import Indri, Mallon, Plant
-from frictune.simulate import simulate
+from frictune.simulation.batch import simulate_batch
+from frictune.model.friction import Friction
+from frictune.model.schemes import Indri, Mallon, Plant
+from frictune.simulation.simulate import simulate
 
 TARGET = 5e6
 

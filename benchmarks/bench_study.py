@@ -24,8 +24,8 @@ import time
 import pandas as pd
 
 from frictune.backends import DaskBackend, InProcessBackend, ProcessPoolBackend
-from frictune.schemes import Indri
-from frictune.study import Study
+from frictune.model.schemes import Indri
+from frictune.studies.study import Study
 
 TARGET_S = 10.0
 
@@ -57,7 +57,7 @@ def main() -> None:
             if isinstance(be, ProcessPoolBackend):
                 list(be.imap_unordered(abs, range(be.workers)))
             elif isinstance(be, DaskBackend):
-                be.client.run(importlib.import_module, "frictune.study")
+                be.client.run(importlib.import_module, "frictune.studies.study")
             start = time.perf_counter() - t0
             el = float("inf")
             for _ in range(a.repeat):

@@ -28,10 +28,10 @@ import time
 import numpy as np
 from scipy.optimize import minimize
 
-from frictune.batch import simulate_batch
-from frictune.friction import TABLE1_J, Friction
-from frictune.schemes import Plant
-from frictune.tune.nlp import RobustNLP
+from frictune.simulation.batch import simulate_batch
+from frictune.model.friction import TABLE1_J, Friction
+from frictune.model.schemes import Plant
+from frictune.tune.transcription.nlp import RobustNLP
 from frictune.tune.problem import Spec, TuneProblem
 from frictune.tune.verify import scenario_cost, verify
 

@@ -57,8 +57,8 @@ def peer_main(scheme: str, loop: str) -> None:
     sys.path.insert(0, str(HERE))
     from bench_tune import peer
 
-    from frictune.friction import Friction
-    from frictune.sampling import Sampling
+    from frictune.model.friction import Friction
+    from frictune.model.sampling import Sampling
     from frictune.tune import TuneProblem, verify
     from frictune.tune.problem import Spec
 
@@ -86,9 +86,9 @@ def bangbang_bound(tau_max: float, J: float = 0.052, horizon: float = 2.0) -> fl
     the switching time, -tau_max until the axis stops, then no torque (it sticks)."""
     from scipy.optimize import minimize_scalar
 
-    from frictune.friction import Friction
-    from frictune.schemes import HeldTorque, Plant
-    from frictune.simulate import simulate
+    from frictune.model.friction import Friction
+    from frictune.model.schemes import HeldTorque, Plant
+    from frictune.simulation.simulate import simulate
 
     plant = Plant(J, Friction.preset("table1"))
 

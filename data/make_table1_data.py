@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from frictune.friction import Friction
+from frictune.model.friction import Friction
 
 SEED = 20061402
 NOISE_STD = 0.004  # N m

@@ -1,6 +1,9 @@
 """frictune: identify friction, tune friction-compensating servo controllers, re-verify.
 
-The shared core lives here (friction model, control schemes, simulators, metrics);
+The core's folders are layers (docs/README.md, "Where a change goes"): the model
+(:mod:`frictune.model`), the simulators (:mod:`frictune.simulation`), the stability
+certificate (:mod:`frictune.verification`), the drive's C code (:mod:`frictune.codegen`),
+studies (:mod:`frictune.studies`) and the command line (:mod:`frictune.cli`);
 identification is :mod:`frictune.identify`, tuning :mod:`frictune.tune`.
 """
 
@@ -10,7 +13,8 @@ __version__ = "0.1.0"
 
 #: public names loaded on first use (module ``__getattr__``), so ``import frictune`` and
 #: ``frictune --help`` stay light: name -> submodule
-_LAZY = {"Friction": "friction", "StribeckSide": "friction", "TABLE1_J": "friction", "load_friction": "friction"}
+_LAZY = {"Friction": "model.friction", "StribeckSide": "model.friction", "TABLE1_J": "model.friction",
+         "load_friction": "model.friction"}
 
 
 def __getattr__(name: str):

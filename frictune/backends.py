@@ -1,7 +1,7 @@
 """Execution backends: one interface, four ways to run independent work items.
 
 Every parallel run of frictune goes through this module: the studies' chunks
-(:mod:`frictune.study`) and the exact verification's scenarios
+(:mod:`frictune.studies.study`) and the exact verification's scenarios
 (:func:`frictune.tune.verify`). A backend maps a function over items and either yields
 ``(item, result)`` pairs as they finish, in any order (:meth:`Backend.imap_unordered`),
 or returns the results in item order (:meth:`Backend.map`). The study never relies on the

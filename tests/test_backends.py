@@ -10,9 +10,9 @@ import pytest
 
 from frictune.backends import InProcessBackend, ProcessPoolBackend, ThreadBackend, get_backend
 from frictune.errors import InputError
-from frictune.friction import TABLE1_J, Friction
-from frictune.schemes import Indri
-from frictune.study import Study
+from frictune.model.friction import TABLE1_J, Friction
+from frictune.model.schemes import Indri
+from frictune.studies.study import Study
 from frictune.tune import TuneProblem, verify
 from frictune.tune.problem import Spec
 

@@ -11,13 +11,14 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from frictune.certificate import (Certificate, _hurwitz, _hurwitz_minor, _margin, _ratio, _Sampled, _schur, certify,
+from frictune.verification.certificate import (Certificate, _hurwitz, _hurwitz_minor, _margin, _ratio, _Sampled, _schur,
+                                               certify,
                                   sampled_matrix)
 from frictune.errors import InputError
-from frictune.friction import Friction
-from frictune.sampling import SampledController, Sampling, linear_matrix
-from frictune.schemes import Indri, Mallon, Plant
-from frictune.simulate import simulate
+from frictune.model.friction import Friction
+from frictune.model.sampling import SampledController, Sampling, linear_matrix
+from frictune.model.schemes import Indri, Mallon, Plant
+from frictune.simulation.simulate import simulate
 
 TABLE1 = Friction.preset("table1")
 B1 = 0.5 * (TABLE1.positive.B + TABLE1.negative.B)

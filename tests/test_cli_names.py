@@ -152,7 +152,7 @@ def test_demo_quiet_and_verbose_flags_reach_the_pipeline(tmp_path, capsys, monke
     """-q: no progress line; -v: the full reports before the summary (the pipeline runs in
     tests/test_demo.py, which counts its summary; here a stand-in sees what the command
     passes)."""
-    import frictune.demo as demo
+    import frictune.studies.demo as demo
 
     def fake(out_dir, force, echo, progress, verbose, **kw):
         progress.step("[1/1] a step")
@@ -165,7 +165,7 @@ def test_demo_quiet_and_verbose_flags_reach_the_pipeline(tmp_path, capsys, monke
 
 
 def test_docs_cli_lists_every_option_of_every_command():
-    """docs/cli.md's reference (``python -m frictune.cli_options``) names every option in its
+    """docs/cli.md's reference (``python -m frictune.cli.options``) names every option in its
     command's section: a new option without documentation fails here."""
     from pathlib import Path
 

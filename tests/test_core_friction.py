@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from frictune import Friction, InputError, StribeckSide, load_friction
-from frictune.friction import stribeck_curve
+from frictune.model.friction import stribeck_curve
 
 
 def test_table1_preset_values():

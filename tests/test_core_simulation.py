@@ -6,10 +6,10 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from frictune.batch import simulate_batch
-from frictune.friction import Friction
-from frictune.schemes import HeldTorque, Indri, Mallon, Plant, table1_plant
-from frictune.simulate import simulate
+from frictune.simulation.batch import simulate_batch
+from frictune.model.friction import Friction
+from frictune.model.schemes import HeldTorque, Indri, Mallon, Plant, table1_plant
+from frictune.simulation.simulate import simulate
 
 F1 = Friction.preset("table1")
 

@@ -3,8 +3,8 @@
 import json
 
 from frictune.cli import main
-from frictune.friction import load_friction
-from frictune.schemes import load_gains
+from frictune.model.friction import load_friction
+from frictune.model.schemes import load_gains
 
 
 def test_demo_pipeline_writes_verified_outputs(tmp_path, capsys):
@@ -50,8 +50,8 @@ def _mallon_rests_without_chatter(path):
     error is within spec. The same gains with the exact law (today's behaviour) chatter."""
     import numpy as np
 
-    from frictune.demo import DEMO_INERTIAS, DEMO_SAMPLING
-    from frictune.friction import TABLE1_J, Friction
+    from frictune.studies.demo import DEMO_INERTIAS, DEMO_SAMPLING
+    from frictune.model.friction import TABLE1_J, Friction
     from frictune.tune import Spec, TuneProblem
     from frictune.tune.verify import verify
 

@@ -11,10 +11,10 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from frictune.friction import TABLE1_B_OBSERVER, TABLE1_J, Friction, StribeckSide
-from frictune.sampling import linear_poles
-from frictune.schemes import Indri, Mallon, Plant
-from frictune.simulate import simulate
+from frictune.model.friction import TABLE1_B_OBSERVER, TABLE1_J, Friction, StribeckSide
+from frictune.model.sampling import linear_poles
+from frictune.model.schemes import Indri, Mallon, Plant
+from frictune.simulation.simulate import simulate
 
 TABLE1 = Friction.preset("table1")
 RNG = np.random.default_rng(16)

@@ -6,12 +6,12 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from frictune.engine import NotCompilable, compile_loop
+from frictune.simulation.engine import NotCompilable, compile_loop
 from frictune.errors import InputError
-from frictune.friction import Friction
-from frictune.sampling import SampledController, Sampling, linear_poles
-from frictune.schemes import Indri, Mallon, Plant, table1_plant
-from frictune.simulate import simulate, simulate_held
+from frictune.model.friction import Friction
+from frictune.model.sampling import SampledController, Sampling, linear_poles
+from frictune.model.schemes import Indri, Mallon, Plant, table1_plant
+from frictune.simulation.simulate import simulate, simulate_held
 
 F1 = Friction.preset("table1")
 

@@ -2,7 +2,7 @@
 
 The export is compiled with the system C compiler under ``-std=c99 -Wall -Wextra -Werror
 -pedantic -O2`` and driven through ctypes: on the readings of sampled closed-loop runs it
-gives the torques of :class:`frictune.sampling.SampledController` to 1e-12 relative, for
+gives the torques of :class:`frictune.model.sampling.SampledController` to 1e-12 relative, for
 both schemes, with and without delay; in closed loop with the exact sampled plant it
 reproduces the sampled verification's metrics.
 """
@@ -17,12 +17,12 @@ import pandas as pd
 import pytest
 
 from frictune.cli import main
-from frictune.export import export_gains
-from frictune.friction import Friction
-from frictune.metrics import step_metrics
-from frictune.sampling import SampledController, Sampling
-from frictune.schemes import Indri, Mallon, Plant
-from frictune.simulate import simulate, simulate_held
+from frictune.codegen.export import export_gains
+from frictune.model.friction import Friction
+from frictune.simulation.metrics import step_metrics
+from frictune.model.sampling import SampledController, Sampling
+from frictune.model.schemes import Indri, Mallon, Plant
+from frictune.simulation.simulate import simulate, simulate_held
 
 CC = shutil.which("cc")
 pytestmark = pytest.mark.skipif(CC is None, reason="needs a C compiler (cc)")

@@ -20,7 +20,7 @@ import pytest
 import scipy.io
 
 from frictune.cli import main
-from frictune.friction import Friction
+from frictune.model.friction import Friction
 from frictune.outputs import OutputPlan
 from frictune.validate import MAX_CONTROL_SAMPLES
 
@@ -137,7 +137,7 @@ def test_class1_two_outputs_on_one_file_refused(tmp_path):
 
 def test_class1_failing_writer_leaves_no_output(work, capsys, monkeypatch):
     """The plot fails while the outputs are written: the JSON written before it is gone too."""
-    from frictune import results
+    from frictune.simulation import results
 
     def broken(self, path=None):
         raise RuntimeError("the figure could not be drawn")
@@ -416,7 +416,7 @@ def test_class7a_simulate_uses_the_friction_stored_in_the_gains_file(work, capsy
 def test_library_warnings_are_said_in_the_tools_words(work, capsys, monkeypatch):
     import warnings
 
-    import frictune.simulate as sim
+    import frictune.simulation.simulate as sim
 
     real = sim.simulate
 

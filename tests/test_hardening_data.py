@@ -17,7 +17,7 @@ import pytest
 from frictune.cli import main
 from frictune.data import make_table1_data as t1
 from frictune.errors import InputError
-from frictune.friction import Friction
+from frictune.model.friction import Friction
 from frictune.identify import fit_static, read_emps
 from frictune.identify.static import distinct_speeds
 

@@ -30,7 +30,7 @@ from hypothesis import strategies as st
 from frictune.cli import main
 from frictune.data import make_table1_data as t1
 from frictune.errors import VerificationError
-from frictune.friction import Friction
+from frictune.model.friction import Friction
 
 REPO = Path(__file__).resolve().parent.parent
 EPOS_TEMPLATE = REPO / "data" / "screw_drives" / "driveNo1" / "10.csv"

@@ -23,7 +23,7 @@ def test_help_imports_no_heavy_library():
     loaded = _modules_after(["--help"])
     assert not [m for m in HEAVY if m in loaded]
     assert not [m for m in loaded if m.startswith("frictune.") and m not in ("frictune.cli", "frictune.errors",
-                                                                             "frictune.notices")]
+                                                                             "frictune.cli.notices")]
 
 
 def test_simulate_imports_neither_scipy_integrate_nor_matplotlib():

@@ -9,17 +9,17 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from frictune.batch import simulate_batch
-from frictune.certificate import certify
-from frictune.export import export_gains
-from frictune.friction import TABLE1_J, Friction
+from frictune.simulation.batch import simulate_batch
+from frictune.verification.certificate import certify
+from frictune.codegen.export import export_gains
+from frictune.model.friction import TABLE1_J, Friction
 from frictune.identify import fit_static, read_static
 from frictune.identify import static as static_module
-from frictune.schemes import Indri, Plant
-from frictune.simulate import simulate
-from frictune.study import Study
+from frictune.model.schemes import Indri, Plant
+from frictune.simulation.simulate import simulate
+from frictune.studies.study import Study
 from frictune.tune import tune
-from frictune.tune.frontier import Frontier, FrontierPoint
+from frictune.tune.strategies.frontier import Frontier, FrontierPoint
 
 DATA = Path(__file__).resolve().parent.parent / "data"
 TABLE1 = Friction.preset("table1")

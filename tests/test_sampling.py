@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from frictune.batch import simulate_batch
+from frictune.simulation.batch import simulate_batch
 from frictune.cli import main
 from frictune.errors import InputError
-from frictune.sampling import Sampling, linear_poles, realisability
-from frictune.schemes import Indri, Mallon, table1_plant
-from frictune.simulate import simulate
+from frictune.model.sampling import Sampling, linear_poles, realisability
+from frictune.model.schemes import Indri, Mallon, table1_plant
+from frictune.simulation.simulate import simulate
 
 PLANT = table1_plant()
 
@@ -119,7 +119,7 @@ def test_sampled_fast_plant_path_matches_dop853(sch, delay, monkeypatch):
     with the general event-driven DOP853 path, taken when the friction slope is unbounded.
     Ideal encoder: with quantisation a 1e-9 difference can cross a count edge and change
     the loop (the floor is discontinuous), so that comparison would test chaos, not accuracy."""
-    import frictune.friction as fr
+    import frictune.model.friction as fr
 
     s = Sampling(1e-3, delay=delay)
     for J in (0.013, 0.052):

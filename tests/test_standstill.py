@@ -13,12 +13,12 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from frictune.batch import simulate_batch
+from frictune.simulation.batch import simulate_batch
 from frictune.errors import InputError
-from frictune.metrics import step_metrics
-from frictune.sampling import Sampling, linear_poles
-from frictune.schemes import Indri, Mallon, load_gains, make_scheme, table1_plant
-from frictune.simulate import simulate
+from frictune.simulation.metrics import step_metrics
+from frictune.model.sampling import Sampling, linear_poles
+from frictune.model.schemes import Indri, Mallon, load_gains, make_scheme, table1_plant
+from frictune.simulation.simulate import simulate
 
 PLANT = table1_plant()
 F = PLANT.friction

@@ -16,9 +16,9 @@ from scipy.stats import beta, norm
 from frictune.backends import DaskBackend, InProcessBackend, ProcessPoolBackend, get_backend
 from frictune.cli import main
 from frictune.errors import InputError
-from frictune.friction import Friction
-from frictune.schemes import Indri, Mallon
-from frictune.study import Criteria, FailureRate, Study, StudyResult, parse_spread
+from frictune.model.friction import Friction
+from frictune.model.schemes import Indri, Mallon
+from frictune.studies.study import Criteria, FailureRate, Study, StudyResult, parse_spread
 
 
 def small_study(**kw):
@@ -85,7 +85,7 @@ def test_backends_give_identical_results(tmp_path):
 
 
 def test_sampled_controller_study():
-    from frictune.sampling import Sampling
+    from frictune.model.sampling import Sampling
 
     digital = Sampling(2e-3, counts=4096, delay=1)
     st = small_study(samples=80, sampling=digital, dt=2e-4)

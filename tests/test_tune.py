@@ -12,8 +12,8 @@ import pytest
 
 from frictune.cli import main
 from frictune.errors import InputError
-from frictune.friction import TABLE1_J, Friction
-from frictune.schemes import DEFAULT_GAINS, Mallon, load_gains
+from frictune.model.friction import TABLE1_J, Friction
+from frictune.model.schemes import DEFAULT_GAINS, Mallon, load_gains
 from frictune.tune import TuneProblem, parse_inertia_set, tune, verify
 
 TABLE1 = Friction.preset("table1")

@@ -13,7 +13,7 @@ import re
 import pytest
 
 from frictune.cli import main
-from frictune.friction import TABLE1_J
+from frictune.model.friction import TABLE1_J
 
 J5 = f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:5"
 BASE = ["tune", "--friction", "table1", "--inertia", J5, "-q", "--no-compare"]
@@ -86,7 +86,7 @@ def _sawtooth_problem():
     0.031] its peaks fall between the 8 points of the verification grid. r = 0.999 (just
     under exact compensation) keeps the seed's design from the breakaway-at-Fs hunting of
     r = 1 with L below the rule, and the observer-rule bound (an r = 1 rule) out of the NLP."""
-    from frictune.friction import Friction
+    from frictune.model.friction import Friction
     from frictune.tune import TuneProblem
     from frictune.tune.problem import Spec
 
@@ -99,7 +99,7 @@ def test_interval_search_finds_the_worse_inertia_the_grid_misses():
     import pandas as pd
 
     from frictune.tune import verify
-    from frictune.tune.search import interval_search
+    from frictune.tune.strategies.search import interval_search
 
     pr = _sawtooth_problem()
     grid = verify(pr, SEED)
@@ -126,8 +126,8 @@ def test_the_loop_adds_the_inertia_the_search_found_and_resolves():
     import pandas as pd
 
     from frictune.tune import verify
-    from frictune.tune.refine import Tuner
-    from frictune.tune.search import interval_search
+    from frictune.tune.strategies.refine import Tuner
+    from frictune.tune.strategies.search import interval_search
 
     pr = _sawtooth_problem()
     tuner = Tuner(pr)

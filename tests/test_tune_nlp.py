@@ -1,7 +1,7 @@
 """The tuning NLP's own machinery: block-assembled derivatives against CasADi's AD, and
 the eps homotopy's warm starts.
 
-The block derivatives (:mod:`frictune.tune.blocks`) replace CasADi's MX derivatives in
+The block derivatives (:mod:`frictune.tune.transcription.derivatives`) replace CasADi's MX derivatives in
 IPOPT; here both are evaluated at the same perturbed point with random multipliers, so a
 wrong index or a missed term shows up as a mismatch.
 """
@@ -14,10 +14,10 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from frictune.friction import TABLE1_J, Friction
-from frictune.sampling import Sampling
+from frictune.model.friction import TABLE1_J, Friction
+from frictune.model.sampling import Sampling
 from frictune.tune import TuneProblem
-from frictune.tune.nlp import RobustNLP
+from frictune.tune.transcription.nlp import RobustNLP
 from frictune.tune.problem import Spec
 
 TABLE1 = Friction.preset("table1")

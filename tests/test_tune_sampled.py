@@ -14,9 +14,10 @@ import numpy as np
 import pytest
 
 from frictune.cli import main
-from frictune.friction import TABLE1_J, Friction
-from frictune.sampling import POLE_LIMIT, Sampling, char_poly3, disk_conditions, linear_matrix, linear_poles, realisability
-from frictune.schemes import Indri, Mallon, Plant, load_gains
+from frictune.model.friction import TABLE1_J, Friction
+from frictune.model.sampling import (POLE_LIMIT, Sampling, char_poly3, disk_conditions, linear_matrix, linear_poles,
+                                     realisability)
+from frictune.model.schemes import Indri, Mallon, Plant, load_gains
 
 TABLE1 = Friction.preset("table1")
 J_SET = f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:3"

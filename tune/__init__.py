@@ -5,7 +5,7 @@
 >>> print(res)                                            # doctest: +SKIP
 
 The problem (:class:`TuneProblem`) is separate from its transcription
-(:class:`~frictune.tune.nlp.RobustNLP`) and from the exact re-verification
+(:class:`~frictune.tune.transcription.nlp.RobustNLP`) and from the exact re-verification
 (:func:`~frictune.tune.verify.verify`).
 """
 

@@ -10,13 +10,13 @@ from typing import Any, Callable
 import numpy as np
 import pandas as pd
 
-from ..friction import load_friction
-from ..sampling import Sampling, linear_poles
-from ..schemes import Scheme
-from .frontier import Frontier, settle_frontier, spec_that_holds, torque_frontier, tradeoff
-from .nlp import _HOPELESS, NLPSolution, RobustNLP
+from ..model.friction import load_friction
+from ..model.sampling import Sampling, linear_poles
+from ..model.schemes import Scheme
 from .problem import Spec, TuneProblem, parse_scale_set
-from .refine import Round, Tuner, channels
+from .strategies.frontier import Frontier, settle_frontier, spec_that_holds, torque_frontier, tradeoff
+from .strategies.refine import Round, Tuner, channels
+from .transcription.nlp import _HOPELESS, NLPSolution, RobustNLP
 from .verify import Verification, side_by_side, verify
 
 __all__ = ["tune", "TuneResult", "Comparison"]
@@ -152,7 +152,7 @@ class TuneResult:
         return pd.concat(parts, ignore_index=True)
 
     def to_dict(self) -> dict:
-        """The GAINS.json document (readable by :func:`frictune.schemes.load_gains`)."""
+        """The GAINS.json document (readable by :func:`frictune.model.schemes.load_gains`)."""
         d = self.scheme.to_dict()
         d["passed"] = self.passed
         d["reason"] = self.reason
@@ -287,7 +287,7 @@ class TuneResult:
 
 def _certificates(pr: TuneProblem, scheme: Scheme, sampling: Sampling | None) -> list:
     try:
-        from ..certificate import certify
+        from ..verification.certificate import certify
     except ImportError:  # pragma: no cover - the module lands separately
         return []
     ival = (float(pr.inertias[0]), float(pr.inertias[-1]))
@@ -365,8 +365,8 @@ def tune(
     The NLP's design is verified by exact simulation on a dense grid (continuous and, with
     ``sampling``, the drive's sampled loop) and between the grid points (an interval
     search); every failure changes the next solve by the measured excess
-    (:mod:`frictune.tune.refine`), for up to ``max_rounds`` rounds. When the request cannot
-    be met, the result holds the verified frontier (:mod:`frictune.tune.frontier`): the
+    (:mod:`frictune.tune.strategies.refine`), for up to ``max_rounds`` rounds. When the request cannot
+    be met, the result holds the verified frontier (:mod:`frictune.tune.strategies.frontier`): the
     smallest settling time reachable with ``tau_max`` and the smallest ``tau_max`` that
     meets the settling time, each with its gains.
 

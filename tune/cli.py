@@ -10,10 +10,10 @@ import sys
 
 import click
 
-from ..cli_options import Command, make_sampling, note, progress, sampling_options, standstill_option
+from ..cli.options import Command, make_sampling, note, progress, sampling_options, standstill_option
 from ..errors import InputError
+from ..model.schemes import parse_gains
 from ..outputs import OutputPlan
-from ..schemes import parse_gains
 
 
 def _eps(text: str) -> tuple[float, ...]:
@@ -119,7 +119,7 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
     if max_rounds < 1:
         raise InputError(f"--max-rounds {max_rounds}: give at least 1 round of verification in the loop")
     if frontier is not None:
-        from .frontier import AXES
+        from .strategies.frontier import AXES
 
         axes = [a.strip() for a in frontier.split(":")]
         if len(axes) != 2 or any(a not in AXES for a in axes) or axes[0] == axes[1]:
@@ -136,7 +136,7 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
                 intervals=intervals, eps=_eps(eps), verify_horizon=verify_horizon, standstill=standstill or 0.0)
     if bounds:
         # parse against the default bounds so the names and ranges are checked before the solve
-        from ..friction import load_friction
+        from ..model.friction import load_friction
         from .problem import TuneProblem
 
         pr0 = TuneProblem(scheme, load_friction(friction), inertia, Jhat=jhat, drive_rate=drive_rate,

@@ -1,7 +1,7 @@
 """The robust tuning task: plant uncertainty set, step, limits, objective, spec, gain bounds.
 
 This module only *describes* the problem (validated at the boundary, before any solve);
-:mod:`frictune.tune.nlp` transcribes it, :mod:`frictune.tune.verify` checks the answer.
+:mod:`frictune.tune.transcription.nlp` transcribes it, :mod:`frictune.tune.verify` checks the answer.
 
 Scenarios are the product ``inertias x friction scales x step directions``. The plant's
 ``J`` (and optionally its friction level) varies per scenario; the controller's model
@@ -20,10 +20,10 @@ import numpy as np
 import pandas as pd
 
 from ..errors import InputError, VerificationError
+from ..model.friction import Friction
+from ..model.sampling import POLE_LIMIT, Sampling
+from ..model.schemes import SCHEMES, Plant, Scheme, make_scheme
 from ..validate import MAX_SET_SIZE, parse_pairs, real, real_text
-from ..friction import Friction
-from ..sampling import POLE_LIMIT, Sampling
-from ..schemes import SCHEMES, Plant, Scheme, make_scheme
 
 __all__ = [
     "parse_inertia_set",
@@ -190,7 +190,7 @@ class Spec:
     overshoot : float or None
         Largest overshoot [%] (None: not checked).
     chatter : float or None
-        Largest torque chatter after settling [sign changes/s] (:mod:`frictune.metrics`;
+        Largest torque chatter after settling [sign changes/s] (:mod:`frictune.simulation.metrics`;
         None: not checked), judged on the sampled loop: the held torque is what the motor
         gets, while in continuous time the exact law's sliding mode at ``vhat = 0`` toggles
         as often as the simulator's output grid. Mallon's exact law at standstill flips
@@ -261,7 +261,7 @@ class TuneProblem:
     tau_max : float, optional
         Actuator limit [N m]; default ``5 max(Fs)``. Must exceed the static friction.
     cost : {"ise", "itae"}
-        Tracking cost (defined as in :mod:`frictune.metrics`).
+        Tracking cost (defined as in :mod:`frictune.simulation.metrics`).
     objective : {"worst", "mean"}
         Worst case over scenarios (epigraph) or mean.
     effort : float
@@ -297,15 +297,15 @@ class TuneProblem:
     dense_factor : int
         Verification grid size as a multiple of the tuning inertias (>= 4).
     sampling : Sampling, optional
-        The drive's digital implementation (:mod:`frictune.sampling`). The NLP then keeps
+        The drive's digital implementation (:mod:`frictune.model.sampling`). The NLP then keeps
         every pole of the linearised closed loop of every tuning inertia, and the
         observer's own pole, inside ``|s| <= pole_limit / Ts``; the gains are verified in
         the sampled, quantised loop besides the continuous one.
     pole_limit : float
-        ``|pole| Ts`` allowed with ``sampling`` (default :data:`frictune.sampling.POLE_LIMIT`).
+        ``|pole| Ts`` allowed with ``sampling`` (default :data:`frictune.model.sampling.POLE_LIMIT`).
     standstill : float or "auto"
         Mallon's standstill band [rad/s] (0: the exact switching law;
-        :meth:`frictune.schemes.Mallon.with_standstill`). ``"auto"`` ties it to the gains,
+        :meth:`frictune.model.schemes.Mallon.with_standstill`). ``"auto"`` ties it to the gains,
         ``w = (final_error - resolution)/2 * n1 / (bhat + n2 + Jhat L)``, evaluated on the
         NLP's symbols as on numbers: tuned with the other gains, its stuck band keeps the
         final-error spec.
@@ -413,7 +413,7 @@ class TuneProblem:
         if not (_is_real(self.effort) and self.effort >= 0):
             raise InputError(f"effort weight {self.effort!r} must be a number >= 0")
         if self.sampling is not None and not isinstance(self.sampling, Sampling):
-            raise InputError("sampling must be a frictune.sampling.Sampling")
+            raise InputError("sampling must be a frictune.model.sampling.Sampling")
         if self.sampling is not None and self.sampling.step > self.spec.final_error:
             res = self.sampling.step
             raise InputError(
@@ -579,7 +579,7 @@ class TuneProblem:
 
     def linear_design(self) -> dict[str, float]:
         """Starting gains from the scheme's linear design (friction-free loop at ``Jhat``,
-        :meth:`Scheme.linear_design <frictune.schemes.Scheme.linear_design>`), the observer
+        :meth:`Scheme.linear_design <frictune.model.schemes.Scheme.linear_design>`), the observer
         gain kept inside half a sampled drive's pole bound, clipped into the bounds."""
         pr = self.resolve()
         lower = {k: pr.rule_margin * v for k, (v, _) in pr.rule_bounds().items()}
@@ -593,7 +593,7 @@ class TuneProblem:
     def reference_gains(self) -> tuple[dict[str, float], str]:
         """Gains to compare against: the seed's (Mallon) or the hand-tuned set (Indri).
 
-        The hand set for Indri (:data:`frictune.schemes.DEFAULT_GAINS`: critically damped
+        The hand set for Indri (:data:`frictune.model.schemes.DEFAULT_GAINS`: critically damped
         PD at ``w`` = 30 rad/s, observer at ``5 w/3``) needs ``Jhat w^2 |step|`` of torque at
         the step; when that exceeds ``tau_max`` the same rule is used at the largest
         ``w`` the limit allows, so the comparison is between admissible designs.

@@ -1,12 +1,12 @@
 """Re-verification of tuned gains with the exact, set-valued event-driven simulator.
 
-With a :class:`~frictune.sampling.Sampling` the simulated loop is the drive's: the
+With a :class:`~frictune.model.sampling.Sampling` the simulated loop is the drive's: the
 controller runs every ``Ts`` on encoder counts with the torque held between samples.
 
 Every tuning scenario and a denser grid over the inertia set (``dense_factor`` x as many
 inertias, ends included, every friction level and step direction) is simulated with
-:func:`frictune.simulate.simulate` over the (longer) verification horizon; the metrics
-come from :mod:`frictune.metrics`. Each row is judged against the :class:`Spec`; for the
+:func:`frictune.simulation.simulate.simulate` over the (longer) verification horizon; the metrics
+come from :mod:`frictune.simulation.metrics`. Each row is judged against the :class:`Spec`; for the
 tuning scenarios the NLP's prediction (trajectory and cost, at the final eps) is compared
 with the exact simulation over the tuning horizon.
 """
@@ -20,9 +20,9 @@ import numpy as np
 import pandas as pd
 
 from ..backends import InProcessBackend, ThreadBackend
-from ..metrics import step_metrics
-from ..sampling import Sampling, realisability
-from ..simulate import simulate
+from ..model.sampling import Sampling, realisability
+from ..simulation.metrics import step_metrics
+from ..simulation.simulate import simulate
 from .problem import TuneProblem
 
 __all__ = ["Verification", "verify", "verification_grid", "spec_margin", "scenario_cost", "side_by_side"]
@@ -31,7 +31,7 @@ __all__ = ["Verification", "verify", "verification_grid", "spec_margin", "scenar
 def scenario_cost(problem: TuneProblem, t, q, tau, qr, q0=0.0) -> float:
     """The tuning cost of one trajectory over the tuning horizon (as the NLP defines it).
 
-    Tracking (ISE or ITAE from :func:`frictune.metrics.step_metrics`, trapezoidal) plus
+    Tracking (ISE or ITAE from :func:`frictune.simulation.metrics.step_metrics`, trapezoidal) plus
     ``effort * int (tau/tau_max)^2 dt``.
     """
     t, q, tau = (np.asarray(a, float) for a in (t, q, tau))
@@ -96,7 +96,7 @@ class Verification:
     worst_cost : float
         Largest exact cost over all rows (the verified worst case).
     results : list
-        The :class:`~frictune.results.SimulationResult` of every row (same order; None
+        The :class:`~frictune.simulation.results.SimulationResult` of every row (same order; None
         where the simulation stopped, e.g. on a Zeno cascade of events).
     label : str
         Name of the design.

@@ -17,10 +17,10 @@ from typing import Any, Callable
 
 import numpy as np
 
-from . import data as shipped
-from .friction import TABLE1_J
-from .outputs import OutputPlan
-from .sampling import Sampling
+from .. import data as shipped
+from ..model.friction import TABLE1_J
+from ..model.sampling import Sampling
+from ..outputs import OutputPlan
 
 #: Inertia set of the demo: the seed's J = 0.026 with a payload range of 0.5x to 2x
 #: (three tuning scenarios; verification adds a 4x denser grid and both step directions).
@@ -50,7 +50,7 @@ def _outputs(out: Path, schemes) -> list[Path]:
 
 class _Lines:
     """Progress as plain lines through ``echo`` (the library default; the CLI passes a
-    :class:`frictune.cli_options.Progress`)."""
+    :class:`frictune.cli.options.Progress`)."""
 
     def __init__(self, echo: Callable) -> None:
         self.step, self.detail = echo, (lambda msg: None)
@@ -73,13 +73,13 @@ def run_demo(out_dir: str | Path = "frictune-demo", force: bool = False, echo: C
         Schemes to tune.
     progress : object, optional
         ``progress.step(msg)`` gets one line per step, ``progress.detail(msg)`` the tuning's
-        own messages within a step (a :class:`frictune.cli_options.Progress`). Default:
+        own messages within a step (a :class:`frictune.cli.options.Progress`). Default:
         the step lines through ``echo``.
     verbose : bool
         Also print the full reports (the identification table, every verification table).
     """
-    from .identify import fit_static, read_static
-    from .tune import Spec, tune
+    from ..identify import fit_static, read_static
+    from ..tune import Spec, tune
 
     progress = progress or _Lines(echo)
     out = Path(out_dir)

@@ -3,7 +3,7 @@
 The coefficients of Hairer's ``dop853.f`` (E. Hairer, S. P. Norsett, G. Wanner, *Solving
 Ordinary Differential Equations I*, Sec. II.10), in the layout scipy.integrate uses: stages
 0-11 take the step, row 12 is the derivative at its end, stages 13-15 serve the dense output.
-Kept here so the compiled engine (:mod:`frictune.engine`) needs no scipy import.
+Kept here so the compiled engine (:mod:`frictune.simulation.engine`) needs no scipy import.
 """
 
 import numpy as np

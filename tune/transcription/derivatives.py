@@ -2,7 +2,7 @@
 
 Every shooting interval's constraints (Radau residual, running-cost chain, torque at the
 node, the inner stage and the end) depend only on that interval's variables
-``z = (x_k, K_1, x_{k+1}, theta, C_k, C_{k+1})`` (:class:`~frictune.tune.layout.Layout`
+``z = (x_k, K_1, x_{k+1}, theta, C_k, C_{k+1})`` (:class:`~frictune.tune.transcription.layout.Layout`
 says where each lives in ``w`` and in ``g``). CasADi's MX derivatives of the mapped step
 evaluate ~12 dense forward directions per interval; here the interval's Jacobian and the
 triangle of its Lagrangian Hessian are SX functions, mapped over all intervals, and

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from .cli_options import Command, force_option, out_option, parse_standstill, standstill_option
+from .options import Command, force_option, out_option, parse_standstill, standstill_option
 
 __all__ = ["register", "parse_standstill", "standstill_option"]
 
@@ -40,7 +40,7 @@ def register(app: click.Group) -> None:
         gains file without a sample time, gains that are not realisable at it, or an
         existing DIR without --force.
         """
-        from .export import check_out_dir, export_gains
+        from ..codegen.export import check_out_dir, export_gains
 
         out = Path(out_dir)
         check_out_dir(out, force)

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 
 __all__ = ["Sampling", "SampledController", "linear_matrix", "linear_poles", "char_poly3", "disk_conditions",
            "own_pole", "realisability", "POLE_LIMIT"]
@@ -139,7 +139,7 @@ class SampledController:
     def step(self, qm):
         """One sample from the encoder reading ``qm`` [rad] (already quantised, as the drive
         reads it): update the state and return the torque to hold. Numbers, arrays or
-        CasADi symbols: :mod:`frictune.export` generates the drive's C code from this."""
+        CasADi symbols: :mod:`frictune.codegen.export` generates the drive's C code from this."""
         v_raw = (qm - self.q_prev) / self.s.Ts
         self.v_f = self.v_f + self.alpha * (v_raw - self.v_f)
         self.q_prev = qm
@@ -160,7 +160,7 @@ def own_pole(scheme, qr=0.0):
     """The controller state's own coefficient ``a`` in ``c' = a c + ...`` [1/s].
 
     Both schemes are affine in their one controller state, so ``a`` is the difference of
-    :meth:`~frictune.schemes.Scheme.controller_rhs` at ``c = 1`` and ``c = 0`` (exact, and
+    :meth:`~frictune.model.schemes.Scheme.controller_rhs` at ``c = 1`` and ``c = 0`` (exact, and
     valid for numbers, arrays and CasADi symbols alike).
     """
     z, o = 0.0 * qr, 1.0 + 0.0 * qr

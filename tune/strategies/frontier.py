@@ -10,7 +10,7 @@ exact verification:
   NLP with its torque limit ``lambda tau_max`` free (minimised), then verified; the verified
   largest ``|tau|`` is the answer.
 
-Each is refined like a tuning solve (:class:`~frictune.tune.refine.Tuner`) for every spec
+Each is refined like a tuning solve (:class:`~frictune.tune.strategies.refine.Tuner`) for every spec
 item but its own quantity, so a frontier design passes everything but that one. The
 trade-off curve (:func:`tradeoff`) repeats the first at several torque limits.
 """
@@ -24,9 +24,9 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import pandas as pd
 
-from .nlp import NLPSolution
+from ..transcription.nlp import NLPSolution
+from ..verify import Verification
 from .refine import Round, Tuner
-from .verify import Verification
 
 __all__ = ["Frontier", "FrontierPoint", "settle_frontier", "torque_frontier", "tradeoff", "spec_that_holds", "AXES"]
 

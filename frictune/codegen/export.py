@@ -1,7 +1,7 @@
 """C99 code of the verified sampled controller (``frictune export``).
 
 What the drive runs must be what verification simulated, so nothing here re-states an
-equation. The generated ``step`` is :meth:`frictune.sampling.SampledController.step` (the
+equation. The generated ``step`` is :meth:`frictune.model.sampling.SampledController.step` (the
 backward-difference velocity, its optional filter, the controller/observer update ``c +=
 phi * controller_rhs`` with the verified discretisation ``phi``, the one-sample delay)
 evaluated on CasADi SX symbols, which calls the scheme's own ``torque`` and
@@ -27,7 +27,7 @@ caller owns the state, ``PREFIX_state`` in the header or ``PREFIX_state_size()``
 includes only ``<math.h>`` and compiles with ``cc -std=c99 -Wall -Wextra -Werror
 -pedantic -O2``.
 
-Encoder convention. :class:`~frictune.sampling.Sampling` reads ``q_m = floor(q/res) res``;
+Encoder convention. :class:`~frictune.model.sampling.Sampling` reads ``q_m = floor(q/res) res``;
 the drive hands the controller that reading, ``q_meas = count * PREFIX_RESOLUTION``: the
 same double product, so the C and the simulation see identical inputs. The controller
 must not quantise again: ``floor((k res)/res)`` is ``k - 1`` for about 7 % of counts.
@@ -49,11 +49,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from . import __version__
-from .errors import InputError
-from .friction import Friction, load_friction
-from .sampling import OBSERVERS, SampledController, Sampling, realisability
-from .schemes import Plant, Scheme, load_gains
+from .. import __version__
+from ..errors import InputError
+from ..model.friction import Friction, load_friction
+from ..model.sampling import OBSERVERS, SampledController, Sampling, realisability
+from ..model.schemes import Plant, Scheme, load_gains
 
 __all__ = ["CController", "ExportResult", "generate", "export_gains", "test_vectors", "standstill_from_doc", "FILES"]
 
@@ -114,7 +114,7 @@ def _c_body(fun, inputs: list[list[str]], outputs: list[list[str]], indent: str 
         elif op in unary:
             rhs, dst = unary[op].format(f"w{i[0]}"), f"w{o[0]}"
         else:  # pragma: no cover - an operation the schemes do not use
-            raise NotImplementedError(f"CasADi operation {op} has no C translation in frictune.export")
+            raise NotImplementedError(f"CasADi operation {op} has no C translation in frictune.codegen.export")
         lines.append(f"{indent}{dst} = {rhs};")
     return lines
 
@@ -254,7 +254,7 @@ def test_vectors(scheme: Scheme, sampling: Sampling, plants: list[Plant], target
     """Readings and torques of the Python sampled controller along sampled closed-loop runs.
 
     Each run is a step from rest at ``q0 = 0`` to a target in ``targets`` on each plant,
-    simulated by the verification's sampled simulator (:func:`frictune.simulate.simulate`,
+    simulated by the verification's sampled simulator (:func:`frictune.simulation.simulate.simulate`,
     exact plant between samples, output on the samples); the positions at the samples go
     through a fresh :class:`SampledController`, which gives the encoder reading ``q_meas``
     and the torque ``tau``.
@@ -265,7 +265,7 @@ def test_vectors(scheme: Scheme, sampling: Sampling, plants: list[Plant], target
         Columns ``run, k, t, J, q_ref, q_meas, tau`` (one row per sample; ``init`` a run
         with its first ``q_meas``).
     """
-    from .simulate import simulate
+    from ..simulation.simulate import simulate
 
     frames = []
     for p in plants:
@@ -392,7 +392,7 @@ def export_gains(gains: "str | dict", sample_time: float | None = None, name: st
     Parameters
     ----------
     gains : path or dict
-        The gains document (:func:`frictune.schemes.load_gains`): scheme, gains, ``Jhat``,
+        The gains document (:func:`frictune.model.schemes.load_gains`): scheme, gains, ``Jhat``,
         ``bhat``, ``r``, ``standstill``, and the ``task`` (its ``sampling``, inertias,
         step, verification horizon) and ``friction`` that tuning wrote.
     sample_time : float, optional

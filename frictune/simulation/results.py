@@ -16,8 +16,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ..plotting import finish, stacked
 from .metrics import METRIC_NAMES, Metrics, metrics_of, step_metrics
-from .plotting import finish, stacked
 
 __all__ = ["SimulationResult", "BatchResult"]
 
@@ -54,7 +54,7 @@ class SimulationResult:
     extra: dict = field(default_factory=dict)
 
     def metrics(self, band: float | None = None, stuck_tol: float | None = None) -> Metrics:
-        """Step-response metrics (:mod:`frictune.metrics` has the definitions)."""
+        """Step-response metrics (:mod:`frictune.simulation.metrics` has the definitions)."""
         arr = step_metrics(self.t, self.q, self.v, self.tau, self.qr, self.q0, band, stuck_tol)
         return metrics_of(arr)
 

@@ -6,13 +6,13 @@ from pathlib import Path
 
 import click
 
-from .cli_options import (UNTIL, Choice, Command, force_option, make_sampling, note, out_option, sampling_options,
+from .options import (UNTIL, Choice, Command, force_option, make_sampling, note, out_option, sampling_options,
                           standstill_option, verbose_option)
-from .errors import InputError
-from .friction import PRESETS, TABLE1_J, Friction, load_friction
-from .outputs import OutputPlan
-from .schemes import SCHEMES, Plant, load_gains, make_scheme, parse_gains
-from .validate import check_simulation, option, real
+from ..errors import InputError
+from ..model.friction import PRESETS, TABLE1_J, Friction, load_friction
+from ..model.schemes import SCHEMES, Plant, load_gains, make_scheme, parse_gains
+from ..outputs import OutputPlan
+from ..validate import check_simulation, option, real
 
 __all__ = ["register", "resolve_scheme", "resolve_friction", "default_inertia", "make_sampling", "sampling_options"]
 
@@ -102,8 +102,8 @@ def register(app: click.Group) -> None:
         model the gains were tuned for) unless --friction is given; the first line says
         which friction was used.
         """
-        from .batch import simulate_batch
-        from .simulate import simulate
+        from ..simulation.batch import simulate_batch
+        from ..simulation.simulate import simulate
 
         for name, val in (("inertia", inertia), ("jhat", jhat), ("horizon", horizon), ("dt", dt)):
             positive_float(name, val)
@@ -126,7 +126,7 @@ def register(app: click.Group) -> None:
         J = inertia if inertia is not None else default_inertia(friction, doc, str(gains_file), source)
         plant = Plant(J, friction)
         if standstill is not None:
-            from .export import standstill_from_doc
+            from ..codegen.export import standstill_from_doc
 
             sch = standstill_from_doc(sch.for_plant(plant), standstill, doc, 0.0 if sampling is None else sampling.step)
         if sampling is not None:
@@ -134,7 +134,7 @@ def register(app: click.Group) -> None:
             dt = sampling.output_step(min(dt, horizon))
         check_simulation(horizon, dt, sampling=sampling, n_signals=3 + sch.n_ctrl + 1, fixed_step=simulator == "batch")
         if sampling is not None:
-            from .sampling import realisability
+            from ..model.sampling import realisability
 
             for msg in realisability(sch, plant, sampling):
                 click.echo(f"warning: {msg}", err=True)

@@ -8,14 +8,14 @@ import os
 import click
 import numpy as np
 
-from .cli_options import (Command, make_sampling, out_option, quiet_option, sampling_options, standstill_option,
+from .options import (Command, make_sampling, out_option, quiet_option, sampling_options, standstill_option,
                           verbose_option)
-from .errors import InputError, VerificationError
-from .friction import Friction, load_friction
-from .metrics import METRIC_NAMES
-from .outputs import OutputPlan
-from .study import SYMPTOMS, Criteria, Study, summary_dict
-from .validate import MAX_SET_SIZE, check_disk, check_simulation, option, parse_pairs, real, real_text
+from ..errors import InputError, VerificationError
+from ..model.friction import Friction, load_friction
+from ..outputs import OutputPlan
+from ..simulation.metrics import METRIC_NAMES
+from ..studies.study import SYMPTOMS, Criteria, Study, summary_dict
+from ..validate import MAX_SET_SIZE, check_disk, check_simulation, option, parse_pairs, real, real_text
 
 
 def parse_gain_grid(items: tuple[str, ...]) -> dict[str, np.ndarray]:
@@ -144,7 +144,7 @@ def register(app: click.Group) -> None:
         one, for large maps). Judged by GAINS.json's spec unless --settle, --band,
         --final-error or --tau-max say otherwise. 'frictune verify' is its old name.
         """
-        from .schemes import load_gains
+        from ..model.schemes import load_gains
 
         option("--samples", samples, lo=1, integer_=True, what="cases")
         option("--chunk-size", chunk_size, lo=1, hi=1_000_000, integer_=True, what="cases per chunk")
@@ -174,7 +174,7 @@ def register(app: click.Group) -> None:
             raise InputError("--map-plot needs exactly two --gain-grid gains")
         scheme, doc = load_gains(gains_path)
         if standstill is not None:  # 'auto': the width rule at the file's gains (also for a --gain-grid)
-            from .export import standstill_from_doc
+            from ..codegen.export import standstill_from_doc
 
             scheme = standstill_from_doc(scheme, standstill, doc, 0.0 if sampling is None else sampling.step)
         task = doc.get("task") if isinstance(doc.get("task"), dict) else {}

@@ -1,8 +1,8 @@
 """Exact stability certificate of the linearised closed loop over a whole inertia interval.
 
-The loop is the one :func:`frictune.sampling.linear_matrix` builds (no Coulomb/Stribeck
+The loop is the one :func:`frictune.model.sampling.linear_matrix` builds (no Coulomb/Stribeck
 terms, the plant's mean viscous ``B`` kept, a switching compensation dropped) and, for a
-drive, its sampled counterpart (:class:`~frictune.sampling.SampledController` without
+drive, its sampled counterpart (:class:`~frictune.model.sampling.SampledController` without
 quantisation, plant discretised exactly under the zero-order hold). :func:`certify`
 decides whether every pole is stable for *every* inertia ``J`` in ``[Jmin, Jmax]``.
 
@@ -61,10 +61,10 @@ from functools import lru_cache
 
 import numpy as np
 
-from .errors import InputError
-from .friction import Friction
-from .sampling import SampledController, Sampling, linear_matrix
-from .schemes import HeldTorque, Plant, Scheme
+from ..errors import InputError
+from ..model.friction import Friction
+from ..model.sampling import SampledController, Sampling, linear_matrix
+from ..model.schemes import HeldTorque, Plant, Scheme
 
 __all__ = ["Certificate", "certify", "sampled_matrix"]
 
@@ -207,14 +207,14 @@ def sampled_matrix(scheme: Scheme, friction: Friction, J, sampling: Sampling) ->
 
 def _check(scheme, friction, interval, sampling) -> tuple[float, float]:
     if not isinstance(scheme, Scheme):
-        raise InputError(f"certify needs a control scheme (frictune.schemes), not {type(scheme).__name__}")
+        raise InputError(f"certify needs a control scheme (frictune.model.schemes), not {type(scheme).__name__}")
     for k, v in scheme.gains().items():
         if not (np.ndim(v) == 0 and isinstance(v, (int, float, np.number))):
             raise InputError(f"certify needs numeric gains: {k}={v!r}")
     if not isinstance(friction, Friction):
         raise InputError("certify needs the plant's Friction model (its viscous B enters the linear loop)")
     if sampling is not None and not isinstance(sampling, Sampling):
-        raise InputError("sampling must be a frictune.sampling.Sampling (or None for the continuous loop)")
+        raise InputError("sampling must be a frictune.model.sampling.Sampling (or None for the continuous loop)")
     try:
         lo, hi = (float(x) for x in interval)
     except (TypeError, ValueError):

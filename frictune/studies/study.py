@@ -5,8 +5,8 @@ steps and (optionally) a grid of gains around a scheme. It is cut into chunks of
 ``chunk_size`` cases; chunk ``c`` draws its random numbers from
 ``numpy.random.SeedSequence([seed, c])``, so a chunk's cases depend only on the study and
 the chunk index, never on which worker ran it or when. Each chunk is one call of the
-vectorised exact-friction simulator (:func:`frictune.batch.simulate_batch`) and of
-:func:`frictune.metrics.step_metrics`.
+vectorised exact-friction simulator (:func:`frictune.simulation.batch.simulate_batch`) and of
+:func:`frictune.simulation.metrics.step_metrics`.
 
 Sampling (case ``i`` of ``samples``):
 
@@ -46,16 +46,16 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from .batch import simulate_batch
-from .errors import InputError
-from .friction import Friction, StribeckSide
-from .metrics import METRIC_NAMES
-from .outputs import atomic_write, to_jsonable, write_json
-from .plotting import finish, stacked
-from .sampling import Sampling
-from .results import BatchResult
-from .schemes import Mallon, Plant, Scheme, load_gains
-from .validate import parse_pairs, real_text
+from ..errors import InputError
+from ..model.friction import Friction, StribeckSide
+from ..model.sampling import Sampling
+from ..model.schemes import Mallon, Plant, Scheme, load_gains
+from ..outputs import atomic_write, to_jsonable, write_json
+from ..plotting import finish, stacked
+from ..simulation.batch import simulate_batch
+from ..simulation.metrics import METRIC_NAMES
+from ..simulation.results import BatchResult
+from ..validate import parse_pairs, real_text
 
 __all__ = ["Study", "Criteria", "StudyResult", "FailureRate", "parse_spread", "run_study", "summary_dict", "growing", "SPREAD_KEYS", "SYMPTOMS"]
 
@@ -119,7 +119,7 @@ class Criteria:
     symptoms : tuple of str
         Which symptoms fail a case, from :data:`SYMPTOMS`: ``not_settled`` (outside the
         settling band at the end of the horizon), ``stuck`` (at rest with an error),
-        ``limit_cycle``, ``diverged`` (see :mod:`frictune.metrics`) and ``growing`` (see
+        ``limit_cycle``, ``diverged`` (see :mod:`frictune.simulation.metrics`) and ``growing`` (see
         :func:`growing`). Default: all but ``growing``.
     max_settling_time : float, optional
         Largest acceptable settling time [s].
@@ -133,7 +133,7 @@ class Criteria:
         stick within it).
     band : float, optional
         Settling band as a fraction of ``|step|`` for ``settling_time`` and ``not_settled``
-        (default 2 %, :mod:`frictune.metrics`).
+        (default 2 %, :mod:`frictune.simulation.metrics`).
     stuck_tol : float, optional
         Final error [rad] above which a final rest counts as ``stuck`` (default 1e-4
         ``|step|``); a tuning spec's ``final_error``.
@@ -180,9 +180,9 @@ class Criteria:
 def _inertia_values(inertia: Any) -> tuple[float, ...]:
     if isinstance(inertia, str):
         try:
-            from .tune import parse_inertia_set
+            from ..tune import parse_inertia_set
         except ImportError:
-            from .tune.problem import parse_inertia_set
+            from ..tune.problem import parse_inertia_set
 
         inertia = parse_inertia_set(inertia)
     vals = tuple(float(j) for j in np.atleast_1d(np.asarray(inertia, dtype=float)))
@@ -225,14 +225,14 @@ class Study:
     inertia_sampling : {"uniform", "log"}
         Distribution of random inertias over ``[min, max]`` of the set.
     sampling : Sampling, optional
-        Verify the digital controller (:mod:`frictune.sampling`: period ``Ts``, encoder,
+        Verify the digital controller (:mod:`frictune.model.sampling`: period ``Ts``, encoder,
         delay); ``dt`` is then the plant's substep and must divide ``Ts``. Default: the
         continuous-time controller.
     simulator : {"batch", "exact"}
-        ``"batch"``: the vectorised first-order simulator (:func:`frictune.batch.
+        ``"batch"``: the vectorised first-order simulator (:func:`frictune.simulation.batch.
         simulate_batch`, step ``dt``): fast for large maps, but its torque peaks and event
         times carry an O(dt) error. ``"exact"``: the event-driven simulator with exact
-        set-valued friction (:func:`frictune.simulate.simulate`, outputs every ``dt``),
+        set-valued friction (:func:`frictune.simulation.simulate.simulate`, outputs every ``dt``),
         case by case: the reference every tuning answer is verified with.
     """
 
@@ -405,9 +405,9 @@ class Study:
 # ---------------------------------------------------------------------- incremental store
 def _exact_batch(scheme: Scheme, plant: Plant, cases: pd.DataFrame, study: "Study") -> BatchResult:
     """The cases of a chunk with the exact event-driven simulator, one by one, as one
-    :class:`~frictune.results.BatchResult` on the common output grid (a run that stops, e.g.
+    :class:`~frictune.simulation.results.BatchResult` on the common output grid (a run that stops, e.g.
     on a Zeno cascade of events, is NaN: a failed case)."""
-    from .simulate import simulate
+    from ..simulation.simulate import simulate
 
     n = len(cases)
     qr = cases["step"].to_numpy(float)
@@ -559,7 +559,7 @@ def run_study(study: Study, out: "str | Path | None" = None, backend: Any = None
     -------
     StudyResult
     """
-    from .backends import Backend, get_backend
+    from ..backends import Backend, get_backend
 
     store = _Store(out, study) if out is not None else None
     done = store.open(force) if store is not None else set()

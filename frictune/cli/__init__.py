@@ -13,8 +13,8 @@ import sys
 
 import click
 
-from . import __version__
-from .errors import FrictuneError
+from .. import __version__
+from ..errors import FrictuneError
 
 
 #: Each command lives beside the code it drives, in a module imported only when the command
@@ -22,16 +22,16 @@ from .errors import FrictuneError
 #: the command object's name, the one-line summary ``frictune --help`` lists; a test holds it
 #: to the first line of the command's own help)
 COMMANDS = {
-    "simulate": ("frictune.cli_simulate", "register",
+    "simulate": ("frictune.cli.simulate", "register",
                  "Simulate a step response with the true, set-valued friction and print its metrics."),
     "identify": ("frictune.identify.cli", "identify", "Identify friction (and inertia) from measurements."),
     "tune": ("frictune.tune.cli", "register",
              "Tune SCHEME's gains over an inertia set; re-verify them by exact stick-slip simulation."),
-    "study": ("frictune.cli_study", "register",
+    "study": ("frictune.cli.study", "register",
               "Robustness study of the gains in GAINS.json: Monte Carlo or grid over inertias, friction and steps."),
-    "demo": ("frictune.cli_demo", "register",
+    "demo": ("frictune.cli.demo", "register",
              "Fit shipped measurements, tune both schemes over an inertia set, verify, write tables and plots."),
-    "export": ("frictune.cli_export", "register",
+    "export": ("frictune.cli.export", "register",
                "Write the sampled controller that verification ran as self-contained C99 code."),
 }
 

@@ -1,7 +1,7 @@
-"""Compiled event-driven engine (numba) behind :func:`frictune.simulate.simulate`.
+"""Compiled event-driven engine (numba) behind :func:`frictune.simulation.simulate.simulate`.
 
-The algorithm is the reference's (:mod:`frictune.simulate`, scipy ``solve_ivp``) step for
-step, compiled: the same DOP853 pair and step-size control (:mod:`frictune.dop853`), the
+The algorithm is the reference's (:mod:`frictune.simulation.simulate`, scipy ``solve_ivp``) step for
+step, compiled: the same DOP853 pair and step-size control (:mod:`frictune.simulation.dop853`), the
 same event functions, detection (a sign change over an accepted step, in the event's
 direction) and location (Brent's method on the dense output), the same mode logic (stick,
 slip per direction, Mallon's held sign of ``vhat``), and for a drive the same sampled
@@ -10,11 +10,11 @@ integrator's tolerance (tests/test_engine.py).
 
 Nothing is retyped: the closed loop comes from the scheme objects. Both schemes are affine
 in ``(q, v, c)`` except one term, ``scale * g_d(|w|) * s(w)`` (:meth:`Scheme.compensation
-<frictune.schemes.Scheme.compensation>`). The affine parts are probed exactly (the
-difference at unit vectors, as :func:`frictune.sampling.linear_matrix` does) and checked
+<frictune.model.schemes.Scheme.compensation>`). The affine parts are probed exactly (the
+difference at unit vectors, as :func:`frictune.model.sampling.linear_matrix` does) and checked
 against the scheme's own equations at random points; the friction functions
-(:func:`~frictune.friction.stribeck_curve`, :func:`~frictune.friction.sliding_branch`,
-:func:`~frictune.schemes.axis_acceleration`) are compiled as they stand.
+(:func:`~frictune.model.friction.stribeck_curve`, :func:`~frictune.model.friction.sliding_branch`,
+:func:`~frictune.model.schemes.axis_acceleration`) are compiled as they stand.
 """
 
 from __future__ import annotations
@@ -28,9 +28,9 @@ import numba as nb
 import numpy as np
 from numba.extending import overload, register_jitable
 
+from ..model import friction as _fr
+from ..model import schemes as _sc
 from . import dop853 as _tab
-from . import friction as _fr
-from . import schemes as _sc
 from . import simulate as _sim
 
 __all__ = ["CompiledLoop", "NotCompilable", "compile_loop", "run_held", "plant_array", "EVENT_KINDS"]
@@ -420,7 +420,7 @@ def _record(ev_t, ev_k, ne, t, kind):
 
 @_kernel
 def _run_continuous(T, W, K, Cm, P, y0, t_grid, horizon, rtol, atol, max_events, out, ev_t, ev_k):
-    """The reference's event loop (:func:`frictune.simulate.simulate`), compiled.
+    """The reference's event loop (:func:`frictune.simulation.simulate.simulate`), compiled.
 
     Returns ``(status, n_events, t)``: status 0 done, 1 too many events, -1 step size
     underflow (at ``t``)."""
@@ -510,7 +510,7 @@ def _rk4(tau, d, P, q0, v0, hh):
 
 @_inline
 def _held_sample(P, tau, q, v, Ts, per, n_sub, qs, vs, at, t0, ev_t, ev_k, ne):
-    """:func:`frictune.simulate._held_sample`, compiled: outputs into ``qs/vs[at:at+per]``,
+    """:func:`frictune.simulation.simulate._held_sample`, compiled: outputs into ``qs/vs[at:at+per]``,
     events recorded at ``t0 +`` their time. Returns ``(q, v, ne)``."""
     rest = breakaway(tau - P[_OFF], P[_POS], P[_NEG])
     dt_out = Ts / per
@@ -565,7 +565,7 @@ def _measure(q, res):
 
 @_inline
 def _sample_step(T, W, K, Cm, S, state, c, q, dc):
-    """:meth:`frictune.sampling.SampledController.sample`, compiled. ``S`` = (Ts, res,
+    """:meth:`frictune.model.sampling.SampledController.sample`, compiled. ``S`` = (Ts, res,
     alpha, phi, delay); ``state`` = (q_prev, v_f, pending, has_pending); ``c`` updated;
     ``dc`` is work space."""
     Ts, res, alpha, phi, delay = S[0], S[1], S[2], S[3], S[4]
@@ -652,7 +652,7 @@ def _run_sampled(T, W, K, Cm, P, S, c0, q0, v0, n_samples, per, n_sub, rtol, ato
 
 @_kernel
 def _run_held(P, tau, Ts, q0, v0, per, n_sub, rtol, atol, qs, vs, ev_t, ev_k):
-    """Open loop under a held torque sequence (:func:`frictune.simulate.simulate_held`)."""
+    """Open loop under a held torque sequence (:func:`frictune.simulation.simulate.simulate_held`)."""
     q, v, ne = q0, v0, 0
     for k in range(tau.size):
         status, q, v, ne = _plant_sample(P, tau[k], q, v, Ts, per, n_sub, rtol, atol, qs, vs, k * per, k * Ts,
@@ -720,7 +720,7 @@ class CompiledLoop:
     Parameters
     ----------
     sch : Scheme
-        The scheme, already :meth:`~frictune.schemes.Scheme.for_plant`.
+        The scheme, already :meth:`~frictune.model.schemes.Scheme.for_plant`.
     plant : Plant
         Scalar inertia and friction.
     qr : float
@@ -782,14 +782,14 @@ class CompiledLoop:
         return bool(self.K[_SWITCHES])
 
     def _sampled_constants(self, sampling, q0):
-        from .sampling import SampledController
+        from ..model.sampling import SampledController
 
         ref = SampledController(self.sch, sampling, q0, self.qr)  # its initial state and constants
         S = np.array([sampling.Ts, sampling.step, ref.alpha, float(ref.phi), float(sampling.delay)])
         return S, np.array([float(x) for x in ref.c]), float(ref.q_prev)
 
     def controller(self, sampling, q0: float):
-        """The compiled :class:`~frictune.sampling.SampledController`: a function
+        """The compiled :class:`~frictune.model.sampling.SampledController`: a function
         ``sample(q) -> tau``, one call per sample."""
         S, c, q_prev = self._sampled_constants(sampling, q0)
         state = np.array([q_prev, 0.0, 0.0, 0.0])
@@ -832,7 +832,7 @@ def run_held(plant, tau, Ts, q0, v0, per, n_sub, rtol, atol):
 
 
 def compile_loop(sch, plant, qr: float) -> CompiledLoop:
-    """The engine's form of ``sch`` (already :meth:`~frictune.schemes.Scheme.for_plant`)
+    """The engine's form of ``sch`` (already :meth:`~frictune.model.schemes.Scheme.for_plant`)
     on ``plant`` with target ``qr``; raises :class:`NotCompilable` when it has none."""
     return CompiledLoop(sch, plant, qr)
 
@@ -841,9 +841,9 @@ def _refresh_cache() -> None:
     """Drop the on-disk compiled code when what it froze in has changed.
 
     numba keys its cache on this file alone, but the kernels also compile the functions of
-    friction.py, schemes.py and simulate.py and the tableau of dop853.py: a fingerprint of
-    those sources is kept beside the cache, and a change flushes the cache (recompiled on
-    the next call)."""
+    model/friction.py, model/schemes.py and simulation/simulate.py and the tableau of
+    dop853.py: a fingerprint of those sources is kept beside the cache, and a change
+    flushes the cache (recompiled on the next call)."""
     kernels = (_run_continuous, _run_sampled, _run_held, _controller_sample, _loop_values)
     try:
         parts = [inspect.getsource(f) for f in (_fr._exp, stribeck_curve, sliding_branch, axis_acceleration, breakaway)]

@@ -2,7 +2,7 @@
 
 One NLP over all scenarios; every scenario has its own trajectory of the closed loop
 ``x = (q, v, y)`` on ``N`` intervals of the tuning horizon, and all share the gains.
-:class:`~frictune.tune.layout.Layout` says where every variable and row lives.
+:class:`~frictune.tune.transcription.layout.Layout` says where every variable and row lives.
 
 - **Design variables** shared by all intervals, ``theta``: the gains in log space (inside
   the problem's bounds, so every gain stays positive and realisable on the drive), the
@@ -18,9 +18,9 @@ One NLP over all scenarios; every scenario has its own trajectory of the closed 
   L-stable, stiffly accurate), so the stiffness of the smoothed friction (velocity pole
   ``~ -(Fs/eps)/J``) costs no substeps; its inner stage is lifted into the NLP (``K1``)
   and the end of the step is the next node. The closed-loop right-hand side is the
-  scheme's own :meth:`~frictune.schemes.Scheme.torque` /
-  :meth:`~frictune.schemes.Scheme.controller_rhs` and the plant's
-  :meth:`~frictune.schemes.Plant.acceleration` with smoothed friction, evaluated on
+  scheme's own :meth:`~frictune.model.schemes.Scheme.torque` /
+  :meth:`~frictune.model.schemes.Scheme.controller_rhs` and the plant's
+  :meth:`~frictune.model.schemes.Plant.acceleration` with smoothed friction, evaluated on
   CasADi symbols: the equations are not re-typed here. The step, written once in SX, is
   mapped over all ``S x N`` intervals (``Function.map``).
 - **Constraints**: Radau collocation/continuity equations; ``|tau| <= lambda tau_max`` at
@@ -35,7 +35,7 @@ One NLP over all scenarios; every scenario has its own trajectory of the closed 
   ``sigma > 0`` (instead of IPOPT wandering in restoration); the epigraph ``cost_s <= gamma``
   for the worst-case objective.
 - **Cost** per scenario: ISE or ITAE by the trapezoidal rule on the nodes, as
-  :mod:`frictune.metrics` computes it on a simulated trajectory, plus
+  :mod:`frictune.simulation.metrics` computes it on a simulated trajectory, plus
   ``effort * int (tau/tau_max)^2 dt``. Objective: ``w_cost * (worst or mean cost) + w_T T /
   T_ref + w_lambda lambda + rho sigma`` with the weights parameters of the one NLP.
 - **Homotopy** in the smoothing width ``eps`` (a parameter, so the NLP is built once):
@@ -46,7 +46,7 @@ One NLP over all scenarios; every scenario has its own trajectory of the closed 
   barrier, the intermediate warm stages stop on the central path (``MU_CENTER``) so that
   the next warm start is well centred.
 - **Derivatives**: IPOPT's constraint Jacobian and Lagrangian Hessian are assembled from
-  per-interval SX blocks (:mod:`frictune.tune.blocks`), the same matrices as CasADi's MX
+  per-interval SX blocks (:mod:`frictune.tune.transcription.derivatives`), the same matrices as CasADi's MX
   AD gives, several times cheaper to evaluate and to build.
 """
 
@@ -61,9 +61,9 @@ import casadi as ca
 import numpy as np
 import pandas as pd
 
-from ..sampling import char_poly3, disk_conditions, linear_matrix, own_pole
-from ..schemes import Plant
-from .blocks import assemble, interval_blocks
+from ...model.sampling import char_poly3, disk_conditions, linear_matrix, own_pole
+from ...model.schemes import Plant
+from .derivatives import assemble, interval_blocks
 from .layout import NX, Layout
 
 __all__ = ["RobustNLP", "NLPSolution", "Targets", "phase_grid"]
@@ -568,7 +568,7 @@ class RobustNLP:
     def _pole_bounds(self, theta):
         """Sampled controller: every pole of the linearised loop of every scenario inertia, and
         the controller state's own pole, inside ``|s| <= pole_radius`` (Jury's test on the
-        characteristic polynomial, smooth in the gains; :mod:`frictune.sampling`)."""
+        characteristic polynomial, smooth in the gains; :mod:`frictune.model.sampling`)."""
         pr = self.problem
         R = pr.pole_radius
         sch = pr.make_scheme({k: ca.exp(theta[i]) for i, k in enumerate(self.names)})

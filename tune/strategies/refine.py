@@ -19,7 +19,7 @@ NLP prediction gap     50 % more shooting intervals (at most 150)
 
 and the failing scenarios (its inertia, friction level and direction; the worst four) join
 the NLP's scenarios. Each round is recorded as a :class:`Round`. The frontier problems of
-:mod:`frictune.tune.frontier` use the same machinery with the settling time or the torque
+:mod:`frictune.tune.strategies.frontier` use the same machinery with the settling time or the torque
 limit free.
 """
 
@@ -33,10 +33,10 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
-from .nlp import NLPSolution, RobustNLP, Targets
-from .problem import TuneProblem
+from ..problem import TuneProblem
+from ..transcription.nlp import NLPSolution, RobustNLP, Targets
+from ..verify import Verification, describe_row, verify
 from .search import interval_search
-from .verify import Verification, describe_row, verify
 
 __all__ = ["Round", "Tuner", "MAX_EXCESS"]
 

@@ -33,8 +33,8 @@ from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
-from .errors import InputError
-from .validate import MAX_SET_SIZE, describe, parse_pairs, real, real_text
+from ..errors import InputError
+from ..validate import MAX_SET_SIZE, describe, parse_pairs, real, real_text
 from .friction import TABLE1_B_OBSERVER, TABLE1_J, Friction, _is_symbolic, _ops, check_number
 
 __all__ = ["Plant", "Indri", "Mallon", "Scheme", "make_scheme", "parse_gains", "SCHEMES", "DEFAULT_GAINS", "table1_plant", "load_gains"]
@@ -46,7 +46,7 @@ def _positive(name: str, value: Any, allow_zero: bool = False) -> Any:
 
 def axis_acceleration(tau, friction_torque, offset, J):
     """``q'' = (tau - F_f - offset) / J`` (any numeric or symbolic type; compiled as it
-    stands by :mod:`frictune.engine`)."""
+    stands by :mod:`frictune.simulation.engine`)."""
     return (tau - friction_torque - offset) / J
 
 
@@ -593,7 +593,7 @@ def load_gains(spec: "str | dict") -> tuple[Scheme, dict]:
     (Scheme, dict)
         The scheme with its gains, and the whole document.
     """
-    from .outputs import read_json
+    from ..outputs import read_json
 
     if isinstance(spec, dict):
         doc = spec
@@ -669,7 +669,7 @@ def _checked_gains_doc(doc: Any, name: str) -> tuple[dict, dict, dict]:
 @dataclass(frozen=True)
 class HeldTorque(Scheme):
     """A constant applied torque ``tau0`` [N m]: open loop, or one zero-order-hold
-    interval of a sampled controller (see :mod:`frictune.sampling`)."""
+    interval of a sampled controller (see :mod:`frictune.model.sampling`)."""
 
     tau0: Any
     name: ClassVar[str] = "held-torque"

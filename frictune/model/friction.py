@@ -26,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from .errors import InputError
-from .validate import describe, number, real
+from ..errors import InputError
+from ..validate import describe, number, real
 
 __all__ = [
     "StribeckSide",
@@ -97,7 +97,7 @@ def stribeck_curve(speed, Fs, Fc, vs, beta):
 
 def sliding_branch(v, sign, Fs, Fc, vs, beta, B):
     """Friction torque of one sliding branch, ``sign g(|v|) + B v``, held on ``sign`` (+-1)
-    whatever the sign of ``v`` (numbers; compiled as it stands by :mod:`frictune.engine`)."""
+    whatever the sign of ``v`` (numbers; compiled as it stands by :mod:`frictune.simulation.engine`)."""
     return sign * stribeck_curve(abs(v), Fs, Fc, vs, beta) + B * v
 
 
@@ -395,7 +395,7 @@ class Friction:
         """Read a model from a JSON string or file."""
         p = Path(text_or_path) if not str(text_or_path).lstrip().startswith("{") else None
         if p is not None:
-            from .outputs import read_json
+            from ..outputs import read_json
 
             d = read_json(p, "friction file", f"give a JSON file or a preset: {', '.join(PRESETS)}")
             try:

@@ -14,8 +14,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from .problem import TuneProblem
-from .verify import Verification, verify
+from ..problem import TuneProblem
+from ..verify import Verification, verify
 
 __all__ = ["interval_search"]
 

@@ -24,10 +24,10 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from .errors import InputError
+from ..errors import InputError
+from ..model.sampling import SampledController, Sampling, own_pole
+from ..model.schemes import Plant, Scheme
 from .results import BatchResult
-from .sampling import SampledController, Sampling, own_pole
-from .schemes import Plant, Scheme
 from .simulate import check_task
 
 __all__ = ["simulate_batch"]
@@ -67,7 +67,7 @@ def simulate_batch(
     scenarios : DataFrame, optional
         Table describing the scenarios (one row each), kept in the result.
     sampling : Sampling, optional
-        Run the controller as a drive does (:mod:`frictune.sampling`): every ``Ts`` on
+        Run the controller as a drive does (:mod:`frictune.model.sampling`): every ``Ts`` on
         the encoder reading, torque held in between; ``dt`` is then the plant's substep
         and must divide ``Ts``. Default: continuous-time controller.
 

@@ -14,17 +14,17 @@ method (scipy ``solve_ivp``, DOP853) with the discrete mode held fixed:
 
 This simulator shares no integrator with the NLPs; it is the reference the batch
 simulator and the tuned designs are checked against. It runs on one of two engines with
-the same algorithm: the compiled one (:mod:`frictune.engine`, numba; the default) and the
+the same algorithm: the compiled one (:mod:`frictune.simulation.engine`, numba; the default) and the
 reference (scipy's ``solve_ivp`` with Python callbacks), kept as the independent check.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from .errors import InputError
+from ..errors import InputError
+from ..model.sampling import SampledController, Sampling
+from ..model.schemes import HeldTorque, Plant, Scheme
 from .results import SimulationResult
-from .sampling import SampledController, Sampling
-from .schemes import HeldTorque, Plant, Scheme
 
 __all__ = ["simulate", "simulate_held", "check_task"]
 
@@ -37,7 +37,7 @@ _BREAKAWAY_HYSTERESIS = 1e-9
 
 def _breakaway(load, Fs_pos, Fs_neg):
     """Where a mass at rest under ``load`` (applied torque minus offset) goes: +1, -1 or 0
-    (numbers; compiled as it stands by :mod:`frictune.engine`)."""
+    (numbers; compiled as it stands by :mod:`frictune.simulation.engine`)."""
     tol = _BREAKAWAY_HYSTERESIS * max(Fs_pos, Fs_neg)
     if load > Fs_pos + tol:
         return 1.0
@@ -51,7 +51,7 @@ def _rest_direction(friction, load: float) -> float:
     return _breakaway(load, float(friction.positive.Fs), float(friction.negative.Fs))
 
 
-#: ``simulate(engine=...)``: "compiled" (numba, :mod:`frictune.engine`), "reference" (scipy
+#: ``simulate(engine=...)``: "compiled" (numba, :mod:`frictune.simulation.engine`), "reference" (scipy
 #: DOP853 with Python callbacks, the independent check) or "auto" (compiled when the scheme
 #: has the engine's form, else reference)
 ENGINES = ("auto", "compiled", "reference")
@@ -82,7 +82,7 @@ def check_task(horizon: float, dt_out: float, qr=1.0, q0=0.0) -> None:
         raise InputError(f"output step {dt_out} s is longer than the horizon {horizon} s")
     if not (np.all(np.isfinite(qr)) and np.all(np.isfinite(q0))):
         raise InputError("step target and initial position must be finite")
-    from .validate import check_simulation  # memory of the outputs, before they are allocated
+    from ..validate import check_simulation  # memory of the outputs, before they are allocated
 
     check_simulation(horizon, dt_out, n_runs=int(np.size(qr)), horizon_option="horizon", dt_option="output step")
 
@@ -122,11 +122,11 @@ def simulate(
     max_events : int
         Safety limit on mode changes (an accumulation of events is reported, not looped).
     sampling : Sampling, optional
-        Run the controller as a drive does (:mod:`frictune.sampling`); the plant with its
+        Run the controller as a drive does (:mod:`frictune.model.sampling`); the plant with its
         set-valued friction is integrated exactly between samples under the held torque.
         ``dt_out`` is rounded to divide ``Ts``.
     engine : {"auto", "compiled", "reference"}
-        The compiled event-driven engine (:mod:`frictune.engine`, the default whenever the
+        The compiled event-driven engine (:mod:`frictune.simulation.engine`, the default whenever the
         scheme has its affine-plus-compensation form) or the scipy/DOP853 reference with
         Python callbacks; both run the same algorithm and agree to the tolerances.
 

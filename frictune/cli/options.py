@@ -15,7 +15,7 @@ from typing import Any, Callable, Iterator
 
 import click
 
-from .cli import UNTIL  # the release from which the old spellings stop working
+from . import UNTIL  # the release from which the old spellings stop working
 
 __all__ = ["UNTIL", "Command", "Choice", "note", "rename_args", "out_option", "force_option", "quiet_option",
            "verbose_option", "sampling_options", "make_sampling", "standstill_option", "parse_standstill",
@@ -24,7 +24,7 @@ __all__ = ["UNTIL", "Command", "Choice", "note", "rename_args", "out_option", "f
 
 def note(text: str) -> None:
     """A one-line note about the command line (said after the command: :func:`frictune.cli.note`)."""
-    from . import cli
+    from .. import cli
 
     cli.note(text)
 
@@ -133,10 +133,10 @@ def sampling_options(fn: Callable) -> Callable:
 
 
 def make_sampling(sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer):
-    """A :class:`frictune.sampling.Sampling` from the CLI options, or None for continuous time."""
-    from .errors import InputError
-    from .sampling import Sampling
-    from .validate import option
+    """A :class:`frictune.model.sampling.Sampling` from the CLI options, or None for continuous time."""
+    from ..errors import InputError
+    from ..model.sampling import Sampling
+    from ..validate import option
 
     option("--sample-time", sample_time, positive=True, what="seconds")
     option("--encoder-counts", encoder_counts, lo=2, hi=2**32, integer_=True, what="counts per revolution")
@@ -157,7 +157,7 @@ def make_sampling(sample_time, encoder_counts, encoder_resolution, delay, veloci
 
 def parse_standstill(text):
     """``--standstill``: None, ``"auto"`` or a band width >= 0 [rad/s] (one-line error otherwise)."""
-    from .errors import InputError
+    from ..errors import InputError
 
     if text is None or isinstance(text, float):
         return text
@@ -232,10 +232,10 @@ def progress(quiet: bool = False, what: str = "working...") -> Iterator[Progress
 def markdown_reference(order: tuple[str, ...] = ("identify static", "identify dynamic", "simulate", "tune", "study",
                                                  "export", "demo")) -> str:
     """The per-command option tables of docs/cli.md, from the commands' own help (option,
-    meaning, unit, default): ``python -m frictune.cli_options`` prints them."""
+    meaning, unit, default): ``python -m frictune.cli.options`` prints them."""
     import re
 
-    from .cli import app
+    from . import app
 
     ctx = click.Context(app)
     cmds: dict[str, click.Command] = {}

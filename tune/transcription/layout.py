@@ -1,8 +1,8 @@
 """Where every variable and constraint row of the tuning NLP lives.
 
 One object names the blocks of the decision vector ``w`` and of the per-interval rows of
-``g``; the NLP builder (:mod:`frictune.tune.nlp`), the derivative blocks
-(:mod:`frictune.tune.blocks`) and the warm start all take their indices from it, so
+``g``; the NLP builder (:mod:`frictune.tune.transcription.nlp`), the derivative blocks
+(:mod:`frictune.tune.transcription.derivatives`) and the warm start all take their indices from it, so
 reordering a block is one change here.
 
 Decision vector ``w`` (``S`` scenarios, ``N`` intervals each, ``M = S N``)::

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import click
 
-from .cli_options import Command, force_option, out_option, progress, quiet_option, verbose_option
+from .options import Command, force_option, out_option, progress, quiet_option, verbose_option
 
 
 def register(app: click.Group) -> None:
@@ -21,7 +21,7 @@ def register(app: click.Group) -> None:
         what was found, with where the full reports were written (report-<scheme>.txt).
         Exit 0 when every tuned design passes verification, 3 when one does not.
         """
-        from .demo import run_demo
+        from ..studies.demo import run_demo
 
         lines: list[str] = []
         with progress(quiet, "demo...") as prog:  # the summary after the live status has gone
