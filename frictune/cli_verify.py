@@ -1,4 +1,8 @@
-"""Old name of :mod:`frictune.cli_study` (the ``frictune study`` command was ``frictune
-verify`` before 0.2): kept so that old imports work until 0.3."""
+"""Old name of :mod:`frictune.cli.study` (the ``frictune study`` command was ``frictune verify``
+before 0.2), kept until 0.3: importing it gives that module itself."""
 
-from .cli_study import ROW_BYTES, parse_gain_grid, register  # noqa: F401
+import sys
+
+from .cli import study
+
+sys.modules[__name__] = study
