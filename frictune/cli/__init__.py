@@ -17,8 +17,9 @@ from .. import __version__
 from ..errors import FrictuneError
 
 
-#: Each command lives beside the code it drives, in a module imported only when the command
-#: runs or its own help is asked for: name -> (module, its ``register(group)`` function or
+#: Each command lives in its own module (the core's here in frictune/cli/, identify's and
+#: tune's beside their code), imported only when the command runs or its own help is asked
+#: for: name -> (module, its ``register(group)`` function or
 #: the command object's name, the one-line summary ``frictune --help`` lists; a test holds it
 #: to the first line of the command's own help)
 COMMANDS = {
