@@ -291,8 +291,8 @@ class Transcription:
         """IPOPT on the NLP (``warm``: the options of a stage started from a solution)."""
         nlp = {"x": self.w, "f": 0.5 * ca.sumsqr(self.r), "g": self.g, "p": self.s}
         d = self.derivatives()
-        opts = dict(IPOPT_QUIET, **{"ipopt.max_iter": max_iter, "ipopt.tol": tol, "grad_f": d["grad_f"], "jac_g": d["jac_g"],
-                                    "hess_lag": d["hess_lag"]}, **(WARM if warm else {}))
+        opts = dict(IPOPT_QUIET, **{"ipopt.max_iter": max_iter, "ipopt.tol": tol}, **(WARM if warm else {}))
+        opts.update({k: d[k] for k in ("grad_f", "jac_g", "hess_lag")})
         return ca.nlpsol("dynamic_fit", "ipopt", nlp, opts)
 
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:

@@ -15,19 +15,19 @@ NLP once (:mod:`.dynamic_nlp`), and solves it over a homotopy in the smoothing w
   earlier fits and of the tuning NLP.
 
 The start is data-driven (inverse-model least squares, :func:`.initial_guess`) unless
-``init``/``J0`` are given; the node states always start on the measurements. From a
-user's start (which may be far off) the homotopy is preceded by a **prediction-error
-stage** (``prediction_start``, nlgreyfast's "prediction error, then simulation error"):
-the same NLP with every node held at its measured state and no continuity constraints,
-so each shooting interval predicts its samples from the measurement. That short-horizon
-fit is nearly linear in the parameters; from its answer the simulation-error stages
-converge from starts 10x off (50 of 50 synthetic records, where the homotopy alone took
-up to 195 iterations or failed; the EMPS closed-loop fit with the exact Hessian failed
-from 10x off without it). The inverse-model start is already an equation-error estimate
-of that kind: there the stage only adds iterations (EMPS closed loop 8 -> 14). A stage
-that starts from an estimate (the inverse-model or prediction-error fit, or the previous
-stage's solution) starts IPOPT warm (:data:`~.dynamic_nlp.WARM`); a user's start without
-the prediction-error stage starts cold (IPOPT's defaults).
+``init``/``J0`` are given; the node states always start on the measurements. The
+homotopy is preceded by a **prediction-error stage** (``prediction_start``, nlgreyfast's
+"prediction error, then simulation error"): the same NLP with every node held at its
+measured state and no continuity constraints, so each shooting interval predicts its
+samples from the measurement. That short-horizon fit is nearly linear in the
+parameters; from its answer the simulation-error stages converge from starts 10x off
+(50 of 50 synthetic records, where the homotopy alone took up to 195 iterations or
+failed; the EMPS closed-loop fit with the exact Hessian failed from 10x off without it)
+and, on the stick-slip test records, from the inverse-model start too (8 of 8 seeds in
+at most 129 iterations; without it stages ran into the 200-iteration limit on 3 of 8).
+A stage that starts from an estimate (the inverse-model or prediction-error fit, or the
+previous stage's solution) starts IPOPT warm (:data:`~.dynamic_nlp.WARM`); a user's start
+without the prediction-error stage starts cold (IPOPT's defaults).
 
 Then the **exact check** (:mod:`.protocol`): the estimate is simulated with the exact
 event-driven simulator from the measured torque (open loop) and the fitted initial
@@ -46,7 +46,7 @@ import numpy as np
 from frictune.errors import InputError, VerificationError
 from frictune.friction import Friction, load_friction
 
-from .dynamic_model import relative_error, simulate, smooth_substeps, split
+from .dynamic_model import relative_error, smooth_substeps, split
 from .dynamic_nlp import Transcription, trajectories
 from .dynamic_problem import DynamicProblem, initial_guess, velocity_scale
 from .dynamic_result import DynamicFit
@@ -108,7 +108,7 @@ def fit_dynamic(
     closed_loop: bool = False,
     start: str = "measured",
     exact_check: bool = True,
-    prediction_start: bool | None = None,
+    prediction_start: bool = True,
 ) -> DynamicFit:
     """Identify inertia and friction from one or more time series by multiple shooting.
 
@@ -174,9 +174,8 @@ def fit_dynamic(
         fitted criterion is the simulation error a user gets), or estimate the start.
     exact_check : bool
         Simulate the estimate with the exact event-driven simulator (module docstring).
-    prediction_start : bool, optional
-        Start the homotopy from a prediction-error fit (module docstring); default: when
-        ``init`` or ``J0`` is given (a user's start), not from the data-driven start.
+    prediction_start : bool
+        Start the homotopy from a prediction-error fit (module docstring).
 
     Returns
     -------
@@ -251,7 +250,7 @@ def fit_dynamic(
         prob.substeps = smooth_substeps(model, prob.P0, eps, dt)
     if hessian == "auto":
         hessian = "exact"
-    pe = user_start if prediction_start is None else bool(prediction_start)
+    pe = bool(prediction_start)
     fit = _solve(prob, interval, hessian, max_iter, tol, threads, jit, pe, not user_start)
     if law == "smooth" and not substeps:
         need = smooth_substeps(model, fit.values, eps, dt)
@@ -300,7 +299,7 @@ def _solve(prob: DynamicProblem, interval, hessian, max_iter, tol, threads, jit,
     w = np.clip(tr.w0, lbw, ubw)
     stages, elapsed, iters, best = [], 0.0, 0, None
     pe = None
-    if prediction_start:
+    if prediction_start and any(part.m > 1 for part in tr.records):  # one interval: it would be the same fit
         t0 = time.perf_counter()
         w, pe = _prediction_start(tr, cold, w, lbw, ubw, prob.widths[0])
         elapsed += time.perf_counter() - t0
