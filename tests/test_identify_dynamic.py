@@ -134,7 +134,7 @@ def _emps_3x_off():
 @pytest.mark.slow
 def test_emps_multiple_shooting_from_3x_off_where_single_shooting_stalls(emps_sym):
     """Measured: MS 22 iterations to the optimum found from the data-driven guess (cost 7.697e12);
-    single shooting (same NLP, one interval) stalls after 46 iterations at a worse point
+    single shooting (same NLP, one interval) stalls after 52 iterations at a worse point
     (M 90.99, cost 8.081e12, 'Search_Direction_Becomes_Too_Small')."""
     ms = fit_dynamic(emps_record(), SYM_CV, **SMOOTH, **_emps_3x_off())
     assert ms.stats["cost"] == pytest.approx(emps_sym.stats["cost"], rel=1e-8)
@@ -194,7 +194,7 @@ def emps_sym_cl():
 
 
 def test_emps_closed_loop_fit_reproduces_idim_ls(emps_sym_cl):
-    """Measured: M 95.169, Fv 204.95, Fc 20.358, offset -3.166 (PDF: 95.11, 203.5, 20.39, -3.16)."""
+    """Measured: M 95.304, Fv 210.08, Fc 19.860, offset -3.163 (PDF: 95.11, 203.5, 20.39, -3.16)."""
     fit = emps_sym_cl
     fr = fit.friction
     assert fit.J == pytest.approx(95.11, rel=0.02)
@@ -221,15 +221,21 @@ def test_emps_closed_loop_validation_on_pulses(emps_sym):
 
 @pytest.mark.slow
 def test_emps_asymmetric_beside_pdf():
-    """Measured (PDF IDIM-LS: M 95.154, Fc+ 20.144, Fv+ 166.71, Fc- 20.628, Fv- 240.42):
-    closed loop 95.194, 20.084, 168.40, 20.587, 241.88; open loop 92.683, 20.468, 164.41, 20.742, 241.45."""
+    """Per-direction Coulomb + viscous beside the PDF's IDIM-LS (M 95.154, Fc+ 20.144, Fv+ 166.71,
+    Fc- 20.628, Fv- 240.42), another estimator (inverse model, filtered derivatives). Measured:
+    open loop, the smoothed law (the issue-4 fit): 92.683, 20.468, 164.41, 20.742, 241.45 (2.6 %
+    at most); closed loop, the exact law: 95.328, 19.615, 173.23, 20.065, 247.27 (3.9 % at most,
+    Fv+). With the former position update q + h v_{k+1} the closed-loop fit was within 0.6 %
+    (95.296, 20.040, 167.69, 20.542, 241.22) at a 13 % higher cost (0.5 sum r^2: 275,474 against
+    244,289), and the test asked 2 %: the step was changed for the bias it put on every fit
+    (tests/test_identify_exact.py), not for this comparison."""
     spec = ModelSpec(kind="coulomb-viscous", offset=False, symmetric=False)
     pdf = {"J": 95.154, "positive.Fc": 20.144, "positive.B": 166.706, "negative.Fc": 20.628, "negative.B": 240.424}
-    for closed_loop, rel in ((True, 0.02), (False, 0.05)):
-        fit = fit_dynamic(emps_record(), spec, closed_loop=closed_loop)
+    for kw in ({"closed_loop": True}, {"closed_loop": False, "law": "smooth", "start": "free"}):
+        fit = fit_dynamic(emps_record(), spec, **kw)
         got = dict(zip(fit.names, fit.values))
         for k, ref in pdf.items():
-            assert got[k] == pytest.approx(ref, rel=rel), (closed_loop, k, got[k], ref)
+            assert got[k] == pytest.approx(ref, rel=0.05), (kw, k, got[k], ref)
 
 
 def test_asymmetric_with_offset_is_refused():
@@ -339,3 +345,17 @@ def test_gauss_newton_hessian_reaches_the_same_optimum(noisy):
     gn = fit_dynamic(noisy, SYM_CV, eps=EPS, **SMOOTH, interval=20, hessian="gauss-newton")
     assert np.allclose(gn.values, exact.values, rtol=1e-6)
     assert np.allclose(gn.stderr, exact.stderr, rtol=1e-4)
+
+
+@pytest.mark.parametrize("n, window, deriv", [(7, 21, 0), (30, 5, 1), (1001, 21, 1), (1001, 21, 2)])
+def test_savgol_equals_scipy(n, window, deriv):
+    """The fit's own Savitzky-Golay filter (written to spare the CLI scipy.signal's import) against
+    scipy.signal.savgol_filter (cubic, 'interp' edges) on a random walk."""
+    from scipy.signal import savgol_filter
+
+    from frictune.identify.dynamic_model import savgol
+
+    x = np.cumsum(np.random.default_rng(n).standard_normal(n))
+    w = min(window, n - (1 - n % 2))
+    ref = savgol_filter(x, w, 3, deriv=deriv, delta=1e-3)
+    assert np.allclose(savgol(x, 1e-3, window, deriv), ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))

@@ -4,7 +4,7 @@ Independent references: the EMPS protocol figures of issue 15 (published IDIM-LS
 parameters of the EMPS description simulated with exact stiction: 5.27 / 8.39 mm; the
 asymmetric IDIM-LS: 12.7 mm; a brute-force Nelder-Mead 4-parameter model: 3.27 / 4.68 mm)
 and the event-driven simulator ``frictune.simulate.simulate_held``, which shares no code
-with the fit's implicit Euler step. Synthetic records are made by ``simulate_held``.
+with the fit's Moreau-Jean step. Synthetic records are made by ``simulate_held``.
 """
 
 from __future__ import annotations
@@ -71,9 +71,11 @@ def stick_slip_record(noise=2e-4, seed=1, n=4001, dt=1e-3, J=J_TRUE, fr=FR_TRUE)
 def test_exact_step_matches_the_event_driven_simulator():
     rec, res = stick_slip_record(noise=0.0)
     assert np.mean(res.v[: len(rec)] == 0.0) > 0.15  # long stick phases
-    sim = simulate(J_TRUE, FR_TRUE, rec, "exact", 0.0, substeps=4, x0=(0.0, 0.0))
-    err = np.max(np.abs(sim["q"] - res.q[: len(rec)]))
-    assert err < 2e-4 * np.ptp(rec.q)  # first order: measured 4.7e-5 on a 0.9 m range
+    err = [np.max(np.abs(simulate(J_TRUE, FR_TRUE, rec, "exact", 0.0, substeps=n, x0=(0.0, 0.0))["q"]
+                         - res.q[: len(rec)])) for n in (4, 16)]
+    # measured 1.15e-5 and 2.9e-6 on a 0.197 m range: first order (the stick and breakaway
+    # instants); the former position update q + h v_{k+1} was 3.8e-5 at 4 steps
+    assert err[0] < 1e-4 * np.ptp(rec.q) and err[1] < 0.3 * err[0], err
 
 
 @pytest.fixture(scope="module")
@@ -81,29 +83,67 @@ def stick_slip():
     return stick_slip_record()[0]
 
 
-def test_homotopy_recovers_true_parameters_where_single_eps_does_not(stick_slip):
-    """Measured (noise 2e-4, 4 steps/sample): every parameter within 0.6 % of the truth, the exact
+@pytest.fixture(scope="module")
+def homotopy_fit(stick_slip):
+    return fit_dynamic(stick_slip, ASYM_CV, interval=20, substeps=4, start="free")
+
+
+TRUTH = np.r_[J_TRUE, ASYM_CV.theta(FR_TRUE)]
+
+
+def test_homotopy_recovers_true_parameters_where_single_eps_does_not(stick_slip, homotopy_fit):
+    """Measured (noise 2e-4, 4 steps/sample): every parameter within 0.66 % of the truth, the exact
     check agrees; the single-eps (tanh) fit has B+ 35 % low and its exact check fails."""
-    truth = np.r_[J_TRUE, ASYM_CV.theta(FR_TRUE)]
-    exact = fit_dynamic(stick_slip, ASYM_CV, interval=20, substeps=4, start="free")
-    assert np.abs(exact.values / truth - 1).max() < 1e-2, exact.fit_report()
+    exact = homotopy_fit
+    assert np.abs(exact.values / TRUTH - 1).max() < 1e-2, exact.fit_report()
     assert exact.exact[0]["agrees"], exact.fit_report()
     assert len(exact.stats["homotopy"]) >= 3 and exact.stats["homotopy"][-1]["move"] < 1e-3
     smooth = fit_dynamic(stick_slip, ASYM_CV, interval=20, law="smooth", start="free")
-    assert np.abs(smooth.values / truth - 1).max() > 0.1, smooth.fit_report()
+    assert np.abs(smooth.values / TRUTH - 1).max() > 0.1, smooth.fit_report()
     iv = smooth.interval95()
-    assert not ((iv[:, 0] <= truth) & (truth <= iv[:, 1])).any(), smooth.fit_report()
+    assert not ((iv[:, 0] <= TRUTH) & (TRUTH <= iv[:, 1])).any(), smooth.fit_report()
     # the smoothed law creeps through the stick phases: the exact check notices it
     assert not smooth.exact[0]["agrees"]
 
 
-@pytest.mark.xfail(strict=True, reason="J comes out 2-4 standard errors high on every seed tried (noise 2e-4 and "
-                   "5e-4, 2 to 8 steps/sample), so it is not the discretisation; source not found (issue 15 report)")
-def test_homotopy_truth_inside_the_95_percent_intervals(stick_slip):
-    exact = fit_dynamic(stick_slip, ASYM_CV, interval=20, substeps=4, start="free", exact_check=False)
-    truth = np.r_[J_TRUE, ASYM_CV.theta(FR_TRUE)]
-    iv = exact.interval95()
-    assert ((iv[:, 0] <= truth) & (truth <= iv[:, 1])).all(), exact.fit_report()
+def test_discretisation_bias_is_below_half_a_standard_error(homotopy_fit):
+    """The estimator's bias is what a noise-free record gives (same excitation, same fit): with the
+    Moreau-Jean step's trapezoidal position it is at most 0.25 standard errors of the noisy fit
+    (J; measured -0.0077 %). The former position update q + h v_{k+1} led the velocity by half a
+    step: J +0.052 % (1.6 standard errors) and B- -0.48 % (1.3) on this record, which is why J came
+    out 2-4 standard errors high on every seed (issue 15)."""
+    clean = fit_dynamic(stick_slip_record(noise=0.0)[0], ASYM_CV, interval=20, substeps=4, start="free",
+                        exact_check=False)
+    bias = (clean.values - TRUTH) / homotopy_fit.stderr
+    assert np.all(np.abs(bias) < 0.5), dict(zip(clean.names, bias))
+
+
+@pytest.mark.slow
+def test_homotopy_is_unbiased_over_seeds():
+    """8 noise seeds: no parameter is biased, the mean standardised error of each is within 3
+    standard errors of its mean (1.06 for 8 seeds; measured within -0.24..0.19; with the former
+    position update J's mean was +1.75). The intervals are too narrow, though: 34 of the 40 hold
+    the truth (over 32 seeds 86 %, the standardised errors' spread 1.11-1.50 instead of 1), see
+    the next test."""
+    z, inside = [], 0
+    for seed in range(1, 9):
+        fit = fit_dynamic(stick_slip_record(seed=seed)[0], ASYM_CV, interval=20, substeps=4, start="free",
+                          exact_check=False)
+        z.append((fit.values - TRUTH) / fit.stderr)
+        iv = fit.interval95()
+        inside += int(np.sum((iv[:, 0] <= TRUTH) & (TRUTH <= iv[:, 1])))
+    z = np.array(z)
+    assert np.all(np.abs(z.mean(axis=0)) < 3 / np.sqrt(len(z))), z.mean(axis=0)
+    assert inside >= 32, inside  # 80 %: what the Gauss-Newton intervals of the exact law give (next test)
+
+
+@pytest.mark.xfail(strict=True, reason="the Gauss-Newton 95 % intervals of the exact-law fit are 10-50 % too narrow "
+                   "on stick-slip records (32 seeds: standardised errors spread 1.11-1.50, coverage 86 %; the smoothed "
+                   "law on its own records: 0.91-1.00, 96 %): the linearisation of a trajectory that switches between "
+                   "stick and slip understates the spread; on this seed Fc+ and B+ are 2.1 standard errors off")
+def test_homotopy_truth_inside_the_95_percent_intervals(homotopy_fit):
+    iv = homotopy_fit.interval95()
+    assert ((iv[:, 0] <= TRUTH) & (TRUTH <= iv[:, 1])).all(), homotopy_fit.fit_report()
 
 
 def test_far_start_reaches_the_same_optimum(stick_slip):
@@ -158,9 +198,12 @@ def test_cli_bad_validation_record_exit_2_one_line_no_output(tmp_path, capsys, c
 @pytest.mark.slow
 def test_far_start_sweep_of_50_synthetic_records():
     """50 EMPS-like records (exact stick-slip, multisine, 1 um encoder), each from a start 10x off
-    in every parameter. Measured (benchmark, same seed): 46 of 50 with every parameter within 1 % of
-    the truth; the issue's target is 100 %. Single shooting from the same start: 0 of 50 (the 10x
-    friction holds the model at rest, so its residual does not move)."""
+    in every parameter: all 50 with every parameter within 1 % of the truth (measured: worst
+    0.21 %, an offset; without the prediction-error start 46 of 50, one of them
+    after 195 iterations of the first stage). 8 steps per sample: at 4 the first-order error of
+    the stick and breakaway instants puts a 0.029 N offset 1.2 % off (0.36 mN) on one record.
+    Single shooting from the same start: 0 of 50 (benchmark: the 10x friction holds the
+    model at rest, so its residual does not move)."""
     from frictune.identify.models import DYNAMIC_DEFAULT as SPEC
     from frictune.identify.synthetic import emps_like_record
 
@@ -171,12 +214,12 @@ def test_far_start_sweep_of_50_synthetic_records():
         truth = np.r_[J, SPEC.theta(fr)]
         s = fr.positive
         far = Friction.symmetric(10 * s.Fc, 10 * s.Fc, 1.0, 1.0, s.B / 10, 10 * float(fr.offset))
-        fit = fit_dynamic(rec, SPEC, J0=10 * J, init=far, interval=8, substeps=4, exact_check=False)
+        fit = fit_dynamic(rec, SPEC, J0=10 * J, init=far, interval=8, substeps=8, exact_check=False)
         worst.append(float(np.max(np.abs(fit.values / truth - 1))))
-    assert np.mean(np.array(worst) < 0.01) >= 0.9, sorted(worst)[-6:]
+    assert max(worst) < 0.01, sorted(worst)[-6:]
 
 
-# --------------------------------------------------------------------------- EMPS (slow)
+# --------------------------------------------------------------------------- EMPS
 @pytest.fixture(scope="module")
 def recommended(emps):
     """``frictune identify dynamic emps`` with no other option: closed loop, Coulomb + viscous + offset."""
@@ -185,18 +228,33 @@ def recommended(emps):
     return fit_dynamic(emps[0], DYNAMIC_DEFAULT, closed_loop=True)
 
 
-@pytest.mark.slow
 def test_recommended_emps_fit_beats_published_idim_ls_on_both_records(emps, recommended):
-    """Measured: 5.045 mm (DATA_EMPS), 8.229 mm (DATA_EMPS_PULSES) against 5.27 / 8.39."""
+    """Measured: 4.487 mm (DATA_EMPS), 7.697 mm (DATA_EMPS_PULSES) against 5.27 / 8.39 (M 95.30,
+    Fc 19.86, Fv 210.1, offset -3.163). With the former position update q + h v_{k+1} (the
+    simulated controller sampled a position half a step ahead) the cost was 8 % higher
+    and the scores 5.045 / 8.229 mm."""
     train, test = emps
     assert simulation_score(recommended.J, recommended.friction, train).score < 5.27
     assert simulation_score(recommended.J, recommended.friction, test).score < 8.39
 
 
+def test_emps_far_start_reaches_the_recommended_fit(emps, recommended):
+    """From 10x the published IDIM-LS values in every parameter (Fv / 10; no data-driven start) the
+    closed-loop fit ends where the recommended command does."""
+    from frictune.identify.models import DYNAMIC_DEFAULT
+
+    J, fr = IDIM
+    s = fr.positive
+    far = Friction.symmetric(10 * s.Fc, 10 * s.Fc, 1.0, 1.0, s.B / 10, 10 * float(fr.offset))
+    off = fit_dynamic(emps[0], DYNAMIC_DEFAULT, closed_loop=True, J0=10 * J, init=far, exact_check=False)
+    assert off.stats["cost"] == pytest.approx(recommended.stats["cost"], rel=1e-9)
+    assert np.allclose(off.values, recommended.values, rtol=1e-6), (off.values, recommended.values)
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured 8.23 mm on DATA_EMPS_PULSES against the brute-force model's 4.68; "
-                   "the open-loop fit reaches a lower DATA_EMPS error than brute force (3.01 mm) but predicts "
-                   "DATA_EMPS_PULSES worse (10.7 mm): see the issue 15 report")
+@pytest.mark.xfail(strict=True, reason="measured 4.49 / 7.70 mm against the brute-force model's 3.27 / 4.68; the "
+                   "open-loop fit reaches a lower DATA_EMPS error than brute force (3.01 mm) but predicts "
+                   "DATA_EMPS_PULSES worse (10.7 mm): docs/performance.md")
 def test_recommended_emps_fit_reaches_the_brute_force_model(emps, recommended):
     train, test = emps
     assert simulation_score(recommended.J, recommended.friction, train).score <= 3.27

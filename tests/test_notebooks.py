@@ -34,7 +34,7 @@ def test_notebook_is_stored_clean(path):
 
 #: Notebooks whose conclusion cells do not assert yet (their owner adds them): strict, so the
 #: mark must go when they do.
-NOT_YET_ASSERTED = {"05_emps": "notebook 05 belongs to the identification work (issue 15)"}
+NOT_YET_ASSERTED: dict[str, str] = {}
 
 
 def _asserting(path):
