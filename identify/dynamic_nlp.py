@@ -38,10 +38,11 @@ conditioned on the way there.
 Standard errors (:meth:`Transcription.covariance`): Gauss-Newton covariance of the
 equality-constrained least-squares problem. With ``H = J_r^T J_r`` and ``G`` the
 continuity Jacobian, the covariance of all decision variables is ``s^2 [K^-1]_ww`` with
-``K = [[H, G^T], [G, 0]]`` (``s^2 Z (Z^T H Z)^-1 Z^T`` for a null-space basis ``Z`` of
-``G``: the covariance of the reduced, single-shooting problem), ``s^2 = SSR / (n_residuals
-- n_free)``; parameters on a bound are held fixed (standard error NaN). The intervals
-assume white residuals.
+``K = [[H, G^T], [G, 0]]``, that is ``s^2 Z (Z^T H Z)^-1 Z^T`` for the null-space basis
+``Z = dw/dp`` of ``G`` (``p``: the parameters and each record's first node): the
+covariance of the reduced, single-shooting problem, which is what is computed, from the
+interval blocks; ``s^2 = SSR / (n_residuals - n_free)``; parameters on a bound are held
+fixed (standard error NaN). The intervals assume white residuals.
 """
 
 from __future__ import annotations
@@ -249,8 +250,8 @@ class Transcription:
         return cols, rows
 
     def derivatives(self) -> dict[str, ca.Function]:
-        """``grad_f``, ``jac_g`` and ``hess_lag`` for IPOPT, and the Gauss-Newton Hessian ``gn(w, s)``
-        (upper triangle of ``J_r^T J_r``, for the covariance), from the per-interval blocks."""
+        """``grad_f``, ``jac_g`` and ``hess_lag`` for IPOPT from the per-interval blocks, and
+        the ``residual(w, s)``."""
         if self._derivatives is not None:
             return self._derivatives
         w, s = self.w, self.s
@@ -259,7 +260,7 @@ class Transcription:
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", ng)
         Jl = ca.jacobian(self._last, w)  # the open-loop end-node residuals: linear in w
         H_last = ca.triu(ca.mtimes(Jl.T, Jl))
-        Jg, H, GN = ca.MX(ng, nw), lam_f * H_last, H_last
+        Jg, H = ca.MX(ng, nw), lam_f * H_last
         grad = ca.gradient(0.5 * ca.sumsqr(self._last), w)
         for part in self.records:
             b, m, nx = part.blocks, part.m, part.nx
@@ -270,20 +271,19 @@ class Transcription:
             Jg += _scatter(b["jac"].sparsity_out(0), self._map(b["jac"], m)(V, part.inputs, s), rows, cols, (ng, nw))
             grad += _scatter(b["grad"].sparsity_out(0), self._map(b["grad"], m)(V, part.inputs, part.Y, s), cols,
                              np.zeros((m, 1), np.int64), (nw, 1))
-            gn = _scatter(b["gn"].sparsity_out(0), self._map(b["gn"], m)(V, part.inputs, s), cols, cols, (nw, nw))
-            GN += gn
             if self.hessian == "exact":
                 hv = self._map(b["hess"], m)(V, part.inputs, part.Y, s, lam_f, lam)
                 H += _scatter(b["hess"].sparsity_out(0), hv, cols, cols, (nw, nw))
             else:
-                H += lam_f * gn
+                gn = self._map(b["gn"], m)(V, part.inputs, s)
+                H += lam_f * _scatter(b["gn"].sparsity_out(0), gn, cols, cols, (nw, nw))
         f = 0.5 * ca.sumsqr(self.r)
         self._derivatives = {
             "grad_f": ca.Function("nlp_grad_f", [w, s], [f, grad], ["x", "p"], ["f", "grad_f_x"]),
             "jac_g": ca.Function("nlp_jac_g", [w, s], [self.g, Jg], ["x", "p"], ["g", "jac_g_x"]),
             "hess_lag": ca.Function("nlp_hess_l", [w, s, lam_f, lam_g], [H],
                                     ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
-            "gn": ca.Function("gauss_newton", [w, s], [self.r, Jg, GN]),
+            "residual": ca.Function("residual", [w, s], [self.r]),
         }
         return self._derivatives
 
@@ -306,32 +306,63 @@ class Transcription:
         return lbw, ubw
 
     def covariance(self, w: np.ndarray, at_bound: np.ndarray, s: float) -> tuple[np.ndarray, float, float, int]:
-        """Gauss-Newton covariance of the free (scaled) parameters via the KKT system (width ``s``)."""
-        import scipy.sparse as sp
-        from scipy.sparse.linalg import splu
+        """Gauss-Newton covariance of the free (scaled) parameters at width ``s``.
 
-        r, G, U = self.derivatives()["gn"](w, s)
-        r = np.array(r).ravel()
-        G, U = sp.csc_matrix(G.sparse()), sp.csc_matrix(U.sparse())
-        H = (U + U.T - sp.diags(U.diagonal())).tocsc()
-        nw = H.shape[0]
-        fixed_rows = [sp.csr_matrix(([1.0], ([0], [i])), shape=(1, nw)) for i in np.flatnonzero(at_bound)]
-        if fixed_rows:
-            G = sp.vstack([G, *fixed_rows]).tocsc()
-        n_free = nw - G.shape[0]
-        dof = len(r) - n_free
+        With the continuity constraints every node is a function of its record's first
+        node and the parameters, ``x_{i+1} = x_end(x_i, z)``, so the nodes' sensitivities to
+        ``p = (z, first nodes)`` follow from the interval Jacobians and the reduced problem's
+        Gauss-Newton matrix is ``N = sum_i T_i^T (J_r_i^T J_r_i) T_i`` (``T_i = d(z, x_i)/dp``);
+        held variables (on a bound, a measured start) are dropped from ``p``. ``N = Z^T H Z``:
+        the covariance ``s^2 N^-1`` is the KKT form of the module docstring without
+        factorising the KKT matrix (its sparse LU took 0.22 s on EMPS, this 0.05 s).
+        """
+        nz = self.nz
+        z = w[:nz]
+        r = np.array(self.derivatives()["residual"](w, s)).ravel()
+        n_p = nz + sum(part.nx for part in self.records)
+        N = np.zeros((n_p, n_p))
+        held = list(np.flatnonzero(at_bound[:nz]))
+        col = nz
+        for part, lay in zip(self.records, self.layout):
+            nx, m, off = part.nx, part.m, part.offset
+            X = w[off: off + nx * (m + 1)].reshape(nx, m + 1, order="F")
+            V = np.vstack([np.tile(z[:, None], (1, m)), X[:, :-1], X[:, 1:]])
+            A = _blocks_at(part.blocks["jac"], m, V, part.inputs, s)[:, :, : nz + nx]  # d x_end / d(z, x_i)
+            M = _blocks_at(part.blocks["gn"], m, V, part.inputs, s)[:, : nz + nx, : nz + nx]
+            M = M + np.transpose(M, (0, 2, 1)) * (1 - np.eye(nz + nx))  # the triangle, symmetrised
+            T = np.zeros((nz + nx, n_p))
+            T[:nz, :nz] = np.eye(nz)
+            T[nz:, col: col + nx] = np.eye(nx)  # the first node: d x_0 / dp
+            for i in range(m):
+                N += T.T @ M[i] @ T
+                T[nz:] = A[i] @ T
+            if not self.prob.closed_loop:  # the end node's residuals
+                sv = lay["sigma_v"]
+                D = np.diag([lay["sigma_q"] ** -2, 0.0 if sv is None else sv ** -2])
+                N += T[nz:].T @ D @ T[nz:]
+            held += [col + j for j in range(nx) if at_bound[off + j]]
+            col += nx
+        free = np.setdiff1d(np.arange(n_p), held)
+        dof = len(r) - len(free)
         ssr = float(r @ r)
         s2 = ssr / max(dof, 1)
-        K = sp.bmat([[H, G.T], [G, None]], format="csc")
+        Nf = N[np.ix_(free, free)]
+        d = 1.0 / np.sqrt(np.maximum(np.diag(Nf), 1e-300))  # equilibrated: node and parameter scales differ by 1e5
         try:
-            lu = splu(K)
-        except RuntimeError:
-            raise VerificationError("the fit's Gauss-Newton KKT matrix is singular: parameters not identifiable "
+            Ci = d[:, None] * np.linalg.inv(d[:, None] * Nf * d[None, :]) * d[None, :]
+        except np.linalg.LinAlgError:
+            raise VerificationError("the fit's Gauss-Newton matrix is singular: parameters not identifiable "
                                     "from this record (fix some, or use a richer excitation)") from None
-        E = np.zeros((K.shape[0], self.nz))
-        E[np.arange(self.nz), np.arange(self.nz)] = 1.0
-        C = lu.solve(E)[: self.nz, :]
+        C = np.zeros((nz, nz))
+        fz = free[free < nz]
+        C[np.ix_(fz, fz)] = Ci[: len(fz), : len(fz)]
         return s2 * (C + C.T) / 2, ssr, s2, dof
+
+
+def _blocks_at(f: ca.Function, m: int, *args) -> np.ndarray:
+    """The mapped block ``f`` evaluated: ``(m, rows, columns)``, dense."""
+    out = np.array(f.map(m)(*args).full())
+    return out.reshape(out.shape[0], m, -1).transpose(1, 0, 2)
 
 
 def _scatter(sp: ca.Sparsity, values: ca.MX, rows: np.ndarray, cols: np.ndarray, shape) -> ca.MX:

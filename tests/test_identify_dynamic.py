@@ -359,3 +359,49 @@ def test_savgol_equals_scipy(n, window, deriv):
     w = min(window, n - (1 - n % 2))
     ref = savgol_filter(x, w, 3, deriv=deriv, delta=1e-3)
     assert np.allclose(savgol(x, 1e-3, window, deriv), ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
+
+
+@pytest.mark.parametrize("closed_loop", [False, True])
+def test_block_derivatives_and_covariance_equal_casadis(closed_loop):
+    """The NLP's derivatives assembled from per-interval blocks against CasADi's own derivatives of
+    the mapped graph at a perturbed point, and the reduced-problem covariance against the KKT form
+    s^2 [K^-1]_ww (a sparse LU of K) at the start, on a synthetic record (open loop, measured velocity)
+    and of the first 6 s of EMPS (closed loop)."""
+    import casadi as ca
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import splu
+
+    from frictune.identify.dynamic_nlp import Transcription
+    from frictune.identify.dynamic_problem import DynamicProblem, initial_guess
+
+    if closed_loop:
+        rec, spec = emps_record().take(np.arange(6001)), SYM_CV
+    else:
+        rec0 = synthetic(n=401)[0]
+        rec = TimeSeries(rec0.t, rec0.q, rec0.tau, np.gradient(rec0.q, rec0.dt), "v")
+        spec = ModelSpec(kind="coulomb-viscous", offset=False, symmetric=False)
+    J0, fr0 = initial_guess([rec], spec, 21)
+    prob = DynamicProblem([rec], spec, 1.1 * J0, fr0, {}, "exact", (0.1,), 2, 21, closed_loop, "free")
+    rng = np.random.default_rng(0)
+    for hessian in ("exact", "gauss-newton"):
+        tr = Transcription(prob, 20, hessian)
+        d = tr.derivatives()
+        w = tr.w0 * (1 + 0.01 * rng.standard_normal(tr.w0.size))
+        lf, lg, s = 0.7, rng.standard_normal(tr.g.numel()), 0.05
+        f = 0.5 * ca.sumsqr(tr.r)
+        Jr = ca.jacobian(tr.r, tr.w)
+        H = ca.hessian(lf * f + ca.dot(lg, tr.g), tr.w)[0] if hessian == "exact" else lf * ca.mtimes(Jr.T, Jr)
+        ref = ca.Function("ref", [tr.w, tr.s], [ca.gradient(f, tr.w), ca.jacobian(tr.g, tr.w), ca.triu(H)])(w, s)
+        got = (d["grad_f"](w, s)[1], d["jac_g"](w, s)[1], d["hess_lag"](w, s, lf, lg))
+        for a, b in zip(got, ref):
+            a, b = np.array(a.full()), np.array(b.full())
+            assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(b)), hessian
+    w = tr.w0  # the start: nodes on the data, a well-conditioned Gauss-Newton matrix
+    cov = tr.covariance(w, np.zeros(len(w), bool), s)
+    Jr_, G = (sp.csc_matrix(m.sparse()) for m in ca.Function("j", [tr.w, tr.s], [Jr, ca.jacobian(tr.g, tr.w)])(w, s))
+    K = sp.bmat([[(Jr_.T @ Jr_).tocsc(), G.T], [G, None]], format="csc")
+    E = np.zeros((K.shape[0], tr.nz))
+    E[np.arange(tr.nz), np.arange(tr.nz)] = 1.0
+    C = cov[2] * splu(K).solve(E)[: tr.nz]
+    ref = (C + C.T) / 2
+    assert np.max(np.abs(cov[0] - ref)) <= 1e-6 * np.max(np.abs(ref))  # measured 4e-9 (the LU is the less exact)
