@@ -82,7 +82,7 @@ class _Record:
     inputs: np.ndarray  # interval inputs, side by side
     Y: np.ndarray  # measured values of the residual rows, one column per interval
     interval: ca.Function  # (x0, U, P, dt, s) -> (x_end, outputs at the k samples)
-    blocks: dict  # SX/MX functions of one interval (value, jac, hess, gn)
+    blocks: dict  # SX/MX functions of one interval (value, jac, hess, gn, grad)
 
 
 class Transcription:

@@ -199,9 +199,10 @@ def test_cli_bad_validation_record_exit_2_one_line_no_output(tmp_path, capsys, c
 def test_far_start_sweep_of_50_synthetic_records():
     """50 EMPS-like records (exact stick-slip, multisine, 1 um encoder), each from a start 10x off
     in every parameter: all 50 with every parameter within 1 % of the truth (measured: worst
-    0.21 %, an offset; without the prediction-error start 46 of 50, one of them
-    after 195 iterations of the first stage). 8 steps per sample: at 4 the first-order error of
-    the stick and breakaway instants puts a 0.029 N offset 1.2 % off (0.36 mN) on one record.
+    0.21 %, an offset; without the prediction-error start 49 of 50, one first stage at the
+    200-iteration limit; with the former position update 46 of 50). 8 steps per sample: at 4 the
+    first-order error of the stick and breakaway instants puts a 0.029 N offset 1.2 % off
+    (0.36 mN) on one record.
     Single shooting from the same start: 0 of 50 (benchmark: the 10x friction holds the
     model at rest, so its residual does not move)."""
     from frictune.identify.models import DYNAMIC_DEFAULT as SPEC
