@@ -278,7 +278,8 @@ class DynamicFit:
         fig, ax = subplots(3, 1, path=path, figsize=(9, 9), constrained_layout=True)
         for tr, ex in zip(self.trajectories, self.exact or [None] * len(self.trajectories)):
             ax[0].plot(tr["t"], tr["q"], "k-", lw=1.2, label=f"measured ({tr['name']})")
-            q_sim = ex["q_exact"] if ex is not None else tr["q_sim"]
+            # the exact simulation runs over the whole record, the fit over its whole intervals
+            q_sim = ex["q_exact"][: len(tr["t"])] if ex is not None else tr["q_sim"]
             what = "exact simulation" if ex is not None else "fitted model"
             ax[0].plot(tr["t"], q_sim, "r--", lw=1, label=f"{what} (estimation)")
             ax[1].plot(tr["t"], q_sim - tr["q"], "r-", lw=0.8, label=f"{what} - measured ({tr['name']})")

@@ -239,6 +239,13 @@ def test_recommended_emps_fit_beats_published_idim_ls_on_both_records(emps, reco
     assert simulation_score(recommended.J, recommended.friction, test).score < 8.39
 
 
+def test_closed_loop_fit_plots_its_exact_check_and_validation(emps, recommended, tmp_path):
+    """The exact check of a closed-loop fit simulates the whole record, the fit covers whole
+    intervals only (24,801 of 24,841 samples): the plot drew them against each other and failed."""
+    recommended.plot(tmp_path / "fit.png", validation=recommended.validate(emps[1]))
+    assert (tmp_path / "fit.png").stat().st_size > 10_000
+
+
 def test_emps_far_start_reaches_the_recommended_fit(emps, recommended):
     """From 10x the published IDIM-LS values in every parameter (Fv / 10; no data-driven start) the
     closed-loop fit ends where the recommended command does."""
