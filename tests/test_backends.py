@@ -45,9 +45,23 @@ def test_thread_backend_map_keeps_item_order():
 
 
 def test_thread_backend_imap_unordered_yields_in_completion_order():
-    fn, _ = reversed_finisher(4)
+    # fn(i) may finish only once the consumer has *received* item i + 1, so the only order
+    # in which every item can arrive is 3, 2, 1, 0 (an item yielded late would deadlock,
+    # caught by the timeout). Gating on fn(i + 1)'s return instead raced with the pool's
+    # marking of its future as done.
+    received = [threading.Event() for _ in range(5)]
+    received[4].set()
+
+    def fn(i):
+        assert received[i + 1].wait(10), f"item {i + 1} was not yielded while {i} waited"
+        return 10 * i
+
     with ThreadBackend(4) as be:
-        assert list(be.imap_unordered(fn, range(4))) == [(3, 30), (2, 20), (1, 10), (0, 0)]
+        order = []
+        for i, r in be.imap_unordered(fn, range(4)):
+            order.append((i, r))
+            received[i].set()
+        assert order == [(3, 30), (2, 20), (1, 10), (0, 0)]
         assert be.map(abs, [-1, 2, -3]) == [1, 2, 3]  # the pool is reused until close()
 
 
