@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import json
 
+import numpy as np
 import pytest
 
 from frictune.cli import main
@@ -135,8 +136,9 @@ def test_mallon_beats_seed_and_seed_fails(mallon_result):
     assert (seed.n1, seed.n2, seed.L) == (0.4, 0.02, 80.0)
     assert tuned.worst_cost < seed.worst_cost
     assert not comp.reference.passed  # the seed ends stuck at J = 0.026 (L = 80 below the rule)
-    stuck = comp.reference.table.query("J == @TABLE1_J and grid == 'tuning'")
-    assert stuck.stuck.any()
+    t = comp.reference.table
+    stuck = t[np.isclose(t.J, TABLE1_J, rtol=1e-9) & (t.grid == "tuning")]  # geomspace: 0.026 to rounding
+    assert len(stuck) == 2 and stuck.stuck.any()
 
 
 def test_mallon_L_satisfies_observer_rule(mallon_result):
