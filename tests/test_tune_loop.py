@@ -122,8 +122,11 @@ def test_interval_search_finds_the_worse_inertia_the_grid_misses():
 def test_the_loop_adds_the_inertia_the_search_found_and_resolves():
     """A violation found between the grid points is acted on like a grid failure: the
     round adds that inertia to the NLP and narrows its final-error band by the measured
-    excess, and the re-solved design meets the spec where the search found the violation."""
-    import pandas as pd
+    excess, and the re-solved design meets the spec where the search found the violation.
+    The round re-solves from where the loop is, the tuner's own last solution (as in
+    ``Tuner.run``); from the seed itself (observer 12x too slow, n1 6x) the re-solve is a far
+    start that took 1,100-1,200 iterations and 97-181 s to the wall-time limit on one machine
+    and converged on another: that is not what this test is about."""
 
     from frictune.tune import verify
     from frictune.tune.strategies.refine import Tuner
@@ -132,6 +135,8 @@ def test_the_loop_adds_the_inertia_the_search_found_and_resolves():
     pr = _sawtooth_problem()
     tuner = Tuner(pr)
     tuner.build()
+    first = tuner.solve()
+    assert first.success
     found = interval_search(pr, SEED, verify(pr, SEED))
     rnd = tuner.act([found], 1)
     bad = found.table[~found.table.passed]
@@ -139,11 +144,11 @@ def test_the_loop_adds_the_inertia_the_search_found_and_resolves():
     assert any(abs(a["J"] - bad_J) < 1e-12 for a in rnd.added)
     fe = rnd.tightened["final-error band in the NLP [rad]"]
     assert fe["to"] == pytest.approx(5.5e-3 / (bad.final_error.abs().max() / 5.5e-3) * 0.9)
-    sol = tuner.resolve_after(rnd, SEED)
+    sol = tuner.resolve_after(rnd, first.gains)
     assert sol.success and sol.met_band
     assert any(abs(j - bad_J) < 1e-12 for j in tuner.nlp.scen.J)
     again = verify(pr, sol.gains, grid=bad[["J", "scale", "fc_scale", "qr", "grid"]])
-    assert again.passed and (again.table.final_error.abs() <= 5.5e-3).all()
+    assert again.passed and (again.table.final_error.abs() <= fe["to"]).all()  # the band the round asked for
 
 
 # ---------------------------------------------------------------- the README's drive, 5 inertias
