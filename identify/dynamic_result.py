@@ -206,8 +206,23 @@ class DynamicFit:
                 f"simulator, {e['rms_fit']:.4g} with the fitted model (difference {e['difference']:.3g}): {verdict}")
         return "\n".join(lines)
 
+    def report(self) -> str:
+        """The parameter table, fit statistics, homotopy and exact check as text (:meth:`fit_report`)."""
+        return self.fit_report()
+
     def __str__(self) -> str:
         return self.fit_report()
+
+    def __repr__(self) -> str:
+        s, f, m = self.stats, self.friction, self.problem.model
+
+        def side(d):
+            return f"Fc={d.Fc:.4g} B={d.B:.3g}"
+
+        sides = side(f.positive) if m.symmetric else f"q'>0 {side(f.positive)}, q'<0 {side(f.negative)}"
+        offset = f", offset={float(f.offset):.3g}" if m.offset else ""
+        return (f"DynamicFit({m.kind}, {s['law']} law, {len(s['records'])} record(s), {s['samples']} samples, "
+                f"J={self.J:.4g}, {sides}{offset}, RMS position {s['rms_position']:.2g}, {s['status']})")
 
     def to_dict(self) -> dict:
         """The friction JSON of the contract plus ``J``, ``stderr``, ``fit`` and ``exact_check``."""

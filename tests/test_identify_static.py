@@ -143,17 +143,17 @@ def test_same_optimum_as_scipy_least_squares(beta):
 @pytest.mark.parametrize("source", ["table1", "drive3"])
 def test_newton_and_ipopt_fallback_reach_the_same_optimum(source, monkeypatch):
     """The bounded Newton iteration and IPOPT (its fallback) find the same optimum."""
-    from frictune.identify import static
+    from frictune.identify import static_solver  # where _solve looks up _newton and _ipopt
 
     data = read_static(DATA / "table1_steady_state.csv") if source == "table1" else \
         read_static(DRIVES / "driveNo3", nominal_torque=NOMINAL)
     fit = fit_static(data, beta=None)
-    assert fit.solutions["asymmetric"].status in static.CONVERGED
-    used, real = [], static._ipopt
-    monkeypatch.setattr(static, "_newton", lambda fgh, cost, x0, *a, **k: (x0, "Maximum_Iterations_Exceeded"))
-    monkeypatch.setattr(static, "_ipopt", lambda *a: used.append(a) or real(*a))
+    assert fit.solutions["asymmetric"].status in static_solver.CONVERGED
+    used, real = [], static_solver._ipopt
+    monkeypatch.setattr(static_solver, "_newton", lambda fgh, cost, x0, *a, **k: (x0, "Maximum_Iterations_Exceeded"))
+    monkeypatch.setattr(static_solver, "_ipopt", lambda *a: used.append(a) or real(*a))
     ipopt = fit_static(data, beta=None)
-    assert used and ipopt.solutions["asymmetric"].status in static.CONVERGED
+    assert used and ipopt.solutions["asymmetric"].status in static_solver.CONVERGED
     for which in ("asymmetric", "symmetric"):
         a, b = fit.solutions[which].cost, ipopt.solutions[which].cost
         assert a == pytest.approx(b, rel=1e-9) and a <= b * (1 + 1e-9), which

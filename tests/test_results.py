@@ -13,8 +13,9 @@ from frictune.simulation.batch import simulate_batch
 from frictune.verification.certificate import certify
 from frictune.codegen.export import export_gains
 from frictune.model.friction import TABLE1_J, Friction
-from frictune.identify import fit_static, read_static
-from frictune.identify import static as static_module
+from frictune.identify import fit_dynamic, fit_static, read_static
+from frictune.identify import static_result as static_result_module
+from frictune.identify.synthetic import emps_like_record
 from frictune.model.schemes import Indri, Plant
 from frictune.simulation.simulate import simulate
 from frictune.studies.study import Study
@@ -46,6 +47,7 @@ def objs():
         "StudyResult": Study(INDRI, inertia=(0.013, 0.052), samples=20, horizon=1.0).run(backend="inprocess",
                                                                                            progress=False),
         "StaticFit": fit_static(read_static(DATA / "table1_steady_state.csv")),
+        "DynamicFit": fit_dynamic(emps_like_record(np.random.default_rng(0), n=1000)[0]),
         "Verification": ver,
         "TuneResult": tuned,
         "Certificate": tuned.certificates[0],
@@ -54,9 +56,9 @@ def objs():
     }
 
 
-ALL = ["SimulationResult", "BatchResult", "StudyResult", "StaticFit", "Verification", "TuneResult", "Certificate",
-       "Frontier", "ExportResult"]
-PLOTS = ["SimulationResult", "BatchResult", "StudyResult", "StaticFit", "Verification", "TuneResult"]
+ALL = ["SimulationResult", "BatchResult", "StudyResult", "StaticFit", "DynamicFit", "Verification", "TuneResult",
+       "Certificate", "Frontier", "ExportResult"]
+PLOTS = ["SimulationResult", "BatchResult", "StudyResult", "StaticFit", "DynamicFit", "Verification", "TuneResult"]
 
 
 @pytest.mark.parametrize("name", ALL)
@@ -113,7 +115,7 @@ def test_static_fit(objs, monkeypatch):
     row = df.set_index(["column", "parameter"]).loc[("positive", "Fc")]
     assert row.ci95_high - row.value == pytest.approx(p.ci95["Fc"])
     # the old name still works, warns once per process
-    monkeypatch.setattr(static_module, "_TO_FRAME_WARNED", False)
+    monkeypatch.setattr(static_result_module, "_TO_FRAME_WARNED", False)
     with pytest.warns(DeprecationWarning, match="to_pandas"):
         pd.testing.assert_frame_equal(f.to_frame(), df)
     with warnings.catch_warnings():
