@@ -42,7 +42,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
-from frictune.friction import Friction
+from frictune.model.friction import Friction
 from frictune.identify import emps_record, fit_dynamic
 from frictune.identify.dynamic_model import simulate
 from frictune.identify.dynamic_solve import HOMOTOPY

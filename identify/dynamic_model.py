@@ -23,14 +23,14 @@ step per sample is stable for every ``s``; ``substeps`` steps per sample for acc
 (open loop over a whole EMPS record, one step per sample is within 0.08-0.11 mm RMS of the
 event-driven simulation at 1/20 of the sample, four within 0.04 mm: docs/performance.md).
 
-``"smooth"``: the friction of :meth:`frictune.friction.Friction.smooth` (``sgn ->
+``"smooth"``: the friction of :meth:`frictune.model.friction.Friction.smooth` (``sgn ->
 tanh(v/s)``, ``s`` a velocity) integrated by explicit RK4, ``substeps`` per sample chosen
 for the stiffness ``(Fs/s + B)/J`` near ``v = 0``. This is the model of the tuning NLP; as
 a model of stiction it creeps at ``v ~ s`` under any load below ``Fs``.
 
-Both evaluate the friction of :mod:`frictune.friction` (the Stribeck curve and the
+Both evaluate the friction of :mod:`frictune.model.friction` (the Stribeck curve and the
 viscous coefficients of each side); ``"smooth"`` is
-:meth:`frictune.schemes.Plant.acceleration` itself.
+:meth:`frictune.model.schemes.Plant.acceleration` itself.
 """
 
 from __future__ import annotations
@@ -41,8 +41,8 @@ from typing import Any, Sequence
 import casadi as ca
 import numpy as np
 from frictune.errors import InputError
-from frictune.friction import Friction
-from frictune.schemes import Plant
+from frictune.model.friction import Friction
+from frictune.model.schemes import Plant
 
 from .models import LAWS, ModelSpec
 from .timeseries import TimeSeries

@@ -13,7 +13,7 @@ from typing import Sequence
 import numpy as np
 
 from frictune.errors import InputError
-from frictune.friction import Friction
+from frictune.model.friction import Friction
 
 from .dynamic_model import parameter_names, savgol
 from .models import ModelSpec

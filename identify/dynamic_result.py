@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from frictune.friction import Friction
+from frictune.model.friction import Friction
 from frictune.stats import half_width
 
 from .dynamic_model import relative_error, savgol, simulate

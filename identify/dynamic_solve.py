@@ -44,7 +44,7 @@ from typing import Sequence
 import numpy as np
 
 from frictune.errors import InputError, VerificationError
-from frictune.friction import Friction, load_friction
+from frictune.model.friction import Friction, load_friction
 
 from .dynamic_model import relative_error, smooth_substeps, split
 from .dynamic_nlp import Transcription, trajectories

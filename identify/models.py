@@ -13,7 +13,7 @@ from typing import Any, Literal, Sequence
 import numpy as np
 
 from frictune.errors import InputError
-from frictune.friction import Friction, StribeckSide
+from frictune.model.friction import Friction, StribeckSide
 
 __all__ = ["ModelSpec", "MODELS", "LAWS", "DYNAMIC_DEFAULT"]
 

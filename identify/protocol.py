@@ -2,7 +2,7 @@
 
 A friction model is used by simulating it. The score here runs the *measured* torque of a
 record through the identified plant with the exact, set-valued friction of
-:func:`frictune.simulate.simulate_held` (stick holds ``v = 0`` exactly, breakaway above
+:func:`frictune.simulation.simulate.simulate_held` (stick holds ``v = 0`` exactly, breakaway above
 ``Fs``; the torque held over each sample as a drive applies it) and compares the
 simulated position with the measured one. It shares nothing with a fit's smoothed model
 or its discretisation, so it is the check of what the fit claims.
@@ -24,8 +24,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from frictune.errors import InputError
-from frictune.friction import Friction
-from frictune.schemes import Plant
+from frictune.model.friction import Friction
+from frictune.model.schemes import Plant
 
 from .timeseries import SAMPLING_TOL, TimeSeries
 
@@ -67,7 +67,7 @@ def simulate_record(J: float, friction: Friction, rec: TimeSeries, per: int = PE
         ``t``, ``q``, ``v`` at the record's samples and ``events`` (stick, breakaway,
         reversal times).
     """
-    from frictune.simulate import simulate_held
+    from frictune.simulation.simulate import simulate_held
 
     q0, v0 = (float(rec.q[0]), initial_velocity(rec)) if x0 is None else (float(x0[0]), float(x0[1]))
     res = simulate_held(Plant(float(J), friction), rec.tau, rec.dt, q0, v0, per=per)
@@ -114,7 +114,7 @@ class SimulationScore:
         """The numbers, for JSON."""
         return {"record": self.record, "rmse": self.rmse, "score_x1000": self.score, "relerr_position": self.relerr,
                 "skip": self.skip, "per": self.per, "events": self.events,
-                "simulator": "exact event-driven, held torque (frictune.simulate.simulate_held)"}
+                "simulator": "exact event-driven, held torque (frictune.simulation.simulate.simulate_held)"}
 
     def __str__(self) -> str:
         return (f"{self.record}: open-loop exact simulation from the measured torque, position RMSE "

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from frictune.friction import Friction
+from frictune.model.friction import Friction
 from frictune.stats import half_width
 
 from .models import ModelSpec

@@ -1,6 +1,6 @@
 """EMPS-like synthetic experiments with exact stick-slip, for sweeps and tests.
 
-A record is the exact event-driven simulation (:func:`frictune.simulate.simulate_held`)
+A record is the exact event-driven simulation (:func:`frictune.simulation.simulate.simulate_held`)
 of a mass with Coulomb + viscous friction and an offset under a multisine force, its
 position quantised like an incremental encoder and optionally noisy. Parameters are drawn
 in physical ranges around the EMPS estimates (mass 50-150 kg, Coulomb 10-30 N, viscous
@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from frictune.friction import Friction
-from frictune.schemes import Plant
+from frictune.model.friction import Friction
+from frictune.model.schemes import Plant
 
 from .timeseries import TimeSeries
 
@@ -58,6 +58,6 @@ def emps_like_record(rng: np.random.Generator, n: int = 3000, dt: float = 1e-3, 
 
 def simulate_held_positions(plant: Plant, tau: np.ndarray, dt: float) -> np.ndarray:
     """Exact positions at the samples under the held force (from rest at 0)."""
-    from frictune.simulate import simulate_held
+    from frictune.simulation.simulate import simulate_held
 
     return simulate_held(plant, tau, dt, 0.0, 0.0, per=1).q[: tau.size]

@@ -17,7 +17,7 @@ from scipy.integrate import solve_ivp
 
 from frictune.cli import main
 from frictune.errors import InputError, VerificationError
-from frictune.friction import Friction, StribeckSide
+from frictune.model.friction import Friction, StribeckSide
 from frictune.identify import fit_dynamic
 from frictune.identify.models import ModelSpec
 from frictune.identify.timeseries import TimeSeries, emps_record, check_record, min_samples

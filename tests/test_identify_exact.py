@@ -3,7 +3,7 @@
 Independent references: the EMPS protocol figures of issue 15 (published IDIM-LS
 parameters of the EMPS description simulated with exact stiction: 5.27 / 8.39 mm; the
 asymmetric IDIM-LS: 12.7 mm; a brute-force Nelder-Mead 4-parameter model: 3.27 / 4.68 mm)
-and the event-driven simulator ``frictune.simulate.simulate_held``, which shares no code
+and the event-driven simulator ``frictune.simulation.simulate.simulate_held``, which shares no code
 with the fit's Moreau-Jean step. Synthetic records are made by ``simulate_held``.
 """
 
@@ -15,14 +15,14 @@ import numpy as np
 import pytest
 
 from frictune.cli import main
-from frictune.friction import Friction, StribeckSide
+from frictune.model.friction import Friction, StribeckSide
 from frictune.identify import emps_record, fit_dynamic
 from frictune.identify.dynamic_model import simulate
 from frictune.identify.models import ModelSpec
 from frictune.identify.protocol import simulation_score
 from frictune.identify.timeseries import TimeSeries
-from frictune.schemes import Plant
-from frictune.simulate import simulate_held
+from frictune.model.schemes import Plant
+from frictune.simulation.simulate import simulate_held
 
 IDIM = (95.1089, Friction.symmetric(20.3935, 20.3935, 1.0, 1.0, 203.5034, -3.1648))
 IDIM_ASYM = (95.1540, Friction(StribeckSide(20.1440, 20.1440, 1.0, 1.0, 166.7061),

@@ -13,7 +13,7 @@ from scipy.optimize import least_squares
 
 from frictune.cli import main
 from frictune.data import make_table1_data as t1
-from frictune.friction import Friction, load_friction
+from frictune.model.friction import Friction, load_friction
 from frictune.identify import StaticData, fit_static, read_emps, read_static
 
 REPO = Path(__file__).resolve().parent.parent

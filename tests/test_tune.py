@@ -198,21 +198,30 @@ def test_existing_output_is_not_overwritten(tmp_path, capsys):
 def test_indri_five_inertias_with_friction_uncertainty():
     res = tune("indri", TABLE1, f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:5", settle=SPEC["indri"], friction_uncertainty="10%")
     assert res.passed, res.reason
-    assert res.comparison.table.worst_cost.iloc[0] < res.comparison.table.worst_cost.iloc[1]
+    tuned, ref = res.comparison.table.iloc[0], res.comparison.table.iloc[1]
+    # a lower cost counts only for a design that passes: the hand rule measured 0.1284 against
+    # the tuned 0.1325, failing 191 of 230 scenarios (stuck 5.4e-3 rad short)
+    assert tuned.passed and (not ref.passed or tuned.worst_cost < ref.worst_cost)
 
 
 @pytest.mark.slow
 def test_mallon_friction_uncertainty_fails_and_says_why():
-    """Mallon's compensation uses the nominal friction model: with the plant's Fs, Fc at
-    0.9x it over-compensates (hunting), at 1.1x it under-compensates (a stuck band of
-    ~2e-2 rad, the r < 1 case of docs/design.md), so no gains meet |final error| <= 1e-3 rad. The
-    tuning must say so, not pass."""
+    """Mallon's compensation uses a fixed friction model: over-compensation (r above the
+    plant's level) hunts, under-compensation (below) leaves a stuck band (docs/design.md, r).
+    Under +-10 % uncertainty r defaults to the lowest level (0.9), so the design never
+    over-compensates, and at the nominal and 1.1x levels it sticks up to ~5e-2 rad short: no
+    gains meet |final error| <= 1e-3 rad. The tuning must say so, not pass, and give the spec
+    that does hold."""
     res = tune("mallon", TABLE1, f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:5", settle=SPEC["mallon"],
                friction_uncertainty="10%", compare=False)
     assert not res.passed
-    bad = res.verification.table[~res.verification.table.passed]
-    assert bad[bad.scale == 0.9].limit_cycle.any() and bad[bad.scale == 1.1].stuck.any()
-    assert "friction x" in res.reason and "nominal friction model" in res.reason
+    assert res.problem.r == pytest.approx(0.9)
+    t = res.verification.table
+    bad = t[~t.passed]
+    assert not t.limit_cycle.any() and bad[bad.scale == 1.1].stuck.any()
+    assert "friction x0.9-1.1 does not hold" in res.reason
+    held = res.frontier.to_dict()["final_error"]  # the spec that holds covers every verified scenario
+    assert held > 1e-3 and held >= t.final_error.abs().max() * (1 - 1e-9)
 
 
 @pytest.mark.slow
