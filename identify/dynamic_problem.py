@@ -68,7 +68,7 @@ def velocity_scale(records: Sequence[TimeSeries], window: int) -> float:
     return vs
 
 
-@dataclass
+@dataclass(frozen=True)
 class DynamicProblem:
     """What a dynamic fit identifies, independent of how it is transcribed.
 

@@ -247,7 +247,7 @@ def fit_dynamic(
         raise InputError(f"--start must be 'measured' or 'free', got '{start}'")
     prob = DynamicProblem(recs, model, J0, fr0, fixed, law, widths, n_sub, window, bool(closed_loop), start)
     if law == "smooth" and not substeps:
-        prob.substeps = smooth_substeps(model, prob.P0, eps, dt)
+        prob = replace(prob, substeps=smooth_substeps(model, prob.P0, eps, dt))  # frozen: derived, not mutated
     if hessian == "auto":
         hessian = "exact"
     pe = bool(prediction_start)
