@@ -327,6 +327,15 @@ def test_class4_sample_time_too_fine(work, capsys):
     refused(capsys, run, [*SIM, "--sample-time", "1e-9"], "--sample-time 1e-09", "memory", "raise --sample-time")
 
 
+def test_class4_tune_sample_time_too_fine_for_its_verification(work, capsys, no_solve):
+    """tune at 1 ns ran the NLP, then its sampled verification (5e9 samples a scenario)
+    until killed; the verification horizon is checked with the sampling before any work."""
+    run, _ = work
+    refused(capsys, run, [*TUNE, "--sample-time", "1e-9", "--out", "g.json"], "--verify-horizon 5 s",
+            "--sample-time 1e-09", "5,000,000,000")
+    refused(capsys, run, [*TUNE, "--sample-time", "10", "--out", "g.json"], "--sample-time 10", "longer than --verify-horizon")
+
+
 def test_class4_sample_time_longer_than_horizon(work, capsys):
     run, _ = work
     refused(capsys, run, [*SIM, "--sample-time", "1"], "--sample-time 1", "longer than --horizon")

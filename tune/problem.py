@@ -23,7 +23,7 @@ from ..errors import InputError, VerificationError
 from ..model.friction import Friction
 from ..model.sampling import POLE_LIMIT, Sampling
 from ..model.schemes import SCHEMES, Plant, Scheme, make_scheme
-from ..validate import MAX_SET_SIZE, parse_pairs, real, real_text
+from ..validate import MAX_SET_SIZE, check_simulation, parse_pairs, real, real_text
 
 __all__ = [
     "parse_inertia_set",
@@ -227,6 +227,12 @@ class Spec:
 
 
 # --------------------------------------------------------------------------- problem
+
+def default_verify_horizon(horizon: float) -> float:
+    """Simulated time of the exact verification for a tuning horizon [s]: long enough to
+    see a slow stick or a limit cycle after the NLP's horizon."""
+    return max(5.0, 2.5 * float(horizon))
+
 @dataclass(frozen=True)
 class TuneProblem:
     """A robust tuning problem: a frozen specification.
@@ -448,11 +454,14 @@ class TuneProblem:
         if not eps or any(not (_is_real(e) and e > 0) for e in eps):
             raise InputError(f"eps homotopy {self.eps} must be positive numbers")
         d["eps"] = tuple(float(e) for e in eps)
-        vh = max(5.0, 2.5 * float(self.horizon)) if self.verify_horizon is None else self.verify_horizon
+        vh = default_verify_horizon(self.horizon) if self.verify_horizon is None else self.verify_horizon
         _check_positive("verify_horizon", vh)
         if vh < self.horizon:
             raise InputError("the verification horizon must not be shorter than the tuning horizon")
         d["verify_horizon"] = float(vh)
+        if self.sampling is not None:  # the sampled verification runs vh / Ts controller samples per scenario
+            check_simulation(float(vh), float(self.sampling.Ts), sampling=self.sampling,
+                             horizon_option="--verify-horizon", dt_option="--sample-time")
         if not (_is_real(self.dense_factor) and int(self.dense_factor) >= 4):
             raise InputError("the dense verification grid must have at least 4x the tuning inertias")
         out = replace(self, **d, _source=self)
