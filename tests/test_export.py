@@ -176,6 +176,8 @@ def test_cli_export_writes_a_folder_and_refuses_bad_input(tmp_path, capsys):
     refused([str(g), "--out", str(out)], "--force")
     refused([str(g), "--out", str(tmp_path / "b"), "--name", "9x"], "C identifier")
     refused([str(g), "--out", str(tmp_path / "b"), "--sample-time", "0.05"], "not realisable at Ts = 0.05")
+    # the test vectors' sampled run sized before it starts (0.2 s at 0.1 ns: 2e9 samples, exit 2 not a hang)
+    refused([str(g), "--out", str(tmp_path / "b"), "--sample-time", "1e-10"], "controller samples")
     cont = tmp_path / "cont.json"
     cont.write_text(json.dumps({**gains_doc(INDRI), "task": {"inertias": [0.026]}}))
     refused([str(cont), "--out", str(tmp_path / "b")], "--sample-time")

@@ -54,6 +54,7 @@ from ..errors import InputError
 from ..model.friction import Friction, load_friction
 from ..model.sampling import OBSERVERS, SampledController, Sampling, realisability
 from ..model.schemes import Plant, Scheme, load_gains
+from ..validate import check_simulation
 
 __all__ = ["CController", "ExportResult", "generate", "export_gains", "test_vectors", "standstill_from_doc", "FILES"]
 
@@ -461,6 +462,9 @@ def export_gains(gains: "str | dict", sample_time: float | None = None, name: st
     if standstill is not None:
         notes.append(f"standstill band set to {float(getattr(sch, 'standstill', 0.0)):.4g} rad/s by --standstill: "
                      "verify the design with it ('frictune tune --standstill ...')")
+    # the test vectors are a sampled run of that length per target and inertia: sized first
+    check_simulation(horizon, sampling.Ts, sampling=sampling, horizon_option=f"{where}: task.verify_horizon",
+                     dt_option="--sample-time")
     header, source = generate(sch, sampling, name, about)
     vec = test_vectors(sch, sampling, plants, targets, horizon)
     files = {f"{name}.h": header, f"{name}.c": source,
