@@ -13,7 +13,8 @@ with the parameters of :class:`~frictune.identify.models.ModelSpec` (``Fs = Fc +
   starts and the Gauss-Newton covariance;
 * :mod:`.static_result`: :class:`StaticFit`, its Table 1 report and the friction JSON.
 
-Every name these define that was importable from here before still is (re-exported below).
+The public names (:class:`StaticFit`, :class:`FitColumn`, :func:`residual_model`, ``TABLE_ROWS``) are
+importable from here as before; the private helpers from the module that defines them.
 """
 
 from __future__ import annotations
@@ -27,15 +28,10 @@ from frictune.stats import half_width
 
 from .models import ModelSpec
 from .readers import StaticData
-from .static_model import IPOPT_OPTIONS, _graph, _ipopt, _problem, residual_model  # noqa: F401 - re-exported
-from .static_result import (  # noqa: F401 - re-exported
-    COLUMN_TITLES, COLUMNS, CORR_LIMIT, TABLE_ROWS, FitColumn, StaticFit, _cell, _correlations, _friction, _pretty,
-    _side_dofs, _stats, _table, _units,
-)
-from .static_solver import (  # noqa: F401 - re-exported
-    CONVERGED, _box_qp, _clear_caches, _covariance, _line, _newton, _nonneg_lsq, _profile, _rms, _Solution, _solve,
-    _starts,
-)
+from .static_model import residual_model  # noqa: F401 - public, in __all__
+from .static_result import COLUMN_TITLES, COLUMNS, TABLE_ROWS, FitColumn, StaticFit, _correlations, _friction, \
+    _side_dofs, _stats, _table
+from .static_solver import CONVERGED, _solve, _starts
 
 __all__ = ["fit_static", "StaticFit", "FitColumn", "residual_model", "TABLE_ROWS"]
 

@@ -92,9 +92,9 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
     which scenarios fail and why), 2 for bad input.
     """
     from . import tune as run_tune
-    from .problem import Spec, default_bounds, default_verify_horizon, parse_bounds
+    from .problem import Spec, check_verification_size, default_bounds, default_verify_horizon, parse_bounds
 
-    from ..validate import check_simulation, check_tuning_size, option
+    from ..validate import check_tuning_size, option
     from .problem import parse_inertia_set, parse_scale_set
 
     if ctx.get_parameter_source("friction") == click.core.ParameterSource.DEFAULT:
@@ -125,9 +125,7 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
         if len(axes) != 2 or any(a not in AXES for a in axes) or axes[0] == axes[1]:
             raise InputError(f"--frontier '{frontier}': the trade-off curve is settle:tau_max (axes: {', '.join(AXES)})")
     sampling = make_sampling(sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer)
-    if sampling is not None:  # the sampled verification's size, before the NLP runs (1 ns ran until killed)
-        check_simulation(verify_horizon or default_verify_horizon(horizon), sampling.Ts, sampling=sampling,
-                         horizon_option="--verify-horizon", dt_option="--sample-time")
+    check_verification_size(verify_horizon or default_verify_horizon(horizon), sampling)  # before the NLP runs
     if not 0 < band < 100:
         raise InputError(f"--band {band:g}: the settling band is a percentage of the step in (0, 100)")
     spec = Spec(settle=settle, final_error=final_error, band=band / 100.0, overshoot=overshoot, chatter=chatter,

@@ -233,6 +233,15 @@ def default_verify_horizon(horizon: float) -> float:
     see a slow stick or a limit cycle after the NLP's horizon."""
     return max(5.0, 2.5 * float(horizon))
 
+
+def check_verification_size(verify_horizon: float, sampling: Sampling | None) -> None:
+    """Refuse a sampled verification too long to run (``verify_horizon / Ts`` controller
+    samples a scenario), before any work: at 1 ns it ran until killed."""
+    if sampling is not None:
+        check_simulation(float(verify_horizon), float(sampling.Ts), sampling=sampling,
+                         horizon_option="--verify-horizon", dt_option="--sample-time")
+
+
 @dataclass(frozen=True)
 class TuneProblem:
     """A robust tuning problem: a frozen specification.
@@ -459,9 +468,7 @@ class TuneProblem:
         if vh < self.horizon:
             raise InputError("the verification horizon must not be shorter than the tuning horizon")
         d["verify_horizon"] = float(vh)
-        if self.sampling is not None:  # the sampled verification runs vh / Ts controller samples per scenario
-            check_simulation(float(vh), float(self.sampling.Ts), sampling=self.sampling,
-                             horizon_option="--verify-horizon", dt_option="--sample-time")
+        check_verification_size(vh, self.sampling)
         if not (_is_real(self.dense_factor) and int(self.dense_factor) >= 4):
             raise InputError("the dense verification grid must have at least 4x the tuning inertias")
         out = replace(self, **d, _source=self)

@@ -29,7 +29,7 @@ within the horizon, ends stuck with an error, hunts in a limit cycle or diverges
 The parts: the design (this module: :class:`Study`, :class:`Criteria`, the spreads), running
 it (:mod:`.execution`: :func:`run_study`), the resumable results file (:mod:`.store`) and the
 results with their statistics and plots (:mod:`.results`: :class:`StudyResult`,
-:class:`FailureRate`, :func:`summary_dict`); every name importable from here before still is.
+:class:`FailureRate`, :func:`summary_dict`); the public names are importable from here as before.
 """
 
 from __future__ import annotations
@@ -49,9 +49,8 @@ from ..model.schemes import Mallon, Plant, Scheme, load_gains
 from ..outputs import to_jsonable
 from ..simulation.batch import simulate_batch
 from ..validate import parse_pairs, real_text
-from .execution import _exact_batch, _pick, _progress, run_study  # noqa: F401 - re-exported
-from .results import _SUMMARY, _UNITS, FailureRate, StudyResult, summary_dict  # noqa: F401 - re-exported
-from .store import _read_csv, _Store  # noqa: F401 - re-exported
+from .execution import _exact_batch, run_study
+from .results import FailureRate, StudyResult, summary_dict  # noqa: F401 - public, importable from here
 
 
 __all__ = ["Study", "Criteria", "StudyResult", "FailureRate", "parse_spread", "run_study", "summary_dict", "growing", "SPREAD_KEYS", "SYMPTOMS"]
