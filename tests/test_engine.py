@@ -114,7 +114,8 @@ def test_zeno_switching_and_event_limit():
     round-off-sized events comes first is not reproducible across engines (nor across
     machines), so the sequences differ in detail; the motion must not: same trajectory,
     the same kinds of event, as many within 15 %, at rest at the same point.
-    A limit on events stops both with RuntimeError (verification makes it a failed row)."""
+    A limit on events stops both, which the result says (verification makes it a failed
+    row): the trajectory ends at the stop, before the horizon."""
     plant = Plant(0.014746062788541013, F1)
     sch = Mallon(2.365129265243388, 0.30553870547738815, 999.9041811620586, Jhat=0.026, bhat=0.08065,
                  model_friction=F1)
@@ -125,8 +126,9 @@ def test_zeno_switching_and_event_limit():
     assert abs(len(kinds[0]) - len(kinds[1])) < 0.15 * len(kinds[1])
     assert fast.q[-1] == pytest.approx(ref.q[-1], abs=1e-9)
     for engine in ("compiled", "reference"):
-        with pytest.raises(RuntimeError, match="more than 50 friction/switch events"):
-            simulate(sch, plant, qr=-1.0, horizon=5.0, max_events=50, engine=engine)
+        res = simulate(sch, plant, qr=-1.0, horizon=5.0, max_events=50, engine=engine)
+        assert "more than 50 friction/switch events" in res.stopped
+        assert res.t[-1] < 5.0 and np.all(np.isfinite(res.q)) and len(res.events) >= 50
 
 
 def test_standstill_blend_runs_compiled_without_switch_events():

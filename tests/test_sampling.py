@@ -95,7 +95,8 @@ def test_delay_and_filter_run_and_bad_sampling_input():
     b = simulate_batch(Indri(400.0, 40.0, 30.0), PLANT, qr=1.0, horizon=1.0, dt=1e-4,
                        sampling=Sampling(1e-3, counts=65536, delay=1, velocity_filter=200.0))
     assert b.tau[0, 0] == 0.0 and not b.metrics().diverged[0]
-    for kw in (dict(Ts=0), dict(Ts=1e-3, counts=1), dict(Ts=1e-3, delay=2), dict(Ts=1e-3, observer="rk4"),
+    for kw in (dict(Ts=0), dict(Ts=1e-3, counts=1), dict(Ts=1e-3, delay=4), dict(Ts=1e-3, delay=1.5), dict(Ts=1e-3, delay=-1),
+                   dict(Ts=1e-3, observer="rk4"),
                dict(Ts=1e-3, counts=100, resolution=1e-3)):
         with pytest.raises(InputError):
             Sampling(**kw)

@@ -153,21 +153,21 @@ class CController:
 
         ctrl = SampledController(scheme, sampling, 0.0, 0.0)
         n = scheme.n_ctrl
-        layout = ("q_prev [rad]", "v_f [rad/s]", *(f"c{i}" for i in range(n))) + (("pending torque [N m]",)
-                                                                                    if sampling.delay else ())
+        d = sampling.delay
+        layout = ("q_prev [rad]", "v_f [rad/s]", *(f"c{i}" for i in range(n))) + tuple(
+            f"pending torque {i + 1} of {d} [N m]" for i in range(d))
         x = ca.SX.sym("x", len(layout))
         q_ref, q_meas, q0 = ca.SX.sym("q_ref"), ca.SX.sym("q_meas"), ca.SX.sym("q0")
         ctrl.phi = float(ctrl.phi)
         ctrl.qr = q_ref
         ctrl.q_prev, ctrl.v_f = x[0], x[1]
         ctrl.c = tuple(x[2 + i] for i in range(n))
-        if sampling.delay:
-            ctrl.pending = x[2 + n]
+        ctrl.pending = [x[2 + n + i] for i in range(d)]
         tau = ctrl.step(q_meas)
-        nxt = [ctrl.q_prev, ctrl.v_f, *ctrl.c] + ([ctrl.pending] if sampling.delay else [])
+        nxt = [ctrl.q_prev, ctrl.v_f, *ctrl.c, *ctrl.pending]
         step = ca.Function("step", [x, q_ref, q_meas], [tau, ca.vertcat(*nxt)])
         c0 = scheme.initial_state(q0, 0.0, q_ref)
-        x0 = [q0, 0.0, *c0] + ([0.0] if sampling.delay else [])
+        x0 = [q0, 0.0, *c0] + [0.0] * d
         x0 = ca.vertcat(*[ca.SX(v) if isinstance(v, float) else v for v in x0])
         if ca.depends_on(x0, q_ref):
             raise InputError(f"the {scheme.name} scheme's initial state depends on the target: it cannot be "

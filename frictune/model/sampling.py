@@ -9,8 +9,10 @@ At sample ``k`` (``t_k = k Ts``)::
     q_m[k] = floor(q(t_k) / res) * res                 encoder reading (res = 2 pi / counts)
     v_m[k] = (q_m[k] - q_m[k-1]) / Ts                  backward difference (Indri's velocity),
              optionally low-pass filtered (first order, cut-off ``velocity_filter`` Hz)
-    tau[k] = torque(q_m[k], v_m[k], c[k])              the scheme's own equation
-    c[k+1] = c[k] + phi * controller_rhs(q_m[k], v_m[k], c[k])
+    tau[k] = torque(q_m[k], v_m[k], c[k])              the scheme's own equation (the command)
+    tau_a  = clip(tau[k], -tau_max, tau_max)           the drive's current limit (the scheme's)
+    c[k+1] = c[k] + phi * controller_rhs(q_m[k], v_m[k], c[k], excess = tau_a - tau[k])
+    applied over [t_k, t_k+1): tau_a of sample k - delay          (0 before the first)
 
 ``phi = Ts`` is forward Euler; ``phi = (e^{a Ts} - 1)/a`` (``a`` the controller state's own
 coefficient, both schemes being affine in it) is the exact discretisation of the
@@ -29,9 +31,11 @@ import numpy as np
 from ..errors import InputError
 
 __all__ = ["Sampling", "SampledController", "linear_matrix", "linear_poles", "char_poly3", "disk_conditions",
-           "own_pole", "realisability", "POLE_LIMIT"]
+           "own_pole", "realisability", "POLE_LIMIT", "MAX_DELAY", "velocity_estimate", "hold"]
 
 OBSERVERS = ("exact", "euler")
+#: the longest computation delay a drive is modelled with [samples]
+MAX_DELAY = 3
 
 
 @dataclass(frozen=True)
@@ -47,7 +51,8 @@ class Sampling:
     resolution : float, optional
         Encoder resolution [rad/count] (instead of ``counts``); neither: no quantisation.
     delay : int
-        Computation delay in samples (0: torque applied at the sample; 1: one sample later).
+        Computation delay in samples, 0 to :data:`MAX_DELAY` (0: torque applied at the
+        sample; 1: one sample later, ...).
     velocity_filter : float, optional
         Cut-off [Hz] of a first-order low-pass on the differenced velocity.
     observer : {"exact", "euler"}
@@ -70,8 +75,11 @@ class Sampling:
             raise InputError(f"--encoder-counts must be an integer >= 2, got {self.counts}")
         if self.resolution is not None and not (np.isfinite(self.resolution) and self.resolution > 0):
             raise InputError(f"--encoder-resolution must be a positive angle in rad, got {self.resolution}")
-        if self.delay not in (0, 1):
-            raise InputError(f"--delay must be 0 or 1 sample, got {self.delay}")
+        if isinstance(self.delay, bool) or not (isinstance(self.delay, (int, np.integer)) or
+                                                 (isinstance(self.delay, float) and self.delay.is_integer())) \
+                or not 0 <= self.delay <= MAX_DELAY:
+            raise InputError(f"--delay must be a whole number of samples from 0 to {MAX_DELAY}, got {self.delay!r}")
+        object.__setattr__(self, "delay", int(self.delay))
         if self.velocity_filter is not None and not (np.isfinite(self.velocity_filter) and self.velocity_filter > 0):
             raise InputError(f"--velocity-filter must be a positive cut-off in Hz, got {self.velocity_filter}")
         if self.observer not in OBSERVERS:
@@ -103,11 +111,33 @@ class Sampling:
                 "velocity_filter": self.velocity_filter, "observer": self.observer}
 
 
+def velocity_estimate(qm, q_prev, v_f, Ts, alpha):
+    """The drive's velocity: the backward difference of the encoder reading through a
+    first-order low-pass (``alpha = 1``: no filter). Numbers, arrays, CasADi symbols; the
+    compiled engine compiles it as it stands."""
+    return v_f + alpha * ((qm - q_prev) / Ts - v_f)
+
+
+def hold(tau, pending, delay):
+    """The torque applied over this sample: ``tau`` itself (``delay`` 0), else the oldest
+    of the ``delay`` torques waiting in ``pending`` (a list or array, shifted in place,
+    ``tau`` joining at its end). Compiled as it stands by the engine."""
+    if delay == 0:
+        return tau
+    out = pending[0]
+    for i in range(delay - 1):
+        pending[i] = pending[i + 1]
+    pending[delay - 1] = tau
+    return out
+
+
 class SampledController:
     """The discrete-time controller of a scheme: one call per sample, any batch size.
 
     Holds the controller state, the last encoder reading, the filtered velocity and the
-    torque waiting out the delay.
+    torques waiting out the delay (``pending``, oldest first). The torque it returns is the
+    one the plant receives: the command clipped at the scheme's ``tau_max``, the observer
+    fed that clipped torque (:meth:`~frictune.model.schemes.Scheme.applied`).
     """
 
     def __init__(self, scheme, sampling: Sampling, q0, qr, n: int | None = None):
@@ -117,7 +147,7 @@ class SampledController:
         self.c = tuple(full(x) for x in scheme.initial_state(q0, 0.0, qr))
         self.q_prev = sampling.measure(full(q0))
         self.v_f = full(0.0)
-        self.pending = full(0.0)  # with a delay, the torque of the first sample is 0
+        self.pending = [full(0.0) for _ in range(sampling.delay)]  # before the first torque: 0
         Ts = sampling.Ts
         if sampling.observer == "euler":
             self.phi = full(Ts)
@@ -140,15 +170,14 @@ class SampledController:
         """One sample from the encoder reading ``qm`` [rad] (already quantised, as the drive
         reads it): update the state and return the torque to hold. Numbers, arrays or
         CasADi symbols: :mod:`frictune.codegen.export` generates the drive's C code from this."""
-        v_raw = (qm - self.q_prev) / self.s.Ts
-        self.v_f = self.v_f + self.alpha * (v_raw - self.v_f)
+        self.v_f = velocity_estimate(qm, self.q_prev, self.v_f, self.s.Ts, self.alpha)
         self.q_prev = qm
         tau = self.sch.torque(qm, self.v_f, self.c, self.qr)
-        dc = self.sch.controller_rhs(qm, self.v_f, self.c, self.qr)
+        applied = self.sch.applied(tau)
+        excess = applied - tau if self.sch.saturates else 0.0
+        dc = self.sch.controller_rhs(qm, self.v_f, self.c, self.qr, excess=excess)
         self.c = tuple(ci + self.phi * d for ci, d in zip(self.c, dc))
-        if self.s.delay:
-            tau, self.pending = self.pending, tau
-        return tau
+        return hold(applied, self.pending, self.s.delay)
 
 
 #: A pole faster than this fraction of the sampling rate (|lambda| Ts) is not realisable:

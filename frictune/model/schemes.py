@@ -23,6 +23,12 @@ Mallon et al., PD + reduced-order velocity observer + friction compensation (onl
          = r g(vhat) clip(vhat / w, -1, 1)              (standstill band w > 0)
     tau  = uc + ufc
     z'   = -(bhat/Jhat + L)(z + L q) + uc/Jhat
+
+The drive's current limit (``tau_max``, both schemes): the plant receives
+``tau_a = clip(tau, -tau_max, tau_max)`` and each observer is fed what the plant receives,
+so nothing winds up: Indri ``xi' = -mu xi - mu^2 v - mu tau_a/Jhat``, Mallon
+``z' = ... + (tau_a - ufc)/Jhat``. Both are the unsaturated laws plus the excess
+``tau_a - tau`` (0 below the limit), which is how :meth:`Scheme.controller_rhs` takes it.
 """
 
 from __future__ import annotations
@@ -42,6 +48,41 @@ __all__ = ["Plant", "Indri", "Mallon", "Scheme", "make_scheme", "parse_gains", "
 
 def _positive(name: str, value: Any, allow_zero: bool = False) -> Any:
     return check_number(name, value, positive=not allow_zero, nonnegative=allow_zero)
+
+
+def _limit(value: Any) -> Any:
+    """The drive's torque limit: a positive number, or ``inf`` (None) for none."""
+    if value is None or (isinstance(value, (int, float)) and not isinstance(value, bool) and value == math.inf):
+        return math.inf
+    return _positive("torque limit tau_max", value)
+
+
+def saturate(tau, tau_max, width=None):
+    """``clip(tau, -tau_max, tau_max)``: the torque the plant receives (numbers, arrays,
+    CasADi symbols; ``tau_max = inf``: ``tau`` unchanged).
+
+    ``width`` > 0 gives the smooth stand-in of the NLPs,
+    ``(sqrt((tau + T)^2 + w^2) - sqrt((tau - T)^2 + w^2)) / 2``: odd, below ``T`` in
+    magnitude, slope ``T / sqrt(T^2 + w^2)`` at 0; its distance from the clip is largest at
+    the corners ``tau = +-T`` (about ``w/2``) and tends to 0 with ``w``.
+    """
+    if not _is_symbolic(tau_max) and np.ndim(tau_max) == 0 and float(tau_max) == math.inf:
+        return tau
+    if width is not None:
+        ops = _ops(tau, tau_max, width)
+        w2 = width * width
+        return 0.5 * (ops.sqrt((tau + tau_max) ** 2 + w2) - ops.sqrt((tau - tau_max) ** 2 + w2))
+    if _is_symbolic(tau, tau_max):
+        ops = _ops(tau, tau_max)
+        return ops.fmin(ops.fmax(tau, -tau_max), tau_max)
+    if np.ndim(tau) == 0 and np.ndim(tau_max) == 0:
+        return min(max(tau, -tau_max), tau_max)
+    return np.clip(tau, -tau_max, tau_max)
+
+
+def _no_excess(excess) -> bool:
+    """The saturation excess is the number 0 (unsaturated: the law's graph unchanged)."""
+    return isinstance(excess, (int, float)) and excess == 0.0
 
 
 def axis_acceleration(tau, friction_torque, offset, J):
@@ -102,9 +143,12 @@ def _number(x):
 class Scheme:
     """Common interface of a control scheme (see :class:`Indri`, :class:`Mallon`).
 
-    A scheme has ``n_ctrl`` controller states ``c`` (a tuple). ``torque`` and
-    ``controller_rhs`` are the closed-loop equations; both are affine in ``v`` and in
-    ``c``, which the batch simulator relies on.
+    A scheme has ``n_ctrl`` controller states ``c`` (a tuple). ``torque`` (the command)
+    and ``controller_rhs`` are the closed-loop equations; both are affine in ``v`` and in
+    ``c``, which the batch simulator relies on. :meth:`applied` is what the plant
+    receives (the command clipped at the scheme's ``tau_max``, the drive's current limit);
+    ``controller_rhs`` takes the excess ``applied - command`` so the observer is fed the
+    applied torque (anti-windup).
     """
 
     name: ClassVar[str]
@@ -150,11 +194,23 @@ class Scheme:
         raise NotImplementedError
 
     def torque(self, q, v, c, qr, eps=None, switch=None):  # pragma: no cover - interface
-        """Applied torque; ``switch`` holds the sign of :meth:`switching_signal`."""
+        """Commanded torque; ``switch`` holds the sign of :meth:`switching_signal`."""
         raise NotImplementedError
 
-    def controller_rhs(self, q, v, c, qr, eps=None):  # pragma: no cover - interface
+    def controller_rhs(self, q, v, c, qr, eps=None, excess=0.0):  # pragma: no cover - interface
+        """``c'``; ``excess`` is the applied minus the commanded torque (0 below the limit)."""
         raise NotImplementedError
+
+    def applied(self, tau, width=None):
+        """The torque the plant receives: the command clipped at ``+-tau_max``
+        (:func:`saturate`; ``width``: its smooth stand-in, for an NLP)."""
+        return saturate(tau, getattr(self, "tau_max", math.inf), width)
+
+    @property
+    def saturates(self) -> bool:
+        """Whether the scheme clips its torque (a finite ``tau_max``)."""
+        tm = getattr(self, "tau_max", math.inf)
+        return _is_symbolic(tm) or float(tm) < math.inf
 
     def switching_signal(self, q, c):
         """Signal whose sign the control law switches on (None when it does not switch)."""
@@ -189,6 +245,10 @@ class Scheme:
     def _model_params(self) -> dict[str, Any]:
         return {}
 
+    def _limit_param(self) -> dict[str, Any]:
+        """``{"tau_max": ...}`` when the scheme clips (written and printed only then)."""
+        return {"tau_max": self.tau_max} if self.saturates else {}
+
     def __str__(self) -> str:
         g = ", ".join(f"{k}={float(v):.5g}" for k, v in self.gains().items())
         m = ", ".join(f"{k}={float(v):.5g}" for k, v in self._model_params().items() if v is not None)
@@ -208,6 +268,7 @@ class Indri(Scheme):
     Kv: Any
     mu: Any
     Jhat: Any = None
+    tau_max: Any = math.inf
 
     name: ClassVar[str] = "indri"
     gain_names: ClassVar[tuple[str, ...]] = ("Kp", "Kv", "mu")
@@ -246,9 +307,10 @@ class Indri(Scheme):
         for k in self.gain_names:
             object.__setattr__(self, k, _positive(f"gain {k}", getattr(self, k)))
         object.__setattr__(self, "Jhat", _positive("Jhat", self.Jhat))
+        object.__setattr__(self, "tau_max", _limit(self.tau_max))
 
     def _model_params(self) -> dict[str, Any]:
-        return {"Jhat": self.Jhat}
+        return {"Jhat": self.Jhat, **self._limit_param()}
 
     def for_plant(self, plant: Plant) -> "Indri":
         return self if self.Jhat is not None else replace(self, Jhat=plant.J)
@@ -264,8 +326,10 @@ class Indri(Scheme):
     def torque(self, q, v, c, qr, eps=None, switch=None):
         return self.Jhat * self._u(q, v, c, qr)
 
-    def controller_rhs(self, q, v, c, qr, eps=None):
+    def controller_rhs(self, q, v, c, qr, eps=None, excess=0.0):
         u = self._u(q, v, c, qr)
+        if not _no_excess(excess):
+            u = u + excess / self.Jhat  # the applied torque / Jhat
         return (-self.mu * c[0] - self.mu**2 * v - self.mu * u,)
 
     def state_signal(self) -> tuple[Any, int]:
@@ -340,6 +404,7 @@ class Mallon(Scheme):
     bhat: Any = None
     model_friction: Friction | None = field(default=None, repr=False)
     standstill: Any = 0.0
+    tau_max: Any = math.inf
 
     name: ClassVar[str] = "mallon"
     gain_names: ClassVar[tuple[str, ...]] = ("n1", "n2", "L")
@@ -389,12 +454,13 @@ class Mallon(Scheme):
         object.__setattr__(self, "Jhat", _positive("Jhat", self.Jhat))
         object.__setattr__(self, "bhat", _positive("bhat", self.bhat, allow_zero=True))
         object.__setattr__(self, "standstill", _positive("standstill band", self.standstill, allow_zero=True))
+        object.__setattr__(self, "tau_max", _limit(self.tau_max))
 
     def _model_params(self) -> dict[str, Any]:
         p = {"r": self.r, "Jhat": self.Jhat, "bhat": self.bhat}
         if not self.switches:  # written (and printed) only when set: 0 is the exact law
             p["standstill"] = self.standstill
-        return p
+        return {**p, **self._limit_param()}
 
     def for_plant(self, plant: Plant) -> "Mallon":
         return replace(
@@ -446,9 +512,12 @@ class Mallon(Scheme):
         on = w > 0  # a batch may mix blended (w > 0) and exact (w = 0) scenarios
         return g_sgn * np.where(on, np.minimum(1.0, np.abs(vh) / np.where(on, w, 1.0)), 1.0)
 
-    def controller_rhs(self, q, v, c, qr, eps=None):
+    def controller_rhs(self, q, v, c, qr, eps=None, excess=0.0):
         a = self.bhat / self.Jhat + self.L
-        return (-a * (c[0] + self.L * q) + self._uc(q, c, qr) / self.Jhat,)
+        uc = self._uc(q, c, qr)
+        if not _no_excess(excess):
+            uc = uc + excess  # the applied torque minus the compensation
+        return (-a * (c[0] + self.L * q) + uc / self.Jhat,)
 
     def switching_signal(self, q, c):
         return self.vhat(q, c)
@@ -567,7 +636,7 @@ def parse_gains(text: str | None, scheme: str, option: str = "--gains") -> dict[
 
 def make_scheme(name: str, gains: dict[str, float], **model: Any) -> Scheme:
     """Build a scheme by name from gains and model parameters (``Jhat``, ``bhat``, ``r``,
-    ``standstill``)."""
+    ``standstill``, ``tau_max``)."""
     if name not in SCHEMES:
         raise InputError(f"unknown scheme '{name}': use one of {', '.join(SCHEMES)}")
     cls = SCHEMES[name]
@@ -585,7 +654,7 @@ def load_gains(spec: "str | dict") -> tuple[Scheme, dict]:
     """Read a GAINS.json (from ``frictune tune``) or an equivalent dict.
 
     The file holds ``scheme``, ``gains`` and optionally the model parameters ``Jhat``,
-    ``bhat``, ``r``, ``standstill`` and anything else (``verification``, ``task``, ``friction``), which is
+    ``bhat``, ``r``, ``standstill``, ``tau_max`` (the drive's limit the design clips to) and anything else (``verification``, ``task``, ``friction``), which is
     returned as the second element.
 
     Returns
@@ -630,8 +699,8 @@ def _checked_gains_doc(doc: Any, name: str) -> tuple[dict, dict, dict]:
     if unknown:
         raise InputError(f"{name}: gains.{unknown[0]} is not a gain of the {scheme} scheme (its gains: {', '.join(names)})")
     values = {k: real(gains[k], f"{name}: gains.{k}", positive=True) for k in names}
-    model = {k: doc.get(k) for k in ("Jhat", "bhat", "r", "standstill")}
-    for k, pos in (("Jhat", True), ("bhat", False), ("r", False)):
+    model = {k: doc.get(k) for k in ("Jhat", "bhat", "r", "standstill", "tau_max")}
+    for k, pos in (("Jhat", True), ("bhat", False), ("r", False), ("tau_max", True)):
         if model[k] is not None:
             model[k] = real(model[k], f"{name}: {k}", positive=pos, nonnegative=not pos)
     doc = dict(doc)
@@ -684,5 +753,5 @@ class HeldTorque(Scheme):
     def torque(self, q, v, c, qr, eps=None, switch=None):
         return self.tau0 + 0.0 * q
 
-    def controller_rhs(self, q, v, c, qr, eps=None):
+    def controller_rhs(self, q, v, c, qr, eps=None, excess=0.0):
         return (0.0 * q,)

@@ -15,6 +15,9 @@ the stick phase:
 - ``q+ = q + dt v+`` (semi-implicit Euler).
 - The controller state (affine in itself: ``c' = a c + f``) is advanced with the exact
   exponential factor ``(e^{a dt} - 1)/a``, so fast observers (large ``L``) stay stable.
+- A scheme with a torque limit (``tau_max``) applies the clipped torque, its observer fed
+  the clip; on a step where the command is beyond the limit the applied torque does not
+  depend on ``v``, so the implicit slope is 0 there.
 
 Global error is O(dt); the tests show the rate against the event-driven simulator.
 """
@@ -98,8 +101,6 @@ def simulate_batch(
         a1 = np.zeros(n)  # the held torque does not depend on the plant's velocity
     with np.errstate(divide="ignore", invalid="ignore"):
         phi = np.where(np.abs(ac * dt) > 1e-12, np.expm1(ac * dt) / ac, dt)
-    den_p = J + dt * (pos.B - a1)
-    den_n = J + dt * (neg.B - a1)
 
     q, v = q0_.copy(), np.zeros(n)
     c = tuple(full(x) for x in sch.initial_state(q0_, 0.0, qr_))
@@ -113,21 +114,25 @@ def simulate_batch(
     with np.errstate(over="ignore", invalid="ignore"):
         for k in range(steps + 1):
             if ctrl is None:
-                tau = np.asarray(sch.torque(q, v, c, qr_), float)
+                cmd = np.asarray(sch.torque(q, v, c, qr_), float)
+                tau = np.asarray(sch.applied(cmd), float)
+                slope = np.where(tau == cmd, a1, 0.0)  # beyond the limit the torque is constant
             elif k % every == 0:
                 tau = ctrl.sample(q)
                 c = ctrl.c
+                slope = a1
             Q[k], V[k], TAU[k] = q, v, tau
             for i, ci in enumerate(c):
                 C[k, i] = ci
             if k == steps:
                 break
-            p = J * v + dt * (tau - a1 * v - off)
-            vp = (p - dt * pos.curve(np.maximum(v, zero))) / den_p
-            vn = (p + dt * neg.curve(np.maximum(-v, zero))) / den_n
+            p = J * v + dt * (tau - slope * v - off)
+            vp = (p - dt * pos.curve(np.maximum(v, zero))) / (J + dt * (pos.B - slope))
+            vn = (p + dt * neg.curve(np.maximum(-v, zero))) / (J + dt * (neg.B - slope))
             v_new = np.where(vp > 0, vp, np.where(vn < 0, vn, 0.0))
             if ctrl is None:
-                dc = sch.controller_rhs(q, v, c, qr_)
+                excess = tau - cmd if sch.saturates else 0.0
+                dc = sch.controller_rhs(q, v, c, qr_, excess=excess)
                 c = tuple(ci + phi * np.asarray(d, float) for ci, d in zip(c, dc))
             q = q + dt * v_new
             v = v_new

@@ -4,15 +4,25 @@ The algorithm is the reference's (:mod:`frictune.simulation.simulate`, scipy ``s
 step, compiled: the same DOP853 pair and step-size control (:mod:`frictune.simulation.dop853`), the
 same event functions, detection (a sign change over an accepted step, in the event's
 direction) and location (Brent's method on the dense output), the same mode logic (stick,
-slip per direction, Mallon's held sign of ``vhat``), and for a drive the same sampled
-controller and held-torque RK4 pieces. Results agree with the reference to the
-integrator's tolerance (tests/test_engine.py).
+slip per direction, Mallon's held sign of ``vhat``, the held side of the torque limit), and
+for a drive the same sampled controller and held-torque pieces
+(:mod:`frictune.simulation.held`, :func:`frictune.model.sampling.velocity_estimate` and
+:func:`~frictune.model.sampling.hold` compiled as they stand). Results agree with the
+reference to the integrator's tolerance (tests/test_engine.py).
+
+Two shortcuts the reference does not take, checked against it: a stick phase of a loop
+whose torque is affine in its one controller state (Indri) follows that state's linear
+ODE in closed form, so the next breakaway (or the torque limit) is found by a logarithm
+instead of stepping; and in the sampled loop an axis at rest whose controller is
+stationary, or (affine torque) ramps linearly, is advanced to two samples before its next
+breakaway in closed form.
 
 Nothing is retyped: the closed loop comes from the scheme objects. Both schemes are affine
-in ``(q, v, c)`` except one term, ``scale * g_d(|w|) * s(w)`` (:meth:`Scheme.compensation
-<frictune.model.schemes.Scheme.compensation>`). The affine parts are probed exactly (the
-difference at unit vectors, as :func:`frictune.model.sampling.linear_matrix` does) and checked
-against the scheme's own equations at random points; the friction functions
+in ``(q, v, c)`` and in the saturation excess except one term, ``scale * g_d(|w|) * s(w)``
+(:meth:`Scheme.compensation <frictune.model.schemes.Scheme.compensation>`). The affine parts
+are probed exactly (the difference at unit vectors, as
+:func:`frictune.model.sampling.linear_matrix` does) and checked against the scheme's own
+equations at random points; the friction functions
 (:func:`~frictune.model.friction.stribeck_curve`, :func:`~frictune.model.friction.sliding_branch`,
 :func:`~frictune.model.schemes.axis_acceleration`) are compiled as they stand.
 """
@@ -29,9 +39,11 @@ import numpy as np
 from numba.extending import overload, register_jitable
 
 from ..model import friction as _fr
+from ..model import sampling as _sa
 from ..model import schemes as _sc
 from . import dop853 as _tab
-from . import simulate as _sim
+from . import held as _hd
+from .held import EVENT_KINDS, plant_array
 
 __all__ = ["CompiledLoop", "NotCompilable", "compile_loop", "run_held", "plant_array", "EVENT_KINDS"]
 
@@ -45,6 +57,12 @@ def _exp_compiled(x, *like):
     return lambda x, *like: np.exp(x)
 
 
+@overload(_sc.saturate, jit_options={"cache": True})
+def _saturate_compiled(tau, tau_max, width=None):
+    # numbers only in the kernels: the clip (tau_max = inf: tau unchanged)
+    return lambda tau, tau_max, width=None: min(max(tau, -tau_max), tau_max)
+
+
 #: entry points called from Python: compiled once, cached on disk (``cache=True``) and
 #: releasing the GIL so verification can run scenarios on threads
 _kernel = nb.njit(cache=True, nogil=True, error_model="numpy")
@@ -55,20 +73,36 @@ _inline = register_jitable
 stribeck_curve = _inline(_fr.stribeck_curve)
 sliding_branch = _inline(_fr.sliding_branch)
 axis_acceleration = _inline(_sc.axis_acceleration)
-breakaway = _inline(_sim._breakaway)
+velocity_estimate = _inline(_sa.velocity_estimate)
+hold = _inline(_sa.hold)
+breakaway = _inline(_hd.breakaway)
+_record = _inline(_hd.record)
+for _f in (_hd.held_acceleration, _hd.rk4, _hd.rest_sample):
+    _inline(_f)
+held_sample = _inline(_hd.held_sample)
+rest_sample = _hd.rest_sample
 
-#: event kinds, by the codes the kernels record
-EVENT_KINDS = ("breakaway+", "breakaway-", "stick", "reversal", "switch")
-_BRK_POS, _BRK_NEG, _STICK, _REVERSAL, _SWITCH = range(5)
+_BRK_POS, _BRK_NEG, _STICK, _REVERSAL, _SWITCH = _hd.BRK_POS, _hd.BRK_NEG, _hd.STICK, _hd.REVERSAL, _hd.SWITCH
+_LIMIT_POS, _LIMIT_NEG, _LIMIT_OFF, _DENSE = _hd.LIMIT_POS, _hd.LIMIT_NEG, _hd.LIMIT_OFF, _hd.DENSE
 #: event functions of a segment (the reference's order)
-_EV_BRK_POS, _EV_BRK_NEG, _EV_STOP, _EV_SWITCH = range(4)
+_EV_BRK_POS, _EV_BRK_NEG, _EV_STOP, _EV_SWITCH, _EV_LIM_POS, _EV_LIM_NEG = range(6)
 
-# plant parameters P: J, offset, breakaway tolerance, then (Fs, Fc, vs, beta, B) per side
-_J, _OFF, _TOLF, _POS, _NEG = 0, 1, 2, 3, 8
-# compensation parameters K: present, scale, standstill band, switches (events), model sides
-_HAS, _SCALE, _BAND, _SWITCHES, _KPOS, _KNEG = 0, 1, 2, 3, 4, 9
-# affine rows (torque T, switching signal W, controller rows C): q, v, constant, then c
+_J, _OFF, _TOLF, _POS, _NEG = _hd.J_, _hd.OFF, _hd.TOLF, _hd.POS, _hd.NEG
+# compensation and limit parameters K: present, scale, standstill band, switches (events),
+# model sides, the torque limit (inf: none)
+_HAS, _SCALE, _BAND, _SWITCHES, _KPOS, _KNEG, _TMAX = 0, 1, 2, 3, 4, 9, 14
+_NK = 15
+# affine rows (torque T, switching signal W, controller rows C): q, v, constant, then c;
+# a controller row ends with the coefficient of the saturation excess
 _Q, _V, _1, _C = 0, 1, 2, 3
+# the mode of a segment, md: slip direction (0: stick), held sign of the switching signal
+# (0: none), held side of the torque limit (0: inside), breakaway tolerance factor
+_MD, _MSIG, _MSAT, _MTOL = 0, 1, 2, 3
+
+#: dense switching: this many mode changes within _DENSE_SPAN seconds, the axis moving less
+#: than _DENSE_DQ, is a cascade at the breakaway threshold (the load pinned at Fs, the error
+#: ~1e-11 rad): resolved as sticking, with the breakaway tolerance widened this much
+_DENSE_N, _DENSE_SPAN, _DENSE_DQ, _DENSE_TOL = 64, 1e-5, 1e-9, 1e3
 
 # (the loop is autonomous, so the stages' nodes C are not needed)
 _A, _B, _E3, _E5, _D = _tab.A, _tab.B, _tab.E3, _tab.E5, _tab.D
@@ -91,12 +125,6 @@ def _affine(R, q, v, c):
 
 
 @_inline
-def _side_branch(v, sign, S, at):
-    """``sign g(|v|) + B v`` of the side of parameter array ``S`` starting at ``at``."""
-    return sliding_branch(v, sign, S[at], S[at + 1], S[at + 2], S[at + 3], S[at + 4])
-
-
-@_inline
 def _compensation(W, K, q, c, sigma):
     """``scale g_d(|w|) sgn(w) min(1, |w|/band)`` (band 0: no ramp); ``sigma`` = +-1 holds
     the sign (and side), 0 takes ``sgn(w)``."""
@@ -113,41 +141,64 @@ def _compensation(W, K, q, c, sigma):
 
 
 @_inline
-def _torque(T, W, K, q, v, c, sigma):
+def _command(T, W, K, q, v, c, sigma):
+    """The scheme's commanded torque."""
     return _affine(T, q, v, c) + _compensation(W, K, q, c, sigma)
 
 
 @_inline
-def _ctrl_rhs(Cm, q, v, c, out, at):
-    for i in range(c.size):
-        out[at + i] = _affine(Cm[i], q, v, c)
+def _applied(T, W, K, q, v, c, md):
+    """``(applied, command)``: the torque the plant receives under the held limit side."""
+    tau = _command(T, W, K, q, v, c, md[_MSIG])
+    return (md[_MSAT] * K[_TMAX] if md[_MSAT] != 0.0 else tau), tau
 
 
 @_inline
-def _rhs(T, W, K, Cm, P, d, sigma, y, out):
-    """Right-hand side of one mode: ``d`` = 0 stick, +-1 slip on that branch."""
+def _ctrl_rhs(Cm, q, v, c, excess, out, at):
+    n = c.size
+    for i in range(n):
+        out[at + i] = _affine(Cm[i], q, v, c) + Cm[i, _C + n] * excess
+
+
+@_inline
+def _rhs(T, W, K, Cm, P, md, y, out):
+    """Right-hand side of one mode: ``md[_MD]`` = 0 stick, +-1 slip on that branch."""
     c = y[2:]
+    d = md[_MD]
     if d == 0.0:
+        ta, tau = _applied(T, W, K, y[0], 0.0, c, md)
         out[0] = 0.0
         out[1] = 0.0
-        _ctrl_rhs(Cm, y[0], 0.0, c, out, 2)
+        _ctrl_rhs(Cm, y[0], 0.0, c, ta - tau, out, 2)
         return
-    tau = _torque(T, W, K, y[0], y[1], c, sigma)
+    ta, tau = _applied(T, W, K, y[0], y[1], c, md)
     at = _POS if d > 0 else _NEG
     out[0] = y[1]
-    out[1] = axis_acceleration(tau, _side_branch(y[1], d, P, at), P[_OFF], P[_J])
-    _ctrl_rhs(Cm, y[0], y[1], c, out, 2)
+    out[1] = axis_acceleration(ta, sliding_branch(y[1], d, P[at], P[at + 1], P[at + 2], P[at + 3], P[at + 4]),
+                               P[_OFF], P[_J])
+    _ctrl_rhs(Cm, y[0], y[1], c, ta - tau, out, 2)
 
 
 @_inline
-def _rest_mode(T, W, K, P, y, sigma):
+def _rest_mode(T, W, K, P, y, md):
     """Where the mass at rest goes under the load at ``y`` (with v = 0): +1, -1 or 0."""
-    load = _torque(T, W, K, y[0], 0.0, y[2:], sigma) - P[_OFF]
-    return breakaway(load, P[_POS], P[_NEG])
+    ta, _ = _applied(T, W, K, y[0], 0.0, y[2:], md)
+    return breakaway(ta - P[_OFF], P[_POS], P[_NEG], md[_MTOL])
 
 
 @_inline
-def _sigma_from(T, W, K, Cm, y, work):
+def _sat_side(T, W, K, y, sigma):
+    """The side of the torque limit the command is on at ``y``: +1, -1, or 0 inside."""
+    tau = _command(T, W, K, y[0], y[1], y[2:], sigma)
+    if tau > K[_TMAX]:
+        return 1.0
+    if tau < -K[_TMAX]:
+        return -1.0
+    return 0.0
+
+
+@_inline
+def _sigma_from(T, W, K, Cm, y, md, work):
     """Sign of the switching signal, or of its rate when it is exactly zero (0: none)."""
     if K[_HAS] == 0.0 or K[_SWITCHES] == 0.0:
         return 0.0
@@ -155,7 +206,8 @@ def _sigma_from(T, W, K, Cm, y, work):
     s = _affine(W, y[0], 0.0, c)
     if s != 0.0:
         return np.sign(s)
-    _ctrl_rhs(Cm, y[0], y[1], c, work, 0)
+    ta, tau = _applied(T, W, K, y[0], y[1], c, md)
+    _ctrl_rhs(Cm, y[0], y[1], c, ta - tau, work, 0)
     ds = W[_Q] * y[1]
     for i in range(c.size):
         ds += W[_C + i] * work[i]
@@ -163,26 +215,32 @@ def _sigma_from(T, W, K, Cm, y, work):
 
 
 @_inline
-def _event(e, T, W, K, P, sigma, y):
+def _event(e, T, W, K, P, md, y):
     c = y[2:]
-    if e == _EV_BRK_POS:
-        return _torque(T, W, K, y[0], y[1], c, sigma) - P[_OFF] - P[_POS] - P[_TOLF]
-    if e == _EV_BRK_NEG:
-        return _torque(T, W, K, y[0], y[1], c, sigma) - P[_OFF] + P[_NEG] + P[_TOLF]
     if e == _EV_STOP:
         return y[1]
-    return _affine(W, y[0], 0.0, c)
+    if e == _EV_SWITCH:
+        return _affine(W, y[0], 0.0, c)
+    ta, tau = _applied(T, W, K, y[0], y[1], c, md)
+    if e == _EV_BRK_POS:
+        return ta - P[_OFF] - P[_POS] - md[_MTOL] * P[_TOLF]
+    if e == _EV_BRK_NEG:
+        return ta - P[_OFF] + P[_NEG] + md[_MTOL] * P[_TOLF]
+    if e == _EV_LIM_POS:
+        return tau - K[_TMAX]
+    return tau + K[_TMAX]
 
 
 @_kernel
-def _loop_values(T, W, K, Cm, q, v, c, out):
+def _loop_values(T, W, K, Cm, q, v, c, excess, out):
     """Torque with the switch held +1, held -1 and exact; the switching signal; the
-    controller's right-hand side: into ``out`` (the checks against the scheme)."""
-    out[0] = _torque(T, W, K, q, v, c, 1.0)
-    out[1] = _torque(T, W, K, q, v, c, -1.0)
-    out[2] = _torque(T, W, K, q, v, c, 0.0)
+    controller's right-hand side with the saturation ``excess``: into ``out`` (the checks
+    against the scheme)."""
+    out[0] = _command(T, W, K, q, v, c, 1.0)
+    out[1] = _command(T, W, K, q, v, c, -1.0)
+    out[2] = _command(T, W, K, q, v, c, 0.0)
     out[3] = _affine(W, q, 0.0, c)
-    _ctrl_rhs(Cm, q, v, c, out, 4)
+    _ctrl_rhs(Cm, q, v, c, excess, out, 4)
 
 
 # --------------------------------------------------------------------------- DOP853
@@ -197,7 +255,7 @@ def _rms(x, scale):
 
 
 @_inline
-def _initial_step(T, W, K, Cm, P, d, sigma, t0, y0, f0, t_bound, rtol, atol, y1, f1):
+def _initial_step(T, W, K, Cm, P, md, t0, y0, f0, t_bound, rtol, atol, y1, f1):
     """scipy's ``select_initial_step`` (Hairer's), for the error estimator of order 7."""
     n = y0.size
     length = abs(t_bound - t0)
@@ -210,7 +268,7 @@ def _initial_step(T, W, K, Cm, P, d, sigma, t0, y0, f0, t_bound, rtol, atol, y1,
     h0 = min(h0, length)
     for i in range(n):
         y1[i] = y0[i] + h0 * f0[i]
-    _rhs(T, W, K, Cm, P, d, sigma, y1, f1)
+    _rhs(T, W, K, Cm, P, md, y1, f1)
     d2 = 0.0
     for i in range(n):
         d2 += ((f1[i] - f0[i]) / scale[i]) ** 2
@@ -233,12 +291,12 @@ def _stage_state(Ks, s, y, h, out):
 
 
 @_inline
-def _dense_coeffs(T, W, K, Cm, P, d, sigma, y_old, y_new, f_new, h, Ks, F, tmp):
+def _dense_coeffs(T, W, K, Cm, P, md, y_old, y_new, f_new, h, Ks, F, tmp):
     """The order-7 interpolant of the last step (scipy's ``Dop853DenseOutput``)."""
     n = y_old.size
     for s in range(_NS + 1, _NSX):
         _stage_state(Ks, s, y_old, h, tmp)
-        _rhs(T, W, K, Cm, P, d, sigma, tmp, Ks[s])
+        _rhs(T, W, K, Cm, P, md, tmp, Ks[s])
     for i in range(n):
         dy = y_new[i] - y_old[i]
         F[0, i] = dy
@@ -265,19 +323,19 @@ def _dense_eval(F, y_old, x, out):
 
 
 @_inline
-def _event_at(e, T, W, K, P, sigma, F, y_old, t_old, h, t, tmp):
+def _event_at(e, T, W, K, P, md, F, y_old, t_old, h, t, tmp):
     _dense_eval(F, y_old, (t - t_old) / h, tmp)
-    return _event(e, T, W, K, P, sigma, tmp)
+    return _event(e, T, W, K, P, md, tmp)
 
 
 @_inline
-def _locate(e, T, W, K, P, sigma, F, y_old, t_old, h, xa, xb, tmp):
+def _locate(e, T, W, K, P, md, F, y_old, t_old, h, xa, xb, tmp):
     """scipy's ``brentq`` (xtol = rtol = 4 eps) on the event along the dense output."""
     xtol = rtol = 4 * _EPS
     xpre, xcur = xa, xb
     xblk = fblk = spre = scur = 0.0
-    fpre = _event_at(e, T, W, K, P, sigma, F, y_old, t_old, h, xpre, tmp)
-    fcur = _event_at(e, T, W, K, P, sigma, F, y_old, t_old, h, xcur, tmp)
+    fpre = _event_at(e, T, W, K, P, md, F, y_old, t_old, h, xpre, tmp)
+    fcur = _event_at(e, T, W, K, P, md, F, y_old, t_old, h, xcur, tmp)
     if fpre == 0.0:
         return xpre
     if fcur == 0.0:
@@ -308,12 +366,12 @@ def _locate(e, T, W, K, P, sigma, F, y_old, t_old, h, xa, xb, tmp):
             spre = scur = sbis
         xpre, fpre = xcur, fcur
         xcur += scur if abs(scur) > delta else (delta if sbis > 0 else -delta)
-        fcur = _event_at(e, T, W, K, P, sigma, F, y_old, t_old, h, xcur, tmp)
+        fcur = _event_at(e, T, W, K, P, md, F, y_old, t_old, h, xcur, tmp)
     return xcur
 
 
 @_inline
-def _segment(T, W, K, Cm, P, d, sigma, events, direction, y, t, t_bound, rtol, atol, t_grid, k, out):
+def _segment(T, W, K, Cm, P, md, events, direction, y, t, t_bound, rtol, atol, t_grid, k, out):
     """One ``solve_ivp(DOP853)`` call with the mode held: from ``(t, y)`` to ``t_bound`` or
     the first event (``events[e]`` active with its ``direction``), output rows
     ``out[k:]`` filled from the dense output up to the end. ``y`` is updated in place.
@@ -328,9 +386,9 @@ def _segment(T, W, K, Cm, P, d, sigma, events, direction, y, t, t_bound, rtol, a
     g = np.empty(n_ev)
     g_new = np.empty(n_ev)
     for i in range(n_ev):
-        g[i] = _event(events[i], T, W, K, P, sigma, y)
-    _rhs(T, W, K, Cm, P, d, sigma, y, f)
-    h_abs = _initial_step(T, W, K, Cm, P, d, sigma, t, y, f, t_bound, rtol, atol, tmp, tmp2)
+        g[i] = _event(events[i], T, W, K, P, md, y)
+    _rhs(T, W, K, Cm, P, md, y, f)
+    h_abs = _initial_step(T, W, K, Cm, P, md, t, y, f, t_bound, rtol, atol, tmp, tmp2)
     n_grid = t_grid.size
     while True:
         min_step = 10 * abs(np.nextafter(t, np.inf) - t)
@@ -347,13 +405,13 @@ def _segment(T, W, K, Cm, P, d, sigma, events, direction, y, t, t_bound, rtol, a
             Ks[0] = f
             for s in range(1, _NS):
                 _stage_state(Ks, s, y, h, tmp)
-                _rhs(T, W, K, Cm, P, d, sigma, tmp, Ks[s])
+                _rhs(T, W, K, Cm, P, md, tmp, Ks[s])
             for i in range(n):
                 acc = 0.0
                 for j in range(_NS):
                     acc += _B[j] * Ks[j, i]
                 y_new[i] = y[i] + h * acc
-            _rhs(T, W, K, Cm, P, d, sigma, y_new, Ks[_NS])
+            _rhs(T, W, K, Cm, P, md, y_new, Ks[_NS])
             e5 = e3 = 0.0
             for i in range(n):
                 sc = atol + max(abs(y[i]), abs(y_new[i])) * rtol
@@ -380,20 +438,20 @@ def _segment(T, W, K, Cm, P, d, sigma, events, direction, y, t, t_bound, rtol, a
         have_dense = False
         first, t_ev = -1, 0.0
         for i in range(n_ev):
-            g_new[i] = _event(events[i], T, W, K, P, sigma, y_new)
+            g_new[i] = _event(events[i], T, W, K, P, md, y_new)
             up = g[i] <= 0 and g_new[i] >= 0
             down = g[i] >= 0 and g_new[i] <= 0
             if (up and direction[i] > 0) or (down and direction[i] < 0):
                 if not have_dense:
-                    _dense_coeffs(T, W, K, Cm, P, d, sigma, y, y_new, Ks[_NS], h, Ks, F, tmp)
+                    _dense_coeffs(T, W, K, Cm, P, md, y, y_new, Ks[_NS], h, Ks, F, tmp)
                     have_dense = True
-                root = _locate(events[i], T, W, K, P, sigma, F, y, t, h, t, t_new, tmp)
+                root = _locate(events[i], T, W, K, P, md, F, y, t, h, t, t_new, tmp)
                 if first < 0 or root < t_ev:
                     first, t_ev = i, root
         t_end = t_ev if first >= 0 else t_new
         if k < n_grid and t_grid[k] <= t_end:
             if not have_dense:
-                _dense_coeffs(T, W, K, Cm, P, d, sigma, y, y_new, Ks[_NS], h, Ks, F, tmp)
+                _dense_coeffs(T, W, K, Cm, P, md, y, y_new, Ks[_NS], h, Ks, F, tmp)
                 have_dense = True
             while k < n_grid and t_grid[k] <= t_end:
                 _dense_eval(F, y, (t_grid[k] - t) / h, out[k])
@@ -410,58 +468,148 @@ def _segment(T, W, K, Cm, P, d, sigma, events, direction, y, t, t_bound, rtol, a
         g[:] = g_new
 
 
+
+# --------------------------------------------------------------------------- continuous loop
+
+
 @_inline
-def _record(ev_t, ev_k, ne, t, kind):
-    if ne < ev_t.size:
-        ev_t[ne] = t
-        ev_k[ne] = kind
-    return ne + 1
+def _level_time(c0, alpha, beta, level):
+    """First ``t > 0`` at which ``c' = alpha c + beta`` from ``c0`` reaches ``level`` (inf:
+    never). ``c - c0 = r (e^{alpha t} - 1)/alpha`` with ``r = c'(0)``: ``t = log1p((level -
+    c0) alpha / r) / alpha`` (exact as ``alpha -> 0``)."""
+    r = alpha * c0 + beta
+    if r == 0.0:
+        return math.inf
+    if alpha == 0.0:
+        t = (level - c0) / r
+    else:
+        x = (level - c0) * alpha / r
+        if x <= -1.0:
+            return math.inf
+        t = math.log1p(x) / alpha
+    return t if t > 0.0 else math.inf
+
+
+@_inline
+def _linear_path(c0, alpha, beta, t):
+    """``c(t)`` of ``c' = alpha c + beta`` from ``c0``."""
+    r = alpha * c0 + beta
+    if alpha == 0.0:
+        return c0 + r * t
+    return c0 + r * (math.expm1(alpha * t) / alpha)
+
+
+@_inline
+def _stick_closed(T, K, Cm, P, md, y, t, horizon, t_grid, k, out):
+    """A stick segment of a loop whose torque is affine in its one controller state (no
+    compensation) in closed form: with ``q`` fixed and ``v = 0`` the state follows ``c' =
+    alpha c + beta`` (the limit side held), the load is affine in ``c``, so each event is a
+    level of ``c`` reached at :func:`_level_time`. Output rows filled, ``y`` updated.
+
+    Returns ``(status, t_end, event, k)`` as :func:`_segment`."""
+    q, c0 = y[0], y[2]
+    t0 = T[_Q] * q + T[_1]  # the command at v = 0 is t0 + tc c
+    tc = T[_C]
+    base = Cm[0, _Q] * q + Cm[0, _1]
+    ka = Cm[0, _C + 1]
+    sat = md[_MSAT]
+    if sat == 0.0:
+        alpha, beta = Cm[0, _C], base
+    else:  # the observer fed the limit: excess = sat tmax - (t0 + tc c)
+        alpha, beta = Cm[0, _C] - ka * tc, base + ka * (sat * K[_TMAX] - t0)
+    best, ev = math.inf, -1
+    if tc != 0.0:
+        if sat == 0.0:
+            tol = md[_MTOL] * P[_TOLF]
+            for e, load in ((_EV_BRK_POS, P[_POS] + tol), (_EV_BRK_NEG, -P[_NEG] - tol),
+                            (_EV_LIM_POS, K[_TMAX] - P[_OFF]), (_EV_LIM_NEG, -K[_TMAX] - P[_OFF])):
+                if math.isfinite(load):
+                    te = _level_time(c0, alpha, beta, (load + P[_OFF] - t0) / tc)
+                    if te < best:
+                        best, ev = te, e
+        else:
+            best = _level_time(c0, alpha, beta, (sat * K[_TMAX] - t0) / tc)
+            ev = _EV_LIM_POS if sat > 0 else _EV_LIM_NEG
+    t_end = min(t + best, horizon)
+    n_grid = t_grid.size
+    while k < n_grid and t_grid[k] <= t_end:
+        out[k, 0] = q
+        out[k, 1] = 0.0
+        out[k, 2] = _linear_path(c0, alpha, beta, t_grid[k] - t)
+        k += 1
+    y[1] = 0.0
+    y[2] = _linear_path(c0, alpha, beta, t_end - t)
+    if t + best > horizon:
+        return 0, horizon, -1, k
+    return 1, t_end, ev, k
 
 
 @_kernel
-def _run_continuous(T, W, K, Cm, P, y0, t_grid, horizon, rtol, atol, max_events, out, ev_t, ev_k):
-    """The reference's event loop (:func:`frictune.simulation.simulate.simulate`), compiled.
+def _run_continuous(T, W, K, Cm, P, y0, t_grid, horizon, rtol, atol, max_events, closed, out, ev_t, ev_k):
+    """The reference's event loop (:func:`frictune.simulation.simulate.simulate`), compiled;
+    ``closed``: stick phases of an affine loop in closed form (:func:`_stick_closed`).
 
-    Returns ``(status, n_events, t)``: status 0 done, 1 too many events, -1 step size
+    Returns ``(status, n_events, t)``: status 0 done, 1 too many events, 2 a dense switching
+    sequence that widening the breakaway tolerance did not resolve, -1 step size
     underflow (at ``t``)."""
     y = y0.copy()
     work = np.empty(y.size)
     out[0] = y
-    sigma = _sigma_from(T, W, K, Cm, y, work)
+    md = np.zeros(4)
+    md[_MTOL] = 1.0
+    md[_MSAT] = _sat_side(T, W, K, y, 0.0)
+    md[_MSIG] = _sigma_from(T, W, K, Cm, y, md, work)
+    md[_MSAT] = _sat_side(T, W, K, y, md[_MSIG])
     if y[1] != 0.0:
-        d = np.sign(y[1])
+        md[_MD] = np.sign(y[1])
     else:
-        d = _rest_mode(T, W, K, P, y, sigma)
+        md[_MD] = _rest_mode(T, W, K, P, y, md)
     t, k, ne = 0.0, 1, 0
-    if d != 0.0 and y[1] == 0.0:
-        ne = _record(ev_t, ev_k, ne, 0.0, _BRK_POS if d > 0 else _BRK_NEG)
+    if md[_MD] != 0.0 and y[1] == 0.0:
+        ne = _record(ev_t, ev_k, ne, 0.0, _BRK_POS if md[_MD] > 0 else _BRK_NEG)
     repeats = 0
-    events = np.empty(3, np.int64)
-    direction = np.empty(3)
+    zq = np.zeros(_DENSE_N)  # positions at the last _DENSE_N events
+    events = np.empty(6, np.int64)
+    direction = np.empty(6)
     n_grid = t_grid.size
+    finite_limit = math.isfinite(K[_TMAX])
+    affine = closed and K[_HAS] == 0.0 and y.size == 3
     while t < horizon and k < n_grid:
         if ne > max_events:
             return 1, ne, t
+        d = md[_MD]
         if d != 0.0 and y[1] * d < 0:
             # the last segment (ended by a switch) stopped just past v = 0: take the v = 0
             # event of this branch here (simulate.py says why)
             y[1] = 0.0
-            d = _rest_mode(T, W, K, P, y, sigma)
+            md[_MD] = _rest_mode(T, W, K, P, y, md)
+            d = md[_MD]
             ne = _record(ev_t, ev_k, ne, t, _STICK if d == 0.0 else _REVERSAL)
-        m = 0
-        if d == 0.0:
-            events[0], direction[0] = _EV_BRK_POS, 1.0
-            events[1], direction[1] = _EV_BRK_NEG, -1.0
-            m = 2
+        k_start, q_start = k, y[0]
+        if d == 0.0 and affine:
+            status, t_end, e, k = _stick_closed(T, K, Cm, P, md, y, t, horizon, t_grid, k, out)
         else:
-            events[0], direction[0] = _EV_STOP, -d
-            m = 1
-        if sigma != 0.0:
-            events[m], direction[m] = _EV_SWITCH, -sigma
-            m += 1
-        q_start, k_start = y[0], k
-        status, t_end, e, k = _segment(T, W, K, Cm, P, d, sigma, events[:m], direction[:m], y, t, horizon,
-                                       rtol, atol, t_grid, k, out)
+            m = 0
+            if d == 0.0:
+                events[0], direction[0] = _EV_BRK_POS, 1.0
+                events[1], direction[1] = _EV_BRK_NEG, -1.0
+                m = 2
+            else:
+                events[0], direction[0] = _EV_STOP, -d
+                m = 1
+            if finite_limit:
+                sat = md[_MSAT]
+                if sat >= 0.0:
+                    events[m], direction[m] = _EV_LIM_POS, (1.0 if sat == 0.0 else -1.0)
+                    m += 1
+                if sat <= 0.0:
+                    events[m], direction[m] = _EV_LIM_NEG, (-1.0 if sat == 0.0 else 1.0)
+                    m += 1
+            if md[_MSIG] != 0.0:
+                events[m], direction[m] = _EV_SWITCH, -md[_MSIG]
+                m += 1
+            status, t_end, e, k = _segment(T, W, K, Cm, P, md, events[:m], direction[:m], y, t, horizon,
+                                           rtol, atol, t_grid, k, out)
         if status < 0:
             return -1, ne, t
         if d == 0.0:
@@ -474,88 +622,41 @@ def _run_continuous(T, W, K, Cm, P, y0, t_grid, horizon, rtol, atol, max_events,
             break
         if e == _EV_SWITCH:
             # vhat sits on zero: stop holding a branch and let the exact sgn act
-            sigma = 0.0 if repeats >= 3 else -sigma
+            md[_MSIG] = 0.0 if repeats >= 3 else -md[_MSIG]
+            md[_MSAT] = _sat_side(T, W, K, y, md[_MSIG])  # the compensation jumps
             if d == 0.0:
-                d = _rest_mode(T, W, K, P, y, sigma)
+                md[_MD] = _rest_mode(T, W, K, P, y, md)
             kind = _SWITCH
         elif e == _EV_STOP:
             y[1] = 0.0
-            d = _rest_mode(T, W, K, P, y, sigma)
-            kind = _STICK if d == 0.0 else _REVERSAL
+            md[_MD] = _rest_mode(T, W, K, P, y, md)
+            kind = _STICK if md[_MD] == 0.0 else _REVERSAL
+        elif e == _EV_LIM_POS or e == _EV_LIM_NEG:
+            side = 1.0 if e == _EV_LIM_POS else -1.0
+            md[_MSAT] = side if md[_MSAT] == 0.0 else 0.0
+            kind = _LIMIT_OFF if md[_MSAT] == 0.0 else (_LIMIT_POS if side > 0 else _LIMIT_NEG)
         else:
-            d = 1.0 if e == _EV_BRK_POS else -1.0
+            md[_MD] = 1.0 if e == _EV_BRK_POS else -1.0
             kind = _BRK_POS if e == _EV_BRK_POS else _BRK_NEG
-        if sigma == 0.0 and repeats < 3:
-            sigma = _sigma_from(T, W, K, Cm, y, work)
+        if md[_MSIG] == 0.0 and repeats < 3:
+            md[_MSIG] = _sigma_from(T, W, K, Cm, y, md, work)
         ne = _record(ev_t, ev_k, ne, t, kind)
+        # a dense switching sequence: _DENSE_N mode changes within _DENSE_SPAN, the axis
+        # (nearly) still: resolved as sticking with a wider breakaway tolerance, once
+        slot = ne % _DENSE_N
+        q_old, zq[slot] = zq[slot], y[0]
+        if ne > _DENSE_N and ne <= ev_t.size and t - ev_t[ne - 1 - _DENSE_N] < _DENSE_SPAN \
+                and abs(y[0] - q_old) < _DENSE_DQ:
+            if md[_MTOL] > 1.0:
+                return 2, ne, t
+            md[_MTOL] = _DENSE_TOL
+            y[1] = 0.0
+            md[_MD] = _rest_mode(T, W, K, P, y, md)
+            ne = _record(ev_t, ev_k, ne, t, _DENSE)
     return 0, ne, t
 
 
 # --------------------------------------------------------------------------- sampled loop
-
-
-@_inline
-def _held_acc(tau, v, d, P):
-    return axis_acceleration(tau, _side_branch(v, d, P, _POS if d > 0 else _NEG), P[_OFF], P[_J])
-
-
-@_inline
-def _rk4(tau, d, P, q0, v0, hh):
-    k1 = _held_acc(tau, v0, d, P)
-    k2 = _held_acc(tau, v0 + 0.5 * hh * k1, d, P)
-    k3 = _held_acc(tau, v0 + 0.5 * hh * k2, d, P)
-    k4 = _held_acc(tau, v0 + hh * k3, d, P)
-    return q0 + hh * (v0 + hh * (k1 + k2 + k3) / 6.0), v0 + hh * (k1 + 2 * k2 + 2 * k3 + k4) / 6.0
-
-
-@_inline
-def _held_sample(P, tau, q, v, Ts, per, n_sub, qs, vs, at, t0, ev_t, ev_k, ne):
-    """:func:`frictune.simulation.simulate._held_sample`, compiled: outputs into ``qs/vs[at:at+per]``,
-    events recorded at ``t0 +`` their time. Returns ``(q, v, ne)``."""
-    rest = breakaway(tau - P[_OFF], P[_POS], P[_NEG])
-    dt_out = Ts / per
-    h = dt_out / n_sub
-    t = 0.0
-    d = 1.0 if v > 0 else (-1.0 if v < 0 else 0.0)
-    for j in range(per):
-        qs[at + j] = q
-        vs[at + j] = v
-        t_end = (j + 1) * dt_out
-        while t < t_end - 1e-15 * Ts:
-            if d == 0.0:
-                if rest == 0.0:
-                    t = t_end
-                    break
-                d = rest
-                ne = _record(ev_t, ev_k, ne, t0 + t, _BRK_POS if d > 0 else _BRK_NEG)
-            hh = min(h, t_end - t)
-            q1, v1 = _rk4(tau, d, P, q, v, hh)
-            if v1 * d > 0:
-                q, v, t = q1, v1, t + hh
-                continue
-            # v reaches 0 inside this step: regula falsi (Illinois) on the step length
-            a, b, va, vb = 0.0, hh, v, v1
-            side = 0
-            c = qc = 0.0
-            for _ in range(60):
-                c = b - vb * (b - a) / (vb - va) if vb != va else 0.5 * (a + b)
-                qc, vc = _rk4(tau, d, P, q, v, c)
-                if abs(vc) <= 1e-13 * (1.0 + abs(v)) or b - a <= 1e-15 * Ts:
-                    break
-                if vc * d > 0:
-                    a, va = c, vc
-                    if side == -1:
-                        vb *= 0.5
-                    side = -1
-                else:
-                    b, vb = c, vc
-                    if side == 1:
-                        va *= 0.5
-                    side = 1
-            q, v, t = qc, 0.0, t + c
-            d = rest
-            ne = _record(ev_t, ev_k, ne, t0 + t, _STICK if d == 0.0 else _REVERSAL)
-    return q, v, ne
 
 
 @_inline
@@ -565,24 +666,19 @@ def _measure(q, res):
 
 @_inline
 def _sample_step(T, W, K, Cm, S, state, c, q, dc):
-    """:meth:`frictune.model.sampling.SampledController.sample`, compiled. ``S`` = (Ts, res,
-    alpha, phi, delay); ``state`` = (q_prev, v_f, pending, has_pending); ``c`` updated;
+    """:meth:`frictune.model.sampling.SampledController.step`, compiled. ``S`` = (Ts, res,
+    alpha, phi, delay); ``state`` = (q_prev, v_f, the delayed torques...); ``c`` updated;
     ``dc`` is work space."""
-    Ts, res, alpha, phi, delay = S[0], S[1], S[2], S[3], S[4]
+    Ts, res, alpha, phi, delay = S[0], S[1], S[2], S[3], int(S[4])
     qm = _measure(q, res)
-    v_raw = (qm - state[0]) / Ts
-    state[1] = state[1] + alpha * (v_raw - state[1])
+    state[1] = velocity_estimate(qm, state[0], state[1], Ts, alpha)
     state[0] = qm
-    tau = _torque(T, W, K, qm, state[1], c, 0.0)
-    _ctrl_rhs(Cm, qm, state[1], c, dc, 0)
+    tau = _command(T, W, K, qm, state[1], c, 0.0)
+    applied = _sc.saturate(tau, K[_TMAX])
+    _ctrl_rhs(Cm, qm, state[1], c, applied - tau, dc, 0)
     for i in range(c.size):
         c[i] = c[i] + phi * dc[i]
-    if delay != 0.0:
-        out = tau * 0.0 if state[3] == 0.0 else state[2]
-        state[2] = tau
-        state[3] = 1.0
-        return out
-    return tau
+    return hold(applied, state[2:], delay)
 
 
 @_kernel
@@ -596,24 +692,22 @@ def _plant_sample(P, tau, q, v, Ts, per, n_sub, rtol, atol, qs, vs, at, t0, ev_t
     """The exact plant over one sample of held torque (simulate.py's ``_plant_over_sample``):
     outputs into ``qs/vs[at:at+per]``. ``n_sub`` <= 0: DOP853 (unbounded friction slope).
     Returns ``(status, q, v, ne)`` (status as :func:`_run_continuous`)."""
-    if v == 0.0 and breakaway(tau - P[_OFF], P[_POS], P[_NEG]) == 0.0:
-        for j in range(per):  # at rest under a load inside the friction band: stays exactly
-            qs[at + j] = q
-            vs[at + j] = 0.0
+    if rest_sample(P, tau, q, v, per, qs, vs, at):
         return 0, q, v, ne
     if n_sub > 0:
-        q, v, ne = _held_sample(P, tau, q, v, Ts, per, n_sub, qs, vs, at, t0, ev_t, ev_k, ne)
+        q, v, ne = held_sample(P, tau, q, v, Ts, per, n_sub, qs, vs, at, t0, ev_t, ev_k, ne)
         return 0, q, v, ne
-    # a constant torque, no controller state used, no compensation
-    Th, Wh, Kh, Ch = np.zeros(_C + 1), np.zeros(_C + 1), np.zeros(_KNEG + 5), np.zeros((1, _C + 1))
+    # a constant torque, no controller state used, no compensation, no limit
+    Th, Wh, Kh, Ch = np.zeros(_C + 1), np.zeros(_C + 1), np.zeros(_NK), np.zeros((1, _C + 2))
     Th[_1] = tau
+    Kh[_TMAX] = math.inf
     grid = np.arange(per + 1) * (Ts / per)
     grid[-1] = min(grid[-1], Ts)
     seg = np.empty((per + 1, 3))
     yh = np.zeros(3)
     yh[0], yh[1] = q, v
     et, ek = np.empty(20003), np.empty(20003, np.int64)
-    status, n_h, t_h = _run_continuous(Th, Wh, Kh, Ch, P, yh, grid, Ts, rtol, atol, 20000, seg, et, ek)
+    status, n_h, t_h = _run_continuous(Th, Wh, Kh, Ch, P, yh, grid, Ts, rtol, atol, 20000, False, seg, et, ek)
     if status != 0:
         return status, q, v, ne
     for j in range(per):
@@ -624,17 +718,97 @@ def _plant_sample(P, tau, q, v, Ts, per, n_sub, rtol, atol, qs, vs, at, t0, ev_t
     return 0, seg[per, 0], seg[per, 1], ne
 
 
+@_inline
+def _fill(qs, vs, taus, cs, k, per, q, tau, c):
+    for j in range(k * per, (k + 1) * per):
+        qs[j] = q
+        vs[j] = 0.0
+        taus[j] = tau
+        for i in range(c.size):
+            cs[j, i] = c[i]
+
+
+@_inline
+def _fast_forward(T, W, K, Cm, P, S, state, c, c_old, q, tau, k, n_samples, per, qs, vs, taus, cs):
+    """At rest after sample ``k - 1`` (``v = 0``, the reading unchanged): the samples from
+    ``k`` on that can be written without stepping. Returns the next sample to step.
+
+    - stationary (the state and every delayed torque unchanged, the load inside the
+      friction band): every remaining sample is this one;
+    - a loop whose command is affine in its one state (no compensation), no velocity left
+      in the filter: ``c[j+1] = r c[j] + s`` in closed form, the first sample whose
+      command leaves the band (or reaches the limit) from a logarithm; written up to two
+      samples before it."""
+    delay = int(S[4])
+    res, phi = S[1], S[3]
+    if state[0] != _measure(q, res) or state[1] != 0.0:
+        return k
+    band_ok = breakaway(tau - P[_OFF], P[_POS], P[_NEG], 1.0) == 0.0
+    for i in range(delay):
+        band_ok = band_ok and breakaway(state[2 + i] - P[_OFF], P[_POS], P[_NEG], 1.0) == 0.0
+    if not band_ok:
+        return k
+    same = True
+    for i in range(c.size):
+        same = same and c[i] == c_old[i]
+    for i in range(delay):
+        same = same and state[2 + i] == tau
+    if same:
+        for kk in range(k, n_samples):
+            _fill(qs, vs, taus, cs, kk, per, q, tau, c)
+        return n_samples
+    if K[_HAS] != 0.0 or c.size != 1:
+        return k
+    qm = state[0]
+    t0, tc = T[_Q] * qm + T[_1], T[_C]  # the command, v_f = 0
+    r = 1.0 + phi * Cm[0, _C]
+    s = phi * (Cm[0, _Q] * qm + Cm[0, _1])
+    c0 = c[0]
+    if tc == 0.0 or not (0.0 < r <= 1.0) or abs(t0 + tc * c0) > K[_TMAX] \
+            or breakaway(t0 + tc * c0 - P[_OFF], P[_POS], P[_NEG], 1.0) != 0.0:
+        return k  # (the next command already leaves the band: step it)
+    cs_ = s / (1.0 - r) if r != 1.0 else 0.0  # the fixed point (r < 1)
+    # the first sample j >= 0 whose command reaches a level (breakaway, limit)
+    first = math.inf
+    tol = P[_TOLF]
+    for load in (P[_POS] + tol, -P[_NEG] - tol, K[_TMAX] - P[_OFF], -K[_TMAX] - P[_OFF]):
+        if not math.isfinite(load):
+            continue
+        lc = (load + P[_OFF] - t0) / tc
+        if r == 1.0:
+            j = (lc - c0) / s if s != 0.0 else math.inf
+        else:
+            ratio = (lc - cs_) / (c0 - cs_) if c0 != cs_ else -1.0
+            j = math.log(ratio) / math.log(r) if 0.0 < ratio < 1.0 else math.inf
+        if j > 0.0 and j < first:
+            first = j
+    n_jump = n_samples - k if first == math.inf else min(int(first) - 2, n_samples - k)
+    if n_jump < 1:
+        return k
+    for m in range(n_jump):
+        cm = c0 + m * s if r == 1.0 else cs_ + (c0 - cs_) * r**m
+        out = hold(t0 + tc * cm, state[2:], delay)
+        c[0] = c0 + (m + 1) * s if r == 1.0 else cs_ + (c0 - cs_) * r ** (m + 1)
+        _fill(qs, vs, taus, cs, k + m, per, q, out, c)
+    return k + n_jump
+
+
 @_kernel
-def _run_sampled(T, W, K, Cm, P, S, c0, q0, v0, n_samples, per, n_sub, rtol, atol,
-                 qs, vs, taus, cs, ev_t, ev_k):
-    """The reference's sampled loop, compiled. Returns ``(status, n_events, t)``."""
+def _run_sampled(T, W, K, Cm, P, S, c0, q0, v0, n_samples, per, n_sub, rtol, atol, jump, qs, vs, taus, cs,
+                 ev_t, ev_k):
+    """The reference's sampled loop, compiled; ``jump``: rest phases advanced by
+    :func:`_fast_forward`. Returns ``(status, n_events, t)``."""
     c = c0.copy()
-    state = np.zeros(4)
+    delay = int(S[4])
+    state = np.zeros(2 + delay)
     state[0] = _measure(q0, S[1])
     q, v, ne, tau, Ts = q0, v0, 0, 0.0, S[0]
-    dc = np.empty(c.size)
-    for k in range(n_samples):
+    dc, c_old = np.empty(c.size), np.empty(c.size)
+    k = 0
+    while k < n_samples:
+        c_old[:] = c
         tau = _sample_step(T, W, K, Cm, S, state, c, q, dc)
+        q_start = q
         status, q, v, ne = _plant_sample(P, tau, q, v, Ts, per, n_sub, rtol, atol, qs, vs, k * per, k * Ts,
                                          ev_t, ev_k, ne)
         if status != 0:
@@ -643,6 +817,11 @@ def _run_sampled(T, W, K, Cm, P, S, c0, q0, v0, n_samples, per, n_sub, rtol, ato
             taus[j] = tau
             for i in range(c.size):
                 cs[j, i] = c[i]
+        k += 1
+        if jump and v == 0.0 and q == q_start and k < n_samples:
+            k = _fast_forward(T, W, K, Cm, P, S, state, c, c_old, q, tau, k, n_samples, per, qs, vs, taus, cs)
+            if k == n_samples:
+                tau = taus[n_samples * per - 1]
     end = n_samples * per
     qs[end], vs[end], taus[end] = q, v, tau
     for i in range(c.size):
@@ -683,12 +862,9 @@ def _side(s) -> list:
     return [float(s.Fs), float(s.Fc), float(s.vs), float(s.beta), float(s.B)]
 
 
-def plant_array(plant) -> np.ndarray:
-    """The plant as the kernels read it: J, offset, breakaway tolerance, both sides."""
-    f = plant.friction
+def _plant(plant) -> np.ndarray:
     try:
-        P = [float(plant.J), float(f.offset), _sim._BREAKAWAY_HYSTERESIS * max(float(f.positive.Fs), float(f.negative.Fs))]
-        return np.array(P + _side(f.positive) + _side(f.negative))
+        return plant_array(plant)
     except TypeError:
         raise NotCompilable("the compiled engine simulates one plant (scalar J and friction)") from None
 
@@ -704,12 +880,17 @@ def _with_events(run, cap: int = 1024):
         cap = ne
 
 
-def _check_status(status: int, t: float, max_events: int) -> None:
+def stop_reason(status: int, t: float, max_events: int) -> str | None:
+    """Why a kernel stopped before the horizon (None: it did not), in words."""
     if status == 1:
-        raise RuntimeError(f"more than {max_events} friction/switch events before t={t:.6g} s (Zeno?)")
+        return (f"more than {max_events} friction/switch events before t={t:.6g} s: an accumulation of mode "
+                "changes the simulator does not resolve")
+    if status == 2:
+        return (f"dense switching at t={t:.6g} s: {_DENSE_N} mode changes within {_DENSE_SPAN:g} s with the axis "
+                f"still, again after widening the breakaway tolerance {_DENSE_TOL:g}x")
     if status < 0:
-        raise RuntimeError(f"integration failed at t={t:.6g} s: required step size is less than the spacing "
-                           "between numbers")
+        return f"integration failed at t={t:.6g} s: required step size is less than the spacing between numbers"
+    return None
 
 
 class CompiledLoop:
@@ -733,21 +914,28 @@ class CompiledLoop:
     """
 
     def __init__(self, sch, plant, qr: float):
-        self.P = plant_array(plant)
+        self.P = _plant(plant)
         self.sch, self.qr, self.n = sch, float(qr), sch.n_ctrl
         comp = sch.compensation()
         aff = sch if comp is None else comp.affine
         n = self.n
-        K = np.zeros(_KNEG + 5)
+        K = np.zeros(_NK)
         try:
             self.T = _probe(lambda q, v, c: aff.torque(q, v, c, qr), n)
-            self.Cm = np.array([_probe(lambda q, v, c, i=i: aff.controller_rhs(q, v, c, qr)[i], n) for i in range(n)])
+            zero = (0.0,) * n
+            rows = []
+            for i in range(n):
+                row = _probe(lambda q, v, c, i=i: aff.controller_rhs(q, v, c, qr)[i], n)
+                ka = float(aff.controller_rhs(0.0, 0.0, zero, qr, excess=1.0)[i]) - row[_1]
+                rows.append(np.append(row, ka))  # the coefficient of the saturation excess last
+            self.Cm = np.array(rows)
             self.W = np.zeros(_C + n)
             if comp is not None:
                 self.W = _probe(lambda q, v, c: sch.switching_signal(q, c), n)
                 K[_HAS], K[_SCALE], K[_BAND] = 1.0, comp.scale, comp.standstill
                 K[_SWITCHES] = 1.0 if (sch.switches and comp.standstill == 0.0) else 0.0
                 K[_KPOS:_KPOS + 5], K[_KNEG:_KNEG + 5] = _side(comp.friction.positive), _side(comp.friction.negative)
+            K[_TMAX] = float(getattr(sch, "tau_max", math.inf))
         except TypeError:
             raise NotCompilable("the compiled engine simulates scalar gains") from None
         self.K = K
@@ -755,19 +943,19 @@ class CompiledLoop:
 
     def _check(self, n_points: int = 4) -> None:
         """The compiled loop reproduces the scheme's torque (switch held +-1 and exact
-        sign), switching signal and controller at random points."""
+        sign), switching signal and controller (with a saturation excess) at random points."""
         rng = np.random.default_rng(0)
         sch, qr, n = self.sch, self.qr, self.n
         got = np.empty(4 + n)
         for _ in range(n_points):
-            q, v = rng.normal(scale=2.0, size=2)
+            q, v, excess = rng.normal(scale=2.0, size=3)
             c = rng.normal(scale=5.0, size=n)
             ct = tuple(float(x) for x in c)
-            _loop_values(self.T, self.W, self.K, self.Cm, q, v, c, got)
+            _loop_values(self.T, self.W, self.K, self.Cm, q, v, c, excess, got)
             ref = [float(sch.torque(q, v, ct, qr, switch=s)) for s in (1.0, -1.0, None)]
             w = sch.switching_signal(q, ct)
             ref.append(got[3] if w is None else float(w))
-            ref += [float(x) for x in sch.controller_rhs(q, v, ct, qr)]
+            ref += [float(x) for x in sch.controller_rhs(q, v, ct, qr, excess=excess)]
             ref = np.array(ref)
             bad = ~(np.abs(got - ref) <= 1e-9 * (1.0 + np.abs(ref)))
             if bad.any():
@@ -792,42 +980,53 @@ class CompiledLoop:
         """The compiled :class:`~frictune.model.sampling.SampledController`: a function
         ``sample(q) -> tau``, one call per sample."""
         S, c, q_prev = self._sampled_constants(sampling, q0)
-        state = np.array([q_prev, 0.0, 0.0, 0.0])
+        state = np.zeros(2 + sampling.delay)
+        state[0] = q_prev
 
         def sample(q):
             return _controller_sample(self.T, self.W, self.K, self.Cm, S, state, c, float(q))
 
         return sample
 
-    def run_continuous(self, y0, t_grid, horizon, rtol, atol, max_events):
-        """The continuous loop on ``t_grid``: output rows ``(q, v, c...)`` and the events."""
+    def run_continuous(self, y0, t_grid, horizon, rtol, atol, max_events, closed: bool = True):
+        """The continuous loop on ``t_grid``: output rows ``(q, v, c...)``, the events and why
+        it stopped early (None; the rows after a stop are NaN)."""
         out = np.empty((t_grid.size, 2 + self.n))
         args = (self.T, self.W, self.K, self.Cm, self.P, np.asarray(y0, float), t_grid, float(horizon),
-                float(rtol), float(atol), int(max_events), out)
+                float(rtol), float(atol), int(max_events), bool(closed), out)
         status, t, events = _with_events(lambda et, ek: _run_continuous(*args, et, ek), cap=int(max_events) + 3)
-        _check_status(status, t, max_events)
-        return out, events
+        stopped = stop_reason(status, t, max_events)
+        if stopped:
+            out[np.searchsorted(t_grid, t, side="right"):] = np.nan
+        return out, events, stopped
 
-    def run_sampled(self, sampling, q0, v0, n_samples, per, n_sub, rtol, atol):
-        """The sampled loop: ``q, v, tau, c`` at ``per`` points per sample (and the end)."""
+    def run_sampled(self, sampling, q0, v0, n_samples, per, n_sub, rtol, atol, jump: bool = True):
+        """The sampled loop: ``q, v, tau, c`` at ``per`` points per sample (and the end), the
+        events and why it stopped early (None)."""
         S, c0, _ = self._sampled_constants(sampling, q0)
         size = n_samples * per + 1
         qs, vs, taus, cs = np.empty(size), np.empty(size), np.empty(size), np.empty((size, self.n))
         args = (self.T, self.W, self.K, self.Cm, self.P, S, c0, float(q0), float(v0), int(n_samples), int(per),
-                int(n_sub or 0), float(rtol), float(atol), qs, vs, taus, cs)
+                int(n_sub or 0), float(rtol), float(atol), bool(jump), qs, vs, taus, cs)
         status, t, events = _with_events(lambda et, ek: _run_sampled(*args, et, ek))
-        _check_status(status, t, 20000)
-        return qs, vs, taus, cs, events
+        stopped = stop_reason(status, t, 20000)
+        if stopped:
+            k = int(round(t / sampling.Ts)) * per
+            for a in (qs, vs, taus, cs):
+                a[k:] = np.nan
+        return qs, vs, taus, cs, events, stopped
 
 
 def run_held(plant, tau, Ts, q0, v0, per, n_sub, rtol, atol):
     """Open loop under held torques ``tau`` (one per sample): ``q, v`` and the events."""
     size = tau.size * per + 1
     qs, vs = np.empty(size), np.empty(size)
-    args = (plant_array(plant), np.asarray(tau, float), float(Ts), float(q0), float(v0), int(per), int(n_sub or 0),
+    args = (_plant(plant), np.asarray(tau, float), float(Ts), float(q0), float(v0), int(per), int(n_sub or 0),
             float(rtol), float(atol), qs, vs)
     status, t, events = _with_events(lambda et, ek: _run_held(*args, et, ek))
-    _check_status(status, t, 20000)
+    stopped = stop_reason(status, t, 20000)
+    if stopped:
+        raise RuntimeError(stopped)
     return qs, vs, events
 
 
@@ -841,15 +1040,17 @@ def _refresh_cache() -> None:
     """Drop the on-disk compiled code when what it froze in has changed.
 
     numba keys its cache on this file alone, but the kernels also compile the functions of
-    model/friction.py, model/schemes.py and simulation/simulate.py and the tableau of
-    dop853.py: a fingerprint of those sources is kept beside the cache, and a change
-    flushes the cache (recompiled on the next call)."""
+    model/friction.py, model/schemes.py, model/sampling.py and simulation/held.py and the
+    tableau of dop853.py: a fingerprint of those sources is kept beside the cache, and a
+    change flushes the cache (recompiled on the next call)."""
     kernels = (_run_continuous, _run_sampled, _run_held, _controller_sample, _loop_values)
+    frozen = (_fr._exp, stribeck_curve, sliding_branch, axis_acceleration, _sc.saturate, velocity_estimate, hold,
+              _hd.breakaway, _hd.record, _hd.held_acceleration, _hd.rk4, _hd.held_sample, _hd.rest_sample)
     try:
-        parts = [inspect.getsource(f) for f in (_fr._exp, stribeck_curve, sliding_branch, axis_acceleration, breakaway)]
+        parts = [inspect.getsource(f) for f in frozen]
     except (OSError, TypeError):  # no sources (a frozen install): nothing to compare, nothing cached either
         return
-    parts += [repr(_sim._BREAKAWAY_HYSTERESIS)] + [repr(a.tolist()) for a in (_A, _B, _E3, _E5, _D)]
+    parts += [repr(_hd.BREAKAWAY_HYSTERESIS)] + [repr(a.tolist()) for a in (_A, _B, _E3, _E5, _D)]
     fingerprint = hashlib.sha256("\n".join(parts).encode()).hexdigest()
     try:
         path = os.path.join(_run_continuous._cache.cache_path, "engine.dependencies")

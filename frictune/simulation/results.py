@@ -53,6 +53,12 @@ class SimulationResult:
     info: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)
 
+    @property
+    def stopped(self) -> str | None:
+        """Why the simulation stopped before its horizon (a finding: an accumulation of
+        events it could not resolve), or None; the trajectory then ends at the stop."""
+        return self.info.get("stopped")
+
     def metrics(self, band: float | None = None, stuck_tol: float | None = None) -> Metrics:
         """Step-response metrics (:mod:`frictune.simulation.metrics` has the definitions)."""
         arr = step_metrics(self.t, self.q, self.v, self.tau, self.qr, self.q0, band, stuck_tol)

@@ -20,35 +20,22 @@ reference (scipy's ``solve_ivp`` with Python callbacks), kept as the independent
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from ..errors import InputError
 from ..model.sampling import SampledController, Sampling
 from ..model.schemes import HeldTorque, Plant, Scheme
+from . import held as _hd
+from .held import BREAKAWAY_HYSTERESIS as _BREAKAWAY_HYSTERESIS, plant_array
 from .results import SimulationResult
 
 __all__ = ["simulate", "simulate_held", "check_task"]
 
 
-#: Breakaway needs the load to exceed Fs by this relative margin: without the hysteresis
-#: round-off at a load of exactly Fs (r = 1 compensation at vhat -> 0+) re-triggers
-#: breakaway and sticking at one instant forever.
-_BREAKAWAY_HYSTERESIS = 1e-9
-
-
-def _breakaway(load, Fs_pos, Fs_neg):
-    """Where a mass at rest under ``load`` (applied torque minus offset) goes: +1, -1 or 0
-    (numbers; compiled as it stands by :mod:`frictune.simulation.engine`)."""
-    tol = _BREAKAWAY_HYSTERESIS * max(Fs_pos, Fs_neg)
-    if load > Fs_pos + tol:
-        return 1.0
-    if load < -Fs_neg - tol:
-        return -1.0
-    return 0.0
-
-
-def _rest_direction(friction, load: float) -> float:
-    """:func:`_breakaway` for a friction model."""
-    return _breakaway(load, float(friction.positive.Fs), float(friction.negative.Fs))
+def _rest_direction(friction, load: float, scale: float = 1.0) -> float:
+    """:func:`frictune.simulation.held.breakaway` for a friction model."""
+    return _hd.breakaway(load, float(friction.positive.Fs), float(friction.negative.Fs), scale)
 
 
 #: ``simulate(engine=...)``: "compiled" (numba, :mod:`frictune.simulation.engine`), "reference" (scipy
@@ -106,7 +93,8 @@ def simulate(
     Parameters
     ----------
     scheme : Indri or Mallon
-        Controller with its gains (model parameters ``None`` take the plant's).
+        Controller with its gains (model parameters ``None`` take the plant's); a finite
+        ``tau_max`` clips its torque there, the observer fed the clipped torque.
     plant : Plant
         Inertia and friction (scalars).
     qr : float
@@ -120,7 +108,8 @@ def simulate(
     rtol, atol : float
         Integrator tolerances.
     max_events : int
-        Safety limit on mode changes (an accumulation of events is reported, not looped).
+        Safety limit on mode changes: beyond it the run stops and says so
+        (``SimulationResult.stopped``).
     sampling : Sampling, optional
         Run the controller as a drive does (:mod:`frictune.model.sampling`); the plant with its
         set-valued friction is integrated exactly between samples under the held torque.
@@ -133,7 +122,10 @@ def simulate(
     Returns
     -------
     SimulationResult
-        Trajectories on the output grid, the list of events and the metrics.
+        Trajectories on the output grid (``tau`` is the torque the plant receives), the
+        list of events and the metrics. A run that stopped before the horizon (an
+        accumulation of events that could not be resolved) holds the trajectory up to the
+        stop and the reason in ``stopped``.
     """
     check_task(horizon, dt_out, qr, q0)
     sch = scheme.for_plant(plant)
@@ -145,24 +137,37 @@ def simulate(
     t_grid[-1] = min(t_grid[-1], horizon)
     y = np.concatenate(([q0, v0], np.ravel(sch.initial_state(q0, v0, qr)))).astype(float)
     if loop is not None:
-        out, events = loop.run_continuous(y, t_grid, horizon, rtol, atol, max_events)
+        out, events, stopped = loop.run_continuous(y, t_grid, horizon, rtol, atol, max_events)
     else:
-        out, events = _reference_continuous(sch, plant, qr, t_grid, y, horizon, rtol, atol, max_events)
+        out, events, stopped = _reference_continuous(sch, plant, qr, t_grid, y, horizon, rtol, atol, max_events)
+    if stopped:  # the trajectory up to the stop (the kernels leave NaN after it)
+        keep = np.isfinite(out[:, 0])
+        t_grid, out = t_grid[keep], out[keep]
     q, v = out[:, 0], out[:, 1]
     c = out[:, 2:]
-    tau = np.asarray(sch.torque(q, v, tuple(c.T), qr), dtype=float) * np.ones_like(q)
+    tau = np.asarray(sch.applied(np.asarray(sch.torque(q, v, tuple(c.T), qr), dtype=float)), float) * np.ones_like(q)
     extra = {}
     if sch.switches:
         extra["vhat"] = np.asarray(sch.switching_signal(q, tuple(c.T)), dtype=float)
     info = {"simulator": "event-driven", "engine": "reference" if loop is None else "compiled", "scheme": sch.name,
-            **{k_: float(v_) for k_, v_ in sch.gains().items()}, "J": J, "label": f"{sch}, J={J:.4g}"}
+            **{k_: float(v_) for k_, v_ in sch.gains().items()}, "J": J, "label": f"{sch}, J={J:.4g}",
+            "horizon": float(horizon), "tau_max": float(getattr(sch, "tau_max", math.inf))}
+    if stopped:
+        info["stopped"] = stopped
     return SimulationResult(t_grid, q, v, tau, c, float(qr), float(q0), events, info, extra)
+
+
+#: dense switching (the compiled engine's rule, :mod:`frictune.simulation.engine`): this many
+#: mode changes within this time, the axis moving less than this, is resolved as sticking
+#: with the breakaway tolerance widened this much, once
+_DENSE_N, _DENSE_SPAN, _DENSE_DQ, _DENSE_TOL = 64, 1e-5, 1e-9, 1e3
 
 
 def _reference_continuous(sch, plant, qr, t_grid, y, horizon, rtol, atol, max_events):
     """The reference engine: scipy ``solve_ivp`` (DOP853) per segment, Python callbacks.
 
-    Returns the output rows ``(q, v, c...)`` on ``t_grid`` and the events."""
+    Returns the output rows ``(q, v, c...)`` on ``t_grid``, the events and why it stopped
+    early (None)."""
     from scipy.integrate import solve_ivp
 
     f = plant.friction
@@ -170,22 +175,35 @@ def _reference_continuous(sch, plant, qr, t_grid, y, horizon, rtol, atol, max_ev
     Fs_pos, Fs_neg = float(f.positive.Fs), float(f.negative.Fs)
     nc = sch.n_ctrl
     tol_F = _BREAKAWAY_HYSTERESIS * max(Fs_pos, Fs_neg)  # the breakaway events of _rest_direction
+    tmax = float(getattr(sch, "tau_max", math.inf))
+    limited = math.isfinite(tmax)
+    mode = {"sat": 0.0, "tol": 1.0}  # the held side of the torque limit; the breakaway tolerance factor
 
-    def tau_of(y, sigma):
-        return sch.torque(y[0], y[1], tuple(y[2:]), qr, switch=sigma)
+    def torques(y, sigma):
+        """(applied, command) at ``y`` under the held limit side."""
+        tau = float(sch.torque(y[0], y[1], tuple(y[2:]), qr, switch=sigma))
+        return (mode["sat"] * tmax if mode["sat"] else tau), tau
 
-    def rhs(mode, d, sigma):
+    def rhs(kind, d, sigma):
         def fun(t, y):
             c = tuple(y[2:])
-            if mode == "stick":
-                dc = sch.controller_rhs(y[0], 0.0, c, qr)
+            if kind == "stick":
+                yy = np.concatenate(([y[0], 0.0], y[2:]))
+                ta, tau = torques(yy, sigma)
+                dc = sch.controller_rhs(y[0], 0.0, c, qr, excess=ta - tau)
                 return np.concatenate(([0.0, 0.0], np.ravel(dc)))
-            tau = sch.torque(y[0], y[1], c, qr, switch=sigma)
-            acc = plant.acceleration(y[1], tau, sign=d)
-            dc = sch.controller_rhs(y[0], y[1], c, qr)
+            ta, tau = torques(y, sigma)
+            acc = plant.acceleration(y[1], ta, sign=d)
+            dc = sch.controller_rhs(y[0], y[1], c, qr, excess=ta - tau)
             return np.concatenate(([y[1], float(acc)], np.ravel(dc)))
 
         return fun
+
+    def sat_side(y, sigma):
+        if not limited:
+            return 0.0
+        tau = float(sch.torque(y[0], y[1], tuple(y[2:]), qr, switch=sigma))
+        return 1.0 if tau > tmax else (-1.0 if tau < -tmax else 0.0)
 
     def sigma_from(y):
         """Sign of vhat, or of its rate when vhat is exactly zero (Mallon only)."""
@@ -194,43 +212,50 @@ def _reference_continuous(sch, plant, qr, t_grid, y, horizon, rtol, atol, max_ev
         s = sch.switching_signal(y[0], tuple(y[2:]))
         if s != 0:
             return float(np.sign(s))
-        ds = np.ravel(sch.controller_rhs(y[0], y[1], tuple(y[2:]), qr))[0] + float(sch.L) * y[1]
+        ta, tau = torques(y, None)
+        ds = np.ravel(sch.controller_rhs(y[0], y[1], tuple(y[2:]), qr, excess=ta - tau))[0] + float(sch.L) * y[1]
         return float(np.sign(ds)) if ds != 0 else None
 
     def mode_at_rest(y, sigma):
-        d = _rest_direction(f, float(tau_of(np.concatenate(([y[0], 0.0], y[2:])), sigma)) - off)
+        ta, _ = torques(np.concatenate(([y[0], 0.0], y[2:])), sigma)
+        d = _rest_direction(f, ta - off, mode["tol"])
         return ("stick", 0.0) if d == 0.0 else ("slip", d)
 
     out = np.empty((t_grid.size, 2 + nc))
     out[0] = y
     v0 = y[1]
+    mode["sat"] = sat_side(y, None)
     sigma = sigma_from(y)
+    mode["sat"] = sat_side(y, sigma)
     if v0 != 0:
-        mode, d = "slip", float(np.sign(v0))
+        kind_, d = "slip", float(np.sign(v0))
     else:
-        mode, d = mode_at_rest(y, sigma)
+        kind_, d = mode_at_rest(y, sigma)
     t, k, events = 0.0, 1, []
-    if mode == "slip" and v0 == 0:
+    if kind_ == "slip" and v0 == 0:
         events.append((0.0, "breakaway+" if d > 0 else "breakaway-"))
     repeats = 0  # zero-length segments in a row: a switch that keeps re-triggering
+    marks = []  # (time, q) of the mode changes, for the dense-switching rule
 
     while t < horizon and k < t_grid.size:
         if len(events) > max_events:
-            raise RuntimeError(f"more than {max_events} friction/switch events before t={t:.6g} s (Zeno?)")
-        if mode == "slip" and y[1] * d < 0:
+            out[k:] = np.nan
+            return out, events, (f"more than {max_events} friction/switch events before t={t:.6g} s: an accumulation "
+                                 "of mode changes the simulator does not resolve")
+        if kind_ == "slip" and y[1] * d < 0:
             # the last segment (ended by a switch of vhat) stopped just past v = 0: the v = 0
             # event of this branch can no longer fire, so it is taken here (seen with v ~ 1e-11
             # hovering at zero: the wrong branch then drove the mass away from the target)
             y[1] = 0.0
-            mode, d = mode_at_rest(y, sigma)
-            events.append((t, "stick" if mode == "stick" else "reversal"))
+            kind_, d = mode_at_rest(y, sigma)
+            events.append((t, "stick" if kind_ == "stick" else "reversal"))
         evs, kinds = [], []
-        if mode == "stick":
+        if kind_ == "stick":
             def brk_pos(tt, yy, s=sigma):
-                return float(tau_of(yy, s)) - off - Fs_pos - tol_F
+                return torques(yy, s)[0] - off - Fs_pos - mode["tol"] * tol_F
 
             def brk_neg(tt, yy, s=sigma):
-                return float(tau_of(yy, s)) - off + Fs_neg + tol_F
+                return torques(yy, s)[0] - off + Fs_neg + mode["tol"] * tol_F
 
             brk_pos.terminal, brk_pos.direction = True, 1
             brk_neg.terminal, brk_neg.direction = True, -1
@@ -243,6 +268,16 @@ def _reference_continuous(sch, plant, qr, t_grid, y, horizon, rtol, atol, max_ev
             stop.terminal, stop.direction = True, -d
             evs.append(stop)
             kinds.append("v=0")
+        if limited:
+            sat = mode["sat"]
+            for side in ((1.0,) if sat > 0 else (-1.0,) if sat < 0 else (1.0, -1.0)):
+                def lim(tt, yy, s=sigma, side=side):
+                    return float(sch.torque(yy[0], yy[1], tuple(yy[2:]), qr, switch=s)) - side * tmax
+
+                lim.terminal = True
+                lim.direction = side if sat == 0 else -side
+                evs.append(lim)
+                kinds.append("limit+" if side > 0 else "limit-")
         if sigma is not None:
             def switch(tt, yy):
                 return float(sch.switching_signal(yy[0], tuple(yy[2:])))
@@ -251,18 +286,21 @@ def _reference_continuous(sch, plant, qr, t_grid, y, horizon, rtol, atol, max_ev
             evs.append(switch)
             kinds.append("switch")
 
-        sol = solve_ivp(rhs(mode, d, sigma), (t, horizon), y, method="DOP853", events=evs,
+        sol = solve_ivp(rhs(kind_, d, sigma), (t, horizon), y, method="DOP853", events=evs,
                         rtol=rtol, atol=atol, dense_output=True)
         if sol.status < 0:
-            raise RuntimeError(f"integration failed at t={t:.6g} s: {sol.message}")
+            out[k:] = np.nan
+            return out, events, f"integration failed at t={t:.6g} s: {sol.message}"
         t_end = sol.t[-1]
         j = np.searchsorted(t_grid, t_end, side="right")
         if j > k:
             out[k:j] = sol.sol(t_grid[k:j]).T
-            if mode == "stick":
+            if kind_ == "stick":
                 out[k:j, 0], out[k:j, 1] = y[0], 0.0
             k = j
         y = sol.y[:, -1].copy()
+        if kind_ == "stick":
+            y[1] = 0.0
         repeats = repeats + 1 if t_end - t <= 1e-12 * (1.0 + t) else 0
         t = t_end
         if sol.status == 0:
@@ -273,124 +311,53 @@ def _reference_continuous(sch, plant, qr, t_grid, y, horizon, rtol, atol, max_ev
             # vhat sits on zero (e.g. converged while stuck, round-off flipping its
             # sign): stop holding a branch and let the exact sgn (0 at zero) act
             sigma = None if repeats >= 3 else -sigma
-            if mode == "stick":
-                mode, d = mode_at_rest(y, sigma)
+            mode["sat"] = sat_side(y, sigma)  # the compensation jumps
+            if kind_ == "stick":
+                kind_, d = mode_at_rest(y, sigma)
         elif kind == "v=0":
             y[1] = 0.0
-            mode, d = mode_at_rest(y, sigma)
-            kind = "stick" if mode == "stick" else "reversal"
+            kind_, d = mode_at_rest(y, sigma)
+            kind = "stick" if kind_ == "stick" else "reversal"
+        elif kind in ("limit+", "limit-"):
+            side = 1.0 if kind == "limit+" else -1.0
+            mode["sat"] = side if mode["sat"] == 0.0 else 0.0
+            kind = kind if mode["sat"] else "limit off"
         else:  # breakaway
-            mode, d = "slip", (1.0 if kind == "breakaway+" else -1.0)
+            kind_, d = "slip", (1.0 if kind == "breakaway+" else -1.0)
         if sigma is None and repeats < 3:
             sigma = sigma_from(y)
         events.append((t, kind))
-    return out, events
+        marks.append((t, float(y[0])))
+        # a dense switching sequence at the breakaway threshold: resolved as sticking once
+        if len(marks) > _DENSE_N and t - marks[-1 - _DENSE_N][0] < _DENSE_SPAN \
+                and abs(y[0] - marks[-1 - _DENSE_N][1]) < _DENSE_DQ:
+            if mode["tol"] > 1.0:
+                out[k:] = np.nan
+                return out, events, (f"dense switching at t={t:.6g} s: {_DENSE_N} mode changes within {_DENSE_SPAN:g} s "
+                                     f"with the axis still, again after widening the breakaway tolerance "
+                                     f"{_DENSE_TOL:g}x")
+            mode["tol"] = _DENSE_TOL
+            y[1] = 0.0
+            kind_, d = mode_at_rest(y, sigma)
+            events.append((t, "dense switching"))
+    return out, events, None
 
 
-#: RK4 substeps per sample are chosen so that h |d(acc)/dv| <= this (local error ~1e-9 relative)
-_RK4_STIFF = 0.05
-
-
-def _held_sample(plant: Plant, tau: float, q: float, v: float, Ts: float, per: int, n_sub: int):
-    """The exact plant over one sample under a held torque (sampled loop, fast path).
-
-    Within a sample the load ``tau - offset`` is constant, so the motion is a sequence of
-    at most a few smooth pieces: slip on one friction branch (classical RK4 on ``(q, v)``
-    with ``n_sub`` steps per output interval, ``h |d acc/dv| <= 0.05``), ended by ``v``
-    reaching zero (located on the RK4 step by regula falsi), after which the load decides
-    between sticking for the rest of the sample and reversing. The event-driven path
-    (:func:`simulate` with :class:`HeldTorque`) does the same with DOP853; a test checks
-    that both agree.
-
-    Returns
-    -------
-    qs, vs : list of float
-        State at the ``per`` output times ``k Ts / per`` (``k = 0 .. per-1``).
-    q, v : float
-        State at the end of the sample.
-    events : list of (time, kind)
-    """
-    f = plant.friction
-    load = tau - float(f.offset)
-    rest = _rest_direction(f, load)  # constant over the sample, as the load is
-    qs, vs, events = [], [], []
-    dt_out = Ts / per
-    h = dt_out / n_sub
-    t = 0.0
-    d = 1.0 if v > 0 else (-1.0 if v < 0 else 0.0)
-
-    def acc(vv):
-        return float(plant.acceleration(vv, tau, sign=d))
-
-    def rk4(q0, v0, hh):
-        k1 = acc(v0)
-        k2 = acc(v0 + 0.5 * hh * k1)
-        k3 = acc(v0 + 0.5 * hh * k2)
-        k4 = acc(v0 + hh * k3)
-        return (q0 + hh * (v0 + hh * (k1 + k2 + k3) / 6.0),
-                v0 + hh * (k1 + 2 * k2 + 2 * k3 + k4) / 6.0)
-
-    for j in range(per):
-        qs.append(q)
-        vs.append(v)
-        t_end = (j + 1) * dt_out
-        while t < t_end - 1e-15 * Ts:
-            if d == 0.0:  # at rest: stays for the whole sample, or breaks away now
-                if rest == 0.0:
-                    t = t_end
-                    break
-                d = rest
-                events.append((t, "breakaway+" if d > 0 else "breakaway-"))
-            hh = min(h, t_end - t)
-            q1, v1 = rk4(q, v, hh)
-            if v1 * d > 0:
-                q, v, t = q1, v1, t + hh
-                continue
-            # v reaches 0 inside this step: regula falsi (Illinois) on the step length
-            a, b, va, vb = 0.0, hh, v, v1
-            side = 0
-            for _ in range(60):
-                c = b - vb * (b - a) / (vb - va) if vb != va else 0.5 * (a + b)
-                qc, vc = rk4(q, v, c)
-                if abs(vc) <= 1e-13 * (1.0 + abs(v)) or b - a <= 1e-15 * Ts:
-                    break
-                if vc * d > 0:
-                    a, va = c, vc
-                    if side == -1:
-                        vb *= 0.5
-                    side = -1
-                else:
-                    b, vb = c, vc
-                    if side == 1:
-                        va *= 0.5
-                    side = 1
-            q, v, t = qc, 0.0, t + c
-            d = rest
-            events.append((t, "stick" if d == 0.0 else "reversal"))
-    return qs, vs, q, v, events
-
-
-def _n_substeps(plant: Plant, Ts: float, per: int):
-    """RK4 substeps per output interval of a held-torque sample (None: DOP853 instead).
-
-    The fast RK4 path needs the branch Jacobian bounded (``beta >= 1``)."""
-    f = plant.friction
-    slope = max(f.positive.max_slope() + float(f.positive.B), f.negative.max_slope() + float(f.negative.B))
-    stiff = slope / float(plant.J)
-    return max(2, int(np.ceil(Ts / per * stiff / _RK4_STIFF))) if np.isfinite(stiff) else None
-
-
-def _plant_over_sample(plant: Plant, tau: float, q: float, v: float, Ts: float, per: int, n_sub, rtol, atol):
-    """The exact plant over one sample of held torque ``tau`` (see :func:`_held_sample`).
+def _plant_over_sample(plant: Plant, P, tau: float, q: float, v: float, Ts: float, per: int, n_sub: int, rtol, atol):
+    """The exact plant over one sample of held torque ``tau``: the at-rest shortcut and the
+    RK4 pieces of :mod:`frictune.simulation.held` (the compiled engine's code, run in
+    Python), or, for an unbounded friction slope (``n_sub`` 0), this module's DOP853 event
+    loop on a :class:`HeldTorque`.
 
     Returns the ``per`` output states of the sample, the state at its end and its events
     (times from the sample's start)."""
-    f = plant.friction
-    if v == 0 and _rest_direction(f, tau - float(f.offset)) == 0.0:
-        # at rest under a held load inside the friction band: stays exactly at rest
-        return np.full(per, q), np.zeros(per), q, v, []
-    if n_sub is not None:
-        return _held_sample(plant, tau, q, v, Ts, per, n_sub)
+    qs, vs = np.empty(per), np.empty(per)
+    if _hd.rest_sample(P, tau, q, v, per, qs, vs, 0):
+        return qs, vs, q, v, []
+    if n_sub:
+        ev_t, ev_k = np.empty(64), np.empty(64, np.int64)
+        q, v, ne = _hd.held_sample(P, tau, q, v, Ts, per, n_sub, qs, vs, 0, 0.0, ev_t, ev_k, 0)
+        return qs, vs, q, v, [(float(ev_t[i]), _hd.EVENT_KINDS[ev_k[i]]) for i in range(min(ne, 64))]
     seg = simulate(HeldTorque(tau), plant, qr=0.0, horizon=Ts, q0=q, v0=v, dt_out=Ts / per, rtol=rtol, atol=atol,
                    engine="reference")
     return seg.q[:-1], seg.v[:-1], float(seg.q[-1]), float(seg.v[-1]), seg.events
@@ -440,17 +407,18 @@ def simulate_held(plant: Plant, tau, Ts: float, q0: float = 0.0, v0: float = 0.0
     per = int(per)
     if engine not in ENGINES:
         raise InputError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
-    n_sub = _n_substeps(plant, Ts, per)
+    n_sub = _hd.n_substeps(plant, Ts, per)
     n = tau.size
     if engine != "reference":
         from .engine import run_held
 
         qs, vs, events = run_held(plant, tau, Ts, q0, v0, per, n_sub, rtol, atol)
     else:
+        P = plant_array(plant)
         q, v = float(q0), float(v0)
         qs, vs, events = np.empty(n * per + 1), np.empty(n * per + 1), []
         for k in range(n):
-            qk, vk, q, v, ev = _plant_over_sample(plant, float(tau[k]), q, v, Ts, per, n_sub, rtol, atol)
+            qk, vk, q, v, ev = _plant_over_sample(plant, P, float(tau[k]), q, v, Ts, per, n_sub, rtol, atol)
             qs[k * per:(k + 1) * per], vs[k * per:(k + 1) * per] = qk, vk
             events += [(k * Ts + te, kind) for te, kind in ev]
         qs[-1], vs[-1] = q, v
@@ -466,33 +434,41 @@ def _simulate_sampled(sch, plant, sampling, qr, horizon, q0, v0, dt_out, rtol, a
     Ts = sampling.Ts
     n_samples = int(round(horizon / Ts))
     per = max(1, int(round(Ts / dt_out)))
-    n_sub = _n_substeps(plant, Ts, per)
+    n_sub = _hd.n_substeps(plant, Ts, per)
     t = np.append((np.arange(n_samples)[:, None] * Ts + np.arange(per) * (Ts / per)).ravel(), n_samples * Ts)
     if loop is not None:
-        q, v, tau, c, events = loop.run_sampled(sampling, q0, v0, n_samples, per, n_sub, rtol, atol)
+        q, v, tau, c, events, stopped = loop.run_sampled(sampling, q0, v0, n_samples, per, n_sub, rtol, atol)
     else:
-        q, v, tau, c, events = _reference_sampled(sch, plant, sampling, qr, q0, v0, n_samples, per, n_sub, rtol, atol)
+        q, v, tau, c, events, stopped = _reference_sampled(sch, plant, sampling, qr, q0, v0, n_samples, per, n_sub,
+                                                           rtol, atol)
     info = {"simulator": "event-driven, sampled", "engine": "reference" if loop is None else "compiled",
             "scheme": sch.name, **{k_: float(v_) for k_, v_ in sch.gains().items()}, "J": float(plant.J),
-            "sampling": sampling.to_dict(), "label": f"{sch}, J={float(plant.J):.4g}, {sampling.describe()}"}
+            "sampling": sampling.to_dict(), "label": f"{sch}, J={float(plant.J):.4g}, {sampling.describe()}",
+            "horizon": float(horizon), "tau_max": float(getattr(sch, "tau_max", math.inf))}
+    if stopped:
+        keep = np.isfinite(q)
+        t, q, v, tau, c = t[keep], q[keep], v[keep], tau[keep], c[keep]
+        info["stopped"] = stopped
     return SimulationResult(t, q, v, tau, c, float(qr), float(q0), events, info)
 
 
 def _reference_sampled(sch, plant, sampling, qr, q0, v0, n_samples, per, n_sub, rtol, atol):
     """The reference sampled loop: :class:`SampledController` and :func:`_plant_over_sample`
-    in Python. Returns ``q, v, tau, c`` at the output points and the events."""
+    in Python, every sample stepped. Returns ``q, v, tau, c`` at the output points, the
+    events and why it stopped early (None)."""
     Ts = sampling.Ts
+    P = plant_array(plant)
     ctrl = SampledController(sch, sampling, q0, qr)
     q, v = float(q0), float(v0)
     qs, vs, taus, cs, events = [], [], [], [], []
     for k in range(n_samples):
         tau = float(ctrl.sample(q))
         t0 = k * Ts
-        qk, vk, q, v, ev = _plant_over_sample(plant, tau, q, v, Ts, per, n_sub, rtol, atol)
+        qk, vk, q, v, ev = _plant_over_sample(plant, P, tau, q, v, Ts, per, n_sub, rtol, atol)
         qs.append(qk)
         vs.append(vk)
         taus.append(np.full(per, tau))
         cs.append(np.tile(np.ravel(ctrl.c), (per, 1)))
         events += [(t0 + te, kind) for te, kind in ev]
     qs.append([q]), vs.append([v]), taus.append([tau]), cs.append([np.ravel(ctrl.c)])
-    return np.concatenate(qs), np.concatenate(vs), np.concatenate(taus), np.vstack(cs), events
+    return np.concatenate(qs), np.concatenate(vs), np.concatenate(taus), np.vstack(cs), events, None

@@ -194,9 +194,9 @@ def certify(scheme: Scheme, friction: Friction, interval, sampling: Sampling | N
 def sampled_matrix(scheme: Scheme, friction: Friction, J, sampling: Sampling) -> np.ndarray:
     """Matrix ``M`` of the drive's linear loop ``X[k+1] = M X[k]`` at inertia ``J``.
 
-    The state is ``(q, v, c..., q_prev[, v_f][, pending])``: plant position and velocity at
-    the sample, controller state, last encoder reading, filtered velocity (with a filter)
-    and the torque waiting out the delay (with a delay). ``J`` may be an array (one matrix
+    The state is ``(q, v, c..., q_prev[, v_f][, pending...])``: plant position and velocity
+    at the sample, controller state, last encoder reading, filtered velocity (with a
+    filter) and the torques waiting out the delay (one per sample of delay). ``J`` may be an array (one matrix
     per entry, stacked on the first axis).
     """
     _check(scheme, friction, (np.min(J), np.max(J)), sampling)
@@ -380,14 +380,16 @@ class _Sampled:
 def _controller_map(scheme, friction, sampling, J):
     """Matrix of the sampled controller's affine update, probed from SampledController.
 
-    Input ``y = (q, c..., q_prev[, v_f][, pending])``; output rows: the applied torque, then
-    ``y[1:]`` at the next sample. No quantisation; reference 0 (so the map is linear).
+    Input ``y = (q, c..., q_prev[, v_f][, pending...])`` (one entry per sample of delay);
+    output rows: the applied torque, then ``y[1:]`` at the next sample. No quantisation;
+    reference 0 (so the map is linear).
     """
     sch = scheme.for_plant(Plant(J, friction)).linear_part()
     s = replace(sampling, counts=None, resolution=None)
     m = sch.n_ctrl
     names = ["q"] + [f"c{i}" for i in range(m)] + ["q_prev"]
-    names += ["v_f"] * (sampling.velocity_filter is not None) + ["pending"] * bool(sampling.delay)
+    pending = [f"pending{i}" for i in range(sampling.delay)]
+    names += ["v_f"] * (sampling.velocity_filter is not None) + pending
     k = len(names)
     X = np.vstack([np.zeros(k), np.eye(k)])  # probe 0 is the origin, probe j the unit vector e_j
     ctrl = SampledController(sch, s, 0.0, 0.0, n=k + 1)
@@ -395,10 +397,9 @@ def _controller_map(scheme, friction, sampling, J):
     ctrl.c = tuple(col[f"c{i}"].copy() for i in range(m))
     ctrl.q_prev = col["q_prev"].copy()
     ctrl.v_f = col["v_f"].copy() if "v_f" in col else np.zeros(k + 1)
-    if "pending" in col:
-        ctrl.pending = col["pending"].copy()
+    ctrl.pending = [col[p].copy() for p in pending]
     tau = np.asarray(ctrl.sample(col["q"].copy()), float)
-    out = [tau, *ctrl.c, ctrl.q_prev] + [ctrl.v_f] * ("v_f" in col) + [ctrl.pending] * ("pending" in col)
+    out = [tau, *ctrl.c, ctrl.q_prev] + [ctrl.v_f] * ("v_f" in col) + list(ctrl.pending)
     Y = np.array([np.broadcast_to(np.asarray(o, float), (k + 1,)) for o in out])
     return Y[:, 1:] - Y[:, :1], names
 
