@@ -67,6 +67,16 @@ class Comparison:
                 f"(reference worst cost / tuned = {self.improvement:.3g}):\n{body}")
 
 
+def _moves(moves) -> str:
+    return ", ".join(f"{m:.3g}" for m in np.asarray(moves)[::-1]) + " rad"
+
+
+def _rad(x: float, pr) -> str:
+    """An angle in rad, and in encoder counts on a drive with an encoder."""
+    res = 0.0 if pr.sampling is None else pr.sampling.step
+    return f"{x:.3g} rad" + (f" = {x / res:.3g} counts" if res > 0 else "")
+
+
 def _design_row(name: str, gains: dict, ver: Verification) -> dict:
     t = ver.table
     return {"design": name, **{k: float(v) for k, v in gains.items()}, "worst_cost": ver.worst_cost,
@@ -229,12 +239,17 @@ class TuneResult:
 
     def summary_lines(self) -> list[str]:
         pr = self.problem
+        sp = pr.spec
+        limit = (f"the drive clips the torque at tau_max {pr.tau_max:g} N m (the observer fed the clipped torque)"
+                 if pr.saturation == "clip" else f"|tau| <= tau_max {pr.tau_max:g} N m (the design never reaches it)")
         lines = [
             f"robust tuning of the {pr.scheme} scheme over J in [{pr.inertias[0]:.4g}, {pr.inertias[-1]:.4g}] "
-            f"({pr.inertias.size} inertias x {len(pr.friction_levels())} friction level(s) x {len(pr.directions)} "
-            f"direction(s)), Jhat={pr.Jhat:.4g}, step {pr.step:g} rad, tau_max {pr.tau_max:g} N m",
-            f"spec: settle <= {pr.spec.settle:g} s (band {100 * pr.spec.band:g} %), |final error| <= "
-            f"{pr.spec.final_error:g} rad after {pr.verify_horizon:g} s, no limit cycle, |tau| <= tau_max"
+            f"({pr.inertias.size} inertias x {len(pr.friction_levels())} friction level(s) x {len(pr.moves)} move(s) "
+            f"x {len(pr.directions)} direction(s)), Jhat={pr.Jhat:.4g}, moves {_moves(pr.moves)}; {limit}",
+            f"spec: every move in its in-position window max({100 * sp.band:g} % of the move, "
+            f"{_rad(pr.window_floor, pr)}) within {sp.settle:g} s and for good (verified over {pr.verify_horizon:g} "
+            f"s), no hunting" + ("" if sp.max_sensitivity is None else f", Ms <= {sp.max_sensitivity:g}")
+            + ("" if sp.final_error is None else f", |final error| <= {sp.final_error:g} rad")
             + ("" if pr.sampling is None else f"; drive: {pr.sampling.describe()}"),
         ]
         n = self.nlp
@@ -249,7 +264,7 @@ class TuneResult:
             t = s.table
             i = int(t.margin.to_numpy().argmin())
             lines.append(f"interval search ({s.loop}): {len(t)} points between the grid points, worst margin "
-                         f"{t.margin.iloc[i]:+.3g} at J={t.J.iloc[i]:.4g} step {t.qr.iloc[i]:+g}"
+                         f"{t.margin.iloc[i]:+.3g} at J={t.J.iloc[i]:.4g} move {t.qr.iloc[i]:+g}"
                          + ("" if s.passed else f"; {len(s.failures)} violation(s)"))
         lines += [str(c) for c in self.certificates]
         if self.comparison is not None:
@@ -298,13 +313,14 @@ def _certificates(pr: TuneProblem, scheme: Scheme, sampling: Sampling | None) ->
 
 
 #: the round records of the quantities that are NLP targets (the rest change the problem)
-_TARGET_KEYS = ("torque limit [tau_max]", "settling time in the NLP [s]", "final-error band in the NLP [rad]")
+_TARGET_KEYS = ("torque limit [tau_max]", "settling time in the NLP [s]", "final-error band in the NLP [window]",
+                "sensitivity bound in the NLP")
 
 
 def _halfway(a, b):
     """Targets half-way (geometrically) from the feasible ``a`` to the asked ``b``."""
     out = b
-    for k in ("settle", "torque", "final_error"):
+    for k in ("settle", "torque", "final_error", "sensitivity"):
         x, y = getattr(a, k), getattr(b, k)
         if x is None or y is None:
             x = x if x is not None else (a.band if k == "final_error" else None)
@@ -318,15 +334,14 @@ def _halved(v: dict):
 
 
 def _stuck_band(vers: list[Verification], pr: TuneProblem) -> bool:
-    """Whether some scenario ends stuck outside the settling band (no settling time helps)."""
-    band = pr.spec.band * pr.step
-    return any((v.table.stuck & (v.table.final_error.abs() > band)).any() for v in vers)
+    """Whether some scenario ends stuck outside its in-position window (no settling time helps)."""
+    return any((v.table.stuck & (v.table.final_error.abs() > v.table.window)).any() for v in vers)
 
 
 def _final_error_kind(vers: list[Verification], spec: Spec) -> bool:
     """Whether every failing row fails by its final error alone (a stuck band)."""
     bad = pd.concat([v.table[~v.table.passed] for v in vers], ignore_index=True)
-    return bool(len(bad)) and bool((bad.final_error.abs() > spec.final_error).all()) and not (
+    return bool(len(bad)) and bool((bad.final_error.abs() > bad.window).all()) and not (
         bad.diverged.any() or bad.limit_cycle.any())
 
 
@@ -334,7 +349,8 @@ def _settle_kind(vers: list[Verification], spec: Spec) -> bool:
     """Whether some failing row fails by settling (late or never)."""
     for v in vers:
         t = v.table[~v.table.passed]
-        if ((t.settling_time > spec.settle) | (t.settling_time.isna() & ~t.stuck)).any():
+        hunting = t.limit_cycle | (t.entry_time <= spec.settle)  # stick-slip, not a slow approach
+        if (((t.settling_time > spec.settle) | (t.settling_time.isna() & ~t.stuck)) & ~hunting).any():
             return True
     return False
 
@@ -465,7 +481,7 @@ def tune(
             # (geometric mean of the last feasible and the asked value) before giving up
             half = _halfway(feasible_targets, tuner.targets)
             if half != tuner.targets:
-                say(f"the NLP cannot meet the band after round {k} (slack {sol.slack:.3g} rad): halving its tightening")
+                say(f"the NLP cannot meet the band after round {k} (slack {sol.slack:.3g} windows): halving its tightening")
                 t0 = time.perf_counter()
                 sol = tuner.solve(targets=half)
                 rounds[-1].tightened = {q: dict(v, to=_halved(v) if q in _TARGET_KEYS else v["to"])
@@ -473,7 +489,7 @@ def tune(
                 rounds[-1].gains = dict(sol.gains)
                 rounds[-1].seconds += time.perf_counter() - t0
         if not sol.met_band:
-            say(f"the NLP cannot meet the settling band (slack {sol.slack:.3g} rad)"
+            say(f"the NLP cannot meet the settling band (slack {sol.slack:.3g} windows)"
                 + (": the request looks impossible" if k == 0 else ": the last round asked too much"))
             break
         feasible_targets = tuner.targets

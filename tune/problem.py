@@ -3,10 +3,11 @@
 This module only *describes* the problem (validated at the boundary, before any solve);
 :mod:`frictune.tune.transcription.nlp` transcribes it, :mod:`frictune.tune.verify` checks the answer.
 
-Scenarios are the product ``inertias x friction scales x step directions``. The plant's
-``J`` (and optionally its friction level) varies per scenario; the controller's model
-(``Jhat``, ``bhat`` and, for Mallon's compensation, the friction model) is the nominal one
-and is the same in every scenario.
+Scenarios are the product ``inertias x friction scales x step directions x move sizes``.
+The plant's ``J`` (and optionally its friction level) varies per scenario; the
+controller's model (``Jhat``, ``bhat`` and, for Mallon's compensation, the friction model)
+is the nominal one and is the same in every scenario. Every move is judged against its
+in-position window (:meth:`TuneProblem.window`).
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from ..validate import MAX_SET_SIZE, check_simulation, parse_pairs, real, real_t
 __all__ = [
     "parse_inertia_set",
     "parse_scale_set",
+    "parse_moves",
     "Spec",
     "TuneProblem",
     "default_bounds",
@@ -140,6 +142,56 @@ def parse_scale_set(text: "str | float | None") -> np.ndarray:
     return arr
 
 
+def parse_moves(text: "str | float | list | tuple | np.ndarray | None", largest: float = 1.0) -> np.ndarray:
+    """Move sizes [rad] from ``"1e-3:1:4"`` (``n`` geometric sizes from ``lo`` to ``hi``), a
+    list ``"0.001,0.1,1"`` or numbers; ``None``: :data:`DEFAULT_MOVES` sizes from ``1e-3 x
+    largest`` to ``largest``. Sizes are magnitudes (the directions are their own set).
+
+    Examples
+    --------
+    >>> parse_moves(None).tolist()
+    [0.001, 0.01, 0.1, 1.0]
+    """
+    what = "--moves"
+    if text is None:
+        lo, hi = 1e-3 * abs(float(largest)), abs(float(largest))
+        vals = list(np.geomspace(lo, hi, DEFAULT_MOVES))
+    elif isinstance(text, (int, float, np.floating)) and not isinstance(text, bool):
+        vals = [float(text)]
+    elif isinstance(text, (list, tuple, np.ndarray)):
+        vals = [_float(str(x), what) for x in np.ravel(np.asarray(text, dtype=object))]
+    else:
+        s = str(text).strip()
+        if not s:
+            raise InputError(f"{what} is empty: give lo:hi:n (geometric sizes) or a list a,b,c in rad")
+        if ":" in s:
+            parts = s.split(":")
+            if len(parts) != 3:
+                raise InputError(f"{what} '{s}': a range of moves is lo:hi:n (e.g. 0.001:1:4), in rad")
+            lo, hi, n = (_float(x, what) for x in parts)
+            if n != int(n) or n < 1 or n > MAX_SET_SIZE:
+                raise InputError(f"{what} '{s}': the count n must be an integer from 1 to {MAX_SET_SIZE}")
+            if lo <= 0 or hi <= 0:
+                raise InputError(f"{what} '{s}': move sizes must be > 0 rad")
+            if hi < lo:
+                raise InputError(f"{what} '{s}': the range is empty (hi < lo); give lo:hi:n with lo <= hi")
+            vals = list(np.geomspace(lo, hi, int(n))) if n > 1 else [lo]
+        else:
+            vals = [_float(tok.strip(), what) for tok in s.split(",") if tok.strip()]
+    if not vals:
+        raise InputError(f"{what} is empty: give lo:hi:n (geometric sizes) or a list a,b,c in rad")
+    if len(vals) > MAX_SET_SIZE:
+        raise InputError(f"{what}: {len(vals):,} moves; a set holds at most {MAX_SET_SIZE}")
+    arr = np.unique(np.round(np.asarray(vals, float), 15))
+    if np.any(arr <= 0):
+        raise InputError(f"{what}: move sizes must be > 0 rad (got {arr.min():g}); the directions are --direction")
+    return arr
+
+
+#: sizes of the default move set, from 1e-3 x the largest move to the largest
+DEFAULT_MOVES = 4
+
+
 # --------------------------------------------------------------------------- bounds
 def default_bounds(scheme: str, Jhat: float, drive_rate: float = 1000.0) -> dict[str, tuple[float, float]]:
     """Gain bounds a digital drive sampling at ``drive_rate`` Hz can realise.
@@ -178,15 +230,25 @@ def parse_bounds(text: str | None, scheme: str, base: dict[str, tuple[float, flo
 class Spec:
     """What verification demands of every scenario.
 
+    Settling means entering the move's in-position window and staying in it until the end
+    of the verification horizon: the window is ``max(band x |move|, in_position)``
+    (:meth:`TuneProblem.window`).
+
     Parameters
     ----------
     settle : float
-        Settling time limit [s] (band: ``band`` x |step|).
-    final_error : float
-        Largest |q - qr| at the end of the verification horizon [rad]; a final rest
-        with a larger error is "stuck".
+        Settling time limit [s] into the in-position window.
+    final_error : float or None
+        An additional bound on |q - qr| at the end [rad] (None: the window is the bound).
     band : float
-        Settling band as a fraction of |step| (default 2 %).
+        The window's part that scales with the move, as a fraction of |move| (default 2 %).
+    in_position : float or None
+        The window's floor [rad] (None: 2 encoder counts on a drive with an encoder, else a
+        tenth of the smallest move; see :meth:`TuneProblem.window`).
+    max_sensitivity : float or None
+        Largest sensitivity peak ``Ms`` of the linearised loop at every inertia, with the
+        hold and the delay for a drive (:mod:`frictune.model.frequency`; None: not
+        bounded).
     overshoot : float or None
         Largest overshoot [%] (None: not checked).
     chatter : float or None
@@ -204,18 +266,27 @@ class Spec:
     """
 
     settle: float = 0.5
-    final_error: float = 1e-3
+    final_error: float | None = None
     band: float = 0.02
     overshoot: float | None = None
     chatter: float | None = None
     tau_tol: float = 0.02
     gap_tol: float = 0.15
+    in_position: float | None = None
+    max_sensitivity: float | None = 2.0
 
     def __post_init__(self) -> None:
-        for k in ("settle", "final_error", "band", "tau_tol", "gap_tol"):
+        for k in ("settle", "band", "tau_tol", "gap_tol", "final_error", "in_position"):
             v = getattr(self, k)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            if v is None and k in ("final_error", "in_position"):
+                continue
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v > 0):
                 raise InputError(f"spec {k}={v!r} must be a positive number")
+        if self.max_sensitivity is not None and not (isinstance(self.max_sensitivity, (int, float))
+                                                     and math.isfinite(self.max_sensitivity)
+                                                     and self.max_sensitivity > 1):
+            raise InputError(f"--max-sensitivity {self.max_sensitivity!r} must be a number above 1 (the sensitivity "
+                             "peak is at least 1 for any loop with a finite bandwidth)")
         if self.overshoot is not None and not (math.isfinite(self.overshoot) and self.overshoot >= 0):
             raise InputError(f"spec overshoot={self.overshoot!r} must be >= 0")
         if self.chatter is not None and not (isinstance(self.chatter, (int, float)) and self.chatter >= 0
@@ -228,10 +299,16 @@ class Spec:
 
 # --------------------------------------------------------------------------- problem
 
+#: the verification's horizon [s]: long enough to see hunting (a limit cycle of a period over
+#: 10 s shows two reversals) and a creep that a 5 s run calls converged; rest phases cost
+#: little (the simulator advances them in closed form)
+VERIFY_HORIZON = 30.0
+
+
 def default_verify_horizon(horizon: float) -> float:
     """Simulated time of the exact verification for a tuning horizon [s]: long enough to
     see a slow stick or a limit cycle after the NLP's horizon."""
-    return max(5.0, 2.5 * float(horizon))
+    return max(VERIFY_HORIZON, 2.5 * float(horizon))
 
 
 def check_verification_size(verify_horizon: float, sampling: Sampling | None) -> None:
@@ -270,11 +347,19 @@ class TuneProblem:
         over-compensated (over-compensation has no equilibrium and cycles; under-compensation
         leaves a stuck band: docs/design.md).
     step : float
-        Step size [rad] (> 0); ``directions`` (+1, -1) gives the signs tuned for.
+        The largest move [rad] (> 0); ``directions`` (+1, -1) gives the signs tuned for.
+    moves : array-like, optional
+        Move sizes [rad] (see :func:`parse_moves`); default :data:`DEFAULT_MOVES` sizes
+        from ``1e-3 step`` to ``step``.
     horizon : float
         Tuning horizon [s].
     tau_max : float, optional
         Actuator limit [N m]; default ``5 max(Fs)``. Must exceed the static friction.
+    saturation : {"clip", "avoid"}
+        ``clip`` (the default, a drive's current limit): the plant receives the command
+        clipped at ``tau_max`` and each observer the clipped torque (anti-windup;
+        :meth:`frictune.model.schemes.Scheme.applied`); ``avoid``: the design keeps
+        ``|tau| <= tau_max`` on its own (a constraint of the NLP, no clip in the loop).
     cost : {"ise", "itae"}
         Tracking cost (defined as in :mod:`frictune.simulation.metrics`).
     objective : {"worst", "mean"}
@@ -321,9 +406,9 @@ class TuneProblem:
     standstill : float or "auto"
         Mallon's standstill band [rad/s] (0: the exact switching law;
         :meth:`frictune.model.schemes.Mallon.with_standstill`). ``"auto"`` ties it to the gains,
-        ``w = (final_error - resolution)/2 * n1 / (bhat + n2 + Jhat L)``, evaluated on the
-        NLP's symbols as on numbers: tuned with the other gains, its stuck band keeps the
-        final-error spec.
+        ``w = (e - resolution)/2 * n1 / (bhat + n2 + Jhat L)`` with ``e`` the smallest move's
+        in-position window (:attr:`standstill_error`), evaluated on the NLP's symbols as on
+        numbers: tuned with the other gains, its stuck band stays inside every window.
     """
 
     scheme: str
@@ -333,9 +418,11 @@ class TuneProblem:
     bhat: float | None = None
     r: float | None = None
     step: float = 1.0
+    moves: Any = None
     directions: tuple = (1.0, -1.0)
     horizon: float = 2.0
     tau_max: float | None = None
+    saturation: str = "clip"
     cost: str = "ise"
     objective: str = "worst"
     effort: float = 1e-3
@@ -347,7 +434,7 @@ class TuneProblem:
     stribeck_rule: bool = True
     spec: Spec = field(default_factory=Spec)
     settle_constraint: float = 0.8
-    intervals: int = 60
+    intervals: int = 80
     eps: tuple = (0.05, 0.02, 0.01)
     verify_horizon: float | None = None
     dense_factor: int = 4
@@ -394,6 +481,10 @@ class TuneProblem:
             raise InputError("friction scales must be a non-empty set of positive numbers")
         d["friction_scales"] = scales
         _check_positive("step", self.step, "a step of zero (or negative size) has nothing to tune; give --step > 0")
+        d["moves"] = parse_moves(self.moves, self.step)
+        d["step"] = float(d["moves"][-1])
+        if self.saturation not in SATURATION:
+            raise InputError(f"--saturation {self.saturation!r}: use one of {', '.join(SATURATION)}")
         _check_positive("horizon", self.horizon)
         dirs = tuple(float(np.sign(x)) for x in self.directions)
         if not dirs or 0.0 in dirs:
@@ -429,13 +520,14 @@ class TuneProblem:
             raise InputError(f"effort weight {self.effort!r} must be a number >= 0")
         if self.sampling is not None and not isinstance(self.sampling, Sampling):
             raise InputError("sampling must be a frictune.model.sampling.Sampling")
-        if self.sampling is not None and self.sampling.step > self.spec.final_error:
-            res = self.sampling.step
-            raise InputError(
-                f"--final-error {self.spec.final_error:g} rad is finer than one encoder count ({res:.3g} rad): the "
-                f"controller cannot see the error it is asked to remove; relax --final-error to >= {res:.3g} or use "
-                f"an encoder with more than {2 * math.pi / self.spec.final_error:.0f} counts/rev"
-            )
+        res = 0.0 if self.sampling is None else self.sampling.step
+        for what, x in (("--final-error", self.spec.final_error), ("--in-position", self.spec.in_position)):
+            if x is not None and res > x:
+                raise InputError(
+                    f"{what} {x:g} rad is finer than one encoder count ({res:.3g} rad): the controller cannot see "
+                    f"the error it is asked to remove; relax {what} to >= {res:.3g} rad or use an encoder with more "
+                    f"than {2 * math.pi / x:.0f} counts/rev"
+                )
         if not (_is_real(self.pole_limit) and 0 < self.pole_limit <= POLE_LIMIT * 2):
             raise InputError(f"pole limit {self.pole_limit!r} must be in (0, {2 * POLE_LIMIT:g}]")
         rate = (1000.0 if self.sampling is None else 1.0 / self.sampling.Ts) if self.drive_rate is None else self.drive_rate
@@ -495,8 +587,8 @@ class TuneProblem:
 
         A rigorous physical bound, cheap, before any solve: while moving towards the
         target the acceleration is at most ``(tau_max - Fc_min)/J`` (sliding friction is at
-        least Fc), so covering ``(1 - band) |step|`` from rest takes at least
-        ``sqrt(2 (1 - band) |step| J / (tau_max - Fc_min))``.
+        least Fc), so covering the largest move up to its window, ``|step| - window``,
+        from rest takes at least ``sqrt(2 (|step| - window) J / (tau_max - Fc_min))``.
         """
         t_min = self.settle_bound()
         pr = self.resolve()
@@ -504,7 +596,7 @@ class TuneProblem:
             J = float(pr.inertias[-1])
             raise VerificationError(
                 f"no gains can settle within {pr.spec.settle:g} s over this inertia set: at J={J:.4g} even full "
-                f"torque tau_max={pr.tau_max:g} N m needs {t_min:.3g} s to cover {(1 - pr.spec.band) * pr.step:.3g} "
+                f"torque tau_max={pr.tau_max:g} N m needs {t_min:.3g} s to cover {pr.step - pr.window(pr.step):.3g} "
                 f"rad; narrow --inertia, raise --tau-max or relax --settle"
             )
 
@@ -515,7 +607,7 @@ class TuneProblem:
         fc = min(float(f.positive.Fc), float(f.negative.Fc)) * float(pr.friction_scales.min())
         fc = max(fc - abs(float(f.offset)), 0.0)
         J = float(pr.inertias[-1])
-        d = (1.0 - pr.spec.band) * float(pr.step)
+        d = max(float(pr.step) - float(pr.window(pr.step)), 0.0)
         tm = pr.tau_max if tau_max is None else tau_max
         return math.sqrt(2.0 * d * J / max(float(tm) - fc, 1e-300))
 
@@ -546,8 +638,10 @@ class TuneProblem:
         """The scheme with ``gains`` (numbers or symbols) and the nominal controller model."""
         pr = self.resolve()
         res = 0.0 if pr.sampling is None else pr.sampling.step
-        sch = make_scheme(pr.scheme, gains, Jhat=pr.Jhat, bhat=pr.bhat, r=pr.r, model_friction=pr.friction)
-        return sch.with_standstill(pr.standstill, pr.spec.final_error, res)
+        limit = pr.tau_max if pr.saturation == "clip" else None
+        sch = make_scheme(pr.scheme, gains, Jhat=pr.Jhat, bhat=pr.bhat, r=pr.r, model_friction=pr.friction,
+                          tau_max=limit)
+        return sch.with_standstill(pr.standstill, pr.standstill_error, res)
 
     def friction_levels(self) -> list[tuple[float, float]]:
         """``(Fs factor, Fc factor)`` of every plant friction level in the set."""
@@ -561,15 +655,40 @@ class TuneProblem:
             levels += [(hi, lo), (lo, min(hi, lo * cap * (1 - 1e-12)))]
         return list(dict.fromkeys(levels))
 
+    @property
+    def window_floor(self) -> float:
+        """The in-position window's floor [rad]: ``spec.in_position``, else 2 encoder counts
+        (a drive with an encoder), else a tenth of the smallest move."""
+        pr = self.resolve()
+        if pr.spec.in_position is not None:
+            return float(pr.spec.in_position)
+        if pr.sampling is not None and pr.sampling.step > 0:
+            return 2.0 * pr.sampling.step
+        return 0.1 * float(pr.moves[0])
+
+    def window(self, move) -> Any:
+        """The in-position window [rad] of a move (a number or an array of sizes):
+        ``max(band x |move|, window_floor)``."""
+        return np.maximum(self.resolve().spec.band * np.abs(move), self.window_floor)
+
+    @property
+    def standstill_error(self) -> float:
+        """The error [rad] Mallon's automatic standstill band may leave at rest: the
+        smallest move's window (or ``spec.final_error`` when smaller)."""
+        pr = self.resolve()
+        e = float(pr.window(pr.moves[0]))
+        return e if pr.spec.final_error is None else min(e, float(pr.spec.final_error))
+
     def scenarios(self, inertias: Any = None) -> pd.DataFrame:
         """One row per scenario: ``J``, friction factors ``scale`` (Fs) and ``fc_scale``
-        (Fc), target ``qr`` (from ``q0 = 0``).
+        (Fc), target ``qr`` (from ``q0 = 0``), its ``move`` size and in-position ``window``.
 
-        Given ``inertias`` (a verification grid): every level at every inertia. The tuning
-        set (no argument): the nominal level at every inertia of the set, the other levels
-        at its two ends only, which keeps the NLP small (its KKT factorisation grows faster
-        than the scenario count); the dense verification and the interval search check
-        every level everywhere, and verification in the loop adds what fails.
+        Given ``inertias`` (a verification grid): every level and move at every inertia.
+        The tuning set (no argument): the nominal level and the largest move at every
+        inertia of the set, the other levels and moves at its two ends only, which keeps
+        the NLP small (its KKT factorisation grows faster than the scenario count); the
+        dense verification and the interval search check every level and move everywhere,
+        and verification in the loop adds what fails.
         """
         pr = self.resolve()
         tuning = inertias is None
@@ -577,10 +696,12 @@ class TuneProblem:
         ends = {float(pr.inertias[0]), float(pr.inertias[-1])}
         levels = pr.friction_levels()
         nominal = min(levels, key=lambda lv: abs(lv[0] - 1.0) + abs(lv[1] - 1.0))
+        largest = float(pr.moves[-1])
         rows = [
-            {"J": float(J), "scale": fs, "fc_scale": fc, "qr": d * float(pr.step)}
-            for J in Js for fs, fc in levels for d in pr.directions
-            if not tuning or (fs, fc) == nominal or float(J) in ends
+            {"J": float(J), "scale": fs, "fc_scale": fc, "qr": d * float(m), "move": float(m),
+             "window": float(pr.window(m))}
+            for J in Js for fs, fc in levels for m in pr.moves[::-1] for d in pr.directions
+            if not tuning or ((fs, fc) == nominal and float(m) == largest) or float(J) in ends
         ]
         return pd.DataFrame(rows)
 
@@ -596,12 +717,16 @@ class TuneProblem:
     def linear_design(self) -> dict[str, float]:
         """Starting gains from the scheme's linear design (friction-free loop at ``Jhat``,
         :meth:`Scheme.linear_design <frictune.model.schemes.Scheme.linear_design>`), the observer
-        gain kept inside half a sampled drive's pole bound, clipped into the bounds."""
+        gain kept inside half a sampled drive's pole bound, clipped into the bounds.
+
+        The design move is the largest with ``saturation="avoid"`` (its torque must stay
+        below the limit) and the geometric mean of the move set when the drive clips (the
+        large moves saturate; the small ones want the gains)."""
         pr = self.resolve()
         lower = {k: pr.rule_margin * v for k, (v, _) in pr.rule_bounds().items()}
         cls = SCHEMES[pr.scheme]
-        g = cls.linear_design(float(pr.Jhat), float(pr.step), float(pr.tau_max), pr.static_friction, float(pr.bhat),
-                              lower)
+        move = float(pr.step) if pr.saturation == "avoid" else float(np.sqrt(pr.moves[0] * pr.moves[-1]))
+        g = cls.linear_design(float(pr.Jhat), move, float(pr.tau_max), pr.static_friction, float(pr.bhat), lower)
         if pr.sampling is not None:  # start well inside the sampled pole bound
             g[cls.observer_gain] = min(g[cls.observer_gain], 0.5 * pr.pole_radius)
         return {k: float(np.clip(v, *pr.bounds[k])) for k, v in g.items()}
@@ -615,15 +740,17 @@ class TuneProblem:
         ``w`` the limit allows, so the comparison is between admissible designs.
         """
         pr = self.resolve()
-        return SCHEMES[pr.scheme].reference_gains(float(pr.Jhat), float(pr.step), float(pr.tau_max))
+        limit = float(pr.tau_max) if pr.saturation == "avoid" else math.inf  # a drive that clips admits any
+        return SCHEMES[pr.scheme].reference_gains(float(pr.Jhat), float(pr.step), limit)
 
     def to_dict(self) -> dict[str, Any]:
         """The task, for GAINS.json."""
         pr = self.resolve()
         return {
             "scheme": pr.scheme, "inertias": pr.inertias.tolist(), "Jhat": pr.Jhat, "bhat": pr.bhat,
-            "r": pr.r, "step": pr.step, "directions": list(pr.directions), "horizon": pr.horizon,
-            "tau_max": pr.tau_max, "cost": pr.cost, "objective": pr.objective, "effort": pr.effort,
+            "r": pr.r, "step": pr.step, "moves": pr.moves.tolist(), "directions": list(pr.directions),
+            "horizon": pr.horizon, "tau_max": pr.tau_max, "saturation": pr.saturation,
+            "window_floor": pr.window_floor, "cost": pr.cost, "objective": pr.objective, "effort": pr.effort,
             "friction_scales": pr.friction_scales.tolist(), "friction_corners": pr.friction_corners,
             "bounds": {k: list(v) for k, v in pr.bounds.items()}, "drive_rate": pr.drive_rate,
             "rule_margin": pr.rule_margin, "stribeck_rule": pr.stribeck_rule,
@@ -637,9 +764,19 @@ class TuneProblem:
     def __repr__(self) -> str:
         pr = self.resolve()
         return (f"TuneProblem({pr.scheme}, J in [{pr.inertias[0]:.4g}, {pr.inertias[-1]:.4g}] ({pr.inertias.size}), "
-                f"{len(pr.friction_levels())} friction level(s), step {pr.step:g} rad, tau_max {pr.tau_max:g} N m, "
-                f"settle <= {pr.spec.settle:g} s, |final error| <= {pr.spec.final_error:g} rad"
+                f"{len(pr.friction_levels())} friction level(s), moves {_moves_text(pr.moves)}, tau_max "
+                f"{pr.tau_max:g} N m ({pr.saturation}), settle <= {pr.spec.settle:g} s into max({100 * pr.spec.band:g} % "
+                f"of the move, {pr.window_floor:.3g} rad)"
                 + ("" if pr.sampling is None else f", {pr.sampling.describe()}") + ")")
+
+
+#: how the torque limit is modelled (TuneProblem.saturation)
+SATURATION = ("clip", "avoid")
+
+
+def _moves_text(moves) -> str:
+    """``1, 0.1, 0.01, 0.001 rad``: a move set for messages."""
+    return ", ".join(f"{m:.3g}" for m in np.asarray(moves)[::-1]) + " rad"
 
 
 def _is_real(x: Any) -> bool:

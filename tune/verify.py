@@ -4,11 +4,16 @@ With a :class:`~frictune.model.sampling.Sampling` the simulated loop is the driv
 controller runs every ``Ts`` on encoder counts with the torque held between samples.
 
 Every tuning scenario and a denser grid over the inertia set (``dense_factor`` x as many
-inertias, ends included, every friction level and step direction) is simulated with
-:func:`frictune.simulation.simulate.simulate` over the (longer) verification horizon; the metrics
-come from :mod:`frictune.simulation.metrics`. Each row is judged against the :class:`Spec`; for the
-tuning scenarios the NLP's prediction (trajectory and cost, at the final eps) is compared
-with the exact simulation over the tuning horizon.
+inertias, ends included, every friction level, move size and direction) is simulated with
+:func:`frictune.simulation.simulate.simulate` over the verification horizon (30 s: long
+enough to see hunting; rest phases cost little); the metrics come from
+:mod:`frictune.simulation.metrics`, each move judged in its in-position window. Each row
+is judged against the :class:`Spec`; for the tuning scenarios of the largest move the
+NLP's prediction (trajectory and cost, at the final eps) is compared with the exact
+simulation over the tuning horizon (the smoothed friction of the NLP creeps where the
+exact law sticks, so on the small moves the two are not meant to agree). The linearised
+loop of every verified inertia gets its sensitivity peak and margins
+(:mod:`frictune.model.frequency`).
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ import numpy as np
 import pandas as pd
 
 from ..backends import InProcessBackend, ThreadBackend
+from ..model.frequency import margins
 from ..model.sampling import Sampling, realisability
 from ..simulation.metrics import step_metrics
 from ..simulation.simulate import simulate
@@ -31,8 +37,8 @@ __all__ = ["Verification", "verify", "verification_grid", "spec_margin", "scenar
 def scenario_cost(problem: TuneProblem, t, q, tau, qr, q0=0.0) -> float:
     """The tuning cost of one trajectory over the tuning horizon (as the NLP defines it).
 
-    Tracking (ISE or ITAE from :func:`frictune.simulation.metrics.step_metrics`, trapezoidal) plus
-    ``effort * int (tau/tau_max)^2 dt``.
+    Tracking (ISE or ITAE from :func:`frictune.simulation.metrics.step_metrics`, trapezoidal),
+    divided by ``move^2`` (ITAE ``|move|``), plus ``effort * int (tau/tau_max)^2 dt``.
     """
     t, q, tau = (np.asarray(a, float) for a in (t, q, tau))
     if not (np.all(np.isfinite(q)) and np.all(np.isfinite(tau))):
@@ -42,7 +48,8 @@ def scenario_cost(problem: TuneProblem, t, q, tau, qr, q0=0.0) -> float:
     m = step_metrics(t, q, np.zeros_like(q), tau, qr, q0)
     y = (tau / problem.tau_max) ** 2
     effort = float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)))
-    return float(m[problem.cost][0]) + problem.effort * effort
+    move = abs(float(qr) - float(q0))
+    return float(m[problem.cost][0]) / move ** (2 if problem.cost == "ise" else 1) + problem.effort * effort
 
 
 #: Integrator tolerances with a standstill band. Mallon's observer state z = vhat - L q is
@@ -55,13 +62,19 @@ RTOL, ATOL = 1e-12, 1e-15
 
 
 def _run(args):
-    scheme, plant, qr, horizon, dt, sampling = args
+    """One scenario: its simulation, metrics and time at the torque limit, the result kept
+    only up to its final rest (the rest is constant, or an Indri ramp inside the friction
+    band, and would hold 30 s of samples per row)."""
+    scheme, plant, qr, horizon, dt, sampling, window = args
     tight = float(getattr(scheme, "standstill", 0.0) or 0.0) > 0.0
     tol = {"rtol": RTOL, "atol": ATOL} if tight else {}
-    try:
-        return simulate(scheme, plant, qr=qr, horizon=horizon, dt_out=dt, sampling=sampling, **tol)
-    except RuntimeError as e:  # e.g. a Zeno cascade of switches: a failed scenario, not a crash
-        return str(e)
+    res = simulate(scheme, plant, qr=qr, horizon=horizon, dt_out=dt, sampling=sampling, **tol)
+    m = res.metrics(band=window, stuck_tol=window).to_dict()
+    tm = float(getattr(scheme, "tau_max", np.inf))
+    at_limit = np.abs(res.tau[:-1]) >= tm * (1 - 1e-9)
+    m["time_at_limit"] = float(np.sum(np.diff(res.t)[at_limit])) if np.isfinite(tm) else 0.0
+    m["rest_from"] = res.rest_from()
+    return res.compact(), m
 
 
 def _simulate_all(jobs, workers: int):
@@ -75,8 +88,8 @@ def _simulate_all(jobs, workers: int):
 
 
 #: numeric columns of a verification row (NaN when the simulation could not be completed)
-_NUMBERS = ("settling_time", "overshoot", "final_error", "max_torque", "ise", "itae", "chatter", "torque_rms", "cost",
-            "nlp_cost", "cost_gap", "q_gap")
+_NUMBERS = ("settling_time", "entry_time", "overshoot", "final_error", "max_torque", "ise", "itae", "chatter",
+            "torque_rms", "time_at_limit", "rest_from", "cost", "nlp_cost", "cost_gap", "q_gap")
 
 
 @dataclass
@@ -105,6 +118,9 @@ class Verification:
     realisability : list of str
         Why the gains are too fast for ``sampling.Ts`` on some verified plant (poles beyond
         ``POLE_LIMIT / Ts``); empty when they are not, or in continuous time.
+    margins : list of Margins
+        The linearised loop's sensitivity peak and margins at every verified inertia
+        (:func:`frictune.model.frequency.margins`; the sampled loop's for a drive).
     """
 
     table: pd.DataFrame
@@ -115,6 +131,7 @@ class Verification:
     label: str = ""
     sampling: Sampling | None = None
     realisability: list = field(default_factory=list)
+    margins: list = field(default_factory=list)
 
     @property
     def loop(self) -> str:
@@ -125,19 +142,31 @@ class Verification:
         rows = self.table.to_dict(orient="records")
         return {"loop": self.loop, "sampling": None if self.sampling is None else self.sampling.to_dict(),
                 "passed": self.passed, "worst_cost": self.worst_cost, "failures": self.failures,
-                "realisability": self.realisability, "scenarios": rows}
+                "realisability": self.realisability, "margins": [m.to_dict() for m in self.margins],
+                "slowest": self.slowest(), "scenarios": rows}
+
+    def slowest(self) -> dict:
+        """Per move size [rad]: the worst settling time [s] (None: some scenario never
+        settles) and the largest ``|final error|`` [rad] over the verified scenarios."""
+        out = {}
+        for move, g in self.table.groupby("move", sort=True):
+            st = g.settling_time
+            out[f"{move:.6g}"] = {"settle": None if st.isna().any() else float(st.max()),
+                                  "final_error": float(g.final_error.abs().max()),
+                                  "time_at_limit": float(g.time_at_limit.max())}
+        return out
 
     def summary(self) -> str:
         t = self.table
         n_fail = int((~t["passed"]).sum())
-        st = t["settling_time"]
-        settle = "never settles" if st.isna().all() else \
-            f"settling {st.min():.3g}-{st.max():.3g} s{' (some never)' if st.isna().any() else ''}"
+        per = "; ".join(f"{float(m):.3g} rad: " + ("never (some)" if v["settle"] is None else f"{v['settle']:.3g} s")
+                        for m, v in reversed(list(self.slowest().items())))
+        ms = max((m.ms for m in self.margins), default=np.nan)
         return (
             f"{len(t)} scenarios ({int((t.grid == 'tuning').sum())} tuning + {int((t.grid == 'dense').sum())} dense), "
-            f"{n_fail} failed; {settle}, max |final error| {t.final_error.abs().max():.2e} rad, "
-            f"max |tau| {t.max_torque.max():.3g} N m, max chatter {t.chatter.max():.3g} sign changes/s after "
-            f"settling, verified worst cost {self.worst_cost:.5g}"
+            f"{n_fail} failed; slowest settling per move {per}; max |final error| {t.final_error.abs().max():.2e} "
+            f"rad, max |tau| {t.max_torque.max():.3g} N m, max chatter {t.chatter.max():.3g} sign changes/s after "
+            f"settling, Ms <= {ms:.3g}, verified worst cost {self.worst_cost:.5g}"
         )
 
     def __repr__(self) -> str:
@@ -165,6 +194,16 @@ class Verification:
             lw = 1.2 if r.grid == "tuning" else 0.6
             ax[0].plot(res.t, (res.q - res.qr) / (abs(r.qr) if scale is None else scale), color=col, lw=lw)
             ax[1].plot(res.t, res.tau, color=col, lw=lw)
+        for a in ax:  # the motion, not the 30 s of rest after it
+            a.set_xlim(0.0, self.motion_end())
+
+    def motion_end(self) -> float:
+        """A time [s] after which every verified response rests (at least the settling spec)."""
+        t = self.table
+        ends = pd.concat([t.rest_from, t.settling_time]).dropna()
+        return float(min(max(1.2 * ends.max(), 0.1) if len(ends) else 1.0, t.rest_from.max() if
+                         t.rest_from.notna().all() else np.inf, max((r.t[-1] for r in self.results if r is not None),
+                                                                    default=1.0)))
 
     def plot(self, path=None):
         """Exact error (relative to the step) and torque of every verified scenario, coloured
@@ -189,14 +228,18 @@ class Verification:
 
     def report(self) -> str:
         """Verdict, summary, the table of every scenario, realisability notes and failures."""
-        cols = ["grid", "J", "scale", "qr", "settling_time", "overshoot", "final_error", "max_torque", "stuck",
-                "limit_cycle", "diverged", "chatter", "cost", "cost_gap", "q_gap", "passed"]
+        cols = ["grid", "J", "scale", "qr", "window", "settling_time", "overshoot", "final_error", "max_torque",
+                "time_at_limit", "stuck", "limit_cycle", "diverged", "chatter", "cost", "cost_gap", "q_gap", "passed"]
         cols = [c for c in cols if c in self.table]
         with pd.option_context("display.width", 160, "display.max_rows", 200, "display.float_format", "{:.4g}".format):
             body = self.table[cols].to_string(index=False)
         loop = "continuous loop" if self.sampling is None else f"sampled loop ({self.sampling.describe()})"
         head = f"verification{' of ' + self.label if self.label else ''}, {loop}: {'PASSED' if self.passed else 'FAILED'}"
         lines = [head, self.summary(), body]
+        if self.margins:
+            lines.append("linear loop per inertia (sensitivity peak, margins): " + "; ".join(
+                f"J={m.J:.4g}: Ms {m.ms:.3g} at {m.w_ms:.3g} rad/s, GM {m.gain_margin:.3g}, PM {m.phase_margin:.3g} deg, "
+                f"DM {1e3 * m.delay_margin:.3g} ms" for m in self.margins))
         if self.realisability:
             lines.append("not realisable at this sample time:")
             lines += [f"  - {m}" for m in self.realisability]
@@ -211,10 +254,8 @@ def verification_grid(problem: TuneProblem, scenarios: pd.DataFrame | None = Non
     problem's) as grid "tuning", and the dense inertia grid over every friction level and
     direction as grid "dense" (those not already tuned for)."""
     pr = problem.resolve()
-    tun = (pr.scenarios() if scenarios is None else scenarios).copy()
-    if "fc_scale" not in tun:
-        tun["fc_scale"] = tun["scale"]
-    frames = [tun[["J", "scale", "fc_scale", "qr"]].assign(grid="tuning")]
+    tun = _with_windows(pr, (pr.scenarios() if scenarios is None else scenarios).copy())
+    frames = [tun[["J", "scale", "fc_scale", "qr", "move", "window"]].assign(grid="tuning")]
     if dense:
         d = pr.scenarios(pr.dense_inertias())
         key = set(zip(*(np.round(tun[c].to_numpy(float), 12) for c in ("J", "scale", "fc_scale", "qr"))))
@@ -222,6 +263,17 @@ def verification_grid(problem: TuneProblem, scenarios: pd.DataFrame | None = Non
         if any(keep):
             frames.append(d[keep].assign(grid="dense"))
     return pd.concat(frames, ignore_index=True)
+
+
+def _with_windows(pr: TuneProblem, table: pd.DataFrame) -> pd.DataFrame:
+    """``table`` with ``fc_scale``, ``move`` and ``window`` (the problem's) where it has none."""
+    if "fc_scale" not in table:
+        table["fc_scale"] = table["scale"]
+    if "move" not in table:
+        table["move"] = table["qr"].abs()
+    if "window" not in table:
+        table["window"] = pr.window(table["move"].to_numpy(float))
+    return table
 
 
 def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, workers: int | None = None,
@@ -254,7 +306,7 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
         The tuning scenarios (default: the problem's); the NLP's when it was given more.
     grid : DataFrame, optional
         Exactly these rows instead (columns ``J``, ``scale``, ``fc_scale``, ``qr``,
-        ``grid``), e.g. the points of an interval search.
+        ``grid``, optionally ``move`` and ``window``), e.g. the points of an interval search.
 
     Returns
     -------
@@ -263,91 +315,121 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
     pr = problem.resolve()
     spec = pr.spec
     scheme = pr.make_scheme(gains)
-    table = verification_grid(pr, scenarios, dense) if grid is None else grid.reset_index(drop=True)
+    table = verification_grid(pr, scenarios, dense) if grid is None else _with_windows(pr, grid.reset_index(drop=True))
     dt = min(1e-3, pr.horizon / pr.intervals / 4)
     if sampling is not None:  # output on the samples (or a divisor of Ts)
         dt = sampling.output_step(dt)
-    jobs = [(scheme, pr.plant(r.J, r.scale, r.fc_scale), r.qr, pr.verify_horizon, dt, sampling)
+    jobs = [(scheme, pr.plant(r.J, r.scale, r.fc_scale), r.qr, pr.verify_horizon, dt, sampling, r.window)
             for r in table.itertuples()]
     if workers is None:
         workers = min(2, os.cpu_count() or 1)
-    results = _simulate_all(jobs, workers)
+    runs = _simulate_all(jobs, workers)
+    lin = {J: margins(scheme, pr.plant(J), sampling) for J in dict.fromkeys(float(j) for j in table.J)}
 
-    step = float(pr.step)
-    rows = []
-    for i, (r, res) in enumerate(zip(table.itertuples(), results)):
-        if isinstance(res, str):
-            rows.append({**{k: np.nan for k in _NUMBERS}, "at_rest": False, "stuck": False, "limit_cycle": False,
-                         "diverged": False, "margin": -1.0, "passed": False, "reason": f"simulation stopped: {res}"})
-            continue
-        m = res.metrics(band=spec.band * step, stuck_tol=spec.final_error).to_dict()
+    largest = float(pr.moves[-1])
+    rows, results = [], []
+    for i, (r, (res, m)) in enumerate(zip(table.itertuples(), runs)):
+        results.append(res)
         m["settling_time"] = np.nan if m["settling_time"] is None else m["settling_time"]
+        m["entry_time"] = np.nan if m["entry_time"] is None else m["entry_time"]
+        m["ms"] = lin[float(r.J)].ms
         m["cost"] = scenario_cost(pr, res.t, res.q, res.tau, res.qr, res.q0)
         m["nlp_cost"] = m["cost_gap"] = m["q_gap"] = np.nan
-        if nlp is not None and r.grid == "tuning":
+        gap_row = nlp is not None and r.grid == "tuning" and float(r.move) == largest
+        if gap_row:
             m["nlp_cost"] = float(nlp.cost[i])
             m["cost_gap"] = abs(m["nlp_cost"] - m["cost"]) / max(m["cost"], 1e-300)
             m["q_gap"] = float(np.max(np.abs(np.interp(nlp.t, res.t, res.q) - nlp.q[i])))
-        reasons = []
-        if m["diverged"]:
-            reasons.append("diverges (unstable loop)")
-        elif np.isnan(m["settling_time"]):
-            reasons.append(f"never settles within {pr.verify_horizon:g} s")
-        elif m["settling_time"] > spec.settle:
-            reasons.append(f"settles in {m['settling_time']:.3g} s > {spec.settle:g} s")
-        if abs(m["final_error"]) > spec.final_error and not m["diverged"]:
-            what = "stuck" if m["stuck"] else "final error"
-            reasons.append(f"{what} {m['final_error']:.2e} rad beyond {spec.final_error:g}")
-        if m["limit_cycle"]:
-            reasons.append("limit cycle (hunting)")
-        if m["max_torque"] > pr.tau_max * (1 + spec.tau_tol):
-            reasons.append(f"|tau| reaches {m['max_torque']:.3g} > tau_max {pr.tau_max:g} N m")
-        if spec.overshoot is not None and m["overshoot"] > spec.overshoot:
-            reasons.append(f"overshoot {m['overshoot']:.3g} % > {spec.overshoot:g} %")
-        if spec.chatter is not None and sampling is not None and m["chatter"] > spec.chatter:
-            reasons.append(f"torque chatters after settling: {m['chatter']:.3g} sign changes/s > {spec.chatter:g} "
-                           f"(RMS {m['torque_rms']:.3g} N m)")
-        if check_gap and nlp is not None and r.grid == "tuning" and m["cost_gap"] > spec.gap_tol:
-            reasons.append(f"NLP cost {m['nlp_cost']:.4g} vs simulation {m['cost']:.4g} "
-                           f"({100 * m['cost_gap']:.1f} % > {100 * spec.gap_tol:g} %)")
-        m["margin"] = spec_margin(m, pr)
+        reasons = _reasons(pr, m, r, res, sampling, check_gap and gap_row)
+        m["margin"] = spec_margin(m, pr, float(r.window))
         m["passed"] = not reasons
         m["reason"] = "; ".join(reasons)
         rows.append(m)
     mt = pd.DataFrame(rows)
-    keep = ["settling_time", "overshoot", "final_error", "max_torque", "ise", "itae", "at_rest", "stuck",
-            "limit_cycle", "diverged", "chatter", "torque_rms", "cost", "nlp_cost", "cost_gap", "q_gap", "margin", "passed", "reason"]
+    keep = ["settling_time", "entry_time", "overshoot", "final_error", "max_torque", "time_at_limit", "rest_from",
+            "ise", "itae",
+            "at_rest", "stuck", "limit_cycle", "diverged", "chatter", "torque_rms", "ms", "cost", "nlp_cost",
+            "cost_gap", "q_gap", "margin", "passed", "reason"]
     table = pd.concat([table, mt[keep]], axis=1)
     failures = [f"{describe_row(r)}: {r.reason}" for r in table.itertuples() if not r.passed]
-    results = [None if isinstance(res, str) else res for res in results]
     notes = []
     if sampling is not None:
         for J in dict.fromkeys(table.J):
             notes += [f"J={J:.4g}: {m}" for m in realisability(scheme, pr.plant(J), sampling)]
     return Verification(table=table, passed=not failures, failures=failures, worst_cost=float(table.cost.max()),
-                        results=results, label=label, sampling=sampling, realisability=notes)
+                        results=results, label=label, sampling=sampling, realisability=notes,
+                        margins=list(lin.values()))
+
+
+def _reasons(pr: TuneProblem, m: dict, r, res, sampling, check_gap: bool) -> list[str]:
+    """Why one verified scenario fails the spec (empty: it passes)."""
+    spec = pr.spec
+    window = float(r.window)
+    reasons = []
+    if res.stopped:
+        reasons.append(f"simulation stopped: {res.stopped}")
+    if m["diverged"]:
+        reasons.append("diverges (unstable loop)")
+    elif m["limit_cycle"]:
+        reasons.append(f"hunting (stick-slip around the target beyond its {_size(window, sampling)} window)")
+    elif np.isnan(m["settling_time"]):
+        if m["stuck"]:
+            reasons.append(f"stuck {_size(abs(m['final_error']), sampling)} from the target, outside its "
+                           f"{_size(window, sampling)} window, for good")
+        else:
+            reasons.append(f"not in its {_size(window, sampling)} window for good within {pr.verify_horizon:g} s")
+    elif m["settling_time"] > spec.settle:
+        if m["entry_time"] <= spec.settle:
+            reasons.append(f"reaches its {_size(window, sampling)} window at {m['entry_time']:.3g} s but leaves it "
+                           f"again (stick-slip around the target): in it for good from {m['settling_time']:.3g} s > "
+                           f"{spec.settle:g} s")
+        else:
+            reasons.append(f"settles in {m['settling_time']:.3g} s > {spec.settle:g} s")
+    if spec.final_error is not None and abs(m["final_error"]) > spec.final_error and not m["diverged"]:
+        reasons.append(f"final error {m['final_error']:.2e} rad beyond {spec.final_error:g}")
+    if pr.saturation == "avoid" and m["max_torque"] > pr.tau_max * (1 + spec.tau_tol):
+        reasons.append(f"|tau| reaches {m['max_torque']:.3g} > tau_max {pr.tau_max:g} N m")
+    if spec.max_sensitivity is not None and m["ms"] > spec.max_sensitivity * (1 + 1e-3):
+        reasons.append(f"sensitivity peak Ms {m['ms']:.3g} > {spec.max_sensitivity:g} at J={float(r.J):.4g}")
+    if spec.overshoot is not None and m["overshoot"] > spec.overshoot:
+        reasons.append(f"overshoot {m['overshoot']:.3g} % > {spec.overshoot:g} %")
+    if spec.chatter is not None and sampling is not None and m["chatter"] > spec.chatter:
+        reasons.append(f"torque chatters after settling: {m['chatter']:.3g} sign changes/s > {spec.chatter:g} "
+                       f"(RMS {m['torque_rms']:.3g} N m)")
+    if check_gap and m["cost_gap"] > spec.gap_tol:
+        reasons.append(f"NLP cost {m['nlp_cost']:.4g} vs simulation {m['cost']:.4g} "
+                       f"({100 * m['cost_gap']:.1f} % > {100 * spec.gap_tol:g} %)")
+    return reasons
+
+
+def _size(x: float, sampling: Sampling | None) -> str:
+    """A small angle in rad, and in encoder counts on a drive with an encoder."""
+    res = 0.0 if sampling is None else sampling.step
+    return f"{x:.3g} rad" + (f" ({x / res:.3g} counts)" if res > 0 else "")
 
 
 def describe_row(r) -> str:
-    """``tuning J=0.013 friction x0.8 step -1``: one scenario row, for messages."""
+    """``tuning J=0.013 friction x0.8 move -0.01``: one scenario row, for messages."""
     fs, fc = float(r.scale), float(getattr(r, "fc_scale", r.scale))
     fr = "" if fs == fc == 1.0 else (f" friction x{fs:g}" if fs == fc else f" friction Fs x{fs:g} Fc x{fc:g}")
-    return f"{r.grid} J={r.J:.4g}{fr} step {r.qr:+g}"
+    return f"{r.grid} J={r.J:.4g}{fr} move {r.qr:+g}"
 
 
-def spec_margin(m: dict, problem: TuneProblem) -> float:
+def spec_margin(m: dict, problem: TuneProblem, window: float) -> float:
     """The smallest relative spec margin of one verified scenario (< 0: a violation).
 
-    ``min((settle - t_s)/settle, (final_error - |e|)/final_error, (tau_max (1 + tau_tol) -
-    max|tau|)/tau_max, overshoot margin)``; -1 for a diverged run, a limit cycle or a run
-    that never settles (no finite measure of how far it is).
+    ``min((settle - t_s)/settle, (window - |e|)/window, (Ms_max - Ms)/Ms_max, torque
+    margin (saturation "avoid"), overshoot margin)``; -1 for a diverged run, hunting or a
+    run that never settles (no finite measure of how far it is).
     """
     sp = problem.spec
     if m["diverged"] or m["limit_cycle"] or not np.isfinite(m["settling_time"]):
         return -1.0
-    out = [(sp.settle - m["settling_time"]) / sp.settle,
-           (sp.final_error - abs(m["final_error"])) / sp.final_error,
-           (problem.tau_max * (1 + sp.tau_tol) - m["max_torque"]) / problem.tau_max]
+    out = [(sp.settle - m["settling_time"]) / sp.settle, (window - abs(m["final_error"])) / window]
+    if sp.max_sensitivity is not None:
+        out.append((sp.max_sensitivity - m["ms"]) / sp.max_sensitivity)
+    if problem.saturation == "avoid":
+        out.append((problem.tau_max * (1 + sp.tau_tol) - m["max_torque"]) / problem.tau_max)
     if sp.overshoot is not None:
         out.append((sp.overshoot - m["overshoot"]) / max(sp.overshoot, 1e-12))
     return float(min(out))
@@ -361,7 +443,7 @@ def side_by_side(continuous: Verification, sampled: Verification) -> pd.DataFram
     ``_sampled``).
     """
     key = ["grid", "J", "scale", "fc_scale", "qr"]
-    cols = ["settling_time", "final_error", "max_torque", "limit_cycle", "chatter", "cost", "passed"]
+    cols = ["settling_time", "final_error", "max_torque", "time_at_limit", "limit_cycle", "chatter", "cost", "passed"]
     a = continuous.table[key + cols]
     b = sampled.table[key + cols]
     return a.merge(b, on=key, suffixes=("_cont", "_sampled"))

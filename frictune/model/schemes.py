@@ -158,6 +158,9 @@ class Scheme:
     switches: ClassVar[bool] = False
     #: the gain that sets the controller state's pole (capped by a sampled drive's pole bound)
     observer_gain: ClassVar[str] = ""
+    #: the gain behind hunting (a stick-slip limit cycle around the target) and the factor
+    #: on its value that the next design is bounded by (< 1: an upper bound, > 1: a lower one)
+    hunting_gain: ClassVar[tuple[str, float]] = ("", 1.0)
 
     @classmethod
     def gain_bounds(cls, Jhat: float, drive_rate: float) -> dict[str, tuple[float, float]]:
@@ -217,8 +220,9 @@ class Scheme:
         return None
 
     def linear_part(self) -> "Scheme":
-        """The scheme without its non-linear (friction-compensation) torque term."""
-        return self
+        """The scheme without its non-linear terms: the friction compensation and the torque
+        limit (the linearised loop, the frequency responses and the certificate use it)."""
+        return replace(self, tau_max=math.inf) if self.saturates else self
 
     def with_standstill(self, width, final_error: float = 1e-3, resolution: float = 0.0) -> "Scheme":
         """A standstill band on a switching compensation (see :meth:`Mallon.with_standstill`)."""
@@ -273,6 +277,8 @@ class Indri(Scheme):
     name: ClassVar[str] = "indri"
     gain_names: ClassVar[tuple[str, ...]] = ("Kp", "Kv", "mu")
     observer_gain: ClassVar[str] = "mu"
+    #: the observer integrates the error at rest (docs/design.md): faster, it hunts
+    hunting_gain: ClassVar[tuple[str, float]] = ("mu", 0.7)
 
     @classmethod
     def gain_bounds(cls, Jhat: float, drive_rate: float) -> dict[str, tuple[float, float]]:
@@ -409,6 +415,8 @@ class Mallon(Scheme):
     name: ClassVar[str] = "mallon"
     gain_names: ClassVar[tuple[str, ...]] = ("n1", "n2", "L")
     observer_gain: ClassVar[str] = "L"
+    #: below the observer rule a stuck state exists; a faster observer follows the stick
+    hunting_gain: ClassVar[tuple[str, float]] = ("L", 1.5)
 
     @classmethod
     def gain_bounds(cls, Jhat: float, drive_rate: float) -> dict[str, tuple[float, float]]:
@@ -523,7 +531,7 @@ class Mallon(Scheme):
         return self.vhat(q, c)
 
     def linear_part(self) -> "Mallon":
-        return replace(self, r=0.0, standstill=0.0)
+        return replace(self, r=0.0, standstill=0.0, tau_max=math.inf)
 
     def standstill_width(self, stuck_error):
         """Band width ``w`` [rad/s] whose stuck band is at most ``stuck_error`` [rad] wide

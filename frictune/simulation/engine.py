@@ -736,9 +736,10 @@ def _fast_forward(T, W, K, Cm, P, S, state, c, c_old, q, tau, k, n_samples, per,
     - stationary (the state and every delayed torque unchanged, the load inside the
       friction band): every remaining sample is this one;
     - a loop whose command is affine in its one state (no compensation), no velocity left
-      in the filter: ``c[j+1] = r c[j] + s`` in closed form, the first sample whose
-      command leaves the band (or reaches the limit) from a logarithm; written up to two
-      samples before it."""
+      in the filter: ``c[j+1] = (1 + a) c[j] + s`` in closed form (``expm1``/``log1p``:
+      Indri's ``a`` is 0 up to the probe's rounding), the first sample whose command
+      leaves the band (or reaches the limit) from a logarithm; written up to two samples
+      before it."""
     delay = int(S[4])
     res, phi = S[1], S[3]
     if state[0] != _measure(q, res) or state[1] != 0.0:
@@ -761,34 +762,36 @@ def _fast_forward(T, W, K, Cm, P, S, state, c, c_old, q, tau, k, n_samples, per,
         return k
     qm = state[0]
     t0, tc = T[_Q] * qm + T[_1], T[_C]  # the command, v_f = 0
-    r = 1.0 + phi * Cm[0, _C]
+    # c[j+1] = (1 + a) c[j] + s: c[j] = c0 + r0 G(j), G(j) = ((1 + a)^j - 1)/a (j as a -> 0)
+    a = phi * Cm[0, _C]
     s = phi * (Cm[0, _Q] * qm + Cm[0, _1])
     c0 = c[0]
-    if tc == 0.0 or not (0.0 < r <= 1.0) or abs(t0 + tc * c0) > K[_TMAX] \
+    r0 = a * c0 + s
+    if tc == 0.0 or r0 == 0.0 or not (a > -1.0) or abs(t0 + tc * c0) > K[_TMAX] \
             or breakaway(t0 + tc * c0 - P[_OFF], P[_POS], P[_NEG], 1.0) != 0.0:
         return k  # (the next command already leaves the band: step it)
-    cs_ = s / (1.0 - r) if r != 1.0 else 0.0  # the fixed point (r < 1)
+    la = math.log1p(a)
     # the first sample j >= 0 whose command reaches a level (breakaway, limit)
     first = math.inf
     tol = P[_TOLF]
     for load in (P[_POS] + tol, -P[_NEG] - tol, K[_TMAX] - P[_OFF], -K[_TMAX] - P[_OFF]):
         if not math.isfinite(load):
             continue
-        lc = (load + P[_OFF] - t0) / tc
-        if r == 1.0:
-            j = (lc - c0) / s if s != 0.0 else math.inf
+        x = ((load + P[_OFF] - t0) / tc - c0) / r0  # G(j) at the level
+        if a == 0.0:
+            j = x
         else:
-            ratio = (lc - cs_) / (c0 - cs_) if c0 != cs_ else -1.0
-            j = math.log(ratio) / math.log(r) if 0.0 < ratio < 1.0 else math.inf
+            y = a * x
+            j = math.log1p(y) / la if y > -1.0 else math.inf
         if j > 0.0 and j < first:
             first = j
     n_jump = n_samples - k if first == math.inf else min(int(first) - 2, n_samples - k)
     if n_jump < 1:
         return k
     for m in range(n_jump):
-        cm = c0 + m * s if r == 1.0 else cs_ + (c0 - cs_) * r**m
+        cm = c0 + r0 * (m if a == 0.0 else math.expm1(m * la) / a)
         out = hold(t0 + tc * cm, state[2:], delay)
-        c[0] = c0 + (m + 1) * s if r == 1.0 else cs_ + (c0 - cs_) * r ** (m + 1)
+        c[0] = c0 + r0 * ((m + 1) if a == 0.0 else math.expm1((m + 1) * la) / a)
         _fill(qs, vs, taus, cs, k + m, per, q, out, c)
     return k + n_jump
 

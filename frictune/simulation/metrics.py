@@ -4,6 +4,8 @@ Definitions (``e = q - qr``, ``step = qr - q0``):
 
 - ``settling_time``: first time after which ``|e| <= band`` until the end (``None``/NaN
   when the last sample is outside the band). Default band: 2 % of ``|step|``.
+- ``entry_time``: the first time ``|e| <= band`` (NaN if never); a run that enters its
+  band and leaves it again settles later than it enters (stick-slip around the target).
 - ``overshoot``: largest excursion past the target, in % of ``|step|`` (0 if none).
 - ``final_error``: ``e`` at the end (signed) [rad].
 - ``max_torque``: ``max |tau|`` [N m]. ``ise``: integral of ``e^2`` [rad^2 s];
@@ -42,7 +44,7 @@ __all__ = ["Metrics", "step_metrics", "METRIC_NAMES"]
 
 METRIC_NAMES = (
     "settling_time", "overshoot", "final_error", "max_torque", "ise", "itae",
-    "at_rest", "stuck", "limit_cycle", "diverged", "chatter", "torque_rms",
+    "at_rest", "stuck", "limit_cycle", "diverged", "chatter", "torque_rms", "entry_time",
 )
 
 #: A torque within this fraction of the run's largest |tau| has no sign (chatter count).
@@ -66,6 +68,7 @@ class Metrics:
     band: float
     chatter: float = float("nan")
     torque_rms: float = float("nan")
+    entry_time: float = float("nan")
 
     def to_dict(self) -> dict:
         return {k: getattr(self, k) for k in (*METRIC_NAMES, "band")}
@@ -161,6 +164,8 @@ def _step_metrics(t, q, v, tau, qr, q0, band, stuck_tol, rest_window, tail):
     settled = ~outside[:, -1]
     nxt = np.clip(last_out + 1, 0, t.size - 1)
     settling = np.where(settled, t[nxt] - t[0], np.nan)
+    inside = ~outside
+    entry = np.where(inside.any(axis=1), t[np.argmax(inside, axis=1)] - t[0], np.nan)
 
     direction = np.sign(step)
     past = np.max(direction[:, None] * e, axis=1)
@@ -176,6 +181,8 @@ def _step_metrics(t, q, v, tau, qr, q0, band, stuck_tol, rest_window, tail):
     half = tt[0] + 0.5 * (tt[-1] - tt[0])
     e_tail = e[:, tmask]
     first, second = e_tail[:, tt < half], e_tail[:, tt >= half]
+    if first.shape[1] == 0 or second.shape[1] == 0:  # a run kept only up to its rest (compact)
+        first = second = e_tail
     pp1 = first.max(axis=1) - first.min(axis=1)
     pp2 = second.max(axis=1) - second.min(axis=1)
     revs = _reversals(v[:, tmask])
@@ -212,6 +219,7 @@ def _step_metrics(t, q, v, tau, qr, q0, band, stuck_tol, rest_window, tail):
         "band": band,
         "chatter": np.where(settled, chatter, np.nan),
         "torque_rms": np.where(settled, rms, np.nan),
+        "entry_time": entry,
     }
     return out
 
@@ -233,4 +241,5 @@ def metrics_of(arrays: dict[str, np.ndarray], i: int = 0) -> Metrics:
         band=float(arrays["band"][i]),
         chatter=float(arrays["chatter"][i]),
         torque_rms=float(arrays["torque_rms"][i]),
+        entry_time=float(arrays["entry_time"][i]),
     )

@@ -59,6 +59,30 @@ class SimulationResult:
         events it could not resolve), or None; the trajectory then ends at the stop."""
         return self.info.get("stopped")
 
+    def rest_from(self) -> float | None:
+        """The time [s] from which the axis is at rest (``v = 0``, ``q`` fixed) to the end
+        of the run; None when it still moves at the end."""
+        moving = (self.v != 0.0) | (self.q != self.q[-1])
+        if moving[-1]:
+            return None
+        idx = np.flatnonzero(moving)
+        return float(self.t[0] if idx.size == 0 else self.t[idx[-1] + 1])
+
+    def compact(self) -> "SimulationResult":
+        """This result up to the start of its final rest and its last point (what a long
+        verification keeps: the position is constant after, the torque constant or, for an
+        integrating observer, a ramp inside the friction band)."""
+        r = self.rest_from()
+        if r is None:
+            return self
+        k = int(np.searchsorted(self.t, r, side="right"))
+        keep = np.unique(np.r_[np.arange(min(k + 1, self.t.size)), self.t.size - 1])
+        if keep.size == self.t.size:
+            return self
+        extra = {name: np.asarray(val)[keep] for name, val in self.extra.items()}
+        return SimulationResult(self.t[keep], self.q[keep], self.v[keep], self.tau[keep], self.ctrl[keep], self.qr,
+                                self.q0, self.events, self.info, extra)
+
     def metrics(self, band: float | None = None, stuck_tol: float | None = None) -> Metrics:
         """Step-response metrics (:mod:`frictune.simulation.metrics` has the definitions)."""
         arr = step_metrics(self.t, self.q, self.v, self.tau, self.qr, self.q0, band, stuck_tol)

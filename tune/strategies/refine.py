@@ -8,10 +8,15 @@ dense grid, in continuous time and in the drive's sampled loop. When verificatio
 failure                what the next solve gets
 =====================  ===================================================================
 ``|tau|`` above limit  the NLP's torque limit ``lambda`` lowered by the excess ratio
+                       (``saturation="avoid"``; a drive that clips cannot exceed it)
 settles late           the NLP's settling time ``T`` shortened by the excess ratio
 never settles          ``T`` shortened by 10 %
-final error / stuck    the final-error band of the NLP narrowed by the excess ratio
-limit cycle            the design-rule margin raised by 1.5x
+stuck outside window   the final-error band of the NLP narrowed by the excess ratio
+torque chatter         a switching compensation blended in its standstill band ("auto")
+sensitivity peak       the NLP's bound on ``Ms`` lowered by the excess ratio
+hunting (limit cycle)  the bound of the gain the scheme names (``Scheme.hunting_gain``):
+                       Indri's observer ``mu`` (its integral action) capped at 0.7x its
+                       value, Mallon's ``L`` raised to at least 1.5x its value
 diverges               the design-rule margin raised, and for a drive the pole bound (``|pole|
                        Ts``) lowered by 20 %
 NLP prediction gap     50 % more shooting intervals (at most 150)
@@ -33,6 +38,7 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
+from ...model.schemes import SCHEMES
 from ..problem import TuneProblem
 from ..transcription.nlp import NLPSolution, RobustNLP, Targets
 from ..verify import Verification, describe_row, verify
@@ -86,9 +92,12 @@ class Round:
                 f"{len(self.added)} scenario(s) added, {self.seconds:.2f} s)")
 
     def __str__(self) -> str:
-        what = [f"{k} {v['from']:.4g} -> {v['to']:.4g} ({v['why']})" for k, v in self.tightened.items()]
+        def num(x):
+            return f"{x:.4g}" if isinstance(x, (int, float)) else str(x)
+
+        what = [f"{k} {num(v['from'])} -> {num(v['to'])} ({v['why']})" for k, v in self.tightened.items()]
         if self.added:
-            what.append("added " + ", ".join(f"J={a['J']:.4g} step {a['qr']:+g} ({a['loop']})" for a in self.added))
+            what.append("added " + ", ".join(f"J={a['J']:.4g} move {a['qr']:+g} ({a['loop']})" for a in self.added))
         g = ", ".join(f"{k}={v:.4g}" for k, v in self.gains.items())
         return (f"round {self.index}: {len(self.failed)} failure(s), first: {self.failed[0] if self.failed else '-'}; "
                 f"{'; '.join(what) or 'nothing to change'} -> {g} ({self.seconds:.2f} s)")
@@ -155,7 +164,7 @@ class Tuner:
         base = self.problem.scenarios()
         if not self.extra:
             return base
-        add = pd.DataFrame([{k: a[k] for k in ("J", "scale", "fc_scale", "qr")} for a in self.extra])
+        add = pd.DataFrame([{k: a[k] for k in ("J", "scale", "fc_scale", "qr", "move", "window")} for a in self.extra])
         return pd.concat([base, add], ignore_index=True)
 
     def build(self) -> RobustNLP:
@@ -235,16 +244,24 @@ class Tuner:
             k = set()
             if r.diverged:
                 k.add("diverged")
-            if r.limit_cycle:
+            late = np.isnan(r.settling_time) or r.settling_time > sp.settle
+            if r.limit_cycle or (late and r.entry_time <= sp.settle and not r.diverged):
+                # hunting, or stick-slip that leaves the window it reached in time: its late
+                # settling and final error follow from it (a shorter T is no answer)
                 k.add("limit_cycle")
-            if not r.diverged and abs(r.final_error) > sp.final_error:
-                k.add("final_error")
-            if not r.diverged and np.isnan(r.settling_time) and not r.stuck:
-                k.add("never_settles")
-            elif not np.isnan(r.settling_time) and r.settling_time > sp.settle:
-                k.add("settle")
-            if r.max_torque > pr.tau_max * (1 + sp.tau_tol):
+            elif not r.diverged:
+                if abs(r.final_error) > r.window or (sp.final_error is not None and abs(r.final_error) > sp.final_error):
+                    k.add("final_error")
+                if np.isnan(r.settling_time) and not r.stuck:
+                    k.add("never_settles")
+                elif not np.isnan(r.settling_time) and r.settling_time > sp.settle:
+                    k.add("settle")
+            if pr.saturation == "avoid" and r.max_torque > pr.tau_max * (1 + sp.tau_tol):
                 k.add("torque")
+            if sp.max_sensitivity is not None and r.ms > sp.max_sensitivity * (1 + 1e-3):
+                k.add("sensitivity")
+            if isinstance(r.reason, str) and "torque chatters" in r.reason:
+                k.add("chatter")
             if isinstance(r.reason, str) and "NLP cost" in r.reason:
                 k.add("gap")
             if isinstance(r.reason, str) and r.reason.startswith("simulation stopped"):
@@ -275,18 +292,45 @@ class Tuner:
                 why = f"verified settling {t_v:.4g} s > {sp.settle:g} s" if t_v > 0 else "a scenario never settles"
                 tight["settling time in the NLP [s]"] = {"from": tg.settle, "to": T_new, "why": why}
         if "final_error" in kinds:
-            e = max(abs(r.final_error) for r in kinds["final_error"])
-            x = e / sp.final_error
-            cur = tg.final_error if tg.final_error is not None else min(sp.final_error, tg.band)
-            fe = cur / x * 0.9
+            worst = max(kinds["final_error"], key=lambda r: abs(r.final_error) / r.window)
+            x = abs(worst.final_error) / worst.window
+            cur = tg.final_error if tg.final_error is not None else tg.band
+            fe = cur / max(x, 1.0 + 1e-6) * 0.9
             new = replace(new, final_error=fe)
-            tight["final-error band in the NLP [rad]"] = {"from": cur, "to": fe,
-                                                         "why": f"verified |final error| {e:.3g} rad > {sp.final_error:g}"}
-        if "limit_cycle" in kinds or "diverged" in kinds or "stopped" in kinds:
+            tight["final-error band in the NLP [window]"] = {
+                "from": cur, "to": fe, "why": f"verified |final error| {abs(worst.final_error):.3g} rad, {x:.3g} x its "
+                                              f"{worst.window:.3g} rad window"}
+        if "sensitivity" in kinds:
+            x = max(r.ms for r in kinds["sensitivity"]) / sp.max_sensitivity
+            cur = self.nlp.sensitivity_bound(tg) if self.nlp is not None else sp.max_sensitivity
+            to = max(1.0 + 0.5 * (cur - 1.0), cur / x * 0.99)
+            new = replace(new, sensitivity=to)
+            tight["sensitivity bound in the NLP"] = {"from": cur, "to": to,
+                                                     "why": f"verified Ms {x * sp.max_sensitivity:.3g} > "
+                                                            f"{sp.max_sensitivity:g}"}
+        if "limit_cycle" in kinds:
+            # hunting: the scheme names the gain that drives it (Indri's observer, the
+            # integral action, lowered; Mallon's observer raised above its stuck rule)
+            name, factor = SCHEMES[pr.scheme].hunting_gain
+            value = float(self.solution.gains[name]) if getattr(self, "solution", None) else None
+            lo, hi = pr.bounds[name]
+            if value is not None:
+                new_b = (lo, max(lo, min(hi, value * factor))) if factor < 1 else (min(hi, max(lo, value * factor)), hi)
+                if new_b != (lo, hi):
+                    changes["bounds"] = {**pr.bounds, name: new_b}
+                    side = "upper" if factor < 1 else "lower"
+                    tight[f"{side} bound of {name}"] = {"from": hi if factor < 1 else lo,
+                                                       "to": new_b[1] if factor < 1 else new_b[0],
+                                                       "why": "hunting (stick-slip around the target)"}
+        if "chatter" in kinds and pr.standstill in (0, 0.0) and pr.make_scheme(self.solution.gains).switches:
+            # the exact compensation flips at standstill on a quantised drive: blend it in a
+            # band tied to the smallest window (docs/design.md, "Standstill band")
+            changes["standstill"] = "auto"
+            tight["standstill band"] = {"from": 0.0, "to": "auto", "why": "torque chatter at standstill"}
+        if "diverged" in kinds or "stopped" in kinds:
             m = pr.rule_margin * 1.5
             changes["rule_margin"] = m
-            tight["design-rule margin"] = {"from": pr.rule_margin, "to": m,
-                                           "why": "limit cycle" if "limit_cycle" in kinds else "divergence"}
+            tight["design-rule margin"] = {"from": pr.rule_margin, "to": m, "why": "divergence"}
         if ("diverged" in kinds or "stopped" in kinds) and self.sampling is not None:
             pl = pr.pole_limit * 0.8
             changes["pole_limit"] = pl
@@ -306,7 +350,7 @@ class Tuner:
                 continue
             have.append(r)
             added.append({"J": float(r.J), "scale": float(r.scale), "fc_scale": float(r.fc_scale), "qr": float(r.qr),
-                          "loop": loop})
+                          "move": float(r.move), "window": float(r.window), "loop": loop})
         if not tight and not added:
             return None
         if changes:

@@ -10,7 +10,7 @@ One NLP over all scenarios; every scenario has its own trajectory of the closed 
   ``lambda`` are fixed (equal bounds) when gains are tuned for a requested spec; freeing one
   of them gives the frontier problems "smallest settling time at this torque limit" and
   "smallest torque limit for this settling time" with the same NLP (:class:`Targets`).
-- **Time grid**: two phases, ``[0, T]`` (``N1`` intervals, the first uniform interval split
+- **Time grid**: two phases, ``[0, T]`` (``N1 = N/2`` intervals, the first uniform interval split
   geometrically into 8, where the torque changes fastest) and ``[T, H]`` (uniform). Node
   times are affine in ``T`` (``t = a_t + b_t T``, ``h = a_h + b_h T``, parameters of each
   interval), so the settling band applies exactly from ``T`` on whatever ``T`` is.
@@ -23,21 +23,34 @@ One NLP over all scenarios; every scenario has its own trajectory of the closed 
   :meth:`~frictune.model.schemes.Plant.acceleration` with smoothed friction, evaluated on
   CasADi symbols: the equations are not re-typed here. The step, written once in SX, is
   mapped over all ``S x N`` intervals (``Function.map``).
-- **Constraints**: Radau collocation/continuity equations; ``|tau| <= lambda tau_max`` at
-  every node and inner stage; the design rules (Indri: frozen-coefficient Routh-Hurwitz at
+- **The torque limit**: a drive that clips (``saturation="clip"``, the default) applies
+  ``sat(tau, lambda tau_max)``, a smooth saturation of width ``2 eps`` times the limit
+  (:func:`frictune.model.schemes.saturate`), and feeds it to the observer; with
+  ``"avoid"`` the design itself keeps ``|tau| <= lambda tau_max`` at every node and inner
+  stage (a constraint).
+- **Constraints**: Radau collocation/continuity equations; the torque bound (``avoid``);
+  the sensitivity peak ``|S(j w_i)| <= Ms`` of the linearised loop of every scenario
+  inertia on a frequency grid (with the hold and the delay for a drive;
+  :func:`frictune.model.frequency.sensitivity_constraints`); the design rules (Indri: frozen-coefficient Routh-Hurwitz at
   ``d = 0`` and at the steepest Stribeck slope of every scenario, with a margin; Mallon:
   ``L >= margin * L_rule`` as a bound); with a sampled implementation every linearised pole
   inside ``|s| <= POLE_LIMIT / Ts`` (Jury's test on the characteristic polynomial); the
-  settling band ``|q - qr| <= band + sigma`` on every node from ``T`` on, tighter
-  (``final_error``) on the last quarter of ``[T, H]``, with one elastic slack ``sigma >= 0``
+  settling band ``|q - qr| <= (band + sigma) window`` on every node from ``T`` on (the band
+  a fraction of each scenario's in-position window), tighter (``final_error``) on the last
+  quarter of ``[T, H]``, with one elastic slack ``sigma >= 0``
   priced by an exact penalty: the start is always feasible, a feasible request ends with
   ``sigma = 0`` and an impossible one is detected in the time of an ordinary solve with
   ``sigma > 0`` (instead of IPOPT wandering in restoration); the epigraph ``cost_s <= gamma``
   for the worst-case objective.
 - **Cost** per scenario: ISE or ITAE by the trapezoidal rule on the nodes, as
-  :mod:`frictune.simulation.metrics` computes it on a simulated trajectory, plus
+  :mod:`frictune.simulation.metrics` computes it on a simulated trajectory, divided by
+  ``move^2`` (ITAE: ``|move|``) so that every move size counts, plus
   ``effort * int (tau/tau_max)^2 dt``. Objective: ``w_cost * (worst or mean cost) + w_T T /
   T_ref + w_lambda lambda + rho sigma`` with the weights parameters of the one NLP.
+- **Scaling**: the NLP's states are each scenario's physical states divided by their
+  largest magnitude on the forward simulation at the linear design (a 1 mrad move and a
+  1 rad move in one NLP differ by 1000 in position; unscaled, IPOPT's steps were set by
+  the large ones and wandered on the small), and each Radau residual row by the same scale.
 - **Homotopy** in the smoothing width ``eps`` (a parameter, so the NLP is built once):
   solved for each ``eps`` in turn. Every stage starts from a forward simulation of every
   scenario with the same Radau step (the continuity constraints hold at the start), never
@@ -61,8 +74,9 @@ import casadi as ca
 import numpy as np
 import pandas as pd
 
+from ...model.frequency import sensitivity_constraints
 from ...model.sampling import char_poly3, disk_conditions, linear_matrix, own_pole
-from ...model.schemes import Plant
+from ...model.schemes import Plant, saturate
 from .derivatives import assemble, interval_blocks
 from .layout import NX, Layout
 
@@ -73,8 +87,10 @@ _A = ((5.0 / 12.0, -1.0 / 12.0), (3.0 / 4.0, 1.0 / 4.0))
 #: smoothing of |e| in ITAE [rad] (ITAE only)
 _ABS_DELTA = 1e-5
 #: rows of the interval parameters P: plant inertia, target, friction factors on Fs and Fc,
-#: eps, and the interval's start time and length as affine functions of T
-PARAMS = ("J", "qr", "fs", "fc", "eps", "at", "bt", "ah", "bh")
+#: eps, the interval's start time and length as affine functions of T, the weight of the
+#: tracking cost (1/move^2, ITAE 1/|move|) and the scenario's state scales
+PARAMS = ("J", "qr", "fs", "fc", "eps", "at", "bt", "ah", "bh", "wc", "sq", "sv", "sy")
+_SCALES = ("sq", "sv", "sy")
 _P = {k: i for i, k in enumerate(PARAMS)}
 #: barrier parameter at which the intermediate eps stages stop (on the central path);
 #: how it was chosen: docs/performance.md
@@ -94,6 +110,17 @@ _RHO = 100.0
 _INFEASIBLE = 1e-3
 #: a band slack above this fraction of the band at an intermediate eps ends the homotopy
 _HOPELESS = 0.5
+#: a forward-simulated interval whose Radau residual exceeds this is solved again from substeps
+_FWD_TOL = 1e-8
+#: the most substeps a forward-simulated interval's guess is built from
+_FWD_MAX_SUB = 48
+#: width of the smooth saturation, a fraction of the limit
+_SAT_WIDTH = 0.1
+#: frequencies of the sensitivity constraint (geometric, up to the Nyquist frequency)
+_MS_POINTS = 48
+#: the NLP's sensitivity bound as a fraction of the spec's (its grid can miss the peak by a
+#: little; verification sweeps finely)
+_MS_MARGIN = 0.98
 
 
 def phase_grid(N: int, N1: int) -> tuple[np.ndarray, np.ndarray]:
@@ -125,9 +152,12 @@ class Targets:
         ``lambda``: the NLP's torque limit as a fraction of ``tau_max`` (the start value when
         ``objective="torque"``).
     band : float
-        ``|q - qr| <= band`` [rad] on every node from ``T`` on.
+        ``|q - qr| <= band x window`` on every node from ``T`` on (a fraction of each
+        scenario's in-position window).
     final_error : float or None
-        ``|q - qr| <= final_error`` [rad] on the last quarter of ``[T, H]`` (None: the band).
+        ``|q - qr| <= final_error x window`` on the last quarter of ``[T, H]`` (None: the band).
+    sensitivity : float or None
+        The NLP's bound on the sensitivity peak (None: the spec's times ``_MS_MARGIN``).
     objective : {"cost", "settle", "torque"}
         Minimise the tracking cost (tuning), or ``T``, or ``lambda`` (the frontier); the
         cost stays in the last two with a small weight, so their gains are unique.
@@ -142,6 +172,7 @@ class Targets:
     final_error: float | None = None
     objective: str = "cost"
     elastic: bool = True
+    sensitivity: float | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -180,7 +211,8 @@ class NLPSolution:
     torque : float
         ``lambda`` at the solution (the torque limit is ``lambda tau_max``).
     slack : float
-        Band slack ``sigma`` at the solution [rad]: 0 when the NLP met every band.
+        Band slack ``sigma`` at the solution [fraction of the window]: 0 when the NLP met
+        every band.
     targets : Targets
         What was asked.
     """
@@ -229,15 +261,18 @@ class NLPSolution:
         g = ", ".join(f"{k}={v:.4g}" for k, v in self.gains.items())
         return (f"NLPSolution({self.status}, {self.iterations} it, {self.seconds:.2f} s; {g}; "
                 f"worst cost {self.worst_cost:.4g}, T={self.settle:.3g} s, lambda={self.torque:.3g}, "
-                f"slack {self.slack:.2g} rad)")
+                f"slack {self.slack:.2g} windows)")
 
 
-def scenario_table(J, scale=1.0, qr=1.0, fc_scale=None) -> pd.DataFrame:
-    """A scenario table (columns ``J``, ``scale``, ``fc_scale``, ``qr``) from arrays."""
+def scenario_table(J, scale=1.0, qr=1.0, fc_scale=None, window=None) -> pd.DataFrame:
+    """A scenario table (columns ``J``, ``scale``, ``fc_scale``, ``qr``, ``move``,
+    ``window``) from arrays (``window``: default 2 % of the move)."""
     df = pd.DataFrame({"J": np.atleast_1d(J).astype(float)})
     df["scale"] = np.broadcast_to(np.asarray(scale, float), len(df))
     df["fc_scale"] = df["scale"] if fc_scale is None else np.broadcast_to(np.asarray(fc_scale, float), len(df))
     df["qr"] = np.broadcast_to(np.asarray(qr, float), len(df))
+    df["move"] = df["qr"].abs()
+    df["window"] = 0.02 * df["move"] if window is None else np.broadcast_to(np.asarray(window, float), len(df))
     return df
 
 
@@ -250,7 +285,8 @@ class RobustNLP:
         The task.
     scenarios : DataFrame, optional
         The scenarios (columns ``J``, ``scale``, ``qr`` and optionally ``fc_scale``, the
-        factor on Fc when it differs from the one on Fs); default: the problem's.
+        factor on Fc when it differs from the one on Fs, ``move`` and ``window``, else the
+        problem's window of ``|qr|``); default: the problem's.
     hessian : {"exact", "limited-memory"}
         IPOPT's Hessian approximation.
     max_iter : int
@@ -276,15 +312,36 @@ class RobustNLP:
         scen = pr.scenarios() if scenarios is None else scenarios
         if "fc_scale" not in scen:
             scen = scen.assign(fc_scale=scen["scale"])
+        if "move" not in scen:
+            scen = scen.assign(move=scen["qr"].abs())
+        if "window" not in scen:
+            scen = scen.assign(window=pr.window(scen["move"].to_numpy(float)))
         self.scen = scen.reset_index(drop=True)
         self.S = len(self.scen)
         self.N = pr.intervals
-        self.N1 = int(np.clip(round(self.N * pr.spec.settle / pr.horizon), 10, self.N - 10))
+        # half the intervals before the settling time, where a fast design's motion is
+        # (the saturated approach and the braking want the resolution)
+        self.N1 = int(np.clip(self.N // 2, 10, self.N - 10))
         self.lay = Layout(len(self.names), self.S, self.N)
         self._s, self._r = phase_grid(self.N, self.N1)
+        self._scales = np.ones((NX, self.S))
         self._build_step()
+        self._scales = self._state_scales()
         self._build_nlp()
         self.build_seconds = time.perf_counter() - t0
+
+    def _state_scales(self) -> np.ndarray:
+        """``(NX, S)``: each scenario's largest ``|q|, |v|, |y|`` on the forward simulation at
+        the linear design (at the first eps), floored at the move, the move over the
+        settling time and 1e-6 of the largest controller signal."""
+        tg = self.default_targets()
+        th = np.log([self.problem.linear_design()[k] for k in self.names] + [tg.settle, tg.torque])
+        _, X = self.forward(th, self.problem.eps[0])
+        big = np.abs(X).reshape(NX, self.S, self.N).max(axis=2)
+        move = self.scen.move.to_numpy(float)
+        floor = np.vstack([move, move / self.problem.spec.settle, np.full(self.S, 1e-6 * max(big[2].max(), 1e-300))])
+        out = np.maximum(big, floor)
+        return np.where(np.isfinite(out) & (out > 0), out, 1.0)
 
     # ------------------------------------------------------------------ grid
     def node_times(self, T: float) -> np.ndarray:
@@ -316,39 +373,49 @@ class RobustNLP:
         k, i = sch.state_signal()
         return y[2] - k * y[i]
 
-    def _rhs(self, sch, plant, y, qr, eps):
+    def _rhs(self, sch, plant, y, qr, eps, limit):
+        """The closed loop's right-hand side and the torque: the one the plant receives
+        (``sat(command, limit)``, the observer fed it) when the drive clips, else the
+        command (bounded by constraints)."""
         q, v = y[0], y[1]
         c = (self._to_c(sch, y),)
         tau = sch.torque(q, v, c, qr, eps=eps)
+        excess = 0.0
+        if self.problem.saturation == "clip":
+            applied = saturate(tau, limit, _SAT_WIDTH * limit)
+            tau, excess = applied, applied - tau
         acc = plant.acceleration(v, tau, eps=eps)
-        dc = sch.controller_rhs(q, v, c, qr, eps=eps)
+        dc = sch.controller_rhs(q, v, c, qr, eps=eps, excess=excess)
         k, i = sch.state_signal()
         return ca.vertcat(v, acc, dc[0] + k * (v if i == 0 else acc)), tau
 
-    def _integrand(self, x, tau, t, qr):
+    def _integrand(self, x, tau, t, qr, wc):
         e = x[0] - qr
         track = e**2 if self.problem.cost == "ise" else t * ca.sqrt(e**2 + _ABS_DELTA**2)
-        return track, (tau / self.problem.tau_max) ** 2
+        return wc * track, (tau / self.problem.tau_max) ** 2
 
     def _build_step(self) -> None:
         lay = self.lay
-        xk, K1, xn = ca.SX.sym("xk", NX), ca.SX.sym("K1", NX), ca.SX.sym("xn", NX)
+        xk, K1, xn = ca.SX.sym("xk", NX), ca.SX.sym("K1", NX), ca.SX.sym("xn", NX)  # scaled
         th = ca.SX.sym("theta", lay.nth)
         p = ca.SX.sym("p", len(PARAMS))
+        sc = ca.vertcat(*[p[_P[k]] for k in _SCALES])
+        Xk, X1, Xn = xk * sc, K1 * sc, xn * sc  # the physical states
         sch, plant = self._closed_loop(th, p)
         T = ca.exp(th[lay.i_T])
-        qr, eps = p[_P["qr"]], p[_P["eps"]]
+        qr, eps, wc = p[_P["qr"]], p[_P["eps"]], p[_P["wc"]]
+        limit = self.problem.tau_max * ca.exp(th[lay.i_lam])  # the clip (saturation="clip")
         tk = p[_P["at"]] + p[_P["bt"]] * T
         h = p[_P["ah"]] + p[_P["bh"]] * T
-        f0, tau0 = self._rhs(sch, plant, xk, qr, eps)
-        f1, tau1 = self._rhs(sch, plant, K1, qr, eps)
-        f2, tau2 = self._rhs(sch, plant, xn, qr, eps)
+        f0, tau0 = self._rhs(sch, plant, Xk, qr, eps, limit)
+        f1, tau1 = self._rhs(sch, plant, X1, qr, eps, limit)
+        f2, tau2 = self._rhs(sch, plant, Xn, qr, eps, limit)
         res = ca.vertcat(
-            K1 - xk - h * (_A[0][0] * f1 + _A[0][1] * f2),
-            xn - xk - h * (_A[1][0] * f1 + _A[1][1] * f2),
+            (X1 - Xk - h * (_A[0][0] * f1 + _A[0][1] * f2)) / sc,
+            (Xn - Xk - h * (_A[1][0] * f1 + _A[1][1] * f2)) / sc,
         )
-        a0, w0 = self._integrand(xk, tau0, tk, qr)
-        a2, w2 = self._integrand(xn, tau2, tk + h, qr)
+        a0, w0 = self._integrand(Xk, tau0, tk, qr, wc)
+        a2, w2 = self._integrand(Xn, tau2, tk + h, qr, wc)
         dtrack = 0.5 * h * (a0 + a2)
         deff = 0.5 * h * (w0 + w2)
         self.step = ca.Function("radau_step", [xk, K1, xn, th, p], [res, tau0, tau1, tau2, dtrack, deff],
@@ -359,10 +426,15 @@ class RobustNLP:
         rf = ca.rootfinder("radau_solve", "newton", resf, {"abstol": 1e-12, "max_iter": 60, "error_on_fail": False})
         sol = rf(ca.vertcat(xk, xk), xk, th, p)
         self._fwd = ca.Function("fwd", [xk, th, p], [sol[NX:], sol[:NX]]).mapaccum(self.N)
+        # one interval from a given guess, and the residual, for the intervals where Newton
+        # from (xk, xk) does not converge (a fast swing through the saturation's corner)
+        self._solve1 = rf
+        self._res_one = ca.Function("res1", [z, xk, th, p], [ca.norm_inf(res)])
+        self._res1 = self._res_one.map(self.N)
         # initial state: at rest at q0 = 0, the controller's own initial state, lifted
         k, i = sch.state_signal()
         c0 = sch.initial_state(0.0, 0.0, qr)[0]
-        self._x0 = ca.Function("x0", [th, p], [ca.vertcat(0.0, 0.0, c0 + k * 0.0)])
+        self._x0 = ca.Function("x0", [th, p], [ca.vertcat(0.0, 0.0, c0 + k * 0.0) / sc])
 
     # ------------------------------------------------------------------ NLP
     def _params(self) -> np.ndarray:
@@ -370,24 +442,27 @@ class RobustNLP:
         aff = self._interval_affine()
         N = self.N
         cols = []
-        for row in self.scen.itertuples():
+        power = 2.0 if self.problem.cost == "ise" else 1.0
+        for s, row in enumerate(self.scen.itertuples()):
             fix = np.array([[row.J], [row.qr], [row.scale], [row.fc_scale], [1.0]]) * np.ones((1, N))
-            cols.append(np.vstack([fix, aff]))
+            wc = np.full((1, N), 1.0 / float(row.move) ** power)
+            cols.append(np.vstack([fix, aff, wc, self._scales[:, s:s + 1] * np.ones((1, N))]))
         return np.hstack(cols)
 
-    def _band_nodes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _band_nodes(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Nodes under the settling band: interval index ``j`` (node = its end), the target,
-        and whether the node is in the final-error part."""
+        the scenario's window, and whether the node is in the final-error part."""
         N, N1 = self.N, self.N1
         N2 = N - N1
         k = np.arange(N1 - 1, N)  # node at the end of interval N1-1 is t = T
         final = k >= N1 - 1 + math.ceil((1.0 - _FINAL_FRACTION) * N2)
-        js, qrs, fin = [], [], []
+        js, qrs, wins, fin = [], [], [], []
         for s in range(self.S):
             js.append(s * N + k)
             qrs.append(np.full(k.size, float(self.scen.qr.iloc[s])))
+            wins.append(np.full(k.size, float(self.scen.window.iloc[s])))
             fin.append(final)
-        return np.concatenate(js), np.concatenate(qrs), np.concatenate(fin)
+        return np.concatenate(js), np.concatenate(qrs), np.concatenate(wins), np.concatenate(fin)
 
     def _build_nlp(self) -> None:
         pr, S, N, lay = self.problem, self.S, self.N, self.lay
@@ -401,6 +476,7 @@ class RobustNLP:
         eps = ca.MX.sym("eps")
         cref = ca.MX.sym("cref")  # cost scale (cost at the starting point)
         wts = ca.MX.sym("weights", 4)  # w_cost, w_T, w_lambda, rho
+        ms = ca.MX.sym("ms")  # the sensitivity bound
         P0 = ca.DM(self._params())
         ie = _P["eps"]
         P = ca.vertcat(P0[:ie, :], ca.repmat(eps, 1, M), P0[ie + 1:, :])
@@ -416,20 +492,21 @@ class RobustNLP:
         scale = tmi * ca.exp(-theta[lay.i_lam])
         g = [ca.vec(res), (C - Ck - dtrack - pr.effort * deff).T, ca.vec(tau_k) * scale, ca.vec(tau_1) * scale,
              ca.vec(tau_n[last]) * scale]
-        lbg = [np.zeros(2 * NX * M), np.zeros(M), -np.ones(2 * M), -np.ones(S)]
-        ubg = [np.zeros(2 * NX * M), np.zeros(M), np.ones(2 * M), np.ones(S)]
+        lim = 1.0 if pr.saturation == "avoid" else np.inf  # a drive that clips needs no torque bound
+        lbg = [np.zeros(2 * NX * M), np.zeros(M), np.full(2 * M, -lim), np.full(S, -lim)]
+        ubg = [np.zeros(2 * NX * M), np.zeros(M), np.full(2 * M, lim), np.full(S, lim)]
         n_local = lay.n_local
         rest = []
-        # the design rules and pole bounds (gains only)
-        rules, self.rule_names = self._design_rules(theta)
+        # the design rules, pole bounds and the sensitivity peak (gains only)
+        rules, self.rule_names = self._design_rules(theta, ms)
         if rules:
             rest.append(ca.vertcat(*rules))
             lbg.append(np.zeros(len(rules)))
             ubg.append(np.full(len(rules), np.inf))
-        # the settling band with its elastic slack, in units of the spec's band
-        j, qr_b, self._band_final = self._band_nodes()
-        self._bscale = float(pr.spec.band * pr.step)
-        e = (X[0, j.tolist()].T - ca.DM(qr_b)) / self._bscale
+        # the settling band with its elastic slack, in units of each scenario's window
+        j, qr_b, win_b, self._band_final = self._band_nodes()
+        sq_b = self._scales[0][j // N]  # the band nodes' position scales
+        e = (X[0, j.tolist()].T * ca.DM(sq_b) - ca.DM(qr_b)) / ca.DM(win_b)
         self._row_band = sum(len(a) for a in lbg)
         rest += [e - sigma, e + sigma]
         nb = len(j)
@@ -451,7 +528,7 @@ class RobustNLP:
         self._lbg = np.concatenate(lbg)
         self._ubg = np.concatenate(ubg)
         gall = ca.vertcat(*g, *rest)
-        nlp = {"x": w, "f": obj, "g": gall, "p": ca.vertcat(eps, cref, wts)}
+        nlp = {"x": w, "f": obj, "g": gall, "p": ca.vertcat(eps, cref, wts, ms)}
         opts = {
             "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.max_iter": self.max_iter, "ipopt.max_wall_time": float(self.max_seconds), "ipopt.tol": 1e-6,
@@ -472,7 +549,8 @@ class RobustNLP:
         shared = {k: self.solver.get_function(f"nlp_{k.replace('lag', 'l')}") for k in ("grad_f", "jac_g", "hess_lag")}
         warm = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": MU_CENTER, "ipopt.mu_strategy": "monotone",
                 "ipopt.warm_start_bound_push": 1e-8, "ipopt.warm_start_mult_bound_push": 1e-8,
-                "ipopt.warm_start_slack_bound_push": 1e-8, "ipopt.max_iter": min(self.max_iter, 80)}
+                "ipopt.warm_start_slack_bound_push": 1e-8, "ipopt.max_iter": min(self.max_iter, 80),
+                "ipopt.max_hessian_perturbation": _MAX_PERTURBATION}
         loose = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-3, "ipopt.warm_start_bound_push": 1e-5,
                  "ipopt.warm_start_mult_bound_push": 1e-5, "ipopt.warm_start_slack_bound_push": 1e-5}
 
@@ -529,13 +607,37 @@ class RobustNLP:
                 "hess_lag": ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [H],
                                         ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])}
 
-    def _design_rules(self, theta):
-        """Constraints ``>= 0`` on the gains alone: the design rules and the sampled pole bound."""
+    def _design_rules(self, theta, ms):
+        """Constraints ``>= 0`` on the gains alone: the design rules, the sampled pole bound
+        and the sensitivity peak."""
         out, names = self._frozen_rules(theta)
         if self.problem.sampling is not None:
             o, n = self._pole_bounds(theta)
             out += o
             names += n
+        o, n = self._sensitivity_bounds(theta, ms)
+        return out + o, names + n
+
+    def sensitivity_grid(self) -> np.ndarray:
+        """The frequencies [rad/s] of the sensitivity constraint: geometric from 1 rad/s to
+        0.98 of the Nyquist frequency (a drive) or to the drive rate (continuous)."""
+        pr = self.problem
+        top = 0.98 * math.pi / pr.sampling.Ts if pr.sampling is not None else 2 * math.pi * pr.drive_rate
+        return np.geomspace(1.0, top, _MS_POINTS)
+
+    def _sensitivity_bounds(self, theta, ms):
+        """``|S(j w)| <= ms`` of the linearised loop at every scenario inertia on
+        :meth:`sensitivity_grid` (:func:`frictune.model.frequency.sensitivity_constraints`)."""
+        pr = self.problem
+        if pr.spec.max_sensitivity is None:
+            return [], []
+        sch = pr.make_scheme({k: ca.exp(theta[i]) for i, k in enumerate(self.names)})
+        B = 0.5 * (float(pr.friction.positive.B) + float(pr.friction.negative.B))
+        out, names = [], []
+        w = self.sensitivity_grid()
+        for J in dict.fromkeys(float(j) for j in self.scen.J):
+            out += sensitivity_constraints(sch, J, B, pr.sampling, ms, w)
+            names += [f"|S(j {wi:.4g})| <= Ms (J={J:.4g})" for wi in w]
         return out, names
 
     def _levels(self):
@@ -588,7 +690,14 @@ class RobustNLP:
     def default_targets(self) -> Targets:
         """The problem's own request: band from the spec's settling time, torque at tau_max."""
         pr = self.problem
-        return Targets(settle=pr.spec.settle, torque=1.0, band=pr.settle_constraint * pr.spec.band * pr.step)
+        return Targets(settle=pr.spec.settle, torque=1.0, band=pr.settle_constraint)
+
+    def sensitivity_bound(self, tg: Targets) -> float:
+        """The NLP's bound on the sensitivity peak for ``tg`` (0 without one: no such rows)."""
+        ms = self.problem.spec.max_sensitivity
+        if ms is None:
+            return 0.0
+        return float(tg.sensitivity) if tg.sensitivity is not None else _MS_MARGIN * float(ms)
 
     def forward(self, theta: np.ndarray, eps: float):
         """Forward simulation of every scenario with the Radau step at ``theta`` (gains, T,
@@ -597,17 +706,58 @@ class RobustNLP:
         Returns
         -------
         K, X : ndarray (3, S*N)
-            Inner stages and nodes, scenario-major.
+            Inner stages and nodes, scenario-major, in the NLP's scaled coordinates (each
+            scenario's states divided by its scales).
         """
         P = self._params()
         P[_P["eps"], :] = eps
         Ks, Xs = [], []
         for s in range(self.S):
             blk = P[:, s * self.N:(s + 1) * self.N]
-            Xn, K1 = self._fwd(self._x0(theta, blk[:, 0]), theta, blk)
-            Ks.append(np.asarray(K1))
-            Xs.append(np.asarray(Xn))
+            x0 = self._x0(theta, blk[:, 0])
+            Xn, K1 = (np.asarray(a) for a in self._fwd(x0, theta, blk))
+            Xk = np.hstack([np.asarray(x0), Xn[:, :-1]])
+            err = np.asarray(self._res1(np.vstack([K1, Xn]), Xk, theta, blk)).ravel()
+            bad = np.flatnonzero(~(err <= _FWD_TOL))
+            if bad.size:
+                K1, Xn = self._forward_from(int(bad[0]), K1, Xn, np.asarray(x0).ravel(), theta, blk)
+            Ks.append(K1)
+            Xs.append(Xn)
         return np.hstack(Ks), np.hstack(Xs)
+
+    def _forward_from(self, k0: int, K1: np.ndarray, Xn: np.ndarray, x0: np.ndarray, theta, blk):
+        """Re-simulate one scenario from interval ``k0`` on, each interval whose Newton
+        iteration from ``(xk, xk)`` fails started instead from ``m`` substeps of the same
+        Radau step (``m = 3, 6, 12, ...``: the one at a third of the interval is ``K1``'s
+        guess); the last resort keeps Newton's best point."""
+        K1, Xn = K1.copy(), Xn.copy()
+        x = x0 if k0 == 0 else Xn[:, k0 - 1]
+        for k in range(k0, self.N):
+            p = blk[:, k]
+            z = np.asarray(self._solve1(np.r_[x, x], x, theta, p)).ravel()
+            m = 3
+            while not self._converged(z, x, theta, p) and m <= _FWD_MAX_SUB:
+                guess = self._substeps(x, theta, p, m)
+                z = np.asarray(self._solve1(guess, x, theta, p)).ravel()
+                m *= 2
+            K1[:, k], Xn[:, k] = z[:NX], z[NX:]
+            x = z[NX:]
+        return K1, Xn
+
+    def _converged(self, z, x, theta, p) -> bool:
+        return bool(float(self._res_one(z, x, theta, p)) <= _FWD_TOL)
+
+    def _substeps(self, x: np.ndarray, theta, p: np.ndarray, m: int) -> np.ndarray:
+        """A guess ``(K1, x_{k+1})`` from ``m`` Radau substeps of ``h / m`` (m a multiple of 3)."""
+        q = p.copy()
+        q[_P["ah"]] /= m
+        q[_P["bh"]] /= m
+        y, at_third = x, x
+        for j in range(m):
+            y = np.asarray(self._solve1(np.r_[y, y], y, theta, q)).ravel()[NX:]
+            if j + 1 == m // 3:
+                at_third = y
+        return np.r_[at_third, y]
 
     def _theta(self, gains: dict, targets: Targets) -> np.ndarray:
         th = np.log([gains[k] for k in self.names] + [targets.settle, targets.torque])
@@ -662,7 +812,7 @@ class RobustNLP:
             if tg.elastic and eps != pr.eps[-1] and st["slack"] > _HOPELESS * max(tg.band, 1e-12):
                 self._state["status"] = f"band not met at eps={eps:g} ({st['status']})"
                 self._state["success"] = bool(self._state["success"])
-                say(f"{what}the band is not met at eps={eps:g} (slack {st['slack']:.3g} rad): stopping the homotopy")
+                say(f"{what}the band is not met at eps={eps:g} (slack {st['slack']:.3g} windows): stopping the homotopy")
                 break
 
     def resolve(self, targets: Targets, progress: Callable[[str], None] | None = None) -> NLPSolution:
@@ -695,14 +845,13 @@ class RobustNLP:
         b = np.full(self._nb, tg.band)
         if tg.final_error is not None:
             b[self._band_final] = np.minimum(b[self._band_final], tg.final_error)
-        b = b / self._bscale
         lbg, ubg = self._lbg.copy(), self._ubg.copy()
         r0, nb = self._row_band, self._nb
         ubg[r0:r0 + nb] = b
         lbg[r0 + nb:r0 + 2 * nb] = -b
         small = 1e-3
         wts = {"cost": [1.0, 0.0, 0.0], "settle": [small, 1.0, 0.0], "torque": [small, 0.0, 1.0]}[tg.objective]
-        rho = _RHO * self._bscale / max(tg.band, 1e-12)  # per band width
+        rho = _RHO / max(tg.band, 1e-12)  # per band width
         return lbw, ubw, lbg, ubg, wts + [rho]
 
     def _stage(self, eps: float, tg: Targets, what: str, say) -> None:
@@ -711,7 +860,7 @@ class RobustNLP:
         cref = st_["cref"]
         lbw, ubw, lbg, ubg, wts = self._bounds(tg)
         x0 = np.clip(st_["w"], lbw, ubw)
-        args = dict(x0=x0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg, p=[eps, cref, *wts])
+        args = dict(x0=x0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg, p=[eps, cref, *wts, self.sensitivity_bound(tg)])
         warm = st_["lam_x"] is not None
         if warm:
             args.update(lam_x0=st_["lam_x"], lam_g0=st_["lam_g"])
@@ -733,19 +882,20 @@ class RobustNLP:
         st_.update(w=w0, w_eps=eps, lam_x=sol["lam_x"], lam_g=sol["lam_g"], status=status, success=success, eps=eps,
                    gains=gains, iterations=st_["iterations"] + n_it, elapsed=st_["elapsed"] + secs)
         T, lam, sig = (float(np.exp(w0[self.lay.i_T])), float(np.exp(w0[self.lay.i_lam])),
-                       float(w0[self.lay.i_sigma]) * self._bscale)
+                       float(w0[self.lay.i_sigma]))
         st_["stages"].append({"eps": eps, "objective": tg.objective, "settle": T, "torque": lam, "slack": sig,
                               "iterations": n_it, "status": status, "seconds": secs, "value": obj, "gains": gains})
         say(f"{what}: {status}, {n_it} iterations, {secs:.2f} s, "
             + ", ".join(f"{k}={v:.4g}" for k, v in gains.items())
             + (f", T={T:.3g} s" if tg.objective == "settle" else "")
             + (f", tau limit {lam:.3g} tau_max" if tg.objective == "torque" else "")
-            + (f", band slack {sig:.2g} rad" if sig > 1e-9 else ""))
+            + (f", band slack {sig:.2g} windows" if sig > 1e-9 else ""))
 
-    def _simulated_point(self, w: np.ndarray, eps: float, tg: Targets) -> tuple[np.ndarray, np.ndarray]:
+    def _simulated_point(self, w: np.ndarray, eps: float, tg: Targets, offset: float = 0.05
+                         ) -> tuple[np.ndarray, np.ndarray]:
         """``w`` with its trajectories and running costs replaced by a forward simulation at
         its ``theta`` and ``eps``, the slack raised to cover the band violation of that
-        trajectory; and the cost per scenario of that point."""
+        trajectory (and ``offset`` windows more); and the cost per scenario of that point."""
         lay = self.lay
         K, X = self.forward(w[: lay.nth], eps)
         w1 = np.array(w, dtype=float)
@@ -759,7 +909,7 @@ class RobustNLP:
         # takes ~50 iterations from there, ~85 from a slack at the violation itself; measured
         # over six tasks, docs/performance.md)
         v = max(float(w1[lay.i_sigma]), float(np.max(e - b, initial=0.0)))
-        w1[lay.i_sigma] = 1.05 * v + 0.05 if tg.elastic else 0.0
+        w1[lay.i_sigma] = 1.05 * v + offset if tg.elastic else 0.0
         return w1, np.asarray(self._outputs(w1, eps)[0]).ravel()
 
     def _resimulate(self, w: np.ndarray, eps: float, tg: Targets) -> np.ndarray:
@@ -768,8 +918,11 @@ class RobustNLP:
 
         A stage's solution violates the next eps's collocation equations where the smoothed
         friction changes near v = 0; the simulated trajectory satisfies them (where Newton
-        converges on every step), and only inequality constraints are a little off."""
-        w1, cost = self._simulated_point(w, eps, tg)
+        converges on every step), and only inequality constraints are a little off. The
+        slack starts just above that violation: the cold start's offset of 0.05 windows
+        costs a warm stage its first iterations (a penalty of 6 on a cost of 1, and steps
+        that leave the previous optimum)."""
+        w1, cost = self._simulated_point(w, eps, tg, offset=1e-3)
         i = self.lay.i_gamma
         w1[i] = max(w1[i], float(np.max(cost)) / self._state["cref"])
         return w1
@@ -779,9 +932,9 @@ class RobustNLP:
         w0, eps, lay = st_["w"], st_["eps"], self.lay
         cost, track, tau_k, tau_last, Xs = (np.asarray(a) for a in self._outputs(w0, eps))
         S, N = self.S, self.N
-        Xs = Xs.reshape(NX, S, N)
+        Xs = Xs.reshape(NX, S, N) * self._scales[:, :, None]
         P0 = self._params()
-        x0 = np.hstack([np.asarray(self._x0(w0[: lay.nth], P0[:, s * N])) for s in range(S)])
+        x0 = np.hstack([np.asarray(self._x0(w0[: lay.nth], P0[:, s * N])) for s in range(S)]) * self._scales
         q = np.hstack([x0[0][:, None], Xs[0]])
         v = np.hstack([x0[1][:, None], Xs[1]])
         tau = np.hstack([tau_k.reshape(S, N), tau_last.reshape(S, 1)])
@@ -791,6 +944,6 @@ class RobustNLP:
             stages=list(st_["stages"]), t=self.node_times(T), q=q, v=v, tau=tau, cost=cost.ravel(),
             tracking=track.ravel(), seconds=st_["elapsed"] + self.build_seconds,
             build_seconds=self.build_seconds, iterations=st_["iterations"], settle=T,
-            torque=float(np.exp(w0[lay.i_lam])), slack=float(w0[lay.i_sigma]) * self._bscale,
+            torque=float(np.exp(w0[lay.i_lam])), slack=float(w0[lay.i_sigma]),
             targets=st_["targets"], scenarios=self.scen.copy(),
         )
