@@ -41,6 +41,8 @@ def _repo_text_files() -> tuple:
     for top, dirs, files in os.walk(ROOT):
         dirs[:] = sorted(d for d in dirs if not _skipped(d))
         for name in sorted(files):
+            if name == ".git":  # a worktree's pointer to its repository, not a file of the repository
+                continue
             p = Path(top) / name
             if p.stat().st_size > 2_000_000:
                 continue
