@@ -29,7 +29,7 @@ EPS = 0.05
 SYM_CV = ModelSpec(kind="coulomb-viscous", offset=True, symmetric=True)
 #: The records below are made with the smoothed model (tanh) from a free start: fitted with it.
 SMOOTH = {"law": "smooth", "start": "free"}
-SMOOTH_CLI = ["--law", "smooth", "--start", "free", "--model", "coulomb-viscous", "--symmetric", "--offset"]
+SMOOTH_CLI = ["--law", "smooth", "--initial-state", "free", "--model", "coulomb-viscous", "--symmetric", "--offset"]
 
 
 def _torque(t):

@@ -165,7 +165,7 @@ def test_cli_validate_prints_and_stores_the_simulation_score(tmp_path, capsys):
     a, b, out = tmp_path / "a.csv", tmp_path / "b.csv", tmp_path / "f.json"
     _write_csv(a, rec)
     _write_csv(b, val)
-    rc = main(["identify", "dynamic", str(a), "--validate", str(b), "--interval", "20", "--start", "free", "--out",
+    rc = main(["identify", "dynamic", str(a), "--validate", str(b), "--interval", "20", "--initial-state", "free", "--out",
                str(out)])
     text = capsys.readouterr().out
     assert rc == 0 and "simulation score" in text
