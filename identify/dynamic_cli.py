@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import click
 
-from frictune.cli_options import Command
 from frictune.errors import InputError
 from frictune.outputs import OutputPlan
 from frictune.validate import option, parse_beta, parse_pairs
@@ -51,9 +50,7 @@ def _interval(text: str) -> int | None:
     return k
 
 
-@click.command("dynamic", no_args_is_help=True, cls=Command,
-               renamed={"--J0": "--jhat", "--start": "--initial-state", "--time": "--time-col",
-                        "--position": "--position-col", "--torque": "--torque-col", "--velocity": "--velocity-col"})
+@click.command("dynamic", no_args_is_help=True)
 @click.argument("data", nargs=-1, required=True)
 @click.option("--out", "-o", "out", type=click.Path(dir_okay=False), help="Write the friction JSON (+ J, stderr) here.")
 @click.option("--time-col", "time_col", default=None, help="Time column [s]  [default: t]")

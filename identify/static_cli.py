@@ -5,7 +5,6 @@ from __future__ import annotations
 import click
 
 from frictune.errors import VerificationError
-from frictune.cli_options import Command
 from frictune.outputs import OutputPlan
 from frictune.validate import option, parse_beta
 
@@ -14,7 +13,7 @@ from .readers import TORQUE_UNITS, VELOCITY_UNITS, read_static, suspicious_units
 from .static import fit_static
 
 
-@click.command("static", cls=Command, renamed={"--csv": "--table", "--samples": "--points"})
+@click.command("static")
 @click.argument("data", nargs=-1, required=True, metavar="DATA...")
 @click.option("--out", "-o", type=click.Path(dir_okay=False),
               help="Write the friction JSON here (read by simulate, tune and study).")

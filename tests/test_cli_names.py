@@ -1,13 +1,13 @@
 """One command line (issue 16): every option has help with its default, the same concept
-has the same spelling in every command, old spellings and the old `verify` command work
-for one release with a one-line note, one KEY=VALUE parser, and a quiet demo."""
+has the same spelling in every command (the spellings of the early drafts are refused),
+one KEY=VALUE parser, and a quiet demo."""
 
 import json
 
 import click
 import pytest
 
-from frictune.cli import ALIASES, COMMANDS, app, main
+from frictune.cli import COMMANDS, app, main
 from frictune.errors import InputError
 from frictune.validate import parse_beta, parse_pairs
 
@@ -70,49 +70,38 @@ def test_shared_options_read_the_same_in_every_command():
     assert helps.get("--encoder-counts") and all(len(h) == 1 for k, h in helps.items() if k != "--sample-time")
 
 
-def test_old_option_spelling_works_with_a_note(tmp_path, capsys):
-    csv = tmp_path / "t.csv"
-    code, _, err = run(capsys, "identify", "static", "data/table1_steady_state.csv", "-q", "--csv", csv)
-    assert code == 0 and csv.exists()
-    assert "note: --csv is now --table; the old name works until 0.3" in err
-    csv2 = tmp_path / "t2.csv"
-    code, _, err = run(capsys, "identify", "static", "data/table1_steady_state.csv", "-q", "--table", csv2)
-    assert code == 0 and csv2.exists() and "note" not in err
+@pytest.mark.parametrize("old, args", [
+    ("--csv", ["identify", "static", "data/table1_steady_state.csv", "--csv", "t.csv"]),
+    ("--J0", ["identify", "dynamic", "emps", "--J0", "1"]),
+    ("--start", ["identify", "dynamic", "emps", "--start", "free"]),
+    ("--no-progress", ["study", "g.json", "--no-progress", "-o", "r.csv"]),
+    ("'event'", ["simulate", "--scheme", "indri", "--simulator", "event"]),
+])
+def test_no_old_spelling_is_accepted(old, args, capsys):
+    """0.1.0 was never released under the spellings of the early drafts: each is a usage
+    error (one line naming it, exit 2), not a silent rename."""
+    code, _, err = run(capsys, *args)
+    assert code == 2 and err.count("\n") == 1 and old in err, err
 
 
-def test_both_spellings_of_one_option_is_a_usage_error(capsys):
-    code, _, err = run(capsys, "identify", "dynamic", "emps", "--J0", "1", "--jhat", "2")
-    assert code == 2 and err.count("\n") == 1 and "--J0 and --jhat are one option" in err
-
-
-def test_old_value_and_unit_note(capsys):
-    code, out, err = run(capsys, "simulate", "--scheme", "indri", "--horizon", "0.5", "--simulator", "event",
-                         "--band", "5")
-    assert code == 0 and "(exact; continuous)" in out and "band 0.05 rad" in out
-    assert "--simulator event is now --simulator exact" in err and "--band is now in % of the step" in err
-
-
-def test_bad_input_stays_one_line_with_an_old_spelling(capsys):
-    code, _, err = run(capsys, "identify", "dynamic", "emps", "--J0", "-1")
+def test_bad_input_is_one_line(capsys):
+    code, _, err = run(capsys, "identify", "dynamic", "emps", "--jhat", "-1")
     assert code == 2 and err.strip().splitlines() == ["error: --jhat -1: must be a number > 0 (starting inertia)"]
 
 
-# --------------------------------------------------------------------------- study / verify
-def test_study_is_listed_and_verify_is_an_alias_that_says_so(tmp_path, capsys):
+# --------------------------------------------------------------------------- study
+def test_study_is_listed_and_verify_is_no_command(tmp_path, capsys):
     code, out, _ = run(capsys, "--help")
     listed = [ln.split()[0] for ln in out.split("Commands:")[1].strip().splitlines()]
-    assert code == 0 and "study" in listed and "verify" not in listed
+    assert code == 0 and listed == sorted(COMMANDS)
     gains = tmp_path / "g.json"
     gains.write_text(json.dumps({"scheme": "indri", "gains": {"Kp": 900, "Kv": 60, "mu": 50}, "Jhat": 0.026}))
     args = [gains, "--inertia", "0.02,0.03", "--samples", "4", "--chunk-size", "4", "--horizon", "0.5",
             "--backend", "inprocess"]
     code, out, err = run(capsys, "study", *args, "-q", "-o", tmp_path / "a.csv")
     assert code == 0 and out.startswith("study: 4 cases") and "note" not in err
-    code, out2, err = run(capsys, "verify", *args, "--no-progress", "--out", tmp_path / "b.csv")
-    assert code == 0 and out2.startswith("study: 4 cases")
-    assert "note: 'frictune verify' is now 'frictune study'" in err and "--no-progress is now --quiet" in err
-    assert (tmp_path / "a.csv").read_text() == (tmp_path / "b.csv").read_text()
-    assert set(ALIASES) == {"verify"} and ALIASES["verify"][0] == "study"
+    code, _, err = run(capsys, "verify", *args, "-q", "-o", tmp_path / "b.csv")
+    assert code == 2 and "No such command 'verify'" in err and not (tmp_path / "b.csv").exists()
 
 
 # --------------------------------------------------------------------------- one parser

@@ -97,44 +97,6 @@ def test_the_product_imports_the_new_paths_never_an_alias():
     assert not used, used
 
 
-#: old path -> where the module lives now (docs/README.md's table)
-MOVED = {
-    "frictune.friction": "frictune.model.friction", "frictune.schemes": "frictune.model.schemes",
-    "frictune.sampling": "frictune.model.sampling", "frictune.simulate": "frictune.simulation.simulate",
-    "frictune.engine": "frictune.simulation.engine", "frictune.batch": "frictune.simulation.batch",
-    "frictune.results": "frictune.simulation.results", "frictune.metrics": "frictune.simulation.metrics",
-    "frictune.certificate": "frictune.verification.certificate", "frictune.study": "frictune.studies.study",
-    "frictune.demo": "frictune.studies.demo", "frictune.export": "frictune.codegen.export",
-    "frictune.cli_options": "frictune.cli.options", "frictune.cli_verify": "frictune.cli.study",
-    "frictune.tune.layout": "frictune.tune.transcription.layout", "frictune.tune.nlp": "frictune.tune.transcription.nlp",
-    "frictune.tune.blocks": "frictune.tune.transcription.derivatives",
-    "frictune.tune.refine": "frictune.tune.strategies.refine", "frictune.tune.search": "frictune.tune.strategies.search",
-    "frictune.tune.frontier": "frictune.tune.strategies.frontier",
-}
-
-
-def test_the_aliases_are_the_documented_ones():
-    assert ALIASES == sorted(MOVED)
-
-
-@pytest.mark.parametrize("old", sorted(MOVED))
-def test_an_old_path_is_the_moved_module_itself(old):
-    """``import frictune.friction`` gives :mod:`frictune.model.friction` itself: classes,
-    monkeypatching and ``isinstance`` agree across the two paths."""
-    module = importlib.import_module(old)
-    assert module is importlib.import_module(MOVED[old]) and module.__name__ == MOVED[old]
-    parent, leaf = old.rsplit(".", 1)
-    assert getattr(importlib.import_module(parent), leaf) is module
-
-
-def test_tune_verify_stays_the_function():
-    """``frictune.tune.verify`` is the function (the module of the same name is not moved)."""
-    import frictune.tune
-    from frictune.tune import refine  # noqa: F401 - an alias imported after the package
-
-    assert callable(frictune.tune.verify)
-
-
 def test_pyproject_lists_every_package():
     """A non-editable install ships only the listed packages."""
     listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])

@@ -10,7 +10,7 @@ import sys
 
 import click
 
-from ..cli.options import Command, make_sampling, note, progress, sampling_options, standstill_option
+from ..cli.options import make_sampling, note, progress, sampling_options, standstill_option
 from ..errors import InputError
 from ..model.schemes import parse_gains
 from ..outputs import OutputPlan
@@ -23,7 +23,7 @@ def _eps(text: str) -> tuple[float, ...]:
         raise InputError(f"--eps '{text}' must be a comma-separated list of numbers, e.g. 0.05,0.02,0.01") from None
 
 
-@click.command("tune", cls=Command)
+@click.command("tune")
 @click.option("--scheme", type=click.Choice(["indri", "mallon"]), required=True, help="Control scheme.")
 @click.option("--friction", "friction", default="table1", show_default=True,
               help="Plant friction: a friction JSON (from 'frictune identify') or a preset (table1, table1-symmetric).")

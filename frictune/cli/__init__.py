@@ -37,36 +37,15 @@ COMMANDS = {
 }
 
 
-#: Old command names, kept for one release: old name -> (new name, what the note adds). An
-#: old name runs the new command after a one-line note on stderr; ``frictune --help`` does
-#: not list it.
-ALIASES = {
-    "verify": ("study", "the Monte Carlo / grid robustness study; the exact verification of tuned gains is "
-                        "part of 'frictune tune'"),
-}
-#: The release from which old command names and option spellings stop working.
-UNTIL = "0.3"
-
-
 class LazyGroup(click.Group):
     """click's lazy-loading group (click docs, "Lazily Loading Subcommands"): a command's
     module is imported when the command is looked up, and the command list shows the
-    summaries of :data:`COMMANDS`, so ``frictune --help`` imports none of them. An old
-    name of :data:`ALIASES` resolves to its new command with a note."""
+    summaries of :data:`COMMANDS`, so ``frictune --help`` imports none of them."""
 
     def list_commands(self, ctx: click.Context) -> list[str]:
         return sorted({*super().list_commands(ctx), *COMMANDS})
 
-    def resolve_command(self, ctx: click.Context, args: list[str]):
-        name, cmd, rest = super().resolve_command(ctx, args)
-        if name in ALIASES:
-            new, what = ALIASES[name]
-            note(f"'frictune {name}' is now 'frictune {new}' ({what}); the old name works until {UNTIL}")
-        return name, cmd, rest
-
     def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
-        if name in ALIASES:
-            name = ALIASES[name][0]
         if name in COMMANDS and name not in self.commands:
             module, attr, _ = COMMANDS[name]
             mod = importlib.import_module(module)
@@ -96,9 +75,9 @@ _NOTES: list[str] | None = None
 
 
 def note(text: str) -> None:
-    """A one-line note about the command line itself (an old spelling, an old command
-    name, a default worth knowing). Under :func:`main` it is said once after the command,
-    with the warnings, so that a bad-input error stays the only line."""
+    """A one-line note about the command line itself (a default worth knowing). Under
+    :func:`main` it is said once after the command, with the warnings, so that a bad-input
+    error stays the only line."""
     line = f"note: {text}"
     if _NOTES is None:
         click.echo(line, err=True)

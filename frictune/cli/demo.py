@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import click
 
-from .options import Command, force_option, out_option, progress, quiet_option, verbose_option
+from .options import force_option, out_option, progress, quiet_option, verbose_option
 
 
 def register(app: click.Group) -> None:
-    @app.command("demo", cls=Command)
+    @app.command("demo")
     @out_option("out_dir", "Output folder (created; existing files are kept unless --force).",
                 default="frictune-demo", show_default=True, type=click.Path(file_okay=False))
     @force_option("Overwrite files of an earlier demo in the folder.")

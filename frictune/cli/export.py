@@ -6,13 +6,13 @@ from pathlib import Path
 
 import click
 
-from .options import Command, force_option, out_option, parse_standstill, standstill_option
+from .options import force_option, out_option, parse_standstill, standstill_option
 
 __all__ = ["register", "parse_standstill", "standstill_option"]
 
 
 def register(app: click.Group) -> None:
-    @app.command("export", cls=Command)
+    @app.command("export")
     @click.argument("gains_path", metavar="GAINS.json", type=click.Path(dir_okay=False))
     @out_option("out_dir", "Output folder (created; an existing one is refused unless --force).", required=True,
                 type=click.Path(file_okay=False))

@@ -1,11 +1,5 @@
 """The command line's shared vocabulary: options that every command spells, documents and
-checks the same way (docs/cli.md has the table), the old spellings kept for one release,
-and the progress display.
-
-Commands are built with ``cls=Command`` so that ``renamed={"--J0": "--jhat"}`` accepts an
-old spelling with a one-line note on stderr ("--J0 is now --jhat; the old name works until
-0.3"); :class:`Choice` does the same for a renamed value (``--simulator event``).
-"""
+checks the same way (docs/cli.md has the table), and the progress display."""
 
 from __future__ import annotations
 
@@ -15,11 +9,8 @@ from typing import Any, Callable, Iterator
 
 import click
 
-from . import UNTIL  # the release from which the old spellings stop working
-
-__all__ = ["UNTIL", "Command", "Choice", "note", "rename_args", "out_option", "force_option", "quiet_option",
-           "verbose_option", "sampling_options", "make_sampling", "standstill_option", "parse_standstill",
-           "Progress", "progress"]
+__all__ = ["note", "out_option", "force_option", "quiet_option", "verbose_option", "sampling_options",
+           "make_sampling", "standstill_option", "parse_standstill", "Progress", "progress"]
 
 
 def note(text: str) -> None:
@@ -27,66 +18,6 @@ def note(text: str) -> None:
     from .. import cli
 
     cli.note(text)
-
-
-def rename_args(args: list[str], renamed: dict[str, str | None]) -> list[str]:
-    """``args`` with old option spellings replaced by the new ones, a note for each.
-
-    ``renamed`` maps an old spelling to the new one, or to None for an option that is no
-    longer needed (it is dropped). Giving both spellings of one option is a usage error.
-    Everything after ``--`` is left alone.
-    """
-    out: list[str] = []
-    given = {a.split("=", 1)[0] for a in args}
-    for i, arg in enumerate(args):
-        if arg == "--":
-            out += args[i:]
-            break
-        name, eq, val = arg.partition("=")
-        if name not in renamed:
-            out.append(arg)
-            continue
-        new = renamed[name]
-        if new is None:
-            note(f"{name} is no longer needed and is ignored; the old name is accepted until {UNTIL}")
-            continue
-        if new in given:
-            raise click.UsageError(f"{name} and {new} are one option ({name} is its old name): give {new} only")
-        note(f"{name} is now {new}; the old name works until {UNTIL}")
-        out.append(new + eq + val)
-    return out
-
-
-class Command(click.Command):
-    """A click command that accepts the old spellings of renamed options for one release.
-
-    Parameters
-    ----------
-    renamed : dict, optional
-        Old spelling -> new spelling (None: the option is no longer needed and is ignored).
-    """
-
-    def __init__(self, *args: Any, renamed: dict[str, str | None] | None = None, **kwargs: Any) -> None:
-        self.renamed = dict(renamed or {})
-        super().__init__(*args, **kwargs)
-
-    def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
-        return super().parse_args(ctx, rename_args(list(args), self.renamed))
-
-
-class Choice(click.Choice):
-    """``click.Choice`` that also takes renamed values (``renamed={"event": "exact"}``) with a note."""
-
-    def __init__(self, choices, renamed: dict[str, str] | None = None, **kwargs: Any) -> None:
-        self.renamed = dict(renamed or {})
-        super().__init__(choices, **kwargs)
-
-    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
-        if isinstance(value, str) and value in self.renamed:
-            opt = param.opts[0] if param is not None and param.opts else "the option"
-            note(f"{opt} {value} is now {opt} {self.renamed[value]}; the old value works until {UNTIL}")
-            value = self.renamed[value]
-        return super().convert(value, param, ctx)
 
 
 # --------------------------------------------------------------------------- files and verbosity

@@ -6,8 +6,7 @@ from pathlib import Path
 
 import click
 
-from .options import (UNTIL, Choice, Command, force_option, make_sampling, note, out_option, sampling_options,
-                          standstill_option, verbose_option)
+from .options import force_option, make_sampling, out_option, sampling_options, standstill_option, verbose_option
 from ..errors import InputError
 from ..model.friction import PRESETS, TABLE1_J, Friction, load_friction
 from ..model.schemes import SCHEMES, Plant, load_gains, make_scheme, parse_gains
@@ -60,7 +59,7 @@ def resolve_friction(spec: str | None, doc: dict, gains: str | None):
 
 
 def register(app: click.Group) -> None:
-    @app.command("simulate", cls=Command)
+    @app.command("simulate")
     @click.option("--scheme", type=click.Choice(sorted(SCHEMES)),
                   help="Control scheme  [default: the one in --gains GAINS.json; required with --gains K=V,...]")
     @click.option("--gains", help="KEY=VALUE,... (e.g. Kp=900,Kv=60,mu=50 or n1=0.4,n2=0.02,L=150) or a GAINS.json "
@@ -81,7 +80,7 @@ def register(app: click.Group) -> None:
     @click.option("--horizon", type=float, default=5.0, show_default=True, help="Simulated time [s].")
     @click.option("--dt", type=float, default=1e-3, show_default=True,
                   help="Output step of the exact simulator, integration step of the batch one [s].")
-    @click.option("--simulator", type=Choice(["exact", "batch"], renamed={"event": "exact"}), default="exact",
+    @click.option("--simulator", type=click.Choice(["exact", "batch"]), default="exact",
                   show_default=True, help="exact: event-driven with set-valued (stick-slip) friction; batch: the "
                   "vectorised fixed-step one (torque peaks and event times off by O(dt)).")
     @click.option("--band", type=float, default=2.0, show_default=True,
@@ -109,8 +108,6 @@ def register(app: click.Group) -> None:
             positive_float(name, val)
         if not 0 < band < 100:
             raise InputError(f"--band {band:g}: the settling band is a percentage of the step in (0, 100)")
-        if click.get_current_context().get_parameter_source("band") == click.core.ParameterSource.COMMANDLINE:
-            note(f"--band is now in % of the step, as in tune (it was in rad); this note is shown until {UNTIL}")
         option("--bhat", bhat, nonnegative=True, what="N m s/rad")
         option("--r", r, nonnegative=True, what="compensation scale")
         option("--step", step, what="rad")

@@ -1,5 +1,4 @@
-"""``frictune study`` (old name ``frictune verify``): Monte Carlo / grid robustness study of a
-GAINS.json, resumable."""
+"""``frictune study``: Monte Carlo / grid robustness study of a GAINS.json, resumable."""
 
 from __future__ import annotations
 
@@ -8,8 +7,7 @@ import os
 import click
 import numpy as np
 
-from .options import (Command, make_sampling, out_option, quiet_option, sampling_options, standstill_option,
-                          verbose_option)
+from .options import make_sampling, out_option, quiet_option, sampling_options, standstill_option, verbose_option
 from ..errors import InputError, VerificationError
 from ..model.friction import Friction, load_friction
 from ..outputs import OutputPlan
@@ -63,9 +61,7 @@ ROW_BYTES = 600
 
 
 def register(app: click.Group) -> None:
-    @app.command("study", cls=Command, renamed={"--max-settling-time": "--settle", "--max-overshoot": "--overshoot",
-                                                "--max-final-error": "--final-error", "--no-progress": "--quiet",
-                                                "--progress": None})
+    @app.command("study")
     @click.argument("gains_path", metavar="GAINS.json", type=click.Path(dir_okay=False))
     @click.option("--inertia", help="Inertia set [kg m^2]: lo:hi:n, a,b,c or a file  [default: the tuning set in "
                   "GAINS.json]")
@@ -142,7 +138,7 @@ def register(app: click.Group) -> None:
         an interval search): it samples what the gains meet over a wider or random range,
         each case with the exact event-driven simulator (--simulator batch: the first-order
         one, for large maps). Judged by GAINS.json's spec unless --settle, --band,
-        --final-error or --tau-max say otherwise. 'frictune verify' is its old name.
+        --final-error or --tau-max say otherwise.
         """
         from ..model.schemes import load_gains
 
