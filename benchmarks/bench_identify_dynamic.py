@@ -10,7 +10,7 @@
    DATA_EMPS_PULSES beside the published IDIM-LS parameters' (5.27 / 8.39 mm) and the
    brute-force 4-parameter model's (3.27 / 4.68 mm). Target: the fit under 3 s wall.
 2. **Far-start sweep**: ``--records`` EMPS-like synthetic records
-   (:mod:`frictune.identify.synthetic`: random parameters in physical ranges, multisine
+   (:mod:`frictune.identify.readers.synthetic`: random parameters in physical ranges, multisine
    force, exact stick-slip, encoder quantisation 1 um), each fitted from a start 10x off in
    every parameter (J, Fc, offset x10, B / 10; no data-driven start) by
 
@@ -44,11 +44,11 @@ from scipy.optimize import least_squares
 
 from frictune.model.friction import Friction
 from frictune.identify import emps_record, fit_dynamic
-from frictune.identify.dynamic_model import simulate
-from frictune.identify.dynamic_solve import HOMOTOPY
+from frictune.identify.dynamic.model import simulate
+from frictune.identify.dynamic.solve import HOMOTOPY
 from frictune.identify.models import DYNAMIC_DEFAULT as SPEC
-from frictune.identify.protocol import simulation_score
-from frictune.identify.synthetic import emps_like_record
+from frictune.identify.dynamic.protocol import simulation_score
+from frictune.identify.readers.synthetic import emps_like_record
 
 TARGET_S = 3.0
 #: Steps per sample of the sweep's discrete model (both methods).

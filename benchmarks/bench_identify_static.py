@@ -2,8 +2,9 @@
 
 Same model (asymmetric Stribeck, beta = 1), same data (Table 1 + 1 % noise, seeded), same
 data-derived starting points (frictune's profile starts), 10 to 10,000 points. The CasADi
-path is ``static_solver._solve``: MX model, exact Hessian and Jacobian by CasADi, bounded Newton
-steps with DAQP box QPs (IPOPT only as a fallback), covariance included.
+path is ``_solve`` of identify/static/solver.py: MX model, exact Hessian and Jacobian by
+CasADi, bounded Newton steps with DAQP box QPs (IPOPT only as a fallback), covariance
+included.
 
 * ``casadi cold``: first fit of this size in the process with every cached CasADi function
   cleared, so *including* the set-up (symbolic model, exact Hessian, Jacobian, QP solver);
@@ -33,7 +34,7 @@ from scipy.optimize import least_squares
 
 from frictune.data.make_table1_data import NOISE_STD, make
 from frictune.identify import StaticData, fit_static
-from frictune.identify import static_solver as st
+from frictune.identify.static import solver as st
 from frictune.identify.models import ModelSpec
 
 SPEC = ModelSpec(kind="stribeck", beta=1.0)

@@ -2,11 +2,17 @@
 
 Static fits from steady-state (velocity, torque) pairs (a CasADi model with exact
 derivatives, solved by a bounded Newton iteration with IPOPT as the fallback) and dynamic
-fits from time series by multiple shooting (a CasADi NLP solved by IPOPT).
+fits from time series by multiple shooting (a CasADi NLP solved by IPOPT). The parts:
+:mod:`.readers` (measurements from files), :mod:`.models` (the friction models both fits
+use), :mod:`.static` and :mod:`.dynamic` (the two fits), :mod:`.cli` (``frictune identify``).
 """
 
-from .readers import StaticData, read_csv_table, read_emps, read_epos, read_static, steady_plateaus
-from .static import FitColumn, StaticFit, fit_static
+from .dynamic.problem import DynamicProblem
+from .dynamic.result import DynamicFit
+from .dynamic.solve import fit_dynamic
+from .readers.steady import StaticData, read_csv_table, read_emps, read_epos, read_static, steady_plateaus
+from .readers.timeseries import TimeSeries, emps_record, read_timeseries
+from .static.fit import FitColumn, StaticFit, fit_static
 
 __all__ = [
     "StaticData",
@@ -18,10 +24,10 @@ __all__ = [
     "fit_static",
     "StaticFit",
     "FitColumn",
+    "fit_dynamic",
+    "DynamicFit",
+    "DynamicProblem",
+    "TimeSeries",
+    "read_timeseries",
+    "emps_record",
 ]
-
-# --- dynamic identification (identify/dynamic.py, identify/timeseries.py) ---------------
-from .dynamic import DynamicFit, DynamicProblem, fit_dynamic  # noqa: E402
-from .timeseries import TimeSeries, emps_record, read_timeseries  # noqa: E402
-
-__all__ += ["fit_dynamic", "DynamicFit", "DynamicProblem", "TimeSeries", "read_timeseries", "emps_record"]

@@ -8,7 +8,8 @@ def identify() -> None:
     """Identify friction (and inertia) from measurements."""
 
 
-from . import dynamic_cli, static_cli  # noqa: E402
+from .dynamic import cli as dynamic_cli  # noqa: E402
+from .static import cli as static_cli  # noqa: E402
 
 static_cli.register(identify)
 dynamic_cli.register(identify)

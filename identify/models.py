@@ -18,7 +18,7 @@ from frictune.model.friction import Friction, StribeckSide
 __all__ = ["ModelSpec", "MODELS", "LAWS", "DYNAMIC_DEFAULT"]
 
 MODELS = ("stribeck", "coulomb-viscous")
-#: Friction laws a dynamic fit can step (:mod:`frictune.identify.dynamic_model`): the exact,
+#: Friction laws a dynamic fit can step (:mod:`frictune.identify.dynamic.model`): the exact,
 #: set-valued law (reached by a smoothing homotopy) or the tanh-smoothed law.
 LAWS = ("exact", "smooth")
 

@@ -61,16 +61,12 @@ def test_nothing_refers_outside_the_repository():
     assert not hits, "references outside the repository:\n" + "\n".join(hits)
 
 
-#: files that still cite the project's early brief by name, waiting for their rewrite
-PENDING_BRIEF = {"identify/dynamic.py": "being rewritten (issue 15)"}
-
-
 def test_no_citation_of_the_brief_outside_the_repository():
     """The technical brief the project started from is not in the repository; its content
     is docs/design.md, which is what code and tests cite."""
     brief = "DESIGN" + ".md"
-    cited = {rel.as_posix() for rel, text in _repo_text_files() if brief in text}
-    assert cited <= set(PENDING_BRIEF), f"cite docs/design.md instead of {brief}: {sorted(cited - set(PENDING_BRIEF))}"
+    cited = sorted(rel.as_posix() for rel, text in _repo_text_files() if brief in text)
+    assert not cited, f"cite docs/design.md instead of {brief}: {cited}"
 
 
 def _slug(heading: str) -> str:

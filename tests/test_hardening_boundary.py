@@ -64,8 +64,8 @@ def work(tmp_path, monkeypatch):
 @pytest.fixture
 def no_solve(monkeypatch):
     """Tuning and fitting must not start: the checks come first."""
-    import frictune.identify.dynamic as dyn
-    import frictune.identify.static_cli as scli
+    import frictune.identify.dynamic.solve as dyn
+    import frictune.identify.static.cli as scli
     import frictune.tune as tune_pkg
 
     def boom(*a, **k):
@@ -112,7 +112,7 @@ def test_class1_simulate_out_and_plot_same_file(work, capsys):
 
 
 def test_class1_identify_failing_plot_leaves_neither_json_nor_csv(work, capsys, monkeypatch):
-    from frictune.identify.static import StaticFit
+    from frictune.identify.static.result import StaticFit
 
     def broken(self, path=None, **kw):
         raise RuntimeError("the figure could not be drawn")

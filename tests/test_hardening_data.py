@@ -19,7 +19,7 @@ from frictune.data import make_table1_data as t1
 from frictune.errors import InputError
 from frictune.model.friction import Friction
 from frictune.identify import fit_static, read_emps
-from frictune.identify.static import distinct_speeds
+from frictune.identify.static.fit import distinct_speeds
 
 REPO = Path(__file__).resolve().parent.parent
 TABLE1 = Friction.preset("table1")

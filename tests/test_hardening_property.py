@@ -216,7 +216,7 @@ MAT_KINDS = ["complex", "text", "empty", "cell", "nan", "huge", "short", "bool",
 
 
 def _mat_property(n: int, capsys, monkeypatch):
-    import frictune.identify.dynamic as dyn
+    import frictune.identify.dynamic.solve as dyn
 
     def reached(*a, **k):
         raise VerificationError("reached the fit: the record was read cleanly")

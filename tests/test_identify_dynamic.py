@@ -20,7 +20,7 @@ from frictune.errors import InputError, VerificationError
 from frictune.model.friction import Friction, StribeckSide
 from frictune.identify import fit_dynamic
 from frictune.identify.models import ModelSpec
-from frictune.identify.timeseries import TimeSeries, emps_record, check_record, min_samples
+from frictune.identify.readers.timeseries import TimeSeries, emps_record, check_record, min_samples
 
 # --------------------------------------------------------------------------- synthetic data
 J_TRUE = 1.0
@@ -353,7 +353,7 @@ def test_savgol_equals_scipy(n, window, deriv):
     scipy.signal.savgol_filter (cubic, 'interp' edges) on a random walk."""
     from scipy.signal import savgol_filter
 
-    from frictune.identify.dynamic_model import savgol
+    from frictune.identify.dynamic.model import savgol
 
     x = np.cumsum(np.random.default_rng(n).standard_normal(n))
     w = min(window, n - (1 - n % 2))
@@ -371,8 +371,8 @@ def test_block_derivatives_and_covariance_equal_casadis(closed_loop):
     import scipy.sparse as sp
     from scipy.sparse.linalg import splu
 
-    from frictune.identify.dynamic_nlp import Transcription
-    from frictune.identify.dynamic_problem import DynamicProblem, initial_guess
+    from frictune.identify.dynamic.nlp import Transcription
+    from frictune.identify.dynamic.problem import DynamicProblem, initial_guess
 
     if closed_loop:
         rec, spec = emps_record().take(np.arange(6001)), SYM_CV

@@ -17,10 +17,10 @@ import pytest
 from frictune.cli import main
 from frictune.model.friction import Friction, StribeckSide
 from frictune.identify import emps_record, fit_dynamic
-from frictune.identify.dynamic_model import simulate
+from frictune.identify.dynamic.model import simulate
 from frictune.identify.models import ModelSpec
-from frictune.identify.protocol import simulation_score
-from frictune.identify.timeseries import TimeSeries
+from frictune.identify.dynamic.protocol import simulation_score
+from frictune.identify.readers.timeseries import TimeSeries
 from frictune.model.schemes import Plant
 from frictune.simulation.simulate import simulate_held
 
@@ -206,7 +206,7 @@ def test_far_start_sweep_of_50_synthetic_records():
     Single shooting from the same start: 0 of 50 (benchmark: the 10x friction holds the
     model at rest, so its residual does not move)."""
     from frictune.identify.models import DYNAMIC_DEFAULT as SPEC
-    from frictune.identify.synthetic import emps_like_record
+    from frictune.identify.readers.synthetic import emps_like_record
 
     rng = np.random.default_rng(0)
     worst = []

@@ -143,7 +143,7 @@ def test_same_optimum_as_scipy_least_squares(beta):
 @pytest.mark.parametrize("source", ["table1", "drive3"])
 def test_newton_and_ipopt_fallback_reach_the_same_optimum(source, monkeypatch):
     """The bounded Newton iteration and IPOPT (its fallback) find the same optimum."""
-    from frictune.identify import static_solver  # where _solve looks up _newton and _ipopt
+    from frictune.identify.static import solver as static_solver  # where _solve looks up _newton and _ipopt
 
     data = read_static(DATA / "table1_steady_state.csv") if source == "table1" else \
         read_static(DRIVES / "driveNo3", nominal_torque=NOMINAL)

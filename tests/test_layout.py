@@ -27,8 +27,8 @@ LAYERS = [
     ("strategies", ["frictune.tune.strategies"]),
     ("tuning", ["frictune.tune.api", "frictune.tune"]),
     ("studies", ["frictune.studies"]),
-    ("interfaces", ["frictune.__main__", "frictune.cli", "frictune.tune.cli", "frictune.identify.cli", "frictune.identify.static_cli",
-                    "frictune.identify.dynamic_cli"]),
+    ("interfaces", ["frictune.__main__", "frictune.cli", "frictune.tune.cli", "frictune.identify.cli", "frictune.identify.static.cli",
+                    "frictune.identify.dynamic.cli"]),
 ]
 
 

@@ -14,8 +14,8 @@ from frictune.verification.certificate import certify
 from frictune.codegen.export import export_gains
 from frictune.model.friction import TABLE1_J, Friction
 from frictune.identify import fit_dynamic, fit_static, read_static
-from frictune.identify import static_result as static_result_module
-from frictune.identify.synthetic import emps_like_record
+from frictune.identify.static import result as static_result_module
+from frictune.identify.readers.synthetic import emps_like_record
 from frictune.model.schemes import Indri, Plant
 from frictune.simulation.simulate import simulate
 from frictune.studies.study import Study

@@ -1,7 +1,7 @@
 """What a dynamic fit identifies: records, friction model, free and fixed parameters.
 
 :class:`DynamicProblem` holds *what* is fitted, independent of how it is transcribed
-(:mod:`.dynamic_nlp`) or solved (:mod:`.dynamic_solve`). :func:`initial_guess` is the
+(:mod:`.nlp`) or solved (:mod:`.solve`). :func:`initial_guess` is the
 data-driven start: inverse-model linear least squares.
 """
 
@@ -15,9 +15,9 @@ import numpy as np
 from frictune.errors import InputError
 from frictune.model.friction import Friction
 
-from .dynamic_model import parameter_names, savgol
-from .models import ModelSpec
-from .timeseries import TimeSeries
+from ..models import ModelSpec
+from ..readers.timeseries import TimeSeries
+from .model import parameter_names, savgol
 
 __all__ = ["DynamicProblem", "initial_guess", "velocity_scale"]
 
@@ -85,7 +85,7 @@ class DynamicProblem:
     fixed : dict
         Parameters held at a value, by name (``"J"``, ``"symmetric.Fc"``, ``"offset"``, ...).
     law : {"exact", "smooth"}
-        Friction law of the fitted model (:mod:`.dynamic_model`).
+        Friction law of the fitted model (:mod:`.model`).
     widths : tuple of float
         Smoothing widths of the homotopy, largest first: forces for the ``"exact"`` law
         (its final width is where the optimum stopped moving), one velocity ``eps`` for

@@ -8,10 +8,10 @@ from frictune.errors import InputError
 from frictune.outputs import OutputPlan
 from frictune.validate import option, parse_beta, parse_pairs
 
-from .models import DYNAMIC_DEFAULT as DEFAULT
-from .models import LAWS, MODELS, ModelSpec
+from ..models import DYNAMIC_DEFAULT as DEFAULT
+from ..models import LAWS, MODELS, ModelSpec
+from ..readers.timeseries import check_record, emps_record, read_timeseries
 from .protocol import check_validation_record
-from .timeseries import check_record, emps_record, read_timeseries
 
 
 #: Shorthands for the shipped EMPS benchmark records.
@@ -109,7 +109,7 @@ def dynamic(data, out, time_col, position_col, torque_col, velocity_col, torque_
     """
     from rich.console import Console
 
-    from .dynamic import fit_dynamic
+    from .solve import fit_dynamic
 
     plan = OutputPlan(force, inputs=(*data, init, validate))
     plan.add("--out", out, suffixes=(".json",))

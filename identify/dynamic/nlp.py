@@ -1,10 +1,10 @@
 """How a dynamic fit is solved numerically: the multiple-shooting NLP (CasADi + IPOPT).
 
-Transcription of a :class:`~.dynamic_problem.DynamicProblem` (the pattern of CasADi's
+Transcription of a :class:`~.problem.DynamicProblem` (the pattern of CasADi's
 ``docs/examples/python/sysid.py``):
 
 * the torque is held at its measured value over each sampling step (zero-order hold);
-* one sampling step is the problem's step (:func:`~.dynamic_model.step_function`: the
+* one sampling step is the problem's step (:func:`~.model.step_function`: the
   exact law's time stepping, or RK4 of the smoothed law); a shooting interval chains
   ``interval`` of them into one function, expanded to scalar operations (SX) unless it
   has more than ``EXPAND_STEPS`` steps (single shooting keeps CasADi's ``mapaccum``
@@ -54,10 +54,10 @@ import numpy as np
 
 from frictune.errors import InputError, VerificationError
 
-from .dynamic_model import JIT, closed_loop_step, loop_inputs, noise_level, savgol, step_function
-from .dynamic_problem import DynamicProblem
+from ..readers.timeseries import TimeSeries
+from .model import JIT, closed_loop_step, loop_inputs, noise_level, savgol, step_function
+from .problem import DynamicProblem
 from .protocol import initial_velocity
-from .timeseries import TimeSeries
 
 __all__ = ["Transcription", "IPOPT_QUIET", "EXPAND_STEPS", "WARM"]
 

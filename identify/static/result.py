@@ -16,11 +16,11 @@ import numpy as np
 from frictune.model.friction import Friction
 from frictune.stats import half_width
 
-from .models import ModelSpec
-from .readers import StaticData
+from ..models import ModelSpec
+from ..readers.steady import StaticData
 
 if TYPE_CHECKING:
-    from .static_solver import _Solution
+    from .solver import _Solution
 
 TABLE_ROWS = ("beta", "Fs", "Fc", "vs", "B")
 COLUMNS = ("positive", "negative", "symmetric")
@@ -206,7 +206,7 @@ class StaticFit:
         -------
         matplotlib.figure.Figure
         """
-        from .static_plot import plot_fit
+        from .plot import plot_fit
 
         return plot_fit(self, path)
 

@@ -44,8 +44,8 @@ from frictune.errors import InputError
 from frictune.model.friction import Friction
 from frictune.model.schemes import Plant
 
-from .models import LAWS, ModelSpec
-from .timeseries import TimeSeries
+from ..models import LAWS, ModelSpec
+from ..readers.timeseries import TimeSeries
 
 __all__ = ["LAWS", "step_function", "simulate", "relative_error"]
 
@@ -184,7 +184,7 @@ def closed_loop_step(step: ca.Function, L) -> ca.Function:
     """One sample of the PD loop: ``(c, r, P, dt, s) -> (c_next, tau)``.
 
     State ``c = (q_k, v_k, q_{k-1}, q_{k-2})``, input ``r = (qr_k, extra_k)``; the
-    controller of :class:`~frictune.identify.timeseries.PDLoop` computes ``tau`` from the
+    controller of :class:`~frictune.identify.readers.timeseries.PDLoop` computes ``tau`` from the
     sampled position and the plant step holds it over the sample.
     """
     c = ca.SX.sym("c", 4)
@@ -224,7 +224,7 @@ def simulate(
         Friction model.
     rec : TimeSeries
         Supplies the time grid and either the torque (open loop) or, with
-        ``closed_loop=True``, its :class:`~frictune.identify.timeseries.PDLoop`.
+        ``closed_loop=True``, its :class:`~frictune.identify.readers.timeseries.PDLoop`.
     law : {"exact", "smooth"}
         The step (module docstring); ``"exact"`` with ``s = 0`` is the exact law.
     s : float

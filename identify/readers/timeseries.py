@@ -230,7 +230,7 @@ def _emps(data: dict, name: str) -> TimeSeries:
     """An EMPS benchmark file: force = gtau * vir (pulses are already inside ``vir``)."""
     from frictune.validate import real_array  # the boundary checks: real numbers, no text or complex
 
-    from .readers import mat_scalar
+    from .steady import mat_scalar
 
     col = {k: real_array(data[k], f"{name}: variable '{k}'") for k in ("t", "qm", "qg", "vir")}
     gtau = mat_scalar(data["gtau"], f"{name}: variable 'gtau' (drive gain, N/V)", positive=True)
@@ -254,7 +254,7 @@ def _is_emps(keys: Sequence[str]) -> bool:
 
 
 def _load_mat(path: Path) -> dict:
-    from .readers import load_mat  # structure checked first: a damaged file crashed scipy's reader
+    from .steady import load_mat  # structure checked first: a damaged file crashed scipy's reader
 
     return load_mat(path)
 

@@ -1,10 +1,10 @@
 """How a dynamic fit is driven to its answer: the start, the homotopy, the exact check.
 
-:func:`fit_dynamic` builds the problem (:mod:`.dynamic_problem`), its multiple-shooting
-NLP once (:mod:`.dynamic_nlp`), and solves it over a homotopy in the smoothing width:
+:func:`fit_dynamic` builds the problem (:mod:`.problem`), its multiple-shooting
+NLP once (:mod:`.nlp`), and solves it over a homotopy in the smoothing width:
 
 * ``law="exact"`` (default): widths ``s = torque_std x (1e-1, 1e-2, 1e-3, 1e-4)`` [force]
-  of the set-valued law's time-stepping (:mod:`.dynamic_model`), from ``1e-2`` in closed
+  of the set-valued law's time-stepping (:mod:`.model`), from ``1e-2`` in closed
   loop (the PD loop holds the simulated axis on the reference, so the widest smoothing
   is not needed to converge: the same optimum from the data-driven and from 10x-off
   starts, docs/performance.md); each stage starts from the previous stage's solution;
@@ -26,7 +26,7 @@ failed; the EMPS closed-loop fit with the exact Hessian failed from 10x off with
 and, on the stick-slip test records, from the inverse-model start too (8 of 8 seeds in
 at most 129 iterations; without it stages ran into the 200-iteration limit on 3 of 8).
 A stage that starts from an estimate (the inverse-model or prediction-error fit, or the
-previous stage's solution) starts IPOPT warm (:data:`~.dynamic_nlp.WARM`); a user's start
+previous stage's solution) starts IPOPT warm (:data:`~.nlp.WARM`); a user's start
 without the prediction-error stage starts cold (IPOPT's defaults).
 
 Then the **exact check** (:mod:`.protocol`): the estimate is simulated with the exact
@@ -46,12 +46,12 @@ import numpy as np
 from frictune.errors import InputError, VerificationError
 from frictune.model.friction import Friction, load_friction
 
-from .dynamic_model import relative_error, smooth_substeps, split
-from .dynamic_nlp import Transcription, trajectories
-from .dynamic_problem import DynamicProblem, initial_guess, velocity_scale
-from .dynamic_result import DynamicFit
-from .models import DYNAMIC_DEFAULT, LAWS, ModelSpec
-from .timeseries import TimeSeries, check_record
+from ..models import DYNAMIC_DEFAULT, LAWS, ModelSpec
+from ..readers.timeseries import TimeSeries, check_record
+from .model import relative_error, smooth_substeps, split
+from .nlp import Transcription, trajectories
+from .problem import DynamicProblem, initial_guess, velocity_scale
+from .result import DynamicFit
 
 __all__ = ["fit_dynamic", "HOMOTOPY", "HOMOTOPY_CLOSED_LOOP", "HOMOTOPY_TOL", "EXACT_TOL"]
 
@@ -80,7 +80,7 @@ def _as_records(data) -> list[TimeSeries]:
 
 
 def default_model() -> ModelSpec:
-    """The default friction model of a dynamic fit (:data:`~.models.DYNAMIC_DEFAULT`)."""
+    """The default friction model of a dynamic fit (:data:`~frictune.identify.models.DYNAMIC_DEFAULT`)."""
     return DYNAMIC_DEFAULT
 
 
@@ -115,7 +115,7 @@ def fit_dynamic(
     Parameters
     ----------
     data : TimeSeries or list of TimeSeries
-        The experiments (see :func:`~frictune.identify.timeseries.read_timeseries`);
+        The experiments (see :func:`~frictune.identify.readers.timeseries.read_timeseries`);
         several are fitted together with shared parameters.
     model : ModelSpec, optional
         Friction model; default :func:`default_model`. Asymmetric models cannot have an
@@ -136,7 +136,7 @@ def fit_dynamic(
         Samples per shooting interval; ``None`` is single shooting (one interval per
         record). The optimum does not depend on it; speed and robustness do.
     law : {"exact", "smooth"}
-        Friction law of the fitted model (:mod:`.dynamic_model`): the set-valued law
+        Friction law of the fitted model (:mod:`.model`): the set-valued law
         reached by a homotopy (default), or one ``tanh`` smoothing ``eps``.
     widths : sequence of float, optional
         The exact law's homotopy widths [force], largest first; default
@@ -167,7 +167,7 @@ def fit_dynamic(
     closed_loop : bool
         Fit in the records' known PD loops (EMPS): simulate from the reference and fit
         the force, the input-error criterion of Gautier et al. (2013). Needs records with
-        a :class:`~frictune.identify.timeseries.PDLoop` (the EMPS files have one).
+        a :class:`~frictune.identify.readers.timeseries.PDLoop` (the EMPS files have one).
     start : {"measured", "free"}
         Open loop: start each record from its measured position and the forward-
         difference velocity of its first two samples (as its simulation does, so the
@@ -184,7 +184,7 @@ def fit_dynamic(
     Raises
     ------
     InputError
-        Bad records or options (see :func:`~frictune.identify.timeseries.check_record`).
+        Bad records or options (see :func:`~frictune.identify.readers.timeseries.check_record`).
     VerificationError
         IPOPT did not converge, or the parameters are not identifiable from the data.
     """

@@ -34,8 +34,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .models import ModelSpec
-from .static_model import _graph, _ipopt, _problem, residual_model
+from ..models import ModelSpec
+from .model import _graph, _ipopt, _problem, residual_model
 
 #: solver endings that are a converged optimum (the last: steps below machine precision)
 CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level", "Search_Direction_Becomes_Too_Small")

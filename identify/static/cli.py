@@ -8,9 +8,9 @@ from frictune.errors import VerificationError
 from frictune.outputs import OutputPlan
 from frictune.validate import option, parse_beta
 
-from .models import MODELS
-from .readers import TORQUE_UNITS, VELOCITY_UNITS, read_static, suspicious_units
-from .static import fit_static
+from ..models import MODELS
+from ..readers.steady import TORQUE_UNITS, VELOCITY_UNITS, read_static, suspicious_units
+from .fit import fit_static
 
 
 @click.command("static")

@@ -27,7 +27,7 @@ from frictune.errors import InputError
 from frictune.model.friction import Friction
 from frictune.model.schemes import Plant
 
-from .timeseries import SAMPLING_TOL, TimeSeries
+from ..readers.timeseries import SAMPLING_TOL, TimeSeries
 
 __all__ = ["SimulationScore", "simulate_record", "simulation_score", "check_validation_record", "SKIP", "PER"]
 

@@ -3,7 +3,7 @@
 The model is an MX graph of element-wise operations on the data vectors, which enter as
 *parameters*: the graph and its exact Hessian and Jacobian (CasADi AD) have the same few
 nodes for any number of points, are built once per model and size, cached, and reused for
-every start and later fit. The solver on these functions: :mod:`.static_solver`.
+every start and later fit. The solver on these functions: :mod:`.solver`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import functools
 
 import casadi as ca
 
-from .models import ModelSpec
+from ..models import ModelSpec
 
 IPOPT_OPTIONS = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.tol": 1e-10,
                  "ipopt.acceptable_tol": 1e-8, "ipopt.max_iter": 300,

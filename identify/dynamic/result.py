@@ -9,11 +9,11 @@ import numpy as np
 from frictune.model.friction import Friction
 from frictune.stats import half_width
 
-from .dynamic_model import relative_error, savgol, simulate
-from .dynamic_problem import DynamicProblem
-from .models import DYNAMIC_DEFAULT
+from ..models import DYNAMIC_DEFAULT
+from ..readers.timeseries import TimeSeries, check_record
+from .model import relative_error, savgol, simulate
+from .problem import DynamicProblem
 from .protocol import SimulationScore, check_validation_record, simulate_record, simulation_score
-from .timeseries import TimeSeries, check_record
 
 __all__ = ["DynamicFit", "POORLY_DETERMINED"]
 

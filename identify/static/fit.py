@@ -8,10 +8,10 @@ with the parameters of :class:`~frictune.identify.models.ModelSpec` (``Fs = Fc +
 ``dF >= 0``, so ``Fs >= Fc`` holds by construction). This module is the entry point
 (:func:`fit_static`) and the checks of the data and of the fitted model; the parts live in
 
-* :mod:`.static_model`: the residuals as a CasADi MX graph and the problem's cached functions;
-* :mod:`.static_solver`: the bounded Newton/LM solver (IPOPT fallback), the data-derived
+* :mod:`.model`: the residuals as a CasADi MX graph and the problem's cached functions;
+* :mod:`.solver`: the bounded Newton/LM solver (IPOPT fallback), the data-derived
   starts and the Gauss-Newton covariance;
-* :mod:`.static_result`: :class:`StaticFit`, its Table 1 report and the friction JSON.
+* :mod:`.result`: :class:`StaticFit`, its Table 1 report and the friction JSON.
 
 The public names (:class:`StaticFit`, :class:`FitColumn`, :func:`residual_model`, ``TABLE_ROWS``) are
 importable from here as before; the private helpers from the module that defines them.
@@ -26,12 +26,12 @@ import numpy as np
 from frictune.errors import InputError
 from frictune.stats import half_width
 
-from .models import ModelSpec
-from .readers import StaticData
-from .static_model import residual_model  # noqa: F401 - public, in __all__
-from .static_result import COLUMN_TITLES, COLUMNS, TABLE_ROWS, FitColumn, StaticFit, _correlations, _friction, \
+from ..models import ModelSpec
+from ..readers.steady import StaticData
+from .model import residual_model  # noqa: F401 - public, in __all__
+from .result import COLUMN_TITLES, COLUMNS, TABLE_ROWS, FitColumn, StaticFit, _correlations, _friction, \
     _side_dofs, _stats, _table
-from .static_solver import CONVERGED, _solve, _starts
+from .solver import CONVERGED, _solve, _starts
 
 __all__ = ["fit_static", "StaticFit", "FitColumn", "residual_model", "TABLE_ROWS"]
 
