@@ -1,12 +1,14 @@
 """The results of a study: the table, failure rates with their confidence intervals,
 metric statistics, plots (:class:`StudyResult`, :class:`FailureRate`, :func:`summary_dict`).
+A result holds the study that made it without importing its class (it uses its ``str``,
+``scheme`` and ``to_dict()``), so this module sits below :mod:`.study`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 import pandas as pd
@@ -16,9 +18,6 @@ from ..outputs import to_jsonable
 from ..plotting import finish, stacked
 from ..simulation.metrics import METRIC_NAMES
 from .store import _read_csv
-
-if TYPE_CHECKING:
-    from .study import Study
 
 
 @dataclass(frozen=True)
@@ -80,13 +79,14 @@ class StudyResult:
     table : DataFrame
         Sorted by ``case``.
     study : Study or None
-        The study (None when read from a file alone).
+        The :class:`~frictune.studies.study.Study` that made the table (None when read
+        from a file alone).
     info : dict
         Backend, elapsed time, chunks run and resumed, output file.
     """
 
     table: pd.DataFrame
-    study: Study | None = None
+    study: Any = None
     info: dict = field(default_factory=dict)
 
     @classmethod

@@ -4,7 +4,8 @@ With ``out=`` the results are appended to a CSV file chunk by chunk (with a
 ``<out>.study.json`` beside it describing the study). Running the same study again on the
 same file resumes: complete chunks are kept, a chunk cut by an interruption is dropped and
 run again, and the finished file is sorted by case, so it is identical to an
-uninterrupted run.
+uninterrupted run. The store knows a study by what it needs of it (its description and
+the cases of each chunk), not by its class, so it sits below :mod:`.study`.
 """
 
 from __future__ import annotations
@@ -12,15 +13,12 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Callable
 
 import pandas as pd
 
 from ..errors import InputError
 from ..outputs import atomic_write, write_json
-
-if TYPE_CHECKING:
-    from .study import Study
 
 
 def _read_csv(path: Path) -> pd.DataFrame:
@@ -31,12 +29,24 @@ def _read_csv(path: Path) -> pd.DataFrame:
 
 
 class _Store:
-    """Chunks appended to a CSV file; a sidecar JSON holds the study they belong to."""
+    """Chunks appended to a CSV file; a sidecar JSON holds the study they belong to.
 
-    def __init__(self, path: "str | Path", study: Study) -> None:
+    Parameters
+    ----------
+    path : str or Path
+        The results CSV.
+    description : dict
+        The study's JSON description (``Study.to_dict()``): a file of another study is refused.
+    chunk_cases : callable
+        Chunk index -> the case indices it holds (``Study.chunk_cases``): a chunk is kept
+        when all its cases are in the file.
+    """
+
+    def __init__(self, path: "str | Path", description: dict, chunk_cases: Callable[[int], range]) -> None:
         self.path = Path(path)
         self.meta = self.path.with_name(self.path.name + ".study.json")
-        self.study = study
+        self.description = description
+        self.chunk_cases = chunk_cases
         self.columns: list[str] | None = None
 
     def open(self, force: bool) -> set[int]:
@@ -45,7 +55,7 @@ class _Store:
             raise InputError(f"--out {self.path}: use a .csv file name")
         if self.path.parent and not self.path.parent.exists():
             raise InputError(f"{self.path}: folder {self.path.parent} does not exist")
-        want = self.study.to_dict()
+        want = self.description
         if force:
             for p in (self.path, self.meta):
                 p.unlink(missing_ok=True)
@@ -72,7 +82,7 @@ class _Store:
         self.columns = list(df.columns)
         done = set()
         for chunk, rows in df.groupby("chunk"):
-            expect = self.study.chunk_cases(int(chunk))
+            expect = self.chunk_cases(int(chunk))
             if len(rows) == len(expect) and set(rows["case"]) == set(expect):
                 done.add(int(chunk))
         keep = df["chunk"].isin(done)

@@ -26,15 +26,18 @@ Sampling (case ``i`` of ``samples``):
 A case fails (column ``failed``) by :class:`Criteria`: by default when it does not settle
 within the horizon, ends stuck with an error, hunts in a limit cycle or diverges.
 
-The parts: the design (this module: :class:`Study`, :class:`Criteria`, the spreads), running
-it (:mod:`.execution`: :func:`run_study`), the resumable results file (:mod:`.store`) and the
-results with their statistics and plots (:mod:`.results`: :class:`StudyResult`,
-:class:`FailureRate`, :func:`summary_dict`); the public names are importable from here as before.
+The parts: the design and its run (this module: :class:`Study`, :class:`Criteria`, the
+spreads, :func:`run_study`), how a chunk runs on the exact simulator and the progress bar
+(:mod:`.execution`), the resumable results file (:mod:`.store`) and the results with their
+statistics and plots (:mod:`.results`: :class:`StudyResult`, :class:`FailureRate`,
+:func:`summary_dict`). The three modules do not import this one (each gets what it needs
+of a study), so the package's imports have no circle.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Mapping
@@ -49,8 +52,9 @@ from ..model.schemes import Mallon, Plant, Scheme, load_gains
 from ..outputs import to_jsonable
 from ..simulation.batch import simulate_batch
 from ..validate import parse_pairs, real_text
-from .execution import _exact_batch, run_study
+from .execution import _exact_batch, _progress
 from .results import FailureRate, StudyResult, summary_dict  # noqa: F401 - public, importable from here
+from .store import _Store
 
 
 __all__ = ["Study", "Criteria", "StudyResult", "FailureRate", "parse_spread", "run_study", "summary_dict", "growing", "SPREAD_KEYS", "SYMPTOMS"]
@@ -353,7 +357,7 @@ class Study:
         plant = Plant(cases["J"].to_numpy(), friction)
         with np.errstate(over="ignore", invalid="ignore"):
             if self.simulator == "exact":
-                res = _exact_batch(scheme, plant, cases, self)
+                res = _exact_batch(scheme, plant, cases, self.horizon, self.dt, self.sampling)
             else:
                 res = simulate_batch(scheme, plant, qr=cases["step"].to_numpy(), q0=0.0, horizon=self.horizon,
                                      dt=self.dt, scenarios=cases, sampling=self.sampling)
@@ -396,3 +400,66 @@ class Study:
             scheduler: str | None = None, progress: bool | None = None, force: bool = False) -> "StudyResult":
         """Run the study (see :func:`run_study`)."""
         return run_study(self, out, backend, workers, scheduler, progress, force)
+
+
+def run_study(study: Study, out: "str | Path | None" = None, backend: Any = None, workers: int | None = None,
+              scheduler: str | None = None, progress: bool | None = None, force: bool = False) -> "StudyResult":
+    """Run a study on a backend, writing each finished chunk to ``out`` (resumable).
+
+    Parameters
+    ----------
+    study : Study
+    out : path, optional
+        Results CSV; an existing file of the same study is resumed.
+    backend : {"pool", "inprocess", "dask"} or Backend, optional
+        See :func:`frictune.backends.get_backend` (default: a local process pool). A
+        Backend instance is used as is and not closed.
+    workers : int, optional
+        Processes of the pool or workers of a local Dask cluster.
+    scheduler : str, optional
+        ``"local"`` or ``tcp://host:port``: run on Dask.
+    progress : bool, optional
+        Show a progress bar (default: when stderr is a terminal).
+    force : bool
+        Start ``out`` afresh instead of resuming.
+
+    Returns
+    -------
+    StudyResult
+    """
+    from ..backends import Backend, get_backend
+
+    store = _Store(out, study.to_dict(), study.chunk_cases) if out is not None else None
+    done = store.open(force) if store is not None else set()
+    todo = [c for c in range(study.n_chunks) if c not in done]
+    parts: list[pd.DataFrame] = []
+    t0 = time.perf_counter()
+    owned = not isinstance(backend, Backend)
+    try:
+        be = get_backend(backend, workers, scheduler) if todo or not owned else None
+    except BaseException:
+        if store is not None and not store.path.exists():
+            store.meta.unlink(missing_ok=True)  # nothing written: leave no trace
+        raise
+    try:
+        with _progress(progress) as bar:
+            task = bar.add_task("study", total=study.n_chunks, completed=len(done))
+            if todo:
+                for _, df in be.imap_unordered(study.run_chunk, todo):
+                    if store is not None:
+                        store.append(df)
+                    else:
+                        parts.append(df)
+                    bar.advance(task)
+    finally:
+        if be is not None and owned:
+            be.close()
+    elapsed = time.perf_counter() - t0
+    if store is not None:
+        table = store.finish()
+    else:
+        table = pd.concat(parts).sort_values("case", kind="stable").reset_index(drop=True)
+    info = {"backend": repr(be) if be is not None else "none (all chunks on disk)", "elapsed": elapsed,
+            "chunks_run": len(todo), "chunks_resumed": len(done), "out": None if out is None else str(out),
+            "scenario_steps": sum(len(study.chunk_cases(c)) for c in todo) * int(round(study.horizon / study.dt))}
+    return StudyResult(table, study, info)
