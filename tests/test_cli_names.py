@@ -3,12 +3,15 @@ has the same spelling in every command (the spellings of the early drafts are re
 one KEY=VALUE parser, and a quiet demo."""
 
 import json
+import re
+from pathlib import Path
 
 import click
+import numpy as np
 import pytest
 
 from frictune.cli import COMMANDS, app, main
-from frictune.errors import InputError
+from frictune.errors import InputError, VerificationError
 from frictune.validate import parse_beta, parse_pairs
 
 
@@ -26,6 +29,7 @@ def _commands():
 
 
 COMMANDS_BY_PATH = _commands()
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def run(capsys, *args):
@@ -153,18 +157,83 @@ def test_demo_quiet_and_verbose_flags_reach_the_pipeline(tmp_path, capsys, monke
     assert run(capsys, "demo", "-o", tmp_path / "d", "-q", "-v")[1:] == ("full tables\n", "")
 
 
-def test_docs_cli_lists_every_option_of_every_command():
-    """docs/cli.md's reference (``python -m frictune.cli.options``) names every option in its
-    command's section: a new option without documentation fails here."""
-    from pathlib import Path
-
-    text = (Path(__file__).resolve().parents[1] / "docs" / "cli.md").read_text()
-    sections = {}
+def _doc_reference() -> dict[str, dict[str, str]]:
+    """docs/cli.md's reference tables: command path -> option name -> its default cell."""
+    text = (ROOT / "docs" / "cli.md").read_text()
+    tables = {}
     for part in text.split("\n### ")[1:]:
         head, _, body = part.partition("\n")
-        sections[head.split("`")[1].removeprefix("frictune ")] = body
-    for path, cmd in COMMANDS_BY_PATH.items():
-        assert path in sections, f"docs/cli.md has no section for frictune {path}"
-        for p in cmd.params:
-            if isinstance(p, click.Option) and not p.hidden:
-                assert f"`{max(p.opts, key=len)}`" in sections[path], f"docs/cli.md: frictune {path} {p.opts}"
+        rows = {}
+        for line in body.splitlines():
+            cells = [c.strip() for c in re.split(r"(?<!\\)\|", line)[1:-1]]
+            if cells and cells[0].startswith("`-"):
+                rows.update({name: cells[-1] for name in re.findall(r"`(-[-\w]+)`", cells[0])})
+        tables[head.split("`")[1].removeprefix("frictune ")] = rows
+    return tables
+
+
+def _code_default(p: click.Option, ctx: click.Context) -> str:
+    """The default cell an option must have, from the click parameter itself: what its help
+    says after ``[default: ...]`` (a default the command computes), else the value click
+    passes when the option is not given."""
+    said = re.search(r"\[default: (.*)\]\.?\s*$", p.help or "")
+    value = p.get_default(ctx)
+    if said:
+        return said.group(1)
+    if p.required:
+        return "required"
+    if p.is_flag and not p.secondary_opts:
+        return "on" if value else "off"
+    if value is None or value == "" or value == () or "UNSET" in repr(value):  # click >= 8.3: UNSET, passed as None
+        return "none"
+    if p.secondary_opts:
+        return f"`{p.opts[0] if value else p.secondary_opts[0]}`"
+    return f"`{value}`"
+
+
+@pytest.mark.parametrize("path", sorted(COMMANDS_BY_PATH))
+def test_docs_cli_gives_every_option_with_its_default(path):
+    """docs/cli.md's reference has a row for every option of every command (each of its
+    spellings), with the default the code has: a new option without documentation, or a
+    default changed in the code and not in the doc, fails here."""
+    rows = _doc_reference().get(path)
+    assert rows is not None, f"docs/cli.md has no section for frictune {path}"
+    cmd = COMMANDS_BY_PATH[path]
+    ctx = click.Context(cmd)
+    wrong = []
+    for p in cmd.params:
+        if not isinstance(p, click.Option) or p.hidden:
+            continue
+        missing = [o for o in [*p.opts, *p.secondary_opts] if o not in rows]
+        if missing:
+            wrong.append(f"{missing}: no row")
+        elif rows[p.opts[0]] != _code_default(p, ctx):
+            wrong.append(f"{p.opts[0]}: the doc says {rows[p.opts[0]]!r}, the code {_code_default(p, ctx)!r}")
+    assert not wrong, f"docs/cli.md, frictune {path}: " + "; ".join(wrong)
+
+
+def test_identify_dynamic_defaults_are_what_the_command_fits(tmp_path, monkeypatch, capsys):
+    """The defaults of --model, --symmetric, --offset and --closed-loop are resolved by the
+    command, not by click: what reaches the fit must be what docs/cli.md says."""
+    import frictune.identify.dynamic.solve as solve
+
+    seen = []
+
+    def fit(records, spec, **kw):
+        seen.append((spec, kw["closed_loop"]))
+        raise VerificationError("stop: the arguments are recorded")
+
+    monkeypatch.setattr(solve, "fit_dynamic", fit)
+    csv = tmp_path / "open.csv"
+    t = np.arange(0.0, 2.0, 1e-3)
+    np.savetxt(csv, np.c_[t, np.sin(3 * t), np.cos(7 * t)], delimiter=",", header="t,q,tau", comments="")
+    for args in (["emps"], [csv], ["emps", "--asymmetric"]):
+        assert run(capsys, "identify", "dynamic", *args)[0] == 3
+    (emps, closed), (plain, open_), (asym, _) = seen
+    rows = _doc_reference()["identify dynamic"]
+    assert rows["--model"] == emps.kind == "coulomb-viscous"
+    assert rows["--symmetric"] == ("--symmetric" if emps.symmetric else "--asymmetric") == "--symmetric"
+    assert emps.offset and not asym.symmetric and not asym.offset
+    assert rows["--offset"] == "--offset with --symmetric, else --no-offset"
+    assert closed and not open_
+    assert rows["--closed-loop"] == "--closed-loop when every record carries its loop (EMPS), else --open-loop"

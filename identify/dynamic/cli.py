@@ -59,12 +59,13 @@ def _interval(text: str) -> int | None:
 @click.option("--velocity-col", "velocity_col", default=None,
               help="Measured velocity column, if any  [default: none, differenced position]")
 @click.option("--torque-scale", type=float, default=1.0, show_default=True, help="Factor on the torque column [-, or e.g. N/V].")
-@click.option("--model", type=click.Choice(MODELS), default=None,
-              help=f"Friction model (default {DEFAULT.kind}, {'symmetric' if DEFAULT.symmetric else 'asymmetric'}).")
+@click.option("--model", type=click.Choice(MODELS), default=None, help=f"Friction model.  [default: {DEFAULT.kind}]")
 @click.option("--symmetric/--asymmetric", default=None,
-              help=f"One parameter set for both directions (default {'symmetric' if DEFAULT.symmetric else 'asymmetric'}).")
+              help="One parameter set for both directions, or one per direction.  "
+                   f"[default: {'--symmetric' if DEFAULT.symmetric else '--asymmetric'}]")
 @click.option("--offset/--no-offset", default=None,
-              help="Identify a constant offset torque (default: with --symmetric; an asymmetric model cannot have one).")
+              help="Identify a constant offset torque (an asymmetric model cannot have one).  "
+                   "[default: --offset with --symmetric, else --no-offset]")
 @click.option("--law", type=click.Choice(LAWS), default="exact", show_default=True,
               help="exact: set-valued stick reached by a homotopy; smooth: tanh(v/eps) as the tuning NLP.")
 @click.option("--initial-state", "start", type=click.Choice(["measured", "free"]), default="measured", show_default=True,
@@ -82,15 +83,16 @@ def _interval(text: str) -> int | None:
 @click.option("--decimate", type=int, default=1, show_default=True, help="Keep every n-th sample.")
 @click.option("--interval", "interval", default="50", show_default=True, help="Samples per shooting interval, or 'single'.")
 @click.option("--eps", type=float, default=None,
-              help="--law smooth: width of tanh(v/eps) [rad/s or m/s] (default 1 % of the 95th-percentile speed).")
+              help="--law smooth: width of tanh(v/eps) [rad/s or m/s]  [default: 1 % of the 95th-percentile speed]")
 @click.option("--substeps", type=int, default=None,
-              help="Steps per sample (default 1 for the exact law, from the stiffness for the smooth law).")
+              help="Steps per sample  [default: 1 for the exact law, from the stiffness for the smooth law]")
 @click.option("--hessian", type=click.Choice(["auto", "exact", "gauss-newton"]), default="auto", show_default=True,
               help="Hessian given to IPOPT: exact, or Gauss-Newton J_r^T J_r; auto is exact (fewest iterations "
                    "open and closed loop).")
 @click.option("--closed-loop/--open-loop", "closed_loop", default=None,
               help="Fit in the record's known PD loop (reference in, force fitted: input error) or from the measured "
-                   "torque (position fitted). Default: closed loop when every record carries its loop (EMPS).")
+                   "torque (position fitted)  [default: --closed-loop when every record carries its loop (EMPS), "
+                   "else --open-loop]")
 @click.option("--max-iter", type=int, default=200, show_default=True, help="Largest number of IPOPT iterations per "
               "solve.")
 @click.option("--plot", "plot", type=click.Path(dir_okay=False), default=None,
