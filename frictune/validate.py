@@ -203,7 +203,9 @@ def integer(value: Any, where: str, *, lo: int | None = None, hi: int | None = N
 
 def number(label: str, value: Any, *, positive: bool = False, nonnegative: bool = False) -> Any:
     """A library argument: a number or an array of numbers (a batch), finite, and > 0 or
-    >= 0 if asked; CasADi symbols and ``None`` pass unchanged (an NLP's bounds handle them).
+    >= 0 if asked. ``None`` and CasADi symbols are refused here like any non-number;
+    :func:`frictune.model.friction.check_number` lets them pass before it calls this (an
+    NLP's bounds handle them).
 
     The model classes (friction sides, gains, plant) validate their fields with this;
     values from files go through :func:`real` first, which is stricter (no booleans, no

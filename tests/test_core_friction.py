@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 
 from frictune import Friction, InputError, StribeckSide, load_friction
-from frictune.model.friction import stribeck_curve
+from frictune.model.friction import check_number, stribeck_curve
+from frictune.validate import number
 
 
 def test_table1_preset_values():
@@ -68,6 +69,17 @@ def test_max_slope_against_numeric_derivative():
 def test_invalid_parameters_raise(kw, word):
     with pytest.raises(InputError, match=word):
         StribeckSide(**kw)
+
+
+def test_none_and_symbols_pass_the_model_check_not_the_number_check():
+    """As their docstrings say: ``validate.number`` refuses None and CasADi symbols; the
+    model's ``check_number`` lets them through (an NLP's bounds handle them)."""
+    x = ca.SX.sym("x")
+    for value in (None, x):
+        with pytest.raises(InputError, match="^gain Kp="):
+            number("gain Kp", value)
+        assert check_number("gain Kp", value) is value
+    assert number("gain Kp", 2) == 2.0 and check_number("gain Kp", 2) == 2.0
 
 
 def test_json_round_trip(tmp_path):

@@ -141,6 +141,18 @@ def test_named_tests_and_files_in_the_docs_exist():
     assert not bad, "\n".join(bad)
 
 
+TEST_REF = re.compile(r"tests/(test_\w+\.py)(?:::(\w+))?")
+
+
+def test_tests_named_anywhere_exist():
+    """A test file (and test function) that code, tests, benchmarks, notebooks or docs cite
+    as the confirmation of something exists."""
+    bad = sorted({f"{rel}: tests/{file}{'::' + name if name else ''}" for rel, text in _repo_text_files()
+                  for file, name in TEST_REF.findall(text)
+                  if not (ROOT / "tests" / file).exists() or (name and name not in _test_functions(ROOT / "tests" / file))})
+    assert not bad, "\n".join(bad)
+
+
 def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 

@@ -14,7 +14,8 @@ skipping the first 20 samples). The simulation starts from the measured position
 the forward-difference velocity of the first two samples, and integrates at 1/20 of the
 sample step (``PER``). With the published IDIM-LS parameters of the EMPS description
 (M 95.1089, Fv 203.5034, Fc 20.3935, offset -3.1648) it gives 5.28 mm on DATA_EMPS and
-8.39 mm on DATA_EMPS_PULSES (tests/test_identify_protocol.py).
+8.39 mm on DATA_EMPS_PULSES
+(`tests/test_identify_exact.py::test_protocol_reproduces_the_published_idim_ls_scores`).
 """
 
 from __future__ import annotations

@@ -244,7 +244,7 @@ def fit_dynamic(
     if n_sub < 1:
         raise InputError(f"--substeps must be a positive integer, got {substeps}")
     if start not in ("measured", "free"):
-        raise InputError(f"--start must be 'measured' or 'free', got '{start}'")
+        raise InputError(f"--initial-state must be 'measured' or 'free', got '{start}'")
     prob = DynamicProblem(recs, model, J0, fr0, fixed, law, widths, n_sub, window, bool(closed_loop), start)
     if law == "smooth" and not substeps:
         prob = replace(prob, substeps=smooth_substeps(model, prob.P0, eps, dt))  # frozen: derived, not mutated
