@@ -55,31 +55,30 @@ __all__ = [
 
 #: Largest magnitude accepted for any quantity in SI units. No torque [N m], inertia,
 #: gain, speed or time of a servo drive comes near 1e12; beyond it the simulators' products
-#: of gains and states (mu^2 v, Kp mu Kv, (s/vs)^beta) overflow long before a result,
-#: which is how 1e300 used to end: overflow warnings, then an integration failure.
+#: of gains and states (mu^2 v, Kp mu Kv, (s/vs)^beta) overflow long before a result
+#: (1e300 ends in overflow warnings, then an integration failure).
 MAX_MAGNITUDE = 1e12
 #: Smallest accepted value of a quantity that must be positive (a Stribeck velocity, a
 #: time, an inertia): below it the same products overflow from the other side.
 MIN_POSITIVE = 1e-12
 #: Largest number of controller samples of one sampled simulation, and of fixed steps of
-#: one batch simulation: about 5 minutes each, the longest run a command-line call should
-#: start without being split. The compiled sampled simulator costs about 0.7 us per
-#: sample, the batch simulator 65-90 us per step for one scenario (preliminary,
-#: docs/performance.md 2026-12-15). --sample-time 1e-9 over 5 s was 5e9 samples.
+#: one batch simulation: a few minutes each, the longest run a command-line call should
+#: start without being split (the costs per sample and per step: docs/performance.md,
+#: "resource guards of the boundary layer").
 MAX_CONTROL_SAMPLES = 300_000_000
 MAX_FIXED_STEPS = 5_000_000
 #: Largest number of values in a set given by a count (``lo:hi:n`` inertias or gains):
 #: every value is at least one exact simulation (tuning: one NLP scenario each), so a
-#: thousand is already hours of work; a million was a run that never printed anything.
+#: thousand is already hours of work.
 MAX_SET_SIZE = 1000
 #: Fraction of the memory available now that one command may plan to use.
 MEMORY_FRACTION = 0.5
-#: Largest tuning NLP, in scenarios x shooting intervals. Tuning costs about 0.6 s and
-#: 5 MB per scenario of 60 intervals, verification included (preliminary,
-#: docs/performance.md 2026-12-15): 24,000 (400 scenarios of 60 intervals) is about four
-#: minutes; 2e6 scenarios (a million inertias, both directions) was days.
+#: Largest tuning NLP, in scenarios x shooting intervals: 24,000 (400 scenarios of 60
+#: intervals) is a few minutes of tuning and verification (the cost per scenario:
+#: docs/performance.md, "resource guards of the boundary layer").
 MAX_TUNING_NODES = 24_000
-#: Planned memory per scenario-interval of the tuning NLP: about twice the measured 83 KB.
+#: Planned memory per scenario-interval of the tuning NLP: about twice the measured one
+#: (docs/performance.md, "resource guards of the boundary layer").
 TUNING_NODE_BYTES = 150_000
 
 

@@ -67,7 +67,8 @@ def savgol(x: np.ndarray, dt: float, window: int, deriv: int = 0, order: int = 3
     each window, taken at its centre; the first and last half windows from the polynomial
     of the first and last window (``scipy.signal.savgol_filter``'s default ``interp`` mode,
     to rounding: tests/test_identify_dynamic.py). Written here because importing
-    ``scipy.signal`` costs a command line run about 0.5 s (it imports ``scipy.stats``).
+    ``scipy.signal`` imports ``scipy.stats``, a start-up cost every command-line run would
+    pay (docs/performance.md, "dynamic identification: time, far starts").
     """
     x = np.asarray(x, dtype=float)
     w = min(window, len(x) - (1 - len(x) % 2))

@@ -314,7 +314,8 @@ class Transcription:
         Gauss-Newton matrix is ``N = sum_i T_i^T (J_r_i^T J_r_i) T_i`` (``T_i = d(z, x_i)/dp``);
         held variables (on a bound, a measured start) are dropped from ``p``. ``N = Z^T H Z``:
         the covariance ``s^2 N^-1`` is the KKT form of the module docstring without
-        factorising the KKT matrix (its sparse LU took 0.22 s on EMPS, this 0.05 s).
+        factorising the KKT matrix, the covariance's main cost otherwise (docs/performance.md,
+        "dynamic identification: time, far starts").
         """
         nz = self.nz
         z = w[:nz]

@@ -21,10 +21,9 @@ homotopy is preceded by a **prediction-error stage** (``prediction_start``, nlgr
 measured state and no continuity constraints, so each shooting interval predicts its
 samples from the measurement. That short-horizon fit is nearly linear in the
 parameters; from its answer the simulation-error stages converge from starts 10x off
-(50 of 50 synthetic records, where the homotopy alone took up to 195 iterations or
-failed; the EMPS closed-loop fit with the exact Hessian failed from 10x off without it)
-and, on the stick-slip test records, from the inverse-model start too (8 of 8 seeds in
-at most 129 iterations; without it stages ran into the 200-iteration limit on 3 of 8).
+where the homotopy alone did not, and from the inverse-model start on the stick-slip
+records in fewer iterations (the sweeps: docs/performance.md, "dynamic identification:
+time, far starts").
 A stage that starts from an estimate (the inverse-model or prediction-error fit, or the
 previous stage's solution) starts IPOPT warm (:data:`~.nlp.WARM`); a user's start
 without the prediction-error stage starts cold (IPOPT's defaults).
@@ -162,8 +161,9 @@ def fit_dynamic(
         Threads for the mapped interval evaluations.
     jit : bool
         Compile the per-interval functions with the system C compiler (falls back to
-        CasADi's virtual machine without one): about 2x faster evaluations for ~20 s of
-        compilation on EMPS, so off by default (docs/performance.md).
+        CasADi's virtual machine without one): faster evaluations that do not repay the
+        compilation on EMPS, so off by default (docs/performance.md, "dynamic
+        identification: time, far starts").
     closed_loop : bool
         Fit in the records' known PD loops (EMPS): simulate from the reference and fit
         the force, the input-error criterion of Gautier et al. (2013). Needs records with
