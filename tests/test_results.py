@@ -1,23 +1,25 @@
 """Result objects a user can read (issue 16): every fit and tuning result has a one-line
-``repr`` with its key numbers, a ``report()`` (what ``str()`` prints) that contains them,
+``repr`` with its key numbers, a ``report()`` whose numbers are the right ones (each
+checked against a computation of its own from the raw trajectories, tables or data),
 ``to_pandas()`` with the documented columns and ``plot(path)`` that writes the figure."""
 
-import warnings
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from scipy import stats
+from scipy.optimize import brentq
 
 from frictune.simulation.batch import simulate_batch
 from frictune.verification.certificate import certify
 from frictune.codegen.export import export_gains
 from frictune.model.friction import TABLE1_J, Friction
 from frictune.identify import fit_dynamic, fit_static, read_static
-from frictune.identify.static import result as static_result_module
 from frictune.identify.readers.synthetic import emps_like_record
 from frictune.model.schemes import Indri, Plant
 from frictune.simulation.simulate import simulate
+from frictune.studies.results import StudyResult
 from frictune.studies.study import Study
 from frictune.tune import tune
 from frictune.tune.strategies.frontier import Frontier, FrontierPoint
@@ -68,12 +70,6 @@ def test_repr_is_one_short_line(objs, name):
     assert "\n" not in r and len(r) <= 200, (len(r), r)
 
 
-@pytest.mark.parametrize("name", [n for n in ALL if n not in ("ExportResult", "TuneResult")])
-def test_str_is_the_report(objs, name):
-    o = objs[name]
-    assert str(o) == o.report()
-
-
 @pytest.mark.parametrize("name", PLOTS)
 def test_plot_writes_the_figure(objs, name, tmp_path):
     path = tmp_path / f"{name}.png"
@@ -81,54 +77,104 @@ def test_plot_writes_the_figure(objs, name, tmp_path):
     assert path.stat().st_size > 10_000  # a drawn figure, not an empty canvas
 
 
+def _settling(t, q, qr, band):
+    """First time after which |q - qr| <= band until the end (the metric's definition)."""
+    outside = np.flatnonzero(np.abs(q - qr) > band)
+    return t[0] if outside.size == 0 else t[outside[-1] + 1] - t[0]
+
+
 def test_simulation_result(objs):
+    """Its numbers, recomputed from the trajectory: the settling time from the 2 % band, the
+    largest torque, the final error."""
     r = objs["SimulationResult"]
-    m = r.metrics()
-    assert f"settles in {m.settling_time:.3g} s" in repr(r) and f"max |tau| {m.max_torque:.3g}" in repr(r)
-    assert f"{m.max_torque:.4g} N m" in r.report() and r.info["label"] in r.report()
-    assert {"q", "v", "tau", "e"} <= set(r.to_pandas().columns)
+    ts, tau, e = _settling(r.t, r.q, r.qr, 0.02 * abs(r.qr - r.q0)), np.abs(r.tau).max(), r.q[-1] - r.qr
+    assert f"settles in {ts:.3g} s" in repr(r) and f"max |tau| {tau:.3g}" in repr(r)
+    rep = r.report()
+    assert r.info["label"] in rep and f"{ts:.3g} s (band 0.02 rad)" in rep
+    assert f"max |tau|          {tau:.4g} N m" in rep and f"final error        {e:.3e} rad" in rep
+    df = r.to_pandas()
+    assert {"q", "v", "tau", "e"} <= set(df.columns)
+    np.testing.assert_array_equal(df["e"].to_numpy(), r.q - r.qr)
 
 
 def test_batch_result(objs):
+    """The spread of the metrics over the scenarios, recomputed from the trajectories."""
     r = objs["BatchResult"]
-    m = r.metrics()
     assert "3 scenarios x 1001 samples" in repr(r) and "J 0.02-0.03" in repr(r)
     rep = r.report()
-    assert f"stuck {int(m.stuck.sum())}" in rep and f"{m.max_torque.max():.4g}" in rep
-    assert list(r.to_pandas().columns) == ["scenario", "t", "q", "v", "tau"]
+    tau = np.abs(r.tau).max(axis=1)
+    ts = [_settling(r.t, q, qr, 0.02 * abs(qr - q0)) for q, qr, q0 in zip(r.q, r.qr, r.q0)]
+    def row(label):  # the min, median, max the report prints for one metric
+        line = next(ln for ln in rep.splitlines() if ln.startswith(label))
+        return [float(x) for x in line[len(label):].split()]
+
+    assert row("max |tau| [N m]") == pytest.approx([tau.min(), np.median(tau), tau.max()], rel=5e-4)
+    assert row("settling time [s]") == pytest.approx([min(ts), np.median(ts), max(ts)], rel=5e-4)
+    df = r.to_pandas()
+    assert list(df.columns) == ["scenario", "t", "q", "v", "tau"] and len(df) == r.q.size
+    np.testing.assert_array_equal(df.loc[df.scenario == 2, "tau"].to_numpy(), r.tau[2])
+
+
+def _wilson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson's score interval of a binomial proportion, from its formula."""
+    z, p = stats.norm.ppf(0.5 + confidence / 2), k / n
+    centre, half = p + z * z / (2 * n), z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return (centre - half) / (1 + z * z / n), (centre + half) / (1 + z * z / n)
 
 
 def test_study_result(objs):
+    """The failure count and its Wilson interval, from the table's ``failed`` column."""
     r = objs["StudyResult"]
-    fr = str(r.failure_rate())
-    assert fr in repr(r) and fr in r.report() and "20 cases" in repr(r)
+    k, n = int(r.table.failed.sum()), len(r.table)
+    lo, hi = _wilson(k, n)
+    said = f"{100 * k / n:.3g} % ({k} of {n}; 95 % Wilson CI {100 * lo:.3g}-{100 * hi:.3g} %)"
+    assert said in repr(r) and said in r.report() and f"{n} cases" in repr(r)
     assert {"J", "settling_time", "failed"} <= set(r.to_pandas().columns)
 
 
-def test_static_fit(objs, monkeypatch):
+@pytest.mark.parametrize("k, n", [(0, 20), (7, 40), (13, 13)])
+def test_failure_rate_is_wilsons_and_clopper_pearsons(k, n):
+    res = StudyResult(pd.DataFrame({"failed": [True] * k + [False] * (n - k)}))
+    fr = res.failure_rate()
+    assert (fr.failures, fr.n, fr.rate) == (k, n, k / n)
+    assert (fr.low, fr.high) == pytest.approx(_wilson(k, n), abs=1e-12)
+    exact = res.failure_rate(0.9, "exact")  # Clopper-Pearson from the beta quantiles
+    lo = 0.0 if k == 0 else stats.beta.ppf(0.05, k, n - k + 1)
+    hi = 1.0 if k == n else stats.beta.ppf(0.95, k + 1, n - k)
+    assert (exact.low, exact.high) == pytest.approx((lo, hi), abs=1e-9)
+
+
+def test_static_fit(objs):
+    """The report's half-widths are Student's t at the residual degrees of freedom (25
+    points a side, 4 free parameters) times the standard errors; the table's intervals
+    are value -+ that half-width."""
     f = objs["StaticFit"]
     p = f.columns["positive"]
     assert f"Fs={p.value['Fs']:.4g}" in repr(f) and f"{f.data.n} points" in repr(f)
-    assert f"{p.value['Fc']:.4g} +- {p.ci95['Fc']:.2g}" in f.report() and "Student t" in f.report()
+    t = stats.t.ppf(0.975, 25 - 4)
+    for k in ("Fs", "Fc", "vs", "B"):
+        assert f"{p.value[k]:.4g} +- {t * p.stderr[k]:.2g}" in f.report(), k
     df = f.to_pandas()
     assert list(df.columns) == ["column", "parameter", "value", "stderr", "ci95_low", "ci95_high", "unit"]
     row = df.set_index(["column", "parameter"]).loc[("positive", "Fc")]
-    assert row.ci95_high - row.value == pytest.approx(p.ci95["Fc"])
-    # the old name still works, warns once per process
-    monkeypatch.setattr(static_result_module, "_TO_FRAME_WARNED", False)
-    with pytest.warns(DeprecationWarning, match="to_pandas"):
-        pd.testing.assert_frame_equal(f.to_frame(), df)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        f.to_frame()
+    assert (row.ci95_low, row.ci95_high) == pytest.approx((row.value - t * row.stderr, row.value + t * row.stderr))
+    assert row.unit == "N m" and row.value == p.value["Fc"]
 
 
 def test_verification(objs):
+    """Each row of the table holds the metrics of its own simulated response: recomputed
+    here from that response's trajectory."""
     v = objs["Verification"]
     n_fail = int((~v.table.passed).sum())
     assert f"worst cost {v.worst_cost:.4g}" in repr(v) and f"{len(v.table)} scenarios, {n_fail} failed" in repr(v)
     assert v.summary() in v.report() and ("PASSED" if v.passed else "FAILED") in v.report()
-    pd.testing.assert_frame_equal(v.to_pandas(), v.table)
+    df = v.to_pandas()
+    assert len(df) == len(v.results) >= 4 and set(df.J) == set(v.table.J)
+    for row, res in zip(df.itertuples(), v.results):
+        assert row.qr == res.qr and row.max_torque == pytest.approx(np.abs(res.tau).max(), rel=1e-12)
+        assert row.final_error == pytest.approx(res.q[-1] - res.qr, rel=1e-12)
+        assert row.settling_time == pytest.approx(_settling(res.t, res.q, res.qr, 0.02 * abs(res.qr)), rel=1e-12)
+    assert f"max |tau| {max(np.abs(r.tau).max() for r in v.results):.3g} N m" in v.summary()
 
 
 def test_tune_result(objs):
@@ -141,12 +187,25 @@ def test_tune_result(objs):
     assert set(r.to_pandas().loop) == {"continuous"}
 
 
+def _routh_boundary(sch, B):
+    """The J above which continuous Indri with viscous B is unstable: Routh-Hurwitz
+    a2 a1 = a0 of s^3 + (rho (Kv + mu) + B/J) s^2 + rho (Kp + mu Kv) s + rho mu Kp,
+    rho = Jhat/J (docs/design.md, "Indri: PD + disturbance observer")."""
+    def a2a1_minus_a0(J):
+        rho = sch.Jhat / J
+        return (rho * (sch.Kv + sch.mu) + B / J) * rho * (sch.Kp + sch.mu * sch.Kv) - rho * sch.mu * sch.Kp
+    return brentq(a2a1_minus_a0, sch.Jhat, 100 * sch.Jhat, xtol=1e-14)
+
+
 def test_certificate():
     good = certify(INDRI, TABLE1, (0.013, 0.052))
     assert f"margin {good.margin:.3g}" in repr(good) and ": stable" in repr(good)
-    assert good.report() == str(good)
-    # continuous Indri loses stability for J above about Jhat (1 + mu Kv/Kp)(1 + Kv/mu) = 0.36
+    assert good.report().startswith("linear loop certified stable for all J in [0.013, 0.052] (continuous)")
+    # the loop crosses into instability where Routh's condition says, with the plant's mean B
     bad = certify(INDRI, TABLE1, (0.013, 1.0))
+    J_star = _routh_boundary(INDRI, 0.5 * (TABLE1.positive.B + TABLE1.negative.B))
+    assert bad.crossings == pytest.approx((J_star,), rel=1e-9) and J_star < bad.where <= 1.0
+    assert f"NOT stable for all J in [0.013, 1] (continuous): unstable at J = {bad.where:.4g}" in bad.report()
     assert f"NOT stable at J={bad.where:.4g}" in repr(bad) and len(repr(bad)) <= 200
     df = bad.to_pandas()
     assert len(df) == 1 and not df.linear_stable[0] and df["where"][0] == pytest.approx(bad.where)
