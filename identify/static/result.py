@@ -26,7 +26,6 @@ TABLE_ROWS = ("beta", "Fs", "Fc", "vs", "B")
 COLUMNS = ("positive", "negative", "symmetric")
 COLUMN_TITLES = {"positive": "q'>0", "negative": "q'<0", "symmetric": "symmetric"}
 CORR_LIMIT = 0.98
-_TO_FRAME_WARNED = False  # the deprecated to_frame() warns once per process
 
 
 def _units(data: StaticData) -> dict[str, str]:
@@ -127,14 +126,6 @@ class StaticFit:
                              "ci95_low": None if h is None else o["value"] - h,
                              "ci95_high": None if h is None else o["value"] + h, "unit": self.units["offset"]})
         return pd.DataFrame(rows)
-
-    def to_frame(self):
-        """Deprecated alias of :meth:`to_pandas` (the name every other result uses)."""
-        global _TO_FRAME_WARNED
-        if not _TO_FRAME_WARNED:
-            _TO_FRAME_WARNED = True
-            warnings.warn("StaticFit.to_frame() is deprecated: use to_pandas()", DeprecationWarning, stacklevel=2)
-        return self.to_pandas()
 
     def __repr__(self) -> str:
         u, p, n = self.units["Fs"], self.columns["positive"], self.columns["negative"]
