@@ -159,7 +159,46 @@ def _write_csv(path, rec, t_name="t"):
     path.write_text("\n".join(lines) + "\n")
 
 
+def _coulomb_viscous_response(J, fr, tau, dt, q0, v0):
+    """Position at each sample of a mass with Coulomb + viscous friction (Fs = Fc) and an
+    offset under a torque held over each sample, in closed form: while sliding, ``J v' = u -
+    B v`` is an exponential approach to ``u / B``; at ``v = 0`` the mass sticks while the
+    net torque stays within the static friction. No code of frictune's simulators."""
+    q, v, out = float(q0), float(v0), [float(q0)]
+    for k in range(len(tau) - 1):
+        net, left = float(tau[k]) - fr.offset, dt
+        while left > 0:
+            if v == 0.0:
+                if -fr.negative.Fs <= net <= fr.positive.Fs:
+                    break  # stuck for the rest of the sample
+                d = 1.0 if net > 0 else -1.0
+            else:
+                d = 1.0 if v > 0 else -1.0
+            side = fr.positive if d > 0 else fr.negative
+            a, vinf = side.B / J, (net - d * side.Fc) / side.B
+            h = left
+            if v != 0.0 and vinf * d < 0:  # decelerating through zero: stop at the crossing
+                h = min(left, np.log((v - vinf) / -vinf) / a)
+            decay = np.exp(-a * h)
+            q += vinf * h + (v - vinf) * (1 - decay) / a
+            v = 0.0 if h < left else vinf + (v - vinf) * decay
+            left -= h
+        out.append(q)
+    return np.array(out)
+
+
+def test_the_closed_form_response_is_the_event_driven_simulators():
+    """The test's own simulator against ``simulate_held`` (two independent computations)."""
+    rec, res = stick_slip_record(noise=0.0, n=2001)
+    q = _coulomb_viscous_response(J_TRUE, FR_TRUE, rec.tau, rec.dt, 0.0, 0.0)
+    assert np.max(np.abs(q - res.q[: len(rec)])) < 1e-12 * np.ptp(q)  # both exact: equal to rounding
+
+
 def test_cli_validate_prints_and_stores_the_simulation_score(tmp_path, capsys):
+    """The --validate score is the protocol's: the fitted model (read back from the JSON)
+    simulated open loop from the validation record's torque, start = measured position and
+    first-difference velocity, RMS position error after 20 samples x 1000, recomputed
+    here by the closed-form response."""
     rec, _ = stick_slip_record(n=1501)
     val, _ = stick_slip_record(n=1501, seed=2)
     a, b, out = tmp_path / "a.csv", tmp_path / "b.csv", tmp_path / "f.json"
@@ -171,8 +210,14 @@ def test_cli_validate_prints_and_stores_the_simulation_score(tmp_path, capsys):
     assert rc == 0 and "simulation score" in text
     d = json.loads(out.read_text())
     assert {"J", "positive", "negative", "offset", "exact_check"} <= set(d)
+    fr = Friction.from_dict(d)
+    assert fr.positive.Fs == fr.positive.Fc and fr.negative.Fs == fr.negative.Fc  # coulomb-viscous, the default
+    q = _coulomb_viscous_response(d["J"], fr, val.tau, val.dt, val.q[0], (val.q[1] - val.q[0]) / val.dt)
+    rmse = np.sqrt(np.mean((q[20:] - val.q[20:]) ** 2))
     sc = d["validation"]["simulation"]
-    assert sc["skip"] == 20 and sc["per"] == 20 and sc["score_x1000"] == pytest.approx(1000 * sc["rmse"])
+    assert sc["skip"] == 20 and sc["per"] == 20
+    assert sc["rmse"] == pytest.approx(rmse, rel=1e-9) and sc["score_x1000"] == pytest.approx(1000 * rmse, rel=1e-9)
+    assert f"{1000 * rmse:.4g} x 1e-3" in text
 
 
 @pytest.mark.parametrize("case, words", [("sampling", "resample"), ("units", "same units"), ("short", "too short")])
