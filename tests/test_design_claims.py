@@ -81,7 +81,32 @@ def test_mallon_z_form_is_the_observer():
     uc = sch.n1 * (qr - q) - sch.n2 * vhat
     paper = -(sch.bhat / sch.Jhat) * vhat + uc / sch.Jhat + sch.L * (v - vhat)
     np.testing.assert_allclose(dvhat, paper, rtol=1e-12, atol=1e-9)
-    np.testing.assert_allclose(sch.vhat(q, (z,)), vhat, rtol=0, atol=0)
+
+
+def test_mallon_z_form_integrates_to_the_paper_observer():
+    """Along a given motion q(t), the paper's observer integrated in its own variable
+    (vhat' = -(b/J) vhat + uc/J + L (q' - vhat), vhat(0) = 0) and the code's z-form
+    (its initial state, controller_rhs, then vhat(q, z)) give the same estimate, both by
+    scipy at tight tolerances."""
+    from scipy.integrate import solve_ivp
+
+    sch, qr = _mallon(), 1.0
+    q = lambda t: 0.4 + 0.3 * np.sin(5 * t) + 0.1 * t  # noqa: E731
+    dq = lambda t: 1.5 * np.cos(5 * t) + 0.1  # noqa: E731
+
+    def paper(t, x):
+        uc = sch.n1 * (qr - q(t)) - sch.n2 * x[0]
+        return [-(sch.bhat / sch.Jhat) * x[0] + uc / sch.Jhat + sch.L * (dq(t) - x[0])]
+
+    def code(t, x):
+        return [sch.controller_rhs(q(t), dq(t), (x[0],), qr)[0]]
+
+    ts = np.linspace(0.0, 2.0, 201)
+    tol = {"method": "DOP853", "rtol": 1e-12, "atol": 1e-12, "t_eval": ts}
+    vhat = solve_ivp(paper, (0.0, 2.0), [0.0], **tol).y[0]
+    z = solve_ivp(code, (0.0, 2.0), list(sch.initial_state(q(0.0), dq(0.0), qr)), **tol).y[0]
+    assert np.ptp(vhat) > 1.0  # the estimate moves: the comparison is not of zeros
+    np.testing.assert_allclose(sch.vhat(q(ts), (z,)), vhat, rtol=0, atol=1e-9 * np.ptp(vhat))
 
 
 @pytest.mark.parametrize("r", [0.7, 1.0, 1.3])
