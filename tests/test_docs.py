@@ -206,24 +206,42 @@ def _readme_commands() -> list[str]:
     return cmds
 
 
+#: options whose value is a file the command writes
+OUTPUTS = {"--out", "-o", "--plot", "--table", "--summary", "--map-plot"}
+
+
 def test_readme_commands_parse(monkeypatch):
     """Every README command names existing commands and options with valid values (click
-    parses it, from the repository root so the data paths resolve); running them all is the
-    slow test below."""
+    parses it, from the repository root so the data paths resolve), and every file it
+    reads (its arguments, and option values that are .json, .csv or .mat files) is shipped
+    in the repository, a shipped record's name, or written by an earlier README command: a
+    renamed data file, a typo, or a flag given a value (the value becomes an argument)
+    fails here. Running them all is the slow test below."""
     import click
 
     from frictune.cli import app
+    from frictune.identify.dynamic.cli import SHIPPED
 
     cmds = _readme_commands()
     assert len(cmds) >= 8
     monkeypatch.chdir(ROOT)
+    written: set[str] = set()
     for line in cmds:
         args = shlex.split(line, comments=True)[1:]
         cmd, ctx = app, app.make_context("frictune", list(args))
         while isinstance(cmd, click.Group):
             name, cmd, args = cmd.resolve_command(ctx, args)
             ctx = cmd.make_context(name, list(args), parent=ctx)
-        assert ctx.command is cmd, line
+        opts = {o: p for p in cmd.params if p.param_type_name == "option" for o in [*p.opts, *p.secondary_opts]}
+        reads = [str(v) for p in cmd.params if p.param_type_name == "argument"
+                 for v in (ctx.params[p.name] if p.nargs != 1 else [ctx.params[p.name]])]
+        for word, value in zip(args, args[1:]):
+            p = opts.get(word)
+            if p is not None and not p.is_flag and word not in OUTPUTS and value.endswith((".json", ".csv", ".mat")):
+                reads.append(value)
+        missing = [r for r in reads if r not in written and r not in SHIPPED and not (ROOT / r).exists()]
+        assert not missing, f"{line}: reads {missing}, which nothing ships or writes before it"
+        written |= {value for word, value in zip(args, args[1:]) if word in OUTPUTS}
 
 
 @pytest.mark.slow
