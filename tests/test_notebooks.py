@@ -1,5 +1,8 @@
-"""The notebooks: stored without outputs, free of machine paths, and run top to bottom."""
+"""The notebooks: stored without outputs, free of machine paths, and run top to bottom with
+every assert of their conclusions evaluated."""
 
+import ast
+import json
 import re
 import time
 from pathlib import Path
@@ -52,9 +55,37 @@ def test_conclusions_are_asserted(path):
     assert all(re.search(r"^\s*assert ", c, re.M) for c in cells), "a conclusions cell that asserts nothing"
 
 
+def _mark_asserts(source: str, cell: int) -> tuple[str, list[str]]:
+    """The cell's code with ``__asserts_ran__.add(id)`` after each of its ``assert``
+    statements (in loops and branches too), and the ids: a run then shows which ran."""
+    tree = ast.parse(source)
+    ids = []
+    for node in ast.walk(tree):
+        for name, body in ast.iter_fields(node):
+            if not (isinstance(body, list) and any(isinstance(s, ast.Assert) for s in body)):
+                continue
+            new = []
+            for stmt in body:
+                new.append(stmt)
+                if isinstance(stmt, ast.Assert):
+                    ids.append(f"cell {cell}, line {stmt.lineno}")
+                    new.append(ast.parse(f"__asserts_ran__.add({ids[-1]!r})").body[0])
+            setattr(node, name, new)
+    return ast.unparse(ast.fix_missing_locations(tree)), ids
+
+
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
 def test_notebook_runs_top_to_bottom(path, tmp_path):
+    """Every cell runs, the conclusions are printed, and every ``assert`` of the
+    conclusions cells is evaluated (none skipped by a branch or an empty loop)."""
     nb = nbformat.read(path, as_version=4)
+    expected = []
+    for i, cell in enumerate(nb.cells):
+        if cell.cell_type == "code" and "Conclusions" in cell.source:
+            cell.source, ids = _mark_asserts(cell.source, i)
+            expected += ids
+    nb.cells.insert(0, nbformat.v4.new_code_cell("__asserts_ran__ = set()"))
+    nb.cells.append(nbformat.v4.new_code_cell("import json\nprint(json.dumps(sorted(__asserts_ran__)))"))
     client = NotebookClient(nb, timeout=TIMEOUT_S, kernel_name="python3",
                             resources={"metadata": {"path": str(tmp_path)}})
     t0 = time.perf_counter()
@@ -63,5 +94,7 @@ def test_notebook_runs_top_to_bottom(path, tmp_path):
     print(f"{path.name}: {elapsed:.1f} s")
     printed = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.outputs)
     assert "Conclusions" in printed  # each notebook prints conclusions drawn from its own numbers
+    ran = json.loads(nb.cells[-1].outputs[0]["text"])
+    assert expected and sorted(expected) == ran, f"asserts that did not run: {sorted(set(expected) - set(ran))}"
     images = sum("image/png" in o.get("data", {}) for c in nb.cells if c.cell_type == "code" for o in c.outputs)
     assert images >= 1
