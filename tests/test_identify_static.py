@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy import stats
 from scipy.optimize import least_squares
 
 from frictune.cli import main
@@ -33,18 +34,44 @@ def _table1_points(noise=0.0, seed=0, beta=1.0, speeds=t1.SPEEDS):
 
 
 # ------------------------------------------------------------------ Table 1 recovery
+def _scipy_half_widths(v, tau, sign, side, beta_free):
+    """95 % half-widths of one side's parameters from scipy: least_squares from the truth,
+    its 3-point finite-difference Jacobian J at the optimum, covariance s^2 (J^T J)^-1 with
+    s^2 = SSR/(n - p), Student t at n - p (Fs = Fc + dF: the variance of the sum)."""
+    m = np.sign(v) == sign
+    a, y = np.abs(v[m]), sign * tau[m]  # the side's curve: Fc + dF exp(-(|v|/vs)^beta) + B |v|
+
+    def res(p):
+        return y - (p[0] + p[1] * np.exp(-(a / p[2]) ** (p[4] if beta_free else 1.0)) + p[3] * a)
+
+    x0 = [side.Fc, side.Fs - side.Fc, side.vs, side.B] + ([side.beta] if beta_free else [])
+    sol = least_squares(res, x0, jac="3-point", xtol=1e-15, ftol=1e-15, gtol=1e-15, x_scale="jac")
+    n, k = sol.jac.shape
+    cov = 2 * sol.cost / (n - k) * np.linalg.inv(sol.jac.T @ sol.jac)
+    rows = {"Fc": [1, 0, 0, 0, 0], "Fs": [1, 1, 0, 0, 0], "vs": [0, 0, 1, 0, 0], "B": [0, 0, 0, 1, 0],
+            "beta": [0, 0, 0, 0, 1]}
+    t = stats.t.ppf(0.975, n - k)
+    return {name: t * np.sqrt(np.array(w[:k]) @ cov @ np.array(w[:k])) for name, w in rows.items()
+            if name != "beta" or beta_free}
+
+
 @pytest.mark.parametrize("beta", [1.0, None], ids=["beta=1", "beta-free"])
 def test_table1_within_95_percent_interval(beta):
+    """The generating values lie inside the 95 % intervals, and the intervals are the
+    Gauss-Newton ones: equal to scipy's (_scipy_half_widths) to 1e-6. The two agree to
+    about 4e-9 (same optimum to the solvers' tolerances, a finite-difference Jacobian good
+    to about 1e-8), while a change of method moves them by percent (the normal quantile
+    instead of Student's t: 6 %; one residual variance pooled over both sides: 13 % on q'>0)."""
     data = read_static(DATA / "table1_steady_state.csv")
     fit = fit_static(data, beta=beta)
-    rows = ROWS + (("beta",) if beta is None else ())
-    for col, side in (("positive", TABLE1.positive), ("negative", TABLE1.negative)):
+    for col, sign, side in (("positive", 1, TABLE1.positive), ("negative", -1, TABLE1.negative)):
         c = fit.columns[col]
-        for k in rows:
+        halves = _scipy_half_widths(data.velocity, data.torque, sign, side, beta is None)
+        assert set(halves) == set(ROWS + (("beta",) if beta is None else ()))
+        for k, ref in halves.items():
             true, est, half = float(getattr(side, k)), c.value[k], c.ci95[k]
             assert abs(est - true) <= half, f"{col}.{k}: {est:.5g} +- {half:.2g} misses {true}"
-            # not absurdly wide: a useful number, not "anything goes"
-            assert half < (0.6 if beta is None else 0.2) * true, f"{col}.{k}: interval +-{half:.3g} too wide"
+            assert half == pytest.approx(ref, rel=1e-6), f"{col}.{k}: +-{half:.6g}, scipy +-{ref:.6g}"
 
 
 def test_shipped_table1_csv_is_reproducible():
