@@ -173,11 +173,24 @@ def emps_sym():
     return fit_dynamic(emps_record(), SYM_CV, **SMOOTH)  # the issue-4 open-loop fit of the smoothed law
 
 
+#: the published IDIM-LS offset of the symmetric EMPS model and its standard deviation [N]
+#: (docs/data.md, "Reference values")
+OFFSET_IDIM, OFFSET_IDIM_SD = -3.1648, 0.0444
+
+
+def _offset(fit):
+    i = list(fit.names).index("offset")
+    return float(fit.values[i]), float(fit.stderr[i])
+
+
 def test_emps_symmetric_mass_and_offset(emps_sym):
+    """The open-loop fit of the smoothed law is a biased estimator (its Fv and Fc are 6 %
+    off, the xfail below) and so is its offset: far outside its own tiny interval, it
+    stays within 3 standard deviations of the published estimate."""
     fit = emps_sym
-    J, fr = fit.J, fit.friction
-    assert J == pytest.approx(95.11, rel=0.02)
-    assert float(fr.offset) == pytest.approx(-3.16, abs=0.5)
+    assert fit.J == pytest.approx(95.11, rel=0.02)
+    off, _ = _offset(fit)
+    assert abs(off - OFFSET_IDIM) <= 3 * OFFSET_IDIM_SD, off
 
 
 @pytest.mark.xfail(strict=True, reason="open-loop output-error optimum: Fv 216.95 (+6.6 %), Fc 19.15 (-6.1 %) "
@@ -200,7 +213,9 @@ def test_emps_closed_loop_fit_reproduces_idim_ls(emps_sym_cl):
     assert fit.J == pytest.approx(95.11, rel=0.02)
     assert fr.positive.B == pytest.approx(203.5, rel=0.05)
     assert fr.positive.Fc == pytest.approx(20.39, rel=0.05)
-    assert float(fr.offset) == pytest.approx(-3.16, abs=0.5)
+    # the offset agrees with the published one within both estimates' uncertainty (95 %)
+    off, se = _offset(fit)
+    assert float(fr.offset) == off and abs(off - OFFSET_IDIM) <= 1.96 * np.hypot(se, OFFSET_IDIM_SD), (off, se)
     assert fit.stats["relerr_force"] < 5.85  # the authors' direct simulation of their model: 5.848 %
     rep = fit.validate(emps_record("validation"))
     # the authors: position 0.0080 %, velocity 0.479 %, force 8.94 %
