@@ -29,7 +29,6 @@ from hypothesis import strategies as st
 
 from frictune.cli import main
 from frictune.data import make_table1_data as t1
-from frictune.errors import VerificationError
 from frictune.model.friction import Friction
 
 REPO = Path(__file__).resolve().parent.parent
@@ -47,8 +46,9 @@ def _settings(n: int):
                     suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
 
-def check_contract(capsys, args: list[str], out_dir: Path, names: tuple[str, ...], clean_codes=(0,)) -> int:
-    """Run the CLI and assert the contract; return the exit code."""
+def check_contract(capsys, args: list[str], out_dir: Path, names: tuple[str, ...], clean_codes=(0,)) -> tuple[int, str]:
+    """Run the CLI and assert the contract; return the exit code and the stderr. ``names``:
+    what an error must name, the damaged file (its name or folder)."""
     before = sorted(p.name for p in out_dir.iterdir())
     rc = main([str(a) for a in args])
     _, err = capsys.readouterr()
@@ -57,12 +57,12 @@ def check_contract(capsys, args: list[str], out_dir: Path, names: tuple[str, ...
     errors = [ln for ln in lines if not ln.startswith("warning: ")]
     if rc == 2:
         assert len(lines) == 1 and lines[0].startswith("error: "), err
-        assert any(n in lines[0] for n in names) or "--" in lines[0], lines[0]
+        assert any(n in lines[0] for n in names), f"names none of {names}: {lines[0]}"
         assert sorted(p.name for p in out_dir.iterdir()) == before, "an output appeared on bad input"
     else:
         assert rc in clean_codes, (rc, err)
         assert len(errors) <= 1 and all(ln.startswith("error: ") for ln in errors), err
-    return rc
+    return rc, err
 
 
 # --------------------------------------------------------------------------- text mutations
@@ -215,13 +215,17 @@ def _bad_value(kind: str, like: np.ndarray, rng_val: float):
 MAT_KINDS = ["complex", "text", "empty", "cell", "nan", "huge", "short", "bool", "3d", "value", "delete"]
 
 
-def _mat_property(n: int, capsys, monkeypatch):
-    import frictune.identify.dynamic.solve as dyn
+def _mat_property(n: int, capsys):
+    """The real readers of both identifications on a damaged record: the dynamic one
+    (``read_timeseries`` and ``check_record``, what ``identify dynamic`` runs before a fit)
+    and the static plateau reader (``read_emps``). A refusal is one line naming the file,
+    and the command says that same line with exit 2 and no output; a record read cleanly
+    is finite, strictly increasing in time and passes the checks (the fit itself is
+    tests/test_identify_dynamic.py's)."""
+    from frictune.errors import InputError
+    from frictune.identify import read_emps
+    from frictune.identify.readers.timeseries import check_record, read_timeseries
 
-    def reached(*a, **k):
-        raise VerificationError("reached the fit: the record was read cleanly")
-
-    monkeypatch.setattr(dyn, "fit_dynamic", reached)
     base = _mat_base()
     keys = sorted(base)
 
@@ -245,30 +249,34 @@ def _mat_property(n: int, capsys, monkeypatch):
                 b = p.read_bytes()
                 at = raw[0] % len(b)
                 p.write_bytes(b[:at] + raw[1] + b[at + len(raw[1]):])
-            rc = check_contract(capsys, ["identify", "dynamic", p, "--out", tmp / "out" / "d.json"], tmp / "out",
-                                ("rec.mat",), clean_codes=(3,))
-            # the static plateau reader of the same file: a one-line InputError or finite points
-            from frictune.errors import InputError
-            from frictune.identify import read_emps
-
+            try:
+                rec = read_timeseries(p)
+                check_record(rec)
+            except InputError as exc:
+                said = " ".join(str(exc).split())
+                assert "\n" not in str(exc) and "rec.mat" in said, said
+                rc, err = check_contract(capsys, ["identify", "dynamic", p, "--out", tmp / "out" / "d.json"],
+                                         tmp / "out", ("rec.mat",))
+                assert rc == 2 and err == f"error: {said}\n", (err, said)
+            else:
+                assert all(np.all(np.isfinite(x)) for x in (rec.t, rec.q, rec.tau)) and np.all(np.diff(rec.t) > 0)
             try:
                 pts = read_emps(p)
             except InputError as exc:
                 assert "\n" not in str(exc) and "rec.mat" in str(exc)
             else:
                 assert np.all(np.isfinite(pts.velocity)) and np.all(np.isfinite(pts.torque))
-            assert rc in (2, 3)
 
     prop()
 
 
-def test_mat_reader_contract(capsys, monkeypatch):
-    _mat_property(FAST, capsys, monkeypatch)
+def test_mat_reader_contract(capsys):
+    _mat_property(FAST, capsys)
 
 
 @pytest.mark.slow
-def test_mat_reader_contract_long(capsys, monkeypatch):
-    _mat_property(LONG, capsys, monkeypatch)
+def test_mat_reader_contract_long(capsys):
+    _mat_property(LONG, capsys)
 
 
 # --------------------------------------------------------------------------- JSON
