@@ -16,7 +16,8 @@
 
    * multiple shooting (``fit_dynamic``, exact law, open loop, 8-sample intervals, 8 steps
      per sample: at 4 the first-order error of the stick and breakaway instants puts one
-     near-zero offset 1.2 % off), and, with ``--ablation``, the same without its
+     near-zero offset more than 1 % off: docs/performance.md, "figures behind the tests"),
+     and, with ``--ablation``, the same without its
      prediction-error start;
    * the peer: ``scipy.optimize.least_squares`` single shooting of the *same* discrete
      model (the exact law's steps at the homotopy's final width, the same measured start,

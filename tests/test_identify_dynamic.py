@@ -109,7 +109,7 @@ def test_asymmetric_stribeck_noise_free_recovery():
     rec = synthetic(n=2001, fr=fr)[0]
     spec = ModelSpec(kind="stribeck", beta=1.0, offset=False, symmetric=False)
     fit = fit_dynamic(rec, spec, eps=EPS, **SMOOTH, substeps=4, interval=20, tol=1e-12)
-    assert np.abs(fit.values / np.r_[J_TRUE, spec.theta(fr)] - 1).max() < 1e-6  # measured: 7e-9
+    assert np.abs(fit.values / np.r_[J_TRUE, spec.theta(fr)] - 1).max() < 1e-6
 
 
 def test_fixed_parameter_and_segment_and_decimate(clean):
@@ -133,9 +133,9 @@ def _emps_3x_off():
 
 @pytest.mark.slow
 def test_emps_multiple_shooting_from_3x_off_where_single_shooting_stalls(emps_sym):
-    """Measured: MS 22 iterations to the optimum found from the data-driven guess (cost 7.697e12);
-    single shooting (same NLP, one interval) stalls after 52 iterations at a worse point
-    (M 90.99, cost 8.081e12, 'Search_Direction_Becomes_Too_Small')."""
+    """Multiple shooting reaches the optimum found from the data-driven guess; single
+    shooting (same NLP, one interval) diverges or stalls at a worse point (the iterations
+    and costs: docs/performance.md, "figures behind the tests")."""
     ms = fit_dynamic(emps_record(), SYM_CV, **SMOOTH, **_emps_3x_off())
     assert ms.stats["cost"] == pytest.approx(emps_sym.stats["cost"], rel=1e-8)
     assert np.allclose(ms.values, emps_sym.values, rtol=1e-5)
@@ -174,7 +174,7 @@ def emps_sym():
 
 
 #: the published IDIM-LS offset of the symmetric EMPS model and its standard deviation [N]
-#: (docs/data.md, "Reference values")
+#: (docs/data.md, "EMPS: Electro-Mechanical Positioning System", its reference values)
 OFFSET_IDIM, OFFSET_IDIM_SD = -3.1648, 0.0444
 
 
@@ -193,8 +193,8 @@ def test_emps_symmetric_mass_and_offset(emps_sym):
     assert abs(off - OFFSET_IDIM) <= 3 * OFFSET_IDIM_SD, off
 
 
-@pytest.mark.xfail(strict=True, reason="open-loop output-error optimum: Fv 216.95 (+6.6 %), Fc 19.15 (-6.1 %) "
-                   "vs the PDF's IDIM-LS 203.5, 20.39 (the closed-loop fit meets them, test above)")
+@pytest.mark.xfail(strict=True, reason="the open-loop output-error optimum has Fv and Fc about 6 % off the PDF's "
+                   "IDIM-LS (the closed-loop fit meets them, test above): docs/performance.md, 'figures behind the tests'")
 def test_emps_symmetric_friction_within_5_percent_of_idim_ls(emps_sym):
     fr = emps_sym.friction
     assert fr.positive.B == pytest.approx(203.5, rel=0.05)
@@ -207,7 +207,8 @@ def emps_sym_cl():
 
 
 def test_emps_closed_loop_fit_reproduces_idim_ls(emps_sym_cl):
-    """Measured: M 95.304, Fv 210.08, Fc 19.860, offset -3.163 (PDF: 95.11, 203.5, 20.39, -3.16)."""
+    """The closed-loop fit meets the published IDIM-LS values (PDF: M 95.11, Fv 203.5, Fc 20.39,
+    offset -3.16) and the authors' simulation errors (the fit's values: docs/performance.md, "figures behind the tests")."""
     fit = emps_sym_cl
     fr = fit.friction
     assert fit.J == pytest.approx(95.11, rel=0.02)
@@ -237,13 +238,9 @@ def test_emps_closed_loop_validation_on_pulses(emps_sym):
 @pytest.mark.slow
 def test_emps_asymmetric_beside_pdf():
     """Per-direction Coulomb + viscous beside the PDF's IDIM-LS (M 95.154, Fc+ 20.144, Fv+ 166.71,
-    Fc- 20.628, Fv- 240.42), another estimator (inverse model, filtered derivatives). Measured:
-    open loop, the smoothed law (the issue-4 fit): 92.683, 20.468, 164.41, 20.742, 241.45 (2.6 %
-    at most); closed loop, the exact law: 95.328, 19.615, 173.23, 20.065, 247.27 (3.9 % at most,
-    Fv+). With the former position update q + h v_{k+1} the closed-loop fit was within 0.6 %
-    (95.296, 20.040, 167.69, 20.542, 241.22) at a 13 % higher cost (0.5 sum r^2: 275,474 against
-    244,289), and the test asked 2 %: the step was changed for the bias it put on every fit
-    (tests/test_identify_exact.py), not for this comparison."""
+    Fc- 20.628, Fv- 240.42), another estimator (inverse model, filtered derivatives): within
+    5 % open loop (the smoothed law) and closed loop (the exact law); the fits' values and
+    why 5 %: docs/performance.md, "figures behind the tests"."""
     spec = ModelSpec(kind="coulomb-viscous", offset=False, symmetric=False)
     pdf = {"J": 95.154, "positive.Fc": 20.144, "positive.B": 166.706, "negative.Fc": 20.628, "negative.B": 240.424}
     for kw in ({"closed_loop": True}, {"closed_loop": False, "law": "smooth", "start": "free"}):
@@ -419,4 +416,4 @@ def test_block_derivatives_and_covariance_equal_casadis(closed_loop):
     E[np.arange(tr.nz), np.arange(tr.nz)] = 1.0
     C = cov[2] * splu(K).solve(E)[: tr.nz]
     ref = (C + C.T) / 2
-    assert np.max(np.abs(cov[0] - ref)) <= 1e-6 * np.max(np.abs(ref))  # measured 4e-9 (the LU is the less exact)
+    assert np.max(np.abs(cov[0] - ref)) <= 1e-6 * np.max(np.abs(ref))  # the sparse LU is the less exact

@@ -45,7 +45,7 @@ def test_protocol_reproduces_the_published_idim_ls_scores(emps):
 @pytest.mark.slow
 def test_protocol_reproduces_the_other_rows(emps):
     """Asymmetric IDIM-LS 12.7 mm on the test record; the brute-force 4-parameter model 3.27 / 4.68 mm
-    (its parameters are printed to 3-4 digits: measured 3.267 / 4.693)."""
+    (its parameters are published to 3-4 digits, hence the tolerances)."""
     train, test = emps
     assert simulation_score(*IDIM_ASYM, test).score == pytest.approx(12.7, abs=0.05)
     assert simulation_score(*BRUTE_FORCE, train).score == pytest.approx(3.27, abs=0.01)
@@ -73,8 +73,7 @@ def test_exact_step_matches_the_event_driven_simulator():
     assert np.mean(res.v[: len(rec)] == 0.0) > 0.15  # long stick phases
     err = [np.max(np.abs(simulate(J_TRUE, FR_TRUE, rec, "exact", 0.0, substeps=n, x0=(0.0, 0.0))["q"]
                          - res.q[: len(rec)])) for n in (4, 16)]
-    # measured 1.15e-5 and 2.9e-6 on a 0.197 m range: first order (the stick and breakaway
-    # instants); the former position update q + h v_{k+1} was 3.8e-5 at 4 steps
+    # first order (the stick and breakaway instants): docs/performance.md, "figures behind the tests"
     assert err[0] < 1e-4 * np.ptp(rec.q) and err[1] < 0.3 * err[0], err
 
 
@@ -92,8 +91,8 @@ TRUTH = np.r_[J_TRUE, ASYM_CV.theta(FR_TRUE)]
 
 
 def test_homotopy_recovers_true_parameters_where_single_eps_does_not(stick_slip, homotopy_fit):
-    """Measured (noise 2e-4, 4 steps/sample): every parameter within 0.66 % of the truth, the exact
-    check agrees; the single-eps (tanh) fit has B+ 35 % low and its exact check fails."""
+    """Noise 2e-4, 4 steps/sample: every parameter within 1 % of the truth and the exact check
+    agrees; the single-eps (tanh) fit is more than 10 % off and its exact check fails."""
     exact = homotopy_fit
     assert np.abs(exact.values / TRUTH - 1).max() < 1e-2, exact.fit_report()
     assert exact.exact[0]["agrees"], exact.fit_report()
@@ -108,10 +107,8 @@ def test_homotopy_recovers_true_parameters_where_single_eps_does_not(stick_slip,
 
 def test_discretisation_bias_is_below_half_a_standard_error(homotopy_fit):
     """The estimator's bias is what a noise-free record gives (same excitation, same fit): with the
-    Moreau-Jean step's trapezoidal position it is at most 0.25 standard errors of the noisy fit
-    (J; measured -0.0077 %). The former position update q + h v_{k+1} led the velocity by half a
-    step: J +0.052 % (1.6 standard errors) and B- -0.48 % (1.3) on this record, which is why J came
-    out 2-4 standard errors high on every seed (issue 15)."""
+    Moreau-Jean step's trapezoidal position it is below half a standard error of the noisy fit
+    (the former position update q + h v_{k+1} was not: docs/performance.md, "figures behind the tests")."""
     clean = fit_dynamic(stick_slip_record(noise=0.0)[0], ASYM_CV, interval=20, substeps=4, start="free",
                         exact_check=False)
     bias = (clean.values - TRUTH) / homotopy_fit.stderr
@@ -121,10 +118,8 @@ def test_discretisation_bias_is_below_half_a_standard_error(homotopy_fit):
 @pytest.mark.slow
 def test_homotopy_is_unbiased_over_seeds():
     """8 noise seeds: no parameter is biased, the mean standardised error of each is within 3
-    standard errors of its mean (1.06 for 8 seeds; measured within -0.24..0.19; with the former
-    position update J's mean was +1.75). The intervals are too narrow, though: 34 of the 40 hold
-    the truth (over 32 seeds 86 %, the standardised errors' spread 1.11-1.50 instead of 1), see
-    the next test."""
+    standard errors of its mean (1.06 for 8 seeds). The intervals are too narrow, though: at
+    least 32 of the 40 hold the truth, not 38, see the next test (the figures: docs/performance.md, "figures behind the tests")."""
     z, inside = [], 0
     for seed in range(1, 9):
         fit = fit_dynamic(stick_slip_record(seed=seed)[0], ASYM_CV, interval=20, substeps=4, start="free",
@@ -138,9 +133,8 @@ def test_homotopy_is_unbiased_over_seeds():
 
 
 @pytest.mark.xfail(strict=True, reason="the Gauss-Newton 95 % intervals of the exact-law fit are 10-50 % too narrow "
-                   "on stick-slip records (32 seeds: standardised errors spread 1.11-1.50, coverage 86 %; the smoothed "
-                   "law on its own records: 0.91-1.00, 96 %): the linearisation of a trajectory that switches between "
-                   "stick and slip understates the spread; on this seed Fc+ and B+ are 2.1 standard errors off")
+                   "on stick-slip records: the linearisation of a trajectory that switches between stick and slip "
+                   "understates the spread (coverage over 32 seeds: docs/performance.md, 'figures behind the tests')")
 def test_homotopy_truth_inside_the_95_percent_intervals(homotopy_fit):
     iv = homotopy_fit.interval95()
     assert ((iv[:, 0] <= TRUTH) & (TRUTH <= iv[:, 1])).all(), homotopy_fit.fit_report()
@@ -243,11 +237,9 @@ def test_cli_bad_validation_record_exit_2_one_line_no_output(tmp_path, capsys, c
 @pytest.mark.slow
 def test_far_start_sweep_of_50_synthetic_records():
     """50 EMPS-like records (exact stick-slip, multisine, 1 um encoder), each from a start 10x off
-    in every parameter: all 50 with every parameter within 1 % of the truth (measured: worst
-    0.21 %, an offset; without the prediction-error start 49 of 50, one first stage at the
-    200-iteration limit; with the former position update 46 of 50). 8 steps per sample: at 4 the
-    first-order error of the stick and breakaway instants puts a 0.029 N offset 1.2 % off
-    (0.36 mN) on one record.
+    in every parameter: all 50 with every parameter within 1 % of the truth. 8 steps per
+    sample: at 4 the first-order error of the stick and breakaway instants puts a near-zero
+    offset more than 1 % off on one record (the sweep's figures: docs/performance.md, "figures behind the tests").
     Single shooting from the same start: 0 of 50 (benchmark: the 10x friction holds the
     model at rest, so its residual does not move)."""
     from frictune.identify.models import DYNAMIC_DEFAULT as SPEC
@@ -275,10 +267,8 @@ def recommended(emps):
 
 
 def test_recommended_emps_fit_beats_published_idim_ls_on_both_records(emps, recommended):
-    """Measured: 4.487 mm (DATA_EMPS), 7.697 mm (DATA_EMPS_PULSES) against 5.27 / 8.39 (M 95.30,
-    Fc 19.86, Fv 210.1, offset -3.163). With the former position update q + h v_{k+1} (the
-    simulated controller sampled a position half a step ahead) the cost was 8 % higher
-    and the scores 5.045 / 8.229 mm."""
+    """The recommended closed-loop fit scores below the published IDIM-LS parameters' 5.27 /
+    8.39 mm on both records (its scores: docs/performance.md, "figures behind the tests")."""
     train, test = emps
     assert simulation_score(recommended.J, recommended.friction, train).score < 5.27
     assert simulation_score(recommended.J, recommended.friction, test).score < 8.39
@@ -305,9 +295,9 @@ def test_emps_far_start_reaches_the_recommended_fit(emps, recommended):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured 4.49 / 7.70 mm against the brute-force model's 3.27 / 4.68; the "
-                   "open-loop fit reaches a lower DATA_EMPS error than brute force (3.01 mm) but predicts "
-                   "DATA_EMPS_PULSES worse (10.7 mm): docs/performance.md")
+@pytest.mark.xfail(strict=True, reason="the recommended fit scores above the brute-force model's 3.27 / 4.68 mm; "
+                   "the open-loop fit beats it on DATA_EMPS but predicts DATA_EMPS_PULSES worse: "
+                   "docs/performance.md, 'figures behind the tests'")
 def test_recommended_emps_fit_reaches_the_brute_force_model(emps, recommended):
     train, test = emps
     assert simulation_score(recommended.J, recommended.friction, train).score <= 3.27

@@ -244,7 +244,8 @@ def test_emps_plateaus_against_published_reference():
     fv, fc, o = np.linalg.lstsq(X, data.torque, rcond=None)[0]
     assert (c.value["B"], c.value["Fc"], off) == pytest.approx((fv, fc, o), rel=1e-6)
     assert abs(off - (-3.1648)) < 0.5
-    # measured: Fc +6.7 %, Fv -5.9 % from the reference (see test_emps_within_five_percent)
+    # the plateaus' estimator is 6-7 % off the reference (docs/performance.md, "figures behind the tests"; the five-percent fit:
+    # test_emps_within_five_percent)
     assert c.value["Fc"] == pytest.approx(20.3935, rel=0.08)
     assert c.value["B"] == pytest.approx(203.5034, rel=0.08)
 

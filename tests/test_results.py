@@ -32,7 +32,7 @@ S16 = {"Ts": 1e-3, "counts": 65536, "resolution": None, "delay": 0, "velocity_fi
 
 @pytest.fixture(scope="module")
 def objs():
-    """One of each result, computed for real (about 5 s: the tuning is 2 inertias)."""
+    """One of each result, computed for real (the tuning is 2 inertias, to keep it short)."""
     tuned = tune("indri", TABLE1, f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:2", settle=0.5)
     ver = tuned.verification
     frontier = Frontier(settle=FrontierPoint(0.4321, dict(tuned.gains), [ver], passes_rest=True),

@@ -199,8 +199,8 @@ def test_indri_five_inertias_with_friction_uncertainty():
     res = tune("indri", TABLE1, f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:5", settle=SPEC["indri"], friction_uncertainty="10%")
     assert res.passed, res.reason
     tuned, ref = res.comparison.table.iloc[0], res.comparison.table.iloc[1]
-    # a lower cost counts only for a design that passes: the hand rule measured 0.1284 against
-    # the tuned 0.1325, failing 191 of 230 scenarios (stuck 5.4e-3 rad short)
+    # a lower cost counts only for a design that passes: the hand rule's cost is the lower one,
+    # but it fails most scenarios (docs/performance.md, "figures behind the tests")
     assert tuned.passed and (not ref.passed or tuned.worst_cost < ref.worst_cost)
 
 

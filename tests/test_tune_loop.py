@@ -125,8 +125,8 @@ def test_the_loop_adds_the_inertia_the_search_found_and_resolves():
     excess, and the re-solved design meets the spec where the search found the violation.
     The round re-solves from where the loop is, the tuner's own last solution (as in
     ``Tuner.run``); from the seed itself (observer 12x too slow, n1 6x) the re-solve is a far
-    start that took 1,100-1,200 iterations and 97-181 s to the wall-time limit on one machine
-    and converged on another: that is not what this test is about."""
+    start that may run to the wall-time limit (docs/performance.md, "figures behind the tests"): that is not what
+    this test is about."""
 
     from frictune.tune import verify
     from frictune.tune.strategies.refine import Tuner
