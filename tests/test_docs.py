@@ -41,6 +41,8 @@ def _repo_text_files() -> tuple:
     for top, dirs, files in os.walk(ROOT):
         dirs[:] = sorted(d for d in dirs if not _skipped(d))
         for name in sorted(files):
+            if name == ".git":  # a worktree's pointer to its repository, not a file of the repository
+                continue
             p = Path(top) / name
             if p.stat().st_size > 2_000_000:
                 continue
@@ -59,16 +61,12 @@ def test_nothing_refers_outside_the_repository():
     assert not hits, "references outside the repository:\n" + "\n".join(hits)
 
 
-#: files that still cite the project's early brief by name, waiting for their rewrite
-PENDING_BRIEF = {"identify/dynamic.py": "being rewritten (issue 15)"}
-
-
 def test_no_citation_of_the_brief_outside_the_repository():
     """The technical brief the project started from is not in the repository; its content
     is docs/design.md, which is what code and tests cite."""
     brief = "DESIGN" + ".md"
-    cited = {rel.as_posix() for rel, text in _repo_text_files() if brief in text}
-    assert cited <= set(PENDING_BRIEF), f"cite docs/design.md instead of {brief}: {sorted(cited - set(PENDING_BRIEF))}"
+    cited = sorted(rel.as_posix() for rel, text in _repo_text_files() if brief in text)
+    assert not cited, f"cite docs/design.md instead of {brief}: {cited}"
 
 
 def _slug(heading: str) -> str:
@@ -143,6 +141,18 @@ def test_named_tests_and_files_in_the_docs_exist():
     assert not bad, "\n".join(bad)
 
 
+TEST_REF = re.compile(r"tests/(test_\w+\.py)(?:::(\w+))?")
+
+
+def test_tests_named_anywhere_exist():
+    """A test file (and test function) that code, tests, benchmarks, notebooks or docs cite
+    as the confirmation of something exists."""
+    bad = sorted({f"{rel}: tests/{file}{'::' + name if name else ''}" for rel, text in _repo_text_files()
+                  for file, name in TEST_REF.findall(text)
+                  if not (ROOT / "tests" / file).exists() or (name and name not in _test_functions(ROOT / "tests" / file))})
+    assert not bad, "\n".join(bad)
+
+
 def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -196,24 +206,42 @@ def _readme_commands() -> list[str]:
     return cmds
 
 
+#: options whose value is a file the command writes
+OUTPUTS = {"--out", "-o", "--plot", "--table", "--summary", "--map-plot"}
+
+
 def test_readme_commands_parse(monkeypatch):
     """Every README command names existing commands and options with valid values (click
-    parses it, from the repository root so the data paths resolve); running them all is the
-    slow test below."""
+    parses it, from the repository root so the data paths resolve), and every file it
+    reads (its arguments, and option values that are .json, .csv or .mat files) is shipped
+    in the repository, a shipped record's name, or written by an earlier README command: a
+    renamed data file, a typo, or a flag given a value (the value becomes an argument)
+    fails here. Running them all is the slow test below."""
     import click
 
     from frictune.cli import app
+    from frictune.identify.dynamic.cli import SHIPPED
 
     cmds = _readme_commands()
     assert len(cmds) >= 8
     monkeypatch.chdir(ROOT)
+    written: set[str] = set()
     for line in cmds:
         args = shlex.split(line, comments=True)[1:]
         cmd, ctx = app, app.make_context("frictune", list(args))
         while isinstance(cmd, click.Group):
             name, cmd, args = cmd.resolve_command(ctx, args)
             ctx = cmd.make_context(name, list(args), parent=ctx)
-        assert ctx.command is cmd, line
+        opts = {o: p for p in cmd.params if p.param_type_name == "option" for o in [*p.opts, *p.secondary_opts]}
+        reads = [str(v) for p in cmd.params if p.param_type_name == "argument"
+                 for v in (ctx.params[p.name] if p.nargs != 1 else [ctx.params[p.name]])]
+        for word, value in zip(args, args[1:]):
+            p = opts.get(word)
+            if p is not None and not p.is_flag and word not in OUTPUTS and value.endswith((".json", ".csv", ".mat")):
+                reads.append(value)
+        missing = [r for r in reads if r not in written and r not in SHIPPED and not (ROOT / r).exists()]
+        assert not missing, f"{line}: reads {missing}, which nothing ships or writes before it"
+        written |= {value for word, value in zip(args, args[1:]) if word in OUTPUTS}
 
 
 @pytest.mark.slow

@@ -20,7 +20,7 @@ from frictune.errors import InputError, VerificationError
 from frictune.model.friction import Friction, StribeckSide
 from frictune.identify import fit_dynamic
 from frictune.identify.models import ModelSpec
-from frictune.identify.timeseries import TimeSeries, emps_record, check_record, min_samples
+from frictune.identify.readers.timeseries import TimeSeries, emps_record, check_record, min_samples
 
 # --------------------------------------------------------------------------- synthetic data
 J_TRUE = 1.0
@@ -29,7 +29,7 @@ EPS = 0.05
 SYM_CV = ModelSpec(kind="coulomb-viscous", offset=True, symmetric=True)
 #: The records below are made with the smoothed model (tanh) from a free start: fitted with it.
 SMOOTH = {"law": "smooth", "start": "free"}
-SMOOTH_CLI = ["--law", "smooth", "--start", "free", "--model", "coulomb-viscous", "--symmetric", "--offset"]
+SMOOTH_CLI = ["--law", "smooth", "--initial-state", "free", "--model", "coulomb-viscous", "--symmetric", "--offset"]
 
 
 def _torque(t):
@@ -109,7 +109,7 @@ def test_asymmetric_stribeck_noise_free_recovery():
     rec = synthetic(n=2001, fr=fr)[0]
     spec = ModelSpec(kind="stribeck", beta=1.0, offset=False, symmetric=False)
     fit = fit_dynamic(rec, spec, eps=EPS, **SMOOTH, substeps=4, interval=20, tol=1e-12)
-    assert np.abs(fit.values / np.r_[J_TRUE, spec.theta(fr)] - 1).max() < 1e-6  # measured: 7e-9
+    assert np.abs(fit.values / np.r_[J_TRUE, spec.theta(fr)] - 1).max() < 1e-6
 
 
 def test_fixed_parameter_and_segment_and_decimate(clean):
@@ -133,9 +133,9 @@ def _emps_3x_off():
 
 @pytest.mark.slow
 def test_emps_multiple_shooting_from_3x_off_where_single_shooting_stalls(emps_sym):
-    """Measured: MS 22 iterations to the optimum found from the data-driven guess (cost 7.697e12);
-    single shooting (same NLP, one interval) stalls after 52 iterations at a worse point
-    (M 90.99, cost 8.081e12, 'Search_Direction_Becomes_Too_Small')."""
+    """Multiple shooting reaches the optimum found from the data-driven guess; single
+    shooting (same NLP, one interval) diverges or stalls at a worse point (the iterations
+    and costs: docs/performance.md, "figures behind the tests")."""
     ms = fit_dynamic(emps_record(), SYM_CV, **SMOOTH, **_emps_3x_off())
     assert ms.stats["cost"] == pytest.approx(emps_sym.stats["cost"], rel=1e-8)
     assert np.allclose(ms.values, emps_sym.values, rtol=1e-5)
@@ -173,15 +173,28 @@ def emps_sym():
     return fit_dynamic(emps_record(), SYM_CV, **SMOOTH)  # the issue-4 open-loop fit of the smoothed law
 
 
+#: the published IDIM-LS offset of the symmetric EMPS model and its standard deviation [N]
+#: (docs/data.md, "EMPS: Electro-Mechanical Positioning System", its reference values)
+OFFSET_IDIM, OFFSET_IDIM_SD = -3.1648, 0.0444
+
+
+def _offset(fit):
+    i = list(fit.names).index("offset")
+    return float(fit.values[i]), float(fit.stderr[i])
+
+
 def test_emps_symmetric_mass_and_offset(emps_sym):
+    """The open-loop fit of the smoothed law is a biased estimator (its Fv and Fc are 6 %
+    off, the xfail below) and so is its offset: far outside its own tiny interval, it
+    stays within 3 standard deviations of the published estimate."""
     fit = emps_sym
-    J, fr = fit.J, fit.friction
-    assert J == pytest.approx(95.11, rel=0.02)
-    assert float(fr.offset) == pytest.approx(-3.16, abs=0.5)
+    assert fit.J == pytest.approx(95.11, rel=0.02)
+    off, _ = _offset(fit)
+    assert abs(off - OFFSET_IDIM) <= 3 * OFFSET_IDIM_SD, off
 
 
-@pytest.mark.xfail(strict=True, reason="open-loop output-error optimum: Fv 216.95 (+6.6 %), Fc 19.15 (-6.1 %) "
-                   "vs the PDF's IDIM-LS 203.5, 20.39 (the closed-loop fit meets them, test above)")
+@pytest.mark.xfail(strict=True, reason="the open-loop output-error optimum has Fv and Fc about 6 % off the PDF's "
+                   "IDIM-LS (the closed-loop fit meets them, test above): docs/performance.md, 'figures behind the tests'")
 def test_emps_symmetric_friction_within_5_percent_of_idim_ls(emps_sym):
     fr = emps_sym.friction
     assert fr.positive.B == pytest.approx(203.5, rel=0.05)
@@ -194,13 +207,16 @@ def emps_sym_cl():
 
 
 def test_emps_closed_loop_fit_reproduces_idim_ls(emps_sym_cl):
-    """Measured: M 95.304, Fv 210.08, Fc 19.860, offset -3.163 (PDF: 95.11, 203.5, 20.39, -3.16)."""
+    """The closed-loop fit meets the published IDIM-LS values (PDF: M 95.11, Fv 203.5, Fc 20.39,
+    offset -3.16) and the authors' simulation errors (the fit's values: docs/performance.md, "figures behind the tests")."""
     fit = emps_sym_cl
     fr = fit.friction
     assert fit.J == pytest.approx(95.11, rel=0.02)
     assert fr.positive.B == pytest.approx(203.5, rel=0.05)
     assert fr.positive.Fc == pytest.approx(20.39, rel=0.05)
-    assert float(fr.offset) == pytest.approx(-3.16, abs=0.5)
+    # the offset agrees with the published one within both estimates' uncertainty (95 %)
+    off, se = _offset(fit)
+    assert float(fr.offset) == off and abs(off - OFFSET_IDIM) <= 1.96 * np.hypot(se, OFFSET_IDIM_SD), (off, se)
     assert fit.stats["relerr_force"] < 5.85  # the authors' direct simulation of their model: 5.848 %
     rep = fit.validate(emps_record("validation"))
     # the authors: position 0.0080 %, velocity 0.479 %, force 8.94 %
@@ -222,13 +238,9 @@ def test_emps_closed_loop_validation_on_pulses(emps_sym):
 @pytest.mark.slow
 def test_emps_asymmetric_beside_pdf():
     """Per-direction Coulomb + viscous beside the PDF's IDIM-LS (M 95.154, Fc+ 20.144, Fv+ 166.71,
-    Fc- 20.628, Fv- 240.42), another estimator (inverse model, filtered derivatives). Measured:
-    open loop, the smoothed law (the issue-4 fit): 92.683, 20.468, 164.41, 20.742, 241.45 (2.6 %
-    at most); closed loop, the exact law: 95.328, 19.615, 173.23, 20.065, 247.27 (3.9 % at most,
-    Fv+). With the former position update q + h v_{k+1} the closed-loop fit was within 0.6 %
-    (95.296, 20.040, 167.69, 20.542, 241.22) at a 13 % higher cost (0.5 sum r^2: 275,474 against
-    244,289), and the test asked 2 %: the step was changed for the bias it put on every fit
-    (tests/test_identify_exact.py), not for this comparison."""
+    Fc- 20.628, Fv- 240.42), another estimator (inverse model, filtered derivatives): within
+    5 % open loop (the smoothed law) and closed loop (the exact law); the fits' values and
+    why 5 %: docs/performance.md, "figures behind the tests"."""
     spec = ModelSpec(kind="coulomb-viscous", offset=False, symmetric=False)
     pdf = {"J": 95.154, "positive.Fc": 20.144, "positive.B": 166.706, "negative.Fc": 20.628, "negative.B": 240.424}
     for kw in ({"closed_loop": True}, {"closed_loop": False, "law": "smooth", "start": "free"}):
@@ -353,7 +365,7 @@ def test_savgol_equals_scipy(n, window, deriv):
     scipy.signal.savgol_filter (cubic, 'interp' edges) on a random walk."""
     from scipy.signal import savgol_filter
 
-    from frictune.identify.dynamic_model import savgol
+    from frictune.identify.dynamic.model import savgol
 
     x = np.cumsum(np.random.default_rng(n).standard_normal(n))
     w = min(window, n - (1 - n % 2))
@@ -371,8 +383,8 @@ def test_block_derivatives_and_covariance_equal_casadis(closed_loop):
     import scipy.sparse as sp
     from scipy.sparse.linalg import splu
 
-    from frictune.identify.dynamic_nlp import Transcription
-    from frictune.identify.dynamic_problem import DynamicProblem, initial_guess
+    from frictune.identify.dynamic.nlp import Transcription
+    from frictune.identify.dynamic.problem import DynamicProblem, initial_guess
 
     if closed_loop:
         rec, spec = emps_record().take(np.arange(6001)), SYM_CV
@@ -404,4 +416,4 @@ def test_block_derivatives_and_covariance_equal_casadis(closed_loop):
     E[np.arange(tr.nz), np.arange(tr.nz)] = 1.0
     C = cov[2] * splu(K).solve(E)[: tr.nz]
     ref = (C + C.T) / 2
-    assert np.max(np.abs(cov[0] - ref)) <= 1e-6 * np.max(np.abs(ref))  # measured 4e-9 (the LU is the less exact)
+    assert np.max(np.abs(cov[0] - ref)) <= 1e-6 * np.max(np.abs(ref))  # the sparse LU is the less exact

@@ -44,8 +44,8 @@ from frictune.errors import InputError
 from frictune.model.friction import Friction
 from frictune.model.schemes import Plant
 
-from .models import LAWS, ModelSpec
-from .timeseries import TimeSeries
+from ..models import LAWS, ModelSpec
+from ..readers.timeseries import TimeSeries
 
 __all__ = ["LAWS", "step_function", "simulate", "relative_error"]
 
@@ -67,7 +67,8 @@ def savgol(x: np.ndarray, dt: float, window: int, deriv: int = 0, order: int = 3
     each window, taken at its centre; the first and last half windows from the polynomial
     of the first and last window (``scipy.signal.savgol_filter``'s default ``interp`` mode,
     to rounding: tests/test_identify_dynamic.py). Written here because importing
-    ``scipy.signal`` costs a command line run about 0.5 s (it imports ``scipy.stats``).
+    ``scipy.signal`` imports ``scipy.stats``, a start-up cost every command-line run would
+    pay (docs/performance.md, "dynamic identification: time, far starts").
     """
     x = np.asarray(x, dtype=float)
     w = min(window, len(x) - (1 - len(x) % 2))
@@ -184,7 +185,7 @@ def closed_loop_step(step: ca.Function, L) -> ca.Function:
     """One sample of the PD loop: ``(c, r, P, dt, s) -> (c_next, tau)``.
 
     State ``c = (q_k, v_k, q_{k-1}, q_{k-2})``, input ``r = (qr_k, extra_k)``; the
-    controller of :class:`~frictune.identify.timeseries.PDLoop` computes ``tau`` from the
+    controller of :class:`~frictune.identify.readers.timeseries.PDLoop` computes ``tau`` from the
     sampled position and the plant step holds it over the sample.
     """
     c = ca.SX.sym("c", 4)
@@ -224,7 +225,7 @@ def simulate(
         Friction model.
     rec : TimeSeries
         Supplies the time grid and either the torque (open loop) or, with
-        ``closed_loop=True``, its :class:`~frictune.identify.timeseries.PDLoop`.
+        ``closed_loop=True``, its :class:`~frictune.identify.readers.timeseries.PDLoop`.
     law : {"exact", "smooth"}
         The step (module docstring); ``"exact"`` with ``s = 0`` is the exact law.
     s : float
