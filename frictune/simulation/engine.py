@@ -32,6 +32,11 @@ from ..model import friction as _fr
 from ..model import schemes as _sc
 from . import dop853 as _tab
 from . import simulate as _sim
+from .cache import configure as _configure_cache
+
+#: numba's cache folder: the user's, never the installed package (:mod:`.cache`); set before
+#: the kernels below are defined, since numba picks a cached function's folder then
+_CACHE = _configure_cache()
 
 __all__ = ["CompiledLoop", "NotCompilable", "compile_loop", "run_held", "plant_array", "EVENT_KINDS"]
 
@@ -40,14 +45,15 @@ class NotCompilable(ValueError):
     """The closed loop is not of the affine-plus-compensation form the engine runs."""
 
 
-@overload(_fr._exp, jit_options={"cache": True})
+@overload(_fr._exp, jit_options={"cache": _CACHE.enabled})
 def _exp_compiled(x, *like):
     return lambda x, *like: np.exp(x)
 
 
-#: entry points called from Python: compiled once, cached on disk (``cache=True``) and
-#: releasing the GIL so verification can run scenarios on threads
-_kernel = nb.njit(cache=True, nogil=True, error_model="numpy")
+#: entry points called from Python: compiled once, cached on disk (in the user's cache
+#: folder, when it can be written) and releasing the GIL so verification can run scenarios
+#: on threads
+_kernel = nb.njit(cache=_CACHE.enabled, nogil=True, error_model="numpy")
 #: helpers, compiled into the entry points that call them (one cache file per entry point)
 _inline = register_jitable
 
@@ -843,7 +849,10 @@ def _refresh_cache() -> None:
     numba keys its cache on this file alone, but the kernels also compile the functions of
     model/friction.py, model/schemes.py and simulation/simulate.py and the tableau of
     dop853.py: a fingerprint of those sources is kept beside the cache, and a change
-    flushes the cache (recompiled on the next call)."""
+    flushes the cache (recompiled on the next call). The cache is in the user's folder
+    (:mod:`.cache`); without a writable one there is nothing to refresh."""
+    if not _CACHE.enabled:
+        return
     kernels = (_run_continuous, _run_sampled, _run_held, _controller_sample, _loop_values)
     try:
         parts = [inspect.getsource(f) for f in (_fr._exp, stribeck_curve, sliding_branch, axis_acceleration, breakaway)]
