@@ -5,22 +5,41 @@ With ``out=`` the results are appended to a CSV file chunk by chunk (with a
 same file resumes: complete chunks are kept, a chunk cut by an interruption is dropped and
 run again, and the finished file is sorted by case, so it is identical to an
 uninterrupted run.
+
+The store changes only a file it recognises as its own, and checks that before it
+changes anything: the description beside it is the JSON of this very study, and the CSV
+is what its appends and rewrites leave, even when killed at any moment (UTF-8 text, the
+header of this study's table, then rows with one field per column whose case belongs to
+the chunk they name, each case once; only the last line may be cut short). Anything else
+(a foreign or edited CSV, a compressed file, a damaged description) is refused with a
+one-line :class:`~frictune.errors.InputError` and left byte for byte as it was.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import pandas as pd
 
 from ..errors import InputError
-from ..outputs import atomic_write, write_json
+from ..outputs import atomic_write, temp_prefix, write_json
 
 if TYPE_CHECKING:
     from .study import Study
+
+#: The last columns of every results table (after the cases' and the metrics' columns).
+LAST_COLUMNS = ("growing", "failed")
+#: Keys every study description has (a description of another study, whose CSV is gone,
+#: may be replaced; a JSON file without them is not the store's).
+DESCRIPTION_KEYS = ("scheme", "samples", "chunk_size", "seed", "simulator")
+
+
+#: How compressed files begin: gzip, zip, bzip2, xz, zstd.
+_COMPRESSED = (b"\x1f\x8b", b"PK\x03\x04", b"BZh", b"\xfd7zXZ\x00", b"\x28\xb5\x2f\xfd")
 
 
 def _read_csv(path: Path) -> pd.DataFrame:
@@ -28,6 +47,11 @@ def _read_csv(path: Path) -> pd.DataFrame:
     if int(pd.__version__.split(".")[0]) < 3:
         return pd.read_csv(path, float_precision="round_trip")
     return pd.read_csv(path)
+
+
+def _not_ours(path: Path, why: str) -> InputError:
+    return InputError(f"--out {path}: {why}, so it is not the results file of a study frictune wrote; it was left "
+                      "as it is: choose another --out (or --force to replace it)")
 
 
 class _Store:
@@ -40,7 +64,11 @@ class _Store:
         self.columns: list[str] | None = None
 
     def open(self, force: bool) -> set[int]:
-        """Prepare the file; return the chunks already complete in it."""
+        """Prepare the file; return the chunks already complete in it.
+
+        Nothing is changed before the existing files are recognised as this study's
+        (see the module's docstring); ``force`` removes them (the user asked for it).
+        """
         if self.path.suffix.lower() != ".csv":
             raise InputError(f"--out {self.path}: use a .csv file name")
         if self.path.parent and not self.path.parent.exists():
@@ -52,19 +80,91 @@ class _Store:
         if self.path.exists():
             if not self.meta.exists():
                 raise InputError(f"{self.path}: file exists and is not a study's results; pass --force to overwrite it")
-            if json.loads(self.meta.read_text()) != want:
+            if self._description() != want:
                 raise InputError(f"{self.path}: holds results of a different study; pass --force to start over "
                                  "or choose another --out")
-            return self._repair()
+            keep = self._recognise()
+            self._remove_temporaries()
+            return self._repair(keep)
+        if self.meta.exists():
+            self._description()  # a study's description (of another study: replaced), or refused
         write_json(self.meta, want, force=True)
         return set()
 
-    def _repair(self) -> set[int]:
-        """Cut a half-written last line, drop incomplete chunks, return the complete ones."""
-        with open(self.path, "rb+") as fh:
-            data = fh.read()
-            if data and not data.endswith(b"\n"):
-                fh.truncate(data.rfind(b"\n") + 1)
+    def _description(self) -> dict:
+        """The study description beside the CSV, or a refusal if it is not one."""
+        try:
+            raw = self.meta.read_bytes()
+            doc = json.loads(raw.decode("utf-8"))
+        except OSError as exc:
+            raise InputError(f"{self.meta}: cannot read the study's description ({exc.strerror}); nothing was "
+                             "changed") from None
+        except (UnicodeDecodeError, ValueError, RecursionError):
+            raise InputError(f"{self.meta}: damaged or not JSON, so it is not the description of a study frictune "
+                             f"wrote; {self.path.name} and it were left as they are: choose another --out (or "
+                             "--force to start over)") from None
+        if not isinstance(doc, dict) or any(k not in doc for k in DESCRIPTION_KEYS):
+            raise InputError(f"{self.meta}: not the description of a study frictune wrote (no "
+                             f"{', '.join(DESCRIPTION_KEYS)}); it was left as it is: choose another --out (or --force "
+                             "to start over)")
+        return doc
+
+    def _recognise(self) -> int:
+        """Check that the CSV is what this store writes; return the byte length of its
+        complete lines (what a resume keeps before dropping incomplete chunks)."""
+        p = self.path
+        try:
+            data = p.read_bytes()
+        except OSError as exc:
+            raise InputError(f"--out {p}: cannot read the results file ({exc.strerror}); nothing was changed") from None
+        if data.startswith(_COMPRESSED):
+            raise _not_ours(p, "is a compressed file")
+        try:
+            text = data.decode("ascii")
+        except UnicodeDecodeError:
+            raise _not_ours(p, "is not plain text") from None
+        end = text.rfind("\n") + 1  # the complete lines; the rest is a line cut short
+        lines = [ln.removesuffix("\r") for ln in text[:end].split("\n")[:-1]]  # \r\n: pandas on Windows
+        first = list(self.study.cases(0).columns)
+        if not lines:  # killed during the first append: at most a partial header
+            head = ",".join(first)
+            if not (head.startswith(text) or text.startswith(head)):
+                raise _not_ours(p, "does not start with the header of a study's table")
+            return 0
+        cols = lines[0].split(",")
+        if cols[:len(first)] != first or tuple(cols[-len(LAST_COLUMNS):]) != LAST_COLUMNS or len(set(cols)) != len(cols):
+            raise _not_ours(p, f"its header is not that of this study's table ({', '.join(first[:3])}, ..., "
+                               f"{', '.join(LAST_COLUMNS)})")
+        seen: set[int] = set()
+        size, chunk_size = self.study.samples, self.study.chunk_size
+        for n, line in enumerate(lines[1:], start=2):
+            fields = line.split(",")
+            if len(fields) != len(cols):
+                raise _not_ours(p, f"line {n} has {len(fields)} fields, the header {len(cols)}")
+            try:
+                case, chunk = int(fields[0]), int(fields[1])
+            except ValueError:
+                raise _not_ours(p, f"line {n} has no case and chunk number") from None
+            if not (0 <= case < size and case // chunk_size == chunk) or case in seen:
+                raise _not_ours(p, f"line {n} holds case {case} of chunk {chunk}, which this study's store never "
+                                   "writes" + (" twice" if case in seen else ""))
+            seen.add(case)
+        return len(data[:end])
+
+    def _remove_temporaries(self) -> None:
+        """Remove what a rewrite killed halfway leaves: ``.<name>.XXXXXXXX.csv`` beside the file
+        (:func:`~frictune.outputs.atomic_write`'s temporary file)."""
+        pattern = re.compile(re.escape(temp_prefix(self.path)) + r"[a-z0-9_]{8}" + re.escape(self.path.suffix))
+        for q in self.path.parent.iterdir():
+            if pattern.fullmatch(q.name) and q.is_file():
+                q.unlink(missing_ok=True)
+
+    def _repair(self, keep: int) -> set[int]:
+        """Cut a half-written last line (``keep``: the length of the complete lines), drop
+        incomplete chunks, return the complete ones."""
+        if self.path.stat().st_size > keep:
+            with open(self.path, "rb+") as fh:
+                fh.truncate(keep)
         if self.path.stat().st_size == 0:
             self.path.unlink()
             return set()
@@ -75,9 +175,9 @@ class _Store:
             expect = self.study.chunk_cases(int(chunk))
             if len(rows) == len(expect) and set(rows["case"]) == set(expect):
                 done.add(int(chunk))
-        keep = df["chunk"].isin(done)
-        if not keep.all():
-            atomic_write(self.path, lambda p: df[keep].to_csv(p, index=False), force=True)
+        keep_rows = df["chunk"].isin(done)
+        if not keep_rows.all():
+            atomic_write(self.path, lambda p: df[keep_rows].to_csv(p, index=False), force=True)
         return done
 
     def _read(self) -> pd.DataFrame:
