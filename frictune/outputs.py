@@ -9,6 +9,7 @@ then moved into place together, so a failure in any of them leaves none.
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import shutil
@@ -21,12 +22,89 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["OutputPlan", "figure_formats", "check_writable", "atomic_write", "write_text", "write_json",
-           "to_jsonable", "read_json"]
+__all__ = ["OutputPlan", "figure_formats", "check_writable", "check_name", "check_folder", "temp_prefix",
+           "atomic_write", "write_text", "write_json", "to_jsonable", "read_json"]
 
 #: Largest JSON input read: friction and gains files are a few KiB; anything this big is
 #: the wrong file, and reading it would only fill the memory.
 MAX_JSON_BYTES = 64 * 2**20
+
+
+#: Characters a temporary file adds to an output's name (``.NAME.XXXXXXXX`` + suffix).
+_TEMP_EXTRA = 10
+
+
+def _limits(folder: Path) -> tuple[int, int]:
+    """The longest file name and path (bytes) the file system of ``folder`` allows."""
+    p = Path(folder).absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    out = []
+    for key, default in (("PC_NAME_MAX", 255), ("PC_PATH_MAX", 4096)):
+        try:
+            out.append(int(os.pathconf(p, key)))
+        except (OSError, ValueError, AttributeError):  # not on this platform
+            out.append(default)
+    return out[0], out[1]
+
+
+def check_name(path: str | Path, option: str, extra: int = 0) -> None:
+    """Refuse a path with a name (or a folder in it) longer than its file system allows,
+    before any work: the write at the end would fail with "File name too long".
+
+    ``extra`` is what the command adds to the name (``".h"`` of an export's files).
+    """
+    p = Path(path)
+    name_max, path_max = _limits(p.parent if str(p.parent) else Path("."))
+    for part in p.parts:
+        n = len(os.fsencode(part)) + (extra if part == p.name else 0)
+        if n > name_max:
+            shown = part if len(part) <= 40 else part[:37] + "..."
+            raise InputError(f"{option} {shown}: the name is {n} bytes long"
+                             + (" with what is added to it" if extra and part == p.name else "")
+                             + f", more than the {name_max} this file system allows; choose a shorter name")
+    n = len(os.fsencode(str(p.absolute()))) + extra
+    if n >= path_max:
+        raise InputError(f"{option}: the path is {n} bytes long, more than the {path_max} this file system allows; "
+                         "choose a shorter path")
+
+
+def temp_prefix(path: str | Path) -> str:
+    """The prefix of the temporary files written beside ``path`` (``.NAME.``, the name cut
+    so that the temporary name fits the file system whatever the name's length)."""
+    p = Path(path)
+    name = p.name
+    keep = _limits(p.parent if str(p.parent) else Path("."))[0] - _TEMP_EXTRA - len(os.fsencode(p.suffix))
+    while len(os.fsencode(name)) > keep:
+        name = name[:-1]
+    return f".{name}."
+
+
+def _why_not_writable(folder: Path, exc: OSError) -> str:
+    """The reason a folder that exists refuses a new file, in words that fit it (a file
+    system such as /proc answers "No such file or directory" for a folder it has)."""
+    if exc.errno in (errno.ENOENT, errno.ENOTDIR) and folder.is_dir():
+        return "it accepts no new files: a virtual or special file system"
+    if exc.errno == errno.EROFS:
+        return "read-only file system"
+    return exc.strerror or type(exc).__name__
+
+
+def check_folder(folder: str | Path, option: str, path: str | Path | None = None) -> None:
+    """Refuse (before any work) a folder that is not one or cannot take a new file:
+    create and remove a file in it, the one test that also covers ACLs, read-only and
+    virtual file systems and full disks."""
+    folder = Path(folder)
+    shown = folder if path is None else path
+    if not folder.is_dir():
+        raise InputError(f"{option} {shown}: {folder} is a file, not a folder; choose another path")
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".frictune-probe.", dir=folder)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        raise InputError(f"{option} {shown}: cannot write in the folder {folder} ({_why_not_writable(folder, exc)}); "
+                         "choose a writable folder") from None
 
 
 def check_writable(path: str | Path | None, force: bool = False) -> Path | None:
@@ -44,7 +122,7 @@ def check_writable(path: str | Path | None, force: bool = False) -> Path | None:
 def atomic_write(path: str | Path, writer: Callable[[Path], None], force: bool = False) -> Path:
     """Call ``writer(tmp_path)`` and move the result to ``path`` only when it succeeded."""
     p = check_writable(path, force)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=p.suffix, dir=p.parent or ".")
+    fd, tmp = tempfile.mkstemp(prefix=temp_prefix(p), suffix=p.suffix, dir=p.parent or ".")
     os.close(fd)
     tmp_path = Path(tmp)
     try:
@@ -180,6 +258,7 @@ class OutputPlan:
         self.folder_option = folder_option
         if self.folder is not None:
             f = self.folder
+            check_name(f, folder_option)
             if f.exists() and not f.is_dir():
                 raise InputError(f"{folder_option} {f}: exists and is not a folder; choose another {folder_option}")
             self._probe(self._existing_ancestor(f), folder_option, f)
@@ -194,17 +273,7 @@ class OutputPlan:
 
     @staticmethod
     def _probe(folder: Path, option: str, path: Path) -> None:
-        """Create and remove a file in ``folder``: the one test of writability that also
-        covers ACLs, read-only mounts and full disks."""
-        if not folder.is_dir():
-            raise InputError(f"{option} {path}: {folder} is a file, not a folder; choose another path")
-        try:
-            fd, tmp = tempfile.mkstemp(prefix=".frictune-probe.", dir=folder)
-            os.close(fd)
-            os.unlink(tmp)
-        except OSError as exc:
-            raise InputError(f"{option} {path}: cannot write in the folder {folder} ({exc.strerror}); "
-                             "choose a writable folder") from None
+        check_folder(folder, option, path)
 
     def add(self, option: str, path: str | Path | None, *, suffixes: tuple[str, ...] | None = None,
             figure: bool = False, store: bool = False, label: str | None = None) -> Path | None:
@@ -238,6 +307,7 @@ class OutputPlan:
         if not str(path).strip():
             raise InputError(f"{option}: the file name is empty")
         p = Path(path) if self.folder is None else self.folder / path
+        check_name(p, option)
         if p.is_dir():
             raise InputError(f"{option} {p}: is a folder; give a file name inside it (e.g. {p / ('result' + (suffixes[0] if suffixes else '.png' if figure else '.json'))})")
         suffix = p.suffix.lower()
@@ -316,14 +386,14 @@ class OutputPlan:
         staging = None
         new_folder = self.folder is not None and not self.folder.exists()
         if new_folder:
-            staging = Path(tempfile.mkdtemp(prefix=f".{self.folder.name}.", dir=self._existing_ancestor(self.folder)))
+            staging = Path(tempfile.mkdtemp(prefix=temp_prefix(self.folder), dir=self._existing_ancestor(self.folder)))
         temps: list[tuple[_Output, Path]] = []
         try:
             for o in todo:
                 if staging is not None:
                     tmp = staging / o.path.name
                 else:
-                    fd, name = tempfile.mkstemp(prefix=f".{o.path.name}.", suffix=o.path.suffix, dir=o.path.parent)
+                    fd, name = tempfile.mkstemp(prefix=temp_prefix(o.path), suffix=o.path.suffix, dir=o.path.parent)
                     os.close(fd)
                     tmp = Path(name)
                 temps.append((o, tmp))

@@ -50,7 +50,10 @@ __all__ = [
     "check_disk",
     "check_simulation",
     "check_tuning_size",
+    "check_band",
     "format_bytes",
+    "MIN_INTERVALS",
+    "MAX_INTERVALS",
 ]
 
 #: Largest magnitude accepted for any quantity in SI units. No torque [N m], inertia,
@@ -81,6 +84,11 @@ MEMORY_FRACTION = 0.5
 MAX_TUNING_NODES = 24_000
 #: Planned memory per scenario-interval of the tuning NLP: about twice the measured 83 KB.
 TUNING_NODE_BYTES = 150_000
+#: Shooting intervals per tuning scenario (``--intervals``, ``TuneProblem.intervals``): below
+#: 20 the RK4 steps of a 2 s horizon are too coarse for the loop's fastest poles; above
+#: 2000 one scenario alone is a large NLP. The one definition the option check and the
+#: problem both use.
+MIN_INTERVALS, MAX_INTERVALS = 20, 2000
 
 
 # --------------------------------------------------------------------------- numbers
@@ -292,13 +300,15 @@ def option(name: str, value: Any, *, positive: bool = False, nonnegative: bool =
     x = float("nan") if bad else float(value)
     ok = not bad and math.isfinite(x) and abs(x) <= MAX_MAGNITUDE
     ok = ok and (not integer_ or x == int(x))
-    ok = ok and (not positive or x > 0) and (not nonnegative or x >= 0)
+    ok = ok and (not positive or x >= MIN_POSITIVE) and (not nonnegative or x >= 0)
     ok = ok and (lo is None or x >= lo) and (hi is None or x <= hi)
     if not ok:
         shown = describe(value) if bad else (f"{int(x)}" if integer_ and math.isfinite(x) and x == int(x) else f"{x:g}")
         must = f"{kind} {rng}" if rng else kind
         if not bad and math.isfinite(x) and abs(x) > MAX_MAGNITUDE and not (hi is not None and hi > MAX_MAGNITUDE):
             must += f" of magnitude <= {MAX_MAGNITUDE:g}"
+        elif positive and not bad and 0 < x < MIN_POSITIVE:
+            must += f" (at least {MIN_POSITIVE:g})"
         raise InputError(f"{name} {shown}: must be {must}{about}{tail}")
     return int(x) if integer_ else value
 
@@ -436,10 +446,15 @@ def check_memory(nbytes: float, what: str, fix: str) -> None:
                          f"available); {fix}")
 
 
+def _count(n: float) -> str:
+    """``1234567`` -> ``"1,234,567"``; beyond 1e15 as ``"2e+17"`` (no wall of digits)."""
+    return f"{n:,.0f}" if abs(n) < 1e15 else f"{n:.3g}"
+
+
 def check_count(n: float, limit: float, what: str, fix: str) -> None:
     """Refuse a count of work items above ``limit`` (a time budget), naming both."""
     if not n <= limit:
-        raise InputError(f"{what}: {n:,.0f} is more than the {limit:,.0f} one run handles; {fix}")
+        raise InputError(f"{what}: {_count(n)} is more than the {_count(limit)} one run handles; {fix}")
 
 
 def check_disk(nbytes: float, folder: str | Path, what: str, fix: str) -> None:
@@ -504,9 +519,21 @@ def check_simulation(horizon: float, dt: float, *, sampling: Any = None, n_signa
 def check_tuning_size(n_scenarios: int, intervals: int) -> None:
     """Refuse a tuning NLP larger than :data:`MAX_TUNING_NODES` or the memory budget, before
     it is built (``n_scenarios`` = inertias x friction levels x step directions)."""
-    option("--intervals", intervals, lo=10, hi=2000, integer_=True, what="shooting intervals per scenario")
+    option("--intervals", intervals, lo=MIN_INTERVALS, hi=MAX_INTERVALS, integer_=True,
+           what="shooting intervals per scenario")
     nodes = n_scenarios * intervals
     what = f"{n_scenarios:,} tuning scenarios x {intervals} --intervals"
     fix = "use fewer inertias (--inertia lo:hi:n), friction levels or --intervals"
     check_count(nodes, MAX_TUNING_NODES, f"{what} is a number of NLP nodes", fix)
     check_memory(nodes * TUNING_NODE_BYTES, f"the tuning NLP of {what}", fix)
+
+
+def check_band(band_pct: float | None, option_name: str = "--band") -> float | None:
+    """A settling band in % of the step: in (0, 100) (the one check of simulate, tune and
+    study); returns it as a fraction of the step (None passes)."""
+    if band_pct is None:
+        return None
+    option(option_name, band_pct, what="% of the step")
+    if not 0 < band_pct < 100:
+        raise InputError(f"{option_name} {band_pct:g}: the settling band is a percentage of the step in (0, 100)")
+    return band_pct / 100.0

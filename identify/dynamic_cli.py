@@ -28,11 +28,14 @@ def _read(spec: str, cols: dict, scale: float):
 def _segment(text: str | None):
     if text is None:
         return None
+    from frictune.validate import real_text
+
     try:
         a, b = text.split(":")
-        return (float(a) if a.strip() else None, float(b) if b.strip() else None)
+        a, b = (float(a) if a.strip() else None, float(b) if b.strip() else None)
     except ValueError:
         raise InputError(f"--segment must be START:STOP in seconds (either may be empty), got '{text}'") from None
+    return tuple(None if x is None else real_text(str(x), f"--segment {text}", unit="s") for x in (a, b))
 
 
 def _fixed(items: tuple[str, ...]) -> dict[str, float]:
@@ -127,9 +130,16 @@ def dynamic(data, out, time_col, position_col, torque_col, velocity_col, torque_
     option("--torque-scale", torque_scale, what="factor on the torque column")
     if torque_scale == 0:
         raise InputError("--torque-scale 0 would make the torque vanish; give the drive's factor (e.g. N/V)")
+    if init is not None:  # checked before the records are read (its J is the starting inertia)
+        from frictune.model.friction import load_friction
+
+        load_friction(init)
     symmetric = DEFAULT.symmetric if symmetric is None else symmetric
     spec = ModelSpec(kind=model or DEFAULT.kind, beta=parse_beta(beta), offset=symmetric if offset is None else offset,
                      symmetric=symmetric)
+    from .dynamic_solve import check_fixed
+
+    fixed = check_fixed(spec, _fixed(fix))  # before the records are read
     cols = {"time": time_col, "position": position_col, "torque": torque_col, "velocity": velocity_col}
     records = [_read(d, cols, torque_scale) for d in data]
     if closed_loop is None:
@@ -141,7 +151,7 @@ def dynamic(data, out, time_col, position_col, torque_col, velocity_col, torque_
     err = Console(stderr=True)
     with err.status(f"multiple-shooting fit of {len(records)} record(s)..."):
         fit = fit_dynamic(
-            records, spec, J0=J0, init=init, fixed=_fixed(fix), segment=_segment(segment), decimate=decimate,
+            records, spec, J0=J0, init=init, fixed=fixed, segment=_segment(segment), decimate=decimate,
             interval=_interval(interval), law=law, eps=eps, substeps=substeps, hessian=hessian, max_iter=max_iter,
             closed_loop=closed_loop, start=start,
         )

@@ -45,6 +45,7 @@ import numpy as np
 
 from frictune.errors import InputError, VerificationError
 from frictune.model.friction import Friction, load_friction
+from frictune.validate import real
 
 from .dynamic_model import relative_error, smooth_substeps, split
 from .dynamic_nlp import Transcription, trajectories
@@ -82,6 +83,24 @@ def _as_records(data) -> list[TimeSeries]:
 def default_model() -> ModelSpec:
     """The default friction model of a dynamic fit (:data:`~.models.DYNAMIC_DEFAULT`)."""
     return DYNAMIC_DEFAULT
+
+
+def check_fixed(model: ModelSpec, fixed: dict[str, float] | None) -> dict[str, float]:
+    """``--fix`` values: known parameter names of ``model`` and values inside their physical
+    range (an inertia > 0, friction magnitudes >= 0, ...); returns them as a dict."""
+    fixed = dict(fixed or {})
+    names = ["J"] + model.names()
+    unknown = [k for k in fixed if k not in names]
+    if unknown:
+        raise InputError(f"cannot fix unknown parameter(s) {', '.join(unknown)}: the model has {', '.join(names)}")
+    lo = dict(zip(names, np.r_[0.0, model.lower_bounds()]))
+    hi = dict(zip(names, np.r_[np.inf, model.upper_bounds()]))
+    for k, v in fixed.items():
+        if k == "J" and not v > 0:
+            raise InputError(f"--fix J={v:g}: an inertia must be > 0 (kg m^2, or kg for a linear axis)")
+        if not lo[k] <= v <= hi[k]:
+            raise InputError(f"--fix {k}={v:g}: outside the parameter's range [{lo[k]:g}, {hi[k]:g}]")
+    return fixed
 
 
 def fit_dynamic(
@@ -196,11 +215,8 @@ def fit_dynamic(
             "an asymmetric friction model with an offset is not identifiable (the offset trades against the "
             "Coulomb levels of both directions); drop the offset or use the symmetric model"
         )
-    fixed = dict(fixed or {})
+    fixed = check_fixed(model, fixed)
     names = ["J"] + model.names()
-    unknown = [k for k in fixed if k not in names]
-    if unknown:
-        raise InputError(f"cannot fix unknown parameter(s) {', '.join(unknown)}: the model has {', '.join(names)}")
     n_free = len(names) - len(fixed)
     if n_free == 0:
         raise InputError("all parameters are fixed: nothing to identify")
@@ -213,17 +229,19 @@ def fit_dynamic(
     window = max(5, int(window) | 1)
     user_start = init is not None or J0 is not None
     J_data, fr_data = initial_guess(recs, model, window)
+    J0_from = "--jhat"
     if init is not None:
         fr0 = load_friction(init)
-        J0 = J0 if J0 is not None else fr0.meta.get("J")
+        if J0 is None and fr0.meta.get("J") is not None:
+            J0, J0_from = fr0.meta["J"], f"--init {init}: J"
         fr0 = Friction(fr0.positive, fr0.negative, fr0.offset)
         if model.kind == "coulomb-viscous":  # a Stribeck guess projects onto Fc, B
             fr0 = Friction(*(replace(s, Fs=s.Fc) for s in (fr0.positive, fr0.negative)), fr0.offset)
     else:
         fr0 = fr_data
-    J0 = float(J0) if J0 is not None else J_data
+    J0 = real(J0, J0_from, positive=True, unit="kg m^2") if J0 is not None else J_data
     if not J0 > 0:
-        raise InputError(f"initial inertia J0={J0} must be > 0")
+        raise InputError(f"the initial inertia {J0:g} estimated from the data is not > 0; give --jhat or --init")
     if closed_loop and any(r.loop is None for r in recs):
         raise InputError("--closed-loop needs records with a known PD loop (reference and gains: the EMPS .mat files)")
     dt = max(r.dt for r in recs)

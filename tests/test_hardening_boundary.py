@@ -394,7 +394,7 @@ def test_class5_verify_workers_zero(work, capsys):
 @pytest.mark.parametrize("args, words", [
     (["--bounds", "Kp=5"], ("--bounds item 'Kp=5'", "NAME=LO:HI")),
     (["--bounds", "Kp=0:1e300"], ("--bounds Kp", "beyond")),
-    (["--intervals", "0"], ("--intervals 0", ">= 10")),
+    (["--intervals", "0"], ("--intervals 0", ">= 20")),
     (["--max-rounds", "0"], ("--max-rounds 0", ">= 1")),
     (["--rule-margin", "0.5"], ("--rule-margin 0.5", ">= 1")),
 ], ids=["bounds-form", "bounds-1e300", "intervals", "max-rounds", "rule-margin"])

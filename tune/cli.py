@@ -11,16 +11,19 @@ import sys
 import click
 
 from ..cli.options import Command, make_sampling, note, progress, sampling_options, standstill_option
-from ..errors import InputError
+from ..errors import InputError, VerificationError
 from ..model.schemes import parse_gains
 from ..outputs import OutputPlan
 
 
 def _eps(text: str) -> tuple[float, ...]:
-    try:
-        return tuple(float(x) for x in text.split(",") if x.strip())
-    except ValueError:
-        raise InputError(f"--eps '{text}' must be a comma-separated list of numbers, e.g. 0.05,0.02,0.01") from None
+    """``--eps``: smoothing widths [rad/s], each a positive number of drive-sized magnitude."""
+    from ..validate import real_text
+
+    parts = [x for x in text.split(",") if x.strip()]
+    if not parts:
+        raise InputError(f"--eps '{text}': give a comma-separated list of widths in rad/s, e.g. 0.05,0.02,0.01")
+    return tuple(real_text(x, f"--eps {text}", positive=True, unit="rad/s") for x in parts)
 
 
 @click.command("tune", cls=Command)
@@ -92,9 +95,10 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
     which scenarios fail and why), 2 for bad input.
     """
     from . import tune as run_tune
-    from .problem import Spec, check_verification_size, default_bounds, default_verify_horizon, parse_bounds
+    from .problem import (Spec, check_verification_size, check_verify_horizon, default_bounds, default_verify_horizon,
+                          parse_bounds)
 
-    from ..validate import check_tuning_size, option
+    from ..validate import check_band, check_tuning_size, option
     from .problem import parse_inertia_set, parse_scale_set
 
     if ctx.get_parameter_source("friction") == click.core.ParameterSource.DEFAULT:
@@ -104,6 +108,9 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
     plan.add("--out", out, suffixes=(".json",))
     plan.add("--table", table, suffixes=(".csv",))
     plan.add("--plot", plot, figure=True)
+    from ..model.friction import load_friction
+
+    load_friction(friction)  # the friction file checked (key paths) before anything is built
     option("--step", step, what="rad")  # its sign and zero: TuneProblem says what a step of 0 means
     for name, val in (("--jhat", jhat), ("--horizon", horizon), ("--tau-max", tau_max),
                       ("--drive-rate", drive_rate), ("--settle", settle), ("--final-error", final_error),
@@ -114,8 +121,10 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
         option(name, val, nonnegative=True)
     option("--rule-margin", rule_margin, lo=1.0)
     option("--max-rounds", max_rounds, lo=1, hi=100, integer_=True, what="rounds of verification")
-    check_tuning_size(len(parse_inertia_set(inertia)) * len(parse_scale_set(friction_uncertainty))
+    check_tuning_size(len(parse_inertia_set(inertia, option="--inertia"))
+                      * len(parse_scale_set(friction_uncertainty, option="--friction-uncertainty"))
                       * (2 if direction == "both" else 1), intervals)
+    eps_values = _eps(eps)
     if max_rounds < 1:
         raise InputError(f"--max-rounds {max_rounds}: give at least 1 round of verification in the loop")
     if frontier is not None:
@@ -125,16 +134,17 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
         if len(axes) != 2 or any(a not in AXES for a in axes) or axes[0] == axes[1]:
             raise InputError(f"--frontier '{frontier}': the trade-off curve is settle:tau_max (axes: {', '.join(AXES)})")
     sampling = make_sampling(sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer)
+    if chatter is not None and sampling is None:
+        raise InputError("--chatter is checked in the sampled loop: it needs --sample-time (the drive's period)")
+    check_verify_horizon(verify_horizon or default_verify_horizon(horizon), horizon)
     check_verification_size(verify_horizon or default_verify_horizon(horizon), sampling)  # before the NLP runs
-    if not 0 < band < 100:
-        raise InputError(f"--band {band:g}: the settling band is a percentage of the step in (0, 100)")
-    spec = Spec(settle=settle, final_error=final_error, band=band / 100.0, overshoot=overshoot, chatter=chatter,
+    spec = Spec(settle=settle, final_error=final_error, band=check_band(band), overshoot=overshoot, chatter=chatter,
                 gap_tol=gap_tol)
     dirs = {"both": (1.0, -1.0), "+": (1.0,), "-": (-1.0,)}[direction]
     start_gains = parse_gains(start, scheme, option="--start") if start else None
     opts = dict(Jhat=jhat, bhat=bhat, r=r, step=step, directions=dirs, horizon=horizon, tau_max=tau_max, cost=cost,
                 objective=objective, effort=effort, drive_rate=drive_rate, rule_margin=rule_margin,
-                intervals=intervals, eps=_eps(eps), verify_horizon=verify_horizon, standstill=standstill or 0.0)
+                intervals=intervals, eps=eps_values, verify_horizon=verify_horizon, standstill=standstill or 0.0)
     if bounds:
         # parse against the default bounds so the names and ranges are checked before the solve
         from ..model.friction import load_friction
@@ -157,7 +167,9 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
     for p in plan.commit():
         click.echo(f"wrote {p}")
     sys.stdout.flush()
-    return 0 if res.passed else 3
+    if not res.passed:  # the outputs are written; the reason goes to stderr with exit 3
+        raise VerificationError(f"the tuned gains do not pass verification: {res.reason or 'see the report above'}")
+    return 0
 
 
 def register(app) -> None:

@@ -23,7 +23,7 @@ from ..errors import InputError, VerificationError
 from ..model.friction import Friction
 from ..model.sampling import POLE_LIMIT, Sampling
 from ..model.schemes import SCHEMES, Plant, Scheme, make_scheme
-from ..validate import MAX_SET_SIZE, check_simulation, parse_pairs, real, real_text
+from ..validate import MAX_INTERVALS, MAX_SET_SIZE, MIN_INTERVALS, check_simulation, parse_pairs, real, real_text
 
 __all__ = [
     "parse_inertia_set",
@@ -46,7 +46,7 @@ def _float(text: str, what: str) -> float:
     return real(x, what)  # also refuses magnitudes no drive has (1e300)
 
 
-def parse_inertia_set(text: "str | float | list | np.ndarray") -> np.ndarray:
+def parse_inertia_set(text: "str | float | list | np.ndarray", option: str | None = None) -> np.ndarray:
     """Inertia set from ``"0.013:0.052:5"`` (range with a count, geometric spacing), a
     list ``"0.02,0.03"``, a file (one value a line, or comma separated; ``#`` comments)
     or a number/sequence.
@@ -73,7 +73,7 @@ def parse_inertia_set(text: "str | float | list | np.ndarray") -> np.ndarray:
     >>> parse_inertia_set("0.013:0.052:3").round(4).tolist()
     [0.013, 0.026, 0.052]
     """
-    what = "inertia set"
+    what = option or "inertia set"
     if isinstance(text, (int, float, np.floating)):
         vals = [float(text)]
     elif isinstance(text, (list, tuple, np.ndarray)):
@@ -90,7 +90,10 @@ def parse_inertia_set(text: "str | float | list | np.ndarray") -> np.ndarray:
                 raise InputError(f"inertia file {p}: not a text file of at most 1 MiB with one inertia a line")
             lines = [ln.split("#", 1)[0] for ln in text_.splitlines()]
             s = ",".join(tok for ln in lines for tok in ln.replace(";", ",").split(",") if tok.strip())
-            what = f"inertia file {p}"
+            what = f"inertia file {p}" + (f" ({option})" if option else "")
+        elif s and not any(ch in s for ch in ":,") and _looks_like_a_file(s):
+            raise InputError(f"{what} {s}: no such inertia file, and not a number; give a range lo:hi:n, a list "
+                             "a,b,c or a file of inertias")
         if not s:
             raise InputError(f"{what} is empty: give a range lo:hi:n, a list a,b,c or a file")
         if ":" in s:
@@ -121,26 +124,47 @@ def parse_inertia_set(text: "str | float | list | np.ndarray") -> np.ndarray:
     return arr
 
 
-def parse_scale_set(text: "str | float | None") -> np.ndarray:
+def _looks_like_a_file(text: str) -> bool:
+    """A word that is meant as a file name, not a number (``inertias.txt``, ``./J``)."""
+    try:
+        float(text)
+        return False
+    except ValueError:
+        return any(ch in text for ch in "/\\") or "." in text.strip(".") and not text.replace(".", "").isdigit()
+
+
+def parse_scale_set(text: "str | float | None", option: str = "friction uncertainty") -> np.ndarray:
     """Friction-level set: ``"0.1"`` or ``"10%"`` means ``{0.9, 1.0, 1.1}`` (a +-10 %
-    uncertainty on Fs and Fc), a list ``"0.9,1,1.1"`` is taken as given; ``None``: ``{1}``."""
+    uncertainty on Fs and Fc), a list ``"0.9,1,1.1"`` (factors) is taken as given;
+    ``None``: ``{1}``. ``option`` names the source in messages (``"--friction-uncertainty"``)."""
     if text is None or str(text).strip() in ("", "0", "0%"):
         return np.array([1.0])
     s = str(text).strip()
     if "," in s:
-        arr = np.unique([_float(t, "friction scale set") for t in s.split(",") if t.strip()])
+        arr = np.unique([_float(t.strip(), f"{option} {s}: factor") for t in s.split(",") if t.strip()])
+        if arr.size == 0:
+            raise InputError(f"{option} {s}: no factors; give a list of factors such as 0.9,1,1.1 or a percentage")
+        if np.any(arr <= 0):
+            raise InputError(f"{option} {s}: the factors on Fs and Fc must be > 0 (got {arr.min():g}), e.g. 0.9,1,1.1")
     else:
         pct = s.endswith("%")
-        d = _float(s.rstrip("%"), "friction uncertainty") / (100.0 if pct else 1.0)
+        d = _float(s.rstrip("%"), f"{option} {s}") / (100.0 if pct else 1.0)
         if not 0 < d < 1:
-            raise InputError(f"friction uncertainty '{s}' must be between 0 and 100 %")
+            raise InputError(f"{option} {s}: an uncertainty must be between 0 and 100 % (e.g. 10% for the factors "
+                             "0.9, 1, 1.1), or give a list of factors")
         arr = np.array([1.0 - d, 1.0, 1.0 + d])
-    if np.any(arr <= 0):
-        raise InputError("friction scales must be > 0")
     return arr
 
 
 # --------------------------------------------------------------------------- bounds
+def check_verify_horizon(verify_horizon: float, horizon: float) -> None:
+    """The exact verification runs at least as long as the tuning horizon (the CLI's check and
+    :meth:`TuneProblem.resolve`'s)."""
+    if verify_horizon < horizon:
+        raise InputError(f"the verification horizon {verify_horizon:g} s (--verify-horizon) must not be shorter than "
+                         f"the tuning horizon {horizon:g} s (--horizon)")
+
+
 def default_bounds(scheme: str, Jhat: float, drive_rate: float = 1000.0) -> dict[str, tuple[float, float]]:
     """Gain bounds a digital drive sampling at ``drive_rate`` Hz can realise.
 
@@ -456,8 +480,10 @@ class TuneProblem:
         if self.spec.settle >= 0.9 * self.horizon:
             raise InputError(f"the settling spec {self.spec.settle:g} s must be shorter than 0.9 x the tuning horizon "
                              f"{self.horizon:g} s: raise --horizon to at least {self.spec.settle / 0.8:.3g} s")
-        if not (_is_real(self.intervals) and int(self.intervals) == self.intervals and 20 <= self.intervals <= 2000):
-            raise InputError(f"intervals={self.intervals!r} must be an integer in [20, 2000]")
+        if not (_is_real(self.intervals) and int(self.intervals) == self.intervals
+                and MIN_INTERVALS <= self.intervals <= MAX_INTERVALS):
+            raise InputError(f"intervals={self.intervals!r} (--intervals) must be a whole number in "
+                             f"[{MIN_INTERVALS}, {MAX_INTERVALS}]")
         d["intervals"] = int(self.intervals)
         eps = tuple(np.atleast_1d(self.eps))
         if not eps or any(not (_is_real(e) and e > 0) for e in eps):
@@ -465,8 +491,7 @@ class TuneProblem:
         d["eps"] = tuple(float(e) for e in eps)
         vh = default_verify_horizon(self.horizon) if self.verify_horizon is None else self.verify_horizon
         _check_positive("verify_horizon", vh)
-        if vh < self.horizon:
-            raise InputError("the verification horizon must not be shorter than the tuning horizon")
+        check_verify_horizon(vh, self.horizon)
         d["verify_horizon"] = float(vh)
         check_verification_size(vh, self.sampling)
         if not (_is_real(self.dense_factor) and int(self.dense_factor) >= 4):

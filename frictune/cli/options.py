@@ -135,16 +135,15 @@ def sampling_options(fn: Callable) -> Callable:
 def make_sampling(sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer):
     """A :class:`frictune.model.sampling.Sampling` from the CLI options, or None for continuous time."""
     from ..errors import InputError
-    from ..model.sampling import Sampling
+    from ..model.sampling import MAX_COUNTS, Sampling, check_velocity_filter
     from ..validate import option
 
     option("--sample-time", sample_time, positive=True, what="seconds")
-    option("--encoder-counts", encoder_counts, lo=2, hi=2**32, integer_=True, what="counts per revolution")
+    option("--encoder-counts", encoder_counts, lo=2, hi=MAX_COUNTS, integer_=True, what="counts per revolution")
     option("--encoder-resolution", encoder_resolution, positive=True, what="rad per count")
     option("--velocity-filter", velocity_filter, positive=True, what="cut-off in Hz")
-    if sample_time is not None and velocity_filter is not None and velocity_filter >= 0.5 / sample_time:
-        raise InputError(f"--velocity-filter {velocity_filter:g} Hz is at or above the Nyquist frequency "
-                         f"{0.5 / sample_time:g} Hz of --sample-time {sample_time:g} s; give a lower cut-off")
+    if sample_time is not None:
+        check_velocity_filter(velocity_filter, sample_time)
 
     if sample_time is None:
         given = [n for n, v in (("--encoder-counts", encoder_counts), ("--encoder-resolution", encoder_resolution),
@@ -159,7 +158,9 @@ def parse_standstill(text):
     """``--standstill``: None, ``"auto"`` or a band width >= 0 [rad/s] (one-line error otherwise)."""
     from ..errors import InputError
 
-    if text is None or isinstance(text, float):
+    from ..validate import MAX_MAGNITUDE
+
+    if text is None:
         return text
     if str(text).strip().lower() == "auto":
         return "auto"
@@ -167,8 +168,9 @@ def parse_standstill(text):
         w = float(text)
     except ValueError:
         raise InputError(f"--standstill {text!r}: give a band width in rad/s (0: the exact law) or 'auto'") from None
-    if not (w >= 0 and w != float("inf")):
-        raise InputError(f"--standstill {text!r}: the band width must be a finite number >= 0 rad/s")
+    if not (0 <= w <= MAX_MAGNITUDE):  # NaN fails too; the limit every quantity has
+        raise InputError(f"--standstill {text}: the band width must be a finite number >= 0 rad/s of magnitude "
+                         f"<= {MAX_MAGNITUDE:g}")
     return w
 
 

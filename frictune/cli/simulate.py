@@ -12,9 +12,9 @@ from ..errors import InputError
 from ..model.friction import PRESETS, TABLE1_J, Friction, load_friction
 from ..model.schemes import SCHEMES, Plant, load_gains, make_scheme, parse_gains
 from ..outputs import OutputPlan
-from ..validate import check_simulation, option, real
+from ..validate import check_band, check_simulation, option, real
 
-__all__ = ["register", "resolve_scheme", "resolve_friction", "default_inertia", "make_sampling", "sampling_options"]
+__all__ = ["register", "gains_file", "resolve_scheme", "resolve_friction", "default_inertia", "make_sampling", "sampling_options"]
 
 
 def positive_float(name: str, value: float | None) -> float | None:
@@ -22,9 +22,21 @@ def positive_float(name: str, value: float | None) -> float | None:
     return option(f"--{name}", value, positive=True)
 
 
+def gains_file(gains: str | None) -> str | None:
+    """``--gains`` names a GAINS.json (anything that is not ``KEY=VALUE`` pairs is taken as a
+    file name, so that a mistyped one is reported as a missing file), else None."""
+    if not gains:
+        return None
+    gain_names = {g for cls in SCHEMES.values() for g in cls.gain_names}
+    pairs = "=" in gains or gains.split(",")[0].strip() in gain_names  # 'Kp' alone: a pair without its value
+    if gains.endswith(".json") or Path(gains).is_file() or not pairs:
+        return gains
+    return None
+
+
 def resolve_scheme(scheme: str | None, gains: str | None, jhat, bhat, r):
     """The scheme from ``--scheme`` + ``--gains K=V,...`` or from a GAINS.json file."""
-    if gains and (gains.endswith(".json") or Path(gains).is_file()):
+    if gains_file(gains):
         sch, doc = load_gains(gains)
         if scheme and scheme != sch.name:
             raise InputError(f"{gains}: holds gains of the {sch.name} scheme, not {scheme}")
@@ -107,8 +119,7 @@ def register(app: click.Group) -> None:
 
         for name, val in (("inertia", inertia), ("jhat", jhat), ("horizon", horizon), ("dt", dt)):
             positive_float(name, val)
-        if not 0 < band < 100:
-            raise InputError(f"--band {band:g}: the settling band is a percentage of the step in (0, 100)")
+        check_band(band)
         if click.get_current_context().get_parameter_source("band") == click.core.ParameterSource.COMMANDLINE:
             note(f"--band is now in % of the step, as in tune (it was in rad); this note is shown until {UNTIL}")
         option("--bhat", bhat, nonnegative=True, what="N m s/rad")
@@ -116,14 +127,14 @@ def register(app: click.Group) -> None:
         option("--step", step, what="rad")
         if step == 0:
             raise InputError("--step must be a non-zero number of radians")
-        gains_file = gains if gains and (gains.endswith(".json") or Path(gains).is_file()) else None
-        plan = OutputPlan(force, inputs=(gains_file, friction_spec))
+        gfile = gains_file(gains)
+        plan = OutputPlan(force, inputs=(gfile, friction_spec))
         plan.add("--out", out_path, suffixes=(".json", ".csv"))
         plan.add("--plot", plot_path, figure=True)
         sampling = make_sampling(sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer)
         sch, doc = resolve_scheme(scheme, gains, jhat, bhat, r)
-        friction, source = resolve_friction(friction_spec, doc, gains_file)
-        J = inertia if inertia is not None else default_inertia(friction, doc, str(gains_file), source)
+        friction, source = resolve_friction(friction_spec, doc, gfile)
+        J = inertia if inertia is not None else default_inertia(friction, doc, str(gfile), source)
         plant = Plant(J, friction)
         if standstill is not None:
             from ..codegen.export import standstill_from_doc

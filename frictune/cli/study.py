@@ -15,7 +15,7 @@ from ..model.friction import Friction, load_friction
 from ..outputs import OutputPlan
 from ..simulation.metrics import METRIC_NAMES
 from ..studies.study import SYMPTOMS, Criteria, Study, summary_dict
-from ..validate import MAX_SET_SIZE, check_disk, check_simulation, option, parse_pairs, real, real_text
+from ..validate import MAX_SET_SIZE, check_band, check_disk, check_simulation, option, parse_pairs, real, real_text
 
 
 def parse_gain_grid(items: tuple[str, ...]) -> dict[str, np.ndarray]:
@@ -155,6 +155,11 @@ def register(app: click.Group) -> None:
                           ("--final-error", max_final_error), ("--tau-max", tau_max)):
             option(name, val, positive=True)
         option("--overshoot", max_overshoot, nonnegative=True, what="%")
+        check_band(band_pct)
+        if inertia is not None:
+            from ..tune.problem import parse_inertia_set
+
+            parse_inertia_set(inertia, option="--inertia")  # its messages name the option
         plan = OutputPlan(force, inputs=(gains_path, friction_spec, inertia))
         plan.add("--out", out_path, suffixes=(".csv",), store=True)
         plan.add("--summary", summary_path, suffixes=(".json",))
@@ -200,10 +205,15 @@ def register(app: click.Group) -> None:
             max_final_error = spec.get("final_error") if max_final_error is None else max_final_error
             if tau_max is None and task.get("tau_max") is not None:
                 tau_max = float(task["tau_max"]) * tol
-            band_shown = band_pct if band_pct is not None else 100 * float(spec.get("band", 0.02))
-            click.echo(f"judged by the spec of {gains_path}: settle <= {max_settling_time:g} s in a {band_shown:g} % "
-                       f"band, |final error| <= {max_final_error:g} rad, |tau| <= {tau_max:g} N m (options "
-                       f"--settle, --band, --final-error, --tau-max override)", err=True)
+            band_shown = band_pct if band_pct is not None else 100 * float(spec.get("band") or 0.02)
+
+            def shown(x, unit):
+                return "not checked" if x is None else f"{x:g} {unit}"
+
+            click.echo(f"judged by the spec of {gains_path}: settle <= {shown(max_settling_time, 's')} in a "
+                       f"{band_shown:g} % band, |final error| <= {shown(max_final_error, 'rad')}, |tau| <= "
+                       f"{shown(tau_max, 'N m')} (options --settle, --band, --final-error, --tau-max override)",
+                       err=True)
         criteria = Criteria(tuple(s.strip() for s in fail_on.split(",") if s.strip()), max_settling_time,
                             max_overshoot, tau_max if tau_max is not None else task.get("tau_max"), max_final_error,
                             band=band_pct / 100.0 if band_pct is not None else spec.get("band"),

@@ -52,16 +52,18 @@ import pandas as pd
 from .. import __version__
 from ..errors import InputError
 from ..model.friction import Friction, load_friction
-from ..model.sampling import OBSERVERS, SampledController, Sampling, realisability
+from ..model.sampling import OBSERVERS, SampledController, Sampling, check_velocity_filter, realisability
 from ..model.schemes import Plant, Scheme, load_gains
-from ..validate import check_simulation
+from ..outputs import temp_prefix
+from ..validate import check_simulation, option
 
 __all__ = ["CController", "ExportResult", "generate", "export_gains", "test_vectors", "standstill_from_doc", "FILES"]
 
 #: file names of an export with the default prefix (``{name}.h``, ``{name}.c`` otherwise)
 FILES = ("frictune_ctrl.h", "frictune_ctrl.c", "test_vectors.csv", "README.md")
 DEFAULT_NAME = "frictune_ctrl"
-_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+#: A C identifier (ASCII; matched whole, so a trailing newline is not one)
+_IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 
 # --------------------------------------------------------------------------- SX -> C
@@ -186,8 +188,7 @@ class CController:
 
     def c_code(self, name: str = DEFAULT_NAME, notes: list[str] | None = None) -> tuple[str, str]:
         """``(header, source)`` of the C99 controller with prefix ``name``."""
-        if not _IDENT.match(name):
-            raise InputError(f"--name {name!r} is not a C identifier (letters, digits, _; not starting with a digit)")
+        check_c_name(name)
         N = len(self.layout)
         s, sch = self.sampling, self.scheme
         up = name.upper()
@@ -302,7 +303,7 @@ class ExportResult:
         refusing an existing folder unless ``force``."""
         out = Path(out_dir)
         check_out_dir(out, force)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+        tmp = Path(tempfile.mkdtemp(prefix=temp_prefix(out), dir=out.parent))
         try:
             for fname, text in self.files.items():
                 (tmp / fname).write_text(text)
@@ -341,10 +342,25 @@ def standstill_from_doc(scheme: Scheme, width, doc: dict, resolution: float = 0.
     return scheme.with_standstill(width, float(spec.get("final_error") or 1e-3), resolution)
 
 
+def check_c_name(name: str) -> None:
+    """``--name``: a C identifier (ASCII letters, digits, _; not starting with a digit) short
+    enough for the file names ``NAME.h`` and ``NAME.c``."""
+    if not isinstance(name, str) or not _IDENT.fullmatch(name):
+        raise InputError(f"--name {name!r} is not a C identifier (ASCII letters, digits, _; not starting with a "
+                         "digit)")
+    if len(name) > 200:  # within every file system's name limit, and C compilers' external names
+        raise InputError(f"--name: {len(name)} characters is far longer than a C name needs (at most 200); choose "
+                         "a shorter prefix")
+
+
 def check_out_dir(out: Path, force: bool) -> None:
     """Refuse an output folder that exists (unless ``force``, and then only an earlier
     export: a folder holding nothing but ``.h``, ``.c``, ``test_vectors.csv`` and
-    ``README.md`` files) or whose parent does not exist."""
+    ``README.md`` files), whose name is too long, or whose parent does not exist or
+    cannot take a new folder."""
+    from ..outputs import check_folder, check_name
+
+    check_name(out, "--out")
     if out.exists() and not out.is_dir():
         raise InputError(f"{out}: exists and is not a folder; choose another --out")
     if out.exists() and not force:
@@ -357,6 +373,7 @@ def check_out_dir(out: Path, force: bool) -> None:
                              f"export, choose another --out")
     if not out.parent.is_dir():
         raise InputError(f"{out}: folder {out.parent} does not exist")
+    check_folder(out.parent, "--out", out)
 
 
 def _sampling_from(doc: dict, where: str, sample_time, delay, observer, velocity_filter) -> tuple[Sampling, list]:
@@ -374,6 +391,13 @@ def _sampling_from(doc: dict, where: str, sample_time, delay, observer, velocity
     base.update(over)
     if observer is not None and observer not in OBSERVERS:
         raise InputError(f"--observer must be one of {', '.join(OBSERVERS)}, got {observer}")
+    option("--sample-time", sample_time, positive=True, what="seconds")
+    option("--velocity-filter", velocity_filter, positive=True, what="cut-off in Hz")
+    option("--delay", delay, lo=0, hi=1, integer_=True, what="samples")
+    src = f"{where}: task.sampling"
+    check_velocity_filter(base["velocity_filter"], float(base["Ts"]),
+                          "--velocity-filter" if velocity_filter is not None else f"{src}.velocity_filter",
+                          "--sample-time" if sample_time is not None else f"{src}.Ts")
     s = Sampling(float(base["Ts"]), base["counts"], base["resolution"], int(base["delay"]), base["velocity_filter"],
                  base["observer"])
     if tuned is None:
@@ -420,8 +444,7 @@ def export_gains(gains: "str | dict", sample_time: float | None = None, name: st
         No sample time, gains not realisable at it (the check tune uses), a missing model.
     """
     where = str(gains) if not isinstance(gains, dict) else "gains"
-    if not _IDENT.match(name):
-        raise InputError(f"--name {name!r} is not a C identifier (letters, digits, _; not starting with a digit)")
+    check_c_name(name)
     scheme, doc = load_gains(gains)
     task = doc.get("task") if isinstance(doc.get("task"), dict) else {}
     if friction is not None:
@@ -452,11 +475,12 @@ def export_gains(gains: "str | dict", sample_time: float | None = None, name: st
     horizon = float(task.get("verify_horizon") or 2.0)
     ver = doc.get("verification") if isinstance(doc.get("verification"), dict) else None
     about = []
-    if ver is not None:
+    if ver is not None:  # what the file says of its verification (told, not used)
         loop = ver.get("loop", "?")
+        scen = ver.get("scenarios") if isinstance(ver.get("scenarios"), list) else []
+        ts = ver["sampling"].get("Ts") if isinstance(ver.get("sampling"), dict) else None
         about.append(f"verification ({loop} loop): {'PASSED' if ver.get('passed') else 'FAILED'} on "
-                     f"{len(ver.get('scenarios', []))} scenarios" + (f", sampled at {ver['sampling']['Ts']:g} s"
-                                                                      if ver.get("sampling") else ""))
+                     f"{len(scen)} scenarios" + (f", sampled at {ts:g} s" if isinstance(ts, (int, float)) else ""))
         if not ver.get("passed"):
             notes.append(f"{where}: these gains FAILED their verification; the export is what was verified, not a fix")
     if standstill is not None:

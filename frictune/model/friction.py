@@ -380,6 +380,8 @@ class Friction:
             if key not in d:
                 raise InputError(f"friction JSON lacks '{key}' (needs positive, negative and optional offset)")
         meta = {k: v for k, v in d.items() if k not in ("positive", "negative", "offset")}
+        if meta.get("J") is not None:  # the inertia fitted with it: read by simulate and identify --init
+            meta["J"] = real(meta["J"], "J", positive=True, unit="kg m^2")
         offset = real(d.get("offset", 0.0), "offset", unit="N m")
         return cls(_side(d["positive"], "positive"), _side(d["negative"], "negative"), offset, meta)
 

@@ -28,10 +28,50 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["Sampling", "SampledController", "linear_matrix", "linear_poles", "char_poly3", "disk_conditions",
+__all__ = ["Sampling", "SampledController", "check_velocity_filter", "checked_sampling_doc", "linear_matrix", "linear_poles", "char_poly3", "disk_conditions",
            "own_pole", "realisability", "POLE_LIMIT"]
 
 OBSERVERS = ("exact", "euler")
+#: Largest encoder count per revolution accepted (a 32-bit counter).
+MAX_COUNTS = 2**32
+
+
+def check_velocity_filter(cutoff: float | None, Ts: float, filter_name: str = "--velocity-filter",
+                          ts_name: str = "--sample-time") -> None:
+    """The velocity filter's cut-off must lie below the Nyquist frequency ``0.5 / Ts`` (the
+    one check of simulate, tune, study and export; the names say where each value came
+    from)."""
+    if cutoff is not None and Ts > 0 and cutoff >= 0.5 / Ts:
+        raise InputError(f"{filter_name} {cutoff:g} Hz is at or above the Nyquist frequency {0.5 / Ts:g} Hz of "
+                         f"{ts_name} {Ts:g} s; give a lower cut-off")
+
+
+def checked_sampling_doc(doc, where: str) -> dict:
+    """A ``task.sampling`` object of a GAINS.json checked key by key (``where``: e.g.
+    ``"g.json: task.sampling"``); returns it with its numbers as ``float``/``int``."""
+    from ..validate import describe, integer, real
+
+    if not isinstance(doc, dict) or "Ts" not in doc:
+        raise InputError(f"{where}: {describe(doc)} is not an object with Ts")
+    out = dict(doc)
+    out["Ts"] = real(doc["Ts"], f"{where}.Ts", positive=True, unit="s")
+    if doc.get("counts") is not None:
+        out["counts"] = integer(doc["counts"], f"{where}.counts", lo=2, hi=MAX_COUNTS)
+    if doc.get("resolution") is not None:
+        out["resolution"] = real(doc["resolution"], f"{where}.resolution", positive=True, unit="rad/count")
+    if out.get("counts") is not None and out.get("resolution") is not None:
+        raise InputError(f"{where}: has both counts and resolution; keep one (set the other to null)")
+    if doc.get("delay") is not None:
+        out["delay"] = integer(doc["delay"], f"{where}.delay", lo=0, hi=1)
+    if doc.get("velocity_filter") is not None:
+        out["velocity_filter"] = real(doc["velocity_filter"], f"{where}.velocity_filter", positive=True, unit="Hz")
+        check_velocity_filter(out["velocity_filter"], out["Ts"], f"{where}.velocity_filter", f"{where}.Ts")
+    if doc.get("observer") is not None and doc["observer"] not in OBSERVERS:
+        raise InputError(f"{where}.observer: {describe(doc['observer'])} is not a discretisation (use "
+                         f"{' or '.join(OBSERVERS)})")
+    if doc.get("pole_limit") is not None:
+        out["pole_limit"] = real(doc["pole_limit"], f"{where}.pole_limit", positive=True)
+    return out
 
 
 @dataclass(frozen=True)
@@ -76,6 +116,7 @@ class Sampling:
             raise InputError(f"--velocity-filter must be a positive cut-off in Hz, got {self.velocity_filter}")
         if self.observer not in OBSERVERS:
             raise InputError(f"--observer must be one of {', '.join(OBSERVERS)}, got {self.observer}")
+        check_velocity_filter(self.velocity_filter, self.Ts)
 
     @property
     def step(self) -> float:

@@ -634,6 +634,8 @@ def _checked_gains_doc(doc: Any, name: str) -> tuple[dict, dict, dict]:
     for k, pos in (("Jhat", True), ("bhat", False), ("r", False)):
         if model[k] is not None:
             model[k] = real(model[k], f"{name}: {k}", positive=pos, nonnegative=not pos)
+    if model["standstill"] is not None:
+        model["standstill"] = real(model["standstill"], f"{name}: standstill", nonnegative=True, unit="rad/s")
     doc = dict(doc)
     task = doc.get("task")
     if task is not None:
@@ -651,12 +653,32 @@ def _checked_gains_doc(doc: Any, name: str) -> tuple[dict, dict, dict]:
                 raise InputError(f"{name}: task.inertias: {describe(inertias)} is not a list of 1 to "
                                  f"{MAX_SET_SIZE} inertias")
             task["inertias"] = [real(x, f"{name}: task.inertias[{i}]", positive=True) for i, x in enumerate(inertias)]
-        sampling = task.get("sampling")
-        if sampling is not None:
-            if not isinstance(sampling, dict) or "Ts" not in sampling:
-                raise InputError(f"{name}: task.sampling: {describe(sampling)} is not an object with Ts")
-            task["sampling"] = dict(sampling, Ts=real(sampling["Ts"], f"{name}: task.sampling.Ts", positive=True,
-                                                      unit="s"))
+        if task.get("directions") is not None:
+            dirs = task["directions"]
+            if not isinstance(dirs, list) or not 1 <= len(dirs) <= 2:
+                raise InputError(f"{name}: task.directions: {describe(dirs)} is not a list of step directions "
+                                 "(1 and/or -1)")
+            task["directions"] = [real(x, f"{name}: task.directions[{i}]", lo=-1, hi=1) for i, x in enumerate(dirs)]
+            if any(abs(x) != 1.0 for x in task["directions"]):
+                raise InputError(f"{name}: task.directions: {describe(dirs)}: a direction is 1 or -1")
+        if task.get("spec") is not None:
+            spec = task["spec"]
+            if not isinstance(spec, dict):
+                raise InputError(f"{name}: task.spec: {describe(spec)} is not an object")
+            spec = dict(spec)
+            for k, pos, hi in (("settle", True, None), ("final_error", True, None), ("band", True, 1.0),
+                               ("overshoot", False, None), ("chatter", False, None), ("tau_tol", False, None),
+                               ("gap_tol", True, None)):
+                if spec.get(k) is not None:
+                    spec[k] = real(spec[k], f"{name}: task.spec.{k}", positive=pos, nonnegative=not pos, hi=hi)
+            if spec.get("band") == 1.0:
+                raise InputError(f"{name}: task.spec.band: 1 is the whole step; a settling band is a fraction of the "
+                                 "step in (0, 1)")
+            task["spec"] = spec
+        if task.get("sampling") is not None:
+            from .sampling import checked_sampling_doc
+
+            task["sampling"] = checked_sampling_doc(task["sampling"], f"{name}: task.sampling")
         doc["task"] = task
     if doc.get("friction") is not None:
         try:

@@ -149,7 +149,7 @@ class Criteria:
         object.__setattr__(self, "symptoms", tuple(self.symptoms))
         bad = [s for s in self.symptoms if s not in SYMPTOMS]
         if bad:
-            raise InputError(f"unknown failure symptom(s) {', '.join(bad)}: use {', '.join(SYMPTOMS)}")
+            raise InputError(f"--fail-on: unknown failure symptom(s) {', '.join(bad)}: use {', '.join(SYMPTOMS)}")
 
     def failed(self, df: pd.DataFrame) -> np.ndarray:
         """Boolean array: which rows of a study's table fail."""
@@ -274,7 +274,7 @@ class Study:
         grid = {}
         for k, vals in dict(self.gain_grid).items():
             if k not in self.scheme.gain_names:
-                raise InputError(f"gain grid: '{k}' is not a gain of the {self.scheme.name} scheme "
+                raise InputError(f"--gain-grid: '{k}' is not a gain of the {self.scheme.name} scheme "
                                  f"(use {', '.join(self.scheme.gain_names)})")
             vals = tuple(float(v) for v in np.atleast_1d(vals))
             if not vals or not all(math.isfinite(v) and v > 0 for v in vals):
