@@ -350,3 +350,193 @@ def test_gains_json_reader_contract(capsys):
 def test_json_readers_contract_long(capsys):
     _json_property(LONG, capsys, FRICTION, "--friction", ["--scheme", "indri"])
     _json_property(LONG, capsys, GAINS, "--gains", [])
+
+
+# --------------------------------------------------------------------------- issue 22: gains reader, store, export
+#: a sampled design as tune writes it: every part of a gains file a command reads
+SAMPLED = {"scheme": "mallon", "gains": {"n1": 2.3445, "n2": 0.30565, "L": 585.11}, "Jhat": 0.026, "bhat": 0.0809,
+           "r": 1.0, "standstill": 1e-4, "friction": FRICTION,
+           "task": {"inertias": [0.013, 0.026, 0.052], "step": 1.0, "directions": [1.0, -1.0], "horizon": 2.0,
+                    "verify_horizon": 1.0, "tau_max": 2.9, "J": 0.026,
+                    "spec": {"settle": 1.0, "final_error": 1e-3, "band": 0.02, "overshoot": None, "chatter": 1.0,
+                             "tau_tol": 0.02, "gap_tol": 0.15},
+                    "sampling": {"Ts": 1e-3, "counts": 65536, "resolution": None, "delay": 0, "velocity_filter": None,
+                                 "observer": "exact", "pole_limit": 0.6}}}
+
+
+def _gains_reader_property(n: int):
+    from frictune.codegen.export import _sampling_from
+    from frictune.errors import InputError
+    from frictune.model.schemes import load_gains
+    from frictune.studies.study import Criteria
+
+    @_settings(n)
+    @given(ops=json_ops)
+    def prop(ops):
+        doc = _mutate_json(SAMPLED, ops)
+        with tempfile.TemporaryDirectory() as d:
+            f = Path(d) / "g.json"
+            f.write_text(json.dumps(doc, allow_nan=True))
+            try:
+                scheme, out = load_gains(str(f))
+            except InputError as exc:  # one line, naming the file
+                assert str(exc).startswith(f"{f}: ") and "\n" not in str(exc), exc
+                return
+        # what the reader passes, every command can use: no TypeError or ValueError later
+        task = out.get("task") or {}
+        spec = task.get("spec") or {}
+        for k, v in spec.items():
+            assert v is None or isinstance(v, float) or k not in ("settle", "final_error", "band", "tau_tol"), (k, v)
+        if spec:
+            Criteria(Criteria().symptoms, spec.get("settle"), spec.get("overshoot"), task.get("tau_max"),
+                     spec.get("final_error"), band=spec.get("band"))
+        assert all(x in (1.0, -1.0) for x in task.get("directions") or [])
+        assert all(isinstance(J, float) and J > 0 for J in task.get("inertias") or [])
+        if isinstance(task.get("sampling"), dict):
+            sampling, _ = _sampling_from(out, str(f), None, None, None, None)
+            assert sampling.Ts == task["sampling"]["Ts"]
+        assert float(getattr(scheme, "standstill", 0.0) or 0.0) >= 0.0
+
+    prop()
+
+
+def test_gains_file_reader_property():
+    """Whatever the gains reader accepts, the commands can use (one definition of the checks);
+    whatever it refuses, it refuses in one line naming the file."""
+    _gains_reader_property(60)
+
+
+def _study_args(g, out):
+    return ["study", g, "--inertia", "0.02,0.03", "--samples", "8", "--chunk-size", "3", "--horizon", "0.1",
+            "--simulator", "batch", "--backend", "inprocess", "-q", "--out", out]
+
+
+#: damage to a finished store: what a kill leaves (a cut), and what another program or a
+#: person does to it (bytes spliced in, lines deleted, duplicated or replaced by text
+#: without commas, the file compressed, the description cut or replaced). Not in it: a
+#: number changed into another number, a well-formed edit the store accepts as its own.
+store_ops = st.lists(st.one_of(
+    st.tuples(st.just("cut"), st.integers(0, 10**6), st.just(b"")),
+    # bytes no results table holds (a control character or non-ASCII): a digit spliced into a
+    # number would be a well-formed edit, which the store cannot tell from its own writing
+    st.tuples(st.just("splice"), st.integers(0, 10**6), st.binary(min_size=1, max_size=6).filter(
+        lambda b: any(c > 127 or (c < 32 and c not in (10, 13)) for c in b))),
+    st.tuples(st.sampled_from(["delete-line", "duplicate-line"]), st.integers(0, 100), st.just(b"")),
+    st.tuples(st.just("replace-line"), st.integers(0, 100), st.text(max_size=12).map(lambda t: t.replace(",", ";")
+                                                                                     .encode())),
+    st.tuples(st.sampled_from(["gzip", "meta-cut", "meta-junk"]), st.integers(0, 10**6), st.just(b"")),
+), min_size=1, max_size=2)
+
+
+def _damage(csv: Path, meta: Path, ops) -> None:
+    import gzip
+
+    for kind, i, junk in ops:
+        data = csv.read_bytes() if csv.exists() else b""
+        lines = data.splitlines(True)
+        if kind == "cut":
+            csv.write_bytes(data[:i % (len(data) + 1)])
+        elif kind == "splice":
+            at = i % (len(data) + 1)
+            csv.write_bytes(data[:at] + junk + data[at:])
+        elif kind in ("delete-line", "duplicate-line", "replace-line") and lines:
+            k = i % len(lines)
+            lines[k:k + 1] = {"delete-line": [], "duplicate-line": [lines[k]] * 2,
+                              "replace-line": [junk + b"\n"]}[kind]
+            csv.write_bytes(b"".join(lines))
+        elif kind == "gzip":
+            csv.write_bytes(gzip.compress(data))
+        elif kind == "meta-cut":
+            text = meta.read_bytes()
+            meta.write_bytes(text[:i % len(text)])
+        elif kind == "meta-junk":
+            meta.write_text(json.dumps({"note": i}))
+
+
+def _store_property(n: int, capsys):
+    with tempfile.TemporaryDirectory() as d:
+        d = Path(d)
+        g = d / "g.json"
+        g.write_text(json.dumps({"scheme": "indri", "gains": {"Kp": 900.0, "Kv": 60.0, "mu": 50.0}, "Jhat": 0.026}))
+        ref = d / "ref.csv"
+        assert main([str(a) for a in _study_args(g, ref)]) == 0
+        capsys.readouterr()
+        done, description = ref.read_bytes(), (d / "ref.csv.study.json").read_bytes()
+
+    @_settings(n)
+    @given(ops=store_ops)
+    def prop(ops):
+        with tempfile.TemporaryDirectory() as w:
+            w = Path(w)
+            g = w / "g.json"
+            g.write_text(json.dumps({"scheme": "indri", "gains": {"Kp": 900.0, "Kv": 60.0, "mu": 50.0},
+                                     "Jhat": 0.026}))
+            csv, meta = w / "r.csv", w / "r.csv.study.json"
+            csv.write_bytes(done)
+            meta.write_bytes(description)
+            _damage(csv, meta, ops)
+            before = {p.name: p.read_bytes() for p in w.iterdir()}
+            rc = main([str(a) for a in _study_args(g, csv)])
+            err = capsys.readouterr().err
+            if rc == 2:  # refused: one line naming the file, and nothing touched
+                lines = err.strip().splitlines()
+                assert len(lines) == 1 and "r.csv" in lines[0], err
+                assert {p.name: p.read_bytes() for p in w.iterdir()} == before
+            else:  # the store's own (a prefix, whole lines removed): resumed to the undisturbed result
+                assert rc == 0, err
+                assert csv.read_bytes() == done, (ops, err)
+
+    prop()
+
+
+def test_study_store_property(capsys):
+    """A damaged store is either recognised as the tool's and resumed to the undisturbed
+    result byte for byte, or refused with every file as it was: never exit 1, never half."""
+    _store_property(FAST, capsys)
+
+
+@pytest.mark.slow
+def test_study_store_property_long(capsys):
+    _store_property(LONG, capsys)
+
+
+export_value = st.one_of(st.sampled_from(["0", "-1", "nan", "inf", "1e300", "1e-300", "abc", "", "2", "0.5",
+                                          "600", "499", "1", "0.002", "0.0005"]), st.floats(-10, 1e4).map(repr))
+export_name = st.one_of(st.sampled_from(["ctrl", "ctrl\n", "9x", "a-b", "int", "x" * 250, "ctrl_2", "é", " c"]),
+                        st.text(max_size=8))
+
+
+def _export_property(n: int, capsys):
+    @_settings(n)
+    @given(opts=st.dictionaries(st.sampled_from(["--sample-time", "--delay", "--velocity-filter", "--standstill",
+                                                 "--observer"]), export_value, max_size=3),
+           name=st.one_of(st.none(), export_name))
+    def prop(opts, name):
+        with tempfile.TemporaryDirectory() as d:
+            d = Path(d)
+            (d / "w").mkdir()
+            g = d / "g.json"
+            doc = json.loads(json.dumps(SAMPLED))
+            doc["scheme"], doc["gains"] = "indri", {"Kp": 76.176, "Kv": 14.436, "mu": 52.128}
+            doc["task"]["inertias"], doc["task"]["verify_horizon"] = [0.026], 0.3
+            g.write_text(json.dumps(doc))
+            args = ["export", g, "--out", d / "w" / "ctrl"] + [x for k, v in opts.items() for x in (k, v)]
+            args += [] if name is None else ["--name", name]
+            rc = check_contract(capsys, args, d / "w", ("--", "g.json"))
+            if rc == 0:
+                files = sorted(p.name for p in (d / "w" / "ctrl").iterdir())
+                stem = name or "frictune_ctrl"
+                assert files == sorted([f"{stem}.h", f"{stem}.c", "test_vectors.csv", "README.md"])
+
+    prop()
+
+
+def test_export_options_property(capsys):
+    """Random --sample-time, --delay, --velocity-filter, --standstill, --observer and --name:
+    the four files, or one line and no folder; never exit 1."""
+    _export_property(FAST, capsys)
+
+
+@pytest.mark.slow
+def test_export_options_property_long(capsys):
+    _export_property(LONG, capsys)

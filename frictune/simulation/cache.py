@@ -64,8 +64,9 @@ class CacheLocation:
 
     def message(self) -> str:
         """The one line said when the cache cannot be used."""
-        return (f"warning: the compiled simulator cannot be cached in {self.path} ({self.problem}; chosen by "
-                f"{self.source}): every process compiles it again (10-30 s); set {ENV} to a writable folder")
+        where = "the user's cache folder" if self.source == "user cache folder" else f"set by {self.source}"
+        return (f"warning: the compiled simulator cannot be cached in {self.path} ({self.problem}; {where}): every "
+                f"process compiles it again (10-30 s); set {ENV} to a writable folder")
 
 
 def locate(environ: Mapping[str, str] | None = None) -> tuple[Path, str]:

@@ -27,12 +27,17 @@ import pandas as pd
 
 from ..errors import InputError
 from ..outputs import atomic_write, temp_prefix, write_json
+from ..simulation.metrics import METRIC_NAMES
 
 if TYPE_CHECKING:
     from .study import Study
 
-#: The last columns of every results table (after the cases' and the metrics' columns).
-LAST_COLUMNS = ("growing", "failed")
+#: The columns of every results table after the cases' own (:meth:`Study.cases`): the
+#: metrics of :meth:`BatchResult.metrics <frictune.simulation.results.BatchResult.metrics>`,
+#: then ``growing`` and ``failed`` (:meth:`Study.run_chunk`).
+LAST_COLUMNS = (*METRIC_NAMES, "band", "growing", "failed")
+#: One field as pandas writes a results table: a number (NaN: empty), or a boolean.
+_FIELD = r"(?:-?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?|-?inf|nan|True|False|)"
 #: Keys every study description has (a description of another study, whose CSV is gone,
 #: may be replaced; a JSON file without them is not the store's).
 DESCRIPTION_KEYS = ("scheme", "samples", "chunk_size", "seed", "simulator")
@@ -88,6 +93,7 @@ class _Store:
             return self._repair(keep)
         if self.meta.exists():
             self._description()  # a study's description (of another study: replaced), or refused
+        self._remove_temporaries()
         write_json(self.meta, want, force=True)
         return set()
 
@@ -125,22 +131,22 @@ class _Store:
             raise _not_ours(p, "is not plain text") from None
         end = text.rfind("\n") + 1  # the complete lines; the rest is a line cut short
         lines = [ln.removesuffix("\r") for ln in text[:end].split("\n")[:-1]]  # \r\n: pandas on Windows
-        first = list(self.study.cases(0).columns)
+        cols = [*self.study.cases(0).columns, *LAST_COLUMNS]
+        header = ",".join(cols)
         if not lines:  # killed during the first append: at most a partial header
-            head = ",".join(first)
-            if not (head.startswith(text) or text.startswith(head)):
-                raise _not_ours(p, "does not start with the header of a study's table")
+            if not header.startswith(text):
+                raise _not_ours(p, "does not start with the header of this study's table")
             return 0
-        cols = lines[0].split(",")
-        if cols[:len(first)] != first or tuple(cols[-len(LAST_COLUMNS):]) != LAST_COLUMNS or len(set(cols)) != len(cols):
-            raise _not_ours(p, f"its header is not that of this study's table ({', '.join(first[:3])}, ..., "
-                               f"{', '.join(LAST_COLUMNS)})")
+        if lines[0] != header:
+            raise _not_ours(p, f"its header is not that of this study's table ({', '.join(cols[:3])}, ..., "
+                               f"{', '.join(cols[-2:])})")
+        row = re.compile(_FIELD + ("," + _FIELD) * (len(cols) - 1))
         seen: set[int] = set()
         size, chunk_size = self.study.samples, self.study.chunk_size
         for n, line in enumerate(lines[1:], start=2):
-            fields = line.split(",")
-            if len(fields) != len(cols):
-                raise _not_ours(p, f"line {n} has {len(fields)} fields, the header {len(cols)}")
+            if not row.fullmatch(line):
+                raise _not_ours(p, f"line {n} is not a row of {len(cols)} numbers")
+            fields = line.split(",", 2)
             try:
                 case, chunk = int(fields[0]), int(fields[1])
             except ValueError:
@@ -153,10 +159,12 @@ class _Store:
 
     def _remove_temporaries(self) -> None:
         """Remove what a rewrite killed halfway leaves: ``.<name>.XXXXXXXX.csv`` beside the file
-        (:func:`~frictune.outputs.atomic_write`'s temporary file)."""
-        pattern = re.compile(re.escape(temp_prefix(self.path)) + r"[a-z0-9_]{8}" + re.escape(self.path.suffix))
+        (:func:`~frictune.outputs.atomic_write`'s temporary files, of the CSV and of the
+        description)."""
+        patterns = [re.compile(re.escape(temp_prefix(p)) + r"[a-z0-9_]{8}" + re.escape(p.suffix))
+                    for p in (self.path, self.meta)]
         for q in self.path.parent.iterdir():
-            if pattern.fullmatch(q.name) and q.is_file():
+            if any(pt.fullmatch(q.name) for pt in patterns) and q.is_file():
                 q.unlink(missing_ok=True)
 
     def _repair(self, keep: int) -> set[int]:
