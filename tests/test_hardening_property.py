@@ -506,11 +506,16 @@ export_name = st.one_of(st.sampled_from(["ctrl", "ctrl\n", "9x", "a-b", "int", "
                         st.text(max_size=8))
 
 
+#: values each export option takes in a clean run, mixed with the malformed ones
+EXPORT_VALID = {"--sample-time": ["0.001", "0.0005", "0.002"], "--delay": ["0", "1"], "--velocity-filter": ["100", "200"],
+                "--standstill": ["0", "auto", "1e-4"], "--observer": ["exact", "euler"]}
+export_opts = st.lists(st.sampled_from(sorted(EXPORT_VALID)), unique=True, max_size=3).flatmap(
+    lambda keys: st.fixed_dictionaries({k: st.one_of(st.sampled_from(EXPORT_VALID[k]), export_value) for k in keys}))
+
+
 def _export_property(n: int, capsys):
     @_settings(n)
-    @given(opts=st.dictionaries(st.sampled_from(["--sample-time", "--delay", "--velocity-filter", "--standstill",
-                                                 "--observer"]), export_value, max_size=3),
-           name=st.one_of(st.none(), export_name))
+    @given(opts=export_opts, name=st.one_of(st.none(), export_name))
     def prop(opts, name):
         with tempfile.TemporaryDirectory() as d:
             d = Path(d)
