@@ -383,8 +383,8 @@ def _sampling_from(doc: dict, where: str, sample_time, delay, observer, velocity
     if sample_time is None and tuned is None:
         raise InputError(f"{where}: no sample time (the gains were tuned for continuous time); give --sample-time TS")
     base = {"Ts": None, "counts": None, "resolution": None, "delay": 0, "velocity_filter": None, "observer": "exact"}
-    if tuned is not None:
-        base.update({k: tuned.get(k, base[k]) for k in base})
+    if tuned is not None:  # a key the file leaves out or sets to null keeps its default
+        base.update({k: tuned[k] for k in base if tuned.get(k) is not None})
     over = {k: v for k, v in (("Ts", sample_time), ("delay", delay), ("observer", observer),
                               ("velocity_filter", velocity_filter)) if v is not None}
     changed = [k for k, v in over.items() if tuned is None or v != base[k]]
