@@ -44,10 +44,9 @@ REMOVED = {
     "frictune.tune.frontier",
 }
 
-#: import circles waiting for their fix. engine.py <-> simulate.py (frictune/simulation/):
-#: the compiled engine reads the reference's helpers and the reference calls the engine; the
-#: lead removes it in the simulator's rewrite (issue 21), and this exception with it.
-KNOWN_CIRCLES = [{"frictune.simulation.engine", "frictune.simulation.simulate"}]
+#: import circles waiting for their fix (none: the engine and the reference now share
+#: frictune/simulation/held.py instead of the engine reading the reference's helpers)
+KNOWN_CIRCLES: list = []
 
 
 def _module_name(path: Path, folder: str) -> tuple[str, bool]:

@@ -44,6 +44,11 @@ from ..model import schemes as _sc
 from . import dop853 as _tab
 from . import held as _hd
 from .held import EVENT_KINDS, plant_array
+from .cache import configure as _configure_cache
+
+#: numba's cache folder: the user's, never the installed package (:mod:`.cache`); set before
+#: the kernels below are defined, since numba picks a cached function's folder then
+_CACHE = _configure_cache()
 
 __all__ = ["CompiledLoop", "NotCompilable", "compile_loop", "run_held", "plant_array", "EVENT_KINDS"]
 
@@ -52,7 +57,7 @@ class NotCompilable(ValueError):
     """The closed loop is not of the affine-plus-compensation form the engine runs."""
 
 
-@overload(_fr._exp, jit_options={"cache": True})
+@overload(_fr._exp, jit_options={"cache": _CACHE.enabled})
 def _exp_compiled(x, *like):
     return lambda x, *like: np.exp(x)
 
@@ -63,9 +68,10 @@ def _saturate_compiled(tau, tau_max, width=None):
     return lambda tau, tau_max, width=None: min(max(tau, -tau_max), tau_max)
 
 
-#: entry points called from Python: compiled once, cached on disk (``cache=True``) and
-#: releasing the GIL so verification can run scenarios on threads
-_kernel = nb.njit(cache=True, nogil=True, error_model="numpy")
+#: entry points called from Python: compiled once, cached on disk (in the user's cache
+#: folder, when it can be written) and releasing the GIL so verification can run scenarios
+#: on threads
+_kernel = nb.njit(cache=_CACHE.enabled, nogil=True, error_model="numpy")
 #: helpers, compiled into the entry points that call them (one cache file per entry point)
 _inline = register_jitable
 
@@ -1045,7 +1051,10 @@ def _refresh_cache() -> None:
     numba keys its cache on this file alone, but the kernels also compile the functions of
     model/friction.py, model/schemes.py, model/sampling.py and simulation/held.py and the
     tableau of dop853.py: a fingerprint of those sources is kept beside the cache, and a
-    change flushes the cache (recompiled on the next call)."""
+    change flushes the cache (recompiled on the next call). The cache is in the user's folder
+    (:mod:`.cache`); without a writable one there is nothing to refresh."""
+    if not _CACHE.enabled:
+        return
     kernels = (_run_continuous, _run_sampled, _run_held, _controller_sample, _loop_values)
     frozen = (_fr._exp, stribeck_curve, sliding_branch, axis_acceleration, _sc.saturate, velocity_estimate, hold,
               _hd.breakaway, _hd.record, _hd.held_acceleration, _hd.rk4, _hd.held_sample, _hd.rest_sample)
