@@ -89,24 +89,25 @@ def test_study_on_threads_equals_in_process():
 
 
 def test_verification_on_threads_equals_serial_and_a_stopped_run_is_a_failed_row(monkeypatch):
-    pr = TuneProblem("indri", TABLE1, [0.5 * TABLE1_J, TABLE1_J, 2 * TABLE1_J], spec=Spec(settle=0.5))
+    pr = TuneProblem("indri", TABLE1, [0.5 * TABLE1_J, TABLE1_J, 2 * TABLE1_J], spec=Spec(settle=0.5), moves=[1.0])
     gains = INDRI.gains()
     serial = verify(pr, gains, dense=False, workers=1)
     threads = verify(pr, gains, dense=False, workers=2)
     pd.testing.assert_frame_equal(serial.table, threads.table)
-    # a run that stops (e.g. a Zeno cascade) becomes its own failed row, the others stay in order
+    # a run that stops (an accumulation of events it cannot resolve: the simulator says so
+    # in its result) becomes its own failed row, the others stay in order
     real = verify_module.simulate
 
     def stops_at_heavy_J(scheme, plant, **kw):
+        res = real(scheme, plant, **kw)
         if float(plant.J) > 1.5 * TABLE1_J and kw["qr"] < 0:
-            raise RuntimeError("Zeno cascade of events")
-        return real(scheme, plant, **kw)
+            res.info["stopped"] = "dense switching at t=0.1 s"
+        return res
 
     monkeypatch.setattr(verify_module, "simulate", stops_at_heavy_J)
     v = verify(pr, gains, dense=False, workers=2)
     bad = (v.table.J > 1.5 * TABLE1_J) & (v.table.qr < 0)
     assert bad.sum() == 1 and not v.passed
-    assert v.table.reason[bad].iloc[0] == "simulation stopped: Zeno cascade of events"
-    assert v.results[int(bad.to_numpy().argmax())] is None
+    assert v.table.reason[bad].iloc[0] == "simulation stopped: dense switching at t=0.1 s"
     keep = ["J", "qr", "settling_time", "final_error", "max_torque", "passed"]
     pd.testing.assert_frame_equal(v.table[~bad][keep], serial.table[~bad][keep])

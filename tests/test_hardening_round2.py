@@ -251,7 +251,7 @@ def test_classD_a_factor_list_names_its_option(work, capsys, no_work, text, word
     refused(capsys, run, [*TUNE, "--friction-uncertainty", text], f"--friction-uncertainty {text}", *words)
 
 
-@pytest.mark.parametrize("key, value, words", [("delay", 5, ("delay", "5", "0 and <= 1")),
+@pytest.mark.parametrize("key, value, words", [("delay", 5, ("delay", "5", "0 and <= 3")),
                                                ("counts", 1.5, ("counts", "whole number")),
                                                ("observer", "rk4", ("observer", "'rk4'", "exact or euler")),
                                                ("resolution", -1e-4, ("resolution", "> 0"))])

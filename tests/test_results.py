@@ -173,7 +173,8 @@ def test_verification(objs):
     for row, res in zip(df.itertuples(), v.results):
         assert row.qr == res.qr and row.max_torque == pytest.approx(np.abs(res.tau).max(), rel=1e-12)
         assert row.final_error == pytest.approx(res.q[-1] - res.qr, rel=1e-12)
-        assert row.settling_time == pytest.approx(_settling(res.t, res.q, res.qr, 0.02 * abs(res.qr)), rel=1e-12)
+        assert row.settling_time == pytest.approx(_settling(res.t, res.q, res.qr, row.window), rel=1e-12)
+        assert row.window == pytest.approx(max(0.02 * abs(res.qr), 0.1 * df.move.min()), rel=1e-12)
     assert f"max |tau| {max(np.abs(r.tau).max() for r in v.results):.3g} N m" in v.summary()
 
 

@@ -366,8 +366,8 @@ def _reasons(pr: TuneProblem, m: dict, r, res, sampling, check_gap: bool) -> lis
     spec = pr.spec
     window = float(r.window)
     reasons = []
-    if res.stopped:
-        reasons.append(f"simulation stopped: {res.stopped}")
+    if res.stopped:  # the metrics of the part before the stop would judge nothing
+        return [f"simulation stopped: {res.stopped}"]
     if m["diverged"]:
         reasons.append("diverges (unstable loop)")
     elif m["limit_cycle"]:

@@ -211,11 +211,14 @@ def frequency_grid(sampling: Sampling | None = None, n: int = 2000, w_max: float
 
 
 def _stable(scheme, plant, sampling) -> bool:
+    """The closed loop's poles (continuous: the linearised matrix's; a drive: those of
+    ``1 + K P`` from :func:`transfer_functions`) are stable."""
     if sampling is None:
         return bool(np.all(linear_poles(scheme, plant).real < 0))
-    from ..verification.certificate import sampled_matrix
+    import control
 
-    return bool(np.all(np.abs(np.linalg.eigvals(sampled_matrix(scheme, plant.friction, plant.J, sampling))) < 1))
+    K, P = transfer_functions(scheme, plant, sampling)
+    return bool(np.all(np.abs(control.feedback(K * P, 1).poles()) < 1))
 
 
 def peak_sensitivity(scheme, plant, sampling: Sampling | None = None, n: int = 2000) -> tuple[float, float]:

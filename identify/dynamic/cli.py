@@ -136,7 +136,7 @@ def dynamic(data, out, time_col, position_col, torque_col, velocity_col, torque_
     symmetric = DEFAULT.symmetric if symmetric is None else symmetric
     spec = ModelSpec(kind=model or DEFAULT.kind, beta=parse_beta(beta), offset=symmetric if offset is None else offset,
                      symmetric=symmetric)
-    from .dynamic_solve import check_fixed
+    from .solve import check_fixed
 
     fixed = check_fixed(spec, _fixed(fix))  # before the records are read
     cols = {"time": time_col, "position": position_col, "torque": torque_col, "velocity": velocity_col}
