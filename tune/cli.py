@@ -6,11 +6,12 @@ report and GAINS.json are still written), 2 bad input (before any solve).
 
 from __future__ import annotations
 
+import math
 import sys
 
 import click
 
-from ..cli.options import make_sampling, note, progress, sampling_options, standstill_option
+from ..cli.options import make_sampling, note, parse_in_position, progress, sampling_options, standstill_option
 from ..errors import InputError, VerificationError
 from ..model.schemes import parse_gains
 from ..outputs import OutputPlan
@@ -37,11 +38,18 @@ def _eps(text: str) -> tuple[float, ...]:
               help="Mallon: compensation scale [-]  [default: 1; with --friction-uncertainty the lowest level]")
 @click.option("--friction-uncertainty", default=None, help="Also tune for the plant's Fs, Fc scaled: 10% (factors 0.9, 1, 1.1) or a list of factors 0.9,1,1.1  "
                    "[default: the nominal friction only]")
-@click.option("--step", type=float, default=1.0, show_default=True, help="Step size q_r - q_0 [rad].")
+@click.option("--step", type=float, default=1.0, show_default=True,
+              help="The largest move q_r - q_0 [rad]; the default move set spans 1e-3 x it to it.")
+@click.option("--moves", default=None,
+              help="Move sizes [rad]: lo:hi:n (n geometric sizes) or a list a,b,c; each is tuned and verified in both "
+                   "--direction(s)  [default: 4 sizes from 1e-3 x --step to --step]")
 @click.option("--direction", type=click.Choice(["both", "+", "-"]), default="both", show_default=True,
               help="Step directions tuned and verified (friction is asymmetric).")
 @click.option("--horizon", type=float, default=2.0, show_default=True, help="Horizon of the tuning NLP [s] (verification runs --verify-horizon).")
 @click.option("--tau-max", type=float, default=None, help="Actuator limit [N m]  [default: 5 max(Fs)]")
+@click.option("--saturation", type=click.Choice(["clip", "avoid"]), default="clip", show_default=True,
+              help="clip: the drive clips the torque at --tau-max and feeds the observer the clipped torque "
+                   "(anti-windup); avoid: the design keeps |tau| below --tau-max on its own (the old behaviour).")
 @click.option("--cost", type=click.Choice(["ise", "itae"]), default="ise", show_default=True,
               help="Cost of a scenario: ise (integral of e^2 dt) or itae (integral of t |e| dt), plus --effort.")
 @click.option("--objective", type=click.Choice(["worst", "mean"]), default="worst", show_default=True,
@@ -51,17 +59,30 @@ def _eps(text: str) -> tuple[float, ...]:
 @click.option("--drive-rate", type=float, default=None,
               help="Drive sampling rate [Hz] for the gain bounds  [default: 1/TS with --sample-time, else 1000]")
 @click.option("--rule-margin", type=float, default=1.2, show_default=True, help="Margin [-] on the design rules (observer rule, frozen poles).")
-@click.option("--settle", type=float, default=0.5, show_default=True, help="Spec: settling time [s] (2 % band).")
-@click.option("--final-error", type=float, default=1e-3, show_default=True, help="Spec: |final error| [rad].")
-@click.option("--band", type=float, default=2.0, show_default=True, help="Spec: settling band [% of the step].")
+@click.option("--settle", type=float, default=0.5, show_default=True,
+              help="Spec: every move in its in-position window within this time [s], and for good.")
+@click.option("--in-position", "in_position", default=None,
+              help="Spec: the in-position window's floor, in rad or encoder counts (2counts); each move's window is "
+                   "max(--band % of the move, this)  [default: 2 encoder counts, or a tenth of the smallest move "
+                   "without an encoder]")
+@click.option("--band", type=float, default=2.0, show_default=True,
+              help="Spec: the in-position window's part that scales with the move [% of the move].")
+@click.option("--max-sensitivity", type=float, default=2.0, show_default=True,
+              help="Spec: largest sensitivity peak Ms of the linearised loop at every inertia (with the hold and the "
+                   "delay for a drive); inf: not bounded.")
+@click.option("--final-error", type=float, default=None,
+              help="Spec: an extra bound on |final error| [rad]  [default: none, the in-position window]")
 @click.option("--overshoot", type=float, default=None, help="Spec: largest overshoot [%]  [default: not checked]")
 @click.option("--chatter", type=float, default=None,
               help="Spec: largest number of torque sign changes per second [1/s] after settling, in the sampled loop  "
                    "[default: not checked]")
 @click.option("--gap-tol", type=float, default=0.15, show_default=True, help="Largest relative gap [-] between the NLP's cost and the verified one.")
-@click.option("--intervals", type=int, default=60, show_default=True, help="Shooting intervals per scenario.")
+@click.option("--intervals", type=int, default=80, show_default=True,
+              help="Shooting intervals per scenario (half of them before the settling time).")
 @click.option("--eps", "eps", default="0.05,0.02,0.01", show_default=True, help="Smoothing widths of sgn(v) [rad/s], largest first (the homotopy).")
-@click.option("--verify-horizon", type=float, default=None, help="Simulated time of the exact verification [s]  [default: max(5, 2.5 --horizon)]")
+@click.option("--verify-horizon", type=float, default=None,
+              help="Simulated time of the exact verification [s], long enough to see hunting  [default: max(30, 2.5 "
+                   "--horizon)]")
 @click.option("--start", default=None, help="Starting gains KEY=VALUE,... (e.g. Kp=900,Kv=60,mu=50)  [default: a linear design]")
 @click.option("--no-compare", is_flag=True, help="Skip the comparison with the seed / hand gains.")
 @click.option("--max-rounds", type=int, default=4, show_default=True,
@@ -82,8 +103,9 @@ def _eps(text: str) -> tuple[float, ...]:
 @standstill_option
 @sampling_options
 @click.pass_context
-def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty, step, direction, horizon, tau_max,
-             cost, objective, effort, bounds, drive_rate, rule_margin, settle, final_error, band, overshoot, chatter,
+def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty, step, moves, direction, horizon, tau_max,
+             saturation, cost, objective, effort, bounds, drive_rate, rule_margin, settle, in_position, band,
+             max_sensitivity, final_error, overshoot, chatter,
              gap_tol, intervals, eps, verify_horizon, start, no_compare, max_rounds, no_search, frontier, verbose, out,
              table, plot, force, quiet, standstill, sample_time, encoder_counts, encoder_resolution, delay,
              velocity_filter, observer):
@@ -120,10 +142,18 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
                       ("--chatter", chatter)):
         option(name, val, nonnegative=True)
     option("--rule-margin", rule_margin, lo=1.0)
+    from .problem import parse_moves
+
+    move_set = parse_moves(moves, step if step else 1.0)
+    if max_sensitivity is not None and math.isinf(max_sensitivity) and max_sensitivity > 0:
+        max_sensitivity = None  # inf: not bounded
+    elif max_sensitivity is not None and not (math.isfinite(max_sensitivity) and max_sensitivity > 1):
+        raise InputError(f"--max-sensitivity {max_sensitivity:g}: give a peak above 1 (a loop's |S| reaches at least "
+                         "1), or inf for none")
     option("--max-rounds", max_rounds, lo=1, hi=100, integer_=True, what="rounds of verification")
     check_tuning_size(len(parse_inertia_set(inertia, option="--inertia"))
                       * len(parse_scale_set(friction_uncertainty, option="--friction-uncertainty"))
-                      * (2 if direction == "both" else 1), intervals)
+                      * (2 if direction == "both" else 1) * len(move_set), intervals)
     eps_values = _eps(eps)
     if max_rounds < 1:
         raise InputError(f"--max-rounds {max_rounds}: give at least 1 round of verification in the loop")
@@ -139,10 +169,11 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
     check_verify_horizon(verify_horizon or default_verify_horizon(horizon), horizon)
     check_verification_size(verify_horizon or default_verify_horizon(horizon), sampling)  # before the NLP runs
     spec = Spec(settle=settle, final_error=final_error, band=check_band(band), overshoot=overshoot, chatter=chatter,
-                gap_tol=gap_tol)
+                gap_tol=gap_tol, in_position=parse_in_position(in_position, sampling), max_sensitivity=max_sensitivity)
     dirs = {"both": (1.0, -1.0), "+": (1.0,), "-": (-1.0,)}[direction]
     start_gains = parse_gains(start, scheme, option="--start") if start else None
-    opts = dict(Jhat=jhat, bhat=bhat, r=r, step=step, directions=dirs, horizon=horizon, tau_max=tau_max, cost=cost,
+    opts = dict(Jhat=jhat, bhat=bhat, r=r, step=step, moves=None if moves is None else move_set, directions=dirs,
+                horizon=horizon, tau_max=tau_max, saturation=saturation, cost=cost,
                 objective=objective, effort=effort, drive_rate=drive_rate, rule_margin=rule_margin,
                 intervals=intervals, eps=eps_values, verify_horizon=verify_horizon, standstill=standstill or 0.0)
     if bounds:

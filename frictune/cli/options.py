@@ -9,7 +9,7 @@ from typing import Any, Callable, Iterator
 
 import click
 
-__all__ = ["note", "out_option", "force_option", "quiet_option", "verbose_option", "sampling_options",
+__all__ = ["parse_in_position", "note", "out_option", "force_option", "quiet_option", "verbose_option", "sampling_options",
            "make_sampling", "standstill_option", "parse_standstill", "Progress", "progress"]
 
 
@@ -51,7 +51,7 @@ def sampling_options(fn: Callable) -> Callable:
         click.option("--encoder-resolution", type=float,
                      help="Encoder resolution [rad/count], instead of --encoder-counts  [default: none]"),
         click.option("--delay", type=int, default=0, show_default=True,
-                     help="Computation delay [samples]: 0 or 1."),
+                     help="Computation delay [samples]: a whole number from 0 to 3."),
         click.option("--velocity-filter", type=float,
                      help="Indri: low-pass cut-off [Hz] on the differenced velocity  [default: none]"),
         click.option("--observer", type=click.Choice(["exact", "euler"]), default="exact", show_default=True,
@@ -83,6 +83,29 @@ def make_sampling(sample_time, encoder_counts, encoder_resolution, delay, veloci
             raise InputError(f"{(given or ['--delay'])[0]} needs --sample-time (the digital controller's period)")
         return None
     return Sampling(sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer)
+
+
+def parse_in_position(text, sampling, option_name: str = "--in-position"):
+    """``--in-position``: an angle [rad] (``1e-4``, ``1e-4rad``) or encoder counts
+    (``2counts``, ``2 counts``, which need an encoder); None passes. Returns rad."""
+    import re
+
+    from ..errors import InputError
+    from ..validate import real_text
+
+    if text is None:
+        return None
+    s = str(text).strip().lower().replace(" ", "")
+    m = re.fullmatch(r"(.*?)(counts?|rad)?", s)
+    value, unit = m.group(1), m.group(2) or "rad"
+    x = real_text(value, f"{option_name} {text}", positive=True, unit="counts" if unit.startswith("count") else "rad")
+    if unit.startswith("count"):
+        res = 0.0 if sampling is None else sampling.step
+        if res <= 0:
+            raise InputError(f"{option_name} {text}: a window in encoder counts needs the encoder (--sample-time with "
+                             "--encoder-counts or --encoder-resolution); or give it in rad")
+        return x * res
+    return x
 
 
 def parse_standstill(text):

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import math
+from dataclasses import replace
 from pathlib import Path
 
 import click
 
-from .options import force_option, make_sampling, out_option, sampling_options, standstill_option, verbose_option
-from ..errors import InputError
+from .options import (force_option, make_sampling, out_option, parse_in_position, sampling_options, standstill_option,
+                      verbose_option)
+from ..errors import InputError, VerificationError
 from ..model.friction import PRESETS, TABLE1_J, Friction, load_friction
 from ..model.schemes import SCHEMES, Plant, load_gains, make_scheme, parse_gains
 from ..outputs import OutputPlan
@@ -96,7 +99,13 @@ def register(app: click.Group) -> None:
                   show_default=True, help="exact: event-driven with set-valued (stick-slip) friction; batch: the "
                   "vectorised fixed-step one (torque peaks and event times off by O(dt)).")
     @click.option("--band", type=float, default=2.0, show_default=True,
-                  help="Settling band [% of the step] of the settling time.")
+                  help="In-position window: the part that scales with the step [% of the step].")
+    @click.option("--in-position", "in_position", default=None,
+                  help="In-position window's floor, in rad or encoder counts (2counts): the window is max(--band % "
+                       "of the step, this)  [default: 2 encoder counts with an encoder, else none]")
+    @click.option("--tau-max", "tau_max", type=float, default=None,
+                  help="The drive's torque limit [N m]: the command is clipped there and the observer fed the clipped "
+                       "torque; inf: none  [default: GAINS.json's, else none]")
     @out_option("out_path", "Write the result: .json (metrics) or .csv (trajectory).")
     @click.option("--plot", "plot_path", type=click.Path(dir_okay=False),
                   help="Write a figure of q, v and tau (PNG, PDF or SVG).")
@@ -105,8 +114,8 @@ def register(app: click.Group) -> None:
     @standstill_option
     @sampling_options
     def simulate_cmd(scheme, gains, friction_spec, inertia, jhat, bhat, r, step, horizon, dt, simulator, band,
-                     out_path, plot_path, force, verbose, standstill, sample_time, encoder_counts,
-                     encoder_resolution, delay, velocity_filter, observer):
+                     in_position, tau_max, out_path, plot_path, force, verbose, standstill, sample_time,
+                     encoder_counts, encoder_resolution, delay, velocity_filter, observer):
         """Simulate a step response with the true, set-valued friction and print its metrics.
 
         With --gains GAINS.json the plant's friction is the one stored in that file (the
@@ -133,6 +142,14 @@ def register(app: click.Group) -> None:
         friction, source = resolve_friction(friction_spec, doc, gfile)
         J = inertia if inertia is not None else default_inertia(friction, doc, str(gfile), source)
         plant = Plant(J, friction)
+        if tau_max is not None:
+            if not (math.isinf(tau_max) and tau_max > 0):
+                option("--tau-max", tau_max, positive=True, what="N m")
+            sch = replace(sch, tau_max=tau_max)
+        floor = parse_in_position(in_position, sampling)
+        if floor is None and sampling is not None and sampling.step > 0:
+            floor = 2.0 * sampling.step
+        window = max(band / 100.0 * abs(step), floor or 0.0)
         if standstill is not None:
             from ..codegen.export import standstill_from_doc
 
@@ -150,11 +167,16 @@ def register(app: click.Group) -> None:
             res = simulate(sch, plant, qr=step, horizon=horizon, dt_out=dt, sampling=sampling)
         else:
             res = simulate_batch(sch, plant, qr=step, horizon=horizon, dt=dt, sampling=sampling).result(0)
-        m = res.metrics(band=band / 100.0 * abs(step))
+        m = res.metrics(band=window)
+        unit = 0.0 if sampling is None else sampling.step
+        finding = res.finding(window, unit)
         mode = "continuous" if sampling is None else sampling.describe()
-        click.echo(f"{sch.for_plant(plant)} on J = {J:.4g} kg m^2, step {step:g} rad, {horizon:g} s ({simulator}; {mode})")
+        limit = "no torque limit" if not sch.saturates else f"torque clipped at {sch.tau_max:g} N m"
+        click.echo(f"{sch.for_plant(plant)} on J = {J:.4g} kg m^2, step {step:g} rad, {horizon:g} s ({simulator}; {mode}; "
+                   f"{limit})")
         click.echo(f"friction: {source}")
         click.echo(str(m))
+        click.echo(f"finding: {finding}")
         if verbose:
             click.echo(f"mode changes ({len(res.events)}):" if res.events else "mode changes: none (batch "
                        "simulator, or no event)")
@@ -170,3 +192,5 @@ def register(app: click.Group) -> None:
         plan.put("--plot", lambda p: res.plot(p))
         for p in plan.commit():
             click.echo(f"wrote {p}")
+        if res.stopped:  # a finding, with the outputs written: exit 3 with the reason
+            raise VerificationError(f"the simulation stopped before its horizon: {res.stopped}")

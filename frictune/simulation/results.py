@@ -68,6 +68,38 @@ class SimulationResult:
         idx = np.flatnonzero(moving)
         return float(self.t[0] if idx.size == 0 else self.t[idx[-1] + 1])
 
+    def finding(self, window: float | None = None, unit: float = 0.0) -> str:
+        """What the run ends in, in one line: in position for good, stuck outside the
+        window, hunting, still moving, diverged, or stopped (and a dense switching sequence
+        it resolved). ``window``: the in-position window [rad] (default 2 % of the move);
+        ``unit``: an encoder count [rad], to say errors in counts too."""
+        move = abs(self.qr - self.q0)
+        w = 0.02 * move if window is None else float(window)
+        m = self.metrics(band=w, stuck_tol=w)
+
+        def size(x):
+            return f"{x:.3g} rad" + (f" ({x / unit:.3g} counts)" if unit > 0 else "")
+
+        dense = [t for t, k in self.events if k == "dense switching"]
+        note = f"; a dense switching sequence at t={dense[0]:.6g} s was resolved as sticking" if dense else ""
+        if self.stopped:
+            return f"stopped before the horizon: {self.stopped}"
+        if m.diverged:
+            return "diverges (unstable loop)" + note
+        rest = self.rest_from()
+        if m.limit_cycle:
+            return f"hunting: stick-slip around the target beyond its {size(w)} window to the end" + note
+        if m.settling_time is not None and rest is not None:
+            return (f"in position for good from {m.settling_time:.4g} s (window {size(w)}), at rest from {rest:.4g} s, "
+                    f"final error {size(abs(m.final_error))}" + note)
+        if rest is not None:
+            return (f"stuck {size(abs(m.final_error))} from the target, outside its {size(w)} window, at rest from "
+                    f"{rest:.4g} s to the end of the run" + note)
+        if m.settling_time is not None:
+            return f"in its {size(w)} window from {m.settling_time:.4g} s, still moving at the end of the run" + note
+        return (f"not in its {size(w)} window at the end of the run ({size(abs(m.final_error))} off), still moving"
+                + note)
+
     def compact(self) -> "SimulationResult":
         """This result up to the start of its final rest and its last point (what a long
         verification keeps: the position is constant after, the torque constant or, for an
