@@ -188,31 +188,56 @@ class TuneResult:
         return d
 
     def plot(self, path=None):
-        """Exact responses (error) and torques of every verified scenario (failed ones red,
-        :meth:`Verification.plot`'s drawing); the NLP's prediction dashed on the tuning
-        scenarios. Saved to ``path`` when given."""
-        from ..plotting import finish, stacked
+        """Exact responses and torques of every verified scenario of the deciding loop, one
+        column per move size (largest first): the error in its in-position windows (a
+        fraction of the move, the window dotted red), the torque (the limit dotted red),
+        coloured by J (light = large), failed scenarios red; the NLP's prediction dashed on
+        the tuning scenarios. The time axis covers the motion (every scenario at rest
+        after it). Saved to ``path`` when given."""
+        import matplotlib
 
-        fig, ax = stacked(2, path)
+        from ..plotting import finish, subplots
+
         ver, pr = self.final, self.problem
-        ver._draw(ax, pr.step)
-        tun = ver.table[ver.table.grid == "tuning"]
+        t = ver.table
+        moves = sorted(t.move.unique(), reverse=True)
+        fig, ax = subplots(2, len(moves), path=path, sharex=True, squeeze=False, constrained_layout=True,
+                           figsize=(3.2 * len(moves) + 1.5, 5.4))
+        cmap = matplotlib.colormaps["viridis"]
+        lo, hi = np.log(t.J.min()), np.log(t.J.max())
+        end = ver.motion_end()
+        for r, res in zip(t.itertuples(), ver.results):
+            if res is None:
+                continue
+            j = moves.index(r.move)
+            col = "C3" if not r.passed else cmap(0.5 if hi == lo else (np.log(r.J) - lo) / (hi - lo))
+            lw = 1.2 if r.grid == "tuning" else 0.6
+            ax[0, j].plot(res.t, (res.q - res.qr) / r.window, color=col, lw=lw)
+            ax[1, j].plot(res.t, res.tau, color=col, lw=lw)
+        tun = t[t.grid == "tuning"].reset_index(drop=True)
         for i in range(min(self.nlp.q.shape[0], len(tun))):
-            qr = tun.qr.iloc[i]
-            ax[0].plot(self.nlp.t, (self.nlp.q[i] - qr) / pr.step, "k--", lw=0.7)
-            ax[1].plot(self.nlp.t, self.nlp.tau[i], "k--", lw=0.7)
-        b = pr.spec.band
-        for a in (b, -b):
-            ax[0].axhline(a, color="r", lw=0.6, ls=":")
-        ax[0].axvline(pr.spec.settle, color="r", lw=0.6, ls=":")
-        ax[1].axhline(pr.tau_max, color="r", lw=0.6, ls=":")
-        ax[1].axhline(-pr.tau_max, color="r", lw=0.6, ls=":")
-        ax[0].set_ylabel("(q - q_r)/|step|")
-        ax[0].set_ylim(-1.05, 1.05)
-        ax[1].set_ylabel("tau [N m]")
-        ax[1].set_xlabel("t [s]  (colour: J, light = large; red: failed; dashed: NLP prediction)")
-        fig.suptitle(f"{self.scheme}: {'PASSED' if self.passed else 'FAILED'} on {len(ver.table)} scenarios, "
-                     f"{ver.loop} loop" + ("" if ver.sampling is None else f" ({ver.sampling.describe()})"), fontsize=9)
+            j = moves.index(tun.move[i])
+            ax[0, j].plot(self.nlp.t, (self.nlp.q[i] - tun.qr[i]) / tun.window[i], "k--", lw=0.7)
+            ax[1, j].plot(self.nlp.t, self.nlp.tau[i], "k--", lw=0.7)
+        for j, m in enumerate(moves):
+            w = float(pr.window(m))
+            a, b = ax[0, j], ax[1, j]
+            for y in (1.0, -1.0):
+                a.axhline(y, color="r", lw=0.6, ls=":")
+            a.axvline(pr.spec.settle, color="r", lw=0.6, ls=":")
+            a.set_ylim(-min(2.5 * m / w, 50.0), min(2.5 * m / w, 50.0))
+            a.set_title(f"move {m:.3g} rad (window {w:.2g} rad)", fontsize=8)
+            for y in (pr.tau_max, -pr.tau_max):
+                b.axhline(y, color="r", lw=0.6, ls=":")
+            b.set_xlim(0.0, end)
+            b.set_xlabel("t [s]")
+        ax[0, 0].set_ylabel("(q - q_r) / window")
+        ax[1, 0].set_ylabel("tau [N m]")
+        limit = "clipped at" if pr.saturation == "clip" else "kept below"
+        fig.suptitle(f"{self.scheme}: {'PASSED' if self.passed else 'FAILED'} on {len(t)} scenarios, {ver.loop} loop"
+                     + ("" if ver.sampling is None else f" ({ver.sampling.describe()})")
+                     + f"; torque {limit} {pr.tau_max:g} N m (colour: J, light = large; red: failed; dashed: NLP)",
+                     fontsize=8)
         return finish(fig, path)
 
     def plot_frontier(self, path=None):
@@ -236,6 +261,14 @@ class TuneResult:
         ax.set_title(f"{pr.scheme}: settling time vs torque limit over J in [{pr.inertias[0]:.4g}, "
                      f"{pr.inertias[-1]:.4g}]", fontsize=9)
         return finish(fig, path)
+
+    def slowest_move(self) -> tuple[float, float | None]:
+        """``(move [rad], worst settling time [s] or None)``: the move size that settles last
+        in the deciding loop (sampled for a drive); None when some scenario never settles."""
+        t = self.final.table
+        worst = t.groupby("move").settling_time.apply(lambda s: np.inf if s.isna().any() else s.max())
+        m = float(worst.idxmax())
+        return m, (None if not np.isfinite(worst[m]) else float(worst[m]))
 
     def summary_lines(self) -> list[str]:
         pr = self.problem
@@ -600,8 +633,8 @@ def tune(
         if front.hold is not None:
             spread = "" if len(pr.friction_levels()) == 1 else (
                 f" at friction x{pr.friction_scales.min():g}-{pr.friction_scales.max():g}")
-            request = (f"|final error| <= {pr.spec.final_error:g} rad over J in [{pr.inertias[0]:.4g}, "
-                       f"{pr.inertias[-1]:.4g}]{spread}")
+            request = (f"every move inside its in-position window (max({100 * pr.spec.band:g} % of the move, "
+                       f"{pr.window_floor:.3g} rad)) over J in [{pr.inertias[0]:.4g}, {pr.inertias[-1]:.4g}]{spread}")
         else:
             request = (f"settling <= {pr.spec.settle:g} s over J in [{pr.inertias[0]:.4g}, {pr.inertias[-1]:.4g}] with "
                        f"|tau| <= {pr.tau_max:g} N m")

@@ -23,7 +23,8 @@ from ..model.sampling import Sampling
 from ..outputs import OutputPlan
 
 #: Inertia set of the demo: the seed's J = 0.026 with a payload range of 0.5x to 2x
-#: (three tuning scenarios; verification adds a 4x denser grid and both step directions).
+#: (verification adds a 4x denser grid; every inertia gets the default move set, 1 mrad to
+#: 1 rad, in both directions, on a drive that clips the torque at its limit).
 DEMO_INERTIAS = TABLE1_J * np.array([0.5, 1.0, 2.0])
 #: Settling-time spec [s] per scheme: Mallon's scheme sees only q and cannot meet 0.5 s
 #: under the torque limit over this range (the tuning reports it infeasible).
@@ -146,6 +147,11 @@ def _summary(fit, results: dict, out: Path, elapsed: float) -> list[str]:
     lines += [f"  {row}" for row in str(fit.friction).splitlines()]
     for name, res in results.items():
         lines.append(f"{name}: {'PASSED' if res.passed else 'FAILED: ' + res.reason}; {res.scheme}")
+        m, ts = res.slowest_move()
+        lines.append(f"  slowest move ({res.final.loop} loop): {m:.3g} rad, "
+                     + ("never in its window for good" if ts is None else f"in its window for good within {ts:.3g} s")
+                     + f" (spec {res.problem.spec.settle:g} s); moves {', '.join(f'{x:.3g}' for x in res.problem.moves[::-1])} "
+                       "rad, both directions")
         lines += [f"  {v.loop} loop: {v.summary()}" for v in res.loops]
         if res.comparison is not None:
             lines.append(f"  {res.comparison.summary()}")

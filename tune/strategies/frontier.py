@@ -138,7 +138,7 @@ class Frontier:
         if self.hold is not None:
             h = self.hold
             rows.append({"design": "hold", "passes_rest": True, "settle": h["settle_in_band"],
-                         "final_error": h["final_error"], "band": h["band"], **h["final_error_gains"]})
+                         "final_error": h["final_error"], "in_position": h["in_position"], **h["final_error_gains"]})
         cols = ["design", "passes_rest", "settle", "max_torque", "final_error", "tau_limit"]
         df = pd.DataFrame(rows)
         return df.reindex(columns=cols + [c for c in df.columns if c not in cols])
@@ -155,8 +155,7 @@ class Frontier:
             parts.append(f"curve of {len(self.curve)} points")
         if self.hold is not None:
             h = self.hold
-            parts.append(f"holds |final error| <= {h['final_error']:.3g} rad, band {100 * h['band']:.3g} %, "
-                         f"settle {h['settle_in_band']:.3g} s")
+            parts.append(f"holds a {h['in_position']:.3g} rad window, settle {h['settle_in_band']:.3g} s")
         return f"Frontier({', '.join(parts) or 'empty'})"
 
     def __str__(self) -> str:
@@ -168,8 +167,9 @@ class Frontier:
         lines = ["frontier: what the exact verification measured"]
         if self.hold is not None:
             h = self.hold
-            lines.append(f"  spec that holds: |final error| <= {h['final_error']:.3g} rad, settling into a "
-                         f"{100 * h['band']:.3g} % band in {h['settle_in_band']:.3g} s")
+            lines.append(f"  spec that holds: an in-position window of {h['in_position']:.3g} rad (the largest final "
+                         f"error {h['final_error']:.3g} rad, move {h['move']:.3g} rad), every move inside in "
+                         f"{h['settle_in_band']:.3g} s")
         for what, p, unit in (("fastest settling at the requested torque limit", self.settle, "s"),
                               ("smallest torque limit for the requested settling time", self.tau_max, "N m")):
             if p is None:
@@ -190,11 +190,11 @@ class Frontier:
         pr = problem
         if self.hold is not None:
             h = self.hold
-            return (f"{request} does not hold with {pr.scheme.capitalize()}'s scheme: the verified design ends up to "
-                    f"{h['final_error']:.3g} rad from the target; these gains hold |final error| <= "
-                    f"{h['final_error']:.3g} rad, settling into a {100 * h['band']:.3g} % band in "
-                    f"{h['settle_in_band']:.3g} s (a study confirms it: --final-error {h['final_error']:.3g} --band "
-                    f"{100 * h['band']:.3g} --settle {_ceil(1.02 * h['settle_in_band']):.3g})")
+            return (f"{request} does not hold with {pr.scheme.capitalize()}'s scheme: the verified design stops up "
+                    f"to {h['final_error']:.3g} rad from the target (move {h['move']:.3g} rad); these gains put "
+                    f"every move inside an in-position window of {h['in_position']:.3g} rad within "
+                    f"{h['settle_in_band']:.3g} s (rerun with --in-position {h['in_position']:.3g} --settle "
+                    f"{_ceil(1.02 * max(h['settle_in_band'], 1e-3)):.3g})")
         parts = [f"{request} is not reachable with {pr.scheme.capitalize()}'s scheme"]
         s, t = self.settle, self.tau_max
         if s is not None and s.passes_rest:
@@ -237,7 +237,9 @@ def _refined(tuner: Tuner, objective: str, ignore: tuple, rounds: int, start: di
 def _rest_passes(v: Verification, tuner: Tuner, ignore: tuple) -> bool:
     pr, sp = tuner.problem, tuner.problem.spec
     t = v.table
-    ok = ~t.diverged & ~t.limit_cycle & (t.final_error.abs() <= sp.final_error)
+    ok = ~t.diverged & ~t.limit_cycle & (t.final_error.abs() <= t.window)
+    if sp.final_error is not None:
+        ok &= t.final_error.abs() <= sp.final_error
     if "settle" not in ignore:
         ok &= t.settling_time <= sp.settle
     else:
@@ -287,25 +289,29 @@ def tradeoff(tuner: Tuner, taus: np.ndarray, start: dict | None = None) -> pd.Da
 
 
 def spec_that_holds(problem, gains: dict, vers: list[Verification]) -> dict | None:
-    """The final-error spec a design meets, measured (for a stuck band no gains remove,
-    e.g. Mallon's compensation under a friction spread): the largest verified ``|final
-    error|``, the settling band that it fits in and the settling time into that band.
+    """The in-position window a design meets, measured (for a stuck band no gains remove,
+    e.g. Mallon's compensation with a standstill band, or under a friction spread): the
+    smallest window floor [rad] that holds every verified final error, the move that
+    needed it and the worst settling time into the windows it gives.
 
-    None when some scenario diverges or cycles (no final-error spec holds then).
+    None when some scenario diverges or cycles (no window holds then).
     """
     pr = problem
     rows = pd.concat([v.table for v in vers], ignore_index=True)
     if rows.diverged.any() or rows.limit_cycle.any() or rows.final_error.isna().any():
         return None
-    fe = _ceil(1.05 * float(rows.final_error.abs().max()))
-    band = max(pr.spec.band, _ceil(1.05 * fe / pr.step, 2))
+    err = rows.final_error.abs()
+    worst = int(np.argmax((err / rows.window).to_numpy()))
+    floor = max(float(pr.window_floor), _ceil(1.05 * float(err.max())))
     settle = 0.0
     for v in vers:
-        for res in v.results:
+        for r, res in zip(v.table.itertuples(), v.results):
             if res is None:
                 return None
-            st = res.metrics(band=band * pr.step, stuck_tol=fe).settling_time
+            w = max(float(pr.spec.band) * abs(float(r.move)), floor)
+            st = res.metrics(band=w, stuck_tol=w).settling_time
             if st is None:
                 return None
             settle = max(settle, st)
-    return {"final_error": fe, "band": band, "settle_in_band": settle, "final_error_gains": dict(gains)}
+    return {"in_position": floor, "final_error": float(err.max()), "move": float(rows.move.iloc[worst]),
+            "settle_in_band": settle, "final_error_gains": dict(gains)}

@@ -609,14 +609,21 @@ class RobustNLP:
 
     def _design_rules(self, theta, ms):
         """Constraints ``>= 0`` on the gains alone: the design rules, the sampled pole bound
-        and the sensitivity peak."""
-        out, names = self._frozen_rules(theta)
+        and the sensitivity peak, as one call of an SX function of ``(theta, ms)`` (built
+        as MX, the hundreds of complex-arithmetic scalars of the sensitivity peak made an
+        IPOPT iteration ten times dearer: docs/performance.md)."""
+        th, m = ca.SX.sym("theta", theta.shape[0]), ca.SX.sym("ms")
+        out, names = self._frozen_rules(th)
         if self.problem.sampling is not None:
-            o, n = self._pole_bounds(theta)
+            o, n = self._pole_bounds(th)
             out += o
             names += n
-        o, n = self._sensitivity_bounds(theta, ms)
-        return out + o, names + n
+        o, n = self._sensitivity_bounds(th, m)
+        out += o
+        if not out:
+            return [], []
+        f = ca.Function("gain_rules", [th, m], [ca.vertcat(*out)])
+        return ca.vertsplit(f(theta, ms)), names + n
 
     def sensitivity_grid(self) -> np.ndarray:
         """The frequencies [rad/s] of the sensitivity constraint: geometric from 1 rad/s to
