@@ -577,9 +577,10 @@ def tune(
         front = Frontier()
         front.settle = settle_frontier(tuner, start=gains)
         s = front.settle
-        if not s.solution.met_band:
-            # no settling time meets the band: a stuck band no gains remove (e.g. a friction
-            # spread under model-based compensation); the answer is the spec that holds
+        if not s.solution.met_band and _stuck_band(s.verification, pr):
+            # no settling time meets the band and the design stops outside a window: a stuck
+            # band no gains remove (e.g. a friction spread under model-based compensation,
+            # or Mallon's standstill band); the answer is the window that holds
             say("no settling time meets the band: measuring the spec that holds")
             hold = spec_that_holds(pr, s.gains, s.verification)
             front = Frontier(hold=hold) if hold is not None else None

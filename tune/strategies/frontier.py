@@ -80,6 +80,15 @@ class FrontierPoint:
         return {"settle": float(t.settling_time.max()), "max_torque": float(t.max_torque.max()),
                 "final_error": float(t.final_error.abs().max())}
 
+    def slowest_move(self) -> float | None:
+        """The move size [rad] whose worst settling time is the design's (the move out of
+        reach of a tighter settling time); None without verification."""
+        if not self.verification:
+            return None
+        t = pd.concat([v.table for v in self.verification], ignore_index=True)
+        st = t.settling_time.fillna(np.inf)
+        return float(t.move.iloc[int(np.argmax(st.to_numpy()))])
+
     def __repr__(self) -> str:
         g = ", ".join(f"{k}={v:.4g}" for k, v in (self.gains or {}).items())
         value = "none found" if self.value is None else f"value={self.value:.4g}"
@@ -199,7 +208,9 @@ class Frontier:
         s, t = self.settle, self.tau_max
         if s is not None and s.passes_rest:
             g = ", ".join(f"{k} = {x:.4g}" for k, x in s.gains.items())
-            parts.append(f"the best verified design settles in {s.value:.3g} s ({g}; rerun with --settle "
+            m = s.slowest_move()
+            slow = "" if m is None or len(pr.moves) < 2 else f", slowest on the {m:.3g} rad move"
+            parts.append(f"the best verified design settles in {s.value:.3g} s{slow} ({g}; rerun with --settle "
                          f"{_ceil(1.02 * s.value):.3g})")
         elif s is not None:
             parts.append("no design meeting the rest of the spec was found at this torque limit")
