@@ -93,14 +93,19 @@ def test_sampled_peak_against_the_probed_state_space_and_python_controls_hold(sc
 def test_margins_against_python_control_on_the_independent_loops():
     """Gain, phase and delay margins of the fast Indri design at 1 kHz (delays 0 and 1) and
     of the demo Mallon continuous: python-control's stability_margins of the independent
-    loops; one more sample of delay takes 1 ms off the delay margin."""
+    loops (the crossings where |L| = 1 holds: for the delayed loop its polynomial root
+    finder also reports one at 17 rad/s, where |L| is 94); one more sample of delay takes
+    1 ms off the delay margin."""
     sch = DESIGNS[0]
     got = [margins(sch, Plant(0.013, F), Sampling(1e-3, delay=d)) for d in (0, 1)]
     for m, d in zip(got, (0, 1)):
-        gm, pm, _, _, wgc, _ = control.stability_margins(_sampled_loop(sch, 0.013, Sampling(1e-3, delay=d)),
-                                                         returnall=True)
+        loop = _sampled_loop(sch, 0.013, Sampling(1e-3, delay=d))
+        gm, pm, _, _, wgc, _ = control.stability_margins(loop, returnall=True)
+        real = [p for p, w in zip(np.atleast_1d(pm), np.atleast_1d(wgc))
+                if abs(abs(complex(np.squeeze(loop(np.exp(1j * w * 1e-3))))) - 1.0) < 1e-3]
+        assert len(real) == 1
         assert m.gain_margin == pytest.approx(min(g for g in np.atleast_1d(gm) if g > 1), rel=1e-3)
-        assert m.phase_margin == pytest.approx(float(np.atleast_1d(pm)[0]), rel=1e-3)
+        assert m.phase_margin == pytest.approx(real[0], rel=1e-3)
     assert got[0].delay_margin - got[1].delay_margin == pytest.approx(1e-3, rel=1e-3)
     assert 1.2 < got[0].ms < 1.6 and got[1].ms > 2.0  # the exact discrete loop (docs/design.md)
     mal = DESIGNS[2]

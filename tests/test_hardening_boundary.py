@@ -91,7 +91,7 @@ def write_json(path: Path, doc) -> Path:
 
 GAINS = {"scheme": "indri", "gains": {"Kp": 900.0, "Kv": 60.0, "mu": 50.0}, "Jhat": 0.026}
 SIM = ["simulate", "--scheme", "indri", "--horizon", "0.2"]
-TUNE = ["tune", "--scheme", "indri", "--friction", "table1", "--inertia", "0.013:0.052:3", "-q"]
+TUNE = ["tune", "--scheme", "indri", "--friction", "table1", "--inertia", "0.013:0.052:3", "-q", "--moves", "1"]
 
 
 # --------------------------------------------------------------------------- class 1

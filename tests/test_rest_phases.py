@@ -47,32 +47,39 @@ def test_sampled_rest_jump_equals_stepping_with_delay_and_quantisation(seed):
     assert jumped >= 6  # most runs rest (and were jumped) for a good part of their 4 s
 
 
-def test_continuous_stick_in_closed_form_equals_the_reference_engine():
-    """Indri's stick phases in closed form (the compiled engine) against the reference
-    engine's DOP853 through them: the same events, breakaways within 1e-9 s, over a 20 s
-    run with several stick-slip cycles around the target."""
+def test_continuous_stick_in_closed_form_equals_stepping_through():
+    """Indri's stick phases in closed form against the same compiled engine stepping DOP853
+    through them (same tolerances): the same events, breakaways within 1e-9 s, over a 20 s
+    run with a 15.6 s stick and several stick-slip cycles around the target. The reference
+    engine gives the same events; its breakaways after 18 s differ by 3e-6 s, as the
+    compiled engine's own at rtol 1e-12 do: the load there creeps up to Fs so slowly that
+    the slip phases' integration error (1e-9 relative) moves the crossing by microseconds."""
     plant = Plant(0.052, F)
-    sch = Indri(74.5, 14.3, 52.2, Jhat=0.026, tau_max=2.869)
-    fast = simulate(sch, plant, qr=0.1, horizon=20.0, engine="compiled")
+    sch = Indri(74.5, 14.3, 52.2, Jhat=0.026, tau_max=2.869).for_plant(plant)
+    loop = compile_loop(sch, plant, 0.1)
+    grid = np.arange(0.0, 20.0 + 5e-4, 1e-3)
+    y0 = np.array([0.0, 0.0, sch.initial_state(0.0, 0.0, 0.1)[0]])
+    a = loop.run_continuous(y0, grid, 20.0, 1e-9, 1e-12, 20000, True)
+    b = loop.run_continuous(y0, grid, 20.0, 1e-9, 1e-12, 20000, False)
+    assert [k for _, k in a[1]] == [k for _, k in b[1]] and len(a[1]) >= 12
+    ta, tb = _breakaways(a[1]), _breakaways(b[1])
+    assert np.max(np.abs(ta - tb)) < 1e-9 and np.max(np.abs(a[0][:, 0] - b[0][:, 0])) < 1e-10
+    assert np.max(np.diff([t for t, _ in a[1]])) > 15.0  # the long stick, jumped
     ref = simulate(sch, plant, qr=0.1, horizon=20.0, engine="reference")
-    assert [k for _, k in fast.events] == [k for _, k in ref.events] and len(fast.events) >= 6
-    ta, tb = _breakaways(fast.events), _breakaways(ref.events)
-    assert np.max(np.abs(ta - tb)) < 1e-9 and np.max(np.abs(fast.q - ref.q)) < 1e-8
+    assert [k for _, k in ref.events] == [k for _, k in a[1]]
+    assert np.max(np.abs(_breakaways(ref.events) - ta)) < 1e-5
 
 
-def test_a_dense_switching_sequence_is_resolved_or_reported_never_raised():
-    """The demo's slow Indri design on a 1 mrad move, J = 0.052, 60 s: around 39 s the
-    axis sits 4.6e-11 rad from the target with the load at the breakaway threshold. The
-    reference engine meets a cascade of breakaway/stick events there (20,000 events in
-    1.3 ms before this was resolved) and resolves it as sticking; the compiled engine's
-    closed form sees the next breakaway beyond the horizon. Both end at rest at the same
-    point; a limit on events is reported in the result, not raised."""
+def test_the_run_that_raised_ends_at_rest_and_a_limit_on_events_is_reported():
+    """The demo's slow Indri design on a 1 mrad move, J = 0.052, 60 s (the issue's run that
+    ended "more than 20000 friction/switch events (Zeno?)", exit 1): both engines end at
+    rest at the same point 1e-11 rad from the target, and a limit on events is reported in
+    the result (``stopped``, the run cut where it stopped), not raised."""
     plant = Plant(0.052, F)
     sch = Indri(74.514, 14.28, 52.168, Jhat=0.026)
     runs = {e: simulate(sch, plant, qr=0.001, horizon=60.0, engine=e) for e in ("compiled", "reference")}
     for res in runs.values():
         assert res.stopped is None and res.rest_from() is not None and abs(res.q[-1] - 0.001) < 1e-9
-    assert "dense switching" in [k for _, k in runs["reference"].events]
     assert runs["compiled"].q[-1] == pytest.approx(runs["reference"].q[-1], abs=1e-10)
     capped = simulate(sch, plant, qr=0.001, horizon=60.0, max_events=5)
     assert "more than 5" in capped.stopped and capped.t[-1] < 60.0

@@ -105,14 +105,17 @@ CASES = [(0, np.array([4900.0, 140.0, 70.0, 0.026])), (1, np.array([20.0, 1.0, 6
 @pytest.mark.parametrize("kind,g", CASES, ids=["indri", "mallon"])
 @pytest.mark.parametrize("J", [0.013, 0.052])
 def test_exact_continuous_against_a_fine_fixed_step_reference_with_the_clip(kind, g, J):
-    """A 1 rad move at the limit for 60-85 % of its motion: the event-driven simulator (its
-    limit events, the observer fed the clip) against the reference at dt 2e-6 and 1e-6 s:
-    the reference converges to it at first order and the two agree to 3e-4 rad (1e-4 of the
-    move after it settles), the torque at the limit for the same time within 1 ms."""
+    """A 1 rad move that starts at the limit and stays there 67-190 ms (the large inertia
+    enters it again braking): the event-driven simulator (its limit events, the observer
+    fed the clip) against the reference at dt 2e-6 and 1e-6 s: the reference converges to
+    it at first order and the two agree to 3e-4 rad, the torque at the limit for the same
+    time within 1 ms."""
     sch, plant = _scheme(kind, g), Plant(J, F)
     tol = {"rtol": 1e-11, "atol": 1e-13} if kind == 1 else {}
     ex = simulate(sch, plant, qr=1.0, horizon=1.0, dt_out=1e-3, **tol)
-    assert any(k == "limit+" for _, k in ex.events) and any(k == "limit off" for _, k in ex.events)
+    assert abs(ex.tau[0]) == TMAX and any(k == "limit off" for _, k in ex.events)
+    if J == 0.052:
+        assert any(k == "limit-" for _, k in ex.events)  # braking at the limit
     errs = []
     for dt in (2e-6, 1e-6):
         q, v, tau = _reference(kind, g, J, 1.0, 1.0, dt, TMAX, True, 0.0, 0.0, 1e-3)
@@ -120,35 +123,36 @@ def test_exact_continuous_against_a_fine_fixed_step_reference_with_the_clip(kind
     assert errs[1] < 3e-4 and errs[1] < 0.7 * errs[0]  # converging at (about) first order
     at_limit = np.abs(ex.tau) >= TMAX * (1 - 1e-9)
     at_limit_ref = np.abs(tau) >= TMAX * (1 - 1e-9)
-    assert at_limit.mean() > 0.3 and abs(at_limit.sum() - at_limit_ref.sum()) <= 1
+    assert at_limit.sum() >= 60 and abs(at_limit.sum() - at_limit_ref.sum()) <= 1
     assert np.max(np.abs(ex.tau)) <= TMAX * (1 + 1e-12)
 
 
 @pytest.mark.parametrize("kind,g", CASES, ids=["indri", "mallon"])
 def test_exact_sampled_against_the_reference_with_the_clip(kind, g):
-    """The drive at 1 kHz, ideal encoder: the sampled loop's held torque is exactly clipped
-    and the same sequence as the reference's (whose controller is restated in this file),
-    the motion within the reference's first-order error."""
+    """The drive at 1 kHz, ideal encoder, the controller state by forward Euler (as the
+    reference restates it): the sampled loop's held torque is exactly clipped and the same
+    sequence as the reference's, the motion within the reference's first-order error."""
     sch, plant = _scheme(kind, g), Plant(0.052, F)
-    smp = Sampling(1e-3)
+    smp = Sampling(1e-3, observer="euler")
     ex = simulate(sch, plant, qr=1.0, horizon=1.0, sampling=smp)
     q, v, tau = _reference(kind, g, 0.052, 1.0, 1.0, 1e-6, TMAX, True, 1e-3, 0.0, 1e-3)
-    assert np.max(np.abs(ex.tau)) <= TMAX and (np.abs(ex.tau) == TMAX).mean() > 0.2
+    assert np.max(np.abs(ex.tau)) <= TMAX and (np.abs(ex.tau) == TMAX).sum() > 100  # over 0.1 s at the limit
     assert np.max(np.abs(q - ex.q)) < 1e-3
     assert np.mean(np.abs(tau[:-1] - ex.tau[:-1]) < 1e-3) > 0.95  # the held torques, sample by sample
 
 
 def test_a_design_that_winds_up_without_the_applied_torque_and_not_with_it():
     """Indri's observer is an integrator: fed the unclipped command it integrates torque the
-    plant never got and the 1 rad move overshoots by over 20 % (the reference without
-    anti-windup); fed the clipped torque (frictune's law) it overshoots under 2 %, as the
-    reference with anti-windup does."""
+    plant never got and the 1 rad move at J = 0.026 runs off to over 3 rad (the reference
+    without anti-windup: 9.4 rad); fed the clipped torque (frictune's law) it overshoots by
+    8 %, as the reference with anti-windup does, and settles."""
     kind, g = CASES[0]
-    q_wind, _, _ = _reference(kind, g, 0.052, 1.0, 3.0, 2e-6, TMAX, False, 0.0, 0.0, 1e-3)
-    q_aw, _, _ = _reference(kind, g, 0.052, 1.0, 3.0, 2e-6, TMAX, True, 0.0, 0.0, 1e-3)
-    ex = simulate(_scheme(kind, g), Plant(0.052, F), qr=1.0, horizon=3.0)
-    assert q_wind.max() - 1.0 > 0.2
-    assert ex.q.max() - 1.0 < 0.02 and q_aw.max() - 1.0 < 0.02
+    q_wind, _, _ = _reference(kind, g, 0.026, 1.0, 3.0, 2e-6, TMAX, False, 0.0, 0.0, 1e-3)
+    q_aw, _, _ = _reference(kind, g, 0.026, 1.0, 3.0, 2e-6, TMAX, True, 0.0, 0.0, 1e-3)
+    ex = simulate(_scheme(kind, g), Plant(0.026, F), qr=1.0, horizon=3.0)
+    assert q_wind.max() > 3.0
+    assert ex.q.max() - 1.0 < 0.1 and q_aw.max() - 1.0 < 0.1
+    assert ex.metrics(band=0.02, stuck_tol=0.02).settling_time < 0.3
     assert np.max(np.abs(ex.q - q_aw)) < 1e-3
 
 

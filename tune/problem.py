@@ -410,14 +410,14 @@ class TuneProblem:
     spec : Spec
         Verification requirements.
     settle_constraint : float
-        Impose the settling spec in the NLP: ``|q - qr| <= settle_constraint * band *
-        |step|`` at every node after ``spec.settle`` (must be in (0, 1]).
+        Impose the settling spec in the NLP: ``|q - qr| <= settle_constraint x window`` (the
+        scenario's in-position window) at every node after ``spec.settle`` (must be in (0, 1]).
     intervals : int
         Shooting intervals over the horizon.
     eps : tuple of float
         Homotopy of smoothing widths [rad/s], large to small (last one is final).
     verify_horizon : float, optional
-        Horizon of the exact verification; default ``max(5 s, 2.5 horizon)``.
+        Horizon of the exact verification; default ``max(VERIFY_HORIZON, 2.5 horizon)`` (30 s: long enough to see hunting).
     dense_factor : int
         Verification grid size as a multiple of the tuning inertias (>= 4).
     sampling : Sampling, optional

@@ -134,7 +134,8 @@ def standstill_option(fn: Callable) -> Callable:
         "--standstill", default=None, metavar="W|auto", callback=lambda ctx, param, value: parse_standstill(value),
         help="Mallon: band [rad/s] around vhat = 0 in which the compensation blends linearly instead of "
              "switching (no torque chatter at standstill); 'auto' sizes it from the gains so that its stuck "
-             "band keeps the final-error spec  [default: the gains file's, else 0: the exact switching law]")(fn)
+             "band keeps the smallest move's in-position window (or the final-error spec)  "
+             "[default: the gains file's, else 0: the exact switching law]")(fn)
 
 
 # --------------------------------------------------------------------------- progress

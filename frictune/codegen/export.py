@@ -333,13 +333,24 @@ class ExportResult:
 
 def standstill_from_doc(scheme: Scheme, width, doc: dict, resolution: float = 0.0) -> Scheme:
     """``scheme`` with a standstill band ``width`` (None: unchanged; ``"auto"``: the width
-    rule for the gains file's final-error spec, default 1e-3 rad, and the encoder
-    ``resolution``). Call on a scheme with its model (``for_plant``)."""
+    rule for the error the tuning allowed, and the encoder ``resolution``). Call on a
+    scheme with its model (``for_plant``).
+
+    The allowed error is the tuner's (:attr:`frictune.tune.TuneProblem.standstill_error`):
+    the smallest move's in-position window of the gains file's task, or its final-error
+    spec when smaller; 1e-3 rad for a file without either."""
     if width is None:
         return scheme
     task = doc.get("task") if isinstance(doc.get("task"), dict) else {}
     spec = task.get("spec") if isinstance(task.get("spec"), dict) else {}
-    return scheme.with_standstill(width, float(spec.get("final_error") or 1e-3), resolution)
+    allowed = []
+    moves, floor = task.get("moves"), task.get("window_floor")
+    if isinstance(moves, list) and moves and isinstance(floor, (int, float)):
+        band = spec.get("band") if isinstance(spec.get("band"), (int, float)) else 0.02
+        allowed.append(max(band * min(abs(float(m)) for m in moves), float(floor)))
+    if isinstance(spec.get("final_error"), (int, float)):
+        allowed.append(float(spec["final_error"]))
+    return scheme.with_standstill(width, min(allowed) if allowed else 1e-3, resolution)
 
 
 def check_c_name(name: str) -> None:

@@ -494,6 +494,8 @@ class Mallon(Scheme):
 
     def torque(self, q, v, c, qr, eps=None, switch=None):
         vh = self.vhat(q, c)
+        if isinstance(self.r, (int, float)) and self.r == 0.0:  # the linear part: no model friction needed
+            return self._uc(q, c, qr)
         return self._uc(q, c, qr) + self.r * self.compensation_shape(vh, eps, switch)
 
     def compensation_shape(self, vh, eps=None, switch=None):

@@ -18,6 +18,10 @@ Definitions (``e = q - qr``, ``step = qr - q0``):
   reverses direction at least twice, its peak-to-peak error exceeds ``stuck_tol``, and the
   amplitude does not decay: the second half of the tail keeps at least half of the first
   half's peak-to-peak. A decaying oscillation, a creep or a final stick are not cycles.
+  Hunting slower than the tail (stick phases of seconds, a period of tens of seconds) is
+  a cycle too: at least three rest phases after the start (``v == 0`` on two or more
+  samples) outside ``stuck_tol`` on alternating sides of the target, and the run does not
+  end inside ``stuck_tol``.
 - ``chatter`` and ``torque_rms``: the torque after settling, over the samples from the
   time the axis is in position for good (``|e| <= stuck_tol`` from then to the end, as
   a drive's in-position window) or, for a run that does not end in position, from the
@@ -146,6 +150,23 @@ def step_metrics(
         return _step_metrics(t, q, v, tau, qr, q0, band, stuck_tol, rest_window, tail)
 
 
+def _alternating_rests(v, e, tol) -> np.ndarray:
+    """Per row: how often consecutive rest phases (``v == 0`` on two or more samples, the
+    one at the start excluded) outside ``tol`` change side of the target."""
+    out = np.zeros(v.shape[0], int)
+    for i in range(v.shape[0]):
+        idx = np.flatnonzero(v[i] == 0.0)
+        if idx.size < 2:
+            continue
+        cut = np.flatnonzero(np.diff(idx) > 1)
+        first, last = idx[np.r_[0, cut + 1]], idx[np.r_[cut, idx.size - 1]]
+        keep = (last > first) & (first > 0)
+        err = e[i, last[keep]]
+        side = np.sign(err[np.abs(err) > tol[i]])
+        out[i] = int(np.count_nonzero(side[1:] != side[:-1]))
+    return out
+
+
 def _step_metrics(t, q, v, tau, qr, q0, band, stuck_tol, rest_window, tail):
     t = np.asarray(t, float)
     q, v, tau = (np.atleast_2d(np.asarray(a, float)) for a in (q, v, tau))
@@ -188,7 +209,8 @@ def _step_metrics(t, q, v, tau, qr, q0, band, stuck_tol, rest_window, tail):
     revs = _reversals(v[:, tmask])
     max_err = np.max(np.where(np.isfinite(e), ae, np.inf), axis=1)
     diverged = ~(max_err <= 10.0 * mag)
-    limit_cycle = (revs >= 2) & (pp2 > stuck_tol) & (pp2 >= 0.5 * pp1) & ~diverged
+    slow = (_alternating_rests(v, e, stuck_tol) >= 2) & ~(ae[:, -1] <= stuck_tol)
+    limit_cycle = (((revs >= 2) & (pp2 > stuck_tol) & (pp2 >= 0.5 * pp1)) | slow) & ~diverged
     stuck = stuck & ~diverged
     at_rest = at_rest & ~diverged
 

@@ -24,7 +24,7 @@ One NLP over all scenarios; every scenario has its own trajectory of the closed 
   CasADi symbols: the equations are not re-typed here. The step, written once in SX, is
   mapped over all ``S x N`` intervals (``Function.map``).
 - **The torque limit**: a drive that clips (``saturation="clip"``, the default) applies
-  ``sat(tau, lambda tau_max)``, a smooth saturation of width ``2 eps`` times the limit
+  ``sat(tau, lambda tau_max)``, a smooth saturation of width 0.1 times the limit
   (:func:`frictune.model.schemes.saturate`), and feeds it to the observer; with
   ``"avoid"`` the design itself keeps ``|tau| <= lambda tau_max`` at every node and inner
   stage (a constraint).
@@ -688,7 +688,7 @@ class RobustNLP:
                 out.append(c)
                 names.append(f"closed-loop poles |s| <= {R:.4g} 1/s (J={J:.4g}, Jury {i + 1})")
         a = own_pole(sch)
-        if isinstance(a, ca.MX) and ca.depends_on(a, theta):  # Indri's observer state is a pure integrator
+        if isinstance(a, (ca.MX, ca.SX)) and ca.depends_on(a, theta):  # Indri's observer state is a pure integrator
             out.append(1.0 + a / R)
             names.append(f"observer's own pole |a| <= {R:.4g} 1/s")
         return out, names
