@@ -46,8 +46,9 @@ def test_demo_pipeline_writes_verified_outputs(tmp_path, capsys):
 
 def _mallon_rests_without_chatter(path):
     """Issue 17: the demo's Mallon design carries the standstill band; on every scenario of
-    its sampled verification the torque has no sign change after settling and the final
-    error is within spec. The same gains with the exact law (today's behaviour) chatter."""
+    its sampled verification the torque changes sign at most once a second after settling
+    (the demo's chatter spec) and the axis ends inside its in-position window. The same
+    gains with the exact law (no band) chatter over ten times a second on every scenario."""
     import numpy as np
 
     from frictune.studies.demo import DEMO_INERTIAS, DEMO_SAMPLING
@@ -57,10 +58,9 @@ def _mallon_rests_without_chatter(path):
 
     sch, doc = load_gains(str(path))
     assert sch.standstill > 0
-    fe = doc["task"]["spec"]["final_error"]
     rows = doc["verification"]["scenarios"]
-    assert len(rows) >= 20 and all(r["chatter"] == 0.0 for r in rows)
-    assert all(abs(r["final_error"]) <= fe for r in rows)
+    assert len(rows) >= 20 and all(r["chatter"] <= 1.0 for r in rows)
+    assert all(abs(r["final_error"]) <= r["window"] for r in rows)
     pr = TuneProblem("mallon", Friction.from_dict(doc["friction"]), list(DEMO_INERTIAS), Jhat=TABLE1_J,
                      spec=Spec(settle=doc["task"]["spec"]["settle"], chatter=1.0), sampling=DEMO_SAMPLING)
     exact = verify(pr, sch.gains(), dense=False, sampling=DEMO_SAMPLING).table

@@ -328,11 +328,12 @@ def test_class4_sample_time_too_fine(work, capsys):
 
 
 def test_class4_tune_sample_time_too_fine_for_its_verification(work, capsys, no_solve):
-    """tune at 1 ns ran the NLP, then its sampled verification (5e9 samples a scenario)
-    until killed; the verification horizon is checked with the sampling before any work."""
+    """tune at 1 ns ran the NLP, then its sampled verification (3e10 samples a scenario
+    over the 30 s horizon) until killed; the verification horizon is checked with the
+    sampling before any work."""
     run, _ = work
-    refused(capsys, run, [*TUNE, "--sample-time", "1e-9", "--out", "g.json"], "--verify-horizon 5 s",
-            "--sample-time 1e-09", "5,000,000,000")
+    refused(capsys, run, [*TUNE, "--sample-time", "1e-9", "--out", "g.json"], "--verify-horizon 30 s",
+            "--sample-time 1e-09", "30,000,000,000")
     refused(capsys, run, [*TUNE, "--sample-time", "10", "--out", "g.json"], "--sample-time 10", "longer than --verify-horizon")
 
 

@@ -222,9 +222,12 @@ def test_frontier(objs):
     assert list(df.design) == ["settle", "tau_max", "curve", "curve"]
     assert df.settle[0] == 0.4321 and df.max_torque[0] == pytest.approx(objs["Verification"].table.max_torque.max())
     assert list(df.tau_limit[2:]) == [2.5, 3.0] and list(df.passes_rest) == [True, False, True, False]
-    hold = Frontier(hold={"final_error": 2e-3, "band": 0.03, "settle_in_band": 0.7, "final_error_gains": {"Kp": 1.0}})
-    assert repr(hold) == "Frontier(holds |final error| <= 0.002 rad, band 3 %, settle 0.7 s)"
-    assert hold.to_pandas().final_error[0] == 2e-3 and hold.to_pandas().settle[0] == 0.7
+    hold = Frontier(hold={"in_position": 2.1e-3, "final_error": 2e-3, "move": 0.01, "settle_in_band": 0.7,
+                          "final_error_gains": {"Kp": 1.0}})
+    assert repr(hold) == "Frontier(holds a 0.0021 rad window, settle 0.7 s)"
+    h = hold.to_pandas()
+    assert h.final_error[0] == 2e-3 and h.in_position[0] == 2.1e-3 and h.settle[0] == 0.7
+    assert "--in-position 0.0021" in hold.message(objs["TuneResult"].problem, "every move")
 
 
 def test_export_result(objs):

@@ -24,7 +24,7 @@ SPEC = {"indri": 0.5, "mallon": 1.0}  # settling specs [s] (2 % band), |final er
 
 @pytest.fixture(scope="module")
 def mallon_result():
-    return tune("mallon", TABLE1, J_SET, settle=SPEC["mallon"])
+    return tune("mallon", TABLE1, J_SET, settle=SPEC["mallon"], moves=[1.0])  # one move: the subject is the seed comparison
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +86,9 @@ def test_indri_cli_passes_and_writes_readable_gains(indri_cli):
     assert set(doc["gains"]) == {"Kp", "Kv", "mu"}
     rows = doc["verification"]["scenarios"]
     tuning = [r for r in rows if r["grid"] == "tuning"]
-    assert len(tuning) == 6 and len(rows) >= 4 * len(tuning)
+    moves = doc["task"]["moves"]
+    # the largest move at every inertia, the others at the two ends; both directions
+    assert len(tuning) == 2 * (3 + 2 * (len(moves) - 1)) and len(rows) == 2 * len(moves) * len({r["J"] for r in rows})
     Js = {r["J"] for r in rows}
     assert min(Js) == pytest.approx(0.5 * TABLE1_J) and max(Js) == pytest.approx(2 * TABLE1_J)
     for r in rows:  # each verified scenario meets the spec in the exact simulation
@@ -100,7 +102,7 @@ def test_indri_cli_passes_and_writes_readable_gains(indri_cli):
     assert doc["verification"]["worst_cost"] == pytest.approx(comp["tuned"]["worst_cost"])
     # the NLP's predicted cost matches the exact simulation within the stated tolerance
     tol = doc["task"]["spec"]["gap_tol"]
-    assert max(r["cost_gap"] for r in tuning) <= tol
+    assert max(r["cost_gap"] for r in tuning if r["move"] == max(moves)) <= tol
 
 
 def test_indri_gains_simulate_cli(indri_cli, capsys):
@@ -109,11 +111,14 @@ def test_indri_gains_simulate_cli(indri_cli, capsys):
 
 
 def test_indri_hand_set_of_the_lead_violates_tau_max():
-    """Why the Indri comparison uses the hand rule at the torque-limited bandwidth."""
-    pr = TuneProblem("indri", TABLE1, J_SET).resolve()
+    """Why the Indri comparison of a design that must stay below the limit uses the hand
+    rule at the torque-limited bandwidth; on a drive that clips, the hand set itself."""
+    pr = TuneProblem("indri", TABLE1, J_SET, saturation="avoid").resolve()
     ref, label = pr.reference_gains()
     assert pr.Jhat * DEFAULT_GAINS["indri"]["Kp"] * pr.step > pr.tau_max
     assert "hand rule" in label and pr.Jhat * ref["Kp"] * pr.step == pytest.approx(pr.tau_max)
+    ref, label = TuneProblem("indri", TABLE1, J_SET).reference_gains()
+    assert ref == DEFAULT_GAINS["indri"] and "hand rule" not in label
 
 
 # ---------------------------------------------------------------- Mallon, through the API

@@ -66,8 +66,8 @@ def sampled_tune(request, tmp_path_factory):
     d = tmp_path_factory.mktemp(f"sampled-{scheme}")
     out, table = d / "GAINS.json", d / "side.csv"
     rc = main(["tune", "--scheme", scheme, "--friction", "table1", "--inertia", J_SET, "--settle", str(SPEC[scheme]),
-               "--sample-time", str(TS), "--encoder-counts", str(COUNTS), "--no-compare", "-q",
-               "--out", str(out), "--table", str(table)])
+               "--sample-time", str(TS), "--encoder-counts", str(COUNTS), "--no-compare", "-q", "--moves", "1",
+               "--out", str(out), "--table", str(table)])  # one move: the subject is the drive's poles
     return scheme, rc, json.loads(out.read_text()), table
 
 

@@ -234,9 +234,10 @@ class TuneResult:
         ax[0, 0].set_ylabel("(q - q_r) / window")
         ax[1, 0].set_ylabel("tau [N m]")
         limit = "clipped at" if pr.saturation == "clip" else "kept below"
-        fig.suptitle(f"{self.scheme}: {'PASSED' if self.passed else 'FAILED'} on {len(t)} scenarios, {ver.loop} loop"
-                     + ("" if ver.sampling is None else f" ({ver.sampling.describe()})")
-                     + f"; torque {limit} {pr.tau_max:g} N m (colour: J, light = large; red: failed; dashed: NLP)",
+        gains = ", ".join(f"{k}={v:.4g}" for k, v in self.gains.items())
+        fig.suptitle(f"{pr.scheme} ({gains}): {'PASSED' if self.passed else 'FAILED'} on {len(t)} scenarios, "
+                     f"{ver.loop} loop" + ("" if ver.sampling is None else f" ({ver.sampling.describe()})")
+                     + f"\ntorque {limit} {pr.tau_max:g} N m; colour: J, light = large; red: failed; dashed: NLP",
                      fontsize=8)
         return finish(fig, path)
 

@@ -20,8 +20,8 @@ Definitions (``e = q - qr``, ``step = qr - q0``):
   half's peak-to-peak. A decaying oscillation, a creep or a final stick are not cycles.
   Hunting slower than the tail (stick phases of seconds, a period of tens of seconds) is
   a cycle too: at least three rest phases after the start (``v == 0`` on two or more
-  samples) outside ``stuck_tol`` on alternating sides of the target, and the run does not
-  end inside ``stuck_tol``.
+  samples) outside ``stuck_tol`` on alternating sides of the target, not decaying (the
+  last two at least half the first two), and the run does not end inside ``stuck_tol``.
 - ``chatter`` and ``torque_rms``: the torque after settling, over the samples from the
   time the axis is in position for good (``|e| <= stuck_tol`` from then to the end, as
   a drive's in-position window) or, for a run that does not end in position, from the
@@ -151,8 +151,9 @@ def step_metrics(
 
 
 def _alternating_rests(v, e, tol) -> np.ndarray:
-    """Per row: how often consecutive rest phases (``v == 0`` on two or more samples, the
-    one at the start excluded) outside ``tol`` change side of the target."""
+    """Per row: how many times the last run of consecutive rest phases (``v == 0`` on two
+    or more samples, the one at the start excluded) outside ``tol`` changes side of the
+    target, 0 when that run decays (its last two rests below half of its first two)."""
     out = np.zeros(v.shape[0], int)
     for i in range(v.shape[0]):
         idx = np.flatnonzero(v[i] == 0.0)
@@ -162,8 +163,13 @@ def _alternating_rests(v, e, tol) -> np.ndarray:
         first, last = idx[np.r_[0, cut + 1]], idx[np.r_[cut, idx.size - 1]]
         keep = (last > first) & (first > 0)
         err = e[i, last[keep]]
-        side = np.sign(err[np.abs(err) > tol[i]])
-        out[i] = int(np.count_nonzero(side[1:] != side[:-1]))
+        err = err[np.abs(err) > tol[i]]
+        if err.size < 3:
+            continue
+        flips = np.flatnonzero(np.sign(err[1:]) == np.sign(err[:-1]))
+        run = np.abs(err[(flips[-1] + 1 if flips.size else 0):])  # the last alternating run
+        if run.size >= 3 and run[-2:].max() >= 0.5 * run[:2].max():
+            out[i] = run.size - 1
     return out
 
 
