@@ -153,7 +153,8 @@ class Certificate:
         span = f"[{a:.4g}, {b:.4g}] ({self.loop})"
         if self.linear_stable:
             return (f"linear loop certified stable for all J in {span}; "
-                    f"smallest margin {self.margin:.3g} at J = {self.margin_at:.4g}")
+                    f"smallest margin {self.margin:.3g} at J = {self.margin_at:.4g} (it covers the unsaturated "
+                    "linear loop: the torque limit and the friction nonlinearity are the exact verification's)")
         p = complex(self.pole)
         out = abs(p) > 1 if self.loop == "sampled" else p.real > 0
         how = "unstable" if out else "on the stability boundary"
