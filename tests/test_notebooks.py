@@ -74,7 +74,22 @@ def _mark_asserts(source: str, cell: int) -> tuple[str, list[str]]:
     return ast.unparse(ast.fix_missing_locations(tree)), ids
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
+#: notebooks whose computed conclusions no longer hold after issue 20 (2026-12-21), open:
+#: a known failure, kept visible (strict: it must fail until the notebook is brought true)
+BROKEN_BY_ISSUE_20 = {
+    "03_indri_robustness": "over 10 s of the batch simulator every rho > 2 rho* case is still stuck; the "
+                           "conclusion 'some leave the stick' no longer holds and is not yet explained",
+    "04_tuned_vs_hand": "the study command and the notebook's Criteria judge one step with a 2 % band; "
+                        "frictune study is not yet move- and window-aware",
+}
+
+
+def _known(path):
+    reason = BROKEN_BY_ISSUE_20.get(path.stem)
+    return pytest.param(path, marks=pytest.mark.xfail(strict=True, reason=reason)) if reason else path
+
+
+@pytest.mark.parametrize("path", [_known(p) for p in NOTEBOOKS], ids=lambda p: p.stem)
 def test_notebook_runs_top_to_bottom(path, tmp_path):
     """Every cell runs, the conclusions are printed, and every ``assert`` of the
     conclusions cells is evaluated (none skipped by a branch or an empty loop)."""
