@@ -24,7 +24,9 @@ SPEC = {"indri": 0.5, "mallon": 1.0}  # settling specs [s] (2 % band), |final er
 
 @pytest.fixture(scope="module")
 def mallon_result():
-    return tune("mallon", TABLE1, J_SET, settle=SPEC["mallon"], moves=[1.0])  # one move: the subject is the seed comparison
+    # one move, the design below the limit (the old model): the subject is the seed comparison; the
+    # continuous Mallon NLP with the clip is slow (closing note, 2026-12-21)
+    return tune("mallon", TABLE1, J_SET, settle=SPEC["mallon"], moves=[1.0], saturation="avoid")
 
 
 @pytest.fixture(scope="module")
