@@ -440,3 +440,26 @@ def test_library_warnings_are_said_in_the_tools_words(work, capsys, monkeypatch)
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 0
     assert err == [l for l in err if l.startswith("warning: a computation overflowed")] and len(err) == 1
+
+
+# --------------------------------------------------------------------------- issue 20: moves, windows, Ms
+@pytest.mark.parametrize("args,words", [
+    (["--moves", "0"], ("--moves", "> 0")),
+    (["--moves", "inf"], ("--moves", "finite")),
+    (["--moves", "nan,1"], ("--moves", "finite")),
+    (["--moves", "1:0.001:4"], ("--moves", "hi < lo")),
+    (["--moves", "0.001:1:0"], ("--moves", "count n")),
+    (["--in-position", "0"], ("--in-position",)),
+    (["--in-position", "-1e-4"], ("--in-position",)),
+    (["--in-position", "2counts"], ("--in-position", "encoder")),
+    (["--max-sensitivity", "1"], ("--max-sensitivity",)),
+    (["--max-sensitivity", "0.5"], ("--max-sensitivity",)),
+], ids=["move-0", "move-inf", "move-nan", "lo>hi", "count-0", "window-0", "window-neg", "counts-no-encoder",
+        "ms-1", "ms-below-1"])
+def test_issue20_bad_moves_windows_and_ms_are_refused_naming_the_option(work, capsys, no_solve, args, words):
+    """A move of 0 or not finite, lo > hi, a window of 0 or less, a window in counts
+    without an encoder, --max-sensitivity at or below 1: one line naming the option,
+    exit 2, nothing written, before any solve."""
+    run, _ = work
+    tune = [a for a in TUNE if a not in ("--moves", "1")] if "--moves" in args else TUNE
+    refused(capsys, run, [*tune, *args, "--out", "g.json"], *words)

@@ -48,6 +48,28 @@ def _float(text: str, what: str) -> float:
     return real(x, what)  # also refuses magnitudes no drive has (1e300)
 
 
+def _set_values(s: str, what: str, noun: str, example: str, count: int | None = None) -> list[float]:
+    """The values of a set written ``lo:hi:n`` (``n`` geometric values; ``lo:hi`` takes
+    ``count`` when given) or ``a,b,c``: the range checked before its values are made."""
+    if ":" not in s:
+        return [_float(tok.strip(), what) for tok in s.split(",") if tok.strip()]
+    parts = s.split(":")
+    if len(parts) not in ((2, 3) if count is not None else (3,)):
+        raise InputError(f"{what} '{s}': a range is lo:hi:n (e.g. {example})")
+    lo, hi = _float(parts[0], what), _float(parts[1], what)
+    n = count if len(parts) == 2 else _float(parts[2], what)
+    if n != int(n) or n < 1:
+        raise InputError(f"{what} '{s}': the count n must be a positive integer")
+    if n > MAX_SET_SIZE:  # refused before the values are made
+        raise InputError(f"{what} '{s}': {int(n):,} {noun}; a set holds at most {MAX_SET_SIZE} (each one is "
+                         "an exact simulation and, when tuning, an NLP scenario); give a smaller n")
+    if lo <= 0 or hi <= 0:
+        raise InputError(f"{what} '{s}': {noun} must be > 0")
+    if hi < lo:
+        raise InputError(f"{what} '{s}': the range is empty (hi < lo); give lo:hi:n with lo <= hi")
+    return list(np.geomspace(lo, hi, int(n))) if n > 1 else [lo]
+
+
 def parse_inertia_set(text: "str | float | list | np.ndarray", option: str | None = None) -> np.ndarray:
     """Inertia set from ``"0.013:0.052:5"`` (range with a count, geometric spacing), a
     list ``"0.02,0.03"``, a file (one value a line, or comma separated; ``#`` comments)
@@ -98,24 +120,7 @@ def parse_inertia_set(text: "str | float | list | np.ndarray", option: str | Non
                              "a,b,c or a file of inertias")
         if not s:
             raise InputError(f"{what} is empty: give a range lo:hi:n, a list a,b,c or a file")
-        if ":" in s:
-            parts = s.split(":")
-            if len(parts) not in (2, 3):
-                raise InputError(f"{what} '{s}': a range is lo:hi:n (e.g. 0.013:0.052:5)")
-            lo, hi = _float(parts[0], what), _float(parts[1], what)
-            n = 5 if len(parts) == 2 else _float(parts[2], what)
-            if n != int(n) or n < 1:
-                raise InputError(f"{what} '{s}': the count n must be a positive integer")
-            if n > MAX_SET_SIZE:  # refused before the values are made
-                raise InputError(f"{what} '{s}': {int(n):,} inertias; a set holds at most {MAX_SET_SIZE} (each one is "
-                                 "an exact simulation and, when tuning, an NLP scenario); give a smaller n")
-            if lo <= 0 or hi <= 0:
-                raise InputError(f"{what} '{s}': inertias must be > 0")
-            if hi < lo:
-                raise InputError(f"{what} '{s}': the range is empty (hi < lo)")
-            vals = list(np.geomspace(lo, hi, int(n))) if n > 1 else [lo]
-        else:
-            vals = [_float(tok.strip(), what) for tok in s.split(",") if tok.strip()]
+        vals = _set_values(s, what, "inertias", "0.013:0.052:5", count=5)
     if not vals:
         raise InputError(f"{what} is empty: give a range lo:hi:n, a list a,b,c or a file")
     if len(vals) > MAX_SET_SIZE:
@@ -173,27 +178,14 @@ def parse_moves(text: "str | float | list | tuple | np.ndarray | None", largest:
         lo, hi = 1e-3 * abs(float(largest)), abs(float(largest))
         vals = list(np.geomspace(lo, hi, DEFAULT_MOVES))
     elif isinstance(text, (int, float, np.floating)) and not isinstance(text, bool):
-        vals = [float(text)]
+        vals = [_float(str(text), what)]
     elif isinstance(text, (list, tuple, np.ndarray)):
         vals = [_float(str(x), what) for x in np.ravel(np.asarray(text, dtype=object))]
     else:
         s = str(text).strip()
         if not s:
             raise InputError(f"{what} is empty: give lo:hi:n (geometric sizes) or a list a,b,c in rad")
-        if ":" in s:
-            parts = s.split(":")
-            if len(parts) != 3:
-                raise InputError(f"{what} '{s}': a range of moves is lo:hi:n (e.g. 0.001:1:4), in rad")
-            lo, hi, n = (_float(x, what) for x in parts)
-            if n != int(n) or n < 1 or n > MAX_SET_SIZE:
-                raise InputError(f"{what} '{s}': the count n must be an integer from 1 to {MAX_SET_SIZE}")
-            if lo <= 0 or hi <= 0:
-                raise InputError(f"{what} '{s}': move sizes must be > 0 rad")
-            if hi < lo:
-                raise InputError(f"{what} '{s}': the range is empty (hi < lo); give lo:hi:n with lo <= hi")
-            vals = list(np.geomspace(lo, hi, int(n))) if n > 1 else [lo]
-        else:
-            vals = [_float(tok.strip(), what) for tok in s.split(",") if tok.strip()]
+        vals = _set_values(s, what, "move sizes", "0.001:1:4")
     if not vals:
         raise InputError(f"{what} is empty: give lo:hi:n (geometric sizes) or a list a,b,c in rad")
     if len(vals) > MAX_SET_SIZE:
