@@ -335,6 +335,7 @@ def test_class4_tune_sample_time_too_fine_for_its_verification(work, capsys, no_
     refused(capsys, run, [*TUNE, "--sample-time", "1e-9", "--out", "g.json"], "--verify-horizon 30 s",
             "--sample-time 1e-09", "30,000,000,000")
     refused(capsys, run, [*TUNE, "--sample-time", "40", "--out", "g.json"], "--sample-time 40", "longer than --verify-horizon")
+    refused(capsys, run, [*TUNE, "--sample-time", "10", "--out", "g.json"], "--sample-time 10", "longer than --horizon")
 
 
 def test_class4_sample_time_longer_than_horizon(work, capsys):

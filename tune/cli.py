@@ -167,7 +167,7 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
     if chatter is not None and sampling is None:
         raise InputError("--chatter is checked in the sampled loop: it needs --sample-time (the drive's period)")
     check_verify_horizon(verify_horizon or default_verify_horizon(horizon), horizon)
-    check_verification_size(verify_horizon or default_verify_horizon(horizon), sampling)  # before the NLP runs
+    check_verification_size(verify_horizon or default_verify_horizon(horizon), sampling, horizon)  # before the NLP runs
     spec = Spec(settle=settle, final_error=final_error, band=check_band(band), overshoot=overshoot, chatter=chatter,
                 gap_tol=gap_tol, in_position=parse_in_position(in_position, sampling), max_sensitivity=max_sensitivity)
     dirs = {"both": (1.0, -1.0), "+": (1.0,), "-": (-1.0,)}[direction]

@@ -327,12 +327,17 @@ def default_verify_horizon(horizon: float) -> float:
     return max(VERIFY_HORIZON, 2.5 * float(horizon))
 
 
-def check_verification_size(verify_horizon: float, sampling: Sampling | None) -> None:
+def check_verification_size(verify_horizon: float, sampling: Sampling | None, horizon: float | None = None) -> None:
     """Refuse a sampled verification too long to run (``verify_horizon / Ts`` controller
-    samples a scenario), before any work: at 1 ns it ran until killed."""
+    samples a scenario), before any work: at 1 ns it ran until killed; and a sample time
+    longer than the tuning ``horizon`` (the controller would not run once in the NLP's
+    horizon; the 30 s verification alone no longer refuses 10 s)."""
     if sampling is not None:
         check_simulation(float(verify_horizon), float(sampling.Ts), sampling=sampling,
                          horizon_option="--verify-horizon", dt_option="--sample-time")
+        if horizon is not None:
+            check_simulation(float(horizon), float(sampling.Ts), sampling=sampling, horizon_option="--horizon",
+                             dt_option="--sample-time")
 
 
 @dataclass(frozen=True)
@@ -577,7 +582,7 @@ class TuneProblem:
         _check_positive("verify_horizon", vh)
         check_verify_horizon(vh, self.horizon)
         d["verify_horizon"] = float(vh)
-        check_verification_size(vh, self.sampling)
+        check_verification_size(vh, self.sampling, self.horizon)
         if not (_is_real(self.dense_factor) and int(self.dense_factor) >= 4):
             raise InputError("the dense verification grid must have at least 4x the tuning inertias")
         out = replace(self, **d, _source=self)
