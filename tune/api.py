@@ -13,7 +13,7 @@ import pandas as pd
 from ..model.friction import load_friction
 from ..model.sampling import Sampling, linear_poles
 from ..model.schemes import Scheme
-from .problem import Spec, TuneProblem, parse_scale_set
+from .problem import Spec, TuneProblem, moves_text, parse_scale_set
 from .strategies.frontier import Frontier, settle_frontier, spec_that_holds, torque_frontier, tradeoff
 from .strategies.refine import Round, Tuner, channels
 from .transcription.nlp import _HOPELESS, NLPSolution, RobustNLP
@@ -65,10 +65,6 @@ class Comparison:
             body = self.table.to_string(index=False)
         return (f"comparison with the {self.label} on the same grid "
                 f"(reference worst cost / tuned = {self.improvement:.3g}):\n{body}")
-
-
-def _moves(moves) -> str:
-    return ", ".join(f"{m:.3g}" for m in np.asarray(moves)[::-1]) + " rad"
 
 
 def _rad(x: float, pr) -> str:
@@ -279,7 +275,7 @@ class TuneResult:
         lines = [
             f"robust tuning of the {pr.scheme} scheme over J in [{pr.inertias[0]:.4g}, {pr.inertias[-1]:.4g}] "
             f"({pr.inertias.size} inertias x {len(pr.friction_levels())} friction level(s) x {len(pr.moves)} move(s) "
-            f"x {len(pr.directions)} direction(s)), Jhat={pr.Jhat:.4g}, moves {_moves(pr.moves)}; {limit}",
+            f"x {len(pr.directions)} direction(s)), Jhat={pr.Jhat:.4g}, moves {moves_text(pr.moves)}; {limit}",
             f"spec: every move in its in-position window max({100 * sp.band:g} % of the move, "
             f"{_rad(pr.window_floor, pr)}) within {sp.settle:g} s and for good (verified over {pr.verify_horizon:g} "
             f"s), no hunting" + ("" if sp.max_sensitivity is None else f", Ms <= {sp.max_sensitivity:g}")

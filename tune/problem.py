@@ -786,7 +786,7 @@ class TuneProblem:
     def __repr__(self) -> str:
         pr = self.resolve()
         return (f"TuneProblem({pr.scheme}, J in [{pr.inertias[0]:.4g}, {pr.inertias[-1]:.4g}] ({pr.inertias.size}), "
-                f"{len(pr.friction_levels())} friction level(s), moves {_moves_text(pr.moves)}, tau_max "
+                f"{len(pr.friction_levels())} friction level(s), moves {moves_text(pr.moves)}, tau_max "
                 f"{pr.tau_max:g} N m ({pr.saturation}), settle <= {pr.spec.settle:g} s into max({100 * pr.spec.band:g} % "
                 f"of the move, {pr.window_floor:.3g} rad)"
                 + ("" if pr.sampling is None else f", {pr.sampling.describe()}") + ")")
@@ -796,7 +796,7 @@ class TuneProblem:
 SATURATION = ("clip", "avoid")
 
 
-def _moves_text(moves) -> str:
+def moves_text(moves) -> str:
     """``1, 0.1, 0.01, 0.001 rad``: a move set for messages."""
     return ", ".join(f"{m:.3g}" for m in np.asarray(moves)[::-1]) + " rad"
 

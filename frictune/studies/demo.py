@@ -138,6 +138,8 @@ def _summary(fit, results: dict, out: Path, elapsed: float) -> list[str]:
     """What the demo found, in a screen: the friction, per scheme the verdict, the gains,
     each loop's verification and the comparison with the reference gains; where the full
     reports are."""
+    from ..tune.problem import moves_text
+
     J = ", ".join(f"{j:.4g}" for j in DEMO_INERTIAS)
     lines = [f"frictune demo ({elapsed:.1f} s): friction identified from shipped data; both schemes tuned over "
              f"J = {J} kg m^2 (Jhat = {TABLE1_J:g}) for a drive at {DEMO_SAMPLING.describe()}, each design "
@@ -150,8 +152,7 @@ def _summary(fit, results: dict, out: Path, elapsed: float) -> list[str]:
         m, ts = res.slowest_move()
         lines.append(f"  slowest move ({res.final.loop} loop): {m:.3g} rad, "
                      + ("never in its window for good" if ts is None else f"in its window for good within {ts:.3g} s")
-                     + f" (spec {res.problem.spec.settle:g} s); moves {', '.join(f'{x:.3g}' for x in res.problem.moves[::-1])} "
-                       "rad, both directions")
+                     + f" (spec {res.problem.spec.settle:g} s); moves {moves_text(res.problem.moves)}, both directions")
         lines += [f"  {v.loop} loop: {v.summary()}" for v in res.loops]
         if res.comparison is not None:
             lines.append(f"  {res.comparison.summary()}")
