@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from ..model.friction import load_friction
-from ..model.sampling import Sampling, linear_poles
+from ..model.sampling import Sampling, angle_text, linear_poles
 from ..model.schemes import Scheme
 from .problem import Spec, TuneProblem, moves_text, parse_scale_set
 from .strategies.frontier import Frontier, settle_frontier, spec_that_holds, torque_frontier, tradeoff
@@ -65,12 +65,6 @@ class Comparison:
             body = self.table.to_string(index=False)
         return (f"comparison with the {self.label} on the same grid "
                 f"(reference worst cost / tuned = {self.improvement:.3g}):\n{body}")
-
-
-def _rad(x: float, pr) -> str:
-    """An angle in rad, and in encoder counts on a drive with an encoder."""
-    res = 0.0 if pr.sampling is None else pr.sampling.step
-    return f"{x:.3g} rad" + (f" = {x / res:.3g} counts" if res > 0 else "")
 
 
 def _design_row(name: str, gains: dict, ver: Verification) -> dict:
@@ -262,10 +256,9 @@ class TuneResult:
     def slowest_move(self) -> tuple[float, float | None]:
         """``(move [rad], worst settling time [s] or None)``: the move size that settles last
         in the deciding loop (sampled for a drive); None when some scenario never settles."""
-        t = self.final.table
-        worst = t.groupby("move").settling_time.apply(lambda s: np.inf if s.isna().any() else s.max())
-        m = float(worst.idxmax())
-        return m, (None if not np.isfinite(worst[m]) else float(worst[m]))
+        per = self.final.slowest()  # per move: None when some scenario never settles
+        move = max(per, key=lambda m: np.inf if per[m]["settle"] is None else per[m]["settle"])
+        return float(move), per[move]["settle"]
 
     def summary_lines(self) -> list[str]:
         pr = self.problem
@@ -277,7 +270,7 @@ class TuneResult:
             f"({pr.inertias.size} inertias x {len(pr.friction_levels())} friction level(s) x {len(pr.moves)} move(s) "
             f"x {len(pr.directions)} direction(s)), Jhat={pr.Jhat:.4g}, moves {moves_text(pr.moves)}; {limit}",
             f"spec: every move in its in-position window max({100 * sp.band:g} % of the move, "
-            f"{_rad(pr.window_floor, pr)}) within {sp.settle:g} s and for good (verified over {pr.verify_horizon:g} "
+            f"{angle_text(pr.window_floor, 0.0 if pr.sampling is None else pr.sampling.step)}) within {sp.settle:g} s and for good (verified over {pr.verify_horizon:g} "
             f"s), no hunting" + ("" if sp.max_sensitivity is None else f", Ms <= {sp.max_sensitivity:g}")
             + ("" if sp.final_error is None else f", |final error| <= {sp.final_error:g} rad")
             + ("" if pr.sampling is None else f"; drive: {pr.sampling.describe()}"),

@@ -26,7 +26,7 @@ import pandas as pd
 
 from ..backends import InProcessBackend, ThreadBackend
 from ..model.frequency import margins
-from ..model.sampling import Sampling, realisability
+from ..model.sampling import Sampling, angle_text, realisability
 from ..simulation.metrics import step_metrics
 from ..simulation.simulate import simulate
 from .problem import TuneProblem
@@ -403,9 +403,7 @@ def _reasons(pr: TuneProblem, m: dict, r, res, sampling, check_gap: bool) -> lis
 
 
 def _size(x: float, sampling: Sampling | None) -> str:
-    """A small angle in rad, and in encoder counts on a drive with an encoder."""
-    res = 0.0 if sampling is None else sampling.step
-    return f"{x:.3g} rad" + (f" ({x / res:.3g} counts)" if res > 0 else "")
+    return angle_text(x, 0.0 if sampling is None else sampling.step)
 
 
 def describe_row(r) -> str:

@@ -32,7 +32,13 @@ from ..errors import InputError
 
 __all__ = ["Sampling", "SampledController", "check_velocity_filter", "checked_sampling_doc", "linear_matrix",
            "linear_poles", "char_poly3", "disk_conditions", "own_pole", "realisability", "POLE_LIMIT", "MAX_DELAY",
-           "velocity_estimate", "hold"]
+           "velocity_estimate", "hold", "angle_text"]
+
+
+def angle_text(x: float, count: float = 0.0) -> str:
+    """``"0.000192 rad (2 counts)"``: an angle [rad] for messages, in encoder counts too
+    when ``count`` (one count [rad], :attr:`Sampling.step`) is positive."""
+    return f"{x:.3g} rad" + (f" ({x / count:.3g} counts)" if count > 0 else "")
 
 OBSERVERS = ("exact", "euler")
 #: the longest computation delay a drive is modelled with [samples]

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ..model.sampling import angle_text
 from ..plotting import finish, stacked
 from .metrics import METRIC_NAMES, Metrics, metrics_of, step_metrics
 
@@ -78,7 +79,7 @@ class SimulationResult:
         m = self.metrics(band=w, stuck_tol=w)
 
         def size(x):
-            return f"{x:.3g} rad" + (f" ({x / unit:.3g} counts)" if unit > 0 else "")
+            return angle_text(x, unit)
 
         dense = [t for t, k in self.events if k == "dense switching"]
         note = f"; a dense switching sequence at t={dense[0]:.6g} s was resolved as sticking" if dense else ""
