@@ -10,14 +10,16 @@ both directions, 30 s):
 
 - **new**: ``tune`` with the defaults (the move set, the clip, Ms <= 2);
 - **one move**: the same with ``moves=[1]`` (its time is the peer of the new design's);
-- **today's**: the last round's tuner, ``moves=[1]``, ``saturation="avoid"`` (the design
-  never reaches the limit) and its final-error spec of 1e-3 rad;
+- **today's**: the last round's tuner as an option of this one: ``moves=[1]``,
+  ``saturation="avoid"`` (the design never reaches the limit), its final-error spec of
+  1e-3 rad and no sensitivity bound;
 - **hand**: the issue's hand-picked designs (Indri 4900 / 140 / 70, Mallon 20 / 1 / 600,
   exact switching law).
 
 Per move: the worst settling time into the window (inf: never for good) and the worst
-final error in counts. Then the worst ISE of the 1 rad moves at J = 0.052 against the
-bang-bang bound (``bench_verified.bangbang_bound``), and the time of one 30 s sampled
+final error in counts. Then the worst ISE of the 1 rad moves at J = 0.052 (over the 30 s
+verification, at rest long before 2 s) against the bang-bang bound over 2 s
+(``bench_verified.bangbang_bound``), and the time of one 30 s sampled
 scenario against 5 s (best of 5, the new Indri design, J = 0.052, 1 mrad).
 
 Targets: the new designs meet their spec on every move; Indri's worst settling time of
@@ -53,13 +55,15 @@ def _problem_args(scheme):
                 spec=Spec(settle=SETTLE[scheme], chatter=chatter))
 
 
-def _tuned(scheme, **kw):
+def _tuned(scheme, spec=None, **kw):
+    from dataclasses import replace
+
     from frictune.tune import tune
 
     a = _problem_args(scheme)
     t0 = time.perf_counter()
-    res = tune(scheme, a["friction"], a["inertias"], Jhat=a["Jhat"], sampling=a["sampling"], spec=a["spec"],
-               compare=False, **kw)
+    res = tune(scheme, a["friction"], a["inertias"], Jhat=a["Jhat"], sampling=a["sampling"],
+               spec=replace(a["spec"], **(spec or {})), compare=False, **kw)
     return res, time.perf_counter() - t0
 
 
@@ -89,11 +93,14 @@ def main() -> None:
     for scheme in args.schemes.split(","):
         new, t_new = _tuned(scheme)
         one, t_one = _tuned(scheme, moves=[1.0])
-        old, _ = _tuned(scheme, moves=[1.0], saturation="avoid", final_error=1e-3)
+        old, _ = _tuned(scheme, spec={"final_error": 1e-3, "max_sensitivity": None}, moves=[1.0], saturation="avoid")
         pr = new.problem
         smp = pr.sampling
-        designs = {"new": (pr, new.gains), "one move": (one.problem.with_(moves=pr.moves), one.gains),
-                   "today's": (old.problem.with_(moves=pr.moves), old.gains),
+        # every design on the new problem's drive (the clip, the move set, the windows); each
+        # keeps its own controller model (Mallon's standstill band: the tuned one, the hand
+        # design the exact law)
+        designs = {"new": (pr, new.gains), "one move": (pr.with_(standstill=one.problem.standstill), one.gains),
+                   "today's": (pr.with_(standstill=old.problem.standstill), old.gains),
                    "hand": (pr.with_(standstill=0.0), HAND[scheme])}
         print(f"\n{scheme}: settle spec {SETTLE[scheme]:g} s, windows max(2 % of the move, 2 counts), sampled loop, "
               f"{len(pr.dense_inertias())} inertias x {len(pr.moves)} moves x 2 directions, 30 s")
@@ -109,8 +116,8 @@ def main() -> None:
                                                f"{'':16s}" for m in pr.moves[::-1]) + f"  passed: {v.passed}")
         bound = bangbang_bound(pr.tau_max)
         ratio = rows["new"]["ise_1rad"] / bound
-        small = max(x[0] for m, x in _per_move(verify(pr, new.gains, None, sampling=smp, check_gap=False),
-                                                count).items() if m <= 0.0100001)
+        small = max(float(x[0]) for m, x in ((float(k), v) for k, v in rows["new"]["per_move"].items())
+                    if m <= 0.0100001)
         hand_small = max(float(x[0]) for m, x in ((float(k), v) for k, v in rows["hand"]["per_move"].items())
                          if m <= 0.0100001)
         print(f"  worst ISE of the 1 rad moves at J = 0.052: new {rows['new']['ise_1rad']:.4f}, bang-bang bound "

@@ -245,9 +245,9 @@ def test_with_re_derives_the_defaults_from_the_changed_specification():
     raised because the old verify_horizon 5 s < 6 s stayed, and a new inertia set kept the
     old Jhat)."""
     pr = TuneProblem("indri", TABLE1, "0.013:0.052:3").resolve()
-    assert pr.verify_horizon == 5.0 and pr.Jhat == pytest.approx(0.026)
-    longer = pr.with_(horizon=6.0)
-    assert longer.verify_horizon == pytest.approx(15.0)
+    assert pr.verify_horizon == 30.0 and pr.Jhat == pytest.approx(0.026)  # max(30 s, 2.5 x the 2 s horizon)
+    longer = pr.with_(horizon=20.0)
+    assert longer.verify_horizon == pytest.approx(50.0)
     heavier = pr.with_(inertias="0.02:0.08:3")
     assert heavier.Jhat == pytest.approx(0.04) and heavier.inertias[-1] == pytest.approx(0.08)
     explicit = TuneProblem("indri", TABLE1, "0.013:0.052:3", Jhat=0.03).with_(inertias="0.02:0.08:3")

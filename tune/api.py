@@ -356,12 +356,12 @@ def _halved(v: dict):
     return float(np.sqrt(v["from"] * v["to"])) if isinstance(v.get("from"), (int, float)) and v["from"] > 0 else v["to"]
 
 
-def _stuck_band(vers: list[Verification], pr: TuneProblem) -> bool:
+def _stuck_band(vers: list[Verification]) -> bool:
     """Whether some scenario ends stuck outside its in-position window (no settling time helps)."""
     return any((v.table.stuck & (v.table.final_error.abs() > v.table.window)).any() for v in vers)
 
 
-def _final_error_kind(vers: list[Verification], spec: Spec) -> bool:
+def _final_error_kind(vers: list[Verification]) -> bool:
     """Whether every failing row fails by its final error alone (a stuck band)."""
     bad = pd.concat([v.table[~v.table.passed] for v in vers], ignore_index=True)
     return bool(len(bad)) and bool((bad.final_error.abs() > bad.window).all()) and not (
@@ -549,7 +549,7 @@ def tune(
         # that no settling time fixes and on which the frontier NLPs only wander)
         vers = tuner.verify(sol.gains, sol)
         found = tuner.search(sol.gains, vers) if all(v.passed for v in vers) else []
-        hopeless = _final_error_kind(vers + found, pr.spec) or _stuck_band(vers + found, pr)
+        hopeless = _final_error_kind(vers + found) or _stuck_band(vers + found)
         if vers and all(v.passed for v in vers) and found and all(v.passed for v in found):
             passed = True  # the NLP's smoothed model missed its band, the exact loop meets the spec
             note = "the NLP missed its settling band in its smoothed model, but the exact verification passes"
@@ -567,7 +567,7 @@ def tune(
         front = Frontier()
         front.settle = settle_frontier(tuner, start=gains)
         s = front.settle
-        if not s.solution.met_band and _stuck_band(s.verification, pr):
+        if not s.solution.met_band and _stuck_band(s.verification):
             # no settling time meets the band and the design stops outside a window: a stuck
             # band no gains remove (e.g. a friction spread under model-based compensation,
             # or Mallon's standstill band); the answer is the window that holds
@@ -590,7 +590,7 @@ def tune(
             lo = max(1.1 * pr.static_friction * float(pr.friction_scales.max()), 0.5 * pr.tau_max)
             hi = max(2.0 * pr.tau_max, 1.2 * (front.tau_max.value or pr.tau_max))
             front.curve = tradeoff(tuner, np.geomspace(lo, hi, 6), start=gains)
-    elif not passed and _final_error_kind(vers + found, pr.spec):
+    elif not passed and _final_error_kind(vers + found):
         hold = spec_that_holds(pr, gains, vers + found)
         if hold is not None:
             front = Frontier(hold=hold)

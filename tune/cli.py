@@ -146,10 +146,7 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
 
     move_set = parse_moves(moves, step if step else 1.0)
     if max_sensitivity is not None and math.isinf(max_sensitivity) and max_sensitivity > 0:
-        max_sensitivity = None  # inf: not bounded
-    elif max_sensitivity is not None and not (math.isfinite(max_sensitivity) and max_sensitivity > 1):
-        raise InputError(f"--max-sensitivity {max_sensitivity:g}: give a peak above 1 (a loop's |S| reaches at least "
-                         "1), or inf for none")
+        max_sensitivity = None  # inf: not bounded (Spec checks the rest)
     option("--max-rounds", max_rounds, lo=1, hi=100, integer_=True, what="rounds of verification")
     check_tuning_size(len(parse_inertia_set(inertia, option="--inertia"))
                       * len(parse_scale_set(friction_uncertainty, option="--friction-uncertainty"))

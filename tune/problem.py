@@ -302,7 +302,7 @@ class Spec:
                                                      and math.isfinite(self.max_sensitivity)
                                                      and self.max_sensitivity > 1):
             raise InputError(f"--max-sensitivity {self.max_sensitivity!r} must be a number above 1 (the sensitivity "
-                             "peak is at least 1 for any loop with a finite bandwidth)")
+                             "peak is at least 1 for any loop with a finite bandwidth), or inf for no bound")
         if self.overshoot is not None and not (math.isfinite(self.overshoot) and self.overshoot >= 0):
             raise InputError(f"spec overshoot={self.overshoot!r} must be >= 0")
         if self.chatter is not None and not (isinstance(self.chatter, (int, float)) and self.chatter >= 0
@@ -692,6 +692,19 @@ class TuneProblem:
         """The in-position window [rad] of a move (a number or an array of sizes):
         ``max(band x |move|, window_floor)``."""
         return np.maximum(self.resolve().spec.band * np.abs(move), self.window_floor)
+
+    def with_windows(self, table: pd.DataFrame) -> pd.DataFrame:
+        """A copy of a scenario table with ``fc_scale`` (the Fs factor), ``move`` (``|qr|``)
+        and ``window`` (:meth:`window`) added where it has none."""
+        add = {}
+        if "fc_scale" not in table:
+            add["fc_scale"] = table["scale"]
+        move = table["move"] if "move" in table else table["qr"].abs()
+        if "move" not in table:
+            add["move"] = move
+        if "window" not in table:
+            add["window"] = self.window(move.to_numpy(float))
+        return table.assign(**add)
 
     @property
     def standstill_error(self) -> float:

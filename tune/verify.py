@@ -62,14 +62,15 @@ RTOL, ATOL = 1e-12, 1e-15
 
 
 def _run(args):
-    """One scenario: its simulation, metrics and time at the torque limit, the result kept
+    """One scenario: its simulation, metrics, tuning cost and time at the torque limit, the result kept
     only up to its final rest (the rest is constant, or an Indri ramp inside the friction
     band, and would hold 30 s of samples per row)."""
-    scheme, plant, qr, horizon, dt, sampling, window = args
+    pr, scheme, plant, qr, horizon, dt, sampling, window = args
     tight = float(getattr(scheme, "standstill", 0.0) or 0.0) > 0.0
     tol = {"rtol": RTOL, "atol": ATOL} if tight else {}
     res = simulate(scheme, plant, qr=qr, horizon=horizon, dt_out=dt, sampling=sampling, **tol)
     m = res.metrics(band=window, stuck_tol=window).to_dict()
+    m["cost"] = scenario_cost(pr, res.t, res.q, res.tau, res.qr, res.q0)  # on the whole run, not the compact one
     tm = float(getattr(scheme, "tau_max", np.inf))
     at_limit = np.abs(res.tau[:-1]) >= tm * (1 - 1e-9)
     m["time_at_limit"] = float(np.sum(np.diff(res.t)[at_limit])) if np.isfinite(tm) else 0.0
@@ -254,7 +255,7 @@ def verification_grid(problem: TuneProblem, scenarios: pd.DataFrame | None = Non
     problem's) as grid "tuning", and the dense inertia grid over every friction level and
     direction as grid "dense" (those not already tuned for)."""
     pr = problem.resolve()
-    tun = _with_windows(pr, (pr.scenarios() if scenarios is None else scenarios).copy())
+    tun = pr.with_windows(pr.scenarios() if scenarios is None else scenarios)
     frames = [tun[["J", "scale", "fc_scale", "qr", "move", "window"]].assign(grid="tuning")]
     if dense:
         d = pr.scenarios(pr.dense_inertias())
@@ -263,17 +264,6 @@ def verification_grid(problem: TuneProblem, scenarios: pd.DataFrame | None = Non
         if any(keep):
             frames.append(d[keep].assign(grid="dense"))
     return pd.concat(frames, ignore_index=True)
-
-
-def _with_windows(pr: TuneProblem, table: pd.DataFrame) -> pd.DataFrame:
-    """``table`` with ``fc_scale``, ``move`` and ``window`` (the problem's) where it has none."""
-    if "fc_scale" not in table:
-        table["fc_scale"] = table["scale"]
-    if "move" not in table:
-        table["move"] = table["qr"].abs()
-    if "window" not in table:
-        table["window"] = pr.window(table["move"].to_numpy(float))
-    return table
 
 
 def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, workers: int | None = None,
@@ -315,11 +305,11 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
     pr = problem.resolve()
     spec = pr.spec
     scheme = pr.make_scheme(gains)
-    table = verification_grid(pr, scenarios, dense) if grid is None else _with_windows(pr, grid.reset_index(drop=True))
+    table = verification_grid(pr, scenarios, dense) if grid is None else pr.with_windows(grid.reset_index(drop=True))
     dt = min(1e-3, pr.horizon / pr.intervals / 4)
     if sampling is not None:  # output on the samples (or a divisor of Ts)
         dt = sampling.output_step(dt)
-    jobs = [(scheme, pr.plant(r.J, r.scale, r.fc_scale), r.qr, pr.verify_horizon, dt, sampling, r.window)
+    jobs = [(pr, scheme, pr.plant(r.J, r.scale, r.fc_scale), r.qr, pr.verify_horizon, dt, sampling, r.window)
             for r in table.itertuples()]
     if workers is None:
         workers = min(2, os.cpu_count() or 1)
@@ -333,7 +323,6 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
         m["settling_time"] = np.nan if m["settling_time"] is None else m["settling_time"]
         m["entry_time"] = np.nan if m["entry_time"] is None else m["entry_time"]
         m["ms"] = lin[float(r.J)].ms
-        m["cost"] = scenario_cost(pr, res.t, res.q, res.tau, res.qr, res.q0)
         m["nlp_cost"] = m["cost_gap"] = m["q_gap"] = np.nan
         gap_row = nlp is not None and r.grid == "tuning" and float(r.move) == largest
         if gap_row:

@@ -122,11 +122,9 @@ class Sampling:
             raise InputError(f"--encoder-counts must be an integer >= 2, got {self.counts}")
         if self.resolution is not None and not (np.isfinite(self.resolution) and self.resolution > 0):
             raise InputError(f"--encoder-resolution must be a positive angle in rad, got {self.resolution}")
-        if isinstance(self.delay, bool) or not (isinstance(self.delay, (int, np.integer)) or
-                                                 (isinstance(self.delay, float) and self.delay.is_integer())) \
-                or not 0 <= self.delay <= MAX_DELAY:
-            raise InputError(f"--delay must be a whole number of samples from 0 to {MAX_DELAY}, got {self.delay!r}")
-        object.__setattr__(self, "delay", int(self.delay))
+        from ..validate import integer
+
+        object.__setattr__(self, "delay", integer(self.delay, "--delay", lo=0, hi=MAX_DELAY))
         if self.velocity_filter is not None and not (np.isfinite(self.velocity_filter) and self.velocity_filter > 0):
             raise InputError(f"--velocity-filter must be a positive cut-off in Hz, got {self.velocity_filter}")
         if self.observer not in OBSERVERS:

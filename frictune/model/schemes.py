@@ -204,10 +204,10 @@ class Scheme:
         """``c'``; ``excess`` is the applied minus the commanded torque (0 below the limit)."""
         raise NotImplementedError
 
-    def applied(self, tau, width=None):
+    def applied(self, tau):
         """The torque the plant receives: the command clipped at ``+-tau_max``
-        (:func:`saturate`; ``width``: its smooth stand-in, for an NLP)."""
-        return saturate(tau, getattr(self, "tau_max", math.inf), width)
+        (:func:`saturate`; the NLP calls its smooth stand-in with the NLP's own limit)."""
+        return saturate(tau, getattr(self, "tau_max", math.inf))
 
     @property
     def saturates(self) -> bool:
@@ -493,10 +493,9 @@ class Mallon(Scheme):
         return self.n1 * (qr - q) - self.n2 * self.vhat(q, c)
 
     def torque(self, q, v, c, qr, eps=None, switch=None):
-        vh = self.vhat(q, c)
         if isinstance(self.r, (int, float)) and self.r == 0.0:  # the linear part: no model friction needed
             return self._uc(q, c, qr)
-        return self._uc(q, c, qr) + self.r * self.compensation_shape(vh, eps, switch)
+        return self._uc(q, c, qr) + self.r * self.compensation_shape(self.vhat(q, c), eps, switch)
 
     def compensation_shape(self, vh, eps=None, switch=None):
         """``g(|vhat|) sgn(vhat)``, or ``g(|vhat|) clip(vhat/w, -1, 1)`` with a standstill

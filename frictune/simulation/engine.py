@@ -105,10 +105,8 @@ _Q, _V, _1, _C = 0, 1, 2, 3
 # (0: none), held side of the torque limit (0: inside), breakaway tolerance factor
 _MD, _MSIG, _MSAT, _MTOL = 0, 1, 2, 3
 
-#: dense switching: this many mode changes within _DENSE_SPAN seconds, the axis moving less
-#: than _DENSE_DQ, is a cascade at the breakaway threshold (the load pinned at Fs, the error
-#: ~1e-11 rad): resolved as sticking, with the breakaway tolerance widened this much
-_DENSE_N, _DENSE_SPAN, _DENSE_DQ, _DENSE_TOL = 64, 1e-5, 1e-9, 1e3
+#: dense switching (:data:`frictune.simulation.held.DENSE_N` and its kin)
+_DENSE_N, _DENSE_SPAN, _DENSE_DQ, _DENSE_TOL = _hd.DENSE_N, _hd.DENSE_SPAN, _hd.DENSE_DQ, _hd.DENSE_TOL
 
 # (the loop is autonomous, so the stages' nodes C are not needed)
 _A, _B, _E3, _E5, _D = _tab.A, _tab.B, _tab.E3, _tab.E5, _tab.D
@@ -867,10 +865,6 @@ def _probe(fn, n: int) -> np.ndarray:
     return row
 
 
-def _side(s) -> list:
-    return [float(s.Fs), float(s.Fc), float(s.vs), float(s.beta), float(s.B)]
-
-
 def _plant(plant) -> np.ndarray:
     try:
         return plant_array(plant)
@@ -889,17 +883,7 @@ def _with_events(run, cap: int = 1024):
         cap = ne
 
 
-def stop_reason(status: int, t: float, max_events: int) -> str | None:
-    """Why a kernel stopped before the horizon (None: it did not), in words."""
-    if status == 1:
-        return (f"more than {max_events} friction/switch events before t={t:.6g} s: an accumulation of mode "
-                "changes the simulator does not resolve")
-    if status == 2:
-        return (f"dense switching at t={t:.6g} s: {_DENSE_N} mode changes within {_DENSE_SPAN:g} s with the axis "
-                f"still, again after widening the breakaway tolerance {_DENSE_TOL:g}x")
-    if status < 0:
-        return f"integration failed at t={t:.6g} s: required step size is less than the spacing between numbers"
-    return None
+stop_reason = _hd.stop_reason
 
 
 class CompiledLoop:
@@ -943,7 +927,8 @@ class CompiledLoop:
                 self.W = _probe(lambda q, v, c: sch.switching_signal(q, c), n)
                 K[_HAS], K[_SCALE], K[_BAND] = 1.0, comp.scale, comp.standstill
                 K[_SWITCHES] = 1.0 if (sch.switches and comp.standstill == 0.0) else 0.0
-                K[_KPOS:_KPOS + 5], K[_KNEG:_KNEG + 5] = _side(comp.friction.positive), _side(comp.friction.negative)
+                K[_KPOS:_KPOS + 5], K[_KNEG:_KNEG + 5] = (_hd.side_array(comp.friction.positive),
+                                                         _hd.side_array(comp.friction.negative))
             K[_TMAX] = float(getattr(sch, "tau_max", math.inf))
         except TypeError:
             raise NotCompilable("the compiled engine simulates scalar gains") from None

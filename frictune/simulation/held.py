@@ -21,13 +21,36 @@ import numpy as np
 from ..model.friction import sliding_branch
 from ..model.schemes import axis_acceleration
 
-__all__ = ["BREAKAWAY_HYSTERESIS", "breakaway", "plant_array", "held_sample", "n_substeps", "EVENT_KINDS",
+__all__ = ["BREAKAWAY_HYSTERESIS", "DENSE_N", "DENSE_SPAN", "DENSE_DQ", "DENSE_TOL", "stop_reason", "breakaway",
+           "plant_array", "side_array", "held_sample", "n_substeps", "EVENT_KINDS",
            "record", "RK4_STIFF"]
 
 #: Breakaway needs the load to exceed Fs by this relative margin: without the hysteresis
 #: round-off at a load of exactly Fs (r = 1 compensation at vhat -> 0+) re-triggers
 #: breakaway and sticking at one instant forever.
 BREAKAWAY_HYSTERESIS = 1e-9
+
+#: dense switching: this many mode changes within DENSE_SPAN seconds, the axis moving less
+#: than DENSE_DQ, is a cascade at the breakaway threshold (the load pinned at Fs, the error
+#: ~1e-11 rad): resolved as sticking, with the breakaway tolerance widened DENSE_TOL times,
+#: once (both engines' rule)
+DENSE_N, DENSE_SPAN, DENSE_DQ, DENSE_TOL = 64, 1e-5, 1e-9, 1e3
+
+
+def stop_reason(status: int, t: float, max_events: int) -> str | None:
+    """Why a run stopped before the horizon (None: it did not), in words: status 1 too many
+    events, 2 a dense switching sequence again after widening the tolerance, < 0 step size
+    underflow (both engines' codes)."""
+    if status == 1:
+        return (f"more than {max_events} friction/switch events before t={t:.6g} s: an accumulation of mode "
+                "changes the simulator does not resolve")
+    if status == 2:
+        return (f"dense switching at t={t:.6g} s: {DENSE_N} mode changes within {DENSE_SPAN:g} s with the axis "
+                f"still, again after widening the breakaway tolerance {DENSE_TOL:g}x")
+    if status < 0:
+        return f"integration failed at t={t:.6g} s: required step size is less than the spacing between numbers"
+    return None
+
 
 #: event kinds, by the codes the kernels record
 EVENT_KINDS = ("breakaway+", "breakaway-", "stick", "reversal", "switch", "limit+", "limit-", "limit off",
@@ -52,15 +75,18 @@ def breakaway(load, Fs_pos, Fs_neg, scale):
     return 0.0
 
 
+def side_array(s) -> list:
+    """One friction side as the kernels read it: ``Fs, Fc, vs, beta, B``."""
+    return [float(s.Fs), float(s.Fc), float(s.vs), float(s.beta), float(s.B)]
+
+
 def plant_array(plant) -> np.ndarray:
     """The plant as the kernels read it: J, offset, breakaway tolerance, both sides.
 
     Raises TypeError for a batch plant (array inertia or friction)."""
     f = plant.friction
     P = [float(plant.J), float(f.offset), BREAKAWAY_HYSTERESIS * max(float(f.positive.Fs), float(f.negative.Fs))]
-    for s in (f.positive, f.negative):
-        P += [float(s.Fs), float(s.Fc), float(s.vs), float(s.beta), float(s.B)]
-    return np.array(P)
+    return np.array(P + side_array(f.positive) + side_array(f.negative))
 
 
 def n_substeps(plant, Ts: float, per: int) -> int:

@@ -74,6 +74,8 @@ class SimulationResult:
         window, hunting, still moving, diverged, or stopped (and a dense switching sequence
         it resolved). ``window``: the in-position window [rad] (default 2 % of the move);
         ``unit``: an encoder count [rad], to say errors in counts too."""
+        if self.stopped:
+            return f"stopped before the horizon: {self.stopped}"
         move = abs(self.qr - self.q0)
         w = 0.02 * move if window is None else float(window)
         m = self.metrics(band=w, stuck_tol=w)
@@ -83,8 +85,6 @@ class SimulationResult:
 
         dense = [t for t, k in self.events if k == "dense switching"]
         note = f"; a dense switching sequence at t={dense[0]:.6g} s was resolved as sticking" if dense else ""
-        if self.stopped:
-            return f"stopped before the horizon: {self.stopped}"
         if m.diverged:
             return "diverges (unstable loop)" + note
         rest = self.rest_from()

@@ -28,6 +28,7 @@ from ..model.sampling import SampledController, Sampling
 from ..model.schemes import HeldTorque, Plant, Scheme
 from . import held as _hd
 from .held import BREAKAWAY_HYSTERESIS as _BREAKAWAY_HYSTERESIS, plant_array
+from .held import DENSE_DQ as _DENSE_DQ, DENSE_N as _DENSE_N, DENSE_SPAN as _DENSE_SPAN, DENSE_TOL as _DENSE_TOL
 from .results import SimulationResult
 
 __all__ = ["simulate", "simulate_held", "check_task"]
@@ -157,12 +158,6 @@ def simulate(
     return SimulationResult(t_grid, q, v, tau, c, float(qr), float(q0), events, info, extra)
 
 
-#: dense switching (the compiled engine's rule, :mod:`frictune.simulation.engine`): this many
-#: mode changes within this time, the axis moving less than this, is resolved as sticking
-#: with the breakaway tolerance widened this much, once
-_DENSE_N, _DENSE_SPAN, _DENSE_DQ, _DENSE_TOL = 64, 1e-5, 1e-9, 1e3
-
-
 def _reference_continuous(sch, plant, qr, t_grid, y, horizon, rtol, atol, max_events):
     """The reference engine: scipy ``solve_ivp`` (DOP853) per segment, Python callbacks.
 
@@ -240,8 +235,7 @@ def _reference_continuous(sch, plant, qr, t_grid, y, horizon, rtol, atol, max_ev
     while t < horizon and k < t_grid.size:
         if len(events) > max_events:
             out[k:] = np.nan
-            return out, events, (f"more than {max_events} friction/switch events before t={t:.6g} s: an accumulation "
-                                 "of mode changes the simulator does not resolve")
+            return out, events, _hd.stop_reason(1, t, max_events)
         if kind_ == "slip" and y[1] * d < 0:
             # the last segment (ended by a switch of vhat) stopped just past v = 0: the v = 0
             # event of this branch can no longer fire, so it is taken here (seen with v ~ 1e-11
@@ -333,9 +327,7 @@ def _reference_continuous(sch, plant, qr, t_grid, y, horizon, rtol, atol, max_ev
                 and abs(y[0] - marks[-1 - _DENSE_N][1]) < _DENSE_DQ:
             if mode["tol"] > 1.0:
                 out[k:] = np.nan
-                return out, events, (f"dense switching at t={t:.6g} s: {_DENSE_N} mode changes within {_DENSE_SPAN:g} s "
-                                     f"with the axis still, again after widening the breakaway tolerance "
-                                     f"{_DENSE_TOL:g}x")
+                return out, events, _hd.stop_reason(2, t, max_events)
             mode["tol"] = _DENSE_TOL
             y[1] = 0.0
             kind_, d = mode_at_rest(y, sigma)
@@ -360,6 +352,8 @@ def _plant_over_sample(plant: Plant, P, tau: float, q: float, v: float, Ts: floa
         return qs, vs, q, v, [(float(ev_t[i]), _hd.EVENT_KINDS[ev_k[i]]) for i in range(min(ne, 64))]
     seg = simulate(HeldTorque(tau), plant, qr=0.0, horizon=Ts, q0=q, v0=v, dt_out=Ts / per, rtol=rtol, atol=atol,
                    engine="reference")
+    if seg.stopped:  # a cut sample has no end state: as the compiled engine's run_held, raise
+        raise RuntimeError(seg.stopped)
     return seg.q[:-1], seg.v[:-1], float(seg.q[-1]), float(seg.v[-1]), seg.events
 
 
@@ -464,7 +458,13 @@ def _reference_sampled(sch, plant, sampling, qr, q0, v0, n_samples, per, n_sub, 
     for k in range(n_samples):
         tau = float(ctrl.sample(q))
         t0 = k * Ts
-        qk, vk, q, v, ev = _plant_over_sample(plant, P, tau, q, v, Ts, per, n_sub, rtol, atol)
+        try:
+            qk, vk, q, v, ev = _plant_over_sample(plant, P, tau, q, v, Ts, per, n_sub, rtol, atol)
+        except RuntimeError as e:  # a sample's DOP853 run stopped: the rest of the output NaN, as the kernel's
+            n = (n_samples - k) * per + 1
+            nan = np.full(n, np.nan)
+            return (np.concatenate([*qs, nan]), np.concatenate([*vs, nan]), np.concatenate([*taus, nan]),
+                    np.vstack([*cs, np.full((n, np.size(ctrl.c)), np.nan)]), events, f"{e} (in the sample at {t0:.6g} s)")
         qs.append(qk)
         vs.append(vk)
         taus.append(np.full(per, tau))

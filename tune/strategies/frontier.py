@@ -83,11 +83,11 @@ class FrontierPoint:
     def slowest_move(self) -> float | None:
         """The move size [rad] whose worst settling time is the design's (the move out of
         reach of a tighter settling time); None without verification."""
-        if not self.verification:
-            return None
-        t = pd.concat([v.table for v in self.verification], ignore_index=True)
-        st = t.settling_time.fillna(np.inf)
-        return float(t.move.iloc[int(np.argmax(st.to_numpy()))])
+        per = {}  # per move, the worst over the loops (inf: some scenario never settles)
+        for v in self.verification:
+            for m, x in v.slowest().items():
+                per[float(m)] = max(per.get(float(m), -np.inf), np.inf if x["settle"] is None else x["settle"])
+        return max(per, key=per.get) if per else None
 
     def __repr__(self) -> str:
         g = ", ".join(f"{k}={v:.4g}" for k, v in (self.gains or {}).items())
@@ -312,7 +312,7 @@ def spec_that_holds(problem, gains: dict, vers: list[Verification]) -> dict | No
     if rows.diverged.any() or rows.limit_cycle.any() or rows.final_error.isna().any():
         return None
     err = rows.final_error.abs()
-    worst = int(np.argmax((err / rows.window).to_numpy()))
+    worst = int(np.argmax(err.to_numpy()))  # the move whose error sets the window
     floor = max(float(pr.window_floor), _ceil(1.05 * float(err.max())))
     settle = 0.0
     for v in vers:

@@ -292,14 +292,17 @@ class Tuner:
                 why = f"verified settling {t_v:.4g} s > {sp.settle:g} s" if t_v > 0 else "a scenario never settles"
                 tight["settling time in the NLP [s]"] = {"from": tg.settle, "to": T_new, "why": why}
         if "final_error" in kinds:
-            worst = max(kinds["final_error"], key=lambda r: abs(r.final_error) / r.window)
-            x = abs(worst.final_error) / worst.window
+            def bound(r):  # what the row's final error must meet: its window, or the tighter final-error spec
+                return min(r.window, sp.final_error) if sp.final_error is not None else r.window
+
+            worst = max(kinds["final_error"], key=lambda r: abs(r.final_error) / bound(r))
+            x = abs(worst.final_error) / bound(worst)
             cur = tg.final_error if tg.final_error is not None else tg.band
             fe = cur / max(x, 1.0 + 1e-6) * 0.9
             new = replace(new, final_error=fe)
             tight["final-error band in the NLP [window]"] = {
                 "from": cur, "to": fe, "why": f"verified |final error| {abs(worst.final_error):.3g} rad, {x:.3g} x its "
-                                              f"{worst.window:.3g} rad window"}
+                                              f"{bound(worst):.3g} rad bound"}
         if "sensitivity" in kinds:
             x = max(r.ms for r in kinds["sensitivity"]) / sp.max_sensitivity
             cur = self.nlp.sensitivity_bound(tg) if self.nlp is not None else sp.max_sensitivity

@@ -264,18 +264,6 @@ class NLPSolution:
                 f"slack {self.slack:.2g} windows)")
 
 
-def scenario_table(J, scale=1.0, qr=1.0, fc_scale=None, window=None) -> pd.DataFrame:
-    """A scenario table (columns ``J``, ``scale``, ``fc_scale``, ``qr``, ``move``,
-    ``window``) from arrays (``window``: default 2 % of the move)."""
-    df = pd.DataFrame({"J": np.atleast_1d(J).astype(float)})
-    df["scale"] = np.broadcast_to(np.asarray(scale, float), len(df))
-    df["fc_scale"] = df["scale"] if fc_scale is None else np.broadcast_to(np.asarray(fc_scale, float), len(df))
-    df["qr"] = np.broadcast_to(np.asarray(qr, float), len(df))
-    df["move"] = df["qr"].abs()
-    df["window"] = 0.02 * df["move"] if window is None else np.broadcast_to(np.asarray(window, float), len(df))
-    return df
-
-
 class RobustNLP:
     """The multiple-shooting NLP of a tuning problem (built once, solved per eps and target).
 
@@ -309,14 +297,7 @@ class RobustNLP:
         self.hessian = hessian
         self.max_iter = max_iter
         self.names = pr.make_scheme(pr.linear_design()).gain_names
-        scen = pr.scenarios() if scenarios is None else scenarios
-        if "fc_scale" not in scen:
-            scen = scen.assign(fc_scale=scen["scale"])
-        if "move" not in scen:
-            scen = scen.assign(move=scen["qr"].abs())
-        if "window" not in scen:
-            scen = scen.assign(window=pr.window(scen["move"].to_numpy(float)))
-        self.scen = scen.reset_index(drop=True)
+        self.scen = pr.with_windows(pr.scenarios() if scenarios is None else scenarios).reset_index(drop=True)
         self.S = len(self.scen)
         self.N = pr.intervals
         # half the intervals before the settling time, where a fast design's motion is
