@@ -15,7 +15,8 @@ from frictune.cli import main
 from frictune.errors import InputError
 from frictune.model.friction import TABLE1_J, Friction
 from frictune.model.schemes import DEFAULT_GAINS, Mallon, load_gains
-from frictune.tune import TuneProblem, parse_inertia_set, tune, verify
+from frictune.model.sampling import Sampling
+from frictune.tune import Spec, TuneProblem, parse_inertia_set, tune, verify
 
 TABLE1 = Friction.preset("table1")
 J_SET = f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:3"
@@ -254,3 +255,17 @@ def test_with_re_derives_the_defaults_from_the_changed_specification():
     assert explicit.Jhat == 0.03  # a value the user gave is kept
     with pytest.raises(dataclasses.FrozenInstanceError):
         pr.horizon = 3.0
+
+
+def test_the_in_position_window_and_its_floor():
+    """max(band x |move|, floor): 2 counts on a 16-bit drive; without an encoder a tenth of
+    the smallest move, but one move alone keeps its 2 % window; --in-position wins."""
+    smp = Sampling(1e-3, counts=65536)
+    drive = TuneProblem("indri", TABLE1, J_SET, sampling=smp)
+    assert drive.window(1.0) == pytest.approx(0.02) and drive.window(1e-3) == pytest.approx(2 * smp.step)
+    free = TuneProblem("indri", TABLE1, J_SET)
+    assert free.window(1e-3) == pytest.approx(1e-4) and free.window(0.1) == pytest.approx(2e-3)
+    one = TuneProblem("indri", TABLE1, J_SET, moves=[1.0])
+    assert one.window(1.0) == pytest.approx(0.02)
+    given = TuneProblem("indri", TABLE1, J_SET, sampling=smp, spec=Spec(in_position=5e-4))
+    assert given.window(1e-3) == 5e-4 and given.window(1.0) == pytest.approx(0.02)

@@ -64,7 +64,7 @@ def _eps(text: str) -> tuple[float, ...]:
 @click.option("--in-position", "in_position", default=None,
               help="Spec: the in-position window's floor, in rad or encoder counts (2counts); each move's window is "
                    "max(--band % of the move, this)  [default: 2 encoder counts, or a tenth of the smallest move "
-                   "without an encoder]")
+                   "(at most the largest move's band) without an encoder]")
 @click.option("--band", type=float, default=2.0, show_default=True,
               help="Spec: the in-position window's part that scales with the move [% of the move].")
 @click.option("--max-sensitivity", type=float, default=2.0, show_default=True,

@@ -260,7 +260,7 @@ class Spec:
         The window's part that scales with the move, as a fraction of |move| (default 2 %).
     in_position : float or None
         The window's floor [rad] (None: 2 encoder counts on a drive with an encoder, else a
-        tenth of the smallest move; see :meth:`TuneProblem.window`).
+        tenth of the smallest move, at most the largest move's band; see :meth:`TuneProblem.window`).
     max_sensitivity : float or None
         Largest sensitivity peak ``Ms`` of the linearised loop at every inertia, with the
         hold and the delay for a drive (:mod:`frictune.model.frequency`; None: not
@@ -680,13 +680,14 @@ class TuneProblem:
     @property
     def window_floor(self) -> float:
         """The in-position window's floor [rad]: ``spec.in_position``, else 2 encoder counts
-        (a drive with an encoder), else a tenth of the smallest move."""
+        (a drive with an encoder), else a tenth of the smallest move but no more than the
+        largest move's band (one 1 rad move keeps its 2 % window, not 10 %)."""
         pr = self.resolve()
         if pr.spec.in_position is not None:
             return float(pr.spec.in_position)
         if pr.sampling is not None and pr.sampling.step > 0:
             return 2.0 * pr.sampling.step
-        return 0.1 * float(pr.moves[0])
+        return min(0.1 * float(pr.moves[0]), pr.spec.band * float(pr.moves[-1]))
 
     def window(self, move) -> Any:
         """The in-position window [rad] of a move (a number or an array of sizes):
