@@ -184,9 +184,10 @@ def test_result_dict_is_gains_json(mallon_result):
 # ---------------------------------------------------------------- failing verification: exit 3
 def test_verification_failure_exit_3_writes_report(tmp_path, capsys):
     out = tmp_path / "g.json"
-    # a final-error spec no friction-compensated loop meets at rest (it sticks a few 1e-4 off)
+    # a final-error spec that a design kept below the torque limit does not meet at rest (it
+    # sticks a few 1e-4 off; the drive's clip lets the gains rise until it does)
     rc = main(["tune", "--scheme", "indri", "--friction", "table1", "--inertia", J_SET, "--final-error", "1e-6",
-               "--no-compare", "--out", str(out), "-q"])
+               "--saturation", "avoid", "--moves", "1", "--no-compare", "--out", str(out), "-q"])
     text = capsys.readouterr().out
     assert rc == 3
     assert "VERDICT: FAILED" in text and "stuck" in text

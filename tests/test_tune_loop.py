@@ -26,11 +26,16 @@ def _run(tmp_path, name, *extra):
 
 
 # ---------------------------------------------------------------- impossible requests: the frontier
+#: a design that must stay below its torque limit (the model before the drive's clip, an
+#: option): with the clip the same request is met, the limit no longer caps the gains
+AVOID = ["--saturation", "avoid", "--moves", "1"]
+
+
 @pytest.fixture(scope="module")
 def mallon_2nm(tmp_path_factory):
     """Mallon with |tau| <= 2 N m and settle <= 1 s over [0.013, 0.052]: not reachable."""
     d = tmp_path_factory.mktemp("mallon2")
-    return _run(d, "gains", "--scheme", "mallon", "--tau-max", "2", "--settle", "1.0"), d
+    return _run(d, "gains", "--scheme", "mallon", "--tau-max", "2", "--settle", "1.0", *AVOID), d
 
 
 def test_infeasible_request_exits_3_with_the_verified_frontier(mallon_2nm, capsys):
@@ -48,7 +53,7 @@ def test_infeasible_request_exits_3_with_the_verified_frontier(mallon_2nm, capsy
 def test_rerun_at_the_printed_settling_time_passes(mallon_2nm):
     (rc, doc), d = mallon_2nm
     settle = 1.02 * doc["frontier"]["settle"]
-    rc2, doc2 = _run(d, "rerun", "--scheme", "mallon", "--tau-max", "2", "--settle", f"{settle:.4g}")
+    rc2, doc2 = _run(d, "rerun", "--scheme", "mallon", "--tau-max", "2", "--settle", f"{settle:.4g}", *AVOID)
     assert rc2 == 0, doc2["reason"]
     assert doc2["verification"]["passed"] and max(
         s["settling_time"] for s in doc2["verification"]["scenarios"]) <= settle
@@ -57,7 +62,7 @@ def test_rerun_at_the_printed_settling_time_passes(mallon_2nm):
 def test_rerun_at_the_printed_torque_limit_passes(mallon_2nm):
     (rc, doc), d = mallon_2nm
     tau = doc["frontier"]["tau_max"]
-    rc2, doc2 = _run(d, "rerun_tau", "--scheme", "mallon", "--tau-max", f"{1.02 * tau:.4g}", "--settle", "1.0")
+    rc2, doc2 = _run(d, "rerun_tau", "--scheme", "mallon", "--tau-max", f"{1.02 * tau:.4g}", "--settle", "1.0", *AVOID)
     assert rc2 == 0, doc2["reason"]
 
 
@@ -91,7 +96,8 @@ def _sawtooth_problem():
     from frictune.tune.problem import Spec
 
     return TuneProblem("mallon", Friction.preset("table1"), "0.013,0.031", spec=Spec(settle=4.0, final_error=5.5e-3),
-                       horizon=5.0, r=0.999, directions=(1.0,), Jhat=0.026, bhat=0.0809).resolve()
+                       horizon=5.0, r=0.999, directions=(1.0,), moves=[1.0], saturation="avoid", Jhat=0.026,
+                       bhat=0.0809).resolve()  # one move below the limit: the problem this case was built on
 
 
 def test_interval_search_finds_the_worse_inertia_the_grid_misses():
@@ -142,13 +148,13 @@ def test_the_loop_adds_the_inertia_the_search_found_and_resolves():
     bad = found.table[~found.table.passed]
     bad_J = float(found.table.J.iloc[int(found.table.margin.to_numpy().argmin())])
     assert any(abs(a["J"] - bad_J) < 1e-12 for a in rnd.added)
-    fe = rnd.tightened["final-error band in the NLP [rad]"]
-    assert fe["to"] == pytest.approx(5.5e-3 / (bad.final_error.abs().max() / 5.5e-3) * 0.9)
+    fe = rnd.tightened["final-error band in the NLP [window]"]  # a fraction of the 2 % (0.02 rad) window
+    assert fe["to"] == pytest.approx(fe["from"] / (bad.final_error.abs().max() / 5.5e-3) * 0.9)
     sol = tuner.resolve_after(rnd, first.gains)
     assert sol.success and sol.met_band
     assert any(abs(j - bad_J) < 1e-12 for j in tuner.nlp.scen.J)
     again = verify(pr, sol.gains, grid=bad[["J", "scale", "fc_scale", "qr", "grid"]])
-    assert again.passed and (again.table.final_error.abs() <= fe["to"]).all()  # the band the round asked for
+    assert again.passed and (again.table.final_error.abs() <= fe["to"] * again.table.window).all()  # as asked
 
 
 # ---------------------------------------------------------------- the README's drive, 5 inertias
@@ -170,12 +176,12 @@ def test_indri_sampled_five_inertias_passes_within_the_round_limit(tmp_path):
 
 # ---------------------------------------------------------------- the other impossible request
 def test_mallon_2nm_default_settle_exits_3_and_the_printed_settle_passes(tmp_path, capsys):
-    rc, doc = _run(tmp_path, "g", "--scheme", "mallon", "--tau-max", "2")
+    rc, doc = _run(tmp_path, "g", "--scheme", "mallon", "--tau-max", "2", *AVOID)
     assert rc == 3 and doc["frontier"]["settle"] > 0.5 and doc["frontier"]["tau_max"] > 2.0
     out = capsys.readouterr().out
     assert "settling <= 0.5 s" in out and "rerun with --settle" in out
     rc2, doc2 = _run(tmp_path, "g2", "--scheme", "mallon", "--tau-max", "2", "--settle",
-                     f"{1.02 * doc['frontier']['settle']:.4g}")
+                     f"{1.02 * doc['frontier']['settle']:.4g}", *AVOID)
     assert rc2 == 0, doc2["reason"]
 
 
@@ -183,7 +189,7 @@ def test_mallon_2nm_default_settle_exits_3_and_the_printed_settle_passes(tmp_pat
 def test_tradeoff_curve_printed_and_plotted(mallon_2nm, tmp_path, capsys):
     plot = tmp_path / "frontier.png"
     rc = main(BASE + ["--scheme", "mallon", "--tau-max", "2", "--settle", "1.0", "--frontier", "settle:tau_max",
-                      "--plot", str(plot), "--out", str(tmp_path / "f.json")])
+                      *AVOID, "--plot", str(plot), "--out", str(tmp_path / "f.json")])
     out = capsys.readouterr().out
     assert rc == 3 and plot.stat().st_size > 1000
     curve = json.loads((tmp_path / "f.json").read_text())["frontier"]["curve"]
@@ -215,8 +221,8 @@ def _study(gains, tmp_path, *extra):
 
 
 def test_indri_tuned_for_20_percent_friction_passes_the_study_at_that_spread(tmp_path):
-    rc, doc = _run(tmp_path, "g", "--scheme", "indri", "--friction-uncertainty", "20%")
-    assert rc == 0, doc["reason"]
+    rc, doc = _run(tmp_path, "g", "--scheme", "indri", "--friction-uncertainty", "20%", "--moves", "1")
+    assert rc == 0, doc["reason"]  # one move: a study judges the gains file's one step
     fr = _study(tmp_path / "g.json", tmp_path)
     assert fr["cases"] == 1000 and fr["method"] == "exact" and fr["high"] < 0.02, fr
 
@@ -224,13 +230,15 @@ def test_indri_tuned_for_20_percent_friction_passes_the_study_at_that_spread(tmp
 def test_mallon_at_20_percent_friction_says_what_spec_holds_and_the_study_confirms_it(tmp_path):
     """Mallon's compensation uses the nominal friction: at +-20 % a plant with more friction
     is under-compensated and sticks short of the target (r is the lowest level, so none is
-    over-compensated into a limit cycle). The tuner says which final error and band hold,
-    and the Monte Carlo study of those gains at that spread confirms it."""
-    rc, doc = _run(tmp_path, "g", "--scheme", "mallon", "--friction-uncertainty", "20%", "--settle", "1.0")
+    over-compensated into a limit cycle). The tuner says which in-position window holds
+    (one 1 rad move: a study judges the gains file's one step), and the Monte Carlo study of
+    those gains at that spread confirms it, the window as its final error and band."""
+    rc, doc = _run(tmp_path, "g", "--scheme", "mallon", "--friction-uncertainty", "20%", "--settle", "1.0",
+                   "--moves", "1")
     assert rc == 3 and doc["r"] == pytest.approx(0.8)
     h = doc["frontier"]
-    assert h["final_error"] > 1e-3 and h["final_error_gains"] == doc["gains"]
-    assert "does not hold" in doc["reason"] and "a study confirms it" in doc["reason"]
-    fr = _study(tmp_path / "g.json", tmp_path, "--final-error", str(h["final_error"]), "--band",
-                str(100 * h["band"]), "--settle", str(1.02 * h["settle_in_band"]))
+    assert h["in_position"] > 0.02 and h["in_position"] >= h["final_error"] and h["final_error_gains"] == doc["gains"]
+    assert "does not hold" in doc["reason"] and f"--in-position {h['in_position']:.3g}" in doc["reason"]
+    fr = _study(tmp_path / "g.json", tmp_path, "--final-error", str(h["in_position"]), "--band",
+                str(100 * h["in_position"]), "--settle", str(1.02 * h["settle_in_band"]))
     assert fr["cases"] == 1000 and fr["high"] < 0.02, fr

@@ -577,15 +577,17 @@ def tune(
             if front is not None:
                 gains, design_sol, vers = s.gains, s.solution, s.verification
         else:
-            front.tau_max = torque_frontier(tuner, start=gains)
-        if front is not None and front.settle is not None and s.passes_rest and s.value <= pr.spec.settle:
-            # the fastest design meets the request: it is the answer (e.g. a rerun with the
-            # settling time the frontier printed)
-            sv = tuner.search(s.gains, s.verification)
-            if all(v.passed for v in sv):
-                gains, design_sol, vers, found = s.gains, s.solution, s.verification, sv
-                passed, front = True, None
-                note = "the design is the settling-time frontier's (the fastest verified design), which meets the request"
+            if s.passes_rest and s.value <= pr.spec.settle:
+                # the fastest design meets the request: it is the answer (e.g. a rerun with the
+                # settling time the frontier printed), and the torque frontier is not needed
+                sv = tuner.search(s.gains, s.verification)
+                if all(v.passed for v in sv):
+                    gains, design_sol, vers, found = s.gains, s.solution, s.verification, sv
+                    passed, front = True, None
+                    note = ("the design is the settling-time frontier's (the fastest verified design), which meets "
+                            "the request")
+            if front is not None:
+                front.tau_max = torque_frontier(tuner, start=gains)
         if front is not None and frontier and front.tau_max is not None:
             lo = max(1.1 * pr.static_friction * float(pr.friction_scales.max()), 0.5 * pr.tau_max)
             hi = max(2.0 * pr.tau_max, 1.2 * (front.tau_max.value or pr.tau_max))

@@ -694,6 +694,12 @@ class TuneProblem:
         ``max(band x |move|, window_floor)``."""
         return np.maximum(self.resolve().spec.band * np.abs(move), self.window_floor)
 
+    def error_bound(self, window) -> Any:
+        """What a scenario's error at rest must meet [rad]: its ``window``, or the
+        final-error spec where that is tighter."""
+        fe = self.resolve().spec.final_error
+        return window if fe is None else np.minimum(window, fe)
+
     def with_windows(self, table: pd.DataFrame) -> pd.DataFrame:
         """A copy of a scenario table with ``fc_scale`` (the Fs factor), ``move`` (``|qr|``)
         and ``window`` (:meth:`window`) added where it has none."""

@@ -405,14 +405,16 @@ def describe_row(r) -> str:
 def spec_margin(m: dict, problem: TuneProblem, window: float) -> float:
     """The smallest relative spec margin of one verified scenario (< 0: a violation).
 
-    ``min((settle - t_s)/settle, (window - |e|)/window, (Ms_max - Ms)/Ms_max, torque
-    margin (saturation "avoid"), overshoot margin)``; -1 for a diverged run, hunting or a
+    ``min((settle - t_s)/settle, (b - |e|)/b, (Ms_max - Ms)/Ms_max, torque
+    margin (saturation "avoid"), overshoot margin)`` with ``b`` the window or the tighter
+    final-error spec (:meth:`TuneProblem.error_bound`); -1 for a diverged run, hunting or a
     run that never settles (no finite measure of how far it is).
     """
     sp = problem.spec
     if m["diverged"] or m["limit_cycle"] or not np.isfinite(m["settling_time"]):
         return -1.0
-    out = [(sp.settle - m["settling_time"]) / sp.settle, (window - abs(m["final_error"])) / window]
+    bound = float(problem.error_bound(window))
+    out = [(sp.settle - m["settling_time"]) / sp.settle, (bound - abs(m["final_error"])) / bound]
     if sp.max_sensitivity is not None:
         out.append((sp.max_sensitivity - m["ms"]) / sp.max_sensitivity)
     if problem.saturation == "avoid":

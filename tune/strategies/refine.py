@@ -292,8 +292,8 @@ class Tuner:
                 why = f"verified settling {t_v:.4g} s > {sp.settle:g} s" if t_v > 0 else "a scenario never settles"
                 tight["settling time in the NLP [s]"] = {"from": tg.settle, "to": T_new, "why": why}
         if "final_error" in kinds:
-            def bound(r):  # what the row's final error must meet: its window, or the tighter final-error spec
-                return min(r.window, sp.final_error) if sp.final_error is not None else r.window
+            def bound(r):  # what the row's final error must meet (TuneProblem.error_bound)
+                return float(pr.error_bound(r.window))
 
             worst = max(kinds["final_error"], key=lambda r: abs(r.final_error) / bound(r))
             x = abs(worst.final_error) / bound(worst)
