@@ -143,10 +143,11 @@ def test_mallon_beats_seed_and_seed_fails(mallon_result):
     tuned, seed = comp.table.iloc[0], comp.table.iloc[1]
     assert (seed.n1, seed.n2, seed.L) == (0.4, 0.02, 80.0)
     assert tuned.worst_cost < seed.worst_cost
-    assert not comp.reference.passed  # the seed ends stuck at J = 0.026 (L = 80 below the rule)
+    assert not comp.reference.passed  # at J = 0.026 (L = 80 below the rule) the seed does not stay in position
     t = comp.reference.table
-    stuck = t[np.isclose(t.J, TABLE1_J, rtol=1e-9) & (t.grid == "tuning")]  # geomspace: 0.026 to rounding
-    assert len(stuck) == 2 and stuck.stuck.any()
+    seed = t[np.isclose(t.J, TABLE1_J, rtol=1e-9) & (t.grid == "tuning")]  # geomspace: 0.026 to rounding
+    # over 30 s the error the observer rule predicts shows: it leaves its window again or sticks outside it
+    assert len(seed) == 2 and not seed.passed.any() and seed.reason.str.contains("window").all()
 
 
 def test_mallon_L_satisfies_observer_rule(mallon_result):

@@ -375,7 +375,8 @@ def _reasons(pr: TuneProblem, m: dict, r, res, sampling, check_gap: bool) -> lis
         else:
             reasons.append(f"settles in {m['settling_time']:.3g} s > {spec.settle:g} s")
     if spec.final_error is not None and abs(m["final_error"]) > spec.final_error and not m["diverged"]:
-        reasons.append(f"final error {m['final_error']:.2e} rad beyond {spec.final_error:g}")
+        what = "stuck" if m["at_rest"] else "final error"  # at rest there, or still moving
+        reasons.append(f"{what} {m['final_error']:.2e} rad beyond {spec.final_error:g}")
     if pr.saturation == "avoid" and m["max_torque"] > pr.tau_max * (1 + spec.tau_tol):
         reasons.append(f"|tau| reaches {m['max_torque']:.3g} > tau_max {pr.tau_max:g} N m")
     if spec.max_sensitivity is not None and m["ms"] > spec.max_sensitivity * (1 + 1e-3):
