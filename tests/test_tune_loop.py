@@ -227,6 +227,7 @@ def test_indri_tuned_for_20_percent_friction_passes_the_study_at_that_spread(tmp
     assert fr["cases"] == 1000 and fr["method"] == "exact" and fr["high"] < 0.02, fr
 
 
+@pytest.mark.slow  # continuous Mallon with the drive's clip: the NLP runs for minutes (closing note, 2026-12-21)
 def test_mallon_at_20_percent_friction_says_what_spec_holds_and_the_study_confirms_it(tmp_path):
     """Mallon's compensation uses the nominal friction: at +-20 % a plant with more friction
     is under-compensated and sticks short of the target (r is the lowest level, so none is

@@ -53,7 +53,7 @@ def test_block_derivatives_equal_casadi_ad(scheme, kw):
     blocks, ad = RobustNLP(pr, derivatives="blocks"), RobustNLP(pr, derivatives="casadi")
     rng = np.random.default_rng(1)
     w = _point(ad, rng)
-    p = [0.02, 0.3, 0.7, 0.2, 0.3, 55.0]  # eps, cost scale, weights of cost, T, lambda, band slack
+    p = [0.02, 0.3, 0.7, 0.2, 0.3, 55.0, 1.96]  # eps, cost scale, weights of cost, T, lambda, band slack, Ms bound
     lam_g = rng.standard_normal(len(ad._lbg))
     for name, args in (("nlp_jac_g", (w, p)), ("nlp_hess_l", (w, p, 0.7, lam_g))):
         got = blocks.solver.get_function(name)(*args)
@@ -85,7 +85,7 @@ def test_every_stage_starts_on_its_own_collocation_equations():
     st = nlp._state
     G = nlp.solver.get_function("nlp_g")
     n_res = 6 * nlp.S * nlp.N
-    p = [0.01, st["cref"], 1.0, 0.0, 0.0, 1.0]
+    p = [0.01, st["cref"], 1.0, 0.0, 0.0, 1.0, nlp.sensitivity_bound(st["targets"])]  # ..., the Ms bound
     old = np.asarray(G(st["w"], p)).ravel()[:n_res]
     new = np.asarray(G(nlp._resimulate(st["w"], 0.01, st["targets"]), p)).ravel()[:n_res]
     assert np.max(np.abs(new)) < 1e-8
