@@ -307,7 +307,8 @@ def test_classE_exit_3_gives_its_reason_on_stderr(work, capsys, args):
     """Fails without the fix: exit 3 and an empty stderr (the verdict only in the report on
     stdout). The outputs are still written."""
     run, _ = work
-    rc = main([*TUNE, "--no-compare", "--no-search", "--max-rounds", "1", "--out", "g.json", *args])
+    rc = main([*TUNE, "--no-compare", "--no-search", "--max-rounds", "1", "--intervals", "20", "--verify-horizon", "5",
+               "--out", "g.json", *args])  # a short NLP and verification: the subject is what stderr says
     out, err = capsys.readouterr()
     lines = [ln for ln in err.strip().splitlines() if not ln.startswith(("note: ", "warning: "))]
     assert rc == 3, err

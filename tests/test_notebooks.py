@@ -85,8 +85,12 @@ BROKEN_BY_ISSUE_20 = {
 
 
 def _known(path):
+    """A known failure runs with the slow tests: 04 spends about three minutes reaching the
+    conclusion it is known to miss, which the default run would pay for nothing."""
     reason = BROKEN_BY_ISSUE_20.get(path.stem)
-    return pytest.param(path, marks=pytest.mark.xfail(strict=True, reason=reason)) if reason else path
+    if not reason:
+        return path
+    return pytest.param(path, marks=[pytest.mark.xfail(strict=True, reason=reason), pytest.mark.slow])
 
 
 @pytest.mark.parametrize("path", [_known(p) for p in NOTEBOOKS], ids=lambda p: p.stem)

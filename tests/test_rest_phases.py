@@ -51,9 +51,11 @@ def test_continuous_stick_in_closed_form_equals_stepping_through():
     """Indri's stick phases in closed form against the same compiled engine stepping DOP853
     through them (same tolerances): the same events, breakaways within 1e-9 s, over a 20 s
     run with a 15.6 s stick and several stick-slip cycles around the target. The reference
-    engine gives the same events; its breakaways after 18 s differ by 3e-6 s, as the
-    compiled engine's own at rtol 1e-12 do: the load there creeps up to Fs so slowly that
-    the slip phases' integration error (1e-9 relative) moves the crossing by microseconds."""
+    engine gives the same events and breakaways within 1e-9 s, except after 18 s: the load
+    there creeps up to Fs so slowly that the slip phases' integration error (1e-9 relative)
+    moves the crossing by microseconds, as it moves the compiled engine's own when its
+    tolerance goes from 1e-9 to 1e-12. The reference's difference must be explained by
+    that: within 5x the compiled engine's own change (2.8e-6 s and 1.1e-5 s measured)."""
     plant = Plant(0.052, F)
     sch = Indri(74.5, 14.3, 52.2, Jhat=0.026, tau_max=2.869).for_plant(plant)
     loop = compile_loop(sch, plant, 0.1)
@@ -67,7 +69,11 @@ def test_continuous_stick_in_closed_form_equals_stepping_through():
     assert np.max(np.diff([t for t, _ in a[1]])) > 15.0  # the long stick, jumped
     ref = simulate(sch, plant, qr=0.1, horizon=20.0, engine="reference")
     assert [k for _, k in ref.events] == [k for _, k in a[1]]
-    assert np.max(np.abs(_breakaways(ref.events) - ta)) < 1e-5
+    tight = _breakaways(loop.run_continuous(y0, grid, 20.0, 1e-12, 1e-14, 20000, True)[1])
+    own = np.abs(ta - tight)  # the compiled engine's sensitivity to its own tolerance
+    diff = np.abs(_breakaways(ref.events) - ta)
+    assert np.all(diff <= 1e-9 + 5 * own), (diff, own)
+    assert np.all(diff[ta < 18.0] < 1e-9)
 
 
 def test_the_run_that_raised_ends_at_rest_and_a_limit_on_events_is_reported():

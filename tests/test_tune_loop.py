@@ -220,6 +220,7 @@ def _study(gains, tmp_path, *extra):
     return fr
 
 
+@pytest.mark.slow  # continuous Indri with the clip at +-20 % friction: 26 scenarios, minutes of NLP (closing note, 2026-12-25)
 def test_indri_tuned_for_20_percent_friction_passes_the_study_at_that_spread(tmp_path):
     rc, doc = _run(tmp_path, "g", "--scheme", "indri", "--friction-uncertainty", "20%", "--moves", "1")
     assert rc == 0, doc["reason"]  # one move: a study judges the gains file's one step

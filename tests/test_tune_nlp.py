@@ -22,10 +22,15 @@ from frictune.tune.problem import Spec
 
 TABLE1 = Friction.preset("table1")
 J_SET = f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:2"
+# the frontier problems as they were built: one 1 rad move kept below the torque limit
+# (the subject is what a frontier is, which the move set does not change; it only slows the NLP)
+AVOID = {"moves": [1.0], "saturation": "avoid"}
 
 
 def _problem(scheme, **kw):
-    return TuneProblem(scheme, TABLE1, J_SET, Jhat=TABLE1_J, intervals=20,
+    # two move sizes: the move is a scenario dimension like any other (the default four only
+    # repeat the same blocks, at 4x the cost: 117 s for the corners case)
+    return TuneProblem(scheme, TABLE1, J_SET, Jhat=TABLE1_J, intervals=20, moves=[0.01, 1.0],
                        spec=Spec(settle=0.5 if scheme == "indri" else 1.0), **kw)
 
 
@@ -96,7 +101,8 @@ def test_another_start_reaches_the_same_optimum():
     """Table 1, 5 inertias: from the linear design and from a start with a 3x faster
     observer (where an aggressive barrier decrease once lost the final stage) the homotopy
     converges to the same gains."""
-    pr = TuneProblem("indri", TABLE1, f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:5", Jhat=TABLE1_J, spec=Spec(settle=0.5))
+    pr = TuneProblem("indri", TABLE1, f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:5", Jhat=TABLE1_J, spec=Spec(settle=0.5),
+                     moves=[1.0], saturation="avoid")
     g0 = pr.linear_design()
     a = RobustNLP(pr).solve()
     b = RobustNLP(pr).solve(start=dict(g0, mu=3 * g0["mu"]))
@@ -110,7 +116,7 @@ def test_settle_frontier_is_where_fixed_settling_times_stop_being_feasible():
     """Mallon, tau_max = 2 N m over [0.5, 2] x 0.026: the NLP with its settling time free
     finds T*; checked by the ordinary problem at fixed T (elastic band): 5 % above T* it
     meets every band, 5 % below it cannot (a second method: bisection's two sides)."""
-    pr = TuneProblem("mallon", TABLE1, J_SET, Jhat=TABLE1_J, tau_max=2.0, spec=Spec(settle=1.0))
+    pr = TuneProblem("mallon", TABLE1, J_SET, Jhat=TABLE1_J, tau_max=2.0, spec=Spec(settle=1.0), **AVOID)
     nlp = RobustNLP(pr)
     base = nlp.solve()
     assert base.success and not base.met_band  # 1 s is out of reach at 2 N m
@@ -124,7 +130,7 @@ def test_settle_frontier_is_where_fixed_settling_times_stop_being_feasible():
 
 
 def test_torque_frontier_is_where_fixed_limits_stop_being_feasible():
-    pr = TuneProblem("mallon", TABLE1, J_SET, Jhat=TABLE1_J, tau_max=2.0, spec=Spec(settle=1.0))
+    pr = TuneProblem("mallon", TABLE1, J_SET, Jhat=TABLE1_J, tau_max=2.0, spec=Spec(settle=1.0), **AVOID)
     nlp = RobustNLP(pr)
     nlp.solve()
     tg = nlp.default_targets()

@@ -125,12 +125,14 @@ def test_not_realisable_sample_time_is_explained(capsys):
     assert "not realisable at Ts = 5 ms" in err and "Hz sampling rate" in err and "Traceback" not in err
 
 
-def test_final_error_finer_than_one_count_is_explained(capsys):
-    """2^12 counts/rev: one count is 1.53e-3 rad, coarser than the default 1e-3 rad spec."""
+@pytest.mark.parametrize("option", ["--in-position", "--final-error"])
+def test_final_error_finer_than_one_count_is_explained(capsys, option):
+    """2^12 counts/rev: one count is 1.53e-3 rad, coarser than a 1e-3 rad window or bound."""
     rc = main(["tune", "--scheme", "indri", "--friction", "table1", "--inertia", J_SET, "--sample-time", "0.001",
-               "--encoder-counts", "4096", "-q"])
+               "--encoder-counts", "4096", option, "0.001", "-q"])
     err = capsys.readouterr().err
-    assert rc == 2 and "finer than one encoder count (0.00153 rad)" in err and "Traceback" not in err
+    assert rc == 2 and f"{option} 0.001 rad is finer than one encoder count (0.00153 rad)" in err
+    assert "Traceback" not in err
 
 
 def test_sampled_verification_fails_fast_continuous_gains():
@@ -145,7 +147,8 @@ def test_sampled_verification_fails_fast_continuous_gains():
                      bounds={"n1": (1e-3, 1e3), "n2": (1e-3, 1e2), "L": (1.0, 2e4)})
     ver = verify(pr, {"n1": 400.0, "n2": 20.0, "L": 16000.0}, dense=False,
                  sampling=Sampling(TS, observer="euler"))
-    assert not ver.passed and len(ver.failures) == len(ver.table) == 6
+    assert not ver.passed and len(ver.failures) == len(ver.table)  # every scenario of every move fails
+    assert set(ver.table.move) == set(pr.resolve().moves) and set(np.sign(ver.table.qr)) == {1.0, -1.0}
     assert all("diverges (unstable loop)" in f for f in ver.failures)
     assert ver.table.diverged.all() and ver.table.settling_time.isna().all()
     text = str(ver)
