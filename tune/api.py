@@ -13,6 +13,7 @@ import pandas as pd
 from ..model.friction import load_friction
 from ..model.sampling import Sampling, angle_text, linear_poles
 from ..model.schemes import Scheme
+from ..verification.robustness import robustness_card
 from .problem import Spec, TuneProblem, moves_text, parse_scale_set
 from .strategies.frontier import Frontier, settle_frontier, spec_that_holds, torque_frontier, tradeoff
 from .strategies.refine import Round, Tuner, channels
@@ -115,6 +116,9 @@ class TuneResult:
     note : str
         How the design was reached when it is not the requested problem's own optimum
         (e.g. the frontier design, which meets the request).
+    card : RobustnessCard or None
+        What the design tolerates that the rigid model leaves out (a first resonance, more
+        delay), per inertia of the interval (:mod:`frictune.verification.robustness`).
     """
 
     problem: TuneProblem
@@ -132,6 +136,7 @@ class TuneResult:
     certificates: list = field(default_factory=list)
     frontier: Frontier | None = None
     note: str = ""
+    card: Any = None
 
     @property
     def final(self) -> Verification:
@@ -167,6 +172,8 @@ class TuneResult:
                         "points": len(s.table)} for s in self.search]
         d["refinement"] = [r.to_dict() for r in self.rounds]
         d["certificate"] = [c.to_dict() for c in self.certificates]
+        if self.card is not None:
+            d["robustness"] = self.card.to_dict()
         if self.frontier is not None:
             d["frontier"] = self.frontier.to_dict()
         d["task"] = self.problem.to_dict()
@@ -253,6 +260,39 @@ class TuneResult:
                      f"{pr.inertias[-1]:.4g}]", fontsize=9)
         return finish(fig, path)
 
+    def plot_margins(self, path=None):
+        """Bode magnitude of the sensitivity ``|S|`` of the deciding loop (sampled for a
+        drive) per inertia, rigid (solid) and with the problem's resonance when it has one
+        (dashed), against the Ms spec (dotted red). Saved to ``path`` when given."""
+        import matplotlib
+
+        from ..model.frequency import frequency_grid, sensitivity
+        from ..plotting import finish, subplots
+
+        pr, sampling = self.problem, self.final.sampling
+        fig, ax = subplots(1, 1, path=path, figsize=(7, 4), constrained_layout=True)
+        cmap = matplotlib.colormaps["viridis"]
+        Js = pr.inertias
+        w = frequency_grid(sampling, 3000, None if pr.resonance is None else 10 * pr.resonance.frequency)
+        for i, J in enumerate(Js):
+            col = cmap(0.5 if Js.size == 1 else i / (Js.size - 1))
+            plant = pr.plant(float(J))
+            ax.loglog(w / (2 * np.pi), np.abs(sensitivity(self.scheme, plant, w, sampling)), color=col, lw=1.0,
+                      label=f"J={J:.4g}")
+            if pr.resonance is not None:
+                ax.loglog(w / (2 * np.pi), np.abs(sensitivity(self.scheme, plant, w, sampling, pr.resonance)),
+                          color=col, lw=0.8, ls="--")
+        spec = pr.spec.max_sensitivity
+        if spec is not None:
+            ax.axhline(spec, color="r", lw=0.8, ls=":", label=f"Ms spec {spec:g}")
+        ax.set_xlabel("f [Hz]")
+        ax.set_ylabel("|S|")
+        ax.legend(fontsize=7)
+        axis = "rigid" if pr.resonance is None else f"rigid (solid) and {pr.resonance.describe()} (dashed)"
+        ax.set_title(f"{pr.scheme}: sensitivity of the {'sampled' if sampling else 'continuous'} linear loop, "
+                     f"{axis}", fontsize=8)
+        return finish(fig, path)
+
     def slowest_move(self) -> tuple[float, float | None]:
         """``(move [rad], worst settling time [s] or None)``: the move size that settles last
         in the deciding loop (sampled for a drive); None when some scenario never settles."""
@@ -290,6 +330,8 @@ class TuneResult:
                          f"{t.margin.iloc[i]:+.3g} at J={t.J.iloc[i]:.4g} move {t.qr.iloc[i]:+g}"
                          + ("" if s.passed else f"; {len(s.failures)} violation(s)"))
         lines += [str(c) for c in self.certificates]
+        if self.card is not None:
+            lines.append(self.card.summary())
         if self.comparison is not None:
             lines.append(self.comparison.summary())
         if self.frontier is not None and self.frontier.curve is not None:
@@ -314,6 +356,8 @@ class TuneResult:
         lines = self.summary_lines()[:-1]
         for v in self.loops + list(self.search):
             lines.append(str(v))
+        if self.card is not None:
+            lines.append(str(self.card))
         if self.sampled is not None:
             with pd.option_context("display.width", 200, "display.max_rows", 200, "display.float_format", "{:.4g}".format):
                 lines.append("continuous vs sampled, per scenario:\n" + self.side_by_side().to_string(index=False))
@@ -621,6 +665,9 @@ def tune(
         comp = Comparison(table, rv, label)
     design = pr.make_scheme(gains)
     certs = _certificates(pr, design, sampling)
+    say("robustness card (first resonance, extra delay)")
+    card = robustness_card(design, [pr.plant(J) for J in pr.inertias], sampling,
+                           spec=pr.spec.max_sensitivity or 2.0)
     reasons = []
     if front is not None:
         if front.hold is not None:
@@ -651,5 +698,5 @@ def tune(
     return TuneResult(
         problem=pr, scheme=design, gains=gains, nlp=design_sol, verification=ver, comparison=comp,
         passed=passed and not any(not c.linear_stable for c in certs), reason="; ".join(reasons), seconds=seconds,
-        sampled=sv, rounds=rounds, search=found, certificates=certs, frontier=front, note=note,
+        sampled=sv, rounds=rounds, search=found, certificates=certs, frontier=front, note=note, card=card,
     )

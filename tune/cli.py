@@ -70,6 +70,10 @@ def _eps(text: str) -> tuple[float, ...]:
 @click.option("--max-sensitivity", type=float, default=2.0, show_default=True,
               help="Spec: largest sensitivity peak Ms of the linearised loop at every inertia (with the hold and the "
                    "delay for a drive); inf: not bounded.")
+@click.option("--resonance", default=None,
+              help="The axis's first resonance, FREQ[,zeta=Z,ratio=R,encoder=motor|load] with FREQ in Hz or rad/s "
+                   "(e.g. 100Hz): the Ms bound and the margins are of this two-mass axis (zeta 0.05, load/motor "
+                   "inertia 1, encoder on the motor by default)  [default: a rigid axis]")
 @click.option("--final-error", type=float, default=None,
               help="Spec: an extra bound on |final error| [rad]  [default: none, the in-position window]")
 @click.option("--overshoot", type=float, default=None, help="Spec: largest overshoot [%]  [default: not checked]")
@@ -98,6 +102,9 @@ def _eps(text: str) -> tuple[float, ...]:
               help="Write the per-scenario verification table (CSV) here.")
 @click.option("--plot", "plot", default=None,
               help="Plot all verified responses and torques to this file (PNG, PDF or SVG).")
+@click.option("--plot-margins", "plot_margins", default=None,
+              help="Plot the sensitivity |S| per inertia (rigid, and with --resonance) against the Ms spec to this "
+                   "file (PNG, PDF or SVG).")
 @click.option("--force", is_flag=True, help="Overwrite existing output files.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress display (the summary is still printed).")
 @standstill_option
@@ -105,9 +112,9 @@ def _eps(text: str) -> tuple[float, ...]:
 @click.pass_context
 def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty, step, moves, direction, horizon, tau_max,
              saturation, cost, objective, effort, bounds, drive_rate, rule_margin, settle, in_position, band,
-             max_sensitivity, final_error, overshoot, chatter,
+             max_sensitivity, resonance, final_error, overshoot, chatter,
              gap_tol, intervals, eps, verify_horizon, start, no_compare, max_rounds, no_search, frontier, verbose, out,
-             table, plot, force, quiet, standstill, sample_time, encoder_counts, encoder_resolution, delay,
+             table, plot, plot_margins, force, quiet, standstill, sample_time, encoder_counts, encoder_resolution, delay,
              velocity_filter, observer):
     """Tune SCHEME's gains over an inertia set; re-verify them by exact stick-slip simulation.
 
@@ -120,6 +127,7 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
     from .problem import (Spec, check_verification_size, check_verify_horizon, default_bounds, default_verify_horizon,
                           parse_bounds)
 
+    from ..model.resonance import Resonance
     from ..validate import check_band, check_tuning_size, option
     from .problem import parse_inertia_set, parse_scale_set
 
@@ -130,6 +138,7 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
     plan.add("--out", out, suffixes=(".json",))
     plan.add("--table", table, suffixes=(".csv",))
     plan.add("--plot", plot, figure=True)
+    plan.add("--plot-margins", plot_margins, figure=True)
     from ..model.friction import load_friction
 
     load_friction(friction)  # the friction file checked (key paths) before anything is built
@@ -172,7 +181,8 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
     opts = dict(Jhat=jhat, bhat=bhat, r=r, step=step, moves=None if moves is None else move_set, directions=dirs,
                 horizon=horizon, tau_max=tau_max, saturation=saturation, cost=cost,
                 objective=objective, effort=effort, drive_rate=drive_rate, rule_margin=rule_margin,
-                intervals=intervals, eps=eps_values, verify_horizon=verify_horizon, standstill=standstill or 0.0)
+                intervals=intervals, eps=eps_values, verify_horizon=verify_horizon, standstill=standstill or 0.0,
+                resonance=None if resonance is None else Resonance.parse(resonance))
     if bounds:
         # parse against the default bounds so the names and ranges are checked before the solve
         from ..model.friction import load_friction
@@ -192,6 +202,7 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
         tab = res.verification.table if res.sampled is None else res.side_by_side()
         plan.put("--table", lambda tmp: tab.to_csv(tmp, index=False))
     plan.put("--plot", lambda tmp: res.plot_frontier(tmp) if frontier is not None else res.plot(tmp))
+    plan.put("--plot-margins", lambda tmp: res.plot_margins(tmp))
     for p in plan.commit():
         click.echo(f"wrote {p}")
     sys.stdout.flush()

@@ -22,6 +22,7 @@ import pandas as pd
 
 from ..errors import InputError, VerificationError
 from ..model.friction import Friction
+from ..model.resonance import Resonance
 from ..model.sampling import POLE_LIMIT, Sampling
 from ..model.schemes import SCHEMES, Plant, Scheme, make_scheme
 from ..validate import MAX_INTERVALS, MAX_SET_SIZE, MIN_INTERVALS, check_simulation, parse_pairs, real, real_text
@@ -430,6 +431,10 @@ class TuneProblem:
         ``w = (e - resolution)/2 * n1 / (bhat + n2 + Jhat L)`` with ``e`` the smallest move's
         in-position window (:attr:`standstill_error`), evaluated on the NLP's symbols as on
         numbers: tuned with the other gains, its stuck band stays inside every window.
+    resonance : Resonance, optional
+        The axis's first resonance (:class:`frictune.model.resonance.Resonance`): the NLP
+        bounds the sensitivity peak of the two-mass loop, and the verification's Ms and
+        margins are of that loop (the exact simulation stays on the rigid axis).
     """
 
     scheme: str
@@ -462,6 +467,7 @@ class TuneProblem:
     sampling: Sampling | None = None
     pole_limit: float = POLE_LIMIT
     standstill: Any = 0.0
+    resonance: Any = None
     _source: Any = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -506,6 +512,8 @@ class TuneProblem:
         d["step"] = float(d["moves"][-1])
         if self.saturation not in SATURATION:
             raise InputError(f"--saturation {self.saturation!r}: use one of {', '.join(SATURATION)}")
+        if self.resonance is not None and not isinstance(self.resonance, Resonance):
+            raise InputError("resonance must be a frictune.model.resonance.Resonance (--resonance 100Hz)")
         _check_positive("horizon", self.horizon)
         dirs = tuple(float(np.sign(x)) for x in self.directions)
         if not dirs or 0.0 in dirs:
@@ -801,6 +809,7 @@ class TuneProblem:
             "spec": pr.spec.to_dict(),
             "sampling": None if pr.sampling is None else {**pr.sampling.to_dict(), "pole_limit": pr.pole_limit},
             "standstill": pr.standstill,
+            "resonance": None if pr.resonance is None else pr.resonance.to_dict(),
         }
 
     def __repr__(self) -> str:
@@ -809,7 +818,8 @@ class TuneProblem:
                 f"{len(pr.friction_levels())} friction level(s), moves {moves_text(pr.moves)}, tau_max "
                 f"{pr.tau_max:g} N m ({pr.saturation}), settle <= {pr.spec.settle:g} s into max({100 * pr.spec.band:g} % "
                 f"of the move, {pr.window_floor:.3g} rad)"
-                + ("" if pr.sampling is None else f", {pr.sampling.describe()}") + ")")
+                + ("" if pr.sampling is None else f", {pr.sampling.describe()}")
+                + ("" if pr.resonance is None else f", {pr.resonance.describe()}") + ")")
 
 
 #: how the torque limit is modelled (TuneProblem.saturation)

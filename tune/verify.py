@@ -314,7 +314,7 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
     if workers is None:
         workers = min(2, os.cpu_count() or 1)
     runs = _simulate_all(jobs, workers)
-    lin = {J: margins(scheme, pr.plant(J), sampling) for J in dict.fromkeys(float(j) for j in table.J)}
+    lin = {J: margins(scheme, pr.plant(J), sampling, pr.resonance) for J in dict.fromkeys(float(j) for j in table.J)}
 
     largest = float(pr.moves[-1])
     rows, results = [], []

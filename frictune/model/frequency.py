@@ -17,7 +17,8 @@ equations (:func:`controller_coefficients`)::
   ``d`` samples late: ``K(z) = -z^-d [Tq + Tv F + Tc phi (Cq + Cv F) / (z - 1 - phi Cc)]``.
 
 The rigid axis is ``P(s) = 1 / (J s^2 + B s)``, sampled through the zero-order hold
-exactly (:func:`axis_response`). The loop gain is ``L = K P`` (negative feedback), the
+exactly (:func:`axis_response`); an axis with a first resonance is the two-mass model of
+:mod:`frictune.model.resonance` (every function takes it as ``resonance``). The loop gain is ``L = K P`` (negative feedback), the
 sensitivity ``S = 1 / (1 + L)`` and its peak ``Ms = max |S(j w)|`` over ``0 < w`` (up to
 the Nyquist frequency for a drive): ``1/Ms`` is the distance of the Nyquist curve from
 ``-1``, which bounds the gain margin below by ``Ms / (Ms - 1)`` and the phase margin by
@@ -38,11 +39,12 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError
+from .resonance import Resonance
 from .sampling import Sampling, linear_poles
 
 __all__ = ["Complex", "controller_coefficients", "controller_response", "axis_response", "loop_response",
            "sensitivity", "peak_sensitivity", "Margins", "margins", "sensitivity_constraints", "frequency_grid",
-           "transfer_functions"]
+           "transfer_functions", "two_mass_state_space", "viscous"]
 
 
 class Complex:
@@ -156,7 +158,7 @@ def controller_response(coef: dict, x, sampling: Sampling | None = None):
     return -K
 
 
-def axis_response(J, B, x, sampling: Sampling | None = None):
+def axis_response(J, B, x, sampling: Sampling | None = None, resonance: Resonance | None = None):
     """The rigid axis ``q/tau = 1 / (J s^2 + B s)`` at ``x``, or its exact zero-order-hold
     equivalent at ``z`` for a drive::
 
@@ -164,7 +166,11 @@ def axis_response(J, B, x, sampling: Sampling | None = None):
         b1 = (a Ts - 1 + p) / (J a^2),   b0 = (1 - p - a Ts p) / (J a^2)
 
     (``B = 0``: ``Ts^2 (z + 1) / (2 J (z - 1)^2)``; both from the certificate's plant rows,
-    :mod:`frictune.verification.certificate`)."""
+    :mod:`frictune.verification.certificate`). With a ``resonance``, the two-mass axis of
+    :class:`~frictune.model.resonance.Resonance`: ``c (s I - A)^-1 b``, or ``c (z I -
+    Ad)^-1 bd`` with the hold's exact ``Ad = e^{A Ts}``, ``bd = int_0^Ts e^{A t} dt b``."""
+    if resonance is not None:
+        return _two_mass_response(J, B, x, sampling, resonance)
     if sampling is None:
         return 1.0 / (x * (x * J + B))
     Ts = sampling.Ts
@@ -181,26 +187,50 @@ def axis_response(J, B, x, sampling: Sampling | None = None):
     return (x * b1 + b0) / ((x - 1.0) * (x - p))
 
 
+def two_mass_state_space(J, B, sampling, resonance):
+    """``(A, b, c)`` of the two-mass axis, continuous or (a drive) held exactly over ``Ts``."""
+    A, b, c = resonance.state_space(float(J), float(B))
+    if sampling is None:
+        return A, b, c
+    from scipy.linalg import expm
+
+    M = np.zeros((5, 5))
+    M[:4, :4], M[:4, 4] = A, b
+    E = expm(M * sampling.Ts)
+    return E[:4, :4], E[:4, 4], c
+
+
+def _two_mass_response(J, B, x, sampling, resonance):
+    A, b, c = two_mass_state_space(J, B, sampling, resonance)
+    xs = np.atleast_1d(np.asarray(x, complex))
+    rhs = np.broadcast_to(b.astype(complex), (xs.size, 4))[..., None]
+    out = (np.linalg.solve(xs[:, None, None] * np.eye(4) - A, rhs)[..., 0]) @ c
+    return out if np.ndim(x) else complex(out[0])
+
+
 def _points(w, sampling):
     w = np.asarray(w, float)
     return 1j * w if sampling is None else np.exp(1j * w * sampling.Ts)
 
 
-def _viscous(friction) -> float:
+def viscous(friction) -> float:
+    """The mean viscous coefficient of both directions (the linear loop's ``B``)."""
     return 0.5 * (float(friction.positive.B) + float(friction.negative.B))
 
 
-def loop_response(scheme, plant, w, sampling: Sampling | None = None) -> np.ndarray:
-    """``L(j w) = K P`` on the frequencies ``w`` [rad/s] (numbers)."""
+def loop_response(scheme, plant, w, sampling: Sampling | None = None,
+                  resonance: Resonance | None = None) -> np.ndarray:
+    """``L(j w) = K P`` on the frequencies ``w`` [rad/s] (numbers); ``resonance``: the
+    two-mass axis instead of the rigid one."""
     sch = scheme.for_plant(plant)
     x = _points(w, sampling)
     return controller_response(controller_coefficients(sch), x, sampling) * \
-        axis_response(float(plant.J), _viscous(plant.friction), x, sampling)
+        axis_response(float(plant.J), viscous(plant.friction), x, sampling, resonance)
 
 
-def sensitivity(scheme, plant, w, sampling: Sampling | None = None) -> np.ndarray:
+def sensitivity(scheme, plant, w, sampling: Sampling | None = None, resonance: Resonance | None = None) -> np.ndarray:
     """``S(j w) = 1 / (1 + L(j w))`` on the frequencies ``w`` [rad/s]."""
-    return 1.0 / (1.0 + loop_response(scheme, plant, w, sampling))
+    return 1.0 / (1.0 + loop_response(scheme, plant, w, sampling, resonance))
 
 
 def frequency_grid(sampling: Sampling | None = None, n: int = 2000, w_max: float | None = None) -> np.ndarray:
@@ -210,32 +240,36 @@ def frequency_grid(sampling: Sampling | None = None, n: int = 2000, w_max: float
     return np.geomspace(0.1, top * (1 - 1e-9), n)
 
 
-def _stable(scheme, plant, sampling) -> bool:
-    """The closed loop's poles (continuous: the linearised matrix's; a drive: those of
-    ``1 + K P`` from :func:`transfer_functions`) are stable."""
-    if sampling is None:
+def _stable(scheme, plant, sampling, resonance=None) -> bool:
+    """The closed loop's poles (continuous rigid: the linearised matrix's; otherwise those
+    of ``1 + K P`` from :func:`transfer_functions`) are stable."""
+    if sampling is None and resonance is None:
         return bool(np.all(linear_poles(scheme, plant).real < 0))
     import control
 
-    K, P = transfer_functions(scheme, plant, sampling)
-    return bool(np.all(np.abs(control.feedback(K * P, 1).poles()) < 1))
+    K, P = transfer_functions(scheme, plant, sampling, resonance)
+    poles = control.feedback(K * P, 1).poles()
+    return bool(np.all(poles.real < 0) if sampling is None else np.all(np.abs(poles) < 1))
 
 
-def peak_sensitivity(scheme, plant, sampling: Sampling | None = None, n: int = 2000) -> tuple[float, float]:
+def peak_sensitivity(scheme, plant, sampling: Sampling | None = None, n: int = 2000,
+                     resonance: Resonance | None = None) -> tuple[float, float]:
     """``(Ms, w)``: the peak of ``|S|`` and its frequency [rad/s] (inf for an unstable loop).
 
-    A geometric sweep (:func:`frequency_grid`) refined by golden-section search around
-    its largest point (to 1e-9 relative in ``w``)."""
+    A geometric sweep (:func:`frequency_grid`, reaching past a continuous axis's
+    resonance) refined by golden-section search around its largest point (to 1e-9
+    relative in ``w``)."""
     sch = scheme.for_plant(plant)
-    if not _stable(sch, plant, sampling):
+    if not _stable(sch, plant, sampling, resonance):
         return math.inf, math.nan
-    w = frequency_grid(sampling, n)
-    mag = np.abs(sensitivity(sch, plant, w, sampling))
+    top = None if resonance is None else max(1e5, 10 * resonance.frequency)
+    w = frequency_grid(sampling, n, top)
+    mag = np.abs(sensitivity(sch, plant, w, sampling, resonance))
     i = int(np.argmax(mag))
     lo, hi = w[max(i - 1, 0)], w[min(i + 1, w.size - 1)]
 
     def f(x):
-        return -float(np.abs(sensitivity(sch, plant, np.array([x]), sampling))[0])
+        return -float(np.abs(sensitivity(sch, plant, np.array([x]), sampling, resonance))[0])
 
     g = (math.sqrt(5) - 1) / 2
     a, b = math.log(lo), math.log(hi)
@@ -255,17 +289,22 @@ def peak_sensitivity(scheme, plant, sampling: Sampling | None = None, n: int = 2
     return (m, x) if m >= mag[i] else (float(mag[i]), float(w[i]))
 
 
-def transfer_functions(scheme, plant, sampling: Sampling | None = None):
+def transfer_functions(scheme, plant, sampling: Sampling | None = None, resonance: Resonance | None = None):
     """``(K, P)`` as python-control transfer functions (continuous, or discrete with ``dt =
-    Ts``), from the same coefficients as :func:`controller_response`."""
+    Ts``), from the same coefficients as :func:`controller_response` and the same axis
+    as :func:`axis_response`."""
     import control
 
     sch = scheme.for_plant(plant)
     c = {k: float(v) for k, v in controller_coefficients(sch).items()}
-    J, B = float(plant.J), _viscous(plant.friction)
+    J, B = float(plant.J), viscous(plant.friction)
     s = control.tf([1.0, 0.0], [1.0]) if sampling is None else control.tf([1.0, 0.0], [1.0], sampling.Ts)
     K = controller_response(c, s, sampling)
-    P = axis_response(J, B, s, sampling)
+    if resonance is None:
+        P = axis_response(J, B, s, sampling)
+    else:
+        A, b, cc = two_mass_state_space(J, B, sampling, resonance)
+        P = control.ss2tf(control.ss(A, b[:, None], cc[None, :], 0.0, 0 if sampling is None else sampling.Ts))
     return control.minreal(K, verbose=False), control.minreal(P, verbose=False)
 
 
@@ -307,16 +346,16 @@ class Margins:
                                                     "crossover", "gain_reduction")}
 
 
-def margins(scheme, plant, sampling: Sampling | None = None) -> Margins:
+def margins(scheme, plant, sampling: Sampling | None = None, resonance: Resonance | None = None) -> Margins:
     """Ms (:func:`peak_sensitivity`, this module's sweep) and the gain, phase and delay
     margins (python-control's ``stability_margins`` on :func:`transfer_functions`)."""
     import control
 
-    ms, w_ms = peak_sensitivity(scheme, plant, sampling)
+    ms, w_ms = peak_sensitivity(scheme, plant, sampling, resonance=resonance)
     J = float(plant.J)
     if not math.isfinite(ms):
         return Margins(J, ms, w_ms, 0.0, 0.0, 0.0, math.nan, 0.0)
-    K, P = transfer_functions(scheme, plant, sampling)
+    K, P = transfer_functions(scheme, plant, sampling, resonance)
     with warnings.catch_warnings():  # python-control says when it takes its frequency-data method
         warnings.simplefilter("ignore")
         gms, pms, _, _, wgcs, _ = (np.atleast_1d(np.asarray(a, float))
@@ -337,7 +376,8 @@ def margins(scheme, plant, sampling: Sampling | None = None) -> Margins:
                    float(down.max()) if down.size else 0.0)
 
 
-def sensitivity_constraints(scheme, J: float, B: float, sampling: Sampling | None, ms: float, w) -> list:
+def sensitivity_constraints(scheme, J: float, B: float, sampling: Sampling | None, ms: float, w,
+                            resonance: Resonance | None = None) -> list:
     """Expressions ``>= 0`` exactly when ``|S(j w_i)| <= ms`` at every frequency of ``w``:
     ``1 - |S|^2 / ms^2 = 1 - 1 / (ms^2 |1 + L|^2)`` (gains may be CasADi symbols; the tuning
     NLP's constraint). In ``[-inf, 1]`` whatever the loop gain: ``|1 + L|`` is huge at low
@@ -347,7 +387,7 @@ def sensitivity_constraints(scheme, J: float, B: float, sampling: Sampling | Non
     out = []
     for wi in np.asarray(w, float):
         x = Complex(0.0, float(wi)) if sampling is None else Complex.of(complex(np.exp(1j * wi * sampling.Ts)))
-        one_plus_L = 1.0 + controller_response(coef, x, sampling) * Complex.of(axis_response(J, B, complex(x.re, x.im),
-                                                                                             sampling))
+        P = axis_response(J, B, complex(x.re, x.im), sampling, resonance)
+        one_plus_L = 1.0 + controller_response(coef, x, sampling) * Complex.of(P)
         out.append(1.0 - 1.0 / (ms * ms * one_plus_L.abs2()))
     return out

@@ -136,7 +136,8 @@ def run_demo(out_dir: str | Path = "frictune-demo", force: bool = False, echo: C
 
 def _summary(fit, results: dict, out: Path, elapsed: float) -> list[str]:
     """What the demo found, in a screen: the friction, per scheme the verdict, the gains,
-    each loop's verification and the comparison with the reference gains; where the full
+    each loop's verification, the comparison with the reference gains and the robustness
+    card's line; where the full
     reports are."""
     from ..tune.problem import moves_text
 
@@ -156,6 +157,8 @@ def _summary(fit, results: dict, out: Path, elapsed: float) -> list[str]:
         lines += [f"  {v.loop} loop: {v.summary()}" for v in res.loops]
         if res.comparison is not None:
             lines.append(f"  {res.comparison.summary()}")
+        if res.card is not None:
+            lines.append(f"  {res.card.summary()}")
         if res.note:
             lines.append(f"  note: {res.note}")
     names = list(results)

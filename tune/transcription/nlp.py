@@ -608,10 +608,17 @@ class RobustNLP:
 
     def sensitivity_grid(self) -> np.ndarray:
         """The frequencies [rad/s] of the sensitivity constraint: geometric from 1 rad/s to
-        0.98 of the Nyquist frequency (a drive) or to the drive rate (continuous)."""
+        0.98 of the Nyquist frequency (a drive) or to the drive rate (continuous), and
+        densely around an axis resonance."""
         pr = self.problem
         top = 0.98 * math.pi / pr.sampling.Ts if pr.sampling is not None else 2 * math.pi * pr.drive_rate
-        return np.geomspace(1.0, top, _MS_POINTS)
+        w = np.geomspace(1.0, top, _MS_POINTS)
+        if pr.resonance is not None:  # its peak is a few per cent wide: 2 % steps from w_a / 1.4 to 1.4 w_r
+            lo = min(pr.resonance.antiresonance(float(j)) for j in pr.inertias) / 1.4
+            hi = 1.4 * pr.resonance.frequency
+            w = np.union1d(w, np.geomspace(lo, hi, int(math.ceil(math.log(hi / lo) / math.log(1.02))) + 1))
+            w = w[w <= top]
+        return w
 
     def _sensitivity_bounds(self, theta, ms):
         """``|S(j w)| <= ms`` of the linearised loop at every scenario inertia on
@@ -624,7 +631,7 @@ class RobustNLP:
         out, names = [], []
         w = self.sensitivity_grid()
         for J in dict.fromkeys(float(j) for j in self.scen.J):
-            out += sensitivity_constraints(sch, J, B, pr.sampling, ms, w)
+            out += sensitivity_constraints(sch, J, B, pr.sampling, ms, w, pr.resonance)
             names += [f"|S(j {wi:.4g})| <= Ms (J={J:.4g})" for wi in w]
         return out, names
 

@@ -1,0 +1,132 @@
+"""The axis's first resonance: motor and load coupled by a spring and a damper (two masses).
+
+With ``J = Jm + Jl`` the axis's total inertia (the inertia the rigid model has), the load
+to motor ratio ``r = Jl / Jm``, the reduced inertia ``J_red = Jm Jl / J``, the spring
+``k = w_r^2 J_red`` and the damper ``c = 2 zeta sqrt(k J_red)`` (``w_r`` the first
+resonance, ``zeta`` its damping), friction and viscous ``B`` on the motor side::
+
+    Jm qm'' = tau - B qm' - k (qm - ql) - c (qm' - ql')
+    Jl ql'' =             k (qm - ql) + c (qm' - ql')
+
+The encoder reads ``qm`` (collocated) or ``ql``. Seen from the motor the axis has its
+antiresonance at ``w_a = sqrt(k / Jl) = w_r / sqrt(1 + r)`` and its resonance at ``w_r``;
+below both it is the rigid ``1 / (J s^2 + B s)``.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = ["Resonance", "ENCODERS"]
+
+#: where the encoder sits
+ENCODERS = ("motor", "load")
+_UNITS = {"hz": 2 * math.pi, "rad/s": 1.0}
+
+
+@dataclass(frozen=True)
+class Resonance:
+    """The first resonance of a two-mass axis.
+
+    Parameters
+    ----------
+    frequency : float
+        First resonance ``w_r`` [rad/s].
+    damping : float
+        Its damping ratio ``zeta``, in (0, 1).
+    ratio : float
+        Load to motor inertia ``Jl / Jm`` (> 0).
+    encoder : {"motor", "load"}
+        Where the position is measured.
+    """
+
+    frequency: float
+    damping: float = 0.05
+    ratio: float = 1.0
+    encoder: str = "motor"
+
+    def __post_init__(self) -> None:
+        w, z, r = (float(self.frequency), float(self.damping), float(self.ratio))
+        if not (math.isfinite(w) and w > 0):
+            raise InputError(f"--resonance: the frequency must be positive and finite, got {self.frequency!r}")
+        if not (0 < z < 1):
+            raise InputError(f"--resonance: zeta must be in (0, 1), got {self.damping!r}")
+        if not (math.isfinite(r) and r > 0):
+            raise InputError(f"--resonance: ratio (load / motor inertia) must be positive, got {self.ratio!r}")
+        if self.encoder not in ENCODERS:
+            raise InputError(f"--resonance: encoder must be one of {', '.join(ENCODERS)}, got {self.encoder!r}")
+        object.__setattr__(self, "frequency", w)
+        object.__setattr__(self, "damping", z)
+        object.__setattr__(self, "ratio", r)
+
+    @classmethod
+    def parse(cls, text: str) -> "Resonance":
+        """``"100Hz"``, ``"628rad/s,zeta=0.05,ratio=1,encoder=load"`` (the option's spelling)."""
+        parts = [p.strip() for p in str(text).split(",") if p.strip()]
+        if not parts:
+            raise InputError("--resonance: give a frequency, e.g. 100Hz[,zeta=0.05,ratio=1,encoder=motor]")
+        m = re.fullmatch(r"([-+0-9.eE]+)\s*(hz|rad/s)", parts[0], flags=re.IGNORECASE)
+        if m is None:
+            raise InputError(f"--resonance {parts[0]!r}: give the frequency with its unit, Hz or rad/s (e.g. 100Hz)")
+        try:
+            kw: dict = {"frequency": float(m.group(1)) * _UNITS[m.group(2).lower()]}
+        except ValueError:
+            raise InputError(f"--resonance {parts[0]!r}: {m.group(1)!r} is not a number") from None
+        names = {"zeta": "damping", "ratio": "ratio", "encoder": "encoder"}
+        for p in parts[1:]:
+            key, eq, val = p.partition("=")
+            key = key.strip().lower()
+            if not eq or key not in names:
+                raise InputError(f"--resonance: {p!r} is not one of zeta=, ratio=, encoder=")
+            if key == "encoder":
+                kw["encoder"] = val.strip().lower()
+                continue
+            try:
+                kw[names[key]] = float(val)
+            except ValueError:
+                raise InputError(f"--resonance: {key}={val!r} is not a number") from None
+        return cls(**kw)
+
+    def inertias(self, J: float) -> tuple[float, float]:
+        """``(Jm, Jl)`` of a total inertia ``J``."""
+        Jm = J / (1.0 + self.ratio)
+        return Jm, J - Jm
+
+    def coupling(self, J: float) -> tuple[float, float]:
+        """Spring ``k`` [N m/rad] and damper ``c`` [N m s/rad] at total inertia ``J``."""
+        Jm, Jl = self.inertias(J)
+        Jr = Jm * Jl / J
+        k = self.frequency**2 * Jr
+        return k, 2.0 * self.damping * math.sqrt(k * Jr)
+
+    def antiresonance(self, J: float) -> float:
+        """The undamped antiresonance ``sqrt(k / Jl)`` [rad/s] seen from the motor."""
+        k, _ = self.coupling(J)
+        return math.sqrt(k / self.inertias(J)[1])
+
+    def state_space(self, J: float, B: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(A, b, c)`` of the state ``(qm, qm', ql, ql')`` with input ``tau`` and output the
+        encoder's position."""
+        Jm, Jl = self.inertias(J)
+        k, d = self.coupling(J)
+        A = np.array([[0.0, 1.0, 0.0, 0.0],
+                      [-k / Jm, -(B + d) / Jm, k / Jm, d / Jm],
+                      [0.0, 0.0, 0.0, 1.0],
+                      [k / Jl, d / Jl, -k / Jl, -d / Jl]])
+        b = np.array([0.0, 1.0 / Jm, 0.0, 0.0])
+        c = np.array([1.0, 0.0, 0.0, 0.0]) if self.encoder == "motor" else np.array([0.0, 0.0, 1.0, 0.0])
+        return A, b, c
+
+    def describe(self) -> str:
+        return (f"first resonance {self.frequency / (2 * math.pi):.4g} Hz, zeta {self.damping:g}, "
+                f"load/motor inertia {self.ratio:g}, encoder on the {self.encoder}")
+
+    def to_dict(self) -> dict:
+        return {"frequency_hz": self.frequency / (2 * math.pi), "damping": self.damping, "ratio": self.ratio,
+                "encoder": self.encoder}
