@@ -148,8 +148,9 @@ def _trim(p: np.ndarray) -> np.ndarray:
 
 
 def _ranges(f, spec: float, grid: np.ndarray) -> list:
-    """Intervals of ``grid`` where ``f > spec``, their inner ends refined by bisection on
-    ``log f`` to 1e-4 relative (an unstable loop counts as above)."""
+    """``(ranges, worst, where)``: the intervals of ``grid`` where ``f > spec`` (their inner
+    ends refined by Brent's method on ``log f``, to 1e-4 relative; an unstable loop counts
+    as above), the largest ``f`` on the grid and its abscissa."""
     from scipy.optimize import brentq
 
     vals = np.array([f(x) for x in grid])
