@@ -78,6 +78,7 @@ CASES = {
     "mallon-exact-delay1": (MALLON, None, {"delay": 1}),
     "indri-delay0": (INDRI, None, {}),
     "indri-filter-delay1": (INDRI, None, {"delay": 1, "velocity_filter": 150.0}),
+    "mallon-standstill-delay3": (MALLON, "auto", {"delay": 3}),
 }
 
 
@@ -101,8 +102,9 @@ def test_compiled_export_matches_the_python_sampled_controller(case, tmp_path):
         c.init(float(g.q_meas.iloc[0]))
         out = np.array([c.step(qr, m) for m in g.q_meas])
         worst = max(worst, float(_rel(out, ref).max()))
-        if sampling.delay:
-            assert out[0] == 0.0 and np.any(out[1:] != 0.0)
+        if sampling.delay:  # the first torque leaves after `delay` samples
+            d = sampling.delay
+            assert np.all(out[:d] == 0.0) and out[d] != 0.0
     assert worst <= 1e-12, worst
     # the comparison can fail: a gain off by one part in 1e9 is seen
     wrong = export_gains(gains_doc(scheme.with_gains(**{k: v_ * (1 + 1e-9) for k, v_ in scheme.gains().items()}),

@@ -24,7 +24,7 @@ def register(app: click.Group) -> None:
     @click.option("--friction", "friction_spec",
                   help="Model friction of the compensation and the test runs: a friction JSON or a preset  "
                        "[default: the one stored in GAINS.json; required when it has none]")
-    @click.option("--delay", type=int, help="Computation delay [samples], 0 or 1  [default: the verified one]")
+    @click.option("--delay", type=int, help="Computation delay [samples], 0 to 3  [default: the verified one]")
     @click.option("--observer", type=click.Choice(["exact", "euler"]),
                   help="Discretisation of the observer state  [default: the verified one]")
     @click.option("--velocity-filter", type=float,

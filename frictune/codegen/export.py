@@ -52,7 +52,7 @@ import pandas as pd
 from .. import __version__
 from ..errors import InputError
 from ..model.friction import Friction, load_friction
-from ..model.sampling import OBSERVERS, SampledController, Sampling, check_velocity_filter, realisability
+from ..model.sampling import MAX_DELAY, OBSERVERS, SampledController, Sampling, check_velocity_filter, realisability
 from ..model.schemes import Plant, Scheme, load_gains
 from ..outputs import temp_prefix
 from ..validate import check_simulation, option
@@ -404,7 +404,7 @@ def _sampling_from(doc: dict, where: str, sample_time, delay, observer, velocity
         raise InputError(f"--observer must be one of {', '.join(OBSERVERS)}, got {observer}")
     option("--sample-time", sample_time, positive=True, what="seconds")
     option("--velocity-filter", velocity_filter, positive=True, what="cut-off in Hz")
-    option("--delay", delay, lo=0, hi=1, integer_=True, what="samples")
+    option("--delay", delay, lo=0, hi=MAX_DELAY, integer_=True, what="samples")
     src = f"{where}: task.sampling"
     check_velocity_filter(base["velocity_filter"], float(base["Ts"]),
                           "--velocity-filter" if velocity_filter is not None else f"{src}.velocity_filter",
