@@ -233,3 +233,35 @@ def test_frontier(objs):
 def test_export_result(objs):
     e = objs["ExportResult"]
     assert f"{len(e.files)} files" in repr(e) and f"{len(e.vectors)} test-vector samples" in repr(e)
+
+
+
+def _run(e_tail, v_tail, tau_tail, qr=1e-3, T=10.0, n=2001):
+    """A constructed 1 mrad move: a ramp into the target over the first second, then the
+    given error, velocity and torque (arrays over the samples from t = 1 s) to the end."""
+    from frictune.simulation.results import SimulationResult
+
+    t = np.linspace(0.0, T, n)
+    late = t >= 1.0
+    q, v, tau = qr * t, np.full(n, qr), np.full(n, 0.1)
+    q[late], v[late], tau[late] = qr + e_tail(t[late]), v_tail(t[late]), tau_tail(t[late])
+    return SimulationResult(t, q, v, tau, np.zeros((n, 1)), qr, 0.0)
+
+
+def test_finding_names_what_the_run_ends_in():
+    zero = np.zeros_like
+    held = _run(zero, zero, lambda t: np.full_like(t, 0.05))
+    assert held.finding().startswith("in position for good from 0.985 s") and "at rest from 1 s" in held.finding()
+    # inside the window, slipping by 1e-9 rad every 0.1 s to the end while the torque
+    # toggles: the last pause, a few samples long, is no rest (fails if any final pause counts)
+    def slips(t):  # moving at t = 1.05, 1.15, ..., 9.95 s
+        r = (t - 0.95) % 0.1
+        return np.where(np.isclose(r, 0.0) | np.isclose(r, 0.1), 1e-6, 0.0)
+
+    toggling = _run(lambda t: 1e-9 * np.round(10 * (t - 0.95)), slips,
+                    lambda t: 0.5 * np.sign(np.sin(2 * np.pi * 6 * t + 0.1)))
+    assert toggling.rest_from() is not None and not toggling.metrics(band=2e-5).at_rest
+    f = toggling.finding()
+    assert "still moving at the end of the run (the torque reverses 12 times a second)" in f, f
+    stuck = _run(lambda t: np.full_like(t, -5e-4), zero, lambda t: np.full_like(t, 0.2))
+    assert stuck.finding(window=1e-4).startswith("stuck 0.0005 rad from the target"), stuck.finding(window=1e-4)

@@ -90,6 +90,8 @@ class SimulationResult:
         rest = self.rest_from()
         if m.limit_cycle:
             return f"hunting: stick-slip around the target beyond its {size(w)} window to the end" + note
+        if rest is not None and not m.at_rest:  # a pause too short to call rest: it still slips now and then
+            rest = None
         if m.settling_time is not None and rest is not None:
             return (f"in position for good from {m.settling_time:.4g} s (window {size(w)}), at rest from {rest:.4g} s, "
                     f"final error {size(abs(m.final_error))}" + note)
@@ -97,7 +99,10 @@ class SimulationResult:
             return (f"stuck {size(abs(m.final_error))} from the target, outside its {size(w)} window, at rest from "
                     f"{rest:.4g} s to the end of the run" + note)
         if m.settling_time is not None:
-            return f"in its {size(w)} window from {m.settling_time:.4g} s, still moving at the end of the run" + note
+            chat = (f" (the torque reverses {m.chatter:.3g} times a second)"
+                    if np.isfinite(m.chatter) and m.chatter > 0 else "")
+            return (f"in its {size(w)} window from {m.settling_time:.4g} s, still moving at the end of the run"
+                    + chat + note)
         return (f"not in its {size(w)} window at the end of the run ({size(abs(m.final_error))} off), still moving"
                 + note)
 
