@@ -114,6 +114,22 @@ def test_card_range_ends_are_at_the_spec():
     assert "J=0.013" in str(card) and len(str(card).splitlines()) == 2
 
 
+def test_card_summary_is_the_union_of_the_ranges_over_the_inertias():
+    from frictune.verification.robustness import InertiaCard, RobustnessCard
+
+    rigid = {"delay_margin": 1e-3}
+    cards = [InertiaCard(0.013, rigid, [[103.0, 500.0]], 6.99, 500.0, 3, 0),
+             InertiaCard(0.018, rigid, [[173.0, 386.0], [487.0, 500.0]], 2.56, 500.0, 4, 1),
+             InertiaCard(0.026, rigid, [], 1.8, 266.0, 6, 2),
+             InertiaCard(0.052, rigid, [[7.24, 10.2]], 2.18, 7.9, 9, 4)]
+    card = RobustnessCard(2.0, 0.05, 1.0, "motor", (7.24, 500.0), Sampling(1e-3), cards)
+    line = card.summary()
+    assert "7.24-10.2 Hz or 103-500 Hz: a resonance there raises Ms above 2 (J 0.013, 0.018, 0.052; worst 6.99 " \
+           "at 500 Hz, J 0.013); 0 more samples of delay keep Ms within 2" in line, line
+    clean = RobustnessCard(2.0, 0.05, 1.0, "motor", (7.24, 500.0), None, [cards[2]])
+    assert "no resonance from 7.24 to 500 Hz raises Ms above 2; delay margin 1 ms" in clean.summary()
+
+
 def test_card_delay_counts_against_the_loop_with_that_delay():
     """The extra delay the card says the loop tolerates: the drive modelled with that much
     more computation delay is stable (and within the spec), one sample more is not."""

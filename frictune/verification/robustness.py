@@ -85,13 +85,21 @@ class RobustnessCard:
                 "inertias": [c.to_dict() for c in self.inertias]}
 
     def summary(self) -> str:
-        """One line: the union of the resonance ranges and the worst delay tolerance."""
+        """One line: the union over the inertias of the resonance ranges, the worst Ms and
+        where, and the worst delay tolerance."""
         bad = [c for c in self.inertias if c.ranges]
         if bad:
-            lo = min(a for c in bad for a, _ in c.ranges)
-            hi = max(b for c in bad for _, b in c.ranges)
-            res = f"a resonance between {lo:.3g} and {hi:.3g} Hz raises Ms above {self.spec:g} (J " + \
-                ", ".join(f"{c.J:.4g}" for c in bad) + ")"
+            union = []
+            for a, b in sorted(r for c in bad for r in c.ranges):
+                if union and a <= union[-1][1]:
+                    union[-1][1] = max(union[-1][1], b)
+                else:
+                    union.append([a, b])
+            w = max(bad, key=lambda c: c.worst_ms)
+            res = (" or ".join(f"{a:.3g}-{b:.3g} Hz" for a, b in union) + f": a resonance there raises Ms above "
+                   f"{self.spec:g} (J " + ", ".join(f"{c.J:.4g}" for c in bad) +
+                   f"; worst {f'{w.worst_ms:.3g}' if math.isfinite(w.worst_ms) else 'unstable'} at "
+                   f"{w.worst_hz:.3g} Hz, J {w.J:.4g})")
         else:
             res = f"no resonance from {self.sweep_hz[0]:.3g} to {self.sweep_hz[1]:.3g} Hz raises Ms above {self.spec:g}"
         if self.sampling is not None:
