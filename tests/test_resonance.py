@@ -195,3 +195,30 @@ def test_card_in_gains_json_is_the_design_s(tmp_path):
         assert a["rigid"]["ms"] == pytest.approx(b.rigid["ms"], rel=1e-9)
         assert len(a["resonance_ranges_hz"]) == len(b.ranges)
     assert res.card.summary() in str(res)
+
+
+def test_plot_margins_draws_the_loops_it_names():
+    """The margins plot's solid curves peak at the card's rigid Ms, its dashed ones at the Ms
+    of the two-mass loop of the problem's resonance, and the spec line sits at the spec."""
+    from frictune.model.frequency import peak_sensitivity
+    from frictune.tune import tune
+
+    res100 = Resonance.parse("100Hz")
+    res = tune("indri", TABLE1, "0.013:0.052:2", settle=0.5, moves=[1.0], saturation="avoid", compare=False,
+               search=False, dense=False, max_rounds=1, resonance=res100)
+    fig = res.plot_margins()
+    lines = fig.axes[0].get_lines()
+    solid = [ln for ln in lines if ln.get_linestyle() == "-"]
+    dashed = [ln for ln in lines if ln.get_linestyle() == "--"]
+    assert len(solid) == len(dashed) == res.problem.inertias.size == 2
+    for J, s_, d_, c in zip(res.problem.inertias, solid, dashed, res.card.inertias):
+        assert 10 ** (max(s_.get_ydata()) / 20) == pytest.approx(c.rigid["ms"], rel=2e-3)
+        plant = Plant(float(J), TABLE1)
+        ms, _ = peak_sensitivity(res.scheme, plant, None, resonance=res100)
+        assert 10 ** (max(d_.get_ydata()) / 20) == pytest.approx(ms, rel=2e-3)
+        w = 2 * np.pi * np.asarray(d_.get_xdata())
+        two_mass = 20 * np.log10(np.abs(fq.sensitivity(res.scheme, plant, w, None, res100)))
+        np.testing.assert_allclose(d_.get_ydata(), two_mass, atol=1e-9)
+        assert np.max(np.abs(np.asarray(d_.get_ydata()) - s_.get_ydata())) > 3.0  # the dip at the antiresonance
+    spec = [ln for ln in lines if ln.get_linestyle() == ":"]
+    assert 10 ** (spec[0].get_ydata()[0] / 20) == pytest.approx(2.0)

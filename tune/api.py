@@ -261,9 +261,11 @@ class TuneResult:
         return finish(fig, path)
 
     def plot_margins(self, path=None):
-        """Bode magnitude of the sensitivity ``|S|`` of the deciding loop (sampled for a
+        """Bode magnitude of the sensitivity ``|S|`` [dB] of the deciding loop (sampled for a
         drive) per inertia, rigid (solid) and with the problem's resonance when it has one
-        (dashed), against the Ms spec (dotted red). Saved to ``path`` when given."""
+        (dashed), against the Ms spec (dotted red), from a decade below the lowest crossover
+        to the Nyquist frequency (sampled) or ten times the resonance. Saved to ``path``
+        when given."""
         import matplotlib
 
         from ..model.frequency import frequency_grid, sensitivity
@@ -274,22 +276,31 @@ class TuneResult:
         cmap = matplotlib.colormaps["viridis"]
         Js = pr.inertias
         w = frequency_grid(sampling, 3000, None if pr.resonance is None else 10 * pr.resonance.frequency)
+        card = self.card  # its rigid margins give the crossovers [rad/s]
+        crossings = [c.rigid.get("crossover") for c in card.inertias] if card is not None else []
+        crossings = [c for c in crossings if c is not None and np.isfinite(c) and c > 0]
+        if crossings:
+            w = w[w >= 0.1 * min(crossings)]
         for i, J in enumerate(Js):
             col = cmap(0.5 if Js.size == 1 else i / (Js.size - 1))
             plant = pr.plant(float(J))
-            ax.loglog(w / (2 * np.pi), np.abs(sensitivity(self.scheme, plant, w, sampling)), color=col, lw=1.0,
-                      label=f"J={J:.4g}")
+            db = 20 * np.log10(np.abs(sensitivity(self.scheme, plant, w, sampling)))
+            ax.semilogx(w / (2 * np.pi), db, color=col, lw=1.0, label=f"J={J:.4g}")
             if pr.resonance is not None:
-                ax.loglog(w / (2 * np.pi), np.abs(sensitivity(self.scheme, plant, w, sampling, pr.resonance)),
-                          color=col, lw=0.8, ls="--")
+                db = 20 * np.log10(np.abs(sensitivity(self.scheme, plant, w, sampling, pr.resonance)))
+                ax.semilogx(w / (2 * np.pi), db, color=col, lw=0.8, ls="--")
         spec = pr.spec.max_sensitivity
-        if spec is not None:
-            ax.axhline(spec, color="r", lw=0.8, ls=":", label=f"Ms spec {spec:g}")
+        if spec is not None and np.isfinite(spec):
+            ax.axhline(20 * np.log10(spec), color="r", lw=0.8, ls=":",
+                       label=f"Ms spec {spec:g} ({20 * np.log10(spec):.3g} dB)")
+        if sampling is not None:
+            ax.axvline(0.5 / sampling.Ts, color="0.5", lw=0.8, ls="-.", label="Nyquist")
         ax.set_xlabel("f [Hz]")
-        ax.set_ylabel("|S|")
+        ax.set_ylabel("|S| [dB]")
+        ax.grid(True, which="both", lw=0.3, alpha=0.5)
         ax.legend(fontsize=7)
         axis = "rigid" if pr.resonance is None else f"rigid (solid) and {pr.resonance.describe()} (dashed)"
-        ax.set_title(f"{pr.scheme}: sensitivity of the {'sampled' if sampling else 'continuous'} linear loop, "
+        ax.set_title(f"{pr.scheme}: sensitivity of the {'sampled' if sampling else 'continuous'} linear loop\n"
                      f"{axis}", fontsize=8)
         return finish(fig, path)
 
