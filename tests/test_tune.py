@@ -271,3 +271,71 @@ def test_the_in_position_window_and_its_floor():
     assert one.window(1.0) == pytest.approx(0.02)
     given = TuneProblem("indri", TABLE1, J_SET, sampling=smp, spec=Spec(in_position=5e-4))
     assert given.window(1e-3) == 5e-4 and given.window(1.0) == pytest.approx(0.02)
+
+
+def test_the_spec_that_holds_is_no_window_half_the_smallest_move():
+    """A window that holds every final error is an answer only while it is a positioning
+    spec: from half the smallest move on (a design stopping 0.875 rad short of a 1 rad move
+    was once answered with '--in-position 0.919'), there is none."""
+    from types import SimpleNamespace
+
+    import pandas as pd
+
+    from frictune.simulation.results import SimulationResult
+    from frictune.tune.strategies.frontier import spec_that_holds
+
+    def case(move, err):
+        t = np.linspace(0.0, 5.0, 501)
+        q = np.minimum(t, 1.0) * (move + err)
+        return SimulationResult(t, q, np.where(t < 1.0, move + err, 0.0), np.zeros_like(t), np.zeros((t.size, 1)),
+                                move, 0.0)
+
+    pr = SimpleNamespace(window_floor=1.92e-4, spec=SimpleNamespace(band=0.02))
+
+    def ver(errs):
+        moves = [1.0, 1e-3]
+        table = pd.DataFrame({"diverged": False, "limit_cycle": False, "final_error": errs, "move": moves})
+        return SimpleNamespace(table=table, results=[case(m, e) for m, e in zip(moves, errs)])
+
+    held = spec_that_holds(pr, {}, [ver([4e-4, 1e-5])])  # 1.05 x 4e-4 = 4.2e-4 < half of 1 mrad
+    assert held is not None and held["in_position"] == pytest.approx(4.2e-4) and held["move"] == 1.0
+    assert held["settle_in_band"] == pytest.approx(0.98, abs=0.011)  # the 1 rad move into its 2 % window
+    assert spec_that_holds(pr, {}, [ver([4.9e-4, 1e-5])]) is None  # 5.15e-4: over half the 1 mrad move
+    assert spec_that_holds(pr, {}, [ver([0.875, 1e-5])]) is None
+
+
+@pytest.mark.parametrize("frontier_settles, expected", [(None, 2.83), (1.2, 1.2), (3.5, 2.83)])
+def test_settle_frontier_answers_with_the_start_when_its_solve_ends_worse(frontier_settles, expected):
+    """The settle frontier keeps the fastest verified design among its own and the one it
+    started from (with --delay 2 its NLP once failed while the start, 25 small-move
+    failures of a 0.5 s spec, settled everything in 2.83 s: 'no design was found')."""
+    from types import SimpleNamespace
+
+    import pandas as pd
+
+    from frictune.tune.strategies.frontier import settle_frontier
+
+    @dataclasses.dataclass(frozen=True)
+    class Targets:
+        objective: str = "cost"
+
+    def table(settle, diverged=False):
+        return pd.DataFrame({"passed": [False], "diverged": [diverged], "limit_cycle": [False],
+                             "final_error": [0.0 if not diverged else np.inf], "window": [1e-4],
+                             "settling_time": [np.nan if settle is None else settle], "max_torque": [1.0]})
+
+    start = {"Kp": 1.0}
+    started = [SimpleNamespace(table=table(2.83), passed=False)]
+    own = SimpleNamespace(gains={"Kp": 2.0})
+    tuner = SimpleNamespace(
+        targets=Targets(), say=lambda *a: None, act=lambda *a, **k: None,
+        problem=SimpleNamespace(spec=SimpleNamespace(final_error=None, settle=0.5, tau_tol=0.0), tau_max=2.0),
+        solve=lambda start=None, targets=None: own,
+        verify=lambda gains, sol, label=None: [SimpleNamespace(table=table(frontier_settles,
+                                                                           diverged=frontier_settles is None))])
+    p = settle_frontier(tuner, start=start, verified=started, start_solution="sol0")
+    assert p.passes_rest and p.value == pytest.approx(expected)
+    assert p.gains == (start if expected == 2.83 else own.gains)
+    assert p.solution == ("sol0" if expected == 2.83 else own)
+    alone = settle_frontier(tuner, start=start)  # without the start's verification: the solve alone
+    assert alone.passes_rest == (frontier_settles is not None)

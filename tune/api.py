@@ -620,7 +620,7 @@ def tune(
         if feasible_targets is not None:
             tuner.targets = feasible_targets  # not the tightening that asked too much
         front = Frontier()
-        front.settle = settle_frontier(tuner, start=gains)
+        front.settle = settle_frontier(tuner, start=gains, verified=vers + found, start_solution=sol)
         s = front.settle
         if not s.solution.met_band and _stuck_band(s.verification):
             # no settling time meets the band and the design stops outside a window: a stuck

@@ -210,8 +210,10 @@ class Frontier:
             g = ", ".join(f"{k} = {x:.4g}" for k, x in s.gains.items())
             m = s.slowest_move()
             slow = "" if m is None or len(pr.moves) < 2 else f", slowest on the {m:.3g} rad move"
+            settle = _ceil(1.02 * s.value)
+            longer = "" if settle < 0.9 * pr.horizon else f" --horizon {_ceil(settle / 0.85, 2):.3g}"
             parts.append(f"the best verified design settles in {s.value:.3g} s{slow} ({g}; rerun with --settle "
-                         f"{_ceil(1.02 * s.value):.3g})")
+                         f"{settle:.3g}{longer})")
         elif s is not None:
             parts.append("no design meeting the rest of the spec was found at this torque limit")
         if t is not None and t.passes_rest:
@@ -260,14 +262,33 @@ def _rest_passes(v: Verification, tuner: Tuner, ignore: tuple) -> bool:
     return bool(ok.all())
 
 
-def settle_frontier(tuner: Tuner, rounds: int = 3, start: dict | None = None) -> FrontierPoint:
-    """The smallest verified worst-case settling time at the tuner's torque limit."""
+def settle_frontier(tuner: Tuner, rounds: int = 3, start: dict | None = None, verified: list | None = None,
+                    start_solution=None) -> FrontierPoint:
+    """The smallest verified worst-case settling time at the tuner's torque limit.
+
+    ``verified``: the verification of the ``start`` gains (``start_solution`` their NLP
+    solution), when there is one: the start is a candidate too, so a frontier solve that ends worse than the design it started
+    from (an NLP that fails where the request was only a little too fast) still answers
+    with the start's verified settling time.
+    """
     tuner.say("frontier: the smallest settling time at this torque limit")
     p = _refined(tuner, "settle", ("settle", "never_settles", "gap"), rounds, start)
-    st = pd.concat([v.table.settling_time for v in p.verification])
-    p.value = float(st.max()) if st.notna().all() else None
+    p.value = _worst_settle(p.verification)
     p.passes_rest = p.passes_rest and p.value is not None
+    if start is not None and verified:
+        own = _worst_settle(verified)
+        ignore = ("settle", "never_settles", "gap")
+        if own is not None and all(_rest_passes(v, tuner, ignore) for v in verified) and \
+                (not p.passes_rest or own < p.value):
+            tuner.say(f"frontier: the starting design ({own:.3g} s) is the fastest verified one")
+            p = FrontierPoint(value=own, gains=dict(start), verification=list(verified),
+                              solution=start_solution or p.solution, rounds=[], passes_rest=True, seconds=p.seconds)
     return p
+
+
+def _worst_settle(vers: list) -> float | None:
+    st = pd.concat([v.table.settling_time for v in vers])
+    return float(st.max()) if st.notna().all() else None
 
 
 def torque_frontier(tuner: Tuner, rounds: int = 3, start: dict | None = None) -> FrontierPoint:
@@ -305,7 +326,8 @@ def spec_that_holds(problem, gains: dict, vers: list[Verification]) -> dict | No
     smallest window floor [rad] that holds every verified final error, the move that
     needed it and the worst settling time into the windows it gives.
 
-    None when some scenario diverges or cycles (no window holds then).
+    None when some scenario diverges or cycles, or when the window would reach half the
+    smallest move (a move "in position" halfway to its target is no positioning spec).
     """
     pr = problem
     rows = pd.concat([v.table for v in vers], ignore_index=True)
@@ -314,6 +336,8 @@ def spec_that_holds(problem, gains: dict, vers: list[Verification]) -> dict | No
     err = rows.final_error.abs()
     worst = int(np.argmax(err.to_numpy()))  # the move whose error sets the window
     floor = max(float(pr.window_floor), _ceil(1.05 * float(err.max())))
+    if floor >= 0.5 * float(rows.move.abs().min()):
+        return None
     settle = 0.0
     for v in vers:
         for r, res in zip(v.table.itertuples(), v.results):
