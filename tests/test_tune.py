@@ -339,3 +339,23 @@ def test_settle_frontier_answers_with_the_start_when_its_solve_ends_worse(fronti
     assert p.solution == ("sol0" if expected == 2.83 else own)
     alone = settle_frontier(tuner, start=start)  # without the start's verification: the solve alone
     assert alone.passes_rest == (frontier_settles is not None)
+
+
+@pytest.mark.parametrize("settle, horizon, rerun", [(0.45, 2.0, "rerun with --settle 0.459)"),
+                                                     (2.83, 2.0, "rerun with --settle 2.89 --horizon 3.4)")])
+def test_frontier_rerun_names_the_horizon_a_longer_settle_needs(settle, horizon, rerun):
+    """The printed rerun is one the problem accepts: a settling spec of 0.9 x the tuning
+    horizon or more is refused (exit 2), so the advice carries the --horizon it needs."""
+    from types import SimpleNamespace
+
+    from frictune.tune.strategies.frontier import Frontier, FrontierPoint
+
+    pr = SimpleNamespace(scheme="indri", moves=[1.0], horizon=horizon, tau_max=2.0,
+                         spec=SimpleNamespace(settle=0.4))
+    point = FrontierPoint(value=settle, gains={"Kp": 1.0}, verification=[], solution=None, rounds=[],
+                          passes_rest=True, seconds=0.0)
+    msg = Frontier(settle=point).message(pr, "settling <= 0.4 s")
+    assert msg.endswith(rerun), msg
+    words = msg.split("rerun with ")[1].rstrip(")").split()
+    args = dict(zip(words[::2], map(float, words[1::2])))
+    assert args["--settle"] >= settle and args["--settle"] < 0.9 * args.get("--horizon", horizon)
