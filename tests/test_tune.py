@@ -333,7 +333,7 @@ def test_settle_frontier_answers_with_the_start_when_its_solve_ends_worse(fronti
         solve=lambda start=None, targets=None: own,
         verify=lambda gains, sol, label=None: [SimpleNamespace(table=table(frontier_settles,
                                                                            diverged=frontier_settles is None))])
-    p = settle_frontier(tuner, start=start, verified=started, start_solution="sol0")
+    p = settle_frontier(tuner, start=start, candidates=[(start, started, "sol0")])
     assert p.passes_rest and p.value == pytest.approx(expected)
     assert p.gains == (start if expected == 2.83 else own.gains)
     assert p.solution == ("sol0" if expected == 2.83 else own)

@@ -611,6 +611,22 @@ def tune(
         elif hopeless:
             say("verification of the NLP's best effort: a stuck band, not a late settling; measuring the spec that holds")
     gains, design_sol = sol.gains, sol
+    ref_vers = None
+    t_cmp = 0.0
+    if not passed and compare:
+        # the reference design is verified anyway; verified first, it can be the answer: a
+        # request the tuner's design misses but a known design meets is no frontier
+        ref, label = pr.reference_gains()
+        say(f"the tuned design fails its verification: verifying the {label} as the fallback")
+        t2 = time.perf_counter()
+        ref_vers = tuner.verify(ref, None, label=label)
+        if all(v.passed for v in ref_vers):
+            ref_found = tuner.search(ref, ref_vers)
+            if all(v.passed for v in ref_found):
+                gains, vers, found, passed, hopeless = dict(ref), ref_vers, ref_found, True, False
+                note = (f"the NLP's design fails its exact verification; the {label} passes it in every loop and "
+                        "between the grid points, and is the answer (the NLP record is of the failed design)")
+        t_cmp = time.perf_counter() - t2
     front = None
     t_front = time.perf_counter()
     if hopeless and last is None:
@@ -620,7 +636,10 @@ def tune(
         if feasible_targets is not None:
             tuner.targets = feasible_targets  # not the tightening that asked too much
         front = Frontier()
-        front.settle = settle_frontier(tuner, start=gains, verified=vers + found, start_solution=sol)
+        known = [(gains, vers + found, sol)]
+        if ref_vers is not None:
+            known.append((pr.reference_gains()[0], ref_vers, None))
+        front.settle = settle_frontier(tuner, start=gains, candidates=known)
         s = front.settle
         if not s.solution.met_band and _stuck_band(s.verification):
             # no settling time meets the band and the design stops outside a window: a stuck
@@ -665,13 +684,15 @@ def tune(
     sv = vers[1] if len(vers) > 1 else None
     final = sv if sv is not None else ver
     comp = None
-    t_cmp = 0.0
     if compare:
         ref, label = pr.reference_gains()
-        say(f"verifying the {label} on the same grid ({final.loop} loop)")
-        t2 = time.perf_counter()
-        rv = verify(pr, ref, None, dense=dense, workers=workers, label=label, sampling=sampling)
-        t_cmp = time.perf_counter() - t2
+        if ref_vers is not None:  # verified as the fallback: the deciding loop's table
+            rv = ref_vers[-1]
+        else:
+            say(f"verifying the {label} on the same grid ({final.loop} loop)")
+            t2 = time.perf_counter()
+            rv = verify(pr, ref, None, dense=dense, workers=workers, label=label, sampling=sampling)
+            t_cmp = time.perf_counter() - t2
         table = pd.DataFrame([_design_row("tuned", gains, final), _design_row(label.split(" (")[0], ref, rv)])
         comp = Comparison(table, rv, label)
     design = pr.make_scheme(gains)

@@ -262,27 +262,28 @@ def _rest_passes(v: Verification, tuner: Tuner, ignore: tuple) -> bool:
     return bool(ok.all())
 
 
-def settle_frontier(tuner: Tuner, rounds: int = 3, start: dict | None = None, verified: list | None = None,
-                    start_solution=None) -> FrontierPoint:
+def settle_frontier(tuner: Tuner, rounds: int = 3, start: dict | None = None,
+                    candidates: list | None = None) -> FrontierPoint:
     """The smallest verified worst-case settling time at the tuner's torque limit.
 
-    ``verified``: the verification of the ``start`` gains (``start_solution`` their NLP
-    solution), when there is one: the start is a candidate too, so a frontier solve that ends worse than the design it started
-    from (an NLP that fails where the request was only a little too fast) still answers
-    with the start's verified settling time.
+    ``candidates``: designs verified already, ``(gains, verifications, solution)`` (the
+    tuned design the frontier starts from, the reference design): each is a frontier
+    point too, so a frontier solve that ends worse than a design at hand (an NLP that
+    fails where the request was only a little too fast) still answers with the fastest
+    verified one.
     """
     tuner.say("frontier: the smallest settling time at this torque limit")
     p = _refined(tuner, "settle", ("settle", "never_settles", "gap"), rounds, start)
     p.value = _worst_settle(p.verification)
     p.passes_rest = p.passes_rest and p.value is not None
-    if start is not None and verified:
-        own = _worst_settle(verified)
-        ignore = ("settle", "never_settles", "gap")
+    ignore = ("settle", "never_settles", "gap")
+    for gains, verified, solution in candidates or []:
+        own = _worst_settle(verified) if verified else None
         if own is not None and all(_rest_passes(v, tuner, ignore) for v in verified) and \
                 (not p.passes_rest or own < p.value):
-            tuner.say(f"frontier: the starting design ({own:.3g} s) is the fastest verified one")
-            p = FrontierPoint(value=own, gains=dict(start), verification=list(verified),
-                              solution=start_solution or p.solution, rounds=[], passes_rest=True, seconds=p.seconds)
+            tuner.say(f"frontier: a design verified already is faster ({own:.3g} s)")
+            p = FrontierPoint(value=own, gains=dict(gains), verification=list(verified),
+                              solution=solution or p.solution, rounds=[], passes_rest=True, seconds=p.seconds)
     return p
 
 
