@@ -244,3 +244,29 @@ def test_mallon_at_20_percent_friction_says_what_spec_holds_and_the_study_confir
     fr = _study(tmp_path / "g.json", tmp_path, "--final-error", str(h["in_position"]), "--band",
                 str(100 * h["in_position"]), "--settle", str(1.02 * h["settle_in_band"]))
     assert fr["cases"] == 1000 and fr["high"] < 0.02, fr
+
+
+def test_a_failing_tune_answers_with_the_reference_when_it_passes(monkeypatch):
+    """When the NLP's design fails its verification but the reference design (verified for
+    the comparison anyway) passes every loop and the interval search, the reference is the
+    answer, said in the note, and no frontier is traced. The NLP is made to fail here by
+    handing back gains a hundred times too soft."""
+    import dataclasses
+
+    from frictune.model.friction import Friction
+    from frictune.tune import tune
+    from frictune.tune.strategies.refine import Tuner
+
+    solve = Tuner.solve
+
+    def soft(self, *a, **k):
+        sol = solve(self, *a, **k)
+        return dataclasses.replace(sol, gains={n: (g / 100 if n == "Kp" else g) for n, g in sol.gains.items()})
+
+    monkeypatch.setattr(Tuner, "solve", soft)
+    res = tune("indri", Friction.preset("table1"), "0.013:0.052:2", settle=1.0, moves=[1.0], saturation="avoid", max_rounds=1,
+               dense=False)
+    ref, label = res.problem.reference_gains()
+    assert res.passed and res.gains == pytest.approx(ref), res.reason
+    assert label in res.note and "is the answer" in res.note and res.frontier is None
+    assert all(v.passed for v in [res.verification, *res.search])
