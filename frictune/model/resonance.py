@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from ..validate import parse_pairs, real_text
 
 __all__ = ["Resonance", "ENCODERS"]
 
@@ -78,19 +79,14 @@ class Resonance:
             kw: dict = {"frequency": float(m.group(1)) * _UNITS[m.group(2).lower()]}
         except ValueError:
             raise InputError(f"--resonance {parts[0]!r}: {m.group(1)!r} is not a number") from None
+
+        def value(raw: str, where: str):
+            return raw if where.endswith("encoder") else real_text(raw, where)
+
+        pairs = parse_pairs(",".join(parts[1:]).lower(), "--resonance", ("zeta", "ratio", "encoder"), value,
+                            unknown="is not one of zeta=, ratio=, encoder=", example="zeta=0.05")
         names = {"zeta": "damping", "ratio": "ratio", "encoder": "encoder"}
-        for p in parts[1:]:
-            key, eq, val = p.partition("=")
-            key = key.strip().lower()
-            if not eq or key not in names:
-                raise InputError(f"--resonance: {p!r} is not one of zeta=, ratio=, encoder=")
-            if key == "encoder":
-                kw["encoder"] = val.strip().lower()
-                continue
-            try:
-                kw[names[key]] = float(val)
-            except ValueError:
-                raise InputError(f"--resonance: {key}={val!r} is not a number") from None
+        kw.update({names[k]: v for k, v in pairs.items()})
         return cls(**kw)
 
     def inertias(self, J: float) -> tuple[float, float]:
