@@ -613,10 +613,10 @@ def tune(
     gains, design_sol = sol.gains, sol
     ref_vers = None
     t_cmp = 0.0
+    ref, label = pr.reference_gains() if compare else (None, "")
     if not passed and compare:
         # the reference design is verified anyway; verified first, it can be the answer: a
         # request the tuner's design misses but a known design meets is no frontier
-        ref, label = pr.reference_gains()
         say(f"the tuned design fails its verification: verifying the {label} as the fallback")
         t2 = time.perf_counter()
         ref_vers = tuner.verify(ref, None, label=label)
@@ -638,7 +638,7 @@ def tune(
         front = Frontier()
         known = [(gains, vers + found, sol)]
         if ref_vers is not None:
-            known.append((pr.reference_gains()[0], ref_vers, None))
+            known.append((ref, ref_vers, None))
         front.settle = settle_frontier(tuner, start=gains, candidates=known)
         s = front.settle
         if not s.solution.met_band and _stuck_band(s.verification):
@@ -685,7 +685,6 @@ def tune(
     final = sv if sv is not None else ver
     comp = None
     if compare:
-        ref, label = pr.reference_gains()
         if ref_vers is not None:  # verified as the fallback: the deciding loop's table
             rv = ref_vers[-1]
         else:

@@ -273,10 +273,10 @@ def settle_frontier(tuner: Tuner, rounds: int = 3, start: dict | None = None,
     verified one.
     """
     tuner.say("frontier: the smallest settling time at this torque limit")
-    p = _refined(tuner, "settle", ("settle", "never_settles", "gap"), rounds, start)
+    ignore = ("settle", "never_settles", "gap")
+    p = _refined(tuner, "settle", ignore, rounds, start)
     p.value = _worst_settle(p.verification)
     p.passes_rest = p.passes_rest and p.value is not None
-    ignore = ("settle", "never_settles", "gap")
     for gains, verified, solution in candidates or []:
         own = _worst_settle(verified) if verified else None
         if own is not None and all(_rest_passes(v, tuner, ignore) for v in verified) and \
