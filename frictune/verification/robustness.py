@@ -127,7 +127,8 @@ class _Loop:
     per point (:func:`~frictune.model.frequency.peak_sensitivity` checks it in the tests)."""
 
     def __init__(self, scheme, plant, sampling):
-        K, _ = transfer_functions(scheme, plant, sampling)
+        K, P = transfer_functions(scheme, plant, sampling)
+        self.K, self.P = K, P  # the rigid loop K P: the extra-delay count's
         self.nK, self.dK = np.asarray(K.num[0][0], float), np.asarray(K.den[0][0], float)
         self.plant, self.sampling = plant, sampling
         w = frequency_grid(sampling, _POINTS, None)
@@ -227,9 +228,8 @@ def robustness_card(scheme, plants, sampling: Sampling | None = None, spec: floa
         stable = within = None
         if sampling is not None:
             stable = within = 0
-            K, P = transfer_functions(scheme, p, sampling)
             for k in range(1, _MAX_EXTRA + 1):
-                ms = _delayed_ms(K * P, k, sampling)
+                ms = _delayed_ms(loop.K * loop.P, k, sampling)
                 if not math.isfinite(ms):
                     break
                 stable = k
