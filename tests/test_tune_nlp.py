@@ -102,7 +102,7 @@ def test_another_start_reaches_the_same_optimum():
     observer (where an aggressive barrier decrease once lost the final stage) the homotopy
     converges to the same gains."""
     pr = TuneProblem("indri", TABLE1, f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:5", Jhat=TABLE1_J, spec=Spec(settle=0.5),
-                     moves=[1.0], saturation="avoid")
+                     **AVOID)
     g0 = pr.linear_design()
     a = RobustNLP(pr).solve()
     b = RobustNLP(pr).solve(start=dict(g0, mu=3 * g0["mu"]))
