@@ -79,18 +79,19 @@ def _mark_asserts(source: str, cell: int) -> tuple[str, list[str]]:
 BROKEN_BY_ISSUE_20 = {
     "03_indri_robustness": "over 10 s of the batch simulator every rho > 2 rho* case is still stuck; the "
                            "conclusion 'some leave the stick' no longer holds and is not yet explained",
-    "04_tuned_vs_hand": "the study command and the notebook's Criteria judge one step with a 2 % band; "
-                        "frictune study is not yet move- and window-aware",
 }
+
+#: notebooks that take minutes: they run with the slow tests
+SLOW = {"04_tuned_vs_hand"}  # a tuning, its verification and two 800-case studies: about 90 s
 
 
 def _known(path):
-    """A known failure runs with the slow tests: 04 spends about three minutes reaching the
-    conclusion it is known to miss, which the default run would pay for nothing."""
+    """A known failure runs with the slow tests (strict: it must fail), and so does a notebook
+    of minutes."""
     reason = BROKEN_BY_ISSUE_20.get(path.stem)
-    if not reason:
-        return path
-    return pytest.param(path, marks=[pytest.mark.xfail(strict=True, reason=reason), pytest.mark.slow])
+    if reason:
+        return pytest.param(path, marks=[pytest.mark.xfail(strict=True, reason=reason), pytest.mark.slow])
+    return pytest.param(path, marks=pytest.mark.slow) if path.stem in SLOW else path
 
 
 @pytest.mark.parametrize("path", [_known(p) for p in NOTEBOOKS], ids=lambda p: p.stem)

@@ -25,6 +25,7 @@ from ..model.friction import Friction
 from ..model.resonance import Resonance
 from ..model.sampling import POLE_LIMIT, Sampling
 from ..model.schemes import SCHEMES, Plant, Scheme, make_scheme
+from ..verification.verdict import Criteria
 from ..validate import MAX_INTERVALS, MAX_SET_SIZE, MIN_INTERVALS, check_simulation, parse_pairs, real, real_text
 
 __all__ = [
@@ -707,6 +708,18 @@ class TuneProblem:
         final-error spec where that is tighter."""
         fe = self.resolve().spec.final_error
         return window if fe is None else np.minimum(window, fe)
+
+    def criteria(self, sampled: bool = True) -> Criteria:
+        """The verdict of a verified move (:class:`~frictune.verification.verdict.Criteria`)
+        under this problem's :class:`Spec`: every symptom, the settle time, the final error,
+        the overshoot, the sensitivity peak, the torque limit where the design must avoid it
+        (within ``tau_tol``) and the chatter on the ``sampled`` loop (the held torque is what
+        the motor gets), each move in its window (:meth:`window`, a row's ``band``)."""
+        sp = self.resolve().spec
+        tau = self.tau_max * (1 + sp.tau_tol) if self.saturation == "avoid" else None
+        return Criteria(max_settling_time=sp.settle, max_overshoot=sp.overshoot, max_torque=tau,
+                        max_final_error=sp.final_error, band=sp.band, in_position=self.window_floor,
+                        max_chatter=sp.chatter if sampled else None, max_sensitivity=sp.max_sensitivity)
 
     def with_windows(self, table: pd.DataFrame) -> pd.DataFrame:
         """A copy of a scenario table with ``fc_scale`` (the Fs factor), ``move`` (``|qr|``)

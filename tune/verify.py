@@ -329,12 +329,13 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
             m["nlp_cost"] = float(nlp.cost[i])
             m["cost_gap"] = abs(m["nlp_cost"] - m["cost"]) / max(m["cost"], 1e-300)
             m["q_gap"] = float(np.max(np.abs(np.interp(nlp.t, res.t, res.q) - nlp.q[i])))
-        reasons = _reasons(pr, m, r, res, sampling, check_gap and gap_row)
+        m["gap_row"] = check_gap and gap_row
         m["margin"] = spec_margin(m, pr, float(r.window))
-        m["passed"] = not reasons
-        m["reason"] = "; ".join(reasons)
         rows.append(m)
     mt = pd.DataFrame(rows)
+    mt["reason"] = _reasons(pr, mt.assign(J=table.J.to_numpy(float), band=table.window.to_numpy(float)), results,
+                            sampling)
+    mt["passed"] = mt.reason == ""
     keep = ["settling_time", "entry_time", "overshoot", "final_error", "max_torque", "time_at_limit", "rest_from",
             "ise", "itae",
             "at_rest", "stuck", "limit_cycle", "diverged", "chatter", "torque_rms", "ms", "cost", "nlp_cost",
@@ -350,46 +351,21 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
                         margins=list(lin.values()))
 
 
-def _reasons(pr: TuneProblem, m: dict, r, res, sampling, check_gap: bool) -> list[str]:
-    """Why one verified scenario fails the spec (empty: it passes)."""
-    spec = pr.spec
-    window = float(r.window)
-    reasons = []
-    if res.stopped:  # the metrics of the part before the stop would judge nothing
-        return [f"simulation stopped: {res.stopped}"]
-    if m["diverged"]:
-        reasons.append("diverges (unstable loop)")
-    elif m["limit_cycle"]:
-        reasons.append(f"hunting (stick-slip around the target beyond its {_size(window, sampling)} window)")
-    elif np.isnan(m["settling_time"]):
-        if m["stuck"]:
-            reasons.append(f"stuck {_size(abs(m['final_error']), sampling)} from the target, outside its "
-                           f"{_size(window, sampling)} window, for good")
-        else:
-            reasons.append(f"not in its {_size(window, sampling)} window for good within {pr.verify_horizon:g} s")
-    elif m["settling_time"] > spec.settle:
-        if m["entry_time"] <= spec.settle:
-            reasons.append(f"reaches its {_size(window, sampling)} window at {m['entry_time']:.3g} s but leaves it "
-                           f"again (stick-slip around the target): in it for good from {m['settling_time']:.3g} s > "
-                           f"{spec.settle:g} s")
-        else:
-            reasons.append(f"settles in {m['settling_time']:.3g} s > {spec.settle:g} s")
-    if spec.final_error is not None and abs(m["final_error"]) > spec.final_error and not m["diverged"]:
-        what = "stuck" if m["at_rest"] else "final error"  # at rest there, or still moving
-        reasons.append(f"{what} {m['final_error']:.2e} rad beyond {spec.final_error:g}")
-    if pr.saturation == "avoid" and m["max_torque"] > pr.tau_max * (1 + spec.tau_tol):
-        reasons.append(f"|tau| reaches {m['max_torque']:.3g} > tau_max {pr.tau_max:g} N m")
-    if spec.max_sensitivity is not None and m["ms"] > spec.max_sensitivity * (1 + 1e-3):
-        reasons.append(f"sensitivity peak Ms {m['ms']:.3g} > {spec.max_sensitivity:g} at J={float(r.J):.4g}")
-    if spec.overshoot is not None and m["overshoot"] > spec.overshoot:
-        reasons.append(f"overshoot {m['overshoot']:.3g} % > {spec.overshoot:g} %")
-    if spec.chatter is not None and sampling is not None and m["chatter"] > spec.chatter:
-        reasons.append(f"torque chatters after settling: {m['chatter']:.3g} sign changes/s > {spec.chatter:g} "
-                       f"(RMS {m['torque_rms']:.3g} N m)")
-    if check_gap and m["cost_gap"] > spec.gap_tol:
-        reasons.append(f"NLP cost {m['nlp_cost']:.4g} vs simulation {m['cost']:.4g} "
-                       f"({100 * m['cost_gap']:.1f} % > {100 * spec.gap_tol:g} %)")
-    return reasons
+def _reasons(pr: TuneProblem, mt: pd.DataFrame, results, sampling) -> list[str]:
+    """Why each verified scenario fails (an empty string: it passes): the problem's
+    :meth:`~TuneProblem.criteria`, a simulation that stopped, and the NLP's cost gap on
+    the rows compared with it."""
+    crit = pr.criteria(sampled=sampling is not None)
+    why = crit.reasons(mt, horizon=pr.verify_horizon, size=lambda x: _size(x, sampling))
+    out = []
+    for reasons, m, res in zip(why, mt.to_dict("records"), results):
+        if res.stopped:  # the metrics of the part before the stop would judge nothing
+            reasons = [f"simulation stopped: {res.stopped}"]
+        elif m["gap_row"] and m["cost_gap"] > pr.spec.gap_tol:
+            reasons.append(f"NLP cost {m['nlp_cost']:.4g} vs simulation {m['cost']:.4g} "
+                           f"({100 * m['cost_gap']:.1f} % > {100 * pr.spec.gap_tol:g} %)")
+        out.append("; ".join(reasons))
+    return out
 
 
 def _size(x: float, sampling: Sampling | None) -> str:

@@ -12,7 +12,7 @@ from ..errors import InputError, VerificationError
 from ..model.friction import Friction, load_friction
 from ..outputs import OutputPlan
 from ..simulation.metrics import METRIC_NAMES
-from ..studies.study import SYMPTOMS, Criteria, Study, summary_dict
+from ..studies.study import SYMPTOMS, Criteria, Study, summary_dict, task_moves
 from ..validate import MAX_SET_SIZE, check_band, check_disk, check_simulation, option, parse_pairs, real, real_text
 
 
@@ -37,9 +37,22 @@ def parse_gain_grid(items: tuple[str, ...]) -> dict[str, np.ndarray]:
                        example="Kp=100:4000:8")
 
 
-def _step(text: str | None, task: dict) -> float | tuple[float, float]:
+def _step(text: str | None, task: dict) -> "float | tuple[float, float] | list[float]":
+    """``--step``: a size, a range ``lo:hi`` or a list of signed moves ``a,b,c`` (a list); by
+    default the moves of GAINS.json's task in both directions, else its ``step``."""
     if text is None:
-        return float(task.get("step", 1.0))
+        return list(task_moves(task)) or float(task.get("step", 1.0))
+    if "," in text:
+        try:
+            moves = [float(x) for x in text.split(",")]
+        except ValueError:
+            raise InputError(f"--step {text!r}: a list of moves is signed sizes in rad, e.g. "
+                             "0.001,-0.001,1,-1") from None
+        for x in moves:
+            real(x, f"--step {text}", unit="rad")
+            if x == 0:
+                raise InputError(f"--step {text!r}: a move of 0 rad has no response; give non-zero sizes")
+        return moves
     try:
         parts = [float(x) for x in text.split(":")]
     except ValueError:
@@ -85,7 +98,8 @@ def register(app: click.Group) -> None:
     @click.option("--gain-grid", multiple=True, metavar="NAME=LO:HI:N|NAME=A,B,C",
                   help="Vary a gain over a grid (repeatable; lo:hi:n geometric), e.g. --gain-grid Kp=100:4000:8 "
                   "--gain-grid mu=10:300:8  [default: the gains of GAINS.json]")
-    @click.option("--step", "step_text", help="Step size [rad] or a range lo:hi  [default: GAINS.json's task, else 1]")
+    @click.option("--step", "step_text", help="Step size [rad], a range lo:hi, or signed moves a,b,c taken in turn  "
+                  "[default: GAINS.json's moves in both directions, else its step, else 1]")
     @click.option("--horizon", type=float, help="Simulated time [s]  [default: GAINS.json's verification horizon, "
                   "else 5]")
     @click.option("--simulator", type=click.Choice(["exact", "batch"]), default="exact", show_default=True,
@@ -104,6 +118,8 @@ def register(app: click.Group) -> None:
                   "not checked]")
     @click.option("--band", "band_pct", type=float, default=None,
                   help="Settling band [% of the step]  [default: GAINS.json's spec, else 2].")
+    @click.option("--in-position", type=float, help="Spec: the in-position window's floor [rad]: a move settles in "
+                  "max(band |move|, this)  [default: the window GAINS.json was verified in, else none]")
     @click.option("--tau-max", type=float, help="Actuator limit [N m]  [default: GAINS.json's task tau_max, else none]")
     @click.option("--confidence", type=float, default=0.95, show_default=True,
                   help="Level [-] of the failure-rate interval.")
@@ -126,7 +142,7 @@ def register(app: click.Group) -> None:
     @sampling_options
     def study_cmd(gains_path, inertia, friction_spec, friction_spread, samples, out_path, seed, scheduler, backend,
                    workers, design, inertia_sampling, gain_grid, step_text, horizon, simulator, dt, chunk_size, fail_on,
-                   max_settling_time, max_overshoot, max_final_error, band_pct, tau_max, confidence, ci, max_failure_rate,
+                   max_settling_time, max_overshoot, max_final_error, band_pct, in_position, tau_max, confidence, ci, max_failure_rate,
                    summary_path, plot_path, metric, map_path, force, quiet, verbose, sample_time, encoder_counts,
                    encoder_resolution, delay, velocity_filter, observer, standstill):
         """Robustness study of the gains in GAINS.json: Monte Carlo or grid over inertias, friction and steps.
@@ -148,7 +164,7 @@ def register(app: click.Group) -> None:
                hint="leave it out for one per CPU")
         option("--seed", seed, lo=0, hi=2**63 - 1, integer_=True, what="study seed")
         for name, val in (("--horizon", horizon), ("--dt", dt), ("--settle", max_settling_time),
-                          ("--final-error", max_final_error), ("--tau-max", tau_max)):
+                          ("--final-error", max_final_error), ("--in-position", in_position), ("--tau-max", tau_max)):
             option(name, val, positive=True)
         option("--overshoot", max_overshoot, nonnegative=True, what="%")
         check_band(band_pct)
@@ -195,6 +211,10 @@ def register(app: click.Group) -> None:
         else:
             friction = load_friction("table1")
         spec = task.get("spec") if isinstance(task.get("spec"), dict) else {}
+        if in_position is None and spec:  # the window the gains were verified in: max(band |move|, floor)
+            key = "spec.in_position" if spec.get("in_position") is not None else "window_floor"
+            floor = spec.get("in_position") if key == "spec.in_position" else task.get("window_floor")
+            in_position = None if floor is None else real(floor, f"{gains_path}: task.{key}", positive=True, unit="rad")
         if spec:  # judged by the spec the gains were tuned for, unless told otherwise
             tol = 1.0 + float(spec.get("tau_tol") or 0.0)
             max_settling_time = spec.get("settle") if max_settling_time is None else max_settling_time
@@ -206,14 +226,16 @@ def register(app: click.Group) -> None:
             def shown(x, unit):
                 return "not checked" if x is None else f"{x:g} {unit}"
 
+            floor = f" (at least {in_position:.3g} rad)" if in_position else ""
             click.echo(f"judged by the spec of {gains_path}: settle <= {shown(max_settling_time, 's')} in a "
-                       f"{band_shown:g} % band, |final error| <= {shown(max_final_error, 'rad')}, |tau| <= "
-                       f"{shown(tau_max, 'N m')} (options --settle, --band, --final-error, --tau-max override)",
-                       err=True)
+                       f"{band_shown:g} % band{floor}, |final error| <= {shown(max_final_error, 'rad')}, |tau| <= "
+                       f"{shown(tau_max, 'N m')} (options --settle, --band, --in-position, --final-error, --tau-max "
+                       "override)", err=True)
         criteria = Criteria(tuple(s.strip() for s in fail_on.split(",") if s.strip()), max_settling_time,
                             max_overshoot, tau_max if tau_max is not None else task.get("tau_max"), max_final_error,
                             band=band_pct / 100.0 if band_pct is not None else spec.get("band"),
-                            stuck_tol=max_final_error if spec else None)
+                            stuck_tol=None if in_position is not None else (max_final_error if spec else None),
+                            in_position=in_position)
         horizon = horizon if horizon is not None else float(task.get("verify_horizon") or 5.0)
         if sampling is not None and sampling.Ts > horizon:
             raise InputError(f"--sample-time {sampling.Ts:g} s is longer than the verification horizon {horizon:g} s; "
@@ -224,9 +246,11 @@ def register(app: click.Group) -> None:
                          fixed_step=True, dt_option="--dt")
         check_disk(samples * ROW_BYTES, plan.path("--out").parent, f"--samples {samples:,} result rows",
                    "give fewer --samples or an --out on a larger disk")
-        study = Study(scheme, inertia, samples, friction, friction_spread, _step(step_text, task),
+        step = _step(step_text, task)
+        moves = step if isinstance(step, list) else ()
+        study = Study(scheme, inertia, samples, friction, friction_spread, 1.0 if moves else step,
                       horizon, dt, design, grid, seed, chunk_size, criteria, inertia_sampling, sampling,
-                      simulator=simulator)
+                      simulator=simulator, moves=moves)
         click.echo(f"study: {study.samples} cases in {study.n_chunks} chunks -> {out_path}")
         res = study.run(out_path, backend, workers, scheduler, False if quiet else None, force)
         click.echo(str(res))

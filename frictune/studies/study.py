@@ -23,10 +23,11 @@ Sampling (case ``i`` of ``samples``):
 - The controller's model inertia ``Jhat`` is the scheme's (``None``: the plant's ``J``);
   Mallon's compensation uses the nominal friction, not the perturbed one.
 
-A case fails (column ``failed``) by :class:`Criteria`: by default when it does not settle
+A case fails (column ``failed``) by :class:`~frictune.verification.verdict.Criteria` (the rules
+a tuned design is verified by): by default when it does not settle
 within the horizon, ends stuck with an error, hunts in a limit cycle or diverges.
 
-The parts: the design and its run (this module: :class:`Study`, :class:`Criteria`, the
+The parts: the design and its run (this module: :class:`Study`, the
 spreads, :func:`run_study`), how a chunk runs on the exact simulator and the progress bar
 (:mod:`.execution`), the resumable results file (:mod:`.store`) and the results with their
 statistics and plots (:mod:`.results`: :class:`StudyResult`, :class:`FailureRate`,
@@ -52,6 +53,7 @@ from ..model.schemes import Mallon, Plant, Scheme, load_gains
 from ..outputs import to_jsonable
 from ..simulation.batch import simulate_batch
 from ..validate import parse_pairs, real_text
+from ..verification.verdict import SYMPTOMS, Criteria
 from .execution import _exact_batch, _progress
 from .results import FailureRate, StudyResult, summary_dict  # noqa: F401 - public, importable from here
 from .store import _Store
@@ -89,10 +91,6 @@ def parse_spread(spec: "str | float | Mapping[str, float] | None") -> dict[str, 
     return parse_pairs(text, "--friction-spread", SPREAD_KEYS, spread, unknown="cannot be spread", example="Fs=0.2")
 
 
-#: Failure symptoms a :class:`Criteria` can count (columns of the result table).
-SYMPTOMS = ("not_settled", "stuck", "limit_cycle", "diverged", "growing")
-
-
 def growing(t: np.ndarray, q: np.ndarray, qr, window: float = 0.2) -> np.ndarray:
     """Whether the error is not decaying: its peak ``|e|`` over the last ``window`` of the
     horizon is larger than over the ``window`` before it (non-finite counts as growing).
@@ -110,71 +108,11 @@ def growing(t: np.ndarray, q: np.ndarray, qr, window: float = 0.2) -> np.ndarray
         return ~np.isfinite(a_last) | (a_last > a_prev)
 
 
-@dataclass(frozen=True)
-class Criteria:
-    """When a case counts as a failure.
-
-    Parameters
-    ----------
-    symptoms : tuple of str
-        Which symptoms fail a case, from :data:`SYMPTOMS`: ``not_settled`` (outside the
-        settling band at the end of the horizon), ``stuck`` (at rest with an error),
-        ``limit_cycle``, ``diverged`` (see :mod:`frictune.simulation.metrics`) and ``growing`` (see
-        :func:`growing`). Default: all but ``growing``.
-    max_settling_time : float, optional
-        Largest acceptable settling time [s].
-    max_overshoot : float, optional
-        Largest acceptable overshoot [%].
-    max_torque : float, optional
-        Actuator limit [N m]: a larger ``max |tau|`` fails.
-    max_final_error : float, optional
-        Largest acceptable ``|final_error|`` [rad] at the end of the horizon (a tuning
-        spec's ``final_error``; then leave ``stuck`` out of ``symptoms`` to accept a final
-        stick within it).
-    band : float, optional
-        Settling band as a fraction of ``|step|`` for ``settling_time`` and ``not_settled``
-        (default 2 %, :mod:`frictune.simulation.metrics`).
-    stuck_tol : float, optional
-        Final error [rad] above which a final rest counts as ``stuck`` (default 1e-4
-        ``|step|``); a tuning spec's ``final_error``.
-
-    A non-finite result always fails.
-    """
-
-    symptoms: tuple[str, ...] = ("not_settled", "stuck", "limit_cycle", "diverged")
-    max_settling_time: float | None = None
-    max_overshoot: float | None = None
-    max_torque: float | None = None
-    max_final_error: float | None = None
-    band: float | None = None
-    stuck_tol: float | None = None
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "symptoms", tuple(self.symptoms))
-        bad = [s for s in self.symptoms if s not in SYMPTOMS]
-        if bad:
-            raise InputError(f"--fail-on: unknown failure symptom(s) {', '.join(bad)}: use {', '.join(SYMPTOMS)}")
-
-    def failed(self, df: pd.DataFrame) -> np.ndarray:
-        """Boolean array: which rows of a study's table fail."""
-        ts = df["settling_time"].to_numpy(float)
-        bad = ~np.isfinite(df["final_error"].to_numpy(float))
-        for s in self.symptoms:
-            bad |= np.isnan(ts) if s == "not_settled" else df[s].to_numpy(bool)
-        if self.max_settling_time is not None:
-            bad |= ~(ts <= self.max_settling_time)
-        if self.max_overshoot is not None:
-            bad |= ~(df["overshoot"].to_numpy(float) <= self.max_overshoot)
-        if self.max_torque is not None:
-            bad |= ~(df["max_torque"].to_numpy(float) <= self.max_torque)
-        if self.max_final_error is not None:
-            bad |= ~(np.abs(df["final_error"].to_numpy(float)) <= self.max_final_error)
-        return bad
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"symptoms": list(self.symptoms), "max_settling_time": self.max_settling_time,
-                "max_overshoot": self.max_overshoot, "max_torque": self.max_torque,
-                "max_final_error": self.max_final_error, "band": self.band, "stuck_tol": self.stuck_tol}
+def task_moves(task: Mapping[str, Any]) -> tuple[float, ...]:
+    """The signed moves a GAINS.json's task was tuned and verified for (every size in each
+    direction; empty when the file has none)."""
+    sizes, signs = task.get("moves") or (), task.get("directions") or (1.0,)
+    return tuple(float(m) * float(d) for m in sizes for d in signs)
 
 
 def _inertia_values(inertia: Any) -> tuple[float, ...]:
@@ -210,6 +148,9 @@ class Study:
         Relative spreads, see :func:`parse_spread`.
     step : float or (float, float)
         Step size ``qr - q0`` [rad], fixed or uniform over a range.
+    moves : sequence of float, optional
+        Signed move sizes [rad] taken in turn instead of ``step`` (a grid axis, the fastest),
+        e.g. a tuning's moves in both directions (:meth:`from_gains` takes them from the file).
     horizon, dt : float
         Simulated time and step of the batch simulator [s].
     design : {"random", "grid"}
@@ -252,6 +193,7 @@ class Study:
     inertia_sampling: str = "uniform"
     sampling: Sampling | None = None
     simulator: str = "batch"
+    moves: Any = ()
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -275,6 +217,13 @@ class Study:
         if len(step) not in (1, 2) or not all(math.isfinite(s) and s != 0 for s in step):
             raise InputError(f"step {self.step!r}: give a non-zero size or a (lo, hi) range")
         set_(self, "step", step[0] if len(step) == 1 else step)
+        try:
+            moves = tuple(float(s) for s in np.atleast_1d(np.asarray(self.moves, float)))
+        except (TypeError, ValueError):
+            moves = (math.nan,)
+        if not all(math.isfinite(s) and s != 0 for s in moves):
+            raise InputError(f"moves {self.moves!r}: give non-zero, finite sizes [rad]")
+        set_(self, "moves", moves)
         grid = {}
         for k, vals in dict(self.gain_grid).items():
             if k not in self.scheme.gain_names:
@@ -307,7 +256,7 @@ class Study:
 
     def _grid_axes(self) -> list[tuple[str, tuple[float, ...]]]:
         axes = [("J", self.inertia)] if self.design == "grid" else []
-        return axes + list(self.gain_grid.items())
+        return axes + list(self.gain_grid.items()) + ([("step", self.moves)] if self.moves else [])
 
     def cases(self, chunk: int) -> pd.DataFrame:
         """The cases of one chunk (a pure function of the study and ``chunk``)."""
@@ -333,7 +282,7 @@ class Study:
         cols["J"] = grid.pop("J") if J is None else J
         jhat = getattr(self.scheme, "Jhat", None)
         cols["Jhat"] = cols["J"] if jhat is None else np.full(n, float(jhat))
-        cols["step"] = step
+        cols["step"] = grid.pop("step") if self.moves else step
         if "Fc" in factors:
             # keep Fs >= Fc on both sides
             pos, neg = self.friction.positive, self.friction.negative
@@ -361,9 +310,8 @@ class Study:
             else:
                 res = simulate_batch(scheme, plant, qr=cases["step"].to_numpy(), q0=0.0, horizon=self.horizon,
                                      dt=self.dt, scenarios=cases, sampling=self.sampling)
-            crit = self.criteria
-            band = None if crit.band is None else crit.band * np.abs(cases["step"].to_numpy())
-            df = res.metrics(band=band, stuck_tol=crit.stuck_tol)
+            band, stuck_tol = self.criteria.tolerances(cases["step"].to_numpy())
+            df = res.metrics(band=band, stuck_tol=stuck_tol)
             df["growing"] = growing(res.t, res.q, res.qr)
         df["failed"] = self.criteria.failed(df)
         return df
@@ -373,6 +321,7 @@ class Study:
         return to_jsonable({
             **self.scheme.to_dict(), "inertia": list(self.inertia), "samples": int(self.samples),
             "friction": self.friction.to_dict(), "friction_spread": self.friction_spread, "step": self.step,
+            **({"moves": list(self.moves)} if self.moves else {}),
             "horizon": self.horizon, "dt": self.dt, "design": self.design, "gain_grid": self.gain_grid,
             "seed": int(self.seed), "chunk_size": int(self.chunk_size), "criteria": self.criteria.to_dict(),
             "inertia_sampling": self.inertia_sampling,
@@ -385,6 +334,8 @@ class Study:
         scheme, doc = load_gains(str(gains) if isinstance(gains, Path) else gains)
         if "friction" not in kwargs and isinstance(doc.get("friction"), dict):
             kwargs["friction"] = Friction.from_dict(doc["friction"])
+        if "step" not in kwargs and "moves" not in kwargs:
+            kwargs["moves"] = task_moves(doc.get("task") or {})
         return cls(scheme, **kwargs)
 
     def __str__(self) -> str:
@@ -392,8 +343,13 @@ class Study:
         spread = ", ".join(f"{k} +-{100 * s:.3g} %" for k, s in self.friction_spread.items()) or "nominal friction"
         grid = "; grid " + " x ".join(f"{k}[{len(v)}]" for k, v in self.gain_grid.items()) if self.gain_grid else ""
         digital = f"; {self.sampling.describe()}" if self.sampling is not None else ""
-        return (f"{self.scheme}: {self.samples} cases, {J}, {spread}, step {self.step}, "
+        return (f"{self.scheme}: {self.samples} cases, {J}, {spread}, {self._moves_text()}, "
                 f"{self.horizon:g} s at dt {self.dt:g} s, seed {self.seed}{grid}{digital}")
+
+    def _moves_text(self) -> str:
+        if self.moves:
+            return "moves " + ", ".join(f"{m:+g}" for m in self.moves) + " rad"
+        return f"step {self.step}"
 
     # ------------------------------------------------------------------ execution
     def run(self, out: "str | Path | None" = None, backend: Any = None, workers: int | None = None,

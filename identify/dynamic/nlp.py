@@ -52,6 +52,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from frictune.blocks import scatter
 from frictune.errors import InputError, VerificationError
 
 from ..readers.timeseries import TimeSeries
@@ -268,15 +269,15 @@ class Transcription:
             Xn = ca.reshape(w[part.offset: part.offset + nx * (m + 1)], nx, m + 1)
             V = ca.vertcat(ca.repmat(z, 1, m), Xn[:, :-1], Xn[:, 1:])
             lam = ca.reshape(lam_g[part.goff: part.goff + nx * m], nx, m)
-            Jg += _scatter(b["jac"].sparsity_out(0), self._map(b["jac"], m)(V, part.inputs, s), rows, cols, (ng, nw))
-            grad += _scatter(b["grad"].sparsity_out(0), self._map(b["grad"], m)(V, part.inputs, part.Y, s), cols,
+            Jg += scatter(b["jac"].sparsity_out(0), self._map(b["jac"], m)(V, part.inputs, s), rows, cols, (ng, nw))
+            grad += scatter(b["grad"].sparsity_out(0), self._map(b["grad"], m)(V, part.inputs, part.Y, s), cols,
                              np.zeros((m, 1), np.int64), (nw, 1))
             if self.hessian == "exact":
                 hv = self._map(b["hess"], m)(V, part.inputs, part.Y, s, lam_f, lam)
-                H += _scatter(b["hess"].sparsity_out(0), hv, cols, cols, (nw, nw))
+                H += scatter(b["hess"].sparsity_out(0), hv, cols, cols, (nw, nw))
             else:
                 gn = self._map(b["gn"], m)(V, part.inputs, s)
-                H += lam_f * _scatter(b["gn"].sparsity_out(0), gn, cols, cols, (nw, nw))
+                H += lam_f * scatter(b["gn"].sparsity_out(0), gn, cols, cols, (nw, nw))
         f = 0.5 * ca.sumsqr(self.r)
         self._derivatives = {
             "grad_f": ca.Function("nlp_grad_f", [w, s], [f, grad], ["x", "p"], ["f", "grad_f_x"]),
@@ -364,21 +365,6 @@ def _blocks_at(f: ca.Function, m: int, *args) -> np.ndarray:
     """The mapped block ``f`` evaluated: ``(m, rows, columns)``, dense."""
     out = np.array(f.map(m)(*args).full())
     return out.reshape(out.shape[0], m, -1).transpose(1, 0, 2)
-
-
-def _scatter(sp: ca.Sparsity, values: ca.MX, rows: np.ndarray, cols: np.ndarray, shape) -> ca.MX:
-    """The global sparse matrix of a mapped block: interval ``i``'s nonzero ``(a, b)`` of the
-    block sparsity ``sp`` goes to ``(rows[i, a], cols[i, b])``; entries that recur (the
-    parameters' rows and columns) are summed."""
-    a, b = (np.array(x, dtype=np.int64) for x in sp.get_triplet())
-    gr, gc = rows[:, a].ravel(), cols[:, b].ravel()  # interval i's nonzeros are contiguous in the map's output
-    lin, inv = np.unique(gc * shape[0] + gr, return_inverse=True)  # column-major order
-    target = ca.Sparsity.triplet(shape[0], shape[1], (lin % shape[0]).tolist(), (lin // shape[0]).tolist())
-    nz = values.nz[:]
-    if len(lin) == len(inv):  # no entry recurs: a permutation
-        return ca.MX(target, nz[np.argsort(inv).tolist()])
-    add = ca.DM(ca.Sparsity.triplet(len(lin), len(inv), inv.tolist(), list(range(len(inv)))), 1.0)
-    return ca.MX(target, ca.mtimes(add, nz))
 
 
 def _interval_inputs(rec: TimeSeries, m: int, k: int, closed_loop: bool) -> np.ndarray:

@@ -6,8 +6,9 @@ node, the inner stage and the end) depend only on that interval's variables
 says where each lives in ``w`` and in ``g``). CasADi's MX derivatives of the mapped step
 evaluate ~12 dense forward directions per interval; here the interval's Jacobian and the
 triangle of its Lagrangian Hessian are SX functions, mapped over all intervals, and
-scattered into the global sparse matrices with constant index arrays (the Hessian's shared
-entries, ``theta`` and the nodes two intervals share, summed by a constant sparse matrix).
+scattered into the global sparse matrices with constant index arrays
+(:func:`frictune.blocks.scatter`: the Hessian's shared entries, ``theta`` and the nodes two
+intervals share, summed by a constant sparse matrix).
 The rows that are not per interval (design rules, epigraph, settling band) keep CasADi's
 MX derivatives; they are small.
 
@@ -20,6 +21,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ...blocks import scatter
 from .layout import LOCAL_ROWS, NX, Layout
 
 __all__ = ["interval_blocks", "assemble"]
@@ -59,16 +61,6 @@ def interval_blocks(step: ca.Function, lay: Layout, effort: float) -> tuple[ca.F
             ca.Function("interval_hess", [z, p, tmi, lam], [hess]))
 
 
-def _global_entries(sp: ca.Sparsity, row_of: np.ndarray, col_of: np.ndarray):
-    """Global (row, column) of every interval's nonzero of a mapped block with sparsity ``sp``,
-    and its index among the mapped nonzeros; entries on a constant (``-1``) are dropped."""
-    r_l, c_l = (np.array(i) for i in sp.get_triplet())
-    gr, gc = row_of[:, r_l], col_of[:, c_l]  # (M, nnz of one block)
-    src = np.arange(gr.size).reshape(gr.shape)  # block j's nonzeros are contiguous in the map's output
-    keep = (gr >= 0) & (gc >= 0)
-    return gr[keep], gc[keep], src[keep]
-
-
 def assemble(jac: ca.Function, hess: ca.Function, Z: ca.MX, P: ca.MX, tmi: ca.MX, lam_rows: ca.MX,
              lay: Layout) -> tuple[ca.MX, ca.MX]:
     """Global Jacobian of the per-interval rows and their Hessian triangle.
@@ -96,12 +88,7 @@ def assemble(jac: ca.Function, hess: ca.Function, Z: ca.MX, P: ca.MX, tmi: ca.MX
     cols = lay.local_columns()
     rows = lay.local_rows()
     # Jacobian: every entry belongs to one row, so the scatter is a permutation
-    gr, gc, src = _global_entries(jac.sparsity_out(0), rows, cols)
-    order = np.lexsort((gr, gc))
-    spJ = ca.Sparsity.triplet(lay.n_local, nw, gr[order].tolist(), gc[order].tolist())
-    assert spJ.nnz() == len(order), "duplicate Jacobian entries"
-    Jv = jac.map(M)(Z, P, tmi)
-    J = ca.MX(spJ, Jv.nz[src[order].tolist()])
+    J = scatter(jac.sparsity_out(0), jac.map(M)(Z, P, tmi), rows, cols, (lay.n_local, nw))
     # Hessian: entries of theta and of shared nodes recur; summed by a constant matrix.
     # The multipliers of every interval's local rows, in the order of the rows of `jac`:
     r0 = 2 * NX * M
@@ -109,11 +96,5 @@ def assemble(jac: ca.Function, hess: ca.Function, Z: ca.MX, P: ca.MX, tmi: ca.MX
     lam_l = ca.vertcat(ca.reshape(lam_rows[:r0], 2 * NX, M), lam_rows[r0:r0 + M].T,
                        lam_rows[r0 + M:r0 + 2 * M].T, lam_rows[r0 + 2 * M:r0 + 3 * M].T,
                        ca.mtimes(lam_rows[r0 + 3 * M:].T, end))
-    a, b, src = _global_entries(hess.sparsity_out(0), cols, cols)
-    lo, hi = np.minimum(a, b), np.maximum(a, b)  # upper triangle: row <= column
-    lin, inv = np.unique(hi.astype(np.int64) * nw + lo, return_inverse=True)  # sorted by column, then row
-    spH = ca.Sparsity.triplet(nw, nw, (lin % nw).tolist(), (lin // nw).tolist())
-    add = ca.DM(ca.Sparsity.triplet(len(lin), len(src), inv.tolist(), list(range(len(src)))), 1.0)
-    Hv = hess.map(M)(Z, P, tmi, lam_l)
-    H = ca.MX(spH, ca.mtimes(add, Hv.nz[src.tolist()]))
+    H = scatter(hess.sparsity_out(0), hess.map(M)(Z, P, tmi, lam_l), cols, cols, (nw, nw), upper=True)
     return J, H
