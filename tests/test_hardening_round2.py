@@ -301,7 +301,10 @@ def test_classD_option_values_are_named_by_their_option(work, capsys, no_work, a
 
 
 # --------------------------------------------------------------------------- class E: exit 3 says why
-@pytest.mark.parametrize("args", [["--sample-time", "0.5"], ["--jhat", "1e-11"], ["--drive-rate", "1e-6"]],
+@pytest.mark.parametrize("args", [["--sample-time", "0.5"],
+                                  # the same path on a long NLP and verification (25 s together): slow
+                                  pytest.param(["--jhat", "1e-11"], marks=pytest.mark.slow),
+                                  pytest.param(["--drive-rate", "1e-6"], marks=pytest.mark.slow)],
                          ids=["sample-time", "jhat", "drive-rate"])
 def test_classE_exit_3_gives_its_reason_on_stderr(work, capsys, args):
     """Fails without the fix: exit 3 and an empty stderr (the verdict only in the report on

@@ -175,6 +175,7 @@ def test_indri_sampled_five_inertias_passes_within_the_round_limit(tmp_path):
 
 
 # ---------------------------------------------------------------- the other impossible request
+@pytest.mark.slow  # 41 s; the mallon_2nm tests above check the same rule (exit 3, the printed settle passes)
 def test_mallon_2nm_default_settle_exits_3_and_the_printed_settle_passes(tmp_path, capsys):
     rc, doc = _run(tmp_path, "g", "--scheme", "mallon", "--tau-max", "2", *AVOID)
     assert rc == 3 and doc["frontier"]["settle"] > 0.5 and doc["frontier"]["tau_max"] > 2.0
