@@ -72,8 +72,9 @@ def _eps(text: str) -> tuple[float, ...]:
                    "delay for a drive); inf: not bounded.")
 @click.option("--resonance", default=None,
               help="The axis's first resonance, FREQ[,zeta=Z,ratio=R,encoder=motor|load] with FREQ in Hz or rad/s "
-                   "(e.g. 100Hz): the Ms bound and the margins are of this two-mass axis (zeta 0.05, load/motor "
-                   "inertia 1, encoder on the motor by default)  [default: a rigid axis]")
+                   "(e.g. 100Hz): the Ms bound, the margins and a run of every verified move on the batch simulator "
+                   "are of this two-mass axis (zeta 0.05, load/motor inertia 1, encoder on the motor by default)  "
+                   "[default: a rigid axis]")
 @click.option("--final-error", type=float, default=None,
               help="Spec: an extra bound on |final error| [rad]  [default: none, the in-position window]")
 @click.option("--overshoot", type=float, default=None, help="Spec: largest overshoot [%]  [default: not checked]")

@@ -18,8 +18,9 @@ loop of every verified inertia gets its sensitivity peak and margins
 
 from __future__ import annotations
 
+import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pandas as pd
@@ -27,11 +28,13 @@ import pandas as pd
 from ..backends import InProcessBackend, ThreadBackend
 from ..model.frequency import margins
 from ..model.sampling import Sampling, angle_text, realisability
+from ..simulation.batch import simulate_batch
 from ..simulation.metrics import step_metrics
 from ..simulation.simulate import simulate
 from .problem import TuneProblem
 
-__all__ = ["Verification", "verify", "verification_grid", "spec_margin", "scenario_cost", "side_by_side"]
+__all__ = ["Verification", "verify", "verification_grid", "spec_margin", "scenario_cost", "side_by_side",
+           "two_mass_check", "two_mass_step"]
 
 
 def scenario_cost(problem: TuneProblem, t, q, tau, qr, q0=0.0) -> float:
@@ -167,8 +170,17 @@ class Verification:
             f"{len(t)} scenarios ({int((t.grid == 'tuning').sum())} tuning + {int((t.grid == 'dense').sum())} dense), "
             f"{n_fail} failed; slowest settling per move {per}; max |final error| {t.final_error.abs().max():.2e} "
             f"rad, max |tau| {t.max_torque.max():.3g} N m, max chatter {t.chatter.max():.3g} sign changes/s after "
-            f"settling, Ms <= {ms:.3g}, verified worst cost {self.worst_cost:.5g}"
+            f"settling, Ms <= {ms:.3g}, verified worst cost {self.worst_cost:.5g}" + self._two_mass_summary()
         )
+
+    def _two_mass_summary(self) -> str:
+        t = self.table
+        if "two_mass_passed" not in t:
+            return ""
+        st = t.two_mass_settling
+        slow = "never (some)" if st.isna().any() else f"{st.max():.3g} s"
+        return (f"; on the two-mass axis (batch simulator): {int((~t.two_mass_passed).sum())} failed, slowest "
+                f"settling {slow}")
 
     def __repr__(self) -> str:
         t = self.table
@@ -335,11 +347,18 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
     mt = pd.DataFrame(rows)
     mt["reason"] = _reasons(pr, mt.assign(J=table.J.to_numpy(float), band=table.window.to_numpy(float)), results,
                             sampling)
+    if pr.resonance is not None:  # the same moves on the two-mass axis
+        two = two_mass_check(pr, scheme, table, sampling)
+        mt["two_mass_settling"] = two.settling_time.to_numpy()
+        mt["two_mass_passed"] = two.reason.to_numpy() == ""
+        mt["reason"] = ["; ".join(x for x in (a, f"on the two-mass axis: {b}" if b else "") if x)
+                        for a, b in zip(mt.reason, two.reason)]
     mt["passed"] = mt.reason == ""
     keep = ["settling_time", "entry_time", "overshoot", "final_error", "max_torque", "time_at_limit", "rest_from",
             "ise", "itae",
             "at_rest", "stuck", "limit_cycle", "diverged", "chatter", "torque_rms", "ms", "cost", "nlp_cost",
             "cost_gap", "q_gap", "margin", "passed", "reason"]
+    keep += [k for k in ("two_mass_settling", "two_mass_passed") if k in mt]
     table = pd.concat([table, mt[keep]], axis=1)
     failures = [f"{describe_row(r)}: {r.reason}" for r in table.itertuples() if not r.passed]
     notes = []
@@ -349,6 +368,45 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
     return Verification(table=table, passed=not failures, failures=failures, worst_cost=float(table.cost.max()),
                         results=results, label=label, sampling=sampling, realisability=notes,
                         margins=list(lin.values()))
+
+
+#: the two-mass check's plant step resolves the resonance: w_r dt at most this
+TWO_MASS_STEP = 0.15
+
+
+def two_mass_step(resonance, sampling: Sampling | None) -> float:
+    """The batch simulator's step [s] on a two-mass axis: ``w_r dt <= TWO_MASS_STEP``, a
+    divisor of the sample time for a drive, at most 1 ms."""
+    base = 1e-3 if sampling is None else sampling.Ts
+    return base / max(1, math.ceil(base * resonance.frequency / TWO_MASS_STEP))
+
+
+def two_mass_check(pr: TuneProblem, scheme, table: pd.DataFrame, sampling: Sampling | None) -> pd.DataFrame:
+    """The verification's moves on the two-mass axis of ``pr.resonance``.
+
+    The exact engine runs the rigid axis only; here the batch simulator
+    (:func:`frictune.simulation.batch.simulate_batch`, first order, its step from
+    :func:`two_mass_step`) runs every row of ``table`` over the verification horizon on the
+    two-mass axis, and each move is judged by the problem's criteria in its window (the
+    sensitivity peak is the verification's, already of the two-mass loop). Returns the rows'
+    settling times and ``reason`` ("" where it passes).
+    """
+    dt = two_mass_step(pr.resonance, sampling)
+    out = pd.DataFrame(index=table.index)
+    parts = []
+    for (fs, fc), rows in table.groupby(["scale", "fc_scale"], sort=False):
+        plant = pr.plant(rows.J.to_numpy(float), float(fs), float(fc))
+        res = simulate_batch(scheme, plant, qr=rows.qr.to_numpy(float), horizon=pr.verify_horizon, dt=dt,
+                             sampling=sampling, resonance=pr.resonance,
+                             dt_out=sampling.Ts if sampling is not None else 1e-3)
+        w = rows.window.to_numpy(float)
+        parts.append(res.metrics(band=w, stuck_tol=w).set_index(rows.index))
+    m = pd.concat(parts).loc[table.index]
+    crit = replace(pr.criteria(sampled=sampling is not None), max_sensitivity=None)
+    why = crit.reasons(m, horizon=pr.verify_horizon, size=lambda x: _size(x, sampling))
+    out["settling_time"] = m.settling_time.to_numpy()
+    out["reason"] = [f"{'; '.join(r)} (batch simulator, dt {dt:g} s)" if r else "" for r in why]
+    return out
 
 
 def _reasons(pr: TuneProblem, mt: pd.DataFrame, results, sampling) -> list[str]:

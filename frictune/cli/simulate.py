@@ -106,6 +106,10 @@ def register(app: click.Group) -> None:
     @click.option("--tau-max", "tau_max", type=float, default=None,
                   help="The drive's torque limit [N m]: the command is clipped there and the observer fed the clipped "
                        "torque; inf: none  [default: GAINS.json's, else none]")
+    @click.option("--resonance", default=None,
+                  help="The axis's first resonance, FREQ[,zeta=Z,ratio=R,encoder=motor|load] with FREQ in Hz or rad/s "
+                       "(e.g. 100Hz): a two-mass axis of total inertia --inertia, run on the batch simulator at a "
+                       "step that resolves it (the exact engine is rigid)  [default: a rigid axis]")
     @out_option("out_path", "Write the result: .json (metrics) or .csv (trajectory).")
     @click.option("--plot", "plot_path", type=click.Path(dir_okay=False),
                   help="Write a figure of q, v and tau (PNG, PDF or SVG).")
@@ -114,7 +118,7 @@ def register(app: click.Group) -> None:
     @standstill_option
     @sampling_options
     def simulate_cmd(scheme, gains, friction_spec, inertia, jhat, bhat, r, step, horizon, dt, simulator, band,
-                     in_position, tau_max, out_path, plot_path, force, verbose, standstill, sample_time,
+                     in_position, tau_max, resonance, out_path, plot_path, force, verbose, standstill, sample_time,
                      encoder_counts, encoder_resolution, delay, velocity_filter, observer):
         """Simulate a step response with the true, set-valued friction and print its metrics.
 
@@ -138,6 +142,16 @@ def register(app: click.Group) -> None:
         plan.add("--out", out_path, suffixes=(".json", ".csv"))
         plan.add("--plot", plot_path, figure=True)
         sampling = make_sampling(sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer)
+        axis = None
+        if resonance is not None:
+            from ..model.resonance import Resonance
+            from ..tune.verify import two_mass_step
+
+            axis = Resonance.parse(resonance)
+            if simulator == "exact":
+                click.echo("note: the two-mass axis runs on the batch simulator (the exact engine is rigid)", err=True)
+            simulator = "batch"
+            dt = min(dt, two_mass_step(axis, sampling))
         sch, doc = resolve_scheme(scheme, gains, jhat, bhat, r)
         friction, source = resolve_friction(friction_spec, doc, gfile)
         J = inertia if inertia is not None else default_inertia(friction, doc, str(gfile), source)
@@ -166,14 +180,16 @@ def register(app: click.Group) -> None:
         if simulator == "exact":
             res = simulate(sch, plant, qr=step, horizon=horizon, dt_out=dt, sampling=sampling)
         else:
-            res = simulate_batch(sch, plant, qr=step, horizon=horizon, dt=dt, sampling=sampling).result(0)
+            res = simulate_batch(sch, plant, qr=step, horizon=horizon, dt=dt, sampling=sampling,
+                                 resonance=axis).result(0)
         m = res.metrics(band=window)
         unit = 0.0 if sampling is None else sampling.step
         finding = res.finding(window, unit)
         mode = "continuous" if sampling is None else sampling.describe()
         limit = "no torque limit" if not sch.saturates else f"torque clipped at {sch.tau_max:g} N m"
+        two = "" if axis is None else f"; {axis.describe()}"
         click.echo(f"{sch.for_plant(plant)} on J = {J:.4g} kg m^2, step {step:g} rad, {horizon:g} s ({simulator}; {mode}; "
-                   f"{limit})")
+                   f"{limit}{two})")
         click.echo(f"friction: {source}")
         click.echo(str(m))
         click.echo(f"finding: {finding}")
@@ -187,7 +203,8 @@ def register(app: click.Group) -> None:
         elif out_path:
             plan.put_json("--out", {**sch.to_dict(), "plant": {"J": J, "friction": friction.to_dict()},
                                     "task": {"step": step, "horizon": horizon, "simulator": simulator,
-                                             "sampling": None if sampling is None else sampling.to_dict()},
+                                             "sampling": None if sampling is None else sampling.to_dict(),
+                                             "resonance": None if axis is None else axis.to_dict()},
                                     "metrics": m.to_dict(), "events": len(res.events)})
         plan.put("--plot", lambda p: res.plot(p))
         for p in plan.commit():

@@ -94,12 +94,18 @@ class Resonance:
         Jm = J / (1.0 + self.ratio)
         return Jm, J - Jm
 
-    def coupling(self, J: float) -> tuple[float, float]:
-        """Spring ``k`` [N m/rad] and damper ``c`` [N m s/rad] at total inertia ``J``."""
+    def coupling(self, J):
+        """Spring ``k`` [N m/rad] and damper ``c`` [N m s/rad] at total inertia ``J`` (a
+        number or an array)."""
         Jm, Jl = self.inertias(J)
         Jr = Jm * Jl / J
         k = self.frequency**2 * Jr
-        return k, 2.0 * self.damping * math.sqrt(k * Jr)
+        return k, 2.0 * self.damping * np.sqrt(k * Jr)
+
+    def shaft_torque(self, J, qm, vm, ql, vl):
+        """The torque the coupling passes from motor to load, ``k (qm - ql) + c (qm' - ql')``."""
+        k, d = self.coupling(J)
+        return k * (qm - ql) + d * (vm - vl)
 
     def antiresonance(self, J: float) -> float:
         """The undamped antiresonance ``sqrt(k / Jl)`` [rad/s] seen from the motor."""

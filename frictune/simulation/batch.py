@@ -19,7 +19,14 @@ the stick phase:
   the clip; on a step where the command is beyond the limit the applied torque does not
   depend on ``v``, so the implicit slope is 0 there.
 
-Global error is O(dt); the tests show the rate against the event-driven simulator.
+- With a first resonance (:class:`~frictune.model.resonance.Resonance`, a two-mass axis)
+  the friction step above is the motor's (inertia ``Jm``, the shaft torque explicit in its
+  load), then the load follows by semi-implicit Euler on the new motor state. The step
+  must resolve the resonance (``w_r dt <= 0.2``). The result's ``q`` is the encoder's
+  position, ``v`` the motor's velocity (zero exactly while its friction holds it).
+
+Global error is O(dt); the tests show the rate against the event-driven simulator (rigid)
+and against the linear loop's step response (two-mass, without friction).
 """
 
 from __future__ import annotations
@@ -28,6 +35,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import InputError
+from ..model.resonance import Resonance
 from ..model.sampling import SampledController, Sampling, own_pole
 from ..model.schemes import Plant, Scheme
 from .results import BatchResult
@@ -53,6 +61,8 @@ def simulate_batch(
     dt: float = 1e-3,
     scenarios: pd.DataFrame | None = None,
     sampling: Sampling | None = None,
+    resonance: Resonance | None = None,
+    dt_out: float | None = None,
 ) -> BatchResult:
     """Simulate N step responses at once on a fixed grid ``t = 0, dt, ..., horizon``.
 
@@ -73,6 +83,12 @@ def simulate_batch(
         Run the controller as a drive does (:mod:`frictune.model.sampling`): every ``Ts`` on
         the encoder reading, torque held in between; ``dt`` is then the plant's substep
         and must divide ``Ts``. Default: continuous-time controller.
+    resonance : Resonance, optional
+        A two-mass axis of total inertia ``plant.J`` (friction on the motor, the encoder
+        where the resonance says); default: the rigid axis.
+    dt_out : float, optional
+        Output step [s], a multiple of ``dt`` (default ``dt``): a fine plant step over a
+        long horizon without holding every step of every scenario.
 
     Returns
     -------
@@ -89,8 +105,17 @@ def simulate_batch(
         return np.broadcast_to(np.asarray(x, float), (n,)).copy()
 
     J, qr_, q0_, off = full(plant.J), full(qr), full(q0), full(f.offset)
+    Jm, Jl = (J, None) if resonance is None else (full(x) for x in resonance.inertias(J))
+    if resonance is not None and resonance.frequency * dt > 0.2:
+        raise InputError(f"step dt = {dt:g} s does not resolve the {resonance.frequency / (2 * np.pi):.4g} Hz "
+                         f"resonance: give dt <= {0.2 / resonance.frequency:.3g} s")
+    on_load = resonance is not None and resonance.encoder == "load"
     pos, neg = f.positive, f.negative
     steps = int(round(horizon / dt))
+    keep = 1 if dt_out is None else int(round(dt_out / dt))
+    if keep < 1 or abs(keep * dt - (dt_out or dt)) > 1e-9 * dt * keep or steps % keep:
+        raise InputError(f"output step dt_out = {dt_out:g} s must be a multiple of dt = {dt:g} s dividing the "
+                         f"horizon {horizon:g} s")
     a1, ac = full(_torque_slope(sch, qr_, n)), full(own_pole(sch, qr_))
     ctrl, every = None, 1
     if sampling is not None:
@@ -99,48 +124,59 @@ def simulate_batch(
             raise InputError(f"plant step dt = {dt:g} s must divide the sample time Ts = {sampling.Ts:g} s")
         ctrl = SampledController(sch, sampling, q0_, qr_, n)
         a1 = np.zeros(n)  # the held torque does not depend on the plant's velocity
+    if on_load:
+        a1 = np.zeros(n)  # the torque follows the load's velocity: explicit in the motor's step
     with np.errstate(divide="ignore", invalid="ignore"):
         phi = np.where(np.abs(ac * dt) > 1e-12, np.expm1(ac * dt) / ac, dt)
 
     q, v = q0_.copy(), np.zeros(n)
+    ql, vl = q0_.copy(), np.zeros(n)  # the load (two-mass axis): at rest with the motor, the shaft relaxed
     c = tuple(full(x) for x in sch.initial_state(q0_, 0.0, qr_))
     # time-major storage: each step writes contiguous rows (transposed once at the end)
-    Q = np.empty((steps + 1, n))
-    V = np.empty((steps + 1, n))
-    TAU = np.empty((steps + 1, n))
-    C = np.empty((steps + 1, sch.n_ctrl, n))
+    rows = steps // keep + 1
+    Q = np.empty((rows, n))
+    V = np.empty((rows, n))
+    TAU = np.empty((rows, n))
+    C = np.empty((rows, sch.n_ctrl, n))
     zero = np.zeros(n)
     # an unstable design overflows to inf/NaN: the metrics flag it as diverged
     with np.errstate(over="ignore", invalid="ignore"):
         for k in range(steps + 1):
+            qe, ve = (ql, vl) if on_load else (q, v)  # what the encoder (and the controller) sees
             if ctrl is None:
-                cmd = np.asarray(sch.torque(q, v, c, qr_), float)
+                cmd = np.asarray(sch.torque(qe, ve, c, qr_), float)
                 tau = np.asarray(sch.applied(cmd), float)
                 slope = np.where(tau == cmd, a1, 0.0)  # beyond the limit the torque is constant
             elif k % every == 0:
-                tau = ctrl.sample(q)
+                tau = ctrl.sample(qe)
                 c = ctrl.c
                 slope = a1
-            Q[k], V[k], TAU[k] = q, v, tau
-            for i, ci in enumerate(c):
-                C[k, i] = ci
+            if k % keep == 0:
+                Q[k // keep], V[k // keep], TAU[k // keep] = qe, v, tau
+                for i, ci in enumerate(c):
+                    C[k // keep, i] = ci
             if k == steps:
                 break
-            p = J * v + dt * (tau - slope * v - off)
-            vp = (p - dt * pos.curve(np.maximum(v, zero))) / (J + dt * (pos.B - slope))
-            vn = (p + dt * neg.curve(np.maximum(-v, zero))) / (J + dt * (neg.B - slope))
+            shaft = 0.0 if resonance is None else resonance.shaft_torque(J, q, v, ql, vl)
+            p = Jm * v + dt * (tau - slope * v - off - shaft)
+            vp = (p - dt * pos.curve(np.maximum(v, zero))) / (Jm + dt * (pos.B - slope))
+            vn = (p + dt * neg.curve(np.maximum(-v, zero))) / (Jm + dt * (neg.B - slope))
             v_new = np.where(vp > 0, vp, np.where(vn < 0, vn, 0.0))
             if ctrl is None:
                 excess = tau - cmd if sch.saturates else 0.0
-                dc = sch.controller_rhs(q, v, c, qr_, excess=excess)
+                dc = sch.controller_rhs(qe, ve, c, qr_, excess=excess)
                 c = tuple(ci + phi * np.asarray(d, float) for ci, d in zip(c, dc))
             q = q + dt * v_new
             v = v_new
-    t = np.linspace(0.0, steps * dt, steps + 1)
+            if resonance is not None:  # the load: the same shaft torque, then its position (symplectic Euler)
+                vl = vl + dt * shaft / Jl
+                ql = ql + dt * vl
+    t = np.linspace(0.0, steps * dt, rows)
     if scenarios is None:
         scenarios = pd.DataFrame({"J": J, **{k: full(val) for k, val in sch.gains().items()}, "qr": qr_})
     info = {"simulator": "batch", "scheme": sch.name, "dt": dt, "label": f"{sch.name}, {n} scenarios",
-            "sampling": None if sampling is None else sampling.to_dict()}
+            "sampling": None if sampling is None else sampling.to_dict(),
+            "resonance": None if resonance is None else resonance.to_dict()}
     Q, V, TAU = Q.T, V.T, TAU.T  # (N, T) views, no copy
     C = C.transpose(2, 1, 0)
     return BatchResult(t, Q, V, TAU, C, qr_, q0_, scenarios, info)
