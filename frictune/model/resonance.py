@@ -102,10 +102,11 @@ class Resonance:
         k = self.frequency**2 * Jr
         return k, 2.0 * self.damping * np.sqrt(k * Jr)
 
-    def shaft_torque(self, J, qm, vm, ql, vl):
-        """The torque the coupling passes from motor to load, ``k (qm - ql) + c (qm' - ql')``."""
+    def shaft(self, J):
+        """The torque the coupling passes from motor to load at total inertia ``J``, as a
+        function ``(qm, vm, ql, vl) -> k (qm - ql) + c (qm' - ql')`` (``k``, ``c`` computed once)."""
         k, d = self.coupling(J)
-        return k * (qm - ql) + d * (vm - vl)
+        return lambda qm, vm, ql, vl: k * (qm - ql) + d * (vm - vl)
 
     def antiresonance(self, J: float) -> float:
         """The undamped antiresonance ``sqrt(k / Jl)`` [rad/s] seen from the motor."""

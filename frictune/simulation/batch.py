@@ -110,6 +110,7 @@ def simulate_batch(
         raise InputError(f"step dt = {dt:g} s does not resolve the {resonance.frequency / (2 * np.pi):.4g} Hz "
                          f"resonance: give dt <= {0.2 / resonance.frequency:.3g} s")
     on_load = resonance is not None and resonance.encoder == "load"
+    shaft_torque = None if resonance is None else resonance.shaft(J)
     pos, neg = f.positive, f.negative
     steps = int(round(horizon / dt))
     keep = 1 if dt_out is None else int(round(dt_out / dt))
@@ -157,7 +158,7 @@ def simulate_batch(
                     C[k // keep, i] = ci
             if k == steps:
                 break
-            shaft = 0.0 if resonance is None else resonance.shaft_torque(J, q, v, ql, vl)
+            shaft = 0.0 if resonance is None else shaft_torque(q, v, ql, vl)
             p = Jm * v + dt * (tau - slope * v - off - shaft)
             vp = (p - dt * pos.curve(np.maximum(v, zero))) / (Jm + dt * (pos.B - slope))
             vn = (p + dt * neg.curve(np.maximum(-v, zero))) / (Jm + dt * (neg.B - slope))
