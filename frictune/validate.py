@@ -538,3 +538,22 @@ def check_band(band_pct: float | None, option_name: str = "--band") -> float | N
     if not 0 < band_pct < 100:
         raise InputError(f"{option_name} {band_pct:g}: the settling band is a percentage of the step in (0, 100)")
     return band_pct / 100.0
+
+
+def parse_angle(text, count: float, option_name: str):
+    """An angle option: rad (``1e-4``, ``1e-4rad``) or encoder counts (``2counts``, ``2
+    counts``, which need ``count`` > 0, one count [rad]); None passes. Returns rad, > 0."""
+    import re
+
+    if text is None:
+        return None
+    s = str(text).strip().lower().replace(" ", "")
+    m = re.fullmatch(r"(.*?)(counts?|rad)?", s)
+    value, unit = m.group(1), m.group(2) or "rad"
+    x = real_text(value, f"{option_name} {text}", positive=True, unit="counts" if unit.startswith("count") else "rad")
+    if unit.startswith("count"):
+        if not count > 0:
+            raise InputError(f"{option_name} {text}: an angle in encoder counts needs the encoder (--sample-time with "
+                             "--encoder-counts or --encoder-resolution); or give it in rad")
+        return x * count
+    return x

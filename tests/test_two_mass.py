@@ -15,7 +15,7 @@ from frictune.model.sampling import Sampling
 from frictune.model.schemes import Indri, Plant
 from frictune.simulation.batch import simulate_batch
 from frictune.tune import Spec, TuneProblem, verify
-from frictune.tune.verify import two_mass_step
+from frictune.tune.verify import variant_step
 
 TABLE1 = Friction.preset("table1")
 VISCOUS = Friction.symmetric(0.0, 0.0, 0.01, 1.0, B=0.05)  # no Coulomb friction: a linear axis
@@ -54,7 +54,7 @@ def test_a_stiff_shaft_is_the_rigid_axis():
     """With friction: a 1 kHz shaft gives the rigid axis's moves (the motor carries the load)."""
     sch = Indri(900.0, 60.0, 50.0, Jhat=0.026, tau_max=2.869)
     res = Resonance(2 * math.pi * 1000, 0.05, 1.0)
-    dt = two_mass_step(res, None)
+    dt = variant_step(res, None)
     qr = np.array([1.0, -0.01])
     rigid = simulate_batch(sch, Plant(0.026, TABLE1), qr=qr, horizon=0.6, dt=dt).metrics()
     shaft = simulate_batch(sch, Plant(0.026, TABLE1), qr=qr, horizon=0.6, dt=dt, resonance=res).metrics()
@@ -64,7 +64,7 @@ def test_a_stiff_shaft_is_the_rigid_axis():
 
 def test_the_step_resolves_the_resonance():
     res = Resonance(2 * math.pi * 100)
-    assert two_mass_step(res, Sampling(Ts=1e-3)) == pytest.approx(2e-4)  # 5 substeps, w dt = 0.126
+    assert variant_step(res, Sampling(Ts=1e-3)) == pytest.approx(2e-4)  # 5 substeps, w dt = 0.126
     with pytest.raises(Exception, match="does not resolve"):
         simulate_batch(Indri(900.0, 60.0, 50.0), Plant(0.026, TABLE1), horizon=0.1, dt=1e-3, resonance=res)
 
@@ -80,12 +80,12 @@ def test_verification_runs_every_move_on_the_two_mass_axis(drive):
     gains = {"Kp": 4900.0, "Kv": 140.0, "mu": 70.0}
     kw = dict(Jhat=0.026, moves=[0.01, 1.0], sampling=drive, spec=Spec(max_sensitivity=None))
     rigid = verify(TuneProblem("indri", TABLE1, [0.013, 0.052], **kw), gains, dense=False, sampling=drive)
-    assert rigid.passed and "two_mass_passed" not in rigid.table
+    assert rigid.passed and "variant_passed" not in rigid.table
     axis = Resonance(2 * math.pi * 20, 0.05, 1.0, "load")
     two = verify(TuneProblem("indri", TABLE1, [0.013, 0.052], resonance=axis, **kw), gains, dense=False,
                  sampling=drive)
     t = two.table
-    assert not two.passed and not t.two_mass_passed.any()
+    assert not two.passed and not t.variant_passed.any()
     assert all(("on the two-mass axis: diverges" in r or "on the two-mass axis: hunting" in r
                 or "on the two-mass axis: not in its" in r) for r in t.reason), t.reason.tolist()
     assert f"on the two-mass axis (batch simulator): {len(t)} failed" in two.summary()

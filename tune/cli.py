@@ -75,6 +75,10 @@ def _eps(text: str) -> tuple[float, ...]:
                    "(e.g. 100Hz): the Ms bound, the margins and a run of every verified move on the batch simulator "
                    "are of this two-mass axis (zeta 0.05, load/motor inertia 1, encoder on the motor by default)  "
                    "[default: a rigid axis]")
+@click.option("--presliding", default=None,
+              help="LuGre presliding the verification also runs every move with: the presliding displacement Fs / "
+                   "sigma0 in rad or encoder counts (10counts), bristle damping 0.1 of critical; on the batch "
+                   "simulator (the NLP and the exact engine keep the set-valued law, its limit)  [default: none]")
 @click.option("--final-error", type=float, default=None,
               help="Spec: an extra bound on |final error| [rad]  [default: none, the in-position window]")
 @click.option("--overshoot", type=float, default=None, help="Spec: largest overshoot [%]  [default: not checked]")
@@ -113,7 +117,7 @@ def _eps(text: str) -> tuple[float, ...]:
 @click.pass_context
 def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty, step, moves, direction, horizon, tau_max,
              saturation, cost, objective, effort, bounds, drive_rate, rule_margin, settle, in_position, band,
-             max_sensitivity, resonance, final_error, overshoot, chatter,
+             max_sensitivity, resonance, presliding, final_error, overshoot, chatter,
              gap_tol, intervals, eps, verify_horizon, start, no_compare, max_rounds, no_search, frontier, verbose, out,
              table, plot, plot_margins, force, quiet, standstill, sample_time, encoder_counts, encoder_resolution, delay,
              velocity_filter, observer):
@@ -128,6 +132,7 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
     from .problem import (Spec, check_verification_size, check_verify_horizon, default_bounds, default_verify_horizon,
                           parse_bounds)
 
+    from ..model.lugre import Presliding
     from ..model.resonance import Resonance
     from ..validate import check_band, check_tuning_size, option
     from .problem import parse_inertia_set, parse_scale_set
@@ -183,7 +188,8 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
                 horizon=horizon, tau_max=tau_max, saturation=saturation, cost=cost,
                 objective=objective, effort=effort, drive_rate=drive_rate, rule_margin=rule_margin,
                 intervals=intervals, eps=eps_values, verify_horizon=verify_horizon, standstill=standstill or 0.0,
-                resonance=None if resonance is None else Resonance.parse(resonance))
+                resonance=None if resonance is None else Resonance.parse(resonance),
+                presliding=None if presliding is None else Presliding.parse(presliding, sampling.step if sampling else 0.0))
     if bounds:
         # parse against the default bounds so the names and ranges are checked before the solve
         from ..model.friction import load_friction

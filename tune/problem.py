@@ -22,6 +22,7 @@ import pandas as pd
 
 from ..errors import InputError, VerificationError
 from ..model.friction import Friction
+from ..model.lugre import Presliding
 from ..model.resonance import Resonance
 from ..model.sampling import POLE_LIMIT, Sampling
 from ..model.schemes import SCHEMES, Plant, Scheme, make_scheme
@@ -434,8 +435,13 @@ class TuneProblem:
         numbers: tuned with the other gains, its stuck band stays inside every window.
     resonance : Resonance, optional
         The axis's first resonance (:class:`frictune.model.resonance.Resonance`): the NLP
-        bounds the sensitivity peak of the two-mass loop, and the verification's Ms and
-        margins are of that loop (the exact simulation stays on the rigid axis).
+        bounds the sensitivity peak of the two-mass loop, the verification's Ms and margins
+        are of that loop, and every verified move also runs on the two-mass axis (the batch
+        simulator; the exact engine is rigid).
+    presliding : Presliding, optional
+        LuGre presliding (:class:`frictune.model.lugre.Presliding`) the verification also
+        runs every move with (the batch simulator; the NLP and the exact engine keep the
+        set-valued law, its limit).
     """
 
     scheme: str
@@ -469,6 +475,7 @@ class TuneProblem:
     pole_limit: float = POLE_LIMIT
     standstill: Any = 0.0
     resonance: Any = None
+    presliding: Any = None
     _source: Any = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -515,6 +522,8 @@ class TuneProblem:
             raise InputError(f"--saturation {self.saturation!r}: use one of {', '.join(SATURATION)}")
         if self.resonance is not None and not isinstance(self.resonance, Resonance):
             raise InputError("resonance must be a frictune.model.resonance.Resonance (--resonance 100Hz)")
+        if self.presliding is not None and not isinstance(self.presliding, Presliding):
+            raise InputError("presliding must be a frictune.model.lugre.Presliding (--presliding 10counts)")
         _check_positive("horizon", self.horizon)
         dirs = tuple(float(np.sign(x)) for x in self.directions)
         if not dirs or 0.0 in dirs:
@@ -823,6 +832,7 @@ class TuneProblem:
             "sampling": None if pr.sampling is None else {**pr.sampling.to_dict(), "pole_limit": pr.pole_limit},
             "standstill": pr.standstill,
             "resonance": None if pr.resonance is None else pr.resonance.to_dict(),
+            "presliding": None if pr.presliding is None else pr.presliding.to_dict(),
         }
 
     def __repr__(self) -> str:
@@ -832,7 +842,8 @@ class TuneProblem:
                 f"{pr.tau_max:g} N m ({pr.saturation}), settle <= {pr.spec.settle:g} s into max({100 * pr.spec.band:g} % "
                 f"of the move, {pr.window_floor:.3g} rad)"
                 + ("" if pr.sampling is None else f", {pr.sampling.describe()}")
-                + ("" if pr.resonance is None else f", {pr.resonance.describe()}") + ")")
+                + ("" if pr.resonance is None else f", {pr.resonance.describe()}")
+                + ("" if pr.presliding is None else f", {pr.presliding.describe()}") + ")")
 
 
 #: how the torque limit is modelled (TuneProblem.saturation)

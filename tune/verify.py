@@ -34,7 +34,7 @@ from ..simulation.simulate import simulate
 from .problem import TuneProblem
 
 __all__ = ["Verification", "verify", "verification_grid", "spec_margin", "scenario_cost", "side_by_side",
-           "two_mass_check", "two_mass_step"]
+           "variant_check", "variant_step"]
 
 
 def scenario_cost(problem: TuneProblem, t, q, tau, qr, q0=0.0) -> float:
@@ -125,6 +125,10 @@ class Verification:
     margins : list of Margins
         The linearised loop's sensitivity peak and margins at every verified inertia
         (:func:`frictune.model.frequency.margins`; the sampled loop's for a drive).
+    variant : str
+        What the moves also ran on (:func:`variant_check`: "on the two-mass axis", "with
+        LuGre presliding of ..."; empty: the rigid axis only); the table's
+        ``variant_settling`` and ``variant_passed`` columns.
     """
 
     table: pd.DataFrame
@@ -136,6 +140,7 @@ class Verification:
     sampling: Sampling | None = None
     realisability: list = field(default_factory=list)
     margins: list = field(default_factory=list)
+    variant: str = ""
 
     @property
     def loop(self) -> str:
@@ -170,17 +175,17 @@ class Verification:
             f"{len(t)} scenarios ({int((t.grid == 'tuning').sum())} tuning + {int((t.grid == 'dense').sum())} dense), "
             f"{n_fail} failed; slowest settling per move {per}; max |final error| {t.final_error.abs().max():.2e} "
             f"rad, max |tau| {t.max_torque.max():.3g} N m, max chatter {t.chatter.max():.3g} sign changes/s after "
-            f"settling, Ms <= {ms:.3g}, verified worst cost {self.worst_cost:.5g}" + self._two_mass_summary()
+            f"settling, Ms <= {ms:.3g}, verified worst cost {self.worst_cost:.5g}" + self._variant_summary()
         )
 
-    def _two_mass_summary(self) -> str:
+    def _variant_summary(self) -> str:
         t = self.table
-        if "two_mass_passed" not in t:
+        if "variant_passed" not in t:
             return ""
-        st = t.two_mass_settling
+        st = t.variant_settling
         slow = "never (some)" if st.isna().any() else f"{st.max():.3g} s"
-        return (f"; on the two-mass axis (batch simulator): {int((~t.two_mass_passed).sum())} failed, slowest "
-                f"settling {slow}")
+        return (f"; {self.variant or 'on the variant axis'} (batch simulator): {int((~t.variant_passed).sum())} "
+                f"failed, slowest settling {slow}")
 
     def __repr__(self) -> str:
         t = self.table
@@ -347,18 +352,17 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
     mt = pd.DataFrame(rows)
     mt["reason"] = _reasons(pr, mt.assign(J=table.J.to_numpy(float), band=table.window.to_numpy(float)), results,
                             sampling)
-    if pr.resonance is not None:  # the same moves on the two-mass axis
-        two = two_mass_check(pr, scheme, table, sampling)
-        mt["two_mass_settling"] = two.settling_time.to_numpy()
-        mt["two_mass_passed"] = two.reason.to_numpy() == ""
-        mt["reason"] = ["; ".join(x for x in (a, f"on the two-mass axis: {b}" if b else "") if x)
-                        for a, b in zip(mt.reason, two.reason)]
+    if pr.resonance is not None or pr.presliding is not None:  # the same moves on what the rigid axis leaves out
+        var, label = variant_check(pr, scheme, table, sampling), variant_label(pr, sampling)
+        mt["variant_settling"] = var.settling_time.to_numpy()
+        mt["variant_passed"] = var.reason.to_numpy() == ""
+        mt["reason"] = ["; ".join(x for x in (a, f"{label}: {b}" if b else "") if x) for a, b in zip(mt.reason, var.reason)]
     mt["passed"] = mt.reason == ""
     keep = ["settling_time", "entry_time", "overshoot", "final_error", "max_torque", "time_at_limit", "rest_from",
             "ise", "itae",
             "at_rest", "stuck", "limit_cycle", "diverged", "chatter", "torque_rms", "ms", "cost", "nlp_cost",
             "cost_gap", "q_gap", "margin", "passed", "reason"]
-    keep += [k for k in ("two_mass_settling", "two_mass_passed") if k in mt]
+    keep += [k for k in ("variant_settling", "variant_passed") if k in mt]
     table = pd.concat([table, mt[keep]], axis=1)
     failures = [f"{describe_row(r)}: {r.reason}" for r in table.itertuples() if not r.passed]
     notes = []
@@ -367,45 +371,64 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
             notes += [f"J={J:.4g}: {m}" for m in realisability(scheme, pr.plant(J), sampling)]
     return Verification(table=table, passed=not failures, failures=failures, worst_cost=float(table.cost.max()),
                         results=results, label=label, sampling=sampling, realisability=notes,
-                        margins=list(lin.values()))
+                        margins=list(lin.values()), variant=variant_label(pr, sampling))
 
 
-#: the two-mass check's plant step resolves the resonance: w_r dt at most this
-TWO_MASS_STEP = 0.15
+#: the variant check's plant step resolves the resonance and the bristle spring: w dt at most this
+VARIANT_STEP = 0.15
 
 
-def two_mass_step(resonance, sampling: Sampling | None) -> float:
-    """The batch simulator's step [s] on a two-mass axis: ``w_r dt <= TWO_MASS_STEP``, a
-    divisor of the sample time for a drive, at most 1 ms."""
+def variant_step(resonance, sampling: Sampling | None, presliding=None, plant=None) -> float:
+    """The batch simulator's step [s] on the axis the rigid model leaves out: ``w dt <=
+    VARIANT_STEP`` for the first resonance ``w_r`` and the bristle spring ``sqrt(sigma0 /
+    Jm)`` (the smallest motor inertia of ``plant``), a divisor of the sample time for a
+    drive, at most 1 ms."""
     base = 1e-3 if sampling is None else sampling.Ts
-    return base / max(1, math.ceil(base * resonance.frequency / TWO_MASS_STEP))
+    w = 0.0 if resonance is None else resonance.frequency
+    if presliding is not None:
+        Jm = float(np.min(plant.J)) if resonance is None else float(np.min(resonance.inertias(np.asarray(plant.J))[0]))
+        w = max(w, math.sqrt(presliding.sigma0(plant.friction) / Jm))
+    return base / max(1, math.ceil(base * w / VARIANT_STEP))
 
 
-def two_mass_check(pr: TuneProblem, scheme, table: pd.DataFrame, sampling: Sampling | None) -> pd.DataFrame:
-    """The verification's moves on the two-mass axis of ``pr.resonance``.
+def variant_label(pr: TuneProblem, sampling: Sampling | None) -> str:
+    """``"on the two-mass axis"``, ``"with LuGre presliding of 10 counts"`` or both."""
+    parts = [] if pr.resonance is None else ["on the two-mass axis"]
+    if pr.presliding is not None:
+        x = pr.presliding.displacement
+        parts.append(f"with LuGre presliding of {_size(x, sampling)}")
+    return " ".join(parts)
 
-    The exact engine runs the rigid axis only; here the batch simulator
-    (:func:`frictune.simulation.batch.simulate_batch`, first order, its step from
-    :func:`two_mass_step`) runs every row of ``table`` over the verification horizon on the
-    two-mass axis, and each move is judged by the problem's criteria in its window (the
-    sensitivity peak is the verification's, already of the two-mass loop). Returns the rows'
-    settling times and ``reason`` ("" where it passes).
+
+def variant_check(pr: TuneProblem, scheme, table: pd.DataFrame, sampling: Sampling | None) -> pd.DataFrame:
+    """The verification's moves on the axis the rigid model leaves out: the first
+    resonance (``pr.resonance``) and LuGre presliding (``pr.presliding``), together when
+    both are given.
+
+    The exact engine runs the rigid axis with the set-valued law only; here the batch
+    simulator (:func:`frictune.simulation.batch.simulate_batch`, first order, its step from
+    :func:`variant_step`) runs every row of ``table`` over the verification horizon, and
+    each move is judged by the problem's criteria in its window (the sensitivity peak is the
+    verification's, already of the two-mass loop). Returns the rows' settling times and
+    ``reason`` ("" where it passes).
     """
-    dt = two_mass_step(pr.resonance, sampling)
     out = pd.DataFrame(index=table.index)
-    parts = []
+    parts, steps = [], set()
     for (fs, fc), rows in table.groupby(["scale", "fc_scale"], sort=False):
         plant = pr.plant(rows.J.to_numpy(float), float(fs), float(fc))
+        dt = variant_step(pr.resonance, sampling, pr.presliding, plant)
+        steps.add(dt)
         res = simulate_batch(scheme, plant, qr=rows.qr.to_numpy(float), horizon=pr.verify_horizon, dt=dt,
-                             sampling=sampling, resonance=pr.resonance,
+                             sampling=sampling, resonance=pr.resonance, presliding=pr.presliding,
                              dt_out=sampling.Ts if sampling is not None else 1e-3)
         w = rows.window.to_numpy(float)
         parts.append(res.metrics(band=w, stuck_tol=w).set_index(rows.index))
     m = pd.concat(parts).loc[table.index]
     crit = replace(pr.criteria(sampled=sampling is not None), max_sensitivity=None)
     why = crit.reasons(m, horizon=pr.verify_horizon, size=lambda x: _size(x, sampling))
+    step = ", ".join(f"{d:g}" for d in sorted(steps))
     out["settling_time"] = m.settling_time.to_numpy()
-    out["reason"] = [f"{'; '.join(r)} (batch simulator, dt {dt:g} s)" if r else "" for r in why]
+    out["reason"] = [f"{'; '.join(r)} (batch simulator, dt {step} s)" if r else "" for r in why]
     return out
 
 

@@ -88,24 +88,9 @@ def make_sampling(sample_time, encoder_counts, encoder_resolution, delay, veloci
 def parse_in_position(text, sampling, option_name: str = "--in-position"):
     """``--in-position``: an angle [rad] (``1e-4``, ``1e-4rad``) or encoder counts
     (``2counts``, ``2 counts``, which need an encoder); None passes. Returns rad."""
-    import re
+    from ..validate import parse_angle
 
-    from ..errors import InputError
-    from ..validate import real_text
-
-    if text is None:
-        return None
-    s = str(text).strip().lower().replace(" ", "")
-    m = re.fullmatch(r"(.*?)(counts?|rad)?", s)
-    value, unit = m.group(1), m.group(2) or "rad"
-    x = real_text(value, f"{option_name} {text}", positive=True, unit="counts" if unit.startswith("count") else "rad")
-    if unit.startswith("count"):
-        res = 0.0 if sampling is None else sampling.step
-        if res <= 0:
-            raise InputError(f"{option_name} {text}: a window in encoder counts needs the encoder (--sample-time with "
-                             "--encoder-counts or --encoder-resolution); or give it in rad")
-        return x * res
-    return x
+    return parse_angle(text, 0.0 if sampling is None else sampling.step, option_name)
 
 
 def parse_standstill(text):

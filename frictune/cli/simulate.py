@@ -110,6 +110,10 @@ def register(app: click.Group) -> None:
                   help="The axis's first resonance, FREQ[,zeta=Z,ratio=R,encoder=motor|load] with FREQ in Hz or rad/s "
                        "(e.g. 100Hz): a two-mass axis of total inertia --inertia, run on the batch simulator at a "
                        "step that resolves it (the exact engine is rigid)  [default: a rigid axis]")
+    @click.option("--presliding", default=None,
+                  help="LuGre presliding instead of the set-valued law: the presliding displacement Fs / sigma0 in rad "
+                       "or encoder counts (10counts), bristle damping 0.1 of critical; on the batch simulator  "
+                       "[default: none]")
     @out_option("out_path", "Write the result: .json (metrics) or .csv (trajectory).")
     @click.option("--plot", "plot_path", type=click.Path(dir_okay=False),
                   help="Write a figure of q, v and tau (PNG, PDF or SVG).")
@@ -118,7 +122,7 @@ def register(app: click.Group) -> None:
     @standstill_option
     @sampling_options
     def simulate_cmd(scheme, gains, friction_spec, inertia, jhat, bhat, r, step, horizon, dt, simulator, band,
-                     in_position, tau_max, resonance, out_path, plot_path, force, verbose, standstill, sample_time,
+                     in_position, tau_max, resonance, presliding, out_path, plot_path, force, verbose, standstill, sample_time,
                      encoder_counts, encoder_resolution, delay, velocity_filter, observer):
         """Simulate a step response with the true, set-valued friction and print its metrics.
 
@@ -142,20 +146,23 @@ def register(app: click.Group) -> None:
         plan.add("--out", out_path, suffixes=(".json", ".csv"))
         plan.add("--plot", plot_path, figure=True)
         sampling = make_sampling(sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer)
-        axis = None
-        if resonance is not None:
-            from ..model.resonance import Resonance
-            from ..tune.verify import two_mass_step
+        from ..model.lugre import Presliding
+        from ..model.resonance import Resonance
 
-            axis = Resonance.parse(resonance)
-            if simulator == "exact":
-                click.echo("note: the two-mass axis runs on the batch simulator (the exact engine is rigid)", err=True)
-            simulator = "batch"
-            dt = min(dt, two_mass_step(axis, sampling))
+        axis = None if resonance is None else Resonance.parse(resonance)
+        bristles = None if presliding is None else Presliding.parse(presliding, 0.0 if sampling is None else sampling.step)
+        if (axis or bristles) and simulator == "exact":
+            click.echo("note: the two-mass axis and presliding run on the batch simulator (the exact engine is rigid, "
+                       "with the set-valued law)", err=True)
+        simulator = "batch" if (axis or bristles) else simulator
         sch, doc = resolve_scheme(scheme, gains, jhat, bhat, r)
         friction, source = resolve_friction(friction_spec, doc, gfile)
         J = inertia if inertia is not None else default_inertia(friction, doc, str(gfile), source)
         plant = Plant(J, friction)
+        if axis or bristles:
+            from ..tune.verify import variant_step
+
+            dt = min(dt, variant_step(axis, sampling, bristles, plant))
         if tau_max is not None:
             if not (math.isinf(tau_max) and tau_max > 0):
                 option("--tau-max", tau_max, positive=True, what="N m")
@@ -181,13 +188,14 @@ def register(app: click.Group) -> None:
             res = simulate(sch, plant, qr=step, horizon=horizon, dt_out=dt, sampling=sampling)
         else:
             res = simulate_batch(sch, plant, qr=step, horizon=horizon, dt=dt, sampling=sampling,
-                                 resonance=axis).result(0)
+                                 resonance=axis, presliding=bristles).result(0)
         m = res.metrics(band=window)
         unit = 0.0 if sampling is None else sampling.step
         finding = res.finding(window, unit)
         mode = "continuous" if sampling is None else sampling.describe()
         limit = "no torque limit" if not sch.saturates else f"torque clipped at {sch.tau_max:g} N m"
-        two = "" if axis is None else f"; {axis.describe()}"
+        two = ("" if axis is None else f"; {axis.describe()}") + (
+            "" if bristles is None else f"; {bristles.describe(0.0 if sampling is None else sampling.step)}")
         click.echo(f"{sch.for_plant(plant)} on J = {J:.4g} kg m^2, step {step:g} rad, {horizon:g} s ({simulator}; {mode}; "
                    f"{limit}{two})")
         click.echo(f"friction: {source}")
@@ -204,7 +212,8 @@ def register(app: click.Group) -> None:
             plan.put_json("--out", {**sch.to_dict(), "plant": {"J": J, "friction": friction.to_dict()},
                                     "task": {"step": step, "horizon": horizon, "simulator": simulator,
                                              "sampling": None if sampling is None else sampling.to_dict(),
-                                             "resonance": None if axis is None else axis.to_dict()},
+                                             "resonance": None if axis is None else axis.to_dict(),
+                                             "presliding": None if bristles is None else bristles.to_dict()},
                                     "metrics": m.to_dict(), "events": len(res.events)})
         plan.put("--plot", lambda p: res.plot(p))
         for p in plan.commit():

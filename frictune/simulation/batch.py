@@ -25,6 +25,12 @@ the stick phase:
   must resolve the resonance (``w_r dt <= 0.2``). The result's ``q`` is the encoder's
   position, ``v`` the motor's velocity (zero exactly while its friction holds it).
 
+- With presliding (:class:`~frictune.model.lugre.Presliding`, LuGre friction) the friction
+  is the bristles' ``sigma0 z + sigma1 z'``, ``z`` advanced exactly at the step's speed
+  (:meth:`~frictune.model.lugre.Presliding.bristle_step`), and the viscous term and the
+  velocity feedback implicit as above; the step must resolve the bristle spring
+  (``sqrt(sigma0 / J) dt <= 0.2``).
+
 Global error is O(dt); the tests show the rate against the event-driven simulator (rigid)
 and against the linear loop's step response (two-mass, without friction).
 """
@@ -35,6 +41,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import InputError
+from ..model.lugre import Presliding
 from ..model.resonance import Resonance
 from ..model.sampling import SampledController, Sampling, own_pole
 from ..model.schemes import Plant, Scheme
@@ -63,6 +70,7 @@ def simulate_batch(
     sampling: Sampling | None = None,
     resonance: Resonance | None = None,
     dt_out: float | None = None,
+    presliding: Presliding | None = None,
 ) -> BatchResult:
     """Simulate N step responses at once on a fixed grid ``t = 0, dt, ..., horizon``.
 
@@ -89,6 +97,8 @@ def simulate_batch(
     dt_out : float, optional
         Output step [s], a multiple of ``dt`` (default ``dt``): a fine plant step over a
         long horizon without holding every step of every scenario.
+    presliding : Presliding, optional
+        LuGre friction on the (motor's) contact instead of the set-valued law.
 
     Returns
     -------
@@ -111,6 +121,11 @@ def simulate_batch(
                          f"resonance: give dt <= {0.2 / resonance.frequency:.3g} s")
     on_load = resonance is not None and resonance.encoder == "load"
     shaft_torque = None if resonance is None else resonance.shaft(J)
+    if presliding is not None:
+        s0, s1 = presliding.sigma0(f), full(presliding.sigma1(f, Jm))
+        if np.sqrt(s0 / Jm.min()) * dt > 0.2:
+            raise InputError(f"step dt = {dt:g} s does not resolve the presliding of {presliding.displacement:.3g} rad: "
+                             f"give dt <= {0.2 / np.sqrt(s0 / Jm.min()):.3g} s")
     pos, neg = f.positive, f.negative
     steps = int(round(horizon / dt))
     keep = 1 if dt_out is None else int(round(dt_out / dt))
@@ -131,6 +146,7 @@ def simulate_batch(
         phi = np.where(np.abs(ac * dt) > 1e-12, np.expm1(ac * dt) / ac, dt)
 
     q, v = q0_.copy(), np.zeros(n)
+    z = np.zeros(n)  # bristle deflection (presliding)
     ql, vl = q0_.copy(), np.zeros(n)  # the load (two-mass axis): at rest with the motor, the shaft relaxed
     c = tuple(full(x) for x in sch.initial_state(q0_, 0.0, qr_))
     # time-major storage: each step writes contiguous rows (transposed once at the end)
@@ -160,9 +176,17 @@ def simulate_batch(
                 break
             shaft = 0.0 if resonance is None else shaft_torque(q, v, ql, vl)
             p = Jm * v + dt * (tau - slope * v - off - shaft)
-            vp = (p - dt * pos.curve(np.maximum(v, zero))) / (Jm + dt * (pos.B - slope))
-            vn = (p + dt * neg.curve(np.maximum(-v, zero))) / (Jm + dt * (neg.B - slope))
-            v_new = np.where(vp > 0, vp, np.where(vn < 0, vn, 0.0))
+            if presliding is None:
+                vp = (p - dt * pos.curve(np.maximum(v, zero))) / (Jm + dt * (pos.B - slope))
+                vn = (p + dt * neg.curve(np.maximum(-v, zero))) / (Jm + dt * (neg.B - slope))
+                v_new = np.where(vp > 0, vp, np.where(vn < 0, vn, 0.0))
+            else:  # the bristles at the step's speed, on the curve of the side it moves to
+                ahead = v >= 0
+                g = np.where(ahead, pos.curve(np.abs(v)), neg.curve(np.abs(v)))
+                z_new = Presliding.bristle_step(z, v, g, s0, dt)
+                p = p - dt * Presliding.force(z, z_new, v, s0, s1, dt)
+                v_new = p / (Jm + dt * (np.where(ahead, pos.B, neg.B) - slope))
+                z = z_new
             if ctrl is None:
                 excess = tau - cmd if sch.saturates else 0.0
                 dc = sch.controller_rhs(qe, ve, c, qr_, excess=excess)
@@ -177,7 +201,8 @@ def simulate_batch(
         scenarios = pd.DataFrame({"J": J, **{k: full(val) for k, val in sch.gains().items()}, "qr": qr_})
     info = {"simulator": "batch", "scheme": sch.name, "dt": dt, "label": f"{sch.name}, {n} scenarios",
             "sampling": None if sampling is None else sampling.to_dict(),
-            "resonance": None if resonance is None else resonance.to_dict()}
+            "resonance": None if resonance is None else resonance.to_dict(),
+            "presliding": None if presliding is None else presliding.to_dict()}
     Q, V, TAU = Q.T, V.T, TAU.T  # (N, T) views, no copy
     C = C.transpose(2, 1, 0)
     return BatchResult(t, Q, V, TAU, C, qr_, q0_, scenarios, info)
