@@ -37,7 +37,12 @@ _TEMP_EXTRA = 10
 def _limits(folder: Path) -> tuple[int, int]:
     """The longest file name and path (bytes) the file system of ``folder`` allows."""
     p = Path(folder).absolute()
-    while not p.exists() and p != p.parent:
+    while p != p.parent:
+        try:
+            if p.exists():
+                break
+        except OSError:  # a part too long for the file system: its parent answers
+            pass
         p = p.parent
     out = []
     for key, default in (("PC_NAME_MAX", 255), ("PC_PATH_MAX", 4096)):
@@ -333,9 +338,21 @@ class OutputPlan:
         if key in self._inputs:
             raise InputError(f"{option} {p} is the input file {self._inputs[key]}; an input is never overwritten, "
                              "choose another name")
+        if p.is_symlink() and not p.exists():
+            raise InputError(f"{option} {p}: is a link to {os.readlink(p)}, which does not exist; choose another path")
         existed = p.exists()
         if existed and not store and not self.force:
             raise InputError(f"{option} {p}: file exists; pass --force to overwrite it or choose another name")
+        if store:  # its owner writes a description beside it: checked like an output of its own
+            side = p.with_name(p.name + ".study.json")
+            for other in self._outputs.values():
+                if _key(other.path) == _key(side):
+                    raise InputError(f"{other.option} {other.path} is the description {option} {p} keeps beside it; "
+                                     "give each output its own file name")
+            if _key(side) in self._inputs:
+                raise InputError(f"{option} {p}: its description {side} would replace the input file "
+                                 f"{self._inputs[_key(side)]}; an input is never overwritten, choose another name")
+            self._outputs[key_option + " description"] = _Output(f"{option} description", side, side.exists(), True)
         self._outputs[key_option] = _Output(option, p, existed, store)
         return p
 

@@ -110,6 +110,8 @@ def describe(value: Any) -> str:
         return f"{complex(value)}".strip("()")
     if isinstance(value, (float, np.floating)):
         return f"{float(value):g}"
+    if isinstance(value, (int, np.integer)) and abs(int(value)) > 10**15:  # a 400-digit JSON literal: its size
+        return f"an integer of {len(str(abs(int(value))))} digits"
     return repr(value)
 
 
@@ -177,7 +179,7 @@ def real(value: Any, where: str, *, positive: bool = False, nonnegative: bool = 
     why = _kind_error(value)
     if why:
         raise InputError(f"{where}: {describe(value)} {why} ({hint})")
-    x = float(value)
+    x = _as_float(value)
     if not math.isfinite(x):
         raise InputError(f"{where}: {describe(value)} is not a finite number (NaN or inf; {hint})")
     if abs(x) > MAX_MAGNITUDE:
@@ -199,13 +201,24 @@ def integer(value: Any, where: str, *, lo: int | None = None, hi: int | None = N
     why = _kind_error(value)
     if why:
         raise InputError(f"{where}: {describe(value)} {why} ({hint})")
-    x = float(value)
+    x = _as_float(value)
     if not (math.isfinite(x) and x == int(x)):
         raise InputError(f"{where}: {describe(value)} is not a whole number ({hint})")
+    if abs(x) > MAX_MAGNITUDE:  # said as a number, not its 300 digits
+        raise InputError(f"{where}: {x:g} is out of range ({hint})")
     n = int(x)
     if (lo is not None and n < lo) or (hi is not None and n > hi):
         raise InputError(f"{where}: {n} is out of range ({hint})")
     return n
+
+
+def _as_float(value: Any) -> float:
+    """``float(value)``, an integer too large for a float (a JSON literal of 400 digits)
+    as inf."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf if value > 0 else -math.inf
 
 
 def number(label: str, value: Any, *, positive: bool = False, nonnegative: bool = False) -> Any:

@@ -134,6 +134,7 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
 
     from ..model.lugre import Presliding
     from ..model.resonance import Resonance
+    from ..model.schemes import check_scheme_options
     from ..validate import check_band, check_tuning_size, option
     from .problem import parse_inertia_set, parse_scale_set
 
@@ -157,7 +158,7 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
                       ("--chatter", chatter)):
         option(name, val, nonnegative=True)
     option("--rule-margin", rule_margin, lo=1.0)
-    from .problem import parse_moves
+    from .problem import check_window_floor, parse_moves
 
     move_set = parse_moves(moves, step if step else 1.0)
     if max_sensitivity is not None and math.isinf(max_sensitivity) and max_sensitivity > 0:
@@ -175,6 +176,7 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
         axes = [a.strip() for a in frontier.split(":")]
         if len(axes) != 2 or any(a not in AXES for a in axes) or axes[0] == axes[1]:
             raise InputError(f"--frontier '{frontier}': the trade-off curve is settle:tau_max (axes: {', '.join(AXES)})")
+    check_scheme_options(scheme, bhat=bhat, r=r, velocity_filter=velocity_filter)
     sampling = make_sampling(sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer)
     if chatter is not None and sampling is None:
         raise InputError("--chatter is checked in the sampled loop: it needs --sample-time (the drive's period)")
@@ -182,6 +184,7 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
     check_verification_size(verify_horizon or default_verify_horizon(horizon), sampling, horizon)  # before the NLP runs
     spec = Spec(settle=settle, final_error=final_error, band=check_band(band), overshoot=overshoot, chatter=chatter,
                 gap_tol=gap_tol, in_position=parse_in_position(in_position, sampling), max_sensitivity=max_sensitivity)
+    check_window_floor(spec.in_position, move_set)  # the problem's rule, before the NLP is built
     dirs = {"both": (1.0, -1.0), "+": (1.0,), "-": (-1.0,)}[direction]
     start_gains = parse_gains(start, scheme, option="--start") if start else None
     opts = dict(Jhat=jhat, bhat=bhat, r=r, step=step, moves=None if moves is None else move_set, directions=dirs,

@@ -27,7 +27,7 @@ from ..model.resonance import Resonance
 from ..model.sampling import POLE_LIMIT, Sampling
 from ..model.schemes import SCHEMES, Plant, Scheme, make_scheme
 from ..verification.verdict import Criteria
-from ..validate import MAX_INTERVALS, MAX_SET_SIZE, MIN_INTERVALS, check_simulation, parse_pairs, real, real_text
+from ..validate import MAX_INTERVALS, MAX_MAGNITUDE, MAX_SET_SIZE, MIN_INTERVALS, check_simulation, parse_pairs, real, real_text
 
 __all__ = [
     "parse_inertia_set",
@@ -303,9 +303,10 @@ class Spec:
                 raise InputError(f"spec {k}={v!r} must be a positive number")
         if self.max_sensitivity is not None and not (isinstance(self.max_sensitivity, (int, float))
                                                      and math.isfinite(self.max_sensitivity)
-                                                     and self.max_sensitivity > 1):
-            raise InputError(f"--max-sensitivity {self.max_sensitivity!r} must be a number above 1 (the sensitivity "
-                             "peak is at least 1 for any loop with a finite bandwidth), or inf for no bound")
+                                                     and 1 < self.max_sensitivity <= MAX_MAGNITUDE):
+            raise InputError(f"--max-sensitivity {self.max_sensitivity!r} must be a number above 1 and at most "
+                             f"{MAX_MAGNITUDE:g} (the sensitivity peak is at least 1 for any loop with a finite "
+                             "bandwidth), or inf for no bound")
         if self.overshoot is not None and not (math.isfinite(self.overshoot) and self.overshoot >= 0):
             raise InputError(f"spec overshoot={self.overshoot!r} must be >= 0")
         if self.chatter is not None and not (isinstance(self.chatter, (int, float)) and self.chatter >= 0
@@ -314,6 +315,15 @@ class Spec:
 
     def to_dict(self) -> dict[str, Any]:
         return {k: getattr(self, k) for k in (f.name for f in fields(self))}
+
+
+def check_window_floor(floor: float | None, moves) -> None:
+    """Refuse an in-position floor [rad] of more than half the smallest move: every move
+    would be in position at once, and the settling spec would judge nothing."""
+    smallest = float(np.min(np.abs(np.asarray(moves, float))))
+    if floor is not None and floor > 0.5 * smallest:
+        raise InputError(f"--in-position {floor:.3g} rad is more than half the smallest move ({smallest:g} rad): every "
+                         "move would be in position at once; give a smaller window or larger moves")
 
 
 # --------------------------------------------------------------------------- problem
@@ -335,6 +345,9 @@ def check_verification_size(verify_horizon: float, sampling: Sampling | None, ho
     samples a scenario), before any work: at 1 ns it ran until killed; and a sample time
     longer than the tuning ``horizon`` (the controller would not run once in the NLP's
     horizon; the 30 s verification alone no longer refuses 10 s)."""
+    if sampling is None:  # the continuous loop's output step is at most 1 ms
+        check_simulation(float(verify_horizon), min(1e-3, float(verify_horizon)), horizon_option="--verify-horizon",
+                         dt_option="the verification's output step")
     if sampling is not None:
         check_simulation(float(verify_horizon), float(sampling.Ts), sampling=sampling,
                          horizon_option="--verify-horizon", dt_option="--sample-time")
@@ -518,6 +531,7 @@ class TuneProblem:
         _check_positive("step", self.step, "a step of zero (or negative size) has nothing to tune; give --step > 0")
         d["moves"] = parse_moves(self.moves, self.step)
         d["step"] = float(d["moves"][-1])
+        check_window_floor(getattr(self.spec, "in_position", None), d["moves"])
         if self.saturation not in SATURATION:
             raise InputError(f"--saturation {self.saturation!r}: use one of {', '.join(SATURATION)}")
         if self.resonance is not None and not isinstance(self.resonance, Resonance):

@@ -43,9 +43,10 @@ def register(app: click.Group) -> None:
         from ..codegen.export import check_out_dir, export_gains
 
         out = Path(out_dir)
-        check_out_dir(out, force)
+        inputs = (gains_path, friction_spec)
+        check_out_dir(out, force, inputs)
         res = export_gains(gains_path, sample_time, name, standstill=standstill, friction=friction_spec,
                            delay=delay, observer=observer, velocity_filter=velocity_filter)
-        res.write(out, force)
+        res.write(out, force, inputs)
         click.echo(str(res))
         click.echo(f"wrote {len(res.files)} files to {out}/")

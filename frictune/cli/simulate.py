@@ -12,7 +12,7 @@ from .options import (force_option, make_sampling, out_option, parse_in_position
                       verbose_option)
 from ..errors import InputError, VerificationError
 from ..model.friction import PRESETS, TABLE1_J, Friction, load_friction
-from ..model.schemes import SCHEMES, Plant, load_gains, make_scheme, parse_gains
+from ..model.schemes import SCHEMES, Plant, check_scheme_options, load_gains, make_scheme, parse_gains
 from ..outputs import OutputPlan
 from ..validate import check_band, check_simulation, option, real
 
@@ -156,6 +156,7 @@ def register(app: click.Group) -> None:
                        "with the set-valued law)", err=True)
         simulator = "batch" if (axis or bristles) else simulator
         sch, doc = resolve_scheme(scheme, gains, jhat, bhat, r)
+        check_scheme_options(sch.name, bhat=bhat, r=r, velocity_filter=velocity_filter)
         friction, source = resolve_friction(friction_spec, doc, gfile)
         J = inertia if inertia is not None else default_inertia(friction, doc, str(gfile), source)
         plant = Plant(J, friction)
@@ -168,6 +169,9 @@ def register(app: click.Group) -> None:
                 option("--tau-max", tau_max, positive=True, what="N m")
             sch = replace(sch, tau_max=tau_max)
         floor = parse_in_position(in_position, sampling)
+        from ..tune.problem import check_window_floor
+
+        check_window_floor(floor, [step])
         if floor is None and sampling is not None and sampling.step > 0:
             floor = 2.0 * sampling.step
         window = max(band / 100.0 * abs(step), floor or 0.0)

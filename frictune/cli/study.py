@@ -156,7 +156,7 @@ def register(app: click.Group) -> None:
         one, for large maps). Judged by GAINS.json's spec unless --settle, --band,
         --final-error or --tau-max say otherwise.
         """
-        from ..model.schemes import load_gains
+        from ..model.schemes import check_scheme_options, load_gains
 
         option("--samples", samples, lo=1, integer_=True, what="cases")
         option("--chunk-size", chunk_size, lo=1, hi=1_000_000, integer_=True, what="cases per chunk")
@@ -190,16 +190,17 @@ def register(app: click.Group) -> None:
         if map_path and len(grid) != 2:
             raise InputError("--map-plot needs exactly two --gain-grid gains")
         scheme, doc = load_gains(gains_path)
+        check_scheme_options(scheme.name, velocity_filter=velocity_filter)
         if standstill is not None:  # 'auto': the width rule at the file's gains (also for a --gain-grid)
             from ..codegen.export import standstill_from_doc
 
             scheme = standstill_from_doc(scheme, standstill, doc, 0.0 if sampling is None else sampling.step)
         task = doc.get("task") if isinstance(doc.get("task"), dict) else {}
         tuned_for = task.get("sampling") if isinstance(task.get("sampling"), dict) else None
+        notes = []  # said once every check has passed: a refusal is one line
         if sampling is None and tuned_for:
-            click.echo(f"note: {gains_path} was tuned for a drive sampling every {1e3 * tuned_for['Ts']:g} ms; this "
-                       f"run verifies the continuous loop (give --sample-time {tuned_for['Ts']:g} for the drive's)",
-                       err=True)
+            notes.append(f"note: {gains_path} was tuned for a drive sampling every {1e3 * tuned_for['Ts']:g} ms; this "
+                         f"run verifies the continuous loop (give --sample-time {tuned_for['Ts']:g} for the drive's)")
         if inertia is None:
             if not task.get("inertias"):
                 raise InputError(f"{gains_path} has no tuning inertia set: give --inertia lo:hi:n")
@@ -227,10 +228,10 @@ def register(app: click.Group) -> None:
                 return "not checked" if x is None else f"{x:g} {unit}"
 
             floor = f" (at least {in_position:.3g} rad)" if in_position else ""
-            click.echo(f"judged by the spec of {gains_path}: settle <= {shown(max_settling_time, 's')} in a "
-                       f"{band_shown:g} % band{floor}, |final error| <= {shown(max_final_error, 'rad')}, |tau| <= "
-                       f"{shown(tau_max, 'N m')} (options --settle, --band, --in-position, --final-error, --tau-max "
-                       "override)", err=True)
+            notes.append(f"judged by the spec of {gains_path}: settle <= {shown(max_settling_time, 's')} in a "
+                         f"{band_shown:g} % band{floor}, |final error| <= {shown(max_final_error, 'rad')}, |tau| <= "
+                         f"{shown(tau_max, 'N m')} (options --settle, --band, --in-position, --final-error, --tau-max "
+                         "override)")
         criteria = Criteria(tuple(s.strip() for s in fail_on.split(",") if s.strip()), max_settling_time,
                             max_overshoot, tau_max if tau_max is not None else task.get("tau_max"), max_final_error,
                             band=band_pct / 100.0 if band_pct is not None else spec.get("band"),
@@ -248,9 +249,14 @@ def register(app: click.Group) -> None:
                    "give fewer --samples or an --out on a larger disk")
         step = _step(step_text, task)
         moves = step if isinstance(step, list) else ()
+        from ..tune.problem import check_window_floor
+
+        check_window_floor(in_position, moves or np.atleast_1d(step))
         study = Study(scheme, inertia, samples, friction, friction_spread, 1.0 if moves else step,
                       horizon, dt, design, grid, seed, chunk_size, criteria, inertia_sampling, sampling,
                       simulator=simulator, moves=moves)
+        for note in notes:
+            click.echo(note, err=True)
         click.echo(f"study: {study.samples} cases in {study.n_chunks} chunks -> {out_path}")
         res = study.run(out_path, backend, workers, scheduler, False if quiet else None, force)
         click.echo(str(res))

@@ -53,7 +53,7 @@ from .. import __version__
 from ..errors import InputError
 from ..model.friction import Friction, load_friction
 from ..model.sampling import MAX_DELAY, OBSERVERS, SampledController, Sampling, check_velocity_filter, realisability
-from ..model.schemes import Plant, Scheme, load_gains
+from ..model.schemes import Plant, Scheme, check_scheme_options, load_gains
 from ..outputs import temp_prefix
 from ..validate import check_simulation, option
 
@@ -298,11 +298,11 @@ class ExportResult:
     vectors: pd.DataFrame = field(repr=False)
     notes: list = field(default_factory=list)
 
-    def write(self, out_dir: str | Path, force: bool = False) -> Path:
+    def write(self, out_dir: str | Path, force: bool = False, inputs=()) -> Path:
         """Write every file into ``out_dir`` at once (a temporary folder moved into place),
-        refusing an existing folder unless ``force``."""
+        refusing an existing folder unless ``force`` (and one holding an input always)."""
         out = Path(out_dir)
-        check_out_dir(out, force)
+        check_out_dir(out, force, inputs)
         tmp = Path(tempfile.mkdtemp(prefix=temp_prefix(out), dir=out.parent))
         try:
             for fname, text in self.files.items():
@@ -364,14 +364,18 @@ def check_c_name(name: str) -> None:
                          "a shorter prefix")
 
 
-def check_out_dir(out: Path, force: bool) -> None:
+def check_out_dir(out: Path, force: bool, inputs=()) -> None:
     """Refuse an output folder that exists (unless ``force``, and then only an earlier
     export: a folder holding nothing but ``.h``, ``.c``, ``test_vectors.csv`` and
-    ``README.md`` files), whose name is too long, or whose parent does not exist or
-    cannot take a new folder."""
+    ``README.md`` files, none of them one of the command's ``inputs``), whose name is too
+    long, or whose parent does not exist or cannot take a new folder."""
     from ..outputs import check_folder, check_name
 
     check_name(out, "--out")
+    for item in inputs:
+        if item is not None and Path(item).exists() and Path(item).resolve().parent == out.resolve():
+            raise InputError(f"--out {out}: holds the input {item}, which the export would replace; an input is "
+                             "never overwritten, choose another --out")
     if out.exists() and not out.is_dir():
         raise InputError(f"{out}: exists and is not a folder; choose another --out")
     if out.exists() and not force:
@@ -382,8 +386,10 @@ def check_out_dir(out: Path, force: bool) -> None:
         if other:
             raise InputError(f"{out}: holds {other[0]}, which no export writes; --force replaces only an earlier "
                              f"export, choose another --out")
+    if out.parent.exists() and not out.parent.is_dir():
+        raise InputError(f"--out {out}: {out.parent} is a file, not a folder; choose another path")
     if not out.parent.is_dir():
-        raise InputError(f"{out}: folder {out.parent} does not exist")
+        raise InputError(f"--out {out}: folder {out.parent} does not exist")
     check_folder(out.parent, "--out", out)
 
 
@@ -457,6 +463,7 @@ def export_gains(gains: "str | dict", sample_time: float | None = None, name: st
     where = str(gains) if not isinstance(gains, dict) else "gains"
     check_c_name(name)
     scheme, doc = load_gains(gains)
+    check_scheme_options(scheme.name, velocity_filter=velocity_filter)
     task = doc.get("task") if isinstance(doc.get("task"), dict) else {}
     if friction is not None:
         fr = load_friction(friction)

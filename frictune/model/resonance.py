@@ -29,6 +29,8 @@ __all__ = ["Resonance", "ENCODERS"]
 #: where the encoder sits
 ENCODERS = ("motor", "load")
 _UNITS = {"hz": 2 * math.pi, "rad/s": 1.0}
+#: the first resonances [rad/s] the option takes: from the frequency grid's start to 1 MHz (the model: up to 1 MHz)
+W_RANGE = (0.1, 2 * math.pi * 1e6)
 
 
 @dataclass(frozen=True)
@@ -56,6 +58,9 @@ class Resonance:
         w, z, r = (float(self.frequency), float(self.damping), float(self.ratio))
         if not (math.isfinite(w) and w > 0):
             raise InputError(f"--resonance: the frequency must be positive and finite, got {self.frequency!r}")
+        if w > W_RANGE[1]:
+            raise InputError(f"--resonance: {w / (2 * math.pi):.3g} Hz is above {W_RANGE[1] / (2 * math.pi):.3g} Hz "
+                             "(no drive resolves a shaft above 1 MHz): check the unit")
         if not (0 < z < 1):
             raise InputError(f"--resonance: zeta must be in (0, 1), got {self.damping!r}")
         if not (math.isfinite(r) and r > 0):
@@ -87,6 +92,9 @@ class Resonance:
                             unknown="is not one of zeta=, ratio=, encoder=", example="zeta=0.05")
         names = {"zeta": "damping", "ratio": "ratio", "encoder": "encoder"}
         kw.update({names[k]: v for k, v in pairs.items()})
+        if 0 < kw["frequency"] < W_RANGE[0]:  # the user's axis; a card's sweep may go lower
+            raise InputError(f"--resonance {parts[0]!r}: below {W_RANGE[0] / (2 * math.pi):.3g} Hz, where the "
+                             "frequency analysis starts (0.1 rad/s): check the unit")
         return cls(**kw)
 
     def inertias(self, J: float) -> tuple[float, float]:

@@ -643,6 +643,19 @@ def parse_gains(text: str | None, scheme: str, option: str = "--gains") -> dict[
     return {**DEFAULT_GAINS[scheme], **given}
 
 
+def check_scheme_options(name: str, *, bhat=None, r=None, velocity_filter=None) -> None:
+    """Refuse an option of the other scheme (it would be ignored without a word): ``--bhat``
+    and ``--r`` are Mallon's, ``--velocity-filter`` Indri's."""
+    if name == "indri":
+        for option, value, what in (("--bhat", bhat, "its observer's viscous coefficient"),
+                                    ("--r", r, "its compensation scale")):
+            if value is not None:
+                raise InputError(f"{option} is Mallon's ({what}); the indri scheme has none: leave it out")
+    elif velocity_filter is not None:
+        raise InputError("--velocity-filter is Indri's (a low-pass on the differenced velocity); Mallon's observer "
+                         "estimates the velocity itself: leave it out")
+
+
 def make_scheme(name: str, gains: dict[str, float], **model: Any) -> Scheme:
     """Build a scheme by name from gains and model parameters (``Jhat``, ``bhat``, ``r``,
     ``standstill``, ``tau_max``)."""
@@ -720,7 +733,7 @@ def _checked_gains_doc(doc: Any, name: str) -> tuple[dict, dict, dict]:
         if not isinstance(task, dict):
             raise InputError(f"{name}: task: {describe(task)} is not an object")
         task = dict(task)
-        for k in ("step", "horizon", "verify_horizon", "tau_max", "J", "Jhat"):
+        for k in ("step", "horizon", "verify_horizon", "tau_max", "J", "Jhat", "window_floor"):
             if task.get(k) is not None:
                 task[k] = real(task[k], f"{name}: task.{k}", positive=k != "step")
         if task.get("step") == 0.0:
@@ -731,6 +744,12 @@ def _checked_gains_doc(doc: Any, name: str) -> tuple[dict, dict, dict]:
                 raise InputError(f"{name}: task.inertias: {describe(inertias)} is not a list of 1 to "
                                  f"{MAX_SET_SIZE} inertias")
             task["inertias"] = [real(x, f"{name}: task.inertias[{i}]", positive=True) for i, x in enumerate(inertias)]
+        if task.get("moves") is not None:
+            moves = task["moves"]
+            if not isinstance(moves, list) or not moves or len(moves) > MAX_SET_SIZE:
+                raise InputError(f"{name}: task.moves: {describe(moves)} is not a list of 1 to {MAX_SET_SIZE} move "
+                                 "sizes in rad")
+            task["moves"] = [real(x, f"{name}: task.moves[{i}]", positive=True, unit="rad") for i, x in enumerate(moves)]
         if task.get("directions") is not None:
             dirs = task["directions"]
             if not isinstance(dirs, list) or not 1 <= len(dirs) <= 2:
@@ -746,7 +765,7 @@ def _checked_gains_doc(doc: Any, name: str) -> tuple[dict, dict, dict]:
             spec = dict(spec)
             for k, pos, hi in (("settle", True, None), ("final_error", True, None), ("band", True, 1.0),
                                ("overshoot", False, None), ("chatter", False, None), ("tau_tol", False, None),
-                               ("gap_tol", True, None)):
+                               ("gap_tol", True, None), ("in_position", True, None)):
                 if spec.get(k) is not None:
                     spec[k] = real(spec[k], f"{name}: task.spec.{k}", positive=pos, nonnegative=not pos, hi=hi)
             if spec.get("band") == 1.0:

@@ -46,6 +46,16 @@ DESCRIPTION_KEYS = ("scheme", "samples", "chunk_size", "seed", "simulator")
 _COMPRESSED = (b"\x1f\x8b", b"PK\x03\x04", b"BZh", b"\xfd7zXZ\x00", b"\x28\xb5\x2f\xfd")
 
 
+def _cut_row(tail: str, n: int) -> bool:
+    """Whether ``tail`` (what follows the last newline) is the start of a row of ``n``
+    fields cut by a kill: complete fields, then the start of one."""
+    if not tail:
+        return True
+    fields = tail.removesuffix("\r").split(",")
+    return (len(fields) <= n and all(re.fullmatch(_FIELD, f) for f in fields[:-1])
+            and re.fullmatch(r"[-+0-9.eEinfaTrueFls]*", fields[-1]) is not None)
+
+
 def _read_csv(path: Path) -> pd.DataFrame:
     """Read a results CSV with floats exactly as written (pandas >= 3 does by default)."""
     if int(pd.__version__.split(".")[0]) < 3:
@@ -156,6 +166,8 @@ class _Store:
         if lines[0] != header:
             raise _not_ours(p, f"its header is not that of this study's table ({', '.join(cols[:3])}, ..., "
                                f"{', '.join(cols[-2:])})")
+        if not _cut_row(text[end:], len(cols)):
+            raise _not_ours(p, f"its last line is neither a row of {len(cols)} numbers nor one cut short")
         row = re.compile(_FIELD + ("," + _FIELD) * (len(cols) - 1))
         seen: set[int] = set()
         size, chunk_size = int(self.description["samples"]), int(self.description["chunk_size"])

@@ -208,6 +208,9 @@ def _find_column(columns: Sequence[str], given: str | None, candidates: Sequence
 
 
 def _sniff_delimiter(header: str, delimiter: str | None, where: str) -> str:
+    if delimiter is not None and len(delimiter) != 1:
+        raise InputError(f"--delimiter {delimiter!r}: give one character (',', ';' or a tab), or leave it out to "
+                         "detect it")
     counts = {d: len(next(csv.reader([header], delimiter=d))) for d in _DELIMITERS}
     best = max(counts, key=counts.get)
     if delimiter is None:
