@@ -570,3 +570,12 @@ def parse_angle(text, count: float, option_name: str):
                              "--encoder-counts or --encoder-resolution); or give it in rad")
         return x * count
     return x
+
+
+def check_window_floor(floor: float | None, moves) -> None:
+    """Refuse an in-position floor [rad] of more than half the smallest move: every move
+    would be in position at once, and the settling spec would judge nothing."""
+    smallest = float(np.min(np.abs(np.asarray(moves, float))))
+    if floor is not None and floor > 0.5 * smallest:
+        raise InputError(f"--in-position {floor:.3g} rad is more than half the smallest move ({smallest:g} rad): every "
+                         "move would be in position at once; give a smaller window or larger moves")

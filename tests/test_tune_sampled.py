@@ -128,8 +128,9 @@ def test_not_realisable_sample_time_is_explained(capsys):
 @pytest.mark.parametrize("option", ["--in-position", "--final-error"])
 def test_final_error_finer_than_one_count_is_explained(capsys, option):
     """2^12 counts/rev: one count is 1.53e-3 rad, coarser than a 1e-3 rad window or bound."""
+    # moves of 10 mrad and more: a 1 mrad window is also more than half a 1 mrad move (refused for that)
     rc = main(["tune", "--scheme", "indri", "--friction", "table1", "--inertia", J_SET, "--sample-time", "0.001",
-               "--encoder-counts", "4096", option, "0.001", "-q"])
+               "--encoder-counts", "4096", "--moves", "0.01,1", option, "0.001", "-q"])
     err = capsys.readouterr().err
     assert rc == 2 and f"{option} 0.001 rad is finer than one encoder count (0.00153 rad)" in err
     assert "Traceback" not in err

@@ -158,7 +158,8 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
                       ("--chatter", chatter)):
         option(name, val, nonnegative=True)
     option("--rule-margin", rule_margin, lo=1.0)
-    from .problem import check_window_floor, parse_moves
+    from ..validate import check_window_floor
+    from .problem import parse_moves
 
     move_set = parse_moves(moves, step if step else 1.0)
     if max_sensitivity is not None and math.isinf(max_sensitivity) and max_sensitivity > 0:

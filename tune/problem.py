@@ -27,7 +27,7 @@ from ..model.resonance import Resonance
 from ..model.sampling import POLE_LIMIT, Sampling
 from ..model.schemes import SCHEMES, Plant, Scheme, make_scheme
 from ..verification.verdict import Criteria
-from ..validate import MAX_INTERVALS, MAX_MAGNITUDE, MAX_SET_SIZE, MIN_INTERVALS, check_simulation, parse_pairs, real, real_text
+from ..validate import MAX_INTERVALS, MAX_MAGNITUDE, MAX_SET_SIZE, check_window_floor, MIN_INTERVALS, check_simulation, parse_pairs, real, real_text
 
 __all__ = [
     "parse_inertia_set",
@@ -315,15 +315,6 @@ class Spec:
 
     def to_dict(self) -> dict[str, Any]:
         return {k: getattr(self, k) for k in (f.name for f in fields(self))}
-
-
-def check_window_floor(floor: float | None, moves) -> None:
-    """Refuse an in-position floor [rad] of more than half the smallest move: every move
-    would be in position at once, and the settling spec would judge nothing."""
-    smallest = float(np.min(np.abs(np.asarray(moves, float))))
-    if floor is not None and floor > 0.5 * smallest:
-        raise InputError(f"--in-position {floor:.3g} rad is more than half the smallest move ({smallest:g} rad): every "
-                         "move would be in position at once; give a smaller window or larger moves")
 
 
 # --------------------------------------------------------------------------- problem

@@ -14,7 +14,7 @@ from ..errors import InputError, VerificationError
 from ..model.friction import PRESETS, TABLE1_J, Friction, load_friction
 from ..model.schemes import SCHEMES, Plant, check_scheme_options, load_gains, make_scheme, parse_gains
 from ..outputs import OutputPlan
-from ..validate import check_band, check_simulation, option, real
+from ..validate import check_band, check_simulation, check_window_floor, option, real
 
 __all__ = ["register", "gains_file", "resolve_scheme", "resolve_friction", "default_inertia", "make_sampling", "sampling_options"]
 
@@ -169,8 +169,6 @@ def register(app: click.Group) -> None:
                 option("--tau-max", tau_max, positive=True, what="N m")
             sch = replace(sch, tau_max=tau_max)
         floor = parse_in_position(in_position, sampling)
-        from ..tune.problem import check_window_floor
-
         check_window_floor(floor, [step])
         if floor is None and sampling is not None and sampling.step > 0:
             floor = 2.0 * sampling.step

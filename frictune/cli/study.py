@@ -13,7 +13,8 @@ from ..model.friction import Friction, load_friction
 from ..outputs import OutputPlan
 from ..simulation.metrics import METRIC_NAMES
 from ..studies.study import SYMPTOMS, Criteria, Study, summary_dict, task_moves
-from ..validate import MAX_SET_SIZE, check_band, check_disk, check_simulation, option, parse_pairs, real, real_text
+from ..validate import (MAX_SET_SIZE, check_band, check_disk, check_simulation, check_window_floor, option, parse_pairs,
+                        real, real_text)
 
 
 def parse_gain_grid(items: tuple[str, ...]) -> dict[str, np.ndarray]:
@@ -249,8 +250,6 @@ def register(app: click.Group) -> None:
                    "give fewer --samples or an --out on a larger disk")
         step = _step(step_text, task)
         moves = step if isinstance(step, list) else ()
-        from ..tune.problem import check_window_floor
-
         check_window_floor(in_position, moves or np.atleast_1d(step))
         study = Study(scheme, inertia, samples, friction, friction_spread, 1.0 if moves else step,
                       horizon, dt, design, grid, seed, chunk_size, criteria, inertia_sampling, sampling,
