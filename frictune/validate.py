@@ -377,7 +377,7 @@ def parse_pairs(text: "str | Sequence[str] | None", option: str, keys: "Sequence
     if not text:
         return {}
     example = example or f"{keys[0] if keys else 'name'}=1"
-    items = str(text).split(",") if isinstance(text, str) else [str(t) for t in text]
+    items = list_items(text, option, example) if isinstance(text, str) else [str(t) for t in text]
     convert = value or real_text
     out: dict[str, Any] = {}
     for item in items:
@@ -579,3 +579,14 @@ def check_window_floor(floor: float | None, moves) -> None:
     if floor is not None and floor > 0.5 * smallest:
         raise InputError(f"--in-position {floor:.3g} rad is more than half the smallest move ({smallest:g} rad): every "
                          "move would be in position at once; give a smaller window or larger moves")
+
+
+def list_items(text: str, where: str, example: str) -> list[str]:
+    """The items of a comma-separated list, stripped; an empty one (two commas, or one at
+    the end) is refused, not dropped: it is a value the user meant to give."""
+    items = [t.strip() for t in str(text).split(",")]
+    for i, t in enumerate(items):
+        if not t:
+            raise InputError(f"{where} {text!r}: item {i + 1} is empty (two commas, or one at an end); give a list "
+                             f"such as {example}")
+    return items

@@ -157,3 +157,31 @@ def test_a_huge_json_integer_is_a_number_out_of_range(work, capsys, no_work, pat
     (run / "g.json").write_text(text)
     line = refused(capsys, run, ["simulate", "--gains", "g.json"], "g.json", path.split(".")[-1])
     assert "an integer of 401 digits" in line, line
+
+
+@pytest.mark.parametrize("args, words", [
+    ([*TUNE, "--eps", "0.05,,0.01"], ("--eps", "item 2 is empty")),
+    ([*TUNE, "--eps", "0.01,0.05"], ("--eps", "largest first")),
+    ([*TUNE[:6], "0.01,,0.02", *TUNE[7:]], ("--inertia", "item 2 is empty")),
+    ([*TUNE, "--friction-uncertainty", "0.9,,1.1"], ("--friction-uncertainty", "item 2 is empty")),
+    ([*TUNE, "--friction-uncertainty", "10%%"], ("--friction-uncertainty", "not a number")),
+    ([*TUNE, "--resonance", "100Hz,"], ("--resonance", "item 2 is empty")),
+    ([*TUNE, "--bounds", "Kp=1:10,,Kv=1:5"], ("--bounds", "item 2 is empty")),
+], ids=["eps-empty", "eps-order", "inertia-empty", "uncertainty-empty", "percent-twice", "resonance-comma",
+        "pairs-empty"])
+def test_a_list_with_a_missing_item_is_refused(work, capsys, no_work, args, words):
+    """Was: the empty item dropped (or 10%% read as 10 %) and the tune started."""
+    run, _ = work
+    refused(capsys, run, args, *words)
+
+
+def test_a_batch_step_too_long_is_not_called_an_unstable_loop(work, capsys):
+    """Was: "diverges (unstable loop)" and nothing else for a 1 s step of the batch simulator;
+    the exact simulator settles the same gains."""
+    run, _ = work
+    args = ["simulate", "--scheme", "indri", "--gains", "Kp=900,Kv=60,mu=50", "--horizon", "30"]
+    assert main([*args, "--simulator", "batch", "--dt", "1"]) == 0
+    std = capsys.readouterr()
+    assert "diverges" in std.out and "the batch step --dt 1 s is long for this loop" in std.err
+    assert main(args) == 0
+    assert "in position for good" in capsys.readouterr().out

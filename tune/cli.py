@@ -19,12 +19,16 @@ from ..outputs import OutputPlan
 
 def _eps(text: str) -> tuple[float, ...]:
     """``--eps``: smoothing widths [rad/s], each a positive number of drive-sized magnitude."""
-    from ..validate import real_text
+    from ..validate import list_items, real_text
 
-    parts = [x for x in text.split(",") if x.strip()]
-    if not parts:
+    if not text.strip():
         raise InputError(f"--eps '{text}': give a comma-separated list of widths in rad/s, e.g. 0.05,0.02,0.01")
-    return tuple(real_text(x, f"--eps {text}", positive=True, unit="rad/s") for x in parts)
+    eps = tuple(real_text(x, f"--eps {text}", positive=True, unit="rad/s")
+                for x in list_items(text, "--eps", "0.05,0.02,0.01"))
+    if any(b > a for a, b in zip(eps, eps[1:])):
+        raise InputError(f"--eps {text}: the homotopy goes from wide to narrow; give the widths largest first, "
+                         "e.g. 0.05,0.02,0.01")
+    return eps
 
 
 @click.command("tune")

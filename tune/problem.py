@@ -27,7 +27,7 @@ from ..model.resonance import Resonance
 from ..model.sampling import POLE_LIMIT, Sampling
 from ..model.schemes import SCHEMES, Plant, Scheme, make_scheme
 from ..verification.verdict import Criteria
-from ..validate import MAX_INTERVALS, MAX_MAGNITUDE, MAX_SET_SIZE, check_window_floor, MIN_INTERVALS, check_simulation, parse_pairs, real, real_text
+from ..validate import MAX_INTERVALS, MAX_MAGNITUDE, MAX_SET_SIZE, check_window_floor, list_items, MIN_INTERVALS, check_simulation, parse_pairs, real, real_text
 
 __all__ = [
     "parse_inertia_set",
@@ -55,7 +55,7 @@ def _set_values(s: str, what: str, noun: str, example: str, count: int | None = 
     """The values of a set written ``lo:hi:n`` (``n`` geometric values; ``lo:hi`` takes
     ``count`` when given) or ``a,b,c``: the range checked before its values are made."""
     if ":" not in s:
-        return [_float(tok.strip(), what) for tok in s.split(",") if tok.strip()]
+        return [_float(tok, what) for tok in list_items(s, what, example.replace(":", ",").rsplit(",", 1)[0])]
     parts = s.split(":")
     if len(parts) not in ((2, 3) if count is not None else (3,)):
         raise InputError(f"{what} '{s}': a range is lo:hi:n (e.g. {example})")
@@ -151,14 +151,14 @@ def parse_scale_set(text: "str | float | None", option: str = "friction uncertai
         return np.array([1.0])
     s = str(text).strip()
     if "," in s:
-        arr = np.unique([_float(t.strip(), f"{option} {s}: factor") for t in s.split(",") if t.strip()])
+        arr = np.unique([_float(t, f"{option} {s}: factor") for t in list_items(s, option, "0.9,1,1.1")])
         if arr.size == 0:
             raise InputError(f"{option} {s}: no factors; give a list of factors such as 0.9,1,1.1 or a percentage")
         if np.any(arr <= 0):
             raise InputError(f"{option} {s}: the factors on Fs and Fc must be > 0 (got {arr.min():g}), e.g. 0.9,1,1.1")
     else:
         pct = s.endswith("%")
-        d = _float(s.rstrip("%"), f"{option} {s}") / (100.0 if pct else 1.0)
+        d = _float(s.removesuffix("%"), f"{option} {s}") / (100.0 if pct else 1.0)
         if not 0 < d < 1:
             raise InputError(f"{option} {s}: an uncertainty must be between 0 and 100 % (e.g. 10% for the factors "
                              "0.9, 1, 1.1), or give a list of factors")

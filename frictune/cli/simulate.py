@@ -7,6 +7,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import click
+import numpy as np
 
 from .options import (force_option, make_sampling, out_option, parse_in_position, sampling_options, standstill_option,
                       verbose_option)
@@ -203,6 +204,14 @@ def register(app: click.Group) -> None:
         click.echo(f"friction: {source}")
         click.echo(str(m))
         click.echo(f"finding: {finding}")
+        if simulator == "batch" and m.diverged and sampling is None:
+            from ..model.sampling import linear_poles
+
+            w = float(np.max(np.abs(linear_poles(sch.for_plant(plant), plant))))
+            if w * dt > 1.0:  # the first-order step, not the loop, may be what blew up
+                click.echo(f"note: the batch step --dt {dt:g} s is long for this loop (its fastest linear pole is "
+                           f"{w:.3g} rad/s, dt x pole = {w * dt:.3g}): rerun with --dt {0.2 / w:.2g} or --simulator "
+                           "exact before calling it unstable", err=True)
         if verbose:
             click.echo(f"mode changes ({len(res.events)}):" if res.events else "mode changes: none (batch "
                        "simulator, or no event)")

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from ..validate import parse_pairs, real_text
+from ..validate import list_items, parse_pairs, real_text
 
 __all__ = ["Resonance", "ENCODERS"]
 
@@ -74,7 +74,7 @@ class Resonance:
     @classmethod
     def parse(cls, text: str) -> "Resonance":
         """``"100Hz"``, ``"628rad/s,zeta=0.05,ratio=1,encoder=load"`` (the option's spelling)."""
-        parts = [p.strip() for p in str(text).split(",") if p.strip()]
+        parts = list_items(text, "--resonance", "100Hz,zeta=0.05") if str(text).strip() else []
         if not parts:
             raise InputError("--resonance: give a frequency, e.g. 100Hz[,zeta=0.05,ratio=1,encoder=motor]")
         m = re.fullmatch(r"([-+0-9.eE]+)\s*(hz|rad/s)", parts[0], flags=re.IGNORECASE)
