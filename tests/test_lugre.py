@@ -124,3 +124,20 @@ def test_simulate_takes_presliding(capsys):
     # the bristles never let the motor stop exactly: in the window, still moving (no "at rest")
     assert "LuGre presliding 0.000959 rad (10 counts)" in out
     assert "finding: in its 0.000192 rad (2 counts) window from" in out and "still moving" in out
+
+
+def test_the_robustness_card_gives_the_moves_under_presliding_of_1_10_100_counts():
+    """The card's levels: the fast design passes every level; the old demo design (its small
+    moves stall on the rigid axis too) fails some."""
+    from frictune.tune.verify import presliding_verdicts
+
+    drive = Sampling(Ts=1e-3, counts=65536)
+    pr = TuneProblem("indri", TABLE1, [0.013, 0.052], Jhat=0.026, moves=[0.001, 1.0], sampling=drive,
+                     verify_horizon=5.0).resolve()
+    fast = presliding_verdicts(pr, {"Kp": 4900.0, "Kv": 140.0, "mu": 70.0}, drive)
+    slow = presliding_verdicts(pr, {"Kp": 74.5, "Kv": 14.3, "mu": 52.2}, drive, counts=(1, 100))
+    assert [p["counts"] for p in fast] == [1, 10, 100]
+    assert [p["displacement"] for p in fast] == pytest.approx([COUNT, 10 * COUNT, 100 * COUNT])
+    assert all(p["failed"] == 0 and p["scenarios"] == 8 and p["slowest"] < 0.5 for p in fast)
+    assert all(p["failed"] > 0 for p in slow)
+    assert presliding_verdicts(pr, {"Kp": 4900.0, "Kv": 140.0, "mu": 70.0}, None) == []  # no encoder: no counts

@@ -18,7 +18,7 @@ from .problem import Spec, TuneProblem, moves_text, parse_scale_set
 from .strategies.frontier import Frontier, settle_frontier, spec_that_holds, torque_frontier, tradeoff
 from .strategies.refine import Round, Tuner, channels
 from .transcription.nlp import _HOPELESS, NLPSolution, RobustNLP
-from .verify import Verification, side_by_side, verify
+from .verify import Verification, presliding_verdicts, side_by_side, verify
 
 __all__ = ["tune", "TuneResult", "Comparison"]
 
@@ -696,9 +696,10 @@ def tune(
         comp = Comparison(table, rv, label)
     design = pr.make_scheme(gains)
     certs = _certificates(pr, design, sampling)
-    say("robustness card (first resonance, extra delay)")
+    say("robustness card (first resonance, extra delay, presliding)")
     card = robustness_card(design, [pr.plant(J) for J in pr.inertias], sampling,
                            spec=pr.spec.max_sensitivity or 2.0)
+    card = replace(card, presliding=presliding_verdicts(pr, gains, sampling))
     reasons = []
     if front is not None:
         if front.hold is not None:

@@ -34,7 +34,7 @@ from ..simulation.simulate import simulate
 from .problem import TuneProblem
 
 __all__ = ["Verification", "verify", "verification_grid", "spec_margin", "scenario_cost", "side_by_side",
-           "variant_check", "variant_step"]
+           "variant_check", "variant_step", "presliding_verdicts"]
 
 
 def scenario_cost(problem: TuneProblem, t, q, tau, qr, q0=0.0) -> float:
@@ -429,6 +429,32 @@ def variant_check(pr: TuneProblem, scheme, table: pd.DataFrame, sampling: Sampli
     step = ", ".join(f"{d:g}" for d in sorted(steps))
     out["settling_time"] = m.settling_time.to_numpy()
     out["reason"] = [f"{'; '.join(r)} (batch simulator, dt {step} s)" if r else "" for r in why]
+    return out
+
+
+#: the presliding levels of a design's robustness card [encoder counts]
+PRESLIDING_COUNTS = (1, 10, 100)
+
+
+def presliding_verdicts(pr: TuneProblem, gains: dict, sampling: Sampling | None,
+                        counts=PRESLIDING_COUNTS) -> list[dict]:
+    """The tuning scenarios' moves under LuGre presliding of ``counts`` encoder counts each
+    (:func:`variant_check` on the batch simulator, the verification's horizon and windows):
+    per level the displacement [rad], the scenarios, how many fail and the slowest
+    settling time [s] (None: some never settle). Empty without an encoder."""
+    from ..model.lugre import Presliding
+
+    if sampling is None or not sampling.step > 0:
+        return []
+    scheme = pr.make_scheme(gains)
+    table = verification_grid(pr, dense=False)
+    out = []
+    for n in counts:
+        level = Presliding(n * sampling.step)
+        var = variant_check(replace(pr, resonance=None, presliding=level), scheme, table, sampling)
+        st = var.settling_time
+        out.append({"counts": float(n), "displacement": level.displacement, "scenarios": int(len(var)),
+                    "failed": int((var.reason != "").sum()), "slowest": None if st.isna().any() else float(st.max())})
     return out
 
 

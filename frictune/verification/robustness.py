@@ -76,13 +76,26 @@ class RobustnessCard:
     sweep_hz: tuple
     sampling: Sampling | None
     inertias: list = field(default_factory=list)
+    #: the moves under LuGre presliding, one entry per level (:func:`frictune.tune.verify.
+    #: presliding_verdicts`): counts, displacement [rad], scenarios, failed, slowest settling [s]
+    presliding: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
         return {"max_sensitivity": self.spec, "resonance_sweep": {"damping": self.damping, "ratio": self.ratio,
                                                                 "encoder": self.encoder, "from_hz": self.sweep_hz[0],
                                                                 "to_hz": self.sweep_hz[1]},
                 "loop": "sampled" if self.sampling is not None else "continuous",
-                "inertias": [c.to_dict() for c in self.inertias]}
+                "inertias": [c.to_dict() for c in self.inertias], "presliding": list(self.presliding)}
+
+    def presliding_text(self) -> str:
+        """``"presliding 1 count: 40 moves pass (slowest 0.32 s); ..."`` (empty without levels)."""
+        out = []
+        for p in self.presliding:
+            slow = "never (some)" if p["slowest"] is None else f"slowest {p['slowest']:.3g} s"
+            verdict = (f"{p['scenarios']} moves pass" if not p["failed"] else
+                       f"{p['failed']} of {p['scenarios']} moves fail")
+            out.append(f"{p['counts']:g} count{'s' if p['counts'] != 1 else ''}: {verdict} ({slow})")
+        return ("LuGre presliding " + "; ".join(out)) if out else ""
 
     def summary(self) -> str:
         """One line: the union over the inertias of the resonance ranges, the worst Ms and
@@ -108,13 +121,15 @@ class RobustnessCard:
         else:
             d = min(c.rigid["delay_margin"] for c in self.inertias)
             dl = f"delay margin {1e3 * d:.3g} ms"
-        return f"robustness (zeta {self.damping:g}, load/motor {self.ratio:g}): {res}; {dl}"
+        pre = self.presliding_text()
+        return f"robustness (zeta {self.damping:g}, load/motor {self.ratio:g}): {res}; {dl}" + (f"; {pre}" if pre else "")
 
     def __str__(self) -> str:
         head = (f"robustness card, {'sampled' if self.sampling is not None else 'continuous'} linear loop; resonance "
                 f"swept {self.sweep_hz[0]:.3g}-{self.sweep_hz[1]:.3g} Hz at zeta {self.damping:g}, load/motor "
                 f"inertia {self.ratio:g}, encoder on the {self.encoder}")
-        return "\n".join([head] + ["  " + c.line(self.spec) for c in self.inertias])
+        pre = self.presliding_text()
+        return "\n".join([head] + ["  " + c.line(self.spec) for c in self.inertias] + ([f"  {pre}"] if pre else []))
 
     def __repr__(self) -> str:
         return f"RobustnessCard({len(self.inertias)} inertias, Ms spec {self.spec:g})"
