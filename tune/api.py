@@ -433,6 +433,73 @@ def _settle_kind(vers: list[Verification], spec: Spec) -> bool:
     return False
 
 
+@dataclass
+class _Loop:
+    """What the refinement loop ends with (:func:`_refinement_loop`)."""
+
+    sol: Any
+    rounds: list
+    vers: list
+    found: list
+    passed: bool
+    first_infeasible: bool
+    feasible_targets: Any
+    last: Any  # the last verified design: (solution, verifications, search), or None
+
+
+def _refinement_loop(tuner: "Tuner", sol, max_rounds: int, say) -> _Loop:
+    """Verify the design, search between the grid points, and act on every failure for up
+    to ``max_rounds`` rounds (a round whose tightening the NLP cannot meet is halved once)."""
+    rounds: list[Round] = []
+    vers: list[Verification] = []
+    found: list[Verification] = []
+    passed = False
+    first_infeasible = not sol.met_band
+    feasible_targets = None  # the targets of the last solve that met every band
+    last = None  # the last verified design: (solution, verifications, search)
+    for k in range(max_rounds + 1):
+        if not sol.met_band and k > 0 and feasible_targets is not None:
+            # the round's tightening asked more than the NLP's model can give: try half of it
+            # (geometric mean of the last feasible and the asked value) before giving up
+            half = _halfway(feasible_targets, tuner.targets)
+            if half != tuner.targets:
+                say(f"the NLP cannot meet the band after round {k} (slack {sol.slack:.3g} windows): halving its tightening")
+                t0 = time.perf_counter()
+                sol = tuner.solve(targets=half)
+                rounds[-1].tightened = {q: dict(v, to=_halved(v) if q in _TARGET_KEYS else v["to"])
+                                        for q, v in rounds[-1].tightened.items()}
+                rounds[-1].gains = dict(sol.gains)
+                rounds[-1].seconds += time.perf_counter() - t0
+        if not sol.met_band:
+            say(f"the NLP cannot meet the settling band (slack {sol.slack:.3g} windows)"
+                + (": the request looks impossible" if k == 0 else ": the last round asked too much"))
+            break
+        feasible_targets = tuner.targets
+        t0 = time.perf_counter()
+        vers = tuner.verify(sol.gains, sol)
+        failing = [v for v in vers if not v.passed]
+        found = []
+        if not failing:
+            found = tuner.search(sol.gains, vers)
+            failing = [v for v in found if not v.passed]
+        if rounds:
+            rounds[-1].seconds += time.perf_counter() - t0
+        last = (sol, vers, found)
+        if not failing:
+            passed = True
+            break
+        if k == max_rounds:
+            break
+        rnd = tuner.act(failing, k + 1)
+        if rnd is None:
+            break
+        say(str(rnd).split(" -> ")[0])
+        sol = tuner.resolve_after(rnd, sol.gains)
+        rounds.append(rnd)
+        say(f"round {rnd.index}: gains " + ", ".join(f"{a}={b:.4g}" for a, b in sol.gains.items()))
+    return _Loop(sol, rounds, vers, found, passed, first_infeasible, feasible_targets, last)
+
+
 def tune(
     scheme: str,
     friction: Any,
@@ -546,53 +613,9 @@ def tune(
                           hessian=hessian).solve(progress=detail).gains
         tuner.seconds["tune"] += time.perf_counter() - t0
     sol = tuner.solve(start=start)
-    rounds: list[Round] = []
-    vers: list[Verification] = []
-    found: list[Verification] = []
-    passed = False
-    first_infeasible = not sol.met_band
-    feasible_targets = None  # the targets of the last solve that met every band
-    last = None  # the last verified design: (solution, verifications, search)
-    for k in range(max_rounds + 1):
-        if not sol.met_band and k > 0 and feasible_targets is not None:
-            # the round's tightening asked more than the NLP's model can give: try half of it
-            # (geometric mean of the last feasible and the asked value) before giving up
-            half = _halfway(feasible_targets, tuner.targets)
-            if half != tuner.targets:
-                say(f"the NLP cannot meet the band after round {k} (slack {sol.slack:.3g} windows): halving its tightening")
-                t0 = time.perf_counter()
-                sol = tuner.solve(targets=half)
-                rounds[-1].tightened = {q: dict(v, to=_halved(v) if q in _TARGET_KEYS else v["to"])
-                                        for q, v in rounds[-1].tightened.items()}
-                rounds[-1].gains = dict(sol.gains)
-                rounds[-1].seconds += time.perf_counter() - t0
-        if not sol.met_band:
-            say(f"the NLP cannot meet the settling band (slack {sol.slack:.3g} windows)"
-                + (": the request looks impossible" if k == 0 else ": the last round asked too much"))
-            break
-        feasible_targets = tuner.targets
-        t0 = time.perf_counter()
-        vers = tuner.verify(sol.gains, sol)
-        failing = [v for v in vers if not v.passed]
-        found = []
-        if not failing:
-            found = tuner.search(sol.gains, vers)
-            failing = [v for v in found if not v.passed]
-        if rounds:
-            rounds[-1].seconds += time.perf_counter() - t0
-        last = (sol, vers, found)
-        if not failing:
-            passed = True
-            break
-        if k == max_rounds:
-            break
-        rnd = tuner.act(failing, k + 1)
-        if rnd is None:
-            break
-        say(str(rnd).split(" -> ")[0])
-        sol = tuner.resolve_after(rnd, sol.gains)
-        rounds.append(rnd)
-        say(f"round {rnd.index}: gains " + ", ".join(f"{a}={b:.4g}" for a, b in sol.gains.items()))
+    loop = _refinement_loop(tuner, sol, max_rounds, say)
+    sol, rounds, vers, found, passed = loop.sol, loop.rounds, loop.vers, loop.found, loop.passed
+    first_infeasible, feasible_targets, last = loop.first_infeasible, loop.feasible_targets, loop.last
     hopeless = False
     note = ""
     if last is not None:  # an infeasible last round: the design is the last one verified
