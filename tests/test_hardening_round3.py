@@ -185,3 +185,15 @@ def test_a_batch_step_too_long_is_not_called_an_unstable_loop(work, capsys):
     assert "diverges" in std.out and "the batch step --dt 1 s is long for this loop" in std.err
     assert main(args) == 0
     assert "in position for good" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("args, words", [
+    ([*TUNE, "--start", "Kp=1e6,Kv=60,mu=50", "--bounds", "Kp=1:500"], ("--start", "outside its bounds")),
+    ([*TUNE, "--drive-rate", "1e-9"], ("--drive-rate", "check the unit")),
+    (["study", "g.json", "--out", "s.csv", "--metric", "foo"], ("--metric foo", "use one of")),
+], ids=["start-outside-bounds", "drive-rate", "metric-without-plot"])
+def test_a_value_that_would_be_ignored_or_clipped_is_refused(work, capsys, no_work, args, words):
+    """Was: the tune started (and ended with exit 3), or the study ran without a word."""
+    run, _ = work
+    write_json(run / "g.json", SAMPLED)
+    refused(capsys, run, args, *words)

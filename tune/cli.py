@@ -31,6 +31,10 @@ def _eps(text: str) -> tuple[float, ...]:
     return eps
 
 
+#: the sampling rates [Hz] --drive-rate takes
+DRIVE_RATES = (1.0, 1e6)
+
+
 @click.command("tune")
 @click.option("--scheme", type=click.Choice(["indri", "mallon"]), required=True, help="Control scheme.")
 @click.option("--friction", "friction", default="table1", show_default=True,
@@ -198,14 +202,24 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
                 intervals=intervals, eps=eps_values, verify_horizon=verify_horizon, standstill=standstill or 0.0,
                 resonance=None if resonance is None else Resonance.parse(resonance),
                 presliding=None if presliding is None else Presliding.parse(presliding, sampling.step if sampling else 0.0))
-    if bounds:
+    if drive_rate is not None and not DRIVE_RATES[0] <= drive_rate <= DRIVE_RATES[1]:
+        raise InputError(f"--drive-rate {drive_rate:g} Hz: a servo drive samples at {DRIVE_RATES[0]:g} Hz to "
+                         f"{DRIVE_RATES[1]:g} Hz (the gain bounds follow it); check the unit")
+    if bounds or start_gains:
         # parse against the default bounds so the names and ranges are checked before the solve
         from ..model.friction import load_friction
         from .problem import TuneProblem
 
         pr0 = TuneProblem(scheme, load_friction(friction), inertia, Jhat=jhat, drive_rate=drive_rate,
                           sampling=sampling).resolve()  # the defaults filled in (a spec keeps them None)
-        opts["bounds"] = parse_bounds(bounds, scheme, default_bounds(scheme, pr0.Jhat, pr0.drive_rate))
+        box = default_bounds(scheme, pr0.Jhat, pr0.drive_rate)
+        if bounds:
+            box = opts["bounds"] = parse_bounds(bounds, scheme, box)
+        outside = [f"{k}={v:g} (bounds {box[k][0]:g}:{box[k][1]:g})" for k, v in (start_gains or {}).items()
+                   if k in box and not box[k][0] <= v <= box[k][1]]
+        if outside:
+            raise InputError(f"--start {', '.join(outside)}: a starting gain outside its bounds; give one inside "
+                             "--bounds, or widen them")
     with progress(quiet, "tuning...") as shown:
         res = run_tune(scheme, friction, inertia, spec=spec, friction_uncertainty=friction_uncertainty,
                        start=start_gains, compare=not no_compare, progress=shown, sampling=sampling,

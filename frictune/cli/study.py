@@ -182,7 +182,7 @@ def register(app: click.Group) -> None:
             raise InputError(f"--confidence must be in (0, 1), got {confidence}")
         if max_failure_rate is not None and not 0 <= max_failure_rate <= 1:
             raise InputError(f"--max-failure-rate is a fraction in [0, 1], got {max_failure_rate}")
-        if plot_path and metric not in METRIC_NAMES:
+        if metric not in METRIC_NAMES:  # also without --plot: a typo is not ignored
             raise InputError(f"--metric {metric}: use one of {', '.join(METRIC_NAMES)}")
         sampling = make_sampling(sample_time, encoder_counts, encoder_resolution, delay, velocity_filter, observer)
         if dt is None:
