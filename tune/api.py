@@ -500,6 +500,25 @@ def _refinement_loop(tuner: "Tuner", sol, max_rounds: int, say) -> _Loop:
     return _Loop(sol, rounds, vers, found, passed, first_infeasible, feasible_targets, last)
 
 
+def _reference_fallback(tuner: "Tuner", ref: dict, label: str, say):
+    """``(verifications, seconds, answer)``: the reference design verified in every loop and,
+    when it passes, between the grid points; ``answer`` is ``(gains, verifications, search,
+    note)`` when it passes both (a request the tuner's design misses but a known design meets
+    is no frontier), else None. The verifications serve the comparison either way."""
+    # the reference design is verified anyway; verified first, it can be the answer
+    say(f"the tuned design fails its verification: verifying the {label} as the fallback")
+    t0 = time.perf_counter()
+    answer = None
+    ref_vers = tuner.verify(ref, None, label=label)
+    if all(v.passed for v in ref_vers):
+        ref_found = tuner.search(ref, ref_vers)
+        if all(v.passed for v in ref_found):
+            answer = (dict(ref), ref_vers, ref_found,
+                      f"the NLP's design fails its exact verification; the {label} passes it in every loop and "
+                      "between the grid points, and is the answer (the NLP record is of the failed design)")
+    return ref_vers, time.perf_counter() - t0, answer
+
+
 def tune(
     scheme: str,
     friction: Any,
@@ -634,22 +653,10 @@ def tune(
         elif hopeless:
             say("verification of the NLP's best effort: a stuck band, not a late settling; measuring the spec that holds")
     gains, design_sol = sol.gains, sol
-    ref_vers = None
-    t_cmp = 0.0
     ref, label = pr.reference_gains() if compare else (None, "")
-    if not passed and compare:
-        # the reference design is verified anyway; verified first, it can be the answer: a
-        # request the tuner's design misses but a known design meets is no frontier
-        say(f"the tuned design fails its verification: verifying the {label} as the fallback")
-        t2 = time.perf_counter()
-        ref_vers = tuner.verify(ref, None, label=label)
-        if all(v.passed for v in ref_vers):
-            ref_found = tuner.search(ref, ref_vers)
-            if all(v.passed for v in ref_found):
-                gains, vers, found, passed, hopeless = dict(ref), ref_vers, ref_found, True, False
-                note = (f"the NLP's design fails its exact verification; the {label} passes it in every loop and "
-                        "between the grid points, and is the answer (the NLP record is of the failed design)")
-        t_cmp = time.perf_counter() - t2
+    ref_vers, t_cmp, answer = _reference_fallback(tuner, ref, label, say) if not passed and compare else (None, 0.0, None)
+    if answer is not None:
+        (gains, vers, found, note), passed, hopeless = answer, True, False
     front = None
     t_front = time.perf_counter()
     if hopeless and last is None:
