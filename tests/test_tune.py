@@ -314,6 +314,7 @@ def test_settle_frontier_answers_with_the_start_when_its_solve_ends_worse(fronti
     import pandas as pd
 
     from frictune.tune.strategies.frontier import settle_frontier
+    from frictune.verification.verdict import Criteria
 
     @dataclasses.dataclass(frozen=True)
     class Targets:
@@ -325,14 +326,16 @@ def test_settle_frontier_answers_with_the_start_when_its_solve_ends_worse(fronti
                              "settling_time": [np.nan if settle is None else settle], "max_torque": [1.0]})
 
     start = {"Kp": 1.0}
-    started = [SimpleNamespace(table=table(2.83), passed=False)]
+    started = [SimpleNamespace(table=table(2.83), passed=False, sampling=None)]
     own = SimpleNamespace(gains={"Kp": 2.0})
     tuner = SimpleNamespace(
         targets=Targets(), say=lambda *a: None, act=lambda *a, **k: None,
-        problem=SimpleNamespace(spec=SimpleNamespace(final_error=None, settle=0.5, tau_tol=0.0), tau_max=2.0),
+        problem=SimpleNamespace(spec=SimpleNamespace(final_error=None, settle=0.5, tau_tol=0.0), tau_max=2.0,
+                                criteria=lambda sampled=True: Criteria(max_settling_time=0.5)),
         solve=lambda start=None, targets=None: own,
         verify=lambda gains, sol, label=None: [SimpleNamespace(table=table(frontier_settles,
-                                                                           diverged=frontier_settles is None))])
+                                                                           diverged=frontier_settles is None),
+                                                               sampling=None)])
     p = settle_frontier(tuner, start=start, candidates=[(start, started, "sol0")])
     assert p.passes_rest and p.value == pytest.approx(expected)
     assert p.gains == (start if expected == 2.83 else own.gains)

@@ -9,7 +9,7 @@ import pytest
 
 from frictune.model.friction import Friction
 from frictune.studies.study import Study
-from frictune.tune import TuneProblem, verify
+from frictune.tune import Spec, TuneProblem, verify
 from frictune.verification.verdict import Criteria
 
 TABLE1 = Friction.preset("table1")
@@ -107,3 +107,22 @@ def test_the_study_command_runs_the_files_moves_in_their_windows(tmp_path, capsy
     assert main(["study", str(gains), "--samples", "3", "--horizon", "2", "--backend", "inprocess", "-q",
                  "--step", "0.1,-0.1,0.5", "--out", str(tmp_path / "s.csv"), "--force"]) == 0
     assert pd.read_csv(tmp_path / "s.csv").step.tolist() == [0.1, -0.1, 0.5]
+
+
+def test_the_frontier_judges_the_rest_of_the_spec_by_the_same_criteria():
+    """A frontier design must meet everything but its own quantity: an Ms above the spec
+    (or a failing variant run) is not left out with the settling time."""
+    from types import SimpleNamespace
+
+    from frictune.tune.strategies.frontier import _rest_passes
+
+    pr = TuneProblem("indri", TABLE1, [0.026], moves=[1.0], spec=Spec(settle=0.05)).resolve()
+    ver = verify(pr, {"Kp": 900.0, "Kv": 60.0, "mu": 50.0}, dense=False)
+    tuner = SimpleNamespace(problem=pr)
+    assert not ver.passed and (ver.table.settling_time > 0.05).all()  # too slow for its 0.05 s spec
+    assert _rest_passes(ver, tuner, ("settle",)) and not _rest_passes(ver, tuner, ())
+    ver.table["ms"] = 5.0
+    assert not _rest_passes(ver, tuner, ("settle",))
+    ver.table["ms"] = 1.2
+    ver.table["variant_passed"], ver.table["variant_settling"] = False, np.nan  # never settles on the variant
+    assert not _rest_passes(ver, tuner, ("settle",))

@@ -248,17 +248,19 @@ def _refined(tuner: Tuner, objective: str, ignore: tuple, rounds: int, start: di
 
 
 def _rest_passes(v: Verification, tuner: Tuner, ignore: tuple) -> bool:
-    pr, sp = tuner.problem, tuner.problem.spec
+    """Whether every row meets the spec but the frontier's own quantity (``ignore``: the
+    settling time, which must still be finite, or the torque limit): the verification's own
+    criteria (:meth:`~frictune.tune.TuneProblem.criteria`: windows, hunting, final error,
+    Ms, overshoot, chatter) with that bound left out, and the axis variant's run too."""
+    crit = tuner.problem.criteria(sampled=v.sampling is not None)
+    if "settle" in ignore:
+        crit = replace(crit, max_settling_time=None)  # "not_settled" stays: it must settle
+    if "torque" in ignore:
+        crit = replace(crit, max_torque=None)
     t = v.table
-    ok = ~t.diverged & ~t.limit_cycle & (t.final_error.abs() <= t.window)
-    if sp.final_error is not None:
-        ok &= t.final_error.abs() <= sp.final_error
-    if "settle" not in ignore:
-        ok &= t.settling_time <= sp.settle
-    else:
-        ok &= t.settling_time.notna()
-    if "torque" not in ignore:
-        ok &= t.max_torque <= pr.tau_max * (1 + sp.tau_tol)
+    ok = np.array([not r for r in crit.reasons(t.assign(band=t.window))], bool)
+    if "variant_passed" in t:  # the variant's verdict holds its settling time: left out the same way
+        ok &= (t.variant_passed | (("settle" in ignore) & t.variant_settling.notna())).to_numpy(bool)
     return bool(ok.all())
 
 
