@@ -197,3 +197,12 @@ def test_a_value_that_would_be_ignored_or_clipped_is_refused(work, capsys, no_wo
     run, _ = work
     write_json(run / "g.json", SAMPLED)
     refused(capsys, run, args, *words)
+
+
+@pytest.mark.parametrize("args, words", [
+    (["identify", "static", str(TABLE1_CSV), "--nominal-torque", "0.01"], ("--nominal-torque", "not in %")),
+    (["identify", "dynamic", "emps", "--eps", "0.01"], ("--eps", "--law smooth")),
+], ids=["nominal-torque-on-n-m", "eps-with-the-exact-law"])
+def test_an_identification_option_that_would_do_nothing_is_refused(work, capsys, no_work, args, words):
+    run, _ = work
+    refused(capsys, run, args, *words)

@@ -126,6 +126,9 @@ def dynamic(data, out, time_col, position_col, torque_col, velocity_col, torque_
     option("--decimate", decimate, lo=1, hi=1_000_000, integer_=True, what="keep every n-th sample")
     option("--jhat", J0, positive=True, what="starting inertia")
     option("--eps", eps, positive=True, what="smoothing width of sgn(v)")
+    if eps is not None and law != "smooth":  # the exact law has no width: it would be ignored
+        raise InputError(f"--eps is the width of --law smooth; the {law} law has none: leave it out or give "
+                         "--law smooth")
     option("--torque-scale", torque_scale, what="factor on the torque column")
     if torque_scale == 0:
         raise InputError("--torque-scale 0 would make the torque vanish; give the drive's factor (e.g. N/V)")

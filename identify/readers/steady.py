@@ -168,6 +168,9 @@ def torque_unit(name: str | None, where: str = "") -> str:
 
 def _torque_factor(unit: str, nominal: float | None, where: str) -> float:
     if unit != "%":
+        if nominal is not None:  # it scales % only: on other units it would be ignored
+            raise InputError(f"--nominal-torque: {where}the torque is in {unit}, not in % of a nominal torque; "
+                             "leave --nominal-torque out (or give --torque-unit %)")
         return TORQUE_UNITS[unit]
     if nominal is None:
         raise InputError(f"{where}torque is in % of the nominal torque: pass --nominal-torque VALUE in N m "
