@@ -83,8 +83,9 @@ def test_verification_runs_every_move_on_the_two_mass_axis(drive):
     assert rigid.passed and "variant_passed" not in rigid.table
     axis = Resonance(2 * math.pi * 20, 0.05, 1.0, "load")
     two = verify(TuneProblem("indri", TABLE1, [0.013, 0.052], resonance=axis, **kw), gains, dense=False,
-                 sampling=drive)
+                 sampling=drive, label="fast design")
     t = two.table
+    assert two.label == "fast design" and two.variant == "on the two-mass axis"  # the design's name is kept
     assert not two.passed and not t.variant_passed.any()
     assert all(("on the two-mass axis: diverges" in r or "on the two-mass axis: hunting" in r
                 or "on the two-mass axis: not in its" in r) for r in t.reason), t.reason.tolist()

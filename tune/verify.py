@@ -352,11 +352,13 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
     mt = pd.DataFrame(rows)
     mt["reason"] = _reasons(pr, mt.assign(J=table.J.to_numpy(float), band=table.window.to_numpy(float)), results,
                             sampling)
-    if pr.resonance is not None or pr.presliding is not None:  # the same moves on what the rigid axis leaves out
-        var, label = variant_check(pr, scheme, table, sampling), variant_label(pr, sampling)
+    variant = variant_label(pr, sampling)
+    if variant:  # the same moves on what the rigid axis leaves out
+        var = variant_check(pr, scheme, table, sampling)
         mt["variant_settling"] = var.settling_time.to_numpy()
         mt["variant_passed"] = var.reason.to_numpy() == ""
-        mt["reason"] = ["; ".join(x for x in (a, f"{label}: {b}" if b else "") if x) for a, b in zip(mt.reason, var.reason)]
+        mt["reason"] = ["; ".join(x for x in (a, f"{variant}: {b}" if b else "") if x)
+                        for a, b in zip(mt.reason, var.reason)]
     mt["passed"] = mt.reason == ""
     keep = ["settling_time", "entry_time", "overshoot", "final_error", "max_torque", "time_at_limit", "rest_from",
             "ise", "itae",
@@ -371,7 +373,7 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
             notes += [f"J={J:.4g}: {m}" for m in realisability(scheme, pr.plant(J), sampling)]
     return Verification(table=table, passed=not failures, failures=failures, worst_cost=float(table.cost.max()),
                         results=results, label=label, sampling=sampling, realisability=notes,
-                        margins=list(lin.values()), variant=variant_label(pr, sampling))
+                        margins=list(lin.values()), variant=variant)
 
 
 #: the variant check's plant step resolves the resonance and the bristle spring: w dt at most this
