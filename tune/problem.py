@@ -714,8 +714,8 @@ class TuneProblem:
 
     def window(self, move) -> Any:
         """The in-position window [rad] of a move (a number or an array of sizes):
-        ``max(band x |move|, window_floor)``."""
-        return np.maximum(self.resolve().spec.band * np.abs(move), self.window_floor)
+        ``max(band x |move|, window_floor)``, the criteria's (:meth:`criteria`)."""
+        return self.criteria().window(move)
 
     def error_bound(self, window) -> Any:
         """What a scenario's error at rest must meet [rad]: its ``window``, or the

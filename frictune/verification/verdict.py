@@ -10,7 +10,7 @@ and a Monte Carlo study judge a move alike.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -105,7 +105,7 @@ class Criteria:
         n = len(d["final_error"])
         col = (lambda k, dtype=float: np.asarray(d[k], dtype) if k in d else np.zeros(n, dtype))
         on = set(self.symptoms)
-        ts, err, win = col("settling_time"), col("final_error"), col("band")
+        ts, err, win, stuck_at_end = col("settling_time"), col("final_error"), col("band"), col("stuck", bool)
         with np.errstate(invalid="ignore"):
             nonfinite = ~np.isfinite(err)
             diverged = col("diverged", bool) & ("diverged" in on)
@@ -113,7 +113,7 @@ class Criteria:
             hunting = col("limit_cycle", bool) & ("limit_cycle" in on) & ~told
             told |= hunting
             unsettled = np.isnan(ts) & ("not_settled" in on) & ~told
-            stuck = col("stuck", bool) & ("stuck" in on) & ~told
+            stuck = stuck_at_end & ("stuck" in on) & ~told
             told |= unsettled | stuck
             growing = col("growing", bool) & ("growing" in on) & ~told
             told |= growing
@@ -123,7 +123,7 @@ class Criteria:
         within = f" within {horizon:g} s" if horizon is not None else " by the end"
 
         def unsettled_why(i):
-            if np.isnan(ts[i]) and col("stuck", bool)[i]:
+            if np.isnan(ts[i]) and stuck_at_end[i]:
                 return f"stuck {size(abs(err[i]))} from the target, outside its {size(win[i])} window, for good"
             if np.isnan(ts[i]):
                 return f"not in its {size(win[i])} window for good{within}"
@@ -205,7 +205,4 @@ class Criteria:
         return [[why(i) for mask, why in rules if mask[i]] for i in range(len(d["final_error"]))]
 
     def to_dict(self) -> dict[str, Any]:
-        return {"symptoms": list(self.symptoms), "max_settling_time": self.max_settling_time,
-                "max_overshoot": self.max_overshoot, "max_torque": self.max_torque,
-                "max_final_error": self.max_final_error, "band": self.band, "stuck_tol": self.stuck_tol,
-                "in_position": self.in_position, "max_chatter": self.max_chatter, "max_sensitivity": self.max_sensitivity}
+        return {**{f.name: getattr(self, f.name) for f in fields(self)}, "symptoms": list(self.symptoms)}

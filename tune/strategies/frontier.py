@@ -258,7 +258,7 @@ def _rest_passes(v: Verification, tuner: Tuner, ignore: tuple) -> bool:
     if "torque" in ignore:
         crit = replace(crit, max_torque=None)
     t = v.table
-    ok = np.array([not r for r in crit.reasons(t.assign(band=t.window))], bool)
+    ok = ~crit.failed(t.assign(band=t.window))
     if "variant_passed" in t:  # the variant's verdict holds its settling time: left out the same way
         ok &= (t.variant_passed | (("settle" in ignore) & t.variant_settling.notna())).to_numpy(bool)
     return bool(ok.all())
