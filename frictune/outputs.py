@@ -281,7 +281,8 @@ class OutputPlan:
         check_folder(folder, option, path)
 
     def add(self, option: str, path: str | Path | None, *, suffixes: tuple[str, ...] | None = None,
-            figure: bool = False, store: bool = False, label: str | None = None) -> Path | None:
+            figure: bool = False, store: bool = False, label: str | None = None,
+            beside: str | Path | None = None) -> Path | None:
         """Check one output path now (``None``: the option was not given).
 
         Parameters
@@ -301,6 +302,9 @@ class OutputPlan:
         label : str, optional
             How messages name the output (default ``option``; the demo's files are keyed
             by name and labelled ``--out``).
+        beside : path, optional
+            A file the owner of a ``store`` writes next to it (a study's description):
+            checked against the inputs and the other outputs too.
 
         Returns
         -------
@@ -343,8 +347,8 @@ class OutputPlan:
         existed = p.exists()
         if existed and not store and not self.force:
             raise InputError(f"{option} {p}: file exists; pass --force to overwrite it or choose another name")
-        if store:  # its owner writes a description beside it: checked like an output of its own
-            side = p.with_name(p.name + ".study.json")
+        if beside is not None:  # a file its owner writes beside it: checked like an output of its own
+            side = Path(beside)
             for other in self._outputs.values():
                 if _key(other.path) == _key(side):
                     raise InputError(f"{other.option} {other.path} is the description {option} {p} keeps beside it; "

@@ -12,9 +12,10 @@ from ..errors import InputError, VerificationError
 from ..model.friction import Friction, load_friction
 from ..outputs import OutputPlan
 from ..simulation.metrics import METRIC_NAMES
+from ..studies.store import description_path
 from ..studies.study import SYMPTOMS, Criteria, Study, summary_dict, task_moves
-from ..validate import (MAX_SET_SIZE, check_band, check_disk, check_simulation, check_window_floor, option, parse_pairs,
-                        real, real_text)
+from ..validate import (MAX_SET_SIZE, check_band, check_disk, check_simulation, check_window_floor, list_items, option,
+                        parse_pairs, real, real_text)
 
 
 def parse_gain_grid(items: tuple[str, ...]) -> dict[str, np.ndarray]:
@@ -44,15 +45,9 @@ def _step(text: str | None, task: dict) -> "float | tuple[float, float] | list[f
     if text is None:
         return list(task_moves(task)) or float(task.get("step", 1.0))
     if "," in text:
-        try:
-            moves = [float(x) for x in text.split(",")]
-        except ValueError:
-            raise InputError(f"--step {text!r}: a list of moves is signed sizes in rad, e.g. "
-                             "0.001,-0.001,1,-1") from None
-        for x in moves:
-            real(x, f"--step {text}", unit="rad")
-            if x == 0:
-                raise InputError(f"--step {text!r}: a move of 0 rad has no response; give non-zero sizes")
+        moves = [real_text(x, f"--step {text}", unit="rad") for x in list_items(text, "--step", "0.001,-0.001,1,-1")]
+        if 0.0 in moves:
+            raise InputError(f"--step {text!r}: a move of 0 rad has no response; give non-zero sizes")
         return moves
     try:
         parts = [float(x) for x in text.split(":")]
@@ -174,7 +169,7 @@ def register(app: click.Group) -> None:
 
             parse_inertia_set(inertia, option="--inertia")  # its messages name the option
         plan = OutputPlan(force, inputs=(gains_path, friction_spec, inertia))
-        plan.add("--out", out_path, suffixes=(".csv",), store=True)
+        plan.add("--out", out_path, suffixes=(".csv",), store=True, beside=description_path(out_path))
         plan.add("--summary", summary_path, suffixes=(".json",))
         plan.add("--plot", plot_path, figure=True)
         plan.add("--map-plot", map_path, figure=True)
@@ -213,10 +208,8 @@ def register(app: click.Group) -> None:
         else:
             friction = load_friction("table1")
         spec = task.get("spec") if isinstance(task.get("spec"), dict) else {}
-        if in_position is None and spec:  # the window the gains were verified in: max(band |move|, floor)
-            key = "spec.in_position" if spec.get("in_position") is not None else "window_floor"
-            floor = spec.get("in_position") if key == "spec.in_position" else task.get("window_floor")
-            in_position = None if floor is None else real(floor, f"{gains_path}: task.{key}", positive=True, unit="rad")
+        if in_position is None and spec:  # the window the gains were verified in (load_gains checked both)
+            in_position = spec.get("in_position") or task.get("window_floor")
         if spec:  # judged by the spec the gains were tuned for, unless told otherwise
             tol = 1.0 + float(spec.get("tau_tol") or 0.0)
             max_settling_time = spec.get("settle") if max_settling_time is None else max_settling_time

@@ -46,6 +46,12 @@ DESCRIPTION_KEYS = ("scheme", "samples", "chunk_size", "seed", "simulator")
 _COMPRESSED = (b"\x1f\x8b", b"PK\x03\x04", b"BZh", b"\xfd7zXZ\x00", b"\x28\xb5\x2f\xfd")
 
 
+def description_path(path: str | Path) -> Path:
+    """The study description a results file keeps beside it: ``<out>.study.json``."""
+    p = Path(path)
+    return p.with_name(p.name + ".study.json")
+
+
 def _cut_row(tail: str, n: int) -> bool:
     """Whether ``tail`` (what follows the last newline) is the start of a row of ``n``
     fields cut by a kill: complete fields, then the start of one."""
@@ -88,7 +94,7 @@ class _Store:
     def __init__(self, path: "str | Path", description: dict, chunk_cases: Callable[[int], range],
                  case_columns) -> None:
         self.path = Path(path)
-        self.meta = self.path.with_name(self.path.name + ".study.json")
+        self.meta = description_path(self.path)
         self.description = description
         self.chunk_cases = chunk_cases
         self.case_columns = list(case_columns)
