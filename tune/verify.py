@@ -387,9 +387,9 @@ def variant_step(resonance, sampling: Sampling | None, presliding=None, plant=No
     drive, at most 1 ms."""
     base = 1e-3 if sampling is None else sampling.Ts
     w = 0.0 if resonance is None else resonance.frequency
-    if presliding is not None:
-        Jm = float(np.min(plant.J)) if resonance is None else float(np.min(resonance.inertias(np.asarray(plant.J))[0]))
-        w = max(w, math.sqrt(presliding.sigma0(plant.friction) / Jm))
+    if presliding is not None:  # on the motor: the lightest one of the plants
+        Jm = plant.J if resonance is None else resonance.inertias(np.asarray(plant.J))[0]
+        w = max(w, presliding.frequency(plant.friction, Jm))
     return base / max(1, math.ceil(base * w / VARIANT_STEP))
 
 

@@ -62,6 +62,11 @@ class Presliding:
         """Bristle stiffness [N m/rad]: the larger static friction over the displacement."""
         return float(max(np.max(friction.positive.Fs), np.max(friction.negative.Fs))) / self.displacement
 
+    def frequency(self, friction, J) -> float:
+        """The bristle spring's natural frequency ``sqrt(sigma0 / J)`` [rad/s] on the lightest
+        inertia of ``J`` (what a fixed step must resolve)."""
+        return math.sqrt(self.sigma0(friction) / float(np.min(J)))
+
     def sigma1(self, friction, J):
         """Bristle damping [N m s/rad] at inertia ``J`` (a number or an array)."""
         return 2.0 * self.damping * np.sqrt(self.sigma0(friction) * np.asarray(J, float))

@@ -20,9 +20,10 @@ the stick phase:
   depend on ``v``, so the implicit slope is 0 there.
 
 - With a first resonance (:class:`~frictune.model.resonance.Resonance`, a two-mass axis)
-  the friction step above is the motor's (inertia ``Jm``, the shaft torque explicit in its
-  load), then the load follows by semi-implicit Euler on the new motor state. The step
-  must resolve the resonance (``w_r dt <= 0.2``). The result's ``q`` is the encoder's
+  the friction step above is the motor's (inertia ``Jm``, the shaft torque of the step's
+  start), the load's velocity takes the same shaft torque, then both positions move
+  (symplectic Euler: a shaft updated after the motor moved is anti-damped). The step must
+  resolve the resonance (``w_r dt <= 0.2``). The result's ``q`` is the encoder's
   position, ``v`` the motor's velocity (zero exactly while its friction holds it).
 
 - With presliding (:class:`~frictune.model.lugre.Presliding`, LuGre friction) the friction
@@ -32,7 +33,8 @@ the stick phase:
   (``sqrt(sigma0 / J) dt <= 0.2``).
 
 Global error is O(dt); the tests show the rate against the event-driven simulator (rigid)
-and against the linear loop's step response (two-mass, without friction).
+and against accurate integrations of the same equations (two-mass without friction: DOP853;
+presliding: Radau).
 """
 
 from __future__ import annotations
@@ -122,10 +124,10 @@ def simulate_batch(
     on_load = resonance is not None and resonance.encoder == "load"
     shaft_torque = None if resonance is None else resonance.shaft(J)
     if presliding is not None:
-        s0, s1 = presliding.sigma0(f), full(presliding.sigma1(f, Jm))
-        if np.sqrt(s0 / Jm.min()) * dt > 0.2:
+        s0, s1, wb = presliding.sigma0(f), full(presliding.sigma1(f, Jm)), presliding.frequency(f, Jm)
+        if wb * dt > 0.2:
             raise InputError(f"step dt = {dt:g} s does not resolve the presliding of {presliding.displacement:.3g} rad: "
-                             f"give dt <= {0.2 / np.sqrt(s0 / Jm.min()):.3g} s")
+                             f"give dt <= {0.2 / wb:.3g} s")
     pos, neg = f.positive, f.negative
     steps = int(round(horizon / dt))
     keep = 1 if dt_out is None else int(round(dt_out / dt))
