@@ -74,23 +74,12 @@ def _mark_asserts(source: str, cell: int) -> tuple[str, list[str]]:
     return ast.unparse(ast.fix_missing_locations(tree)), ids
 
 
-#: notebooks whose computed conclusions no longer hold after issue 20 (2026-12-21), open:
-#: a known failure, kept visible (strict: it must fail until the notebook is brought true)
-BROKEN_BY_ISSUE_20 = {
-    "03_indri_robustness": "over 10 s of the batch simulator every rho > 2 rho* case is still stuck; the "
-                           "conclusion 'some leave the stick' no longer holds and is not yet explained",
-}
-
 #: notebooks that take minutes: they run with the slow tests
 SLOW = {"04_tuned_vs_hand"}  # a tuning, its verification and two 800-case studies: about 90 s
 
 
 def _known(path):
-    """A known failure runs with the slow tests (strict: it must fail), and so does a notebook
-    of minutes."""
-    reason = BROKEN_BY_ISSUE_20.get(path.stem)
-    if reason:
-        return pytest.param(path, marks=[pytest.mark.xfail(strict=True, reason=reason), pytest.mark.slow])
+    """A notebook of minutes runs with the slow tests."""
     return pytest.param(path, marks=pytest.mark.slow) if path.stem in SLOW else path
 
 
