@@ -140,4 +140,7 @@ def test_the_robustness_card_gives_the_moves_under_presliding_of_1_10_100_counts
     assert [p["displacement"] for p in fast] == pytest.approx([COUNT, 10 * COUNT, 100 * COUNT])
     assert all(p["failed"] == 0 and p["scenarios"] == 8 and p["slowest"] < 0.5 for p in fast)
     assert all(p["failed"] > 0 for p in slow)
+    # the card names why they fail, counted by kind: the small moves stall on the integral ramp
+    assert all(p["why"].startswith(f"{p['failed']} ") or ", " in p["why"] for p in slow)
+    assert sum(int(part.split(" ")[0]) for part in slow[0]["why"].split(", ")) == slow[0]["failed"]
     assert presliding_verdicts(pr, {"Kp": 4900.0, "Kv": 140.0, "mu": 70.0}, None) == []  # no encoder: no counts

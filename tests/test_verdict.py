@@ -126,3 +126,15 @@ def test_the_frontier_judges_the_rest_of_the_spec_by_the_same_criteria():
     ver.table["ms"] = 1.2
     ver.table["variant_passed"], ver.table["variant_settling"] = False, np.nan  # never settles on the variant
     assert not _rest_passes(ver, tuner, ("settle",))
+
+
+def test_reason_counts_groups_the_first_reason_of_each_failing_row_by_kind():
+    from frictune.verification.verdict import reason_counts
+
+    rows = ["hunting (stick-slip around the target beyond its 2 counts window)",
+            "settles in 0.61 s > 0.5 s; sensitivity peak Ms 2.3 > 2",
+            "", "hunting (stick-slip around the target beyond its 1 counts window)",
+            "torque chatters after settling: 80 sign changes/s > 2", "settles in 0.7 s > 0.5 s"]
+    assert reason_counts(rows) == "2 hunting, 2 too slow, 1 torque chatters after settling"
+    assert reason_counts(["", ""]) == ""
+

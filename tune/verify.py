@@ -31,6 +31,7 @@ from ..model.sampling import Sampling, angle_text, realisability
 from ..simulation.batch import simulate_batch
 from ..simulation.metrics import step_metrics
 from ..simulation.simulate import simulate
+from ..verification.verdict import reason_counts
 from .problem import TuneProblem
 
 __all__ = ["Verification", "verify", "verification_grid", "spec_margin", "scenario_cost", "side_by_side",
@@ -182,10 +183,10 @@ class Verification:
         t = self.table
         if "variant_passed" not in t:
             return ""
-        st = t.variant_settling
-        slow = "never (some)" if st.isna().any() else f"{st.max():.3g} s"
-        return (f"; {self.variant or 'on the variant axis'} (batch simulator): {int((~t.variant_passed).sum())} "
-                f"failed, slowest settling {slow}")
+        st, n_fail = t.variant_settling, int((~t.variant_passed).sum())
+        slow = f", slowest settling {st.max():.3g} s" if not st.isna().any() else ""
+        why = f" ({reason_counts(t.variant_reason)})" if n_fail and "variant_reason" in t else ""
+        return f"; {self.variant or 'on the variant axis'} (batch simulator): {n_fail} failed{why}{slow}"
 
     def __repr__(self) -> str:
         t = self.table
@@ -357,6 +358,7 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
         var = variant_check(pr, scheme, table, sampling)
         mt["variant_settling"] = var.settling_time.to_numpy()
         mt["variant_passed"] = var.reason.to_numpy() == ""
+        mt["variant_reason"] = var.reason.to_numpy()
         mt["reason"] = ["; ".join(x for x in (a, f"{variant}: {b}" if b else "") if x)
                         for a, b in zip(mt.reason, var.reason)]
     mt["passed"] = mt.reason == ""
@@ -364,7 +366,7 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
             "ise", "itae",
             "at_rest", "stuck", "limit_cycle", "diverged", "chatter", "torque_rms", "ms", "cost", "nlp_cost",
             "cost_gap", "q_gap", "margin", "passed", "reason"]
-    keep += [k for k in ("variant_settling", "variant_passed") if k in mt]
+    keep += [k for k in ("variant_settling", "variant_passed", "variant_reason") if k in mt]
     table = pd.concat([table, mt[keep]], axis=1)
     failures = [f"{describe_row(r)}: {r.reason}" for r in table.itertuples() if not r.passed]
     notes = []
@@ -456,7 +458,8 @@ def presliding_verdicts(pr: TuneProblem, gains: dict, sampling: Sampling | None,
         var = variant_check(replace(pr, resonance=None, presliding=level), scheme, table, sampling)
         st = var.settling_time
         out.append({"counts": float(n), "displacement": level.displacement, "scenarios": int(len(var)),
-                    "failed": int((var.reason != "").sum()), "slowest": None if st.isna().any() else float(st.max())})
+                    "failed": int((var.reason != "").sum()), "slowest": None if st.isna().any() else float(st.max()),
+                    "why": reason_counts(var.reason)})
     return out
 
 

@@ -91,10 +91,11 @@ class RobustnessCard:
         """``"presliding 1 count: 40 moves pass (slowest 0.32 s); ..."`` (empty without levels)."""
         out = []
         for p in self.presliding:
-            slow = "never (some)" if p["slowest"] is None else f"slowest {p['slowest']:.3g} s"
-            verdict = (f"{p['scenarios']} moves pass" if not p["failed"] else
-                       f"{p['failed']} of {p['scenarios']} moves fail")
-            out.append(f"{p['counts']:g} count{'s' if p['counts'] != 1 else ''}: {verdict} ({slow})")
+            if not p["failed"]:
+                verdict = f"{p['scenarios']} moves pass (slowest {p['slowest']:.3g} s)"
+            else:
+                verdict = f"{p['failed']} of {p['scenarios']} moves fail ({p.get('why') or 'see the report'})"
+            out.append(f"{p['counts']:g} count{'s' if p['counts'] != 1 else ''}: {verdict}")
         return ("LuGre presliding " + "; ".join(out)) if out else ""
 
     def summary(self) -> str:

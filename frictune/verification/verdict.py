@@ -10,6 +10,8 @@ and a Monte Carlo study judge a move alike.
 
 from __future__ import annotations
 
+import re
+from collections import Counter
 from dataclasses import dataclass, fields
 from typing import Any, Callable, Mapping
 
@@ -18,7 +20,7 @@ import pandas as pd
 
 from ..errors import InputError
 
-__all__ = ["Criteria", "SYMPTOMS"]
+__all__ = ["Criteria", "SYMPTOMS", "reason_counts"]
 
 #: Failure symptoms a :class:`Criteria` can count (columns of the result table).
 SYMPTOMS = ("not_settled", "stuck", "limit_cycle", "diverged", "growing")
@@ -206,3 +208,21 @@ class Criteria:
 
     def to_dict(self) -> dict[str, Any]:
         return {**{f.name: getattr(self, f.name) for f in fields(self)}, "symptoms": list(self.symptoms)}
+
+
+#: the leading words of a reason (:meth:`Criteria.reasons`) that do not read as a noun
+_KIND_NAMES = {"settles in": "too slow", "reaches its": "stick-slip into the window", "never in its": "never in position",
+               "not in its": "never in position", "|tau| reaches": "over the torque bound",
+               "sensitivity peak Ms": "Ms over the spec"}
+
+
+def reason_counts(reasons) -> str:
+    """``"20 hunting, 2 never in its window"``: how many failing rows give each kind of
+    first reason (its words up to the first number, parenthesis or colon), most common first.
+
+    ``reasons``: one string per row, its reasons joined by "; " (empty: the row passes).
+    """
+    leads = (re.split(r"[\d(:]", str(r).split(";")[0], maxsplit=1)[0].strip(" ,") for r in reasons if r)
+    kinds = Counter(_KIND_NAMES.get(k, k) for k in leads)
+    return ", ".join(f"{n} {k}" for k, n in kinds.most_common())
+
