@@ -130,6 +130,12 @@ def test_routh_crossing_computed_by_hand():
     assert certify(sch, TABLE1, (0.013, Jstar * (1 - 1e-9))).linear_stable
     above = certify(sch, TABLE1, (Jstar * (1 + 1e-9), 0.052))
     assert not above.linear_stable and above.crossings == ()
+    # the plotted scan changes sign at the hand-derived crossing and its minimum is the margin's
+    J, m = cert.scan
+    k = int(np.flatnonzero(np.diff(m > 0))[0])
+    assert J[k] <= Jstar <= J[k + 1] and m.min() >= cert.margin - 1e-12
+    line = cert.plot().axes[0].lines[0]
+    assert np.array_equal(line.get_xdata(), J) and np.array_equal(line.get_ydata(), m)
     # the polynomial of Indri's own frozen_polynomial agrees at the crossing
     _, a2, a1, a0 = sch.frozen_polynomial(Jstar, d=B1 / Jstar)
     assert a2 * a1 == pytest.approx(a0, rel=1e-12)

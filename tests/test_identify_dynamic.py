@@ -153,7 +153,14 @@ def test_result_json_plot_and_table(clean, tmp_path):
     back = Friction.from_dict(json.loads(json.dumps(d)))
     assert back.meta["J"] == pytest.approx(fit.J)
     assert set(d["stderr"]) == set(fit.names)
-    assert "95 % interval" in fit.fit_report()
+    # every free parameter's 95 % interval is value +- t(0.975, dof) stderr, and the report prints it
+    from scipy.stats import t as student
+
+    k = student.ppf(0.975, fit.stats["dof"])
+    report = fit.fit_report()
+    for p in fit.params:
+        assert p.vary and p.ci95 == pytest.approx((p.value - k * p.stderr, p.value + k * p.stderr), rel=1e-9)
+        assert f"{p.name}:" in report and f"95 % [{p.ci95[0]:.6g}, {p.ci95[1]:.6g}]" in report
     fit.plot(tmp_path / "fit.png")
     assert (tmp_path / "fit.png").stat().st_size > 10_000
 

@@ -72,6 +72,9 @@ def test_table1_within_95_percent_interval(beta):
             true, est, half = float(getattr(side, k)), c.value[k], c.ci95[k]
             assert abs(est - true) <= half, f"{col}.{k}: {est:.5g} +- {half:.2g} misses {true}"
             assert half == pytest.approx(ref, rel=1e-6), f"{col}.{k}: +-{half:.6g}, scipy +-{ref:.6g}"
+            p = fit.params(col)[k]  # the parameter type carries the same interval
+            assert p.vary and p.ci95 == pytest.approx((est - ref, est + ref), rel=1e-6)
+        assert ("beta" in fit.params(col)) and fit.params(col)["beta"].vary == (beta is None)
 
 
 def test_shipped_table1_csv_is_reproducible():

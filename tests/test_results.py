@@ -60,7 +60,24 @@ def objs():
 
 ALL = ["SimulationResult", "BatchResult", "StudyResult", "StaticFit", "DynamicFit", "Verification", "TuneResult",
        "Certificate", "Frontier", "ExportResult"]
-PLOTS = ["SimulationResult", "BatchResult", "StudyResult", "StaticFit", "DynamicFit", "Verification", "TuneResult"]
+PLOTS = ["SimulationResult", "BatchResult", "StudyResult", "StaticFit", "DynamicFit", "Verification", "TuneResult",
+         "Certificate", "Frontier"]
+#: the results of issue 21's protocol (the export's files are its output, not a table)
+PROTOCOL = [n for n in ALL if n != "ExportResult"]
+
+
+@pytest.mark.parametrize("name", PROTOCOL)
+def test_every_result_has_the_protocol(objs, name):
+    """repr, report(), to_dict(), to_pandas(), plot(); the dict is JSON-ready and the table a DataFrame."""
+    import json
+
+    from frictune.outputs import to_jsonable
+
+    o = objs[name]
+    assert isinstance(o.report(), str) and o.report()
+    assert isinstance(o.to_pandas(), pd.DataFrame) and len(o.to_pandas())
+    json.dumps(to_jsonable(o.to_dict()))
+    assert callable(o.plot)
 
 
 @pytest.mark.parametrize("name", ALL)
@@ -228,6 +245,10 @@ def test_frontier(objs):
     h = hold.to_pandas()
     assert h.final_error[0] == 2e-3 and h.in_position[0] == 2.1e-3 and h.settle[0] == 0.7
     assert "--in-position 0.0021" in hold.message(objs["TuneResult"].problem, "every move")
+    # the plot puts each design where the verification measured it
+    curve, point = f.plot().axes[0].lines[:2]
+    assert list(curve.get_xdata()) == [2.5, 3.0] and list(curve.get_ydata())[0] == 0.61
+    assert list(point.get_xdata()) == [pytest.approx(df.max_torque[0])] and list(point.get_ydata()) == [0.4321]
 
 
 def test_export_result(objs):
@@ -265,3 +286,11 @@ def test_finding_names_what_the_run_ends_in():
     assert "still moving at the end of the run (the torque reverses 12 times a second)" in f, f
     stuck = _run(lambda t: np.full_like(t, -5e-4), zero, lambda t: np.full_like(t, 0.2))
     assert stuck.finding(window=1e-4).startswith("stuck 0.0005 rad from the target"), stuck.finding(window=1e-4)
+
+
+def test_tuned_gains_are_parameters_with_the_bounds_searched(objs):
+    t = objs["TuneResult"]
+    ps = t.params
+    assert ps.valuesdict() == t.gains
+    assert {p.name: (p.lo, p.hi) for p in ps} == t.problem.bounds
+    assert ps.report("Gains") in t.report() and "bounds [" in ps.report()

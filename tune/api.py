@@ -13,6 +13,7 @@ import pandas as pd
 from ..model.friction import load_friction
 from ..model.sampling import Sampling, angle_text, linear_poles
 from ..model.schemes import Scheme
+from ..parameters import Parameters
 from ..verification.robustness import robustness_card
 from .problem import Spec, TuneProblem, moves_text, parse_scale_set
 from .strategies.frontier import Frontier, settle_frontier, spec_that_holds, torque_frontier, tradeoff
@@ -146,6 +147,12 @@ class TuneResult:
     @property
     def loops(self) -> list[Verification]:
         return [v for v in (self.verification, self.sampled) if v is not None]
+
+    @property
+    def params(self) -> Parameters:
+        """The tuned gains as :class:`~frictune.parameters.Parameters`, with the bounds the
+        design searched within (a gain on a bound: the drive's rate or ``--bounds`` limits it)."""
+        return Parameters.from_values(self.gains, bounds=self.problem.bounds)
 
     def side_by_side(self) -> pd.DataFrame | None:
         """Continuous and sampled verification per scenario (None without sampling)."""
@@ -365,6 +372,7 @@ class TuneResult:
     def report(self) -> str:
         """The summary and every table (each verification, the side-by-side, the comparison)."""
         lines = self.summary_lines()[:-1]
+        lines.append(self.params.report("Gains"))
         for v in self.loops + list(self.search):
             lines.append(str(v))
         if self.card is not None:

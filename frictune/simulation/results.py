@@ -210,6 +210,14 @@ class BatchResult:
     def __len__(self) -> int:
         return self.q.shape[0]
 
+    def to_dict(self, trajectory: bool = False, **metric_kw: Any) -> dict:
+        """JSON-ready: ``info``, one record per scenario (its parameters and metrics), and
+        with ``trajectory=True`` the time grid and the ``q, v, tau`` arrays (scenario first)."""
+        d = {"info": self.info, "scenarios": self.metrics(**metric_kw).to_dict(orient="records")}
+        if trajectory:
+            d["trajectory"] = {"t": self.t, "q": self.q, "v": self.v, "tau": self.tau}
+        return d
+
     def __repr__(self) -> str:
         sc, i = self.scenarios, self.info
         J = ""

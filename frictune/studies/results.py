@@ -104,6 +104,11 @@ class StudyResult:
         """The result table (a copy)."""
         return self.table.copy()
 
+    def to_dict(self, confidence: float = 0.95, method: str = "wilson") -> dict[str, Any]:
+        """The JSON summary ``study --summary`` writes (:func:`summary_dict`): the study, the
+        failure rate with its interval, the counts, the metric statistics, the run."""
+        return summary_dict(self, confidence, method)
+
     def failure_rate(self, confidence: float = 0.95, method: str = "wilson", where=None) -> FailureRate:
         """Failure rate with a Wilson (default) or Clopper-Pearson (``"exact"``) interval.
 

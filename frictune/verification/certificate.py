@@ -55,7 +55,7 @@ boundary. The margin and its ``J`` are found numerically (eigenvalues on a grid,
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from fractions import Fraction
 from functools import lru_cache
 
@@ -100,6 +100,9 @@ class Certificate:
     crossings : tuple of float
         ``J`` values where the verdict changes inside the interval (continuous: exact roots
         of the guardian polynomial; sampled: located by bisection on the eigenvalues).
+    scan : tuple of ndarray
+        ``(J, margin)``: the margin on the scan's geometric grid (informative; the verdict
+        is the exact test's), for :meth:`plot`.
     """
 
     linear_stable: bool
@@ -110,6 +113,29 @@ class Certificate:
     margin_at: float
     pole: complex
     crossings: tuple = ()
+    scan: tuple = field(default=(), repr=False, compare=False)
+
+    def plot(self, path=None):
+        """The stability margin over the inertia interval (log J): the scan's grid, zero
+        (the stability boundary) dashed, the smallest margin marked, the crossings dotted
+        red. Saved to ``path`` when given; returns the figure."""
+        from ..plotting import finish, subplots
+
+        fig, ax = subplots(figsize=(6.5, 3.2), path=path, constrained_layout=True)
+        if self.scan:
+            ax.semilogx(*self.scan, "-", lw=1.2, label="margin on the scan grid")
+        ax.axhline(0.0, color="k", ls="--", lw=0.8)
+        ax.plot([self.margin_at], [self.margin], "o", color="C1", label=f"smallest {self.margin:.3g}")
+        for j in self.crossings:
+            ax.axvline(j, color="r", ls=":", lw=1)
+        ax.set_xscale("log")
+        ax.set_xlabel("J [kg m^2]")
+        ax.set_ylabel("-max Re p/|p|" if self.loop == "continuous" else "1 - max |z|")
+        a, b = self.interval
+        ax.set_title(f"{self.loop} linear loop, J in [{a:.4g}, {b:.4g}]: "
+                     + ("certified stable" if self.linear_stable else f"NOT stable at J = {self.where:.4g}"), fontsize=9)
+        ax.legend(fontsize=8)
+        return finish(fig, path)
 
     def to_dict(self) -> dict:
         """The GAINS.json ``certificate`` entry (contract keys first)."""
@@ -488,7 +514,7 @@ class _Scan:
         poles = np.linalg.eigvals(self.f.matrix(np.array([J])))[0]
         pole = poles[np.argmin(_margin(poles[:, None], self.f.loop))]
         return Certificate(bool(ok), (float(self.lo), float(self.hi)), self.f.loop, None if ok else J,
-                           self.margin, self.margin_at, complex(pole), tuple(crossings))
+                           self.margin, self.margin_at, complex(pole), tuple(crossings), (self.J, self.m))
 
 
 # ---------------------------------------------------------------------------- exact core

@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from frictune.model.friction import Friction
-from frictune.stats import half_width
+from frictune.parameters import Parameters
 
 from ..models import DYNAMIC_DEFAULT
 from ..readers.timeseries import TimeSeries, check_record
@@ -33,9 +33,11 @@ class DynamicFit:
     friction : Friction
         Identified friction; ``meta`` holds ``J``, ``stderr``, the fit statistics and the
         exact check, so ``friction.to_json()`` is the contract's JSON.
-    names, values, stderr : list, ndarray, ndarray
-        Parameter table (``J`` and the model's parameters); ``stderr`` NaN for fixed
-        parameters and parameters on a bound.
+    params : Parameters
+        ``J`` and the model's parameters (:class:`~frictune.parameters.Parameters`): value,
+        bounds, whether free, standard error (NaN on a bound) and 95 % interval (Student t
+        with the fit's residual degrees of freedom). ``names``, ``values`` and ``stderr``
+        are its columns as arrays.
     covariance : ndarray
         Covariance of the free parameters (physical units), in ``free_names`` order.
     stats : dict
@@ -58,10 +60,7 @@ class DynamicFit:
     problem: DynamicProblem
     J: float
     friction: Friction
-    names: list[str]
-    values: np.ndarray
-    stderr: np.ndarray
-    free_names: list[str]
+    params: Parameters
     covariance: np.ndarray
     stats: dict
     trajectories: list[dict]
@@ -69,6 +68,23 @@ class DynamicFit:
 
     def __post_init__(self) -> None:
         self._attach_meta()
+
+    @property
+    def names(self) -> list[str]:
+        return self.params.names
+
+    @property
+    def values(self) -> np.ndarray:
+        return self.params.values
+
+    @property
+    def stderr(self) -> np.ndarray:
+        """Standard errors, NaN for held parameters and parameters on a bound."""
+        return self.params.stderr
+
+    @property
+    def free_names(self) -> list[str]:
+        return [p.name for p in self.params if p.vary]
 
     def _attach_meta(self) -> None:
         s = self.stats
@@ -89,37 +105,25 @@ class DynamicFit:
 
     # ------------------------------------------------------------------ table
     def interval95(self) -> np.ndarray:
-        """95 % confidence intervals ``(lo, hi)`` per parameter (:func:`frictune.stats.half_width`:
-        Student t with the fit's residual degrees of freedom)."""
-        hw = half_width(self.stderr, self.stats["dof"])
-        return np.column_stack([self.values - hw, self.values + hw])
-
-    def table(self) -> list[dict]:
-        """Rows ``name, value, stderr, lo95, hi95, fixed``."""
-        iv = self.interval95()
-        return [
-            {"name": n, "value": float(v), "stderr": float(s), "lo95": float(lo), "hi95": float(hi),
-             "fixed": n in self.problem.fixed}
-            for n, v, s, (lo, hi) in zip(self.names, self.values, self.stderr, iv)
-        ]
+        """95 % confidence intervals ``(lo, hi)`` per parameter, one row each (NaN where
+        there is none: held, or on a bound)."""
+        return np.array([p.ci95 if p.ci95 is not None else (np.nan, np.nan) for p in self.params], float)
 
     def to_pandas(self):
-        """The parameter table (:meth:`table`) as a DataFrame indexed by name."""
-        import pandas as pd
-
-        return pd.DataFrame(self.table()).set_index("name")
+        """The parameter table (:meth:`Parameters.to_pandas`) indexed by name."""
+        return self.params.to_pandas()
 
     def not_excited(self) -> dict[str, str]:
         """Parameters the record does not determine: on a bound, or a 95 % half-width above
         ``POORLY_DETERMINED`` of the value. Name -> reason."""
         out = {}
-        for row in self.table():
-            if row["fixed"]:
+        for p in self.params:
+            if not p.vary:
                 continue
-            if not np.isfinite(row["stderr"]):
-                out[row["name"]] = "on a bound"
-            elif row["hi95"] - row["value"] > POORLY_DETERMINED * abs(row["value"]):
-                out[row["name"]] = f"95 % interval +-{row['hi95'] - row['value']:.3g} on {row['value']:.3g}"
+            if p.ci95 is None:
+                out[p.name] = "on a bound"
+            elif p.ci95[1] - p.value > POORLY_DETERMINED * abs(p.value):
+                out[p.name] = f"95 % interval +-{p.ci95[1] - p.value:.3g} on {p.value:.3g}"
         return out
 
     # ------------------------------------------------------------------ exact check
@@ -156,14 +160,7 @@ class DynamicFit:
     # ------------------------------------------------------------------ report
     def fit_report(self) -> str:
         """The parameter table, fit statistics, homotopy and exact check as text."""
-        lines = [f"{'parameter':16}{'value':>14}{'stderr':>12}{'95 % interval':>30}"]
-        for row in self.table():
-            if row["fixed"]:
-                lines.append(f"{row['name']:16}{row['value']:14.6g}{'(fixed)':>12}")
-                continue
-            se = row["stderr"]
-            iv = f"[{row['lo95']:.6g}, {row['hi95']:.6g}]" if np.isfinite(se) else "(on a bound)"
-            lines.append(f"{row['name']:16}{row['value']:14.6g}{se:12.3g}{iv:>30}")
+        lines = [self.params.report()]
         s = self.stats
         lines.append(
             f"cost {s['cost']:.6g}, sigma^2 {s['sigma2']:.4g}, dof {s['dof']}, {s['iterations']} iterations, "

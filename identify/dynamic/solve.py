@@ -44,6 +44,8 @@ import numpy as np
 
 from frictune.errors import InputError, VerificationError
 from frictune.model.friction import Friction, load_friction
+from frictune.parameters import Parameter, Parameters
+from frictune.stats import half_width
 from frictune.validate import real
 
 from ..models import DYNAMIC_DEFAULT, LAWS, ModelSpec
@@ -390,4 +392,9 @@ def _solve(prob: DynamicProblem, interval, hessian, max_iter, tol, threads, jit,
     }
     J, fr = split(prob.model, P)
     fr = Friction(fr.positive, fr.negative, float(fr.offset))
-    return DynamicFit(prob, float(J), fr, names, P, se, [n for n, f in zip(names, free) if f], cov, stats, trajs)
+    lb, ub = prob.bounds()
+    hw = half_width(se, stats["dof"])
+    params = Parameters(Parameter(n, float(v), float(lo), float(hi), vary=bool(f), stderr=None if not f else float(e),
+                                  ci95=(float(v - h), float(v + h)) if f and np.isfinite(e) else None)
+                        for n, v, lo, hi, f, e, h in zip(names, P, lb, ub, free, se, hw))
+    return DynamicFit(prob, float(J), fr, params, cov, stats, trajs)

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from frictune.model.friction import Friction
+from frictune.parameters import Parameter, Parameters
 from frictune.stats import half_width
 
 from ..models import ModelSpec
@@ -126,6 +127,31 @@ class StaticFit:
                              "ci95_low": None if h is None else o["value"] - h,
                              "ci95_high": None if h is None else o["value"] + h, "unit": self.units["offset"]})
         return pd.DataFrame(rows)
+
+    def params(self, column: str = "positive") -> Parameters:
+        """One column of the table (``positive``, ``negative`` or ``symmetric``) and the
+        fit's offset as :class:`~frictune.parameters.Parameters` (95 % intervals; held:
+        ``vary=False``; at a bound: no interval); :meth:`report` prints the three columns
+        side by side, the seed's Table 1 layout."""
+        if column not in self.columns:
+            raise KeyError(f"column {column!r}: use one of {', '.join(self.columns)}")
+        c, u = self.columns[column], self.units
+        out = []
+        for k in TABLE_ROWS:
+            fixed = self._fixed(k)
+            if fixed == "n/a":
+                continue
+            v, e, h = c.value[k], c.stderr[k], c.ci95[k]
+            out.append(Parameter(k, float(v), 0.0, math.inf, vary=not fixed, unit=u[k],
+                                 stderr=None if fixed else (math.nan if e is None else float(e)),
+                                 ci95=None if fixed or h is None or not np.isfinite(h) else (v - h, v + h)))
+        if self.spec.offset:
+            o = self.offset["symmetric" if column == "symmetric" else "asymmetric"]
+            h = o["ci95"]
+            out.append(Parameter("offset", float(o["value"]), unit=u["offset"],
+                                 stderr=None if o["stderr"] is None else float(o["stderr"]),
+                                 ci95=None if h is None or not np.isfinite(h) else (o["value"] - h, o["value"] + h)))
+        return Parameters(out)
 
     def __repr__(self) -> str:
         u, p, n = self.units["Fs"], self.columns["positive"], self.columns["negative"]

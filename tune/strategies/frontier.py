@@ -152,6 +152,31 @@ class Frontier:
         df = pd.DataFrame(rows)
         return df.reindex(columns=cols + [c for c in df.columns if c not in cols])
 
+    def plot(self, path=None):
+        """The verified designs on the settling time / torque plane: the trade-off curve
+        (verified worst settling time against the torque limit), the fastest design at the
+        requested limit and the smallest limit for the requested time, each where the
+        exact verification measured it. Saved to ``path`` when given; returns the figure."""
+        from ...plotting import finish, subplots
+
+        fig, ax = subplots(figsize=(6.0, 3.6), path=path, constrained_layout=True)
+        t = self.to_pandas()
+        curve = t[t.design == "curve"]
+        if len(curve):
+            ax.plot(curve.tau_limit, curve.settle, "o-", label="trade-off (verified)")
+        for name, marker, label in (("settle", "s", "fastest at the torque limit"),
+                                    ("tau_max", "^", "smallest limit for the settling time")):
+            row = t[(t.design == name) & t.passes_rest]
+            if len(row):
+                ax.plot(row.max_torque, row.settle, marker, ms=8, label=label)
+        ax.set_xlabel("torque [N m] (limit, or the largest |tau| measured)")
+        ax.set_ylabel("worst settling time [s]")
+        if self.hold is not None:
+            ax.set_title(f"in-position window that holds: {self.hold['in_position']:.3g} rad", fontsize=9)
+        if ax.lines:
+            ax.legend(fontsize=8)
+        return finish(fig, path)
+
     def __repr__(self) -> str:
         parts = []
         if self.settle is not None:
