@@ -616,10 +616,65 @@ def tune(
     >>> res = tune("indri", "table1", "0.013:0.052:3", settle=0.5)  # doctest: +SKIP
     >>> res.passed, res.gains  # doctest: +SKIP
     """
-    from ..errors import InputError
-
     t_all = time.perf_counter()
     say, detail = channels(progress)
+    pr = _resolve(scheme, friction, inertia, spec, settle, final_error, friction_uncertainty, sampling, max_rounds,
+                  options)
+    tuner = Tuner(pr, sampling=sampling, workers=workers, hessian=hessian, progress=progress, dense=dense, search=search)
+    say(f"{len(pr.scenarios())} tuning scenarios; building the NLP ({pr.intervals} intervals each)")
+    sol = tuner.solve(start=_start(tuner, start, detail))
+    loop = _refinement_loop(tuner, sol, max_rounds, say)
+    d = _design(tuner, loop, say)
+    ref, label = pr.reference_gains() if compare else (None, "")
+    ref_vers, t_cmp = None, 0.0
+    if not d.passed and compare:
+        ref_vers, t_cmp, answer = _reference_fallback(tuner, ref, label, say)
+        if answer is not None:
+            (d.gains, d.vers, d.found, d.note), d.passed, d.hopeless = answer, True, False
+    t_front = time.perf_counter()
+    _frontier(tuner, d, loop, ref, ref_vers, frontier, say)
+    t_front = time.perf_counter() - t_front
+    if not d.vers:  # an infeasible first solve: verify its design all the same (it is what the file holds)
+        d.vers = tuner.verify(d.gains, d.sol)
+    comp = None
+    if compare:
+        comp, t_cmp = _compare(tuner, d, ref, label, ref_vers, t_cmp, say)
+    design = pr.make_scheme(d.gains)
+    certs = _certificates(pr, design, sampling)
+    card = _card(pr, design, d.gains, sampling, say)
+    reasons = _reasons(pr, d, loop, design, certs, max_rounds)
+    seconds = dict(tuner.seconds, frontier=t_front, compare=t_cmp, total=time.perf_counter() - t_all)
+    return TuneResult(
+        problem=pr, scheme=design, gains=d.gains, nlp=d.sol, verification=d.vers[0], comparison=comp,
+        passed=d.passed and not any(not c.linear_stable for c in certs), reason="; ".join(reasons), seconds=seconds,
+        sampled=d.vers[1] if len(d.vers) > 1 else None, rounds=loop.rounds, search=d.found, certificates=certs,
+        frontier=d.front, note=d.note, card=card,
+    )
+
+
+# ---------------------------------------------------------------------------- tune()'s steps
+@dataclass
+class _Design:
+    """The design :func:`tune` settles on, as its steps change it: the gains and the NLP
+    solution that made them, their verifications (every loop) and interval search, whether
+    they pass, how the answer was reached (``note``), whether the failure is a stuck band
+    no settling time fixes (``hopeless``) and the frontier."""
+
+    sol: Any
+    gains: dict
+    vers: list
+    found: list
+    passed: bool
+    note: str = ""
+    hopeless: bool = False
+    front: Frontier | None = None
+
+
+def _resolve(scheme, friction, inertia, spec, settle, final_error, friction_uncertainty, sampling, max_rounds,
+             options) -> TuneProblem:
+    """The validated problem (every input checked before any solve)."""
+    from ..errors import InputError
+
     if isinstance(max_rounds, bool) or not isinstance(max_rounds, (int, np.integer)) or max_rounds < 1:
         raise InputError(f"--max-rounds {max_rounds!r} must be an integer >= 1 (rounds of verification in the loop)")
     sp = spec or Spec()
@@ -630,117 +685,134 @@ def tune(
     pr = TuneProblem(scheme, load_friction(friction), inertia, spec=sp, friction_scales=levels,
                      friction_corners=levels.size > 1, sampling=sampling, **options).resolve()
     pr.check_reachable()
-    tuner = Tuner(pr, sampling=sampling, workers=workers, hessian=hessian, progress=progress, dense=dense, search=search)
-    say(f"{len(pr.scenarios())} tuning scenarios; building the NLP ({pr.intervals} intervals each)")
-    if start is None and len(pr.friction_levels()) > 1:
-        # homotopy in the uncertainty set: the nominal-friction optimum starts the full problem
-        say("solving the nominal-friction problem first, for a starting point")
-        t0 = time.perf_counter()
-        start = RobustNLP(pr.with_(friction_scales=np.array([1.0]), friction_corners=False),
-                          hessian=hessian).solve(progress=detail).gains
-        tuner.seconds["tune"] += time.perf_counter() - t0
-    sol = tuner.solve(start=start)
-    loop = _refinement_loop(tuner, sol, max_rounds, say)
-    sol, rounds, vers, found, passed = loop.sol, loop.rounds, loop.vers, loop.found, loop.passed
-    first_infeasible, feasible_targets, last = loop.first_infeasible, loop.feasible_targets, loop.last
-    hopeless = False
-    note = ""
-    if last is not None:  # an infeasible last round: the design is the last one verified
-        sol, vers, found = last
-    elif first_infeasible:
-        # what the exact verification of the NLP's best effort says decides which frontier:
-        # settling too late (a settling time or torque limit trades for it) or stuck short
-        # of the target (a stuck band, e.g. a friction spread under model-based compensation,
-        # that no settling time fixes and on which the frontier NLPs only wander)
-        vers = tuner.verify(sol.gains, sol)
-        found = tuner.search(sol.gains, vers) if all(v.passed for v in vers) else []
-        hopeless = _final_error_kind(vers + found) or _stuck_band(vers + found)
-        if vers and all(v.passed for v in vers) and found and all(v.passed for v in found):
-            passed = True  # the NLP's smoothed model missed its band, the exact loop meets the spec
-            note = "the NLP missed its settling band in its smoothed model, but the exact verification passes"
-        elif hopeless:
+    return pr
+
+
+def _start(tuner: Tuner, start: dict | None, detail) -> dict | None:
+    """The first solve's start: the given gains, or with a friction spread the nominal
+    friction's optimum (a homotopy in the uncertainty set), else the linear design (None)."""
+    pr = tuner.problem
+    if start is not None or len(pr.friction_levels()) == 1:
+        return start
+    tuner.say("solving the nominal-friction problem first, for a starting point")
+    t0 = time.perf_counter()
+    start = RobustNLP(pr.with_(friction_scales=np.array([1.0]), friction_corners=False),
+                      hessian=tuner.hessian).solve(progress=detail).gains
+    tuner.seconds["tune"] += time.perf_counter() - t0
+    return start
+
+
+def _design(tuner: Tuner, loop: _Loop, say) -> _Design:
+    """The design the refinement loop ends with. An infeasible last round keeps the last one
+    verified; an infeasible first solve is verified all the same, and what its verification
+    says decides which frontier: settling too late (a settling time or torque limit trades
+    for it) or stuck short of the target (a stuck band, e.g. a friction spread under
+    model-based compensation, that no settling time fixes and on which the frontier NLPs
+    only wander)."""
+    d = _Design(loop.sol, loop.sol.gains, loop.vers, loop.found, loop.passed)
+    if loop.last is not None:
+        d.sol, d.vers, d.found = loop.last
+        d.gains = d.sol.gains
+    elif loop.first_infeasible:
+        d.vers = tuner.verify(d.gains, d.sol)
+        d.found = tuner.search(d.gains, d.vers) if all(v.passed for v in d.vers) else []
+        d.hopeless = _final_error_kind(d.vers + d.found) or _stuck_band(d.vers + d.found)
+        if d.vers and all(v.passed for v in d.vers) and d.found and all(v.passed for v in d.found):
+            d.passed = True  # the NLP's smoothed model missed its band, the exact loop meets the spec
+            d.note = "the NLP missed its settling band in its smoothed model, but the exact verification passes"
+        elif d.hopeless:
             say("verification of the NLP's best effort: a stuck band, not a late settling; measuring the spec that holds")
-    gains, design_sol = sol.gains, sol
-    ref, label = pr.reference_gains() if compare else (None, "")
-    ref_vers, t_cmp, answer = _reference_fallback(tuner, ref, label, say) if not passed and compare else (None, 0.0, None)
-    if answer is not None:
-        (gains, vers, found, note), passed, hopeless = answer, True, False
-    front = None
-    t_front = time.perf_counter()
-    if hopeless and last is None:
-        hold = spec_that_holds(pr, gains, vers + found)
-        front = Frontier(hold=hold) if hold is not None else None
-    elif not passed and (first_infeasible or frontier or _settle_kind(vers + found, pr.spec)):
-        if feasible_targets is not None:
-            tuner.targets = feasible_targets  # not the tightening that asked too much
-        front = Frontier()
-        known = [(gains, vers + found, sol)]
-        if ref_vers is not None:
-            known.append((ref, ref_vers, None))
-        front.settle = settle_frontier(tuner, start=gains, candidates=known)
-        s = front.settle
-        if not s.solution.met_band and _stuck_band(s.verification):
-            # no settling time meets the band and the design stops outside a window: a stuck
-            # band no gains remove (e.g. a friction spread under model-based compensation,
-            # or Mallon's standstill band); the answer is the window that holds
-            say("no settling time meets the band: measuring the spec that holds")
-            hold = spec_that_holds(pr, s.gains, s.verification)
-            front = Frontier(hold=hold) if hold is not None else None
-            if front is not None:
-                gains, design_sol, vers = s.gains, s.solution, s.verification
-        else:
-            if s.passes_rest and s.value <= pr.spec.settle:
-                # the fastest design meets the request: it is the answer (e.g. a rerun with the
-                # settling time the frontier printed), and the torque frontier is not needed
-                sv = tuner.search(s.gains, s.verification)
-                if all(v.passed for v in sv):
-                    gains, design_sol, vers, found = s.gains, s.solution, s.verification, sv
-                    passed, front = True, None
-                    note = ("the design is the settling-time frontier's (the fastest verified design), which meets "
-                            "the request")
-            if front is not None:
-                front.tau_max = torque_frontier(tuner, start=gains)
-        if front is not None and frontier and front.tau_max is not None:
-            lo = max(1.1 * pr.static_friction * float(pr.friction_scales.max()), 0.5 * pr.tau_max)
-            hi = max(2.0 * pr.tau_max, 1.2 * (front.tau_max.value or pr.tau_max))
-            front.curve = tradeoff(tuner, np.geomspace(lo, hi, 6), start=gains)
-    elif not passed and _final_error_kind(vers + found):
-        hold = spec_that_holds(pr, gains, vers + found)
+    return d
+
+
+def _frontier(tuner: Tuner, d: _Design, loop: _Loop, ref, ref_vers, curve: bool, say) -> None:
+    """What is reachable when the request is not (``d.front``): the spec that holds for a
+    stuck band, else the settling-time frontier (which is the answer when it meets the
+    request) and the torque frontier, and with ``curve`` the trade-off between them."""
+    from ..errors import InputError
+
+    pr = tuner.problem
+    if d.hopeless and loop.last is None:
+        hold = spec_that_holds(pr, d.gains, d.vers + d.found)
+        d.front = Frontier(hold=hold) if hold is not None else None
+    elif not d.passed and (loop.first_infeasible or curve or _settle_kind(d.vers + d.found, pr.spec)):
+        _settle_and_torque_frontiers(tuner, d, loop, ref, ref_vers, curve, say)
+    elif not d.passed and _final_error_kind(d.vers + d.found):
+        hold = spec_that_holds(pr, d.gains, d.vers + d.found)
         if hold is not None:
-            front = Frontier(hold=hold)
-    if frontier and passed:
+            d.front = Frontier(hold=hold)
+    if curve and d.passed:
         raise InputError("--frontier: the request is met (verified), so there is no frontier to trace; drop "
                          "--frontier, or ask for a tighter --settle / lower --tau-max")
-    if frontier and (front is None or front.curve is None):
+    if curve and (d.front is None or d.front.curve is None):
         raise InputError("--frontier settle:tau_max: this request fails by its final error (a stuck band), which no "
                          "torque limit changes, so there is no settling-time trade-off; rerun without --frontier for "
                          "the spec that holds")
-    t_front = time.perf_counter() - t_front
-    if not vers:  # an infeasible first solve: verify its design all the same (it is what the file holds)
-        vers = tuner.verify(gains, design_sol)
-    ver = vers[0]
-    sv = vers[1] if len(vers) > 1 else None
-    final = sv if sv is not None else ver
-    comp = None
-    if compare:
-        if ref_vers is not None:  # verified as the fallback: the deciding loop's table
-            rv = ref_vers[-1]
-        else:
-            say(f"verifying the {label} on the same grid ({final.loop} loop)")
-            t2 = time.perf_counter()
-            rv = verify(pr, ref, None, dense=dense, workers=workers, label=label, sampling=sampling)
-            t_cmp = time.perf_counter() - t2
-        table = pd.DataFrame([_design_row("tuned", gains, final), _design_row(label.split(" (")[0], ref, rv)])
-        comp = Comparison(table, rv, label)
-    design = pr.make_scheme(gains)
-    certs = _certificates(pr, design, sampling)
+
+
+def _settle_and_torque_frontiers(tuner: Tuner, d: _Design, loop: _Loop, ref, ref_vers, curve: bool, say) -> None:
+    pr = tuner.problem
+    if loop.feasible_targets is not None:
+        tuner.targets = loop.feasible_targets  # not the tightening that asked too much
+    d.front = Frontier()
+    known = [(d.gains, d.vers + d.found, d.sol)]
+    if ref_vers is not None:
+        known.append((ref, ref_vers, None))
+    s = d.front.settle = settle_frontier(tuner, start=d.gains, candidates=known)
+    if not s.solution.met_band and _stuck_band(s.verification):
+        # no settling time meets the band and the design stops outside a window: a stuck
+        # band no gains remove (e.g. a friction spread under model-based compensation,
+        # or Mallon's standstill band); the answer is the window that holds
+        say("no settling time meets the band: measuring the spec that holds")
+        hold = spec_that_holds(pr, s.gains, s.verification)
+        d.front = Frontier(hold=hold) if hold is not None else None
+        if d.front is not None:
+            d.gains, d.sol, d.vers = s.gains, s.solution, s.verification
+    else:
+        if s.passes_rest and s.value <= pr.spec.settle:
+            # the fastest design meets the request: it is the answer (e.g. a rerun with the
+            # settling time the frontier printed), and the torque frontier is not needed
+            sv = tuner.search(s.gains, s.verification)
+            if all(v.passed for v in sv):
+                d.gains, d.sol, d.vers, d.found = s.gains, s.solution, s.verification, sv
+                d.passed, d.front = True, None
+                d.note = "the design is the settling-time frontier's (the fastest verified design), which meets the request"
+        if d.front is not None:
+            d.front.tau_max = torque_frontier(tuner, start=d.gains)
+    if d.front is not None and curve and d.front.tau_max is not None:
+        lo = max(1.1 * pr.static_friction * float(pr.friction_scales.max()), 0.5 * pr.tau_max)
+        hi = max(2.0 * pr.tau_max, 1.2 * (d.front.tau_max.value or pr.tau_max))
+        d.front.curve = tradeoff(tuner, np.geomspace(lo, hi, 6), start=d.gains)
+
+
+def _compare(tuner: Tuner, d: _Design, ref, label, ref_vers, t_cmp, say) -> tuple[Comparison, float]:
+    """The design against the reference (the seed's or hand gains) on the same grid, in the
+    deciding loop (the reference verified once: as the fallback, or here)."""
+    final = d.vers[-1]
+    if ref_vers is not None:
+        rv = ref_vers[-1]
+    else:
+        say(f"verifying the {label} on the same grid ({final.loop} loop)")
+        t0 = time.perf_counter()
+        rv = verify(tuner.problem, ref, None, dense=tuner.dense, workers=tuner.workers, label=label,
+                    sampling=tuner.sampling)
+        t_cmp = time.perf_counter() - t0
+    table = pd.DataFrame([_design_row("tuned", d.gains, final), _design_row(label.split(" (")[0], ref, rv)])
+    return Comparison(table, rv, label), t_cmp
+
+
+def _card(pr: TuneProblem, design: Scheme, gains: dict, sampling: Sampling | None, say):
     say("robustness card (first resonance, extra delay, presliding)")
-    card = robustness_card(design, [pr.plant(J) for J in pr.inertias], sampling,
-                           spec=pr.spec.max_sensitivity or 2.0)
-    card = replace(card, presliding=presliding_verdicts(pr, gains, sampling))
+    card = robustness_card(design, [pr.plant(J) for J in pr.inertias], sampling, spec=pr.spec.max_sensitivity or 2.0)
+    return replace(card, presliding=presliding_verdicts(pr, gains, sampling))
+
+
+def _reasons(pr: TuneProblem, d: _Design, loop: _Loop, design: Scheme, certs: list, max_rounds: int) -> list[str]:
+    """Why the design does not pass, in words: the frontier's answer, else the failures of
+    each loop; and every loop the linear certificate does not cover."""
     reasons = []
-    if front is not None:
-        if front.hold is not None:
+    if d.front is not None:
+        if d.front.hold is not None:
             spread = "" if len(pr.friction_levels()) == 1 else (
                 f" at friction x{pr.friction_scales.min():g}-{pr.friction_scales.max():g}")
             request = (f"every move inside its in-position window (max({100 * pr.spec.band:g} % of the move, "
@@ -748,25 +820,18 @@ def tune(
         else:
             request = (f"settling <= {pr.spec.settle:g} s over J in [{pr.inertias[0]:.4g}, {pr.inertias[-1]:.4g}] with "
                        f"|tau| <= {pr.tau_max:g} N m")
-        reasons.append(front.message(pr, request))
-    elif not passed:
-        for v in vers + found:
+        reasons.append(d.front.message(pr, request))
+    elif not d.passed:
+        for v in d.vers + d.found:
             if not v.passed:
-                reasons.append(f"{len(v.failures)} of {len(v.table)} {'searched points' if v in found else 'scenarios'} "
+                reasons.append(f"{len(v.failures)} of {len(v.table)} {'searched points' if v in d.found else 'scenarios'} "
                                f"fail the spec in the {v.loop} loop (first: {v.failures[0]})"
                                + (f"; {v.realisability[0]}" if v.realisability else ""))
-        if rounds:
-            reasons.append(f"after {len(rounds)} round(s) of verification in the loop (limit {max_rounds})")
-        if design.compensation() is not None and any(((v.table.scale != 1.0) & ~v.table.passed).any() for v in vers):
+        if loop.rounds:
+            reasons.append(f"after {len(loop.rounds)} round(s) of verification in the loop (limit {max_rounds})")
+        if design.compensation() is not None and any(((v.table.scale != 1.0) & ~v.table.passed).any() for v in d.vers):
             reasons.append(f"{pr.scheme.capitalize()}'s compensation uses the nominal friction model, so a plant with "
                            "less friction is over-compensated (hunting) and one with more under-compensated (a stuck "
                            "band); narrow --friction-uncertainty or relax --final-error")
-    for c in certs:
-        if not c.linear_stable:
-            reasons.append(str(c))
-    seconds = dict(tuner.seconds, frontier=t_front, compare=t_cmp, total=time.perf_counter() - t_all)
-    return TuneResult(
-        problem=pr, scheme=design, gains=gains, nlp=design_sol, verification=ver, comparison=comp,
-        passed=passed and not any(not c.linear_stable for c in certs), reason="; ".join(reasons), seconds=seconds,
-        sampled=sv, rounds=rounds, search=found, certificates=certs, frontier=front, note=note, card=card,
-    )
+    reasons += [str(c) for c in certs if not c.linear_stable]
+    return reasons
