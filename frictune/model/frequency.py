@@ -31,6 +31,7 @@ complex type :class:`Complex`): the equations are written once.
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from dataclasses import dataclass
@@ -189,15 +190,24 @@ def axis_response(J, B, x, sampling: Sampling | None = None, resonance: Resonanc
 
 def two_mass_state_space(J, B, sampling, resonance):
     """``(A, b, c)`` of the two-mass axis, continuous or (a drive) held exactly over ``Ts``."""
-    A, b, c = resonance.state_space(float(J), float(B))
-    if sampling is None:
-        return A, b, c
-    from scipy.linalg import expm
+    return _two_mass_held(float(J), float(B), None if sampling is None else float(sampling.Ts), resonance)
 
-    M = np.zeros((5, 5))
-    M[:4, :4], M[:4, 4] = A, b
-    E = expm(M * sampling.Ts)
-    return E[:4, :4], E[:4, 4], c
+
+@functools.lru_cache(maxsize=256)
+def _two_mass_held(J, B, Ts, resonance):
+    # cached: a sweep, its refinement and every margin ask for the same inertia's hold (the
+    # arrays are read-only, as the cache shares them)
+    A, b, c = resonance.state_space(J, B)
+    if Ts is not None:
+        from scipy.linalg import expm
+
+        M = np.zeros((5, 5))
+        M[:4, :4], M[:4, 4] = A, b
+        E = expm(M * Ts)
+        A, b = E[:4, :4].copy(), E[:4, 4].copy()
+    for a in (A, b, c):
+        a.flags.writeable = False
+    return A, b, c
 
 
 def _two_mass_response(J, B, x, sampling, resonance):
