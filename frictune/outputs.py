@@ -186,8 +186,17 @@ def read_json(path: str | Path, what: str, hint: str) -> Any:
         raise InputError(f"{p}: cannot read the {what} ({exc.strerror})") from None
     if not text.strip():
         raise InputError(f"{p}: the {what} is empty ({hint})")
+    def unique(pairs):  # a key given twice: the first value would be dropped without a word
+        seen = set()
+        for k, _ in pairs:
+            if k in seen:
+                raise InputError(f"{p}: the key '{k}' is given twice in one object; keep one (JSON keeps the last "
+                                 "without a word)")
+            seen.add(k)
+        return dict(pairs)
+
     try:
-        return json.loads(text)
+        return json.loads(text, object_pairs_hook=unique)
     except json.JSONDecodeError as exc:
         raise InputError(f"{p}: not valid JSON ({exc.msg} at line {exc.lineno})") from None
     except RecursionError:
@@ -282,7 +291,7 @@ class OutputPlan:
 
     def add(self, option: str, path: str | Path | None, *, suffixes: tuple[str, ...] | None = None,
             figure: bool = False, store: bool = False, label: str | None = None,
-            beside: str | Path | None = None) -> Path | None:
+            beside: Callable[[Path], Path] | None = None) -> Path | None:
         """Check one output path now (``None``: the option was not given).
 
         Parameters
@@ -302,9 +311,9 @@ class OutputPlan:
         label : str, optional
             How messages name the output (default ``option``; the demo's files are keyed
             by name and labelled ``--out``).
-        beside : path, optional
-            A file the owner of a ``store`` writes next to it (a study's description):
-            checked against the inputs and the other outputs too.
+        beside : callable, optional
+            The file the owner of a ``store`` writes next to it, from the checked path (a
+            study's description): checked against the inputs and the other outputs too.
 
         Returns
         -------
@@ -348,7 +357,7 @@ class OutputPlan:
         if existed and not store and not self.force:
             raise InputError(f"{option} {p}: file exists; pass --force to overwrite it or choose another name")
         if beside is not None:  # a file its owner writes beside it: checked like an output of its own
-            side = Path(beside)
+            side = Path(beside(p))
             for other in self._outputs.values():
                 if _key(other.path) == _key(side):
                     raise InputError(f"{other.option} {other.path} is the description {option} {p} keeps beside it; "

@@ -542,6 +542,17 @@ def check_tuning_size(n_scenarios: int, intervals: int) -> None:
     check_memory(nodes * TUNING_NODE_BYTES, f"the tuning NLP of {what}", fix)
 
 
+def check_move(x: float, where: str) -> float:
+    """A signed move [rad]: finite, non-zero and at least :data:`MIN_POSITIVE` in size (the
+    one check of a step of simulate, study and a gains file's moves)."""
+    real(x, where, unit="rad")
+    if x == 0:
+        raise InputError(f"{where}: a move of 0 rad has no response; give a non-zero size")
+    if abs(x) < MIN_POSITIVE:
+        raise InputError(f"{where}: {x:g} rad is no move (at least {MIN_POSITIVE:g} rad in size)")
+    return float(x)
+
+
 def check_band(band_pct: float | None, option_name: str = "--band") -> float | None:
     """A settling band in % of the step: in (0, 100) (the one check of simulate, tune and
     study); returns it as a fraction of the step (None passes)."""
@@ -550,6 +561,8 @@ def check_band(band_pct: float | None, option_name: str = "--band") -> float | N
     option(option_name, band_pct, what="% of the step")
     if not 0 < band_pct < 100:
         raise InputError(f"{option_name} {band_pct:g}: the settling band is a percentage of the step in (0, 100)")
+    if band_pct < MIN_POSITIVE:
+        raise InputError(f"{option_name} {band_pct:g}: the settling band must be at least {MIN_POSITIVE:g} % of the step")
     return band_pct / 100.0
 
 
@@ -572,12 +585,13 @@ def parse_angle(text, count: float, option_name: str):
     return x
 
 
-def check_window_floor(floor: float | None, moves) -> None:
+def check_window_floor(floor: float | None, moves, where: str = "--in-position") -> None:
     """Refuse an in-position floor [rad] of more than half the smallest move: every move
-    would be in position at once, and the settling spec would judge nothing."""
+    would be in position at once, and the settling spec would judge nothing. ``where``
+    names it (the option, or a file's key)."""
     smallest = float(np.min(np.abs(np.asarray(moves, float))))
     if floor is not None and floor > 0.5 * smallest:
-        raise InputError(f"--in-position {floor:.3g} rad is more than half the smallest move ({smallest:g} rad): every "
+        raise InputError(f"{where} {floor:.3g} rad is more than half the smallest move ({smallest:g} rad): every "
                          "move would be in position at once; give a smaller window or larger moves")
 
 

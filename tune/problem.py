@@ -70,6 +70,9 @@ def _set_values(s: str, what: str, noun: str, example: str, count: int | None = 
         raise InputError(f"{what} '{s}': {noun} must be > 0")
     if hi < lo:
         raise InputError(f"{what} '{s}': the range is empty (hi < lo); give lo:hi:n with lo <= hi")
+    if (n == 1) != (lo == hi):  # one value from two ends, or n copies of one: not what was meant
+        raise InputError(f"{what} '{s}': " + ("n = 1 keeps lo and drops hi" if n == 1 else f"lo = hi gives {int(n)} "
+                         "equal values") + f"; give lo < hi with n >= 2, or the one value alone")
     return list(np.geomspace(lo, hi, int(n))) if n > 1 else [lo]
 
 

@@ -15,7 +15,7 @@ from ..errors import InputError, VerificationError
 from ..model.friction import PRESETS, TABLE1_J, Friction, load_friction
 from ..model.schemes import SCHEMES, Plant, check_scheme_options, load_gains, make_scheme, parse_gains
 from ..outputs import OutputPlan
-from ..validate import check_band, check_simulation, check_window_floor, option, real
+from ..validate import check_band, check_move, check_simulation, check_window_floor, option, real
 
 __all__ = ["register", "gains_file", "resolve_scheme", "resolve_friction", "default_inertia", "make_sampling", "sampling_options"]
 
@@ -139,9 +139,7 @@ def register(app: click.Group) -> None:
         check_band(band)
         option("--bhat", bhat, nonnegative=True, what="N m s/rad")
         option("--r", r, nonnegative=True, what="compensation scale")
-        option("--step", step, what="rad")
-        if step == 0:
-            raise InputError("--step must be a non-zero number of radians")
+        check_move(step, "--step")
         gfile = gains_file(gains)
         plan = OutputPlan(force, inputs=(gfile, friction_spec))
         plan.add("--out", out_path, suffixes=(".json", ".csv"))
@@ -205,13 +203,11 @@ def register(app: click.Group) -> None:
         click.echo(str(m))
         click.echo(f"finding: {finding}")
         if simulator == "batch" and m.diverged and sampling is None:
-            from ..model.sampling import linear_poles
+            from ..simulation.batch import step_note
 
-            w = float(np.max(np.abs(linear_poles(sch.for_plant(plant), plant))))
-            if w * dt > 1.0:  # the first-order step, not the loop, may be what blew up
-                click.echo(f"note: the batch step --dt {dt:g} s is long for this loop (its fastest linear pole is "
-                           f"{w:.3g} rad/s, dt x pole = {w * dt:.3g}): rerun with --dt {0.2 / w:.2g} or --simulator "
-                           "exact before calling it unstable", err=True)
+            note = step_note(sch, [plant], dt)
+            if note:
+                click.echo(note, err=True)
         if verbose:
             click.echo(f"mode changes ({len(res.events)}):" if res.events else "mode changes: none (batch "
                        "simulator, or no event)")

@@ -14,8 +14,8 @@ from ..outputs import OutputPlan
 from ..simulation.metrics import METRIC_NAMES
 from ..studies.store import description_path
 from ..studies.study import SYMPTOMS, Criteria, Study, summary_dict, task_moves
-from ..validate import (MAX_SET_SIZE, check_band, check_disk, check_simulation, check_window_floor, list_items, option,
-                        parse_pairs, real, real_text)
+from ..validate import (MAX_SET_SIZE, check_band, check_disk, check_move, check_simulation, check_window_floor,
+                        list_items, option, parse_pairs, real_text)
 
 
 def parse_gain_grid(items: tuple[str, ...]) -> dict[str, np.ndarray]:
@@ -24,11 +24,14 @@ def parse_gain_grid(items: tuple[str, ...]) -> dict[str, np.ndarray]:
         if ":" in spec:
             lo, hi, n = spec.split(":")  # ValueError: not the form
             n = int(n)
-            if not 1 <= n <= MAX_SET_SIZE:  # refused before the values are made
-                raise InputError(f"{where}={spec}: the count {n:,} must be from 1 to {MAX_SET_SIZE}")
-            return np.geomspace(real_text(lo, f"{where} lo", positive=True),
-                                real_text(hi, f"{where} hi", positive=True), n)
-        parts = [x for x in spec.split(",") if x.strip()]
+            if not 2 <= n <= MAX_SET_SIZE:  # refused before the values are made
+                raise InputError(f"{where}={spec}: the count {n:,} must be from 2 to {MAX_SET_SIZE} (one value: "
+                                 f"{where}=a)")
+            a, b = real_text(lo, f"{where} lo", positive=True), real_text(hi, f"{where} hi", positive=True)
+            if a == b:
+                raise InputError(f"{where}={spec}: lo = hi makes {n} equal values; give lo != hi, or one value {where}=a")
+            return np.geomspace(a, b, n)
+        parts = list_items(spec, where, "Kp=100,200,400")
         if len(parts) > MAX_SET_SIZE:
             raise InputError(f"{where}: {len(parts):,} values; a grid axis holds at most {MAX_SET_SIZE}")
         if not parts:
@@ -45,10 +48,8 @@ def _step(text: str | None, task: dict) -> "float | tuple[float, float] | list[f
     if text is None:
         return list(task_moves(task)) or float(task.get("step", 1.0))
     if "," in text:
-        moves = [real_text(x, f"--step {text}", unit="rad") for x in list_items(text, "--step", "0.001,-0.001,1,-1")]
-        if 0.0 in moves:
-            raise InputError(f"--step {text!r}: a move of 0 rad has no response; give non-zero sizes")
-        return moves
+        return [check_move(real_text(x, f"--step {text}", unit="rad"), f"--step {text}")
+                for x in list_items(text, "--step", "0.001,-0.001,1,-1")]
     try:
         parts = [float(x) for x in text.split(":")]
     except ValueError:
@@ -56,9 +57,7 @@ def _step(text: str | None, task: dict) -> "float | tuple[float, float] | list[f
     if len(parts) > 2:
         raise InputError(f"--step {text!r}: give a size (1.0) or a range lo:hi (0.1:2)")
     for x in parts:
-        real(x, f"--step {text}", unit="rad")
-        if x == 0:
-            raise InputError(f"--step {text!r}: a step of 0 rad has no response; give a non-zero size")
+        check_move(x, f"--step {text}")
     if len(parts) == 2 and (parts[0] >= parts[1] or parts[0] * parts[1] < 0):
         raise InputError(f"--step {text!r}: a range lo:hi needs lo < hi of one sign (e.g. 0.1:2)")
     return parts[0] if len(parts) == 1 else tuple(parts)
@@ -169,7 +168,7 @@ def register(app: click.Group) -> None:
 
             parse_inertia_set(inertia, option="--inertia")  # its messages name the option
         plan = OutputPlan(force, inputs=(gains_path, friction_spec, inertia))
-        plan.add("--out", out_path, suffixes=(".csv",), store=True, beside=description_path(out_path))
+        plan.add("--out", out_path, suffixes=(".csv",), store=True, beside=description_path)
         plan.add("--summary", summary_path, suffixes=(".json",))
         plan.add("--plot", plot_path, figure=True)
         plan.add("--map-plot", map_path, figure=True)
@@ -208,8 +207,11 @@ def register(app: click.Group) -> None:
         else:
             friction = load_friction("table1")
         spec = task.get("spec") if isinstance(task.get("spec"), dict) else {}
+        floor_from = "--in-position"
         if in_position is None and spec:  # the window the gains were verified in (load_gains checked both)
             in_position = spec.get("in_position") or task.get("window_floor")
+            key = "task.spec.in_position" if spec.get("in_position") else "task.window_floor"
+            floor_from = f"{gains_path}: {key}"
         if spec:  # judged by the spec the gains were tuned for, unless told otherwise
             tol = 1.0 + float(spec.get("tau_tol") or 0.0)
             max_settling_time = spec.get("settle") if max_settling_time is None else max_settling_time
@@ -226,31 +228,45 @@ def register(app: click.Group) -> None:
                          f"{band_shown:g} % band{floor}, |final error| <= {shown(max_final_error, 'rad')}, |tau| <= "
                          f"{shown(tau_max, 'N m')} (options --settle, --band, --in-position, --final-error, --tau-max "
                          "override)")
-        criteria = Criteria(tuple(s.strip() for s in fail_on.split(",") if s.strip()), max_settling_time,
+        criteria = Criteria(tuple(list_items(fail_on, "--fail-on", "stuck,diverged")), max_settling_time,
                             max_overshoot, tau_max if tau_max is not None else task.get("tau_max"), max_final_error,
                             band=band_pct / 100.0 if band_pct is not None else spec.get("band"),
                             stuck_tol=None if in_position is not None else (max_final_error if spec else None),
                             in_position=in_position)
-        horizon = horizon if horizon is not None else float(task.get("verify_horizon") or 5.0)
+        horizon_from = "--horizon"
+        if horizon is None:
+            horizon = float(task.get("verify_horizon") or 5.0)
+            if task.get("verify_horizon"):
+                horizon_from = f"{gains_path}: task.verify_horizon"
         if sampling is not None and sampling.Ts > horizon:
             raise InputError(f"--sample-time {sampling.Ts:g} s is longer than the verification horizon {horizon:g} s; "
                              "give a longer --horizon")
         # a chunk's trajectories are held at once in every worker process
         procs = workers or (2 if (backend == "dask" or scheduler) else (os.cpu_count() or 1))
         check_simulation(horizon, dt, sampling=sampling, n_runs=min(chunk_size, samples) * max(1, procs),
-                         fixed_step=True, dt_option="--dt")
+                         fixed_step=True, dt_option="--dt", horizon_option=horizon_from)
         check_disk(samples * ROW_BYTES, plan.path("--out").parent, f"--samples {samples:,} result rows",
                    "give fewer --samples or an --out on a larger disk")
         step = _step(step_text, task)
         moves = step if isinstance(step, list) else ()
-        check_window_floor(in_position, moves or np.atleast_1d(step))
+        check_window_floor(in_position, moves or np.atleast_1d(step), floor_from)
         study = Study(scheme, inertia, samples, friction, friction_spread, 1.0 if moves else step,
                       horizon, dt, design, grid, seed, chunk_size, criteria, inertia_sampling, sampling,
                       simulator=simulator, moves=moves)
-        for note in notes:
-            click.echo(note, err=True)
-        click.echo(f"study: {study.samples} cases in {study.n_chunks} chunks -> {out_path}")
-        res = study.run(out_path, backend, workers, scheduler, False if quiet else None, force)
+        if simulator == "batch" and sampling is None:
+            from ..model.schemes import Plant
+            from ..simulation.batch import step_note
+
+            note = step_note(scheme, [Plant(J, friction) for J in (min(study.inertia), max(study.inertia))], dt)
+            if note:
+                notes.append(note)
+
+        def said():  # once the store and the backend passed their checks: a refusal is one line
+            for note in notes:
+                click.echo(note, err=True)
+            click.echo(f"study: {study.samples} cases in {study.n_chunks} chunks -> {out_path}")
+
+        res = study.run(out_path, backend, workers, scheduler, False if quiet else None, force, before=said)
         click.echo(str(res))
         if verbose:
             click.echo("per inertia bin:\n" + res.by("J").to_string(index=False, float_format=lambda x: f"{x:.4g}"))

@@ -722,6 +722,10 @@ def _checked_gains_doc(doc: Any, name: str) -> tuple[dict, dict, dict]:
         raise InputError(f"{name}: gains.{unknown[0]} is not a gain of the {scheme} scheme (its gains: {', '.join(names)})")
     values = {k: real(gains[k], f"{name}: gains.{k}", positive=True) for k in names}
     model = {k: doc.get(k) for k in ("Jhat", "bhat", "r", "standstill", "tau_max")}
+    own = {f.name for f in fields(SCHEMES[scheme])}
+    for k in ("bhat", "r", "standstill"):  # the other scheme's: refused, as the options are, not ignored
+        if k not in own and model[k] is not None and not (k == "standstill" and model[k] == 0):
+            raise InputError(f"{name}: {k} is Mallon's; the {scheme} scheme has none: remove the key")
     for k, pos in (("Jhat", True), ("bhat", False), ("r", False), ("tau_max", True)):
         if model[k] is not None:
             model[k] = real(model[k], f"{name}: {k}", positive=pos, nonnegative=not pos)

@@ -50,7 +50,7 @@ from ..model.schemes import Plant, Scheme
 from .results import BatchResult
 from .simulate import check_task
 
-__all__ = ["simulate_batch"]
+__all__ = ["simulate_batch", "step_note"]
 
 
 def _torque_slope(sch: Scheme, qr, n: int):
@@ -59,6 +59,19 @@ def _torque_slope(sch: Scheme, qr, n: int):
     c0 = (np.zeros(n),) * sch.n_ctrl
     t0 = np.asarray(sch.torque(q, np.zeros(n), c0, qr), float)
     return np.asarray(sch.torque(q, np.ones(n), c0, qr), float) - t0
+
+
+def step_note(scheme: Scheme, plants, dt: float) -> str | None:
+    """A note when ``dt`` is long for the continuous loop on any of ``plants`` (the fastest
+    linear pole ``w`` with ``w dt > 1``): the first-order step, not the loop, may be what
+    blows up. None when the step is short enough."""
+    from ..model.sampling import linear_poles
+
+    w = max(float(np.max(np.abs(linear_poles(scheme.for_plant(p), p)))) for p in plants)
+    if w * dt <= 1.0:
+        return None
+    return (f"note: the batch step --dt {dt:g} s is long for this loop (its fastest linear pole is {w:.3g} rad/s, "
+            f"dt x pole = {w * dt:.3g}): rerun with --dt {0.2 / w:.2g} or --simulator exact before calling it unstable")
 
 
 def simulate_batch(

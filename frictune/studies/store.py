@@ -100,34 +100,43 @@ class _Store:
         self.case_columns = list(case_columns)
         self.columns: list[str] | None = None
 
-    def open(self, force: bool) -> set[int]:
-        """Prepare the file; return the chunks already complete in it.
-
-        Nothing is changed before the existing files are recognised as this study's
-        (see the module's docstring); ``force`` removes them (the user asked for it).
-        """
+    def check(self, force: bool) -> int | None:
+        """Recognise the existing files as this study's, changing nothing: the byte length of
+        the results' complete lines to resume from, or None (a fresh start: no results, or
+        ``force``). Refuses files this store did not write (see the module's docstring)."""
         if self.path.suffix.lower() != ".csv":
             raise InputError(f"--out {self.path}: use a .csv file name")
         if self.path.parent and not self.path.parent.exists():
             raise InputError(f"{self.path}: folder {self.path.parent} does not exist")
-        want = self.description
         if force:
-            for p in (self.path, self.meta):
-                p.unlink(missing_ok=True)
+            return None
         if self.path.exists():
             if not self.meta.exists():
                 raise InputError(f"{self.path}: file exists and is not a study's results; pass --force to overwrite it")
-            if self._description() != want:
+            if self._description() != self.description:
                 raise InputError(f"{self.path}: holds results of a different study; pass --force to start over "
                                  "or choose another --out")
-            keep = self._recognise()
-            self._remove_temporaries()
-            return self._repair(keep)
+            return self._recognise()
         if self.meta.exists():
             self._description()  # a study's description (of another study: replaced), or refused
+        return None
+
+    def prepare(self, force: bool, keep: int | None) -> set[int]:
+        """Make the files ready for the run once every check has passed (:meth:`check`'s
+        ``keep``): remove them (``force``) or a rewrite's leftovers, cut a resumed file to its
+        complete chunks, write the description. Returns the chunks already complete."""
+        if force:
+            for p in (self.path, self.meta):
+                p.unlink(missing_ok=True)
         self._remove_temporaries()
-        write_json(self.meta, want, force=True)
+        if keep is not None:
+            return self._repair(keep)
+        write_json(self.meta, self.description, force=True)
         return set()
+
+    def open(self, force: bool) -> set[int]:
+        """:meth:`check`, then :meth:`prepare`: the chunks already complete."""
+        return self.prepare(force, self.check(force))
 
     def _description(self) -> dict:
         """The study description beside the CSV, or a refusal if it is not one."""

@@ -41,7 +41,7 @@ import math
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 import pandas as pd
@@ -353,13 +353,15 @@ class Study:
 
     # ------------------------------------------------------------------ execution
     def run(self, out: "str | Path | None" = None, backend: Any = None, workers: int | None = None,
-            scheduler: str | None = None, progress: bool | None = None, force: bool = False) -> "StudyResult":
+            scheduler: str | None = None, progress: bool | None = None, force: bool = False,
+            before: Callable[[], None] | None = None) -> "StudyResult":
         """Run the study (see :func:`run_study`)."""
-        return run_study(self, out, backend, workers, scheduler, progress, force)
+        return run_study(self, out, backend, workers, scheduler, progress, force, before)
 
 
 def run_study(study: Study, out: "str | Path | None" = None, backend: Any = None, workers: int | None = None,
-              scheduler: str | None = None, progress: bool | None = None, force: bool = False) -> "StudyResult":
+              scheduler: str | None = None, progress: bool | None = None, force: bool = False,
+              before: Callable[[], None] | None = None) -> "StudyResult":
     """Run a study on a backend, writing each finished chunk to ``out`` (resumable).
 
     Parameters
@@ -378,6 +380,9 @@ def run_study(study: Study, out: "str | Path | None" = None, backend: Any = None
         Show a progress bar (default: when stderr is a terminal).
     force : bool
         Start ``out`` afresh instead of resuming.
+    before : callable, optional
+        Called once every check has passed (the store recognised, the backend reached),
+        before the first chunk: what a command says about the run, after its refusals.
 
     Returns
     -------
@@ -386,18 +391,17 @@ def run_study(study: Study, out: "str | Path | None" = None, backend: Any = None
     from ..backends import Backend, get_backend
 
     store = _Store(out, study.to_dict(), study.chunk_cases, study.cases(0).columns) if out is not None else None
-    done = store.open(force) if store is not None else set()
-    todo = [c for c in range(study.n_chunks) if c not in done]
+    # every check before any file changes: the store recognised, the backend reached
+    keep = store.check(force) if store is not None else None
     parts: list[pd.DataFrame] = []
     t0 = time.perf_counter()
     owned = not isinstance(backend, Backend)
+    be = get_backend(backend, workers, scheduler)
     try:
-        be = get_backend(backend, workers, scheduler) if todo or not owned else None
-    except BaseException:
-        if store is not None and not store.path.exists():
-            store.meta.unlink(missing_ok=True)  # nothing written: leave no trace
-        raise
-    try:
+        done = store.prepare(force, keep) if store is not None else set()
+        todo = [c for c in range(study.n_chunks) if c not in done]
+        if before is not None:
+            before()
         with _progress(progress) as bar:
             task = bar.add_task("study", total=study.n_chunks, completed=len(done))
             if todo:

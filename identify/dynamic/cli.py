@@ -34,7 +34,10 @@ def _segment(text: str | None):
         a, b = (float(a) if a.strip() else None, float(b) if b.strip() else None)
     except ValueError:
         raise InputError(f"--segment must be START:STOP in seconds (either may be empty), got '{text}'") from None
-    return tuple(None if x is None else real_text(str(x), f"--segment {text}", unit="s") for x in (a, b))
+    a, b = (None if x is None else real_text(str(x), f"--segment {text}", unit="s") for x in (a, b))
+    if a is not None and b is not None and not a < b:
+        raise InputError(f"--segment {text}: the start must be before the end (START:STOP in seconds)")
+    return a, b
 
 
 def _fixed(items: tuple[str, ...]) -> dict[str, float]:
@@ -142,6 +145,7 @@ def dynamic(data, out, time_col, position_col, torque_col, velocity_col, torque_
     from .solve import check_fixed
 
     fixed = check_fixed(spec, _fixed(fix))  # before the records are read
+    window = _segment(segment)
     cols = {"time": time_col, "position": position_col, "torque": torque_col, "velocity": velocity_col}
     records = [_read(d, cols, torque_scale) for d in data]
     if closed_loop is None:
@@ -153,7 +157,7 @@ def dynamic(data, out, time_col, position_col, torque_col, velocity_col, torque_
     err = Console(stderr=True)
     with err.status(f"multiple-shooting fit of {len(records)} record(s)..."):
         fit = fit_dynamic(
-            records, spec, J0=J0, init=init, fixed=fixed, segment=_segment(segment), decimate=decimate,
+            records, spec, J0=J0, init=init, fixed=fixed, segment=window, decimate=decimate,
             interval=_interval(interval), law=law, eps=eps, substeps=substeps, hessian=hessian, max_iter=max_iter,
             closed_loop=closed_loop, start=start,
         )

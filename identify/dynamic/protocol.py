@@ -155,6 +155,11 @@ def check_validation_record(estimation: TimeSeries, validation: TimeSeries, skip
         if a and b and a != b:
             raise InputError(f"{validation.name}: column '{validation.col(key)}' is in [{b}], the estimation record "
                              f"{estimation.name} in [{a}]; convert the validation record to the same units")
+        if bool(a) != bool(b):  # one record states its unit, the other not: a match cannot be told
+            raise InputError(f"{validation.name}: column '{validation.col(key)}' " + (
+                f"states no unit, the estimation record {estimation.name} is in [{a}]" if a else
+                f"is in [{b}], the estimation record {estimation.name} states none") + "; give both records in the "
+                "same columns and units (a header such as 'q [m]')")
     d0, d1 = estimation.dt, validation.dt
     if abs(d1 / d0 - 1.0) > SAMPLING_TOL:
         raise InputError(f"{validation.name}: sampled every {d1:.6g} s, the estimation record every {d0:.6g} s; "

@@ -228,6 +228,11 @@ def fit_dynamic(
             r = r.segment(*segment)
         r = r.decimate(decimate)
         recs.append(check_record(r, n_free))
+    longest = max(len(r.t) for r in recs)
+    if interval is not None and interval > longest - 1:  # it would silently be single shooting
+        raise InputError(f"--interval {interval} samples is longer than the record ({longest} samples"
+                         f"{' after --segment/--decimate' if segment is not None or decimate != 1 else ''}); give at "
+                         f"most {longest - 1}, or 'single' for single shooting")
     window = max(5, int(window) | 1)
     user_start = init is not None or J0 is not None
     J_data, fr_data = initial_guess(recs, model, window)

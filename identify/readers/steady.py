@@ -285,8 +285,10 @@ def read_csv_table(path: str | Path, *, velocity_col: str | None = None, torque_
     df.columns = header
     vcol = _find_column(header, velocity_col, VELOCITY_NAMES, "velocity", "--velocity-col", where)
     tcol = _find_column(header, torque_col, TORQUE_NAMES, "torque", "--torque-col", where)
-    vu = velocity_unit(velocity_unit_ or _split_name(vcol)[1], f"{where}: column '{vcol}': ")
-    tu = torque_unit(torque_unit_ or _split_name(tcol)[1], f"{where}: column '{tcol}': ")
+    vu = velocity_unit(velocity_unit_ or _split_name(vcol)[1],  # a unit given names its option, else the column
+                       f"--velocity-unit {velocity_unit_}: " if velocity_unit_ else f"{where}: column '{vcol}': ")
+    tu = torque_unit(torque_unit_ or _split_name(tcol)[1],
+                     f"--torque-unit {torque_unit_}: " if torque_unit_ else f"{where}: column '{tcol}': ")
     cols = {}
     for col in (vcol, tcol):
         raw = df[col].fillna("").str.strip()  # a short row has no cell: an empty one
@@ -451,8 +453,8 @@ def read_epos(paths: str | Path | Sequence[str | Path], *, nominal_torque: float
     dropped = []
     for f in files:
         v, t, vu, tu = _read_epos_file(f)
-        vu = velocity_unit(velocity_unit_ or vu, f"{f}: ")
-        tu = torque_unit(torque_unit_ or tu, f"{f}: ")
+        vu = velocity_unit(velocity_unit_ or vu, f"--velocity-unit {velocity_unit_}: " if velocity_unit_ else f"{f}: ")
+        tu = torque_unit(torque_unit_ or tu, f"--torque-unit {torque_unit_}: " if torque_unit_ else f"{f}: ")
         fv, ft = VELOCITY_UNITS[vu], _torque_factor(tu, nominal_torque, f"{f}: ")
         sign = -1.0 if negate else 1.0
         m = _steady_mask(v, t)

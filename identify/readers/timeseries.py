@@ -190,8 +190,8 @@ def check_record(rec: TimeSeries, n_params: int = 0, tol: float = SAMPLING_TOL) 
         bad = ~np.isfinite(val)
         if bad.any():
             raise InputError(
-                f"{name}: column '{rec.col(key)}' has {int(bad.sum())} NaN/inf samples (first at row "
-                f"{int(np.argmax(bad))}); remove or interpolate them"
+                f"{name}: column '{rec.col(key)}' has {int(bad.sum())} NaN/inf samples (first at data row "
+                f"{int(np.argmax(bad)) + 1}); remove or interpolate them"
             )
     need = min_samples(n_params)
     if n < need:
@@ -263,7 +263,7 @@ def _load_csv(path: Path) -> dict:
     import pandas as pd
 
     try:
-        df = pd.read_csv(path, sep=None, engine="python", comment="#")
+        df = pd.read_csv(path, sep=None, engine="python", comment="#", encoding="utf-8-sig")  # a BOM is no column name
     except Exception as exc:  # pandas raises several types for a bad file
         raise InputError(f"{path}: cannot read as CSV ({exc})") from None
     df.columns = [str(c).strip() for c in df.columns]
@@ -317,6 +317,8 @@ def read_timeseries(
         Not yet checked: see :func:`check_record`.
     """
     p = Path(path)
+    if p.is_dir():
+        raise InputError(f"{p}: is a folder, not a record (give a .csv or .mat file)")
     if not p.is_file():
         raise InputError(f"{p}: file not found")
     suffix = p.suffix.lower()
