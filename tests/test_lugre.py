@@ -144,3 +144,32 @@ def test_the_robustness_card_gives_the_moves_under_presliding_of_1_10_100_counts
     assert all(p["why"].startswith(f"{p['failed']} ") or ", " in p["why"] for p in slow)
     assert sum(int(part.split(" ")[0]) for part in slow[0]["why"].split(", ")) == slow[0]["failed"]
     assert presliding_verdicts(pr, {"Kp": 4900.0, "Kv": 140.0, "mu": 70.0}, None) == []  # no encoder: no counts
+
+
+def test_the_spec_that_holds_on_presliding_contains_the_hunting_and_is_checked():
+    """Mallon's switching compensation hunts on LuGre bristles (passing on the rigid axis):
+    the frontier's window holds the cycle's swing measured in an independent run, the
+    variant's verdict passes with that window and chatter and fails with half the window,
+    and moves inside the hunting are left out."""
+    from dataclasses import replace
+
+    from frictune.tune.strategies.frontier import variant_spec_that_holds
+    from frictune.tune.verify import variant_check, verification_grid
+
+    drive = Sampling(Ts=1e-3, counts=65536)
+    gains = {"n1": 219.8, "n2": 10.25, "L": 163.9}
+    pr = TuneProblem("mallon", TABLE1, [0.013, 0.052], Jhat=0.026, moves=[0.001, 0.01, 1.0], sampling=drive,
+                     presliding=Presliding(10 * COUNT), spec=Spec(settle=1.0, chatter=2.0), verify_horizon=5.0).resolve()
+    h = variant_spec_that_holds(pr, gains, [None, drive])
+    assert h is not None and h["variant"] and h["moves"] == [0.01, 1.0]  # 1 mrad lies inside the hunting
+    sch = pr.make_scheme(gains)
+    one = simulate_batch(sch, pr.plant(np.array([0.013])), qr=np.array([0.01]), horizon=5.0, dt=5e-4, sampling=drive,
+                         presliding=pr.presliding, dt_out=1e-3)
+    e = one.q[0, one.t >= 3.75] - 0.01
+    assert e.max() - e.min() > 2 * COUNT  # it does hunt, by more than the default 2-count window
+    assert h["in_position"] >= e.max() - e.min() and h["in_position"] >= np.abs(e).max()
+    held = replace(pr, moves=h["moves"], spec=replace(pr.spec, in_position=h["in_position"], chatter=h["chatter"]))
+    tight = replace(held, spec=replace(held.spec, in_position=0.5 * h["in_position"]))
+    for s in (None, drive):
+        assert (variant_check(held, sch, verification_grid(held), s).reason == "").all()
+        assert (variant_check(tight, sch, verification_grid(tight), s).reason != "").any()

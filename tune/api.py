@@ -16,7 +16,8 @@ from ..model.schemes import Scheme
 from ..parameters import Parameters
 from ..verification.robustness import robustness_card
 from .problem import Spec, TuneProblem, moves_text, parse_scale_set
-from .strategies.frontier import Frontier, settle_frontier, spec_that_holds, torque_frontier, tradeoff
+from .strategies.frontier import (Frontier, settle_frontier, spec_that_holds, torque_frontier, tradeoff,
+                                  variant_spec_that_holds)
 from .strategies.refine import Round, Tuner, channels
 from .transcription.nlp import _HOPELESS, NLPSolution, RobustNLP
 from .verify import Verification, presliding_verdicts, side_by_side, verify
@@ -431,6 +432,13 @@ def _final_error_kind(vers: list[Verification]) -> bool:
         bad.diverged.any() or bad.limit_cycle.any())
 
 
+def _variant_only(vers: list[Verification]) -> bool:
+    """Whether some row fails and every failing row passes on the rigid axis (it fails only
+    on the axis variant: a resonance or presliding the rigid model leaves out)."""
+    bad = [v.table[~v.table.passed] for v in vers]
+    return any(len(b) for b in bad) and all("variant_only" in b and b.variant_only.all() for b in bad if len(b))
+
+
 def _settle_kind(vers: list[Verification], spec: Spec) -> bool:
     """Whether some failing row fails by settling (late or never)."""
     for v in vers:
@@ -495,6 +503,9 @@ def _refinement_loop(tuner: "Tuner", sol, max_rounds: int, say) -> _Loop:
         last = (sol, vers, found)
         if not failing:
             passed = True
+            break
+        if tuner.problem.presliding is not None and _variant_only(failing):
+            say("every failure is on the LuGre presliding, which the NLP does not model: no round acts on it")
             break
         if k == max_rounds:
             break
@@ -734,6 +745,10 @@ def _frontier(tuner: Tuner, d: _Design, loop: _Loop, ref, ref_vers, curve: bool,
     pr = tuner.problem
     if d.hopeless and loop.last is None:
         hold = spec_that_holds(pr, d.gains, d.vers + d.found)
+        d.front = Frontier(hold=hold) if hold is not None else None
+    elif not d.passed and pr.presliding is not None and _variant_only(d.vers + d.found):
+        say("the design passes on the rigid axis and fails with presliding: measuring the spec that holds there")
+        hold = variant_spec_that_holds(pr, d.gains, [None] + ([tuner.sampling] if tuner.sampling is not None else []))
         d.front = Frontier(hold=hold) if hold is not None else None
     elif not d.passed and (loop.first_infeasible or curve or _settle_kind(d.vers + d.found, pr.spec)):
         _settle_and_torque_frontiers(tuner, d, loop, ref, ref_vers, curve, say)

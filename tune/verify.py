@@ -35,7 +35,7 @@ from ..verification.verdict import reason_counts
 from .problem import TuneProblem
 
 __all__ = ["Verification", "verify", "verification_grid", "spec_margin", "scenario_cost", "side_by_side",
-           "variant_check", "variant_step", "presliding_verdicts"]
+           "variant_check", "variant_runs", "variant_verdict", "variant_step", "presliding_verdicts"]
 
 
 def scenario_cost(problem: TuneProblem, t, q, tau, qr, q0=0.0) -> float:
@@ -359,6 +359,7 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
         mt["variant_settling"] = var.settling_time.to_numpy()
         mt["variant_passed"] = var.reason.to_numpy() == ""
         mt["variant_reason"] = var.reason.to_numpy()
+        mt["variant_only"] = (mt.reason.to_numpy() == "") & (var.reason.to_numpy() != "")  # passes on the rigid axis
         mt["reason"] = ["; ".join(x for x in (a, f"{variant}: {b}" if b else "") if x)
                         for a, b in zip(mt.reason, var.reason)]
     mt["passed"] = mt.reason == ""
@@ -366,7 +367,7 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
             "ise", "itae",
             "at_rest", "stuck", "limit_cycle", "diverged", "chatter", "torque_rms", "ms", "cost", "nlp_cost",
             "cost_gap", "q_gap", "margin", "passed", "reason"]
-    keep += [k for k in ("variant_settling", "variant_passed", "variant_reason") if k in mt]
+    keep += [k for k in ("variant_settling", "variant_passed", "variant_reason", "variant_only") if k in mt]
     table = pd.concat([table, mt[keep]], axis=1)
     failures = [f"{describe_row(r)}: {r.reason}" for r in table.itertuples() if not r.passed]
     notes = []
@@ -413,25 +414,40 @@ def variant_check(pr: TuneProblem, scheme, table: pd.DataFrame, sampling: Sampli
     simulator (:func:`frictune.simulation.batch.simulate_batch`, first order, its step from
     :func:`variant_step`) runs every row of ``table`` over the verification horizon, and
     each move is judged by the problem's criteria in its window (the sensitivity peak is the
-    verification's, already of the two-mass loop). Returns the rows' settling times and
-    ``reason`` ("" where it passes).
+    verification's, already of the two-mass loop). Returns the rows' settling times, chatter
+    and ``reason`` ("" where it passes).
     """
-    out = pd.DataFrame(index=table.index)
-    parts, steps = [], set()
+    return variant_verdict(pr, variant_runs(pr, scheme, table, sampling), table, sampling)
+
+
+def variant_runs(pr: TuneProblem, scheme, table: pd.DataFrame, sampling: Sampling | None) -> list:
+    """The batch runs of :func:`variant_check`: ``(rows, BatchResult, dt)`` per friction level."""
+    out = []
     for (fs, fc), rows in table.groupby(["scale", "fc_scale"], sort=False):
         plant = pr.plant(rows.J.to_numpy(float), float(fs), float(fc))
         dt = variant_step(pr.resonance, sampling, pr.presliding, plant)
-        steps.add(dt)
         res = simulate_batch(scheme, plant, qr=rows.qr.to_numpy(float), horizon=pr.verify_horizon, dt=dt,
                              sampling=sampling, resonance=pr.resonance, presliding=pr.presliding,
                              dt_out=sampling.Ts if sampling is not None else 1e-3)
-        w = rows.window.to_numpy(float)
+        out.append((rows, res, dt))
+    return out
+
+
+def variant_verdict(pr: TuneProblem, runs: list, table: pd.DataFrame, sampling: Sampling | None) -> pd.DataFrame:
+    """:func:`variant_check`'s verdict of its runs, each move in its window of ``table``
+    (``settling_time``, ``chatter``, ``reason``, one row per row of ``table``)."""
+    parts, steps = [], set()
+    for rows, res, dt in runs:
+        steps.add(dt)
+        w = table.window.loc[rows.index].to_numpy(float)
         parts.append(res.metrics(band=w, stuck_tol=w).set_index(rows.index))
     m = pd.concat(parts).loc[table.index]
     crit = replace(pr.criteria(sampled=sampling is not None), max_sensitivity=None)
     why = crit.reasons(m, horizon=pr.verify_horizon, size=lambda x: _size(x, sampling))
     step = ", ".join(f"{d:g}" for d in sorted(steps))
+    out = pd.DataFrame(index=table.index)
     out["settling_time"] = m.settling_time.to_numpy()
+    out["chatter"] = m.chatter.to_numpy()
     out["reason"] = [f"{'; '.join(r)} (batch simulator, dt {step} s)" if r else "" for r in why]
     return out
 

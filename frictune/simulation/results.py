@@ -210,6 +210,12 @@ class BatchResult:
     def __len__(self) -> int:
         return self.q.shape[0]
 
+    def select(self, mask) -> "BatchResult":
+        """The scenarios where ``mask`` (boolean, one per scenario) holds, as a batch of their own."""
+        m = np.asarray(mask, bool)
+        return BatchResult(self.t, self.q[m], self.v[m], self.tau[m], self.ctrl[m], self.qr[m], self.q0[m],
+                           self.scenarios[m].reset_index(drop=True), dict(self.info))
+
     def to_dict(self, trajectory: bool = False, **metric_kw: Any) -> dict:
         """JSON-ready: ``info``, one record per scenario (its parameters and metrics), and
         with ``trajectory=True`` the time grid and the ``q, v, tau`` arrays (scenario first)."""

@@ -201,9 +201,11 @@ class Frontier:
         lines = ["frontier: what the exact verification measured"]
         if self.hold is not None:
             h = self.hold
-            lines.append(f"  spec that holds: an in-position window of {h['in_position']:.3g} rad (the largest final "
-                         f"error {h['final_error']:.3g} rad, move {h['move']:.3g} rad), every move inside in "
-                         f"{h['settle_in_band']:.3g} s")
+            what = "hunting amplitude on the given axis" if h.get("variant") else "final error"
+            chatter = "" if h.get("chatter") is None else f", chatter at most {h['chatter']:.3g} reversals/s"
+            lines.append(f"  spec that holds: an in-position window of {h['in_position']:.3g} rad (the largest {what} "
+                         f"{h['final_error']:.3g} rad, move {h['move']:.3g} rad), every move inside in "
+                         f"{h['settle_in_band']:.3g} s{chatter}")
         for what, p, unit in (("fastest settling at the requested torque limit", self.settle, "s"),
                               ("smallest torque limit for the requested settling time", self.tau_max, "N m")):
             if p is None:
@@ -224,11 +226,18 @@ class Frontier:
         pr = problem
         if self.hold is not None:
             h = self.hold
-            return (f"{request} does not hold with {pr.scheme.capitalize()}'s scheme: the verified design stops up "
-                    f"to {h['final_error']:.3g} rad from the target (move {h['move']:.3g} rad); these gains put "
-                    f"every move inside an in-position window of {h['in_position']:.3g} rad within "
-                    f"{h['settle_in_band']:.3g} s (rerun with --in-position {h['in_position']:.3g} --settle "
-                    f"{_ceil(1.02 * max(h['settle_in_band'], 1e-3)):.3g})")
+            chatter = "" if h.get("chatter") is None else f" --chatter {h['chatter']:.3g}"
+            what = ("the verified design hunts on the given axis within" if h.get("variant") else
+                    "the verified design stops up to")
+            within = "" if h.get("chatter") is None else f", the torque reversing at most {h['chatter']:.3g} times a second"
+            moves = "" if not h.get("moves") else " --moves " + ",".join(f"{m:.6g}" for m in h["moves"])
+            every = "every move" if not h.get("moves") else (
+                f"every move of {min(h['moves']):.3g} rad or more (a smaller one lies inside the hunting)")
+            return (f"{request} does not hold with {pr.scheme.capitalize()}'s scheme: {what} "
+                    f"{h['final_error']:.3g} rad from the target (move {h['move']:.3g} rad); these gains put "
+                    f"{every} inside an in-position window of {h['in_position']:.3g} rad within "
+                    f"{h['settle_in_band']:.3g} s{within} (rerun with --in-position {h['in_position']:.3g} --settle "
+                    f"{_ceil(1.02 * max(h['settle_in_band'], 1e-3)):.3g}{chatter}{moves})")
         parts = [f"{request} is not reachable with {pr.scheme.capitalize()}'s scheme"]
         s, t = self.settle, self.tau_max
         if s is not None and s.passes_rest:
@@ -346,6 +355,75 @@ def tradeoff(tuner: Tuner, taus: np.ndarray, start: dict | None = None) -> pd.Da
         for k in tuner.seconds:
             tuner.seconds[k] += t.seconds[k]
     return pd.DataFrame(rows)
+
+
+#: the part of the horizon whose largest error is a hunting's amplitude (the spec that holds on a variant)
+HUNT_TAIL = 0.25
+
+
+def variant_spec_that_holds(problem, gains: dict, samplings: list) -> dict | None:
+    """The in-position window, and with a chatter spec the chatter, that a design meets on
+    the axis the rigid model leaves out (``problem.presliding``, ``problem.resonance``), for
+    a design that passes on the rigid axis and hunts on the variant (Mallon's switching
+    compensation on LuGre bristles).
+
+    Measured on the variant check's own runs (:func:`~frictune.tune.verify.variant_runs`,
+    every verified move, each loop of ``samplings``: None for the continuous loop): the
+    window is the largest error over the last :data:`HUNT_TAIL` of the horizon (the
+    hunting's amplitude) with 5 % and a rounding on top; the chatter the largest torque
+    reversal rate once in that window (the window at least the cycle's peak-to-peak, which
+    is what the metrics call hunting beyond it). Both are then checked by the variant's verdict
+    (:func:`~frictune.tune.verify.variant_verdict`) with them as the spec: every move in
+    its window for good, within the chatter. None when some run is not finite, the window
+    would reach half the smallest move, or the check fails.
+    """
+    from ..verify import variant_runs, variant_verdict, verification_grid
+
+    pr = problem
+    scheme = pr.make_scheme(gains)
+    table = verification_grid(pr, dense=True)
+    runs = {id(s): variant_runs(pr, scheme, table, s) for s in samplings}
+    amp, pp, move = 0.0, 0.0, None
+    for loop in runs.values():
+        for rows, res, _ in loop:
+            e = (res.q - rows.qr.to_numpy(float)[:, None])[:, res.t >= res.t[-1] - HUNT_TAIL * (res.t[-1] - res.t[0])]
+            a, span = np.abs(e).max(axis=1), e.max(axis=1) - e.min(axis=1)
+            if not (np.all(np.isfinite(a)) and np.all(np.isfinite(span))):
+                return None
+            i = int(np.argmax(a))
+            if a[i] > amp:
+                amp, move = float(a[i]), float(rows.move.iloc[i])
+            pp = max(pp, float(span.max()))
+    # a cycle is hunting when its peak-to-peak exceeds the window (metrics.limit_cycle): the
+    # window holds both the largest error and the cycle's swing
+    floor = max(float(pr.window_floor), _ceil(1.05 * max(amp, pp)))
+    kept = [float(m) for m in pr.moves if floor < 0.5 * m]  # a window of half a move or more positions nothing
+    if not kept:
+        return None
+    wide = replace(pr, moves=kept, spec=replace(pr.spec, in_position=floor))
+    table = table[table.move.abs() >= min(kept) * (1 - 1e-12)]
+    runs = {k: [(r.loc[r.index.intersection(table.index)], res.select(r.index.isin(table.index)), dt)
+                for r, res, dt in loop] for k, loop in runs.items()}
+    runs = {k: [x for x in loop if len(x[0])] for k, loop in runs.items()}
+    windows = table.assign(window=wide.window(table.move.to_numpy(float)))
+    chatter = None
+    if pr.spec.chatter is not None:  # the sampled loop's reversals in the wider windows
+        seen = [variant_verdict(replace(wide, spec=replace(wide.spec, chatter=None)), runs[id(s)], windows, s).chatter
+                for s in samplings if s is not None]
+        worst = max((float(c.max()) for c in seen if c.notna().any()), default=0.0)
+        chatter = max(float(pr.spec.chatter), _ceil(1.05 * worst))
+    held = replace(wide, spec=replace(wide.spec, chatter=chatter))
+    settle = 0.0
+    for s in samplings:
+        v = variant_verdict(held, runs[id(s)], windows, s)
+        if (v.reason != "").any() or v.settling_time.isna().any():
+            return None
+        settle = max(settle, float(v.settling_time.max()))
+    out = {"in_position": floor, "final_error": amp, "move": move, "settle_in_band": settle,
+           "final_error_gains": dict(gains), "chatter": chatter, "variant": True}
+    if len(kept) < len(pr.moves):  # the smaller moves are inside the hunting: the moves that hold
+        out["moves"] = kept
+    return out
 
 
 def spec_that_holds(problem, gains: dict, vers: list[Verification]) -> dict | None:
