@@ -271,3 +271,46 @@ def test_a_failing_tune_answers_with_the_reference_when_it_passes(monkeypatch):
     assert res.passed and res.gains == pytest.approx(ref), res.reason
     assert label in res.note and "is the answer" in res.note and res.frontier is None
     assert all(v.passed for v in [res.verification, *res.search])
+
+
+def test_a_failed_re_solve_falls_back_to_the_linear_design_and_says_so():
+    """A re-solve far from its answer (IPOPT failed, or ran out of its wall time) is solved
+    again from the linear design (start None), and the message says so; a re-solve that
+    succeeds is kept as it is. The budget of a rebuilt NLP is a multiple of the first solve."""
+    from types import SimpleNamespace
+
+    from frictune.model.friction import Friction
+    from frictune.tune import TuneProblem
+    from frictune.tune.strategies.refine import RESOLVE_FACTOR, RESOLVE_FLOOR, Tuner
+
+    TABLE1 = Friction.preset("table1")
+    said = []
+    pr = TuneProblem("indri", TABLE1, [0.02, 0.03], moves=[1.0], directions=(1.0,), intervals=20)
+    tuner = Tuner(pr, progress=said.append, dense=False, search=False)
+    failed = SimpleNamespace(success=False, status="Maximum_WallTime_Exceeded", met_band=False, gains={"Kp": 1.0})
+    good = SimpleNamespace(success=True, status="Solve_Succeeded", met_band=True, gains={"Kp": 2.0})
+    starts = []
+
+    class FakeNLP:
+        _state = {"w": None}
+
+        def __init__(self, first):
+            self.first = first
+
+        def resolve(self, targets, progress=None):
+            return self.first
+
+        def solve(self, start=None, targets=None, progress=None):
+            starts.append(start)
+            return good
+
+    for first, expect, fell in ((failed, good, True), (good, good, False)):
+        said.clear(), starts.clear()
+        tuner.nlp = FakeNLP(first)
+        out = tuner.resolve_after(SimpleNamespace(gains=None, seconds=0.0), {"Kp": 5.0})
+        assert out is expect and (starts == [None]) == fell
+        assert any("solving again from the linear design" in m for m in said) == fell
+    tuner.first_solve = 0.5
+    assert tuner.build().max_seconds == max(RESOLVE_FLOOR, RESOLVE_FACTOR * 0.5)
+    tuner.first_solve = 30.0
+    assert tuner.build().max_seconds == 60.0

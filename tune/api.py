@@ -748,7 +748,7 @@ def _frontier(tuner: Tuner, d: _Design, loop: _Loop, ref, ref_vers, curve: bool,
         d.front = Frontier(hold=hold) if hold is not None else None
     elif not d.passed and pr.presliding is not None and _variant_only(d.vers + d.found):
         say("the design passes on the rigid axis and fails with presliding: measuring the spec that holds there")
-        hold = variant_spec_that_holds(pr, d.gains, [None] + ([tuner.sampling] if tuner.sampling is not None else []))
+        hold = variant_spec_that_holds(pr, d.gains, [tuner.sampling])  # the deciding loop, as verified
         d.front = Frontier(hold=hold) if hold is not None else None
     elif not d.passed and (loop.first_infeasible or curve or _settle_kind(d.vers + d.found, pr.spec)):
         _settle_and_torque_frontiers(tuner, d, loop, ref, ref_vers, curve, say)

@@ -286,7 +286,8 @@ def verification_grid(problem: TuneProblem, scenarios: pd.DataFrame | None = Non
 
 def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, workers: int | None = None,
            label: str = "", check_gap: bool = True, sampling: Sampling | None = None,
-           scenarios: pd.DataFrame | None = None, grid: pd.DataFrame | None = None) -> Verification:
+           scenarios: pd.DataFrame | None = None, grid: pd.DataFrame | None = None,
+           variant: bool = True) -> Verification:
     """Simulate ``gains`` exactly on every scenario and judge them against the spec.
 
     Parameters
@@ -315,6 +316,10 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
     grid : DataFrame, optional
         Exactly these rows instead (columns ``J``, ``scale``, ``fc_scale``, ``qr``,
         ``grid``, optionally ``move`` and ``window``), e.g. the points of an interval search.
+    variant : bool
+        Also run every move on the axis the rigid model leaves out (``problem.resonance``,
+        ``problem.presliding``: :func:`variant_check`); the tuner asks it of the deciding
+        loop only (the drive's sampled one when there is one).
 
     Returns
     -------
@@ -353,7 +358,7 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
     mt = pd.DataFrame(rows)
     mt["reason"] = _reasons(pr, mt.assign(J=table.J.to_numpy(float), band=table.window.to_numpy(float)), results,
                             sampling)
-    variant = variant_label(pr, sampling)
+    variant = variant_label(pr, sampling) if variant else ""
     if variant:  # the same moves on what the rigid axis leaves out
         var = variant_check(pr, scheme, table, sampling)
         mt["variant_settling"] = var.settling_time.to_numpy()

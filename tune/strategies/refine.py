@@ -122,6 +122,10 @@ def _near(a, b) -> bool:
             and abs(float(a.scale) - float(b.scale)) < 1e-9 and abs(float(a.fc_scale) - float(b.fc_scale)) < 1e-9)
 
 
+#: a re-solve's IPOPT wall-time budget: this many times the first solve's, at least RESOLVE_FLOOR s
+RESOLVE_FACTOR, RESOLVE_FLOOR = 5.0, 10.0
+
+
 class Tuner:
     """A tuning task with its current NLP, knobs and solution (the loop's state).
 
@@ -157,6 +161,7 @@ class Tuner:
         self.nlp: RobustNLP | None = None
         self.targets: Targets | None = None
         self.seconds = {"tune": 0.0, "verify": 0.0, "verify_sampled": 0.0, "search": 0.0}
+        self.first_solve: float | None = None  # [s], the budget of a re-solve (build)
 
     # ------------------------------------------------------------------ solving
     def scenarios(self) -> pd.DataFrame:
@@ -168,7 +173,11 @@ class Tuner:
         return pd.concat([base, add], ignore_index=True)
 
     def build(self) -> RobustNLP:
-        self.nlp = RobustNLP(self.problem, scenarios=self.scenarios(), hessian=self.hessian)
+        # a re-solve may run RESOLVE_FACTOR times the first solve (at least RESOLVE_FLOOR s)
+        # before it gives up and falls back to the linear design (resolve_after)
+        first = self.first_solve
+        budget = 60.0 if first is None else min(60.0, max(RESOLVE_FLOOR, RESOLVE_FACTOR * first))
+        self.nlp = RobustNLP(self.problem, scenarios=self.scenarios(), hessian=self.hessian, max_seconds=budget)
         if self.targets is None:
             self.targets = self.nlp.default_targets()
         return self.nlp
@@ -186,6 +195,8 @@ class Tuner:
         else:
             sol = self.nlp.resolve(self.targets, progress=self.detail)
         self.seconds["tune"] += time.perf_counter() - t0
+        if self.first_solve is None:
+            self.first_solve = time.perf_counter() - t0
         self.solution = sol
         return sol
 
@@ -203,7 +214,8 @@ class Tuner:
             self.say(f"verifying {label} by exact simulation, {what}, {pr.verify_horizon:g} s horizon")
             t0 = time.perf_counter()
             out.append(verify(pr, gains, nlp, dense=self.dense, workers=self.workers, label=label,
-                              check_gap=sampling is None, sampling=sampling, scenarios=scen))
+                              check_gap=sampling is None, sampling=sampling, scenarios=scen,
+                              variant=self._deciding(sampling)))
             self.seconds[loop] += time.perf_counter() - t0
         return out
 
@@ -216,11 +228,18 @@ class Tuner:
         t0 = time.perf_counter()
         for v in vers:
             self.say(f"searching the inertia interval between the grid points ({v.loop} loop)")
-            s = interval_search(pr, gains, v, sampling=v.sampling, workers=self.workers)
+            s = interval_search(pr, gains, v, sampling=v.sampling, workers=self.workers,
+                                variant=self._deciding(v.sampling))
             if s is not None:
                 out.append(s)
         self.seconds["search"] += time.perf_counter() - t0
         return out
+
+    def _deciding(self, sampling) -> bool:
+        """Whether the loop of ``sampling`` decides for the drive (the sampled one when the
+        drive is given): the axis variant's batch check runs there only, the continuous
+        loop being the ideal controller's (and the check a batch simulation per move)."""
+        return sampling is not None or self.sampling is None
 
     # ------------------------------------------------------------------ acting
     def act(self, vers: list[Verification], index: int, ignore: tuple = ()) -> Round | None:
@@ -371,6 +390,14 @@ class Tuner:
         current gains, or the same NLP with new targets."""
         t0 = time.perf_counter()
         sol = self.solve(start=gains, rebuild=getattr(self, "_rebuild", False))
+        if not sol.success:  # far from its answer (IPOPT failed or ran out of its time): the linear design
+            self.say(f"the re-solve from the current gains ended '{sol.status}' after {time.perf_counter() - t0:.3g} s: "
+                     "solving again from the linear design")
+            t1 = time.perf_counter()
+            again = self.nlp.solve(start=None, targets=self.targets, progress=self.detail)
+            self.seconds["tune"] += time.perf_counter() - t1
+            if again.success or (again.met_band and not sol.met_band):
+                sol = self.solution = again
         rnd.gains = dict(sol.gains)
         rnd.seconds = time.perf_counter() - t0
         return sol

@@ -40,7 +40,8 @@ def _brackets(table: pd.DataFrame, candidates: int) -> list[tuple[float, float, 
 
 
 def interval_search(problem: TuneProblem, gains: dict, grid: Verification, sampling=None, candidates: int = 2,
-                    points: int = 4, levels: int = 2, workers: int | None = None) -> Verification | None:
+                    points: int = 4, levels: int = 2, workers: int | None = None,
+                    variant: bool = True) -> Verification | None:
     """Search the inertia interval between the grid points of ``grid`` for the worst margin.
 
     Parameters
@@ -60,6 +61,8 @@ def interval_search(problem: TuneProblem, gains: dict, grid: Verification, sampl
         exact simulations in all.
     workers : int, optional
         Workers of the simulations.
+    variant : bool
+        Run the points on the axis variant too (:func:`~frictune.tune.verify.verify`).
 
     Returns
     -------
@@ -80,7 +83,8 @@ def interval_search(problem: TuneProblem, gains: dict, grid: Verification, sampl
             rows += [{"J": float(np.exp(xi)), **lv, "grid": "search"} for xi in x]
         if not rows:
             break
-        ver = verify(pr, gains, grid=pd.DataFrame(rows), sampling=sampling, workers=workers, check_gap=False)
+        ver = verify(pr, gains, grid=pd.DataFrame(rows), sampling=sampling, workers=workers, check_gap=False,
+                     variant=variant)
         found.append(ver)
         nxt = []
         for i, (a, b, lv) in enumerate(state):
