@@ -166,3 +166,101 @@ def test_the_sampled_loop_is_chosen_by_a_sampling():
 def test_certify_refuses_a_sampling_that_is_not_one():
     with pytest.raises(InputError, match="sampling must be a frictune.model.sampling.Sampling"):
         certify(Indri(900.0, 60.0, 50.0, Jhat=0.026), TABLE1, (0.02, 0.03), sampling=1e-3)
+
+
+# ----------------------------------------------------------------------------- the sampled loop's enclosure
+def _sampled(friction=TABLE1):
+    from frictune.verification.certificate import _Sampled
+
+    return _Sampled(Indri(900.0, 60.0, 50.0, Jhat=0.026), friction, Sampling(1e-3, delay=1))
+
+
+def _inside(V, p, tol=1e-12):
+    """``p`` inside the convex polygon ``V`` (or on the segment when V has two vertices)."""
+    V = [(float(a), float(b)) for a, b in V]
+    if len(V) == 2:
+        (x0, y0), (x1, y1) = V
+        cross = (x1 - x0) * (p[1] - y0) - (y1 - y0) * (p[0] - x0)
+        along = ((p[0] - x0) * (x1 - x0) + (p[1] - y0) * (y1 - y0)) / ((x1 - x0) ** 2 + (y1 - y0) ** 2)
+        return abs(cross) <= tol * max(abs(x1), abs(y1)) ** 2 and -tol <= along <= 1 + tol
+    signs = [np.sign((V[(i + 1) % 4][0] - V[i][0]) * (p[1] - V[i][1]) - (V[(i + 1) % 4][1] - V[i][1]) * (p[0] - V[i][0]))
+             for i in range(4)]
+    return all(s >= 0 for s in signs) or all(s <= 0 for s in signs)
+
+
+@pytest.mark.parametrize("B", [B1, 0.0], ids=["viscous", "no-viscous"])
+def test_the_trapezoid_holds_the_zoh_curve_of_its_inertias(B):
+    """Every (s, b1) of the exact ZOH for J in [Jlo, Jhi] lies in the enclosure the edges are
+    checked on; one outside the interval does not (the enclosure is of this interval)."""
+    fr = Friction.symmetric(0.5, 0.4, 0.07, 1.0, B)
+    sys = _sampled(fr)
+    for lo, hi in ((0.013, 0.052), (0.02, 0.021)):
+        V = sys._trapezoid(1 / Fraction(hi), 1 / Fraction(lo))
+        assert len(V) == (2 if B == 0 else 4)
+        for J in np.geomspace(lo, hi, 201):
+            assert _inside(V, sys.zoh(J)), J
+        assert not _inside(V, sys.zoh(0.5 * lo)) and not _inside(V, sys.zoh(2 * hi))
+
+
+def _schur_numeric(sys, s, b1):
+    r = np.roots(np.asarray([float(c) for c in sys._coeffs(s, b1)][::-1], float))
+    return float(np.max(np.abs(r)))
+
+
+def test_an_edge_is_stable_exactly_when_every_point_on_it_is():
+    """The exact edge test against the roots at 2001 points of the segment, on segments that
+    stay stable and segments that leave the stable region (each walked from both ends),
+    well away from the boundary so that the numeric side is sure. (In this loop's (s, b1)
+    plane no segment with stable ends was found to leave the region in its middle: 3,000
+    random ones tried.)"""
+    sys = _sampled()
+    s0, b0 = (Fraction(float(x)) for x in sys.zoh(0.026))
+    cases = 0
+    # b1 alone, s alone, both, and segments where b1 falls or grows against s (where the
+    # direction of b1 along the edge decides: (5, 10) is stable, (5, -8) is not)
+    for ks, kb in ((1.0, 1.0), (3.0, 3.0), (8.0, 8.0), (20.0, 1.0), (1.0, 20.0), (30.0, 30.0), (0.2, 0.2),
+                   (5.0, 10.0), (5.0, -8.0), (3.0, 20.0), (3.0, -10.0), (0.2, 15.0)):
+        for P, Q in (((s0, b0), (s0 * Fraction(ks), b0 * Fraction(kb))),
+                     ((s0 * Fraction(ks), b0 * Fraction(kb)), (s0, b0))):
+            t = np.linspace(0.0, 1.0, 2001)
+            worst = max(_schur_numeric(sys, float(P[0]) + x * float(Q[0] - P[0]), float(P[1]) + x * float(Q[1] - P[1]))
+                        for x in t)
+            if abs(worst - 1.0) < 1e-3:
+                continue  # too close to the boundary for a numeric verdict
+            assert sys._edge(P, Q) == (worst < 1.0), (ks, kb, worst)
+            cases += 1
+    assert cases >= 16
+
+
+@pytest.mark.parametrize("B", [B1, 0.0], ids=["viscous", "no-viscous"])
+def test_the_enclosure_is_tight_at_the_curves_ends(B):
+    """The corners are the ZOH curve's ends: s(wa), s(wb) and r = b1/s at both ends, up to
+    the 1e-12 padding against rounding (a wider enclosure certifies less than it could)."""
+    sys = _sampled(Friction.symmetric(0.5, 0.4, 0.07, 1.0, B))
+    wa, wb = 1 / Fraction(0.052), 1 / Fraction(0.013)
+    V = [(float(a), float(b)) for a, b in sys._trapezoid(wa, wb)]
+    (sa, ba), (sb, bb) = sys.zoh(0.052), sys.zoh(0.013)
+    if B == 0:
+        assert np.allclose(V, [(sa, ba), (sb, bb)], rtol=1e-12, atol=0)
+        return
+    ra, rb = ba / sa, bb / sb
+    assert np.allclose(V, [(sa, ra * sa), (sb, ra * sb), (sb, rb * sb), (sa, rb * sa)], rtol=1e-11, atol=0)
+
+
+def test_every_edge_of_the_enclosure_is_checked(monkeypatch):
+    """The interval is certified only when all four edges of its enclosure are stable: each
+    edge failing alone refuses it, and the edges checked are exactly the polygon's sides."""
+    sys = _sampled()
+    wa, wb = 1 / Fraction(0.052), 1 / Fraction(0.013)
+    V = sys._trapezoid(wa, wb)
+    sides = {(V[i], V[(i + 1) % 4]) for i in range(4)}
+    seen = []
+    monkeypatch.setattr(sys, "_edge", lambda P, Q: seen.append((P, Q)) or True)
+    assert sys._certified_on(wa, wb) and set(seen) == sides and len(seen) == 4
+    for bad in sides:
+        monkeypatch.setattr(sys, "_edge", lambda P, Q, bad=bad: (P, Q) != bad)
+        assert not sys._certified_on(wa, wb), bad
+    flat = _sampled(Friction.symmetric(0.5, 0.4, 0.07, 1.0, 0.0))  # no viscous term: the curve is one segment
+    V, seen = flat._trapezoid(wa, wb), []
+    monkeypatch.setattr(flat, "_edge", lambda P, Q: seen.append((P, Q)) or True)
+    assert flat._certified_on(wa, wb) and seen == [(V[0], V[1])] and V[0] != V[1]
