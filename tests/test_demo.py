@@ -2,11 +2,14 @@
 
 import json
 
+import pytest
+
 from frictune.cli import main
 from frictune.model.friction import load_friction
 from frictune.model.schemes import load_gains
 
 
+@pytest.mark.slow  # ~1 min; CI's quick start runs `frictune demo` itself, which exits 0 only when every design verifies
 def test_demo_pipeline_writes_verified_outputs(tmp_path, capsys):
     out = tmp_path / "demo"
     code = main(["demo", "--out", str(out)])

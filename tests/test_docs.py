@@ -17,7 +17,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 #: not the repository's own files: environments, caches, build output (hidden folders other
 #: than these are caches of tools, e.g. .pytest_cache, .hypothesis)
-SKIP_DIRS = {"venv", "build", "dist", "__pycache__"}
+SKIP_DIRS = {"venv", "build", "dist", "__pycache__", "mutants"}  # mutants/: mutmut's working copy (git-ignored)
 KEPT_HIDDEN = {".ci", ".github"}
 #: markdown pages whose links are checked
 PAGES = [ROOT / "README.md", ROOT / "notebooks" / "README.md", ROOT / "data" / "README.md",

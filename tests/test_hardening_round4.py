@@ -22,6 +22,13 @@ from test_hardening_round2 import SAMPLED, changed, no_work  # noqa: F401
 STUDY = ["--samples", "2", "--chunk-size", "2", "--backend", "inprocess", "--horizon", "0.2", "-q"]
 
 
+def _with_gains(work, capsys, args, *words, doc=SAMPLED):
+    """Refused with g.json (a sampled Indri design) in the working folder."""
+    run, _ = work
+    write_json(run / "g.json", doc)
+    return refused(capsys, run, args, *words)
+
+
 def _store(run, capsys):
     """A finished study store of g.json (s.csv and its description)."""
     write_json(run / "g.json", SAMPLED)
@@ -37,9 +44,7 @@ def _store(run, capsys):
 def test_an_empty_output_name_is_refused_not_a_crash(work, capsys, no_work, args):
     """Was exit 1 (ValueError: PosixPath('.') has an empty name): the description's name was
     made before the empty name was refused."""
-    run, _ = work
-    write_json(run / "g.json", SAMPLED)
-    refused(capsys, run, args, "the file name is empty")
+    _with_gains(work, capsys, args, "the file name is empty")
 
 
 # --------------------------------------------------------------------------- B: data lost
@@ -82,9 +87,7 @@ def fit_checks_only(monkeypatch):
 ], ids=["simulate", "simulate-negative", "study", "study-list"])
 def test_a_move_below_the_smallest_quantity_is_refused(work, capsys, no_work, args, words):
     """Was exit 0: 'stuck 1e-300 rad from the target, outside its 2e-302 rad window'."""
-    run, _ = work
-    write_json(run / "g.json", SAMPLED)
-    refused(capsys, run, args, *words)
+    _with_gains(work, capsys, args, *words)
 
 
 @pytest.mark.parametrize("args", [
@@ -92,9 +95,7 @@ def test_a_move_below_the_smallest_quantity_is_refused(work, capsys, no_work, ar
     ["study", "g.json", "--out", "s.csv", "--band", "1e-20"],
 ], ids=["simulate", "tune", "study"])
 def test_a_band_below_the_smallest_quantity_is_refused(work, capsys, no_work, args):
-    run, _ = work
-    write_json(run / "g.json", SAMPLED)
-    refused(capsys, run, args, "--band", "at least 1e-12")
+    _with_gains(work, capsys, args, "--band", "at least 1e-12")
 
 
 @pytest.mark.parametrize("key, value", [("standstill", 0.01), ("bhat", 0.5), ("r", 0.5)])
@@ -114,9 +115,7 @@ def test_an_indri_gains_file_with_mallon_keys_is_refused(work, capsys, no_work, 
 ], ids=["grid-middle", "grid-end", "fail-on"])
 def test_an_empty_item_of_a_study_list_is_refused(work, capsys, no_work, args, option):
     """Was exit 0: the empty item dropped (every other list refuses it)."""
-    run, _ = work
-    write_json(run / "g.json", SAMPLED)
-    refused(capsys, run, ["study", "g.json", "--out", "s.csv", *args], option, "is empty")
+    _with_gains(work, capsys, ["study", "g.json", "--out", "s.csv", *args], option, "is empty")
 
 
 @pytest.mark.parametrize("args, words", [
@@ -127,9 +126,7 @@ def test_an_empty_item_of_a_study_list_is_refused(work, capsys, no_work, args, o
 ], ids=["inertia-n1", "inertia-equal", "grid-n1", "grid-equal"])
 def test_a_range_that_is_not_a_range_is_refused(work, capsys, no_work, args, words):
     """Was exit 0: 'tuning over J in [0.01, 0.01]', the hi end dropped without a word."""
-    run, _ = work
-    write_json(run / "g.json", SAMPLED)
-    refused(capsys, run, args, *words)
+    _with_gains(work, capsys, args, *words)
 
 
 @pytest.mark.parametrize("text, key", [

@@ -172,7 +172,8 @@ def _sources():
     cell of the notebooks."""
     for path in sorted(ROOT.rglob("*.py")):
         rel = path.relative_to(ROOT)
-        if rel.parts[0].startswith(".") or any(p in ("venv", "build") or p.endswith(".egg-info") for p in rel.parts):
+        if rel.parts[0].startswith(".") or any(p in ("venv", "build", "mutants") or p.endswith(".egg-info")
+                                               for p in rel.parts):  # mutants/: mutmut's copy (git-ignored)
             continue
         name = next((n for n, (_, p) in MODULES.items() if p == path), None)
         package = [] if name is None else (name.split(".") if MODULES[name][0] else name.split(".")[:-1])

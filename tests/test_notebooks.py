@@ -75,7 +75,8 @@ def _mark_asserts(source: str, cell: int) -> tuple[str, list[str]]:
 
 
 #: notebooks that take minutes: they run with the slow tests
-SLOW = {"04_tuned_vs_hand"}  # a tuning, its verification and two 800-case studies: about 90 s
+SLOW = {"04_tuned_vs_hand",  # a tuning, its verification and two 800-case studies: about 90 s
+        "05_emps"}  # three dynamic fits of the EMPS record: about 20 s
 
 
 def _known(path):

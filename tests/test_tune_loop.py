@@ -158,6 +158,7 @@ def test_the_loop_adds_the_inertia_the_search_found_and_resolves():
 
 
 # ---------------------------------------------------------------- the README's drive, 5 inertias
+@pytest.mark.slow  # 20 s; issue 20's must-be-true tests (slow) run the same drive
 def test_indri_sampled_five_inertias_passes_within_the_round_limit(tmp_path):
     """Indri for a 1 kHz drive with a 16-bit encoder over 5 inertias (issue 13's first case:
     one sampled scenario failed its spec and the tool handed that to the user)."""
@@ -201,6 +202,7 @@ def test_tradeoff_curve_printed_and_plotted(mallon_2nm, tmp_path, capsys):
         assert b["tau_max"] > a["tau_max"] and b["settle"] <= 1.02 * a["settle"]
 
 
+@pytest.mark.slow  # 18 s: a whole tuning before its refusal
 def test_frontier_on_a_feasible_request_is_refused_and_writes_nothing(tmp_path, capsys):
     rc = main(BASE + ["--scheme", "indri", "--frontier", "settle:tau_max", "--out", str(tmp_path / "g.json"),
                       "--plot", str(tmp_path / "f.png")])

@@ -49,7 +49,8 @@ def _point(nlp: RobustNLP, rng) -> np.ndarray:
 @pytest.mark.parametrize("scheme, kw", [
     ("indri", {}),
     ("mallon", {}),
-    ("indri", {"cost": "itae", "objective": "mean", "friction_scales": (0.9, 1.1), "friction_corners": True}),
+    pytest.param("indri", {"cost": "itae", "objective": "mean", "friction_scales": (0.9, 1.1),
+                           "friction_corners": True}, marks=pytest.mark.slow),  # 22 s: 26 scenarios
     ("mallon", {"cost": "itae", "effort": 0.1}),
     ("indri", {"sampling": Sampling(Ts=1e-3, counts=65536)}),
 ])
