@@ -316,3 +316,22 @@ def test_a_failed_re_solve_falls_back_to_the_linear_design_and_says_so():
     assert tuner.build().max_seconds == max(RESOLVE_FLOOR, RESOLVE_FACTOR * 0.5)
     tuner.first_solve = 30.0
     assert tuner.build().max_seconds == 60.0
+
+
+def test_a_design_a_round_changed_is_the_one_written():
+    """A round that blends Mallon's compensation in a standstill band (chatter at standstill
+    on the quantised drive) changes the design itself: the result's scheme, its GAINS.json
+    and its task carry the band the verification passed with (they kept the request's 0,
+    whose exact switching chatters)."""
+    from frictune.model.friction import Friction
+    from frictune.model.sampling import Sampling
+    from frictune.tune import Spec, tune
+
+    res = tune("mallon", Friction.preset("table1"), [0.013, 0.052], sampling=Sampling(1e-3, counts=65536),
+               spec=Spec(settle=1.0, chatter=2.0), moves=[0.001, 1.0], intervals=20, verify_horizon=5.0,
+               dense=False, search=False, compare=False)
+    assert res.rounds and any("standstill band" in r.tightened for r in res.rounds)
+    assert res.passed and res.problem.standstill == "auto"
+    band = res.scheme.standstill
+    assert band > 0 and res.to_dict()["standstill"] == pytest.approx(band)
+    assert res.final.table.chatter.max() <= 2.0  # the band it was verified with

@@ -650,6 +650,9 @@ def tune(
     comp = None
     if compare:
         comp, t_cmp = _compare(tuner, d, ref, label, ref_vers, t_cmp, say)
+    # the problem as the rounds left it: a round may have changed the design itself (Mallon's
+    # standstill band, 'auto' after chatter), which the file and the card must carry
+    pr = tuner.problem
     design = pr.make_scheme(d.gains)
     certs = _certificates(pr, design, sampling)
     card = _card(pr, design, d.gains, sampling, say)
