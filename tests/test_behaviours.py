@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pandas as pd
@@ -246,7 +247,10 @@ def test_overshoot_spec_fails_the_rows_above_it_and_passes_the_rows_below(tmp_pa
             assert f"overshoot {ov:.3g} % > 0.5 %" in row.reason
         measured.append(ov)
     assert max(measured) > 0.5 > min(measured)  # both kinds of row are in the table
-    rc, doc, tab, err = _cli(tmp_path, capsys, "--overshoot", "5", "--direction", "+", "--no-search")
+    # the answer names the overshoot that holds (above every measured one); given back, it passes
+    advice = re.search(r"rerun with --overshoot ([0-9.e+-]+)\)", err)
+    assert advice and max(measured) < float(advice.group(1)) <= 1.1 * max(measured), err
+    rc, doc, tab, err = _cli(tmp_path, capsys, "--overshoot", advice.group(1), "--direction", "+", "--no-search")
     assert rc == 0 and doc["passed"] and tab.passed.all(), err
 
 
