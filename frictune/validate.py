@@ -544,7 +544,7 @@ def check_tuning_size(n_scenarios: int, intervals: int) -> None:
 
 def check_move(x: float, where: str) -> float:
     """A signed move [rad]: finite, non-zero and at least :data:`MIN_POSITIVE` in size (the
-    one check of a step of simulate, study and a gains file's moves)."""
+    one check of the steps of simulate and study)."""
     real(x, where, unit="rad")
     if x == 0:
         raise InputError(f"{where}: a move of 0 rad has no response; give a non-zero size")

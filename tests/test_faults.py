@@ -67,7 +67,8 @@ def test_a_study_on_dask_survives_the_loss_of_a_worker(tmp_path):
 
 def _store_accepted(out: Path, st: Study) -> bool:
     """A fresh reader: the store recognises the file as this study's, with every chunk complete."""
-    return _Store(out, st.to_dict(), st.chunk_cases, st.cases(0).columns).open(force=False) == set(range(st.n_chunks))
+    store = _Store(out, st.to_dict(), st.chunk_cases, st.cases(0).columns)
+    return store.prepare(False, store.check(False)) == set(range(st.n_chunks))
 
 
 ARGS = ["--inertia", "0.013,0.052", "--friction-spread", "0.2", "--samples", "800", "--chunk-size", "40",

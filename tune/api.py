@@ -16,8 +16,8 @@ from ..model.schemes import Scheme
 from ..parameters import Parameters
 from ..verification.robustness import robustness_card
 from .problem import Spec, TuneProblem, moves_text, parse_scale_set
-from .strategies.frontier import (Frontier, _ceil, settle_frontier, spec_that_holds, torque_frontier, tradeoff,
-                                  variant_spec_that_holds)
+from .strategies.frontier import (Frontier, overshoot_that_holds, settle_frontier, spec_that_holds, torque_frontier,
+                                  tradeoff, variant_spec_that_holds)
 from .strategies.refine import Round, Tuner, channels
 from .transcription.nlp import _HOPELESS, NLPSolution, RobustNLP
 from .verify import Verification, presliding_verdicts, side_by_side, verify
@@ -741,8 +741,9 @@ def _design(tuner: Tuner, loop: _Loop, say) -> _Design:
 
 def _frontier(tuner: Tuner, d: _Design, loop: _Loop, ref, ref_vers, curve: bool, say) -> None:
     """What is reachable when the request is not (``d.front``): the spec that holds for a
-    stuck band, else the settling-time frontier (which is the answer when it meets the
-    request) and the torque frontier, and with ``curve`` the trade-off between them."""
+    stuck band, or on presliding for a design that fails there only, else the settling-time
+    frontier (which is the answer when it meets the request) and the torque frontier, and
+    with ``curve`` the trade-off between them."""
     from ..errors import InputError
 
     pr = tuner.problem
@@ -825,18 +826,6 @@ def _card(pr: TuneProblem, design: Scheme, gains: dict, sampling: Sampling | Non
     return replace(card, presliding=presliding_verdicts(pr, gains, sampling))
 
 
-def _overshoot_that_holds(vers: list[Verification]) -> str | None:
-    """The answer to a design that fails by its overshoot alone (the NLP has no overshoot
-    term, so no round acts on it): the verified worst overshoot and the rerun that holds,
-    the spec rounded up from 1.05 x it (None when something else fails too)."""
-    bad = [r for v in vers for r in v.table.reason[~v.table.passed]]
-    if not bad or not all(all(part.startswith("overshoot ") for part in r.split("; ")) for r in bad):
-        return None
-    worst = max(float(v.table.overshoot.max()) for v in vers)
-    return (f"every other item of the spec holds: the verified design overshoots by up to {worst:.3g} % (the NLP "
-            f"does not model the overshoot, so no round acts on it; rerun with --overshoot {_ceil(1.05 * worst):.3g})")
-
-
 def _reasons(pr: TuneProblem, d: _Design, loop: _Loop, design: Scheme, certs: list, max_rounds: int) -> list[str]:
     """Why the design does not pass, in words: the frontier's answer, else the failures of
     each loop; and every loop the linear certificate does not cover."""
@@ -857,7 +846,7 @@ def _reasons(pr: TuneProblem, d: _Design, loop: _Loop, design: Scheme, certs: li
                 reasons.append(f"{len(v.failures)} of {len(v.table)} {'searched points' if v in d.found else 'scenarios'} "
                                f"fail the spec in the {v.loop} loop (first: {v.failures[0]})"
                                + (f"; {v.realisability[0]}" if v.realisability else ""))
-        overshoot = _overshoot_that_holds(d.vers + d.found)
+        overshoot = overshoot_that_holds(d.vers + d.found)
         if overshoot is not None:
             reasons.append(overshoot)
         if loop.rounds:

@@ -27,7 +27,8 @@ from ..model.resonance import Resonance
 from ..model.sampling import POLE_LIMIT, Sampling
 from ..model.schemes import SCHEMES, Plant, Scheme, make_scheme
 from ..verification.verdict import Criteria
-from ..validate import MAX_INTERVALS, MAX_MAGNITUDE, MAX_SET_SIZE, check_window_floor, list_items, MIN_INTERVALS, check_simulation, parse_pairs, real, real_text
+from ..validate import (MAX_INTERVALS, MAX_MAGNITUDE, MAX_SET_SIZE, MIN_INTERVALS, check_simulation, check_window_floor,
+                        list_items, parse_pairs, real, real_text)
 
 __all__ = [
     "parse_inertia_set",

@@ -7,7 +7,6 @@ from dataclasses import replace
 from pathlib import Path
 
 import click
-import numpy as np
 
 from .options import (force_option, make_sampling, out_option, parse_in_position, sampling_options, standstill_option,
                       verbose_option)

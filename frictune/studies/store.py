@@ -134,10 +134,6 @@ class _Store:
         write_json(self.meta, self.description, force=True)
         return set()
 
-    def open(self, force: bool) -> set[int]:
-        """:meth:`check`, then :meth:`prepare`: the chunks already complete."""
-        return self.prepare(force, self.check(force))
-
     def _description(self) -> dict:
         """The study description beside the CSV, or a refusal if it is not one."""
         try:

@@ -217,7 +217,7 @@ _KIND_NAMES = {"settles in": "too slow", "reaches its": "stick-slip into the win
 
 
 def reason_counts(reasons) -> str:
-    """``"20 hunting, 2 never in its window"``: how many failing rows give each kind of
+    """``"20 hunting, 2 never in position"``: how many failing rows give each kind of
     first reason (its words up to the first number, parenthesis or colon), most common first.
 
     ``reasons``: one string per row, its reasons joined by "; " (empty: the row passes).

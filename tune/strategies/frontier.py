@@ -369,22 +369,23 @@ def variant_spec_that_holds(problem, gains: dict, samplings: list) -> dict | Non
 
     Measured on the variant check's own runs (:func:`~frictune.tune.verify.variant_runs`,
     every verified move, each loop of ``samplings``: None for the continuous loop): the
-    window is the largest error over the last :data:`HUNT_TAIL` of the horizon (the
-    hunting's amplitude) with 5 % and a rounding on top; the chatter the largest torque
-    reversal rate once in that window (the window at least the cycle's peak-to-peak, which
-    is what the metrics call hunting beyond it). Both are then checked by the variant's verdict
-    (:func:`~frictune.tune.verify.variant_verdict`) with them as the spec: every move in
-    its window for good, within the chatter. None when some run is not finite, the window
-    would reach half the smallest move, or the check fails.
+    window is the larger of the largest error and the cycle's peak-to-peak over the last
+    :data:`HUNT_TAIL` of the horizon (a cycle whose swing exceeds the window is what the
+    metrics call hunting) with 5 % and a rounding on top; the moves of less than twice the
+    window are left out (they lie inside the hunting); the chatter is the largest torque
+    reversal rate once in that window. Both are then checked by the variant's verdict
+    (:func:`~frictune.tune.verify.variant_verdict`) with them as the spec: every kept move
+    in its window for good, within the chatter. None when some run is not finite, no move
+    is kept, or the check fails.
     """
     from ..verify import variant_runs, variant_verdict, verification_grid
 
     pr = problem
     scheme = pr.make_scheme(gains)
     table = verification_grid(pr, dense=True)
-    runs = {id(s): variant_runs(pr, scheme, table, s) for s in samplings}
+    runs = [(s, variant_runs(pr, scheme, table, s)) for s in samplings]
     amp, pp, move = 0.0, 0.0, None
-    for loop in runs.values():
+    for _, loop in runs:
         for rows, res, _ in loop:
             e = (res.q - rows.qr.to_numpy(float)[:, None])[:, res.t >= res.t[-1] - HUNT_TAIL * (res.t[-1] - res.t[0])]
             a, span = np.abs(e).max(axis=1), e.max(axis=1) - e.min(axis=1)
@@ -401,21 +402,24 @@ def variant_spec_that_holds(problem, gains: dict, samplings: list) -> dict | Non
     if not kept:
         return None
     wide = replace(pr, moves=kept, spec=replace(pr.spec, in_position=floor))
-    table = table[table.move.abs() >= min(kept) * (1 - 1e-12)]
-    runs = {k: [(r.loc[r.index.intersection(table.index)], res.select(r.index.isin(table.index)), dt)
-                for r, res, dt in loop] for k, loop in runs.items()}
-    runs = {k: [x for x in loop if len(x[0])] for k, loop in runs.items()}
+
+    def kept_rows(rows):  # the rows of the kept moves, in the runs' own order
+        return (rows.move.abs() >= min(kept) * (1 - 1e-12)).to_numpy()
+
+    runs = [(s, [(rows[kept_rows(rows)], res.select(kept_rows(rows)), dt) for rows, res, dt in loop
+                 if kept_rows(rows).any()]) for s, loop in runs]
+    table = table[kept_rows(table)]
     windows = table.assign(window=wide.window(table.move.to_numpy(float)))
     chatter = None
     if pr.spec.chatter is not None:  # the sampled loop's reversals in the wider windows
-        seen = [variant_verdict(replace(wide, spec=replace(wide.spec, chatter=None)), runs[id(s)], windows, s).chatter
-                for s in samplings if s is not None]
+        free = replace(wide, spec=replace(wide.spec, chatter=None))
+        seen = [variant_verdict(free, loop, windows, s).chatter for s, loop in runs if s is not None]
         worst = max((float(c.max()) for c in seen if c.notna().any()), default=0.0)
         chatter = max(float(pr.spec.chatter), _ceil(1.05 * worst))
     held = replace(wide, spec=replace(wide.spec, chatter=chatter))
     settle = 0.0
-    for s in samplings:
-        v = variant_verdict(held, runs[id(s)], windows, s)
+    for s, loop in runs:
+        v = variant_verdict(held, loop, windows, s)
         if (v.reason != "").any() or v.settling_time.isna().any():
             return None
         settle = max(settle, float(v.settling_time.max()))
@@ -424,6 +428,18 @@ def variant_spec_that_holds(problem, gains: dict, samplings: list) -> dict | Non
     if len(kept) < len(pr.moves):  # the smaller moves are inside the hunting: the moves that hold
         out["moves"] = kept
     return out
+
+
+def overshoot_that_holds(vers: list[Verification]) -> str | None:
+    """The answer to a design that fails by its overshoot alone (the NLP has no overshoot
+    term, so no round acts on it): the verified worst overshoot and the rerun that holds,
+    the spec rounded up from 1.05 x it (None when something else fails too)."""
+    bad = [r for v in vers for r in v.table.reason[~v.table.passed]]
+    if not bad or not all(all(part.startswith("overshoot ") for part in r.split("; ")) for r in bad):
+        return None
+    worst = max(float(v.table.overshoot.max()) for v in vers)
+    return (f"every other item of the spec holds: the verified design overshoots by up to {worst:.3g} % (the NLP "
+            f"does not model the overshoot, so no round acts on it; rerun with --overshoot {_ceil(1.05 * worst):.3g})")
 
 
 def spec_that_holds(problem, gains: dict, vers: list[Verification]) -> dict | None:

@@ -194,9 +194,10 @@ class Tuner:
             sol = self.nlp.solve(start=start, targets=self.targets, progress=self.detail)
         else:
             sol = self.nlp.resolve(self.targets, progress=self.detail)
-        self.seconds["tune"] += time.perf_counter() - t0
+        took = time.perf_counter() - t0
+        self.seconds["tune"] += took
         if self.first_solve is None:
-            self.first_solve = time.perf_counter() - t0
+            self.first_solve = took
         self.solution = sol
         return sol
 
