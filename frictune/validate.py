@@ -83,7 +83,7 @@ MAX_TUNING_NODES = 24_000
 #: Planned memory per scenario-interval of the tuning NLP: about twice the measured one
 #: (docs/performance.md, "resource guards of the boundary layer").
 TUNING_NODE_BYTES = 150_000
-#: Shooting intervals per tuning scenario (``--intervals``, ``TuneProblem.intervals``): below
+#: Shooting intervals per tuning scenario (``--intervals``, ``TuneMethod.intervals``): below
 #: 20 the RK4 steps of a 2 s horizon are too coarse for the loop's fastest poles; above
 #: 2000 one scenario alone is a large NLP. The one definition the option check and the
 #: problem both use.

@@ -25,14 +25,18 @@ from frictune.model.sampling import Sampling
 from frictune.model.schemes import Indri, Mallon, Plant
 from frictune.simulation.simulate import simulate
 from frictune.tune import Spec, TuneProblem, default_bounds, tune, verify
+from frictune.shooting.method import TuneMethod
 from frictune.tune.transcription.nlp import RobustNLP
+from frictune.tune.verify import OUTPUT_STEPS
 
 TABLE1 = Friction.preset("table1")
 J_SET = "0.013:0.052:2"  # Jhat = sqrt(0.013 * 0.052) = 0.026
 #: a plant with no Coulomb or Stribeck friction (a linear loop: closed forms hold exactly)
 VISCOUS = Friction.symmetric(0.0, 0.0, 1.0, 1.0, 0.05)
 #: the small, fast tuning task of the existing tests (one 1 rad move kept below the limit)
-SMALL = dict(moves=[1.0], saturation="avoid", intervals=20)
+SMALL = dict(moves=[1.0], saturation="avoid")
+#: its NLP: 20 shooting intervals
+METHOD = TuneMethod(intervals=20)
 #: tune() without the slow extras (no comparison, no dense grid, no search, one round)
 QUICK = dict(compare=False, dense=False, search=False, max_rounds=1)
 #: the CLI's equivalent of QUICK (the dense grid stays: the CLI has no option for it)
@@ -99,7 +103,7 @@ def test_a_tuning_problem_with_an_offset_settles_and_its_verification_carries_th
     (without the offset it would have to be inside ``[-Fs-, +Fs+]``: disjoint)."""
     off = 1.5
     fo = Friction(TABLE1.positive, TABLE1.negative, offset=off)
-    res = tune("indri", fo, J_SET, settle=0.5, verify_horizon=5.0, **SMALL, **QUICK)
+    res = tune("indri", fo, J_SET, settle=0.5, verify_horizon=5.0, **SMALL, method=METHOD, **QUICK)
     assert res.passed, res.reason
     t = res.verification.table
     assert set(np.sign(t.qr)) == {1.0, -1.0} and len(t) == 4
@@ -116,7 +120,7 @@ def test_a_tuning_problem_with_an_offset_settles_and_its_verification_carries_th
 # ------------------------------------------------------------------ 2. --direction
 @pytest.mark.parametrize("dirs", [(1.0,), (-1.0,), (1.0, -1.0)])
 def test_direction_decides_which_moves_are_tuned_and_verified(dirs):
-    res = tune("indri", TABLE1, J_SET, settle=0.5, directions=dirs, verify_horizon=3.0, **SMALL,
+    res = tune("indri", TABLE1, J_SET, settle=0.5, directions=dirs, verify_horizon=3.0, **SMALL, method=METHOD,
                **dict(QUICK, dense=True))
     t = res.verification.table
     assert set(np.sign(res.nlp.scenarios.qr)) == set(dirs)  # the NLP's scenarios
@@ -147,7 +151,7 @@ def test_objective_mean_minimises_the_mean_of_the_scenario_costs():
     sols = {}
     for obj in ("worst", "mean"):
         nlp = RobustNLP(TuneProblem("indri", TABLE1, "0.013:0.104:2", cost="itae", objective=obj,
-                                    spec=Spec(settle=0.7), **SMALL))
+                                    spec=Spec(settle=0.7), **SMALL), METHOD)
         s = nlp.solve()
         assert s.success and s.met_band, s.status
         value = s.stages[-1]["value"] * nlp._state["cref"]
@@ -167,10 +171,10 @@ def test_itae_is_solved_and_the_verified_cost_is_the_itae_of_the_trajectory():
     one; each verified row's cost is, recomputed here from a fresh exact simulation by the
     trapezoid rule over the tuning horizon, ``int t |e| dt / |move| + effort int
     (tau / tau_max)^2 dt``, which the ISE does not give."""
-    res = tune("indri", TABLE1, J_SET, settle=0.5, cost="itae", verify_horizon=3.0, **SMALL, **QUICK)
+    res = tune("indri", TABLE1, J_SET, settle=0.5, cost="itae", verify_horizon=3.0, **SMALL, method=METHOD, **QUICK)
     pr = res.problem
     t = res.verification.table
-    dt = min(1e-3, pr.horizon / pr.intervals / 4)
+    dt = min(1e-3, pr.horizon / OUTPUT_STEPS)  # the output step verification reads its cost on
     for row in t.itertuples():
         run = simulate(res.scheme, pr.plant(row.J), qr=row.qr, horizon=pr.verify_horizon, dt_out=dt)
         keep = run.t <= pr.horizon + 1e-12
@@ -205,7 +209,7 @@ def test_r_is_tuned_for_and_over_or_under_compensation_shows_in_verification(r):
     the axis hunts: its velocity still reverses in the last seconds, by a count taken here."""
     pr = TuneProblem("mallon", TABLE1, J_SET, r=r, directions=(1.0,), spec=Spec(settle=1.0), verify_horizon=10.0,
                      **SMALL).resolve()
-    sol = RobustNLP(pr).solve()
+    sol = RobustNLP(pr, METHOD).solve()
     design = pr.make_scheme(sol.gains)
     assert design.r == r and design.to_dict()["r"] == r and pr.to_dict()["r"] == r
     ver = verify(pr, sol.gains, dense=False)
@@ -299,7 +303,7 @@ def test_chatter_spec_fails_above_the_counted_chatter_and_passes_below_it(capsys
 
 # ------------------------------------------------------------------ 8. --no-search
 def test_no_search_runs_no_search_and_the_search_points_lie_between_the_grid_inertias(tmp_path, capsys):
-    res = tune("indri", TABLE1, J_SET, settle=0.5, verify_horizon=3.0, directions=(1.0,), **SMALL,
+    res = tune("indri", TABLE1, J_SET, settle=0.5, verify_horizon=3.0, directions=(1.0,), **SMALL, method=METHOD,
                **dict(QUICK, dense=True, search=True))
     assert res.passed, res.reason
     grid = np.sort(res.verification.table.J.unique())
@@ -309,7 +313,7 @@ def test_no_search_runs_no_search_and_the_search_points_lie_between_the_grid_ine
         for J in s.table.J:
             assert grid[0] < J < grid[-1]
             assert np.min(np.abs(grid / J - 1)) > 1e-6  # strictly between two grid points
-    off = tune("indri", TABLE1, J_SET, settle=0.5, verify_horizon=3.0, directions=(1.0,), **SMALL,
+    off = tune("indri", TABLE1, J_SET, settle=0.5, verify_horizon=3.0, directions=(1.0,), **SMALL, method=METHOD,
                **dict(QUICK, dense=True, search=False))
     assert off.search == [] and off.seconds["search"] == 0.0 and off.to_dict()["search"] == []
     assert set(off.to_pandas().grid) == {"tuning", "dense"}
@@ -332,7 +336,7 @@ def test_drive_rate_sets_the_default_bounds_by_the_documented_formula(tmp_path, 
     hand = {"Kp": (81e-6, 81.0), "Kv": (18e-3, 18.0), "mu": (45e-3, 45.0)}
     for k, (lo, hi) in hand.items():
         assert pr.bounds[k] == pytest.approx((lo, hi), rel=1e-12), k
-    nlp = RobustNLP(pr)
+    nlp = RobustNLP(pr, METHOD)
     for i, k in enumerate(nlp.names):
         assert math.exp(nlp._ubw[i]) == pytest.approx(hand[k][1], rel=1e-12)
     m = default_bounds("mallon", 0.026, 2000.0)
@@ -393,7 +397,7 @@ def test_a_larger_effort_weight_gives_a_softer_design():
     designs = {}
     for eff in (1e-3, 1.0):
         pr = TuneProblem("indri", VISCOUS, J_SET, effort=eff, tau_max=3.0, spec=Spec(settle=0.5), **SMALL).resolve()
-        sol = RobustNLP(pr).solve()
+        sol = RobustNLP(pr, METHOD).solve()
         assert sol.success and sol.met_band
         E, peak = [], []
         for J in pr.inertias:

@@ -323,12 +323,12 @@ def test_classE_exit_3_gives_its_reason_on_stderr(work, capsys, args):
 # --------------------------------------------------------------------------- class F: one definition of each limit
 @pytest.mark.parametrize("n", [10, MIN_INTERVALS - 1, MIN_INTERVALS, MAX_INTERVALS, MAX_INTERVALS + 1])
 def test_classF_intervals_the_option_and_the_problem_agree(work, capsys, no_work, n):
-    """Fails without the fix: the option accepted 10, TuneProblem refused anything under 20."""
-    from frictune.tune import TuneProblem
+    """Fails without the fix: the option accepted 10, the NLP's method refused anything under 20."""
+    from frictune.shooting.method import TuneMethod
 
     run, _ = work
     try:
-        TuneProblem("indri", Friction.preset("table1"), [0.013, 0.052], intervals=n).resolve()
+        TuneMethod(intervals=n)
         library_ok = True
     except InputError:
         library_ok = False

@@ -392,6 +392,7 @@ def test_block_derivatives_and_covariance_equal_casadis(closed_loop):
 
     from frictune.identify.dynamic.nlp import Transcription
     from frictune.identify.dynamic.problem import DynamicProblem, initial_guess
+    from frictune.shooting.method import FitMethod
 
     if closed_loop:
         rec, spec = emps_record().take(np.arange(6001)), SYM_CV
@@ -400,10 +401,10 @@ def test_block_derivatives_and_covariance_equal_casadis(closed_loop):
         rec = TimeSeries(rec0.t, rec0.q, rec0.tau, np.gradient(rec0.q, rec0.dt), "v")
         spec = ModelSpec(kind="coulomb-viscous", offset=False, symmetric=False)
     J0, fr0 = initial_guess([rec], spec, 21)
-    prob = DynamicProblem([rec], spec, 1.1 * J0, fr0, {}, "exact", (0.1,), 2, 21, closed_loop, "free")
+    prob = DynamicProblem([rec], spec, 1.1 * J0, fr0, {}, "exact", 21, closed_loop, "free")
     rng = np.random.default_rng(0)
     for hessian in ("exact", "gauss-newton"):
-        tr = Transcription(prob, 20, hessian)
+        tr = Transcription(prob, FitMethod(20, (0.1,), 2), hessian)
         d = tr.derivatives()
         w = tr.w0 * (1 + 0.01 * rng.standard_normal(tr.w0.size))
         lf, lg, s = 0.7, rng.standard_normal(tr.g.numel()), 0.05

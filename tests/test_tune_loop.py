@@ -14,6 +14,7 @@ import pytest
 
 from frictune.cli import main
 from frictune.model.friction import TABLE1_J
+from frictune.shooting.method import TuneMethod
 
 J5 = f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:5"
 BASE = ["tune", "--friction", "table1", "--inertia", J5, "-q", "--no-compare"]
@@ -287,8 +288,8 @@ def test_a_failed_re_solve_falls_back_to_the_linear_design_and_says_so():
 
     TABLE1 = Friction.preset("table1")
     said = []
-    pr = TuneProblem("indri", TABLE1, [0.02, 0.03], moves=[1.0], directions=(1.0,), intervals=20)
-    tuner = Tuner(pr, progress=said.append, dense=False, search=False)
+    pr = TuneProblem("indri", TABLE1, [0.02, 0.03], moves=[1.0], directions=(1.0,))
+    tuner = Tuner(pr, progress=said.append, dense=False, search=False, method=TuneMethod(intervals=20))
     failed = SimpleNamespace(success=False, status="Maximum_WallTime_Exceeded", met_band=False, gains={"Kp": 1.0})
     good = SimpleNamespace(success=True, status="Solve_Succeeded", met_band=True, gains={"Kp": 2.0})
     starts = []
@@ -328,7 +329,8 @@ def test_a_design_a_round_changed_is_the_one_written():
     from frictune.tune import Spec, tune
 
     res = tune("mallon", Friction.preset("table1"), [0.013, 0.052], sampling=Sampling(1e-3, counts=65536),
-               spec=Spec(settle=1.0, chatter=2.0), moves=[0.001, 1.0], intervals=20, verify_horizon=5.0,
+               spec=Spec(settle=1.0, chatter=2.0), moves=[0.001, 1.0], method=TuneMethod(intervals=20),
+               verify_horizon=5.0,
                dense=False, search=False, compare=False)
     assert res.rounds and any("standstill band" in r.tightened for r in res.rounds)
     assert res.passed and res.problem.standstill == "auto"

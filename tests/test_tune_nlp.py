@@ -17,6 +17,7 @@ import pytest
 from frictune.model.friction import TABLE1_J, Friction
 from frictune.model.sampling import Sampling
 from frictune.tune import TuneProblem
+from frictune.shooting.method import TuneMethod
 from frictune.tune.transcription.nlp import RobustNLP
 from frictune.tune.problem import Spec
 
@@ -27,10 +28,14 @@ J_SET = f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:2"
 AVOID = {"moves": [1.0], "saturation": "avoid"}
 
 
+#: the tests' NLP: 20 shooting intervals
+METHOD = TuneMethod(intervals=20)
+
+
 def _problem(scheme, **kw):
     # two move sizes: the move is a scenario dimension like any other (the default four only
     # repeat the same blocks, at 4x the cost: 117 s for the corners case)
-    return TuneProblem(scheme, TABLE1, J_SET, Jhat=TABLE1_J, intervals=20, moves=[0.01, 1.0],
+    return TuneProblem(scheme, TABLE1, J_SET, Jhat=TABLE1_J, moves=[0.01, 1.0],
                        spec=Spec(settle=0.5 if scheme == "indri" else 1.0), **kw)
 
 
@@ -56,7 +61,7 @@ def _point(nlp: RobustNLP, rng) -> np.ndarray:
 ])
 def test_block_derivatives_equal_casadi_ad(scheme, kw):
     pr = _problem(scheme, **kw)
-    blocks, ad = RobustNLP(pr, derivatives="blocks"), RobustNLP(pr, derivatives="casadi")
+    blocks, ad = RobustNLP(pr, METHOD, derivatives="blocks"), RobustNLP(pr, METHOD, derivatives="casadi")
     rng = np.random.default_rng(1)
     w = _point(ad, rng)
     p = [0.02, 0.3, 0.7, 0.2, 0.3, 55.0, 1.96]  # eps, cost scale, weights of cost, T, lambda, band slack, Ms bound
@@ -72,8 +77,8 @@ def test_block_derivatives_equal_casadi_ad(scheme, kw):
 
 def test_both_derivative_paths_reach_the_same_optimum():
     pr = _problem("mallon")
-    a = RobustNLP(pr, derivatives="blocks").solve()
-    b = RobustNLP(pr, derivatives="casadi").solve()
+    a = RobustNLP(pr, METHOD, derivatives="blocks").solve()
+    b = RobustNLP(pr, METHOD, derivatives="casadi").solve()
     assert a.success and b.success
     for k in a.gains:
         assert a.gains[k] == pytest.approx(b.gains[k], rel=1e-4)
@@ -85,8 +90,8 @@ def test_every_stage_starts_on_its_own_collocation_equations():
     at the default 60 intervals the Radau residuals hold there to the rootfinder's
     tolerance, unlike on the previous stage's trajectory (Newton does not converge on
     every stick transition of much longer intervals; the NLP then starts off there)."""
-    pr = _problem("indri").with_(eps=(0.05,), intervals=60)
-    nlp = RobustNLP(pr)
+    pr = _problem("indri")
+    nlp = RobustNLP(pr, TuneMethod(intervals=60, widths=(0.05,)))
     nlp.solve()
     st = nlp._state
     G = nlp.solver.get_function("nlp_g")
@@ -105,8 +110,8 @@ def test_another_start_reaches_the_same_optimum():
     pr = TuneProblem("indri", TABLE1, f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:5", Jhat=TABLE1_J, spec=Spec(settle=0.5),
                      **AVOID)
     g0 = pr.linear_design()
-    a = RobustNLP(pr).solve()
-    b = RobustNLP(pr).solve(start=dict(g0, mu=3 * g0["mu"]))
+    a = RobustNLP(pr, METHOD).solve()
+    b = RobustNLP(pr, METHOD).solve(start=dict(g0, mu=3 * g0["mu"]))
     assert a.success and b.success
     for k in a.gains:
         assert b.gains[k] == pytest.approx(a.gains[k], rel=1e-3)
@@ -118,25 +123,25 @@ def test_settle_frontier_is_where_fixed_settling_times_stop_being_feasible():
     finds T*; checked by the ordinary problem at fixed T (elastic band): 5 % above T* it
     meets every band, 5 % below it cannot (a second method: bisection's two sides)."""
     pr = TuneProblem("mallon", TABLE1, J_SET, Jhat=TABLE1_J, tau_max=2.0, spec=Spec(settle=1.0), **AVOID)
-    nlp = RobustNLP(pr)
+    nlp = RobustNLP(pr, METHOD)
     base = nlp.solve()
     assert base.success and not base.met_band  # 1 s is out of reach at 2 N m
     tg = nlp.default_targets()
     star = nlp.resolve(dataclasses.replace(tg, objective="settle"))
     assert star.success and star.met_band and star.settle > 1.0
-    above = RobustNLP(pr).solve(start=star.gains, targets=dataclasses.replace(tg, settle=1.05 * star.settle))
-    below = RobustNLP(pr).solve(start=star.gains, targets=dataclasses.replace(tg, settle=0.95 * star.settle))
+    above = RobustNLP(pr, METHOD).solve(start=star.gains, targets=dataclasses.replace(tg, settle=1.05 * star.settle))
+    below = RobustNLP(pr, METHOD).solve(start=star.gains, targets=dataclasses.replace(tg, settle=0.95 * star.settle))
     assert above.success and above.met_band
     assert not below.met_band
 
 
 def test_torque_frontier_is_where_fixed_limits_stop_being_feasible():
     pr = TuneProblem("mallon", TABLE1, J_SET, Jhat=TABLE1_J, tau_max=2.0, spec=Spec(settle=1.0), **AVOID)
-    nlp = RobustNLP(pr)
+    nlp = RobustNLP(pr, METHOD)
     nlp.solve()
     tg = nlp.default_targets()
     star = nlp.resolve(dataclasses.replace(tg, objective="torque"))
     assert star.success and star.met_band and star.torque > 1.0
-    above = RobustNLP(pr).solve(start=star.gains, targets=dataclasses.replace(tg, torque=1.05 * star.torque))
-    below = RobustNLP(pr).solve(start=star.gains, targets=dataclasses.replace(tg, torque=0.95 * star.torque))
+    above = RobustNLP(pr, METHOD).solve(start=star.gains, targets=dataclasses.replace(tg, torque=1.05 * star.torque))
+    below = RobustNLP(pr, METHOD).solve(start=star.gains, targets=dataclasses.replace(tg, torque=0.95 * star.torque))
     assert above.met_band and not below.met_band

@@ -14,6 +14,7 @@ from ..model.friction import load_friction
 from ..model.sampling import Sampling, angle_text, linear_poles
 from ..model.schemes import Scheme
 from ..parameters import Parameters
+from ..shooting.method import TuneMethod
 from ..verification.robustness import robustness_card
 from .problem import Spec, TuneProblem, moves_text, parse_scale_set
 from .strategies.frontier import (Frontier, overshoot_that_holds, settle_frontier, spec_that_holds, torque_frontier,
@@ -121,6 +122,8 @@ class TuneResult:
     card : RobustnessCard or None
         What the design tolerates that the rigid model leaves out (a first resonance, more
         delay), per inertia of the interval (:mod:`frictune.verification.robustness`).
+    method : TuneMethod or None
+        How the NLP was transcribed, as the rounds left it (shooting intervals, eps homotopy).
     """
 
     problem: TuneProblem
@@ -139,6 +142,7 @@ class TuneResult:
     frontier: Frontier | None = None
     note: str = ""
     card: Any = None
+    method: TuneMethod | None = None
 
     @property
     def final(self) -> Verification:
@@ -185,6 +189,8 @@ class TuneResult:
         if self.frontier is not None:
             d["frontier"] = self.frontier.to_dict()
         d["task"] = self.problem.to_dict()
+        if self.method is not None:
+            d["method"] = self.method.to_dict()
         d["friction"] = self.problem.friction.to_dict()
         d["nlp"] = self.nlp.to_dict()
         if self.comparison is not None:
@@ -557,6 +563,7 @@ def tune(
     max_rounds: int = 4,
     search: bool = True,
     frontier: bool = False,
+    method: TuneMethod | None = None,
     **options: Any,
 ) -> TuneResult:
     """Tune the gains of ``scheme`` over an inertia set; verify them exactly and act on it.
@@ -605,9 +612,12 @@ def tune(
     frontier : bool
         Also compute the trade-off curve (verified worst settling time against tau_max);
         only for a request that cannot be met.
+    method : TuneMethod, optional
+        How the NLP is transcribed (:class:`frictune.shooting.method.TuneMethod`: shooting
+        intervals, the eps homotopy); default 80 intervals, eps 0.05, 0.02, 0.01 rad/s.
     **options
         Any other :class:`TuneProblem` field (``Jhat``, ``tau_max``, ``step``, ``horizon``,
-        ``cost``, ``objective``, ``effort``, ``bounds``, ``intervals``, ``eps``, ...).
+        ``cost``, ``objective``, ``effort``, ``bounds``, ...).
 
     Returns
     -------
@@ -631,8 +641,9 @@ def tune(
     say, detail = channels(progress)
     pr = _resolve(scheme, friction, inertia, spec, settle, final_error, friction_uncertainty, sampling, max_rounds,
                   options)
-    tuner = Tuner(pr, sampling=sampling, workers=workers, hessian=hessian, progress=progress, dense=dense, search=search)
-    say(f"{len(pr.scenarios())} tuning scenarios; building the NLP ({pr.intervals} intervals each)")
+    tuner = Tuner(pr, sampling=sampling, workers=workers, hessian=hessian, progress=progress, dense=dense, search=search,
+                  method=method)
+    say(f"{len(pr.scenarios())} tuning scenarios; building the NLP ({tuner.method.intervals} intervals each)")
     sol = tuner.solve(start=_start(tuner, start, detail))
     loop = _refinement_loop(tuner, sol, max_rounds, say)
     d = _design(tuner, loop, say)
@@ -662,7 +673,7 @@ def tune(
         problem=pr, scheme=design, gains=d.gains, nlp=d.sol, verification=d.vers[0], comparison=comp,
         passed=d.passed and not any(not c.linear_stable for c in certs), reason="; ".join(reasons), seconds=seconds,
         sampled=d.vers[1] if len(d.vers) > 1 else None, rounds=loop.rounds, search=d.found, certificates=certs,
-        frontier=d.front, note=d.note, card=card,
+        frontier=d.front, note=d.note, card=card, method=tuner.method,
     )
 
 
@@ -710,7 +721,7 @@ def _start(tuner: Tuner, start: dict | None, detail) -> dict | None:
         return start
     tuner.say("solving the nominal-friction problem first, for a starting point")
     t0 = time.perf_counter()
-    start = RobustNLP(pr.with_(friction_scales=np.array([1.0]), friction_corners=False),
+    start = RobustNLP(pr.with_(friction_scales=np.array([1.0]), friction_corners=False), tuner.method,
                       hessian=tuner.hessian).solve(progress=detail).gains
     tuner.seconds["tune"] += time.perf_counter() - t0
     return start

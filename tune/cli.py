@@ -143,6 +143,7 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
     from ..model.lugre import Presliding
     from ..model.resonance import Resonance
     from ..model.schemes import check_scheme_options
+    from ..shooting.method import TuneMethod
     from ..validate import check_band, check_tuning_size, option
     from .problem import parse_inertia_set, parse_scale_set
 
@@ -176,7 +177,7 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
     check_tuning_size(len(parse_inertia_set(inertia, option="--inertia"))
                       * len(parse_scale_set(friction_uncertainty, option="--friction-uncertainty"))
                       * (2 if direction == "both" else 1) * len(move_set), intervals)
-    eps_values = _eps(eps)
+    method = TuneMethod(intervals, _eps(eps))
     if max_rounds < 1:
         raise InputError(f"--max-rounds {max_rounds}: give at least 1 round of verification in the loop")
     if frontier is not None:
@@ -199,7 +200,7 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
     opts = dict(Jhat=jhat, bhat=bhat, r=r, step=step, moves=None if moves is None else move_set, directions=dirs,
                 horizon=horizon, tau_max=tau_max, saturation=saturation, cost=cost,
                 objective=objective, effort=effort, drive_rate=drive_rate, rule_margin=rule_margin,
-                intervals=intervals, eps=eps_values, verify_horizon=verify_horizon, standstill=standstill or 0.0,
+                verify_horizon=verify_horizon, standstill=standstill or 0.0,
                 resonance=None if resonance is None else Resonance.parse(resonance),
                 presliding=None if presliding is None else Presliding.parse(presliding, sampling.step if sampling else 0.0))
     if drive_rate is not None and not DRIVE_RATES[0] <= drive_rate <= DRIVE_RATES[1]:
@@ -223,7 +224,8 @@ def tune_cmd(ctx, scheme, friction, inertia, jhat, bhat, r, friction_uncertainty
     with progress(quiet, "tuning...") as shown:
         res = run_tune(scheme, friction, inertia, spec=spec, friction_uncertainty=friction_uncertainty,
                        start=start_gains, compare=not no_compare, progress=shown, sampling=sampling,
-                       max_rounds=max_rounds, search=not no_search, frontier=frontier is not None, **opts)
+                       max_rounds=max_rounds, search=not no_search, frontier=frontier is not None,
+                       method=method, **opts)
     click.echo(res.report() if verbose else str(res))
     if out:
         plan.put_json("--out", res.to_dict())

@@ -27,7 +27,7 @@ from ..model.resonance import Resonance
 from ..model.sampling import POLE_LIMIT, Sampling
 from ..model.schemes import SCHEMES, Plant, Scheme, make_scheme
 from ..verification.verdict import Criteria
-from ..validate import (MAX_INTERVALS, MAX_MAGNITUDE, MAX_SET_SIZE, MIN_INTERVALS, check_simulation, check_window_floor,
+from ..validate import (MAX_MAGNITUDE, MAX_SET_SIZE, check_simulation, check_window_floor,
                         list_items, parse_pairs, real, real_text)
 
 __all__ = [
@@ -420,10 +420,6 @@ class TuneProblem:
     settle_constraint : float
         Impose the settling spec in the NLP: ``|q - qr| <= settle_constraint x window`` (the
         scenario's in-position window) at every node after ``spec.settle`` (must be in (0, 1]).
-    intervals : int
-        Shooting intervals over the horizon.
-    eps : tuple of float
-        Homotopy of smoothing widths [rad/s], large to small (last one is final).
     verify_horizon : float, optional
         Horizon of the exact verification; default ``max(VERIFY_HORIZON, 2.5 horizon)`` (30 s: long enough to see hunting).
     dense_factor : int
@@ -475,8 +471,6 @@ class TuneProblem:
     stribeck_rule: bool = True
     spec: Spec = field(default_factory=Spec)
     settle_constraint: float = 0.8
-    intervals: int = 80
-    eps: tuple = (0.05, 0.02, 0.01)
     verify_horizon: float | None = None
     dense_factor: int = 4
     sampling: Sampling | None = None
@@ -596,15 +590,6 @@ class TuneProblem:
         if self.spec.settle >= 0.9 * self.horizon:
             raise InputError(f"the settling spec {self.spec.settle:g} s must be shorter than 0.9 x the tuning horizon "
                              f"{self.horizon:g} s: raise --horizon to at least {self.spec.settle / 0.8:.3g} s")
-        if not (_is_real(self.intervals) and int(self.intervals) == self.intervals
-                and MIN_INTERVALS <= self.intervals <= MAX_INTERVALS):
-            raise InputError(f"intervals={self.intervals!r} (--intervals) must be a whole number in "
-                             f"[{MIN_INTERVALS}, {MAX_INTERVALS}]")
-        d["intervals"] = int(self.intervals)
-        eps = tuple(np.atleast_1d(self.eps))
-        if not eps or any(not (_is_real(e) and e > 0) for e in eps):
-            raise InputError(f"eps homotopy {self.eps} must be positive numbers")
-        d["eps"] = tuple(float(e) for e in eps)
         vh = default_verify_horizon(self.horizon) if self.verify_horizon is None else self.verify_horizon
         _check_positive("verify_horizon", vh)
         check_verify_horizon(vh, self.horizon)
@@ -836,7 +821,7 @@ class TuneProblem:
             "bounds": {k: list(v) for k, v in pr.bounds.items()}, "drive_rate": pr.drive_rate,
             "rule_margin": pr.rule_margin, "stribeck_rule": pr.stribeck_rule,
             "settle_constraint": pr.settle_constraint,
-            "intervals": pr.intervals, "eps": list(pr.eps), "verify_horizon": pr.verify_horizon,
+            "verify_horizon": pr.verify_horizon,
             "spec": pr.spec.to_dict(),
             "sampling": None if pr.sampling is None else {**pr.sampling.to_dict(), "pole_limit": pr.pole_limit},
             "standstill": pr.standstill,

@@ -284,6 +284,11 @@ def verification_grid(problem: TuneProblem, scenarios: pd.DataFrame | None = Non
     return pd.concat(frames, ignore_index=True)
 
 
+#: the verification's output step: 1 ms, finer on a tuning horizon shorter than this many ms
+#: (the response's settling and overshoot are read on it)
+OUTPUT_STEPS = 320
+
+
 def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, workers: int | None = None,
            label: str = "", check_gap: bool = True, sampling: Sampling | None = None,
            scenarios: pd.DataFrame | None = None, grid: pd.DataFrame | None = None,
@@ -329,7 +334,7 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
     spec = pr.spec
     scheme = pr.make_scheme(gains)
     table = verification_grid(pr, scenarios, dense) if grid is None else pr.with_windows(grid.reset_index(drop=True))
-    dt = min(1e-3, pr.horizon / pr.intervals / 4)
+    dt = min(1e-3, pr.horizon / OUTPUT_STEPS)
     if sampling is not None:  # output on the samples (or a divisor of Ts)
         dt = sampling.output_step(dt)
     jobs = [(pr, scheme, pr.plant(r.J, r.scale, r.fc_scale), r.qr, pr.verify_horizon, dt, sampling, r.window)

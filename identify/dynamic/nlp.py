@@ -52,8 +52,9 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from frictune.blocks import scatter
+from frictune.shooting.blocks import interval_derivatives, scatter
 from frictune.errors import InputError, VerificationError
+from frictune.shooting.method import FitMethod
 
 from ..readers.timeseries import TimeSeries
 from .model import JIT, closed_loop_step, loop_inputs, noise_level, savgol, step_function
@@ -92,8 +93,9 @@ class Transcription:
     Parameters
     ----------
     prob : DynamicProblem
-    interval : int or None
-        Samples per shooting interval; ``None``: one interval per record.
+    method : FitMethod
+        Samples per shooting interval (``None``: one interval per record), substeps per
+        sample (the homotopy's widths are the solve's, :func:`~.solve.fit_dynamic`).
     hessian : {"exact", "gauss-newton"}
         The Hessian of the Lagrangian given to IPOPT.
     threads : int
@@ -102,11 +104,12 @@ class Transcription:
         Compile the per-interval functions with the system C compiler.
     """
 
-    def __init__(self, prob: DynamicProblem, interval: int | None, hessian: str, threads: int = 1, jit: bool = False):
+    def __init__(self, prob: DynamicProblem, method: FitMethod, hessian: str, threads: int = 1, jit: bool = False):
         if hessian not in ("gauss-newton", "exact"):
             raise InputError(f"--hessian must be 'gauss-newton' or 'exact', got '{hessian}'")
-        self.prob, self.hessian, self.threads, self.jit = prob, hessian, int(threads), bool(jit)
-        self.step = step_function(prob.model, prob.law, prob.substeps)
+        self.prob, self.method, self.hessian, self.threads, self.jit = prob, method, hessian, int(threads), bool(jit)
+        interval = method.interval
+        self.step = step_function(prob.model, prob.law, method.substeps)
         self.scale = prob.scale()
         free = prob.free
         self.nz = nz = int(free.sum())
@@ -208,7 +211,7 @@ class Transcription:
             tau = [T.T]
         S = ca.horzcat(x0, Xs[:, : k - 1])  # the state at each of the k samples
         f = ca.Function("interval", [x0, U, P, dt, s], [Xs[:, -1], ca.vertcat(S[0, :].T, S[1, :].T, *tau)])
-        return f.expand() if k * self.prob.substeps <= EXPAND_STEPS else f
+        return f.expand() if k * self.method.substeps <= EXPAND_STEPS else f
 
     def _blocks(self, f_int: ca.Function, rows: np.ndarray, sig: np.ndarray, dt: float) -> dict:
         """One interval's value, constraint Jacobian and Hessian triangles, of ``v = (z, x_i, x_{i+1})``.
@@ -224,21 +227,18 @@ class Transcription:
         U = sym.sym("U", k, f_int.size2_in(1))
         Y = sym.sym("Y", len(rows))
         s = sym.sym("s")
-        lam_f, lam = sym.sym("lam_f"), sym.sym("lam", nx)
         xend, out = f_int(x0, U, self.params(z), dt, s)
-        r = (out[rows.tolist()] - Y) / sig
-        gap = xend - x1
-        Jr = ca.jacobian(r, v)
+        d = interval_derivatives(v, xend - x1, residuals=(out[rows.tolist()] - Y) / sig)
+        lam_f, lam = d["lam_f"], d["lam"]
         opts = dict(JIT, der_options=dict(JIT)) if self.jit else {}
         zs, x0s = sym.sym("z", nz), sym.sym("x0", nx)
         xe, o = f_int(x0s, U, self.params(zs), dt, s)
         return {
             "value": ca.Function("interval_value", [x0s, U, Y, zs, s], [xe, (o[rows.tolist()] - Y) / sig], opts),
-            "jac": ca.Function("interval_jac", [v, U, s], [ca.jacobian(gap, v)], opts),
-            "hess": ca.Function("interval_hess", [v, U, Y, s, lam_f, lam],
-                                [ca.triu(ca.hessian(lam_f * 0.5 * ca.sumsqr(r) + ca.dot(lam, gap), v)[0])], opts),
-            "gn": ca.Function("interval_gn", [v, U, s], [ca.triu(ca.mtimes(Jr.T, Jr))], opts),
-            "grad": ca.Function("interval_grad", [v, U, Y, s], [ca.gradient(0.5 * ca.sumsqr(r), v)], opts),
+            "jac": ca.Function("interval_jac", [v, U, s], [d["jac"]], opts),
+            "hess": ca.Function("interval_hess", [v, U, Y, s, lam_f, lam], [d["hess"]], opts),
+            "gn": ca.Function("interval_gn", [v, U, s], [d["gn"]], opts),
+            "grad": ca.Function("interval_grad", [v, U, Y, s], [d["grad"]], opts),
         }
 
     def _local(self, part: _Record) -> tuple[np.ndarray, np.ndarray]:

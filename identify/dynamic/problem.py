@@ -86,12 +86,6 @@ class DynamicProblem:
         Parameters held at a value, by name (``"J"``, ``"symmetric.Fc"``, ``"offset"``, ...).
     law : {"exact", "smooth"}
         Friction law of the fitted model (:mod:`.model`).
-    widths : tuple of float
-        Smoothing widths of the homotopy, largest first: forces for the ``"exact"`` law
-        (its final width is where the optimum stopped moving), one velocity ``eps`` for
-        ``"smooth"``.
-    substeps : int
-        Steps per sample.
     window : int
         Savitzky-Golay window [samples] for the velocity initialisation and noise levels.
     closed_loop : bool
@@ -110,8 +104,6 @@ class DynamicProblem:
     init: Friction
     fixed: dict[str, float] = field(default_factory=dict)
     law: str = "exact"
-    widths: tuple[float, ...] = (1e-3,)
-    substeps: int = 1
     window: int = 21
     closed_loop: bool = False
     start: str = "measured"

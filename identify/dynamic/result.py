@@ -256,7 +256,7 @@ class DynamicFit:
         score = self.score(record)
         cl = record.loop is not None if closed_loop is None else closed_loop
         p = self.problem
-        sim = simulate(self.J, self.friction, record, p.law, self.stats["width"], p.substeps, closed_loop=cl)
+        sim = simulate(self.J, self.friction, record, p.law, self.stats["width"], self.stats["substeps"], closed_loop=cl)
         v_ref = record.v if record.v is not None else savgol(record.q, record.dt, p.window, 1)
         a_ref = savgol(record.q, record.dt, p.window, 2)
         inv = self.J * a_ref + self.friction.sliding(v_ref) + self.friction.offset

@@ -45,6 +45,8 @@ import numpy as np
 from frictune.errors import InputError, VerificationError
 from frictune.model.friction import Friction, load_friction
 from frictune.parameters import Parameter, Parameters
+from frictune.shooting.homotopy import Stage, homotopy
+from frictune.shooting.method import FitMethod
 from frictune.stats import half_width
 from frictune.validate import real
 
@@ -259,30 +261,27 @@ def fit_dynamic(
         widths = tuple(float(w) for w in widths)
         if not widths or not all(w > 0 for w in widths):
             raise InputError(f"homotopy widths must be positive forces, got {widths}")
-        n_sub = int(substeps) if substeps else 1
     else:
         eps = eps if eps is not None else eps_rel * velocity_scale(recs, window)
         if not eps > 0:
             raise InputError(f"--eps must be > 0, got {eps}")
         widths = (float(eps),)
-        n_sub = int(substeps) if substeps else 1
-    if n_sub < 1:
-        raise InputError(f"--substeps must be a positive integer, got {substeps}")
+    method = FitMethod(interval, widths, int(substeps) if substeps else 1)
     if start not in ("measured", "free"):
         raise InputError(f"--initial-state must be 'measured' or 'free', got '{start}'")
-    prob = DynamicProblem(recs, model, J0, fr0, fixed, law, widths, n_sub, window, bool(closed_loop), start)
+    prob = DynamicProblem(recs, model, J0, fr0, fixed, law, window, bool(closed_loop), start)
     if law == "smooth" and not substeps:
-        prob = replace(prob, substeps=smooth_substeps(model, prob.P0, eps, dt))  # frozen: derived, not mutated
+        method = replace(method, substeps=smooth_substeps(model, prob.P0, eps, dt))
     if hessian == "auto":
         hessian = "exact"
     pe = bool(prediction_start)
-    fit = _solve(prob, interval, hessian, max_iter, tol, threads, jit, pe, not user_start)
+    fit = _solve(prob, method, hessian, max_iter, tol, threads, jit, pe, not user_start)
     if law == "smooth" and not substeps:
         need = smooth_substeps(model, fit.values, eps, dt)
-        if need > prob.substeps:  # the estimate is stiffer than the guess: refit, warm-started
+        if need > method.substeps:  # the estimate is stiffer than the guess: refit, warm-started
             J1, fr1 = split(model, fit.values)
-            prob2 = replace(prob, J0=float(J1), init=Friction(fr1.positive, fr1.negative, fr1.offset), substeps=need)
-            fit = _solve(prob2, interval, hessian, max_iter, tol, threads, jit, pe, True)
+            prob2 = replace(prob, J0=float(J1), init=Friction(fr1.positive, fr1.negative, fr1.offset))
+            fit = _solve(prob2, replace(method, substeps=need), hessian, max_iter, tol, threads, jit, pe, True)
     if exact_check:
         fit.check_exact(EXACT_TOL)
     return fit
@@ -312,28 +311,31 @@ def _prediction_start(tr: Transcription, solver, w: np.ndarray, lbw: np.ndarray,
                  "seconds": time.perf_counter() - t0, "cost": float(sol["f"]), "width": s}
 
 
-def _solve(prob: DynamicProblem, interval, hessian, max_iter, tol, threads, jit, prediction_start: bool,
+def _solve(prob: DynamicProblem, method: FitMethod, hessian, max_iter, tol, threads, jit, prediction_start: bool,
            estimate: bool) -> DynamicFit:
     """Solve the problem; ``estimate``: its start is an estimate (the first stage starts warm)."""
     t_setup = time.perf_counter()
-    tr = Transcription(prob, interval, hessian, threads, jit)
+    tr = Transcription(prob, method, hessian, threads, jit)
     cold = tr.solver(max_iter, tol)
     warm = tr.solver(max_iter, tol, warm=True)
     t_setup = time.perf_counter() - t_setup
     lbw, ubw = tr.bounds()
     w = np.clip(tr.w0, lbw, ubw)
-    stages, elapsed, iters, best = [], 0.0, 0, None
+    elapsed, iters = 0.0, 0
     pe = None
     if prediction_start and any(part.m > 1 for part in tr.records):  # one interval: it would be the same fit
         t0 = time.perf_counter()
-        w, pe = _prediction_start(tr, cold, w, lbw, ubw, prob.widths[0])
+        w, pe = _prediction_start(tr, cold, w, lbw, ubw, method.widths[0])
         elapsed += time.perf_counter() - t0
         iters += pe["iterations"]
-    for s in prob.widths:
+    at = {"w": w, "best": None}  # the last converged stage's point and width
+
+    def stage(s: float, i: int) -> dict:
+        nonlocal elapsed, iters
         # warm from an estimate: the previous stage's, the prediction-error or the inverse-model fit
-        solver = warm if best is not None or estimate or (pe is not None and pe["converged"]) else cold
+        solver = warm if at["best"] is not None or estimate or (pe is not None and pe["converged"]) else cold
         t0 = time.perf_counter()
-        sol = solver(x0=w, lbx=lbw, ubx=ubw, lbg=0, ubg=0, p=s)
+        sol = solver(x0=at["w"], lbx=lbw, ubx=ubw, lbg=0, ubg=0, p=s)
         sec = time.perf_counter() - t0
         st = solver.stats()
         elapsed += sec
@@ -341,18 +343,25 @@ def _solve(prob: DynamicProblem, interval, hessian, max_iter, tol, threads, jit,
         gap = float(np.max(np.abs(np.array(sol["g"])))) if tr.g.numel() else 0.0
         ok = _converged(st, gap, prob)
         w_new = np.array(sol["x"]).ravel()
-        move = float(np.max(np.abs(w_new[: tr.nz] - w[: tr.nz]))) if best is not None else float("nan")
-        stages.append({"width": s, "iterations": int(st["iter_count"]), "status": st["return_status"], "seconds": sec,
-                       "cost": float(sol["f"]), "move": move, "converged": ok})
-        if not ok:
-            if best is None:
-                raise VerificationError(
-                    f"dynamic fit did not converge ({st['return_status']} after {st['iter_count']} iterations); "
-                    "try a better initial guess (--init), a smaller --interval, more --max-iter or fix parameters")
-            break  # keep the last converged stage; the report names the stage that failed
-        w, best = w_new, s
-        if np.isfinite(move) and move < HOMOTOPY_TOL:
-            break  # the optimum stopped moving
+        move = float(np.max(np.abs(w_new[: tr.nz] - at["w"][: tr.nz]))) if at["best"] is not None else float("nan")
+        if not ok and at["best"] is None:
+            raise VerificationError(
+                f"dynamic fit did not converge ({st['return_status']} after {st['iter_count']} iterations); "
+                "try a better initial guess (--init), a smaller --interval, more --max-iter or fix parameters")
+        if ok:
+            at.update(w=w_new, best=s)
+        return {"width": s, "iterations": int(st["iter_count"]), "status": st["return_status"], "seconds": sec,
+                "cost": float(sol["f"]), "move": move, "converged": ok}
+
+    def stop(now: Stage) -> str | None:
+        if not now.result["converged"]:
+            return "a stage did not converge"  # the last converged stage is kept; the report names this one
+        if np.isfinite(now.result["move"]) and now.result["move"] < HOMOTOPY_TOL:
+            return "the optimum stopped moving"
+        return None
+
+    stages, _ = homotopy(method.widths, stage, stop)
+    w, best = at["w"], at["best"]
     z = w[: tr.nz]
     free = prob.free
     P = prob.P0.copy()
@@ -390,7 +399,7 @@ def _solve(prob: DynamicProblem, interval, hessian, max_iter, tol, threads, jit,
         "width": best,
         "homotopy": stages,
         "prediction_start": pe,
-        "substeps": prob.substeps,
+        "substeps": method.substeps,
         "interval": tr.layout[0]["k"] if len(tr.layout) == 1 else [lay["k"] for lay in tr.layout],
         "samples": int(sum(lay["used"] for lay in tr.layout)),
         "records": [r.name for r in prob.records],

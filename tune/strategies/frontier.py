@@ -343,7 +343,8 @@ def tradeoff(tuner: Tuner, taus: np.ndarray, start: dict | None = None) -> pd.Da
     gains = start
     for tau in np.asarray(taus, float):
         t = Tuner(tuner.problem.with_(tau_max=float(tau)), sampling=tuner.sampling, workers=tuner.workers,
-                  hessian=tuner.hessian, progress=tuner.progress, dense=tuner.dense, search=False)
+                  hessian=tuner.hessian, progress=tuner.progress, dense=tuner.dense, search=False,
+                  method=tuner.method)
         t.extra = list(tuner.extra)
         t.build()
         t.targets = replace(t.targets, band=tuner.targets.band, final_error=tuner.targets.final_error)

@@ -38,6 +38,7 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
+from ...shooting.method import TuneMethod
 from ...model.schemes import SCHEMES
 from ..problem import TuneProblem
 from ..transcription.nlp import NLPSolution, RobustNLP, Targets
@@ -145,11 +146,15 @@ class Tuner:
         Verify on the dense grid.
     search : bool
         Search between the grid points once the grid passes.
+    method : TuneMethod, optional
+        How the NLP is transcribed; a round may refine it (more shooting intervals).
     """
 
     def __init__(self, problem: TuneProblem, sampling=None, workers: int | None = None, hessian: str = "exact",
-                 progress: Callable[[str], None] | None = None, dense: bool = True, search: bool = True):
+                 progress: Callable[[str], None] | None = None, dense: bool = True, search: bool = True,
+                 method: TuneMethod | None = None):
         self.problem = problem.resolve()
+        self.method = method or TuneMethod()
         self.sampling = sampling
         self.workers = workers
         self.hessian = hessian
@@ -177,7 +182,8 @@ class Tuner:
         # before it gives up and falls back to the linear design (resolve_after)
         first = self.first_solve
         budget = 60.0 if first is None else min(60.0, max(RESOLVE_FLOOR, RESOLVE_FACTOR * first))
-        self.nlp = RobustNLP(self.problem, scenarios=self.scenarios(), hessian=self.hessian, max_seconds=budget)
+        self.nlp = RobustNLP(self.problem, self.method, scenarios=self.scenarios(), hessian=self.hessian,
+                             max_seconds=budget)
         if self.targets is None:
             self.targets = self.nlp.default_targets()
         return self.nlp
@@ -358,10 +364,11 @@ class Tuner:
             pl = pr.pole_limit * 0.8
             changes["pole_limit"] = pl
             tight["pole bound |pole| Ts"] = {"from": pr.pole_limit, "to": pl, "why": "divergence in the sampled loop"}
-        if "gap" in kinds and pr.intervals < _MAX_INTERVALS:
-            n = min(int(pr.intervals * 1.5), _MAX_INTERVALS)
-            changes["intervals"] = n
-            tight["shooting intervals"] = {"from": pr.intervals, "to": n, "why": "NLP prediction gap"}
+        method = self.method
+        if "gap" in kinds and method.intervals < _MAX_INTERVALS:
+            n = min(int(method.intervals * 1.5), _MAX_INTERVALS)
+            method = replace(method, intervals=n)
+            tight["shooting intervals"] = {"from": self.method.intervals, "to": n, "why": "NLP prediction gap"}
         # the failing scenarios join the NLP (the worst first), once each: one within
         # _NEAR of a scenario of the same level and direction adds nothing but a nearly
         # repeated trajectory (an ill-conditioned KKT system)
@@ -378,6 +385,9 @@ class Tuner:
             return None
         if changes:
             self.problem = pr.with_(**changes)
+            rebuild = True
+        if method != self.method:
+            self.method = method
             rebuild = True
         if added:
             self.extra += added

@@ -7,7 +7,7 @@ says where each lives in ``w`` and in ``g``). CasADi's MX derivatives of the map
 evaluate ~12 dense forward directions per interval; here the interval's Jacobian and the
 triangle of its Lagrangian Hessian are SX functions, mapped over all intervals, and
 scattered into the global sparse matrices with constant index arrays
-(:func:`frictune.blocks.scatter`: the Hessian's shared entries, ``theta`` and the nodes two
+(:mod:`frictune.shooting.blocks`, shared with the dynamic identification: the Hessian's shared entries, ``theta`` and the nodes two
 intervals share, summed by a constant sparse matrix).
 The rows that are not per interval (design rules, epigraph, settling band) keep CasADi's
 MX derivatives; they are small.
@@ -21,8 +21,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ...blocks import scatter
-from .layout import LOCAL_ROWS, NX, Layout
+from ...shooting.blocks import interval_derivatives, scatter
+from .layout import NX, Layout
 
 __all__ = ["interval_blocks", "assemble"]
 
@@ -51,14 +51,13 @@ def interval_blocks(step: ca.Function, lay: Layout, effort: float) -> tuple[ca.F
     z = ca.SX.sym("z", nz)
     p = ca.SX.sym("p", step.size1_in(4))
     tmi = ca.SX.sym("tmi")
-    lam = ca.SX.sym("lam", LOCAL_ROWS)
     theta = z[3 * NX:3 * NX + nth]
     res, t0, t1, t2, dtr, dfe = step(z[0:NX], z[NX:2 * NX], z[2 * NX:3 * NX], theta, p)
     scale = tmi * ca.exp(-theta[lay.i_lam])
     rows = ca.vertcat(res, z[nz - 1] - z[nz - 2] - dtr - effort * dfe, t0 * scale, t1 * scale, t2 * scale)
-    hess = ca.triu(ca.hessian(ca.dot(lam, rows), z)[0])
-    return (ca.Function("interval_jac", [z, p, tmi], [ca.jacobian(rows, z)]),
-            ca.Function("interval_hess", [z, p, tmi, lam], [hess]))
+    d = interval_derivatives(z, rows)
+    return (ca.Function("interval_jac", [z, p, tmi], [d["jac"]]),
+            ca.Function("interval_hess", [z, p, tmi, d["lam"]], [d["hess"]]))
 
 
 def assemble(jac: ca.Function, hess: ca.Function, Z: ca.MX, P: ca.MX, tmi: ca.MX, lam_rows: ca.MX,

@@ -77,6 +77,8 @@ import pandas as pd
 from ...model.frequency import sensitivity_constraints
 from ...model.sampling import char_poly3, disk_conditions, linear_matrix, own_pole
 from ...model.schemes import Plant, saturate
+from ...shooting.homotopy import Stage, homotopy
+from ...shooting.method import TuneMethod
 from .derivatives import assemble, interval_blocks
 from .layout import NX, Layout
 
@@ -271,6 +273,9 @@ class RobustNLP:
     ----------
     problem : TuneProblem
         The task.
+    method : TuneMethod, optional
+        How it is transcribed (shooting intervals, the eps homotopy); default
+        :class:`~frictune.shooting.method.TuneMethod`.
     scenarios : DataFrame, optional
         The scenarios (columns ``J``, ``scale``, ``qr`` and optionally ``fc_scale``, the
         factor on Fc when it differs from the one on Fs, ``move`` and ``window``, else the
@@ -288,10 +293,11 @@ class RobustNLP:
         the blocks are tested against).
     """
 
-    def __init__(self, problem, scenarios: pd.DataFrame | None = None, hessian: str = "exact",
-                 max_iter: int = 300, max_seconds: float = 60.0, derivatives: str = "blocks"):
+    def __init__(self, problem, method: TuneMethod | None = None, scenarios: pd.DataFrame | None = None,
+                 hessian: str = "exact", max_iter: int = 300, max_seconds: float = 60.0, derivatives: str = "blocks"):
         t0 = time.perf_counter()
         self.problem = pr = problem.resolve()
+        self.method = method or TuneMethod()
         self.max_seconds = max_seconds
         self.derivatives = derivatives
         self.hessian = hessian
@@ -299,7 +305,7 @@ class RobustNLP:
         self.names = pr.make_scheme(pr.linear_design()).gain_names
         self.scen = pr.with_windows(pr.scenarios() if scenarios is None else scenarios).reset_index(drop=True)
         self.S = len(self.scen)
-        self.N = pr.intervals
+        self.N = self.method.intervals
         # half the intervals before the settling time, where a fast design's motion is
         # (the saturated approach and the braking want the resolution)
         self.N1 = int(np.clip(self.N // 2, 10, self.N - 10))
@@ -317,7 +323,7 @@ class RobustNLP:
         settling time and 1e-6 of the largest controller signal."""
         tg = self.default_targets()
         th = np.log([self.problem.linear_design()[k] for k in self.names] + [tg.settle, tg.torque])
-        _, X = self.forward(th, self.problem.eps[0])
+        _, X = self.forward(th, self.method.widths[0])
         big = np.abs(X).reshape(NX, self.S, self.N).max(axis=2)
         move = self.scen.move.to_numpy(float)
         floor = np.vstack([move, move / self.problem.spec.settle, np.full(self.S, 1e-6 * max(big[2].max(), 1e-300))])
@@ -784,31 +790,40 @@ class RobustNLP:
             + ", ".join(f"{k}={v:.4g}" for k, v in start.items()))
         w = np.zeros(self.nw)
         w[: self.lay.nth] = th0
-        w0, cost0 = self._simulated_point(w, pr.eps[0], tg)
+        w0, cost0 = self._simulated_point(w, self.method.widths[0], tg)
         if not np.all(np.isfinite(w0)):
             raise RuntimeError("the forward simulation at the starting gains diverged")
         cref = float(np.max(cost0)) if pr.objective == "worst" else float(np.mean(cost0))
         w0[self.lay.i_gamma] = float(np.max(cost0)) / cref
-        self._state = {"w": w0, "w_eps": pr.eps[0], "lam_x": None, "lam_g": None, "cref": cref, "start": start,
+        self._state = {"w": w0, "w_eps": self.method.widths[0], "lam_x": None, "lam_g": None, "cref": cref, "start": start,
                        "stages": [], "iterations": 0, "elapsed": time.perf_counter() - t0, "targets": tg}
         self._homotopy(tg, "", say)
         return self._solution()
 
     def _homotopy(self, tg: Targets, what: str, say) -> None:
-        """The eps stages; stopped early when an intermediate stage misses the band by more
-        than half of it (``_HOPELESS``): a smaller eps sticks more, so a band missed that
-        widely is not met at the final eps either, and that request is known in one stage's
-        time. (A small miss at an intermediate eps is not conclusive: the smoothing changes
-        the compensation too, and the final stage can meet a band an earlier one missed.)"""
-        pr = self.problem
-        for i, eps in enumerate(pr.eps):
-            self._stage(eps, tg, f"{what}eps={eps:g} ({i + 1}/{len(pr.eps)})", say)
-            st = self._state["stages"][-1]
-            if tg.elastic and eps != pr.eps[-1] and st["slack"] > _HOPELESS * max(tg.band, 1e-12):
-                self._state["status"] = f"band not met at eps={eps:g} ({st['status']})"
-                self._state["success"] = bool(self._state["success"])
-                say(f"{what}the band is not met at eps={eps:g} (slack {st['slack']:.3g} windows): stopping the homotopy")
-                break
+        """The eps stages (:func:`frictune.shooting.homotopy.homotopy`); stopped early when an
+        intermediate stage misses the band by more than half of it (``_HOPELESS``): a smaller
+        eps sticks more, so a band missed that widely is not met at the final eps either, and
+        that request is known in one stage's time. (A small miss at an intermediate eps is not
+        conclusive: the smoothing changes the compensation too, and the final stage can meet a
+        band an earlier one missed.)"""
+        widths = self.method.widths
+
+        def stage(eps: float, i: int) -> dict:
+            self._stage(eps, tg, f"{what}eps={eps:g} ({i + 1}/{len(widths)})", say)
+            return self._state["stages"][-1]
+
+        def stop(at: Stage) -> str | None:
+            if not tg.elastic or at.last or at.result["slack"] <= _HOPELESS * max(tg.band, 1e-12):
+                return None
+            say(f"{what}the band is not met at eps={at.width:g} (slack {at.result['slack']:.3g} windows): "
+                "stopping the homotopy")
+            return f"band not met at eps={at.width:g} ({at.result['status']})"
+
+        _, why = homotopy(widths, stage, stop)
+        if why:
+            self._state["status"] = why
+            self._state["success"] = bool(self._state["success"])
 
     def resolve(self, targets: Targets, progress: Callable[[str], None] | None = None) -> NLPSolution:
         """Re-solve for other targets from the last solution: the eps homotopy again from its
@@ -862,7 +877,7 @@ class RobustNLP:
         if st_["w_eps"] != eps:
             args["x0"] = self._resimulate(x0, eps, tg)
         n_it = 0
-        final = eps == self.problem.eps[-1]
+        final = eps == self.method.final
         for solver in self._solvers[("warm" if warm else "cold", final)]:
             sol = solver(**args)
             st = solver.stats()
