@@ -207,8 +207,9 @@ def test_r_is_tuned_for_and_over_or_under_compensation_shows_in_verification(r):
     move ends at rest short of the target, inside the stuck band computed by hand; over-
     compensated (r > 1), the torque at rest next to the target exceeds Fs (``r Fs``), so
     the axis hunts: its velocity still reverses in the last seconds, by a count taken here."""
-    pr = TuneProblem("mallon", TABLE1, J_SET, r=r, directions=(1.0,), spec=Spec(settle=1.0), verify_horizon=10.0,
-                     **SMALL).resolve()
+    # over-compensated, the hunting's period is about 4 to 5 s: 20 s show several cycles
+    pr = TuneProblem("mallon", TABLE1, J_SET, r=r, directions=(1.0,), spec=Spec(settle=1.0),
+                     verify_horizon=10.0 if r < 1 else 20.0, **SMALL).resolve()
     sol = RobustNLP(pr, METHOD).solve()
     design = pr.make_scheme(sol.gains)
     assert design.r == r and design.to_dict()["r"] == r and pr.to_dict()["r"] == r
@@ -221,11 +222,21 @@ def test_r_is_tuned_for_and_over_or_under_compensation_shows_in_verification(r):
             assert run.v[-1] == 0.0 and row.at_rest
             assert 1e-3 < -row.final_error <= edge * (1 + 1e-6), (row.final_error, edge)
         else:
-            late = run.t >= run.t[-1] - 4.0
+            # the hunting's period, from the reversal times after the settling spec: a cycle
+            # reverses twice; a window longer than one period holds at least two reversals
+            # whatever its phase (a window of exactly one period, the earlier 4 s, could hold
+            # one or two by the last digits of the gains)
+            moving = (run.t >= 1.0) & (run.v != 0)
+            t_m, s_m = run.t[moving], np.sign(run.v[moving])
+            rev = t_m[1:][s_m[1:] != s_m[:-1]]
+            period = float(np.median(rev[2:] - rev[:-2]))
+            half = 0.5 * pr.verify_horizon  # the last half of the run
+            assert len(rev) >= 3 and period < half, (rev, period)
+            late = run.t >= run.t[-1] - half
             s = np.sign(run.v[late])
             s = s[s != 0]
             reversals = int(np.sum(s[1:] != s[:-1]))
-            assert reversals >= 2 and np.ptp(run.q[late]) > row.window, (reversals, np.ptp(run.q[late]))
+            assert reversals >= 2 and np.ptp(run.q[late]) > row.window, (reversals, np.ptp(run.q[late]), period)
             assert row.limit_cycle and "hunting" in row.reason
     if r < 1:
         assert (ver.table.final_error.abs() > 1e6 * exact.table.final_error.abs()).all()
