@@ -10,13 +10,12 @@ speed and robustness do.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import InputError
-from ..validate import MAX_INTERVALS, MIN_INTERVALS
+from ..validate import MAX_INTERVALS, MIN_INTERVALS, integer, real
 
 __all__ = ["Method", "TuneMethod", "FitMethod", "TUNE_WIDTHS"]
 
@@ -24,13 +23,14 @@ __all__ = ["Method", "TuneMethod", "FitMethod", "TUNE_WIDTHS"]
 TUNE_WIDTHS = (0.05, 0.02, 0.01)
 
 
-def _widths(widths, what: str) -> tuple[float, ...]:
-    out = tuple(float(w) for w in np.atleast_1d(np.asarray(widths, dtype=float)))
-    if not out or not all(math.isfinite(w) and w > 0 for w in out):
-        raise InputError(f"{what} {tuple(widths)} must be positive numbers")
+def _widths(widths, where: str) -> tuple[float, ...]:
+    """Positive widths, widest first (the homotopy goes from wide to narrow)."""
+    items = list(np.atleast_1d(np.asarray(widths, dtype=object)))
+    if not items:
+        raise InputError(f"{where}: no widths given (give positive numbers, widest first)")
+    out = tuple(real(w, where, positive=True) for w in items)
     if any(b > a for a, b in zip(out, out[1:])):
-        raise InputError(f"{what} {tuple(widths)}: the homotopy goes from wide to narrow; give the widths "
-                         "largest first")
+        raise InputError(f"{where} {out}: the homotopy goes from wide to narrow; give the widths largest first")
     return out
 
 
@@ -64,13 +64,9 @@ class TuneMethod(Method):
     widths: tuple = TUNE_WIDTHS
 
     def __post_init__(self) -> None:
-        n = self.intervals
-        if isinstance(n, bool) or not (isinstance(n, (int, float, np.integer, np.floating)) and math.isfinite(n)
-                                       and int(n) == n and MIN_INTERVALS <= n <= MAX_INTERVALS):
-            raise InputError(f"intervals={n!r} (--intervals) must be a whole number in "
-                             f"[{MIN_INTERVALS}, {MAX_INTERVALS}]")
-        object.__setattr__(self, "intervals", int(n))
-        object.__setattr__(self, "widths", _widths(self.widths, "eps homotopy (--eps)"))
+        object.__setattr__(self, "intervals", integer(self.intervals, "--intervals (shooting intervals per scenario)",
+                                                      lo=MIN_INTERVALS, hi=MAX_INTERVALS))
+        object.__setattr__(self, "widths", _widths(self.widths, "--eps (the homotopy's widths, rad/s)"))
 
     def to_dict(self) -> dict:
         return {"intervals": self.intervals, "eps": list(self.widths)}
@@ -98,12 +94,9 @@ class FitMethod(Method):
     substeps: int = 1
 
     def __post_init__(self) -> None:
-        k = self.interval
-        if k is not None and (isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1):
-            raise InputError(f"--interval {k!r}: give a whole number of samples >= 1, or 'single'")
-        s = self.substeps
-        if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 1:
-            raise InputError(f"--substeps must be a positive integer, got {s}")
-        object.__setattr__(self, "substeps", int(s))
+        if self.interval is not None:
+            object.__setattr__(self, "interval", integer(self.interval, "--interval (samples per shooting interval)",
+                                                         lo=1))
+        object.__setattr__(self, "substeps", integer(self.substeps, "--substeps (steps per sample)", lo=1))
         if len(self.widths):
             object.__setattr__(self, "widths", _widths(self.widths, "homotopy widths"))
