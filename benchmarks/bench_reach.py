@@ -13,7 +13,7 @@ them). The ``--top`` fastest (largest ``Kp mu``, the integral action that breaks
 move's stick) run the default moves (1, 0.1, 0.01, 0.001 rad) at J 0.013, 0.026, 0.052
 over 30 s in the batch simulator on the two-mass axis with Table 1 friction. It prints the
 designs and the slowest settling time per move into the in-position window ``max(2 % of
-the move, 2 counts)`` (``inf``: never within 30 s), and the time taken. With ``--delay 1``
+the move, 2 counts)`` (``inf``: never within 30 s), and the time taken. With ``--delay 0``
 it should find designs like the tuner's (which settle every move): the method's check.
 """
 
@@ -35,7 +35,7 @@ KV = np.geomspace(1.0, 1000.0, 60)
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--resonance", default="100Hz")
-    ap.add_argument("--delay", type=int, default=2)
+    ap.add_argument("--delay", type=int, default=2, help="computation delay [samples] (the CLI default is 0)")
     ap.add_argument("--top", type=int, default=12)
     a = ap.parse_args()
     from frictune.model.frequency import peak_sensitivity
