@@ -24,13 +24,19 @@ import numpy as np
 from ..errors import InputError
 from ..validate import list_items, parse_pairs, real_text
 
-__all__ = ["Resonance", "ENCODERS"]
+__all__ = ["Resonance", "ENCODERS", "shaft_torque"]
 
 #: where the encoder sits
 ENCODERS = ("motor", "load")
 _UNITS = {"hz": 2 * math.pi, "rad/s": 1.0}
 #: the first resonances [rad/s] the option takes: from the frequency grid's start to 1 MHz (the model: up to 1 MHz)
 W_RANGE = (0.1, 2 * math.pi * 1e6)
+
+
+def shaft_torque(k, c, qm, vm, ql, vl):
+    """The torque ``k (qm - ql) + c (qm' - ql')`` the coupling passes from motor to load
+    (numbers or arrays; compiled as it stands by :mod:`frictune.simulation.engine`)."""
+    return k * (qm - ql) + c * (vm - vl)
 
 
 @dataclass(frozen=True)
@@ -114,7 +120,7 @@ class Resonance:
         """The torque the coupling passes from motor to load at total inertia ``J``, as a
         function ``(qm, vm, ql, vl) -> k (qm - ql) + c (qm' - ql')`` (``k``, ``c`` computed once)."""
         k, d = self.coupling(J)
-        return lambda qm, vm, ql, vl: k * (qm - ql) + d * (vm - vl)
+        return lambda qm, vm, ql, vl: shaft_torque(k, d, qm, vm, ql, vl)
 
     def antiresonance(self, J: float) -> float:
         """The undamped antiresonance ``sqrt(k / Jl)`` [rad/s] seen from the motor."""

@@ -39,6 +39,7 @@ import numpy as np
 from numba.extending import overload, register_jitable
 
 from ..model import friction as _fr
+from ..model import resonance as _rs
 from ..model import sampling as _sa
 from ..model import schemes as _sc
 from . import dop853 as _tab
@@ -87,6 +88,10 @@ for _f in (_hd.held_acceleration, _hd.rk4, _hd.rest_sample):
     _inline(_f)
 held_sample = _inline(_hd.held_sample)
 rest_sample = _hd.rest_sample
+_inline(_rs.shaft_torque)
+for _f in (_hd.two_mass_net_load, _hd.two_mass_stays, _hd.two_mass_deriv, _hd.two_mass_rk4, _hd.two_mass_event):
+    _inline(_f)
+two_mass_sample = _inline(_hd.two_mass_sample)
 
 _BRK_POS, _BRK_NEG, _STICK, _REVERSAL, _SWITCH = _hd.BRK_POS, _hd.BRK_NEG, _hd.STICK, _hd.REVERSAL, _hd.SWITCH
 _LIMIT_POS, _LIMIT_NEG, _LIMIT_OFF, _DENSE = _hd.LIMIT_POS, _hd.LIMIT_NEG, _hd.LIMIT_OFF, _hd.DENSE
@@ -837,6 +842,35 @@ def _run_sampled(T, W, K, Cm, P, S, c0, q0, v0, n_samples, per, n_sub, rtol, ato
 
 
 @_kernel
+def _run_sampled_two_mass(T, W, K, Cm, P, S, c0, x0, n_samples, per, n_sub, qs, vs, taus, cs, ev_t, ev_k):
+    """The sampled loop on the two-mass axis (:func:`frictune.simulation.held.two_mass_sample`
+    per sample, the controller reading the encoder where ``P`` says). Returns ``(status,
+    n_events, t)``."""
+    c = c0.copy()
+    x = x0.copy()
+    enc = P[_hd.ENC] != 0.0
+    delay = int(S[4])
+    state = np.zeros(2 + delay)
+    state[0] = _measure(x[2] if enc else x[0], S[1])
+    ne, tau, Ts = 0, 0.0, S[0]
+    dc = np.empty(c.size)
+    for k in range(n_samples):
+        tau = _sample_step(T, W, K, Cm, S, state, c, x[2] if enc else x[0], dc)
+        status, ne = two_mass_sample(P, tau, x, Ts, per, n_sub, qs, vs, k * per, k * Ts, ev_t, ev_k, ne)
+        if status != 0:
+            return status, ne, k * Ts
+        for j in range(k * per, (k + 1) * per):
+            taus[j] = tau
+            for i in range(c.size):
+                cs[j, i] = c[i]
+    end = n_samples * per
+    qs[end], vs[end], taus[end] = (x[2] if enc else x[0]), x[1], tau
+    for i in range(c.size):
+        cs[end, i] = c[i]
+    return 0, ne, n_samples * Ts
+
+
+@_kernel
 def _run_held(P, tau, Ts, q0, v0, per, n_sub, rtol, atol, qs, vs, ev_t, ev_k):
     """Open loop under a held torque sequence (:func:`frictune.simulation.simulate.simulate_held`)."""
     q, v, ne = q0, v0, 0
@@ -1010,6 +1044,24 @@ class CompiledLoop:
                 a[k:] = np.nan
         return qs, vs, taus, cs, events, stopped
 
+    def run_sampled_two_mass(self, sampling, P, q0, v0, n_samples, per, n_sub):
+        """The sampled loop on the two-mass axis ``P``
+        (:func:`frictune.simulation.held.two_mass_array`), both masses starting at ``q0``
+        with speed ``v0``: as :meth:`run_sampled` (``q`` the encoder's, ``v`` the motor's)."""
+        S, c0, _ = self._sampled_constants(sampling, q0)
+        size = n_samples * per + 1
+        qs, vs, taus, cs = np.empty(size), np.empty(size), np.empty(size), np.empty((size, self.n))
+        x0 = np.array([q0, v0, q0, v0], float)
+        args = (self.T, self.W, self.K, self.Cm, np.asarray(P, float), S, c0, x0, int(n_samples), int(per),
+                int(n_sub), qs, vs, taus, cs)
+        status, t, events = _with_events(lambda et, ek: _run_sampled_two_mass(*args, et, ek))
+        stopped = stop_reason(status, t, _hd.TWO_MASS_MAX_EVENTS)
+        if stopped:
+            k = int(round(t / sampling.Ts)) * per
+            for a in (qs, vs, taus, cs):
+                a[k:] = np.nan
+        return qs, vs, taus, cs, events, stopped
+
 
 def run_held(plant, tau, Ts, q0, v0, per, n_sub, rtol, atol):
     """Open loop under held torques ``tau`` (one per sample): ``q, v`` and the events."""
@@ -1040,9 +1092,11 @@ def _refresh_cache() -> None:
     (:mod:`.cache`); without a writable one there is nothing to refresh."""
     if not _CACHE.enabled:
         return
-    kernels = (_run_continuous, _run_sampled, _run_held, _controller_sample, _loop_values)
+    kernels = (_run_continuous, _run_sampled, _run_sampled_two_mass, _run_held, _controller_sample, _loop_values)
     frozen = (_fr._exp, stribeck_curve, sliding_branch, axis_acceleration, _sc.saturate, velocity_estimate, hold,
-              _hd.breakaway, _hd.record, _hd.held_acceleration, _hd.rk4, _hd.held_sample, _hd.rest_sample)
+              _hd.breakaway, _hd.record, _hd.held_acceleration, _hd.rk4, _hd.held_sample, _hd.rest_sample,
+              _rs.shaft_torque, _hd.two_mass_net_load, _hd.two_mass_stays, _hd.two_mass_deriv, _hd.two_mass_rk4, _hd.two_mass_event,
+              _hd.two_mass_sample)
     try:
         parts = [inspect.getsource(f) for f in frozen]
     except (OSError, TypeError):  # no sources (a frozen install): nothing to compare, nothing cached either

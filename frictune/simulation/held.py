@@ -19,11 +19,13 @@ import math
 import numpy as np
 
 from ..model.friction import sliding_branch
+from ..model.resonance import shaft_torque
 from ..model.schemes import axis_acceleration
 
 __all__ = ["BREAKAWAY_HYSTERESIS", "DENSE_N", "DENSE_SPAN", "DENSE_DQ", "DENSE_TOL", "stop_reason", "breakaway",
            "plant_array", "side_array", "held_sample", "n_substeps", "EVENT_KINDS",
-           "record", "RK4_STIFF"]
+           "record", "RK4_STIFF", "two_mass_array", "two_mass_substeps", "two_mass_sample",
+           "TWO_MASS_MAX_EVENTS"]
 
 #: Breakaway needs the load to exceed Fs by this relative margin: without the hysteresis
 #: round-off at a load of exactly Fs (r = 1 compensation at vhat -> 0+) re-triggers
@@ -186,3 +188,185 @@ def rest_sample(P, tau, q, v, per, qs, vs, at):
         qs[at + j] = q
         vs[at + j] = 0.0
     return True
+
+
+# --------------------------------------------------------------------------- the two-mass axis
+#
+# The two-mass plant R: the rigid layout P with the motor's inertia Jm at J_, then the
+# load's inertia, the spring, the damper and where the encoder sits (0 motor, 1 load).
+# State x = (qm, vm, ql, vl); friction on the motor. Slip: both masses move, ended by vm
+# reaching zero. Stick: vm = 0 and qm fixed exactly while the load swings on the shaft, so
+# the motor's net load tau - offset - shaft varies within the sample; the stick ends when
+# it reaches the breakaway threshold of a side (located as an event too).
+JL, KS, CS, ENC, PHI = 13, 14, 15, 16, 17
+
+#: a sample with more mode changes than this stops the run (an accumulation of events)
+TWO_MASS_MAX_EVENTS = 1000
+
+
+def two_mass_array(plant, resonance, dt_out: float) -> np.ndarray:
+    """The two-mass plant as the kernels read it: :func:`plant_array` with the motor's
+    inertia, then ``Jl, k, c`` and the encoder's place (from the resonance's own
+    :meth:`~frictune.model.resonance.Resonance.inertias` and
+    :meth:`~frictune.model.resonance.Resonance.coupling` at the plant's total inertia),
+    then the transition matrix (row-major) of the load's swing ``(ql - qm, ql')`` about
+    a stuck motor over one output interval ``dt_out``."""
+    from scipy.linalg import expm
+
+    P = plant_array(plant)
+    J = float(plant.J)
+    Jm, Jl = resonance.inertias(J)
+    k, c = (float(x) for x in resonance.coupling(J))
+    P[J_] = Jm
+    phi = expm(np.array([[0.0, 1.0], [-k / Jl, -c / Jl]]) * dt_out)
+    return np.concatenate([P, [float(Jl), k, c, 1.0 if resonance.encoder == "load" else 0.0], phi.ravel()])
+
+
+def two_mass_substeps(plant, resonance, Ts: float, per: int) -> int:
+    """RK4 substeps per output interval of a held-torque sample of the two-mass axis: ``h``
+    times the friction branch's rate on the motor plus the resonance at most
+    :data:`RK4_STIFF`. 0 for an unbounded friction slope (``beta < 1``), which this path
+    does not run."""
+    f = plant.friction
+    Jm = resonance.inertias(float(plant.J))[0]
+    slope = max(f.positive.max_slope() + float(f.positive.B), f.negative.max_slope() + float(f.negative.B))
+    stiff = slope / Jm + resonance.frequency
+    return max(2, int(math.ceil(Ts / per * stiff / RK4_STIFF))) if math.isfinite(stiff) else 0
+
+
+def two_mass_net_load(P, tau, qm, ql, vl):
+    """What the motor at rest must hold: the applied torque minus the offset and the shaft's."""
+    return tau - P[OFF] - shaft_torque(P[KS], P[CS], qm, 0.0, ql, vl)
+
+
+def two_mass_stays(P, tau, qm, ql, vl):
+    """Whether a stuck motor stays stuck however the load swings from here on: the shaft's
+    torque ``k e + c e'`` (``e = ql - qm``) is bounded by ``sqrt((k + c^2/Jl) 2E)`` (Cauchy-
+    Schwarz), ``E = (k e^2 + Jl e'^2)/2`` the swing's energy, which the damper only lowers;
+    so the net load stays inside the band when it does with that bound on either side."""
+    k, c, Jl = P[KS], P[CS], P[JL]
+    e = ql - qm
+    bound = math.sqrt((k + c * c / Jl) * (k * e * e + Jl * vl * vl)) * (1.0 + 1e-12)
+    L = tau - P[OFF]
+    return L + bound <= P[POS] + P[TOLF] and L - bound >= -P[NEG] - P[TOLF]
+
+
+def two_mass_deriv(P, tau, d, qm, vm, ql, vl):
+    """``(qm', vm', ql', vl')`` with the motor slipping on the branch ``d`` (0: stuck, ``vm`` 0)."""
+    S = shaft_torque(P[KS], P[CS], qm, vm, ql, vl)
+    al = S / P[JL]
+    if d == 0.0:
+        return 0.0, 0.0, vl, al
+    at = POS if d > 0 else NEG
+    F = sliding_branch(vm, d, P[at], P[at + 1], P[at + 2], P[at + 3], P[at + 4])
+    return vm, axis_acceleration(tau - S, F, P[OFF], P[J_]), vl, al
+
+
+def two_mass_rk4(P, tau, d, qm, vm, ql, vl, h):
+    """One classical RK4 step of the two-mass state in the mode ``d``."""
+    a1, b1, c1, d1 = two_mass_deriv(P, tau, d, qm, vm, ql, vl)
+    a2, b2, c2, d2 = two_mass_deriv(P, tau, d, qm + 0.5 * h * a1, vm + 0.5 * h * b1, ql + 0.5 * h * c1,
+                                    vl + 0.5 * h * d1)
+    a3, b3, c3, d3 = two_mass_deriv(P, tau, d, qm + 0.5 * h * a2, vm + 0.5 * h * b2, ql + 0.5 * h * c2,
+                                    vl + 0.5 * h * d2)
+    a4, b4, c4, d4 = two_mass_deriv(P, tau, d, qm + h * a3, vm + h * b3, ql + h * c3, vl + h * d3)
+    return (qm + h * (a1 + 2 * a2 + 2 * a3 + a4) / 6.0, vm + h * (b1 + 2 * b2 + 2 * b3 + b4) / 6.0,
+            ql + h * (c1 + 2 * c2 + 2 * c3 + c4) / 6.0, vl + h * (d1 + 2 * d2 + 2 * d3 + d4) / 6.0)
+
+
+def two_mass_event(P, tau, d, side, qm, vm, ql, vl):
+    """The value whose zero ends the mode, positive before it: slipping on ``d``, ``d vm``;
+    stuck, the margin of the net load to the breakaway threshold of ``side``."""
+    if d != 0.0:
+        return d * vm
+    Fs = P[POS] if side > 0 else P[NEG]
+    return Fs + P[TOLF] - side * two_mass_net_load(P, tau, qm, ql, vl)
+
+
+def two_mass_sample(P, tau, x, Ts, per, n_sub, qs, vs, at, t0, ev_t, ev_k, ne):
+    """The exact two-mass plant over one sample of held torque ``tau`` (RK4 pieces).
+
+    ``x = (qm, vm, ql, vl)`` is advanced in place. Each mode is integrated by classical RK4
+    with ``n_sub`` steps per output interval (:func:`two_mass_substeps`); its end (slip:
+    ``vm = 0``; stick: the net load reaching a breakaway threshold) is located on the step
+    by regula falsi (Illinois), then :func:`breakaway` of the net load decides between
+    stick and slip. Writes the encoder's position and the motor's velocity at the ``per``
+    output times into ``qs/vs[at:at + per]``, records events at ``t0 +`` their time.
+    Returns ``(status, ne)``: status 1 after more than :data:`TWO_MASS_MAX_EVENTS` mode
+    changes in the sample.
+    """
+    qm, vm, ql, vl = x[0], x[1], x[2], x[3]
+    enc = P[ENC] != 0.0
+    tolv = 1e-3 * P[TOLF]  # the net load's location tolerance: well inside the hysteresis
+    if vm == 0.0 and two_mass_stays(P, tau, qm, ql, vl):
+        for j in range(per):  # stuck for the whole sample: the load's swing in closed form
+            qs[at + j] = ql if enc else qm
+            vs[at + j] = 0.0
+            e, de = ql - qm, vl
+            ql = qm + P[PHI] * e + P[PHI + 1] * de
+            vl = P[PHI + 2] * e + P[PHI + 3] * de
+        x[2], x[3] = ql, vl
+        return 0, ne
+    dt_out = Ts / per
+    h = dt_out / n_sub
+    t = 0.0
+    n_ev = 0
+    d = 1.0 if vm > 0 else (-1.0 if vm < 0 else 0.0)
+    if d == 0.0:
+        d = breakaway(two_mass_net_load(P, tau, qm, ql, vl), P[POS], P[NEG], 1.0)
+        if d != 0.0:
+            ne = record(ev_t, ev_k, ne, t0, BRK_POS if d > 0 else BRK_NEG)
+    for j in range(per):
+        qs[at + j] = ql if enc else qm
+        vs[at + j] = vm
+        t_end = (j + 1) * dt_out
+        while t < t_end - 1e-15 * Ts:
+            hh = min(h, t_end - t)
+            y0, y1, y2, y3 = two_mass_rk4(P, tau, d, qm, vm, ql, vl, hh)
+            side = 0.0
+            if d == 0.0:
+                side = breakaway(two_mass_net_load(P, tau, y0, y2, y3), P[POS], P[NEG], 1.0)
+                if side == 0.0:
+                    ql, vl, t = y2, y3, t + hh
+                    continue
+            elif y1 * d > 0:
+                qm, vm, ql, vl, t = y0, y1, y2, y3, t + hh
+                continue
+            # the mode ends inside this step: regula falsi (Illinois) on the step length
+            a, b = 0.0, hh
+            fa = two_mass_event(P, tau, d, side, qm, vm, ql, vl)
+            fb = two_mass_event(P, tau, d, side, y0, y1, y2, y3)
+            tol = 1e-13 * (1.0 + abs(vm)) if d != 0.0 else tolv
+            flag = 0
+            c, z0, z1, z2, z3 = b, y0, y1, y2, y3
+            for _ in range(60):
+                c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+                z0, z1, z2, z3 = two_mass_rk4(P, tau, d, qm, vm, ql, vl, c)
+                fc = two_mass_event(P, tau, d, side, z0, z1, z2, z3)
+                if abs(fc) <= tol or b - a <= 1e-15 * Ts:
+                    break
+                if fc > 0:
+                    a, fa = c, fc
+                    if flag == -1:
+                        fb *= 0.5
+                    flag = -1
+                else:
+                    b, fb = c, fc
+                    if flag == 1:
+                        fa *= 0.5
+                    flag = 1
+            t = t + c
+            n_ev += 1
+            if d != 0.0:  # the motor stops: it sticks or reverses as the net load says
+                qm, vm, ql, vl = z0, 0.0, z2, z3
+                d = breakaway(two_mass_net_load(P, tau, qm, ql, vl), P[POS], P[NEG], 1.0)
+                ne = record(ev_t, ev_k, ne, t0 + t, STICK if d == 0.0 else REVERSAL)
+            else:  # the net load reached the threshold of ``side``: the motor breaks away
+                ql, vl = z2, z3
+                d = side
+                ne = record(ev_t, ev_k, ne, t0 + t, BRK_POS if d > 0 else BRK_NEG)
+            if n_ev > TWO_MASS_MAX_EVENTS:
+                x[0], x[1], x[2], x[3] = qm, vm, ql, vl
+                return 1, ne
+    x[0], x[1], x[2], x[3] = qm, vm, ql, vl
+    return 0, ne

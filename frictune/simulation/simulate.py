@@ -88,6 +88,8 @@ def simulate(
     max_events: int = 20000,
     sampling: Sampling | None = None,
     engine: str = "auto",
+    resonance=None,
+    presliding=None,
 ) -> SimulationResult:
     """Simulate a step response of ``scheme`` on ``plant`` with exact stick-slip friction.
 
@@ -119,6 +121,15 @@ def simulate(
         The compiled event-driven engine (:mod:`frictune.simulation.engine`, the default whenever the
         scheme has its affine-plus-compensation form) or the scipy/DOP853 reference with
         Python callbacks; both run the same algorithm and agree to the tolerances.
+    resonance : Resonance, optional
+        A two-mass axis of total inertia ``plant.J`` (:class:`~frictune.model.resonance.Resonance`;
+        friction on the motor, the controller reading the encoder where the resonance says).
+        Needs ``sampling``: the drive's loop, each sample's held-torque pieces of
+        :func:`frictune.simulation.held.two_mass_sample`. The result's ``q`` is the
+        encoder's position, ``v`` the motor's velocity.
+    presliding : Presliding, optional
+        LuGre presliding: not run by this simulator (an :class:`InputError`; the batch
+        simulator runs it).
 
     Returns
     -------
@@ -129,8 +140,15 @@ def simulate(
         stop and the reason in ``stopped``.
     """
     check_task(horizon, dt_out, qr, q0)
+    if presliding is not None:
+        raise InputError("the exact simulator does not run LuGre presliding: use the batch simulator")
+    if resonance is not None and sampling is None:
+        raise InputError("the exact simulator runs the two-mass axis in the sampled loop only: give a sampling "
+                         "(a drive's sample time), or use the batch simulator for the continuous loop")
     sch = scheme.for_plant(plant)
     loop = _compiled_loop(sch, plant, qr, engine)
+    if resonance is not None:
+        return _simulate_two_mass(sch, plant, resonance, sampling, qr, horizon, q0, v0, dt_out, loop)
     if sampling is not None:
         return _simulate_sampled(sch, plant, sampling, qr, horizon, q0, v0, dt_out, rtol, atol, loop)
     J = float(plant.J)
@@ -444,6 +462,64 @@ def _simulate_sampled(sch, plant, sampling, qr, horizon, q0, v0, dt_out, rtol, a
         t, q, v, tau, c = t[keep], q[keep], v[keep], tau[keep], c[keep]
         info["stopped"] = stopped
     return SimulationResult(t, q, v, tau, c, float(qr), float(q0), events, info)
+
+
+def _simulate_two_mass(sch, plant, resonance, sampling, qr, horizon, q0, v0, dt_out, loop) -> SimulationResult:
+    """Sampled controller + the exact two-mass plant between samples."""
+    Ts = sampling.Ts
+    n_samples = int(round(horizon / Ts))
+    per = max(1, int(round(Ts / dt_out)))
+    try:
+        P = _hd.two_mass_array(plant, resonance, Ts / per)
+    except TypeError:
+        raise InputError("the exact simulator runs one plant (scalar J and friction)") from None
+    n_sub = _hd.two_mass_substeps(plant, resonance, Ts, per)
+    if not n_sub:
+        raise InputError("the exact two-mass axis needs a bounded friction slope (Stribeck beta >= 1)")
+    t = np.append((np.arange(n_samples)[:, None] * Ts + np.arange(per) * (Ts / per)).ravel(), n_samples * Ts)
+    if loop is not None:
+        q, v, tau, c, events, stopped = loop.run_sampled_two_mass(sampling, P, q0, v0, n_samples, per, n_sub)
+    else:
+        q, v, tau, c, events, stopped = _reference_two_mass(sch, P, sampling, qr, q0, v0, n_samples, per, n_sub)
+    J = float(plant.J)
+    info = {"simulator": "event-driven, sampled", "engine": "reference" if loop is None else "compiled",
+            "scheme": sch.name, **{k_: float(v_) for k_, v_ in sch.gains().items()}, "J": J,
+            "sampling": sampling.to_dict(), "resonance": resonance.to_dict(),
+            "label": f"{sch}, J={J:.4g}, {sampling.describe()}, two-mass",
+            "horizon": float(horizon), "tau_max": float(getattr(sch, "tau_max", math.inf))}
+    if stopped:
+        keep = np.isfinite(q)
+        t, q, v, tau, c = t[keep], q[keep], v[keep], tau[keep], c[keep]
+        info["stopped"] = stopped
+    return SimulationResult(t, q, v, tau, c, float(qr), float(q0), events, info)
+
+
+def _reference_two_mass(sch, P, sampling, qr, q0, v0, n_samples, per, n_sub):
+    """The reference sampled loop on the two-mass axis: :class:`SampledController` and
+    :func:`frictune.simulation.held.two_mass_sample` in Python. Returns ``q, v, tau, c``
+    at the output points, the events and why it stopped early (None)."""
+    Ts = sampling.Ts
+    ctrl = SampledController(sch, sampling, q0, qr)
+    x = np.array([q0, v0, q0, v0], float)
+    enc = 2 if P[_hd.ENC] != 0.0 else 0
+    size = n_samples * per + 1
+    qs, vs, taus = np.empty(size), np.empty(size), np.empty(size)
+    cs = np.empty((size, np.size(ctrl.c)))
+    cap = _hd.TWO_MASS_MAX_EVENTS + 2
+    ev_t, ev_k = np.empty(cap), np.empty(cap, np.int64)
+    events, tau = [], 0.0
+    for k in range(n_samples):
+        tau = float(ctrl.sample(x[enc]))
+        status, ne = _hd.two_mass_sample(P, tau, x, Ts, per, n_sub, qs, vs, k * per, k * Ts, ev_t, ev_k, 0)
+        events += [(float(ev_t[i]), _hd.EVENT_KINDS[ev_k[i]]) for i in range(min(ne, cap))]
+        taus[k * per:(k + 1) * per] = tau
+        cs[k * per:(k + 1) * per] = np.ravel(ctrl.c)
+        if status:
+            for a in (qs, vs, taus, cs):
+                a[k * per:] = np.nan
+            return qs, vs, taus, cs, events, _hd.stop_reason(status, (k + 1) * Ts, _hd.TWO_MASS_MAX_EVENTS)
+    qs[-1], vs[-1], taus[-1], cs[-1] = x[enc], x[1], tau, np.ravel(ctrl.c)
+    return qs, vs, taus, cs, events, None
 
 
 def _reference_sampled(sch, plant, sampling, qr, q0, v0, n_samples, per, n_sub, rtol, atol):
