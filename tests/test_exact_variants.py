@@ -1,0 +1,149 @@
+"""The exact sampled loop on the axis the rigid model leaves out: the two-mass axis against
+an independent fine integration (scipy DOP853 with events, the plant written out here), a
+stiff shaft against the rigid exact engine, the compiled engine against the reference, and
+the batch simulator's first-order convergence toward it."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from frictune.errors import InputError
+from frictune.model.friction import Friction
+from frictune.model.resonance import Resonance
+from frictune.model.sampling import SampledController, Sampling
+from frictune.model.schemes import Indri, Mallon, Plant
+from frictune.simulation.batch import simulate_batch
+from frictune.simulation.simulate import simulate
+
+TABLE1 = Friction.preset("table1")
+DRIVE = Sampling(Ts=1e-3)
+#: runs with stick, slip and reversals on a 100 Hz shaft (both encoders, both schemes)
+CASES = [
+    (Indri(4900.0, 30.0, 70.0, Jhat=0.026), 0.026, "motor", 0.1),
+    (Mallon(2.0, 0.3, 600.0, r=1.3, Jhat=0.026, bhat=0.0806), 0.013, "load", 0.1),
+]
+
+
+def _two_mass_reference(sch, plant, res, sampling, qr, horizon):
+    """The sampled loop on the two-mass axis, the plant written out here: each sample's
+    pieces by DOP853 at rtol 1e-12 with terminal events (``vm = 0`` in slip; the stuck
+    motor's net load reaching ``Fs`` plus the simulators' hysteresis). Returns the encoder's
+    position at the samples and the events."""
+    f, J = plant.friction, float(plant.J)
+    Jm = J / (1 + res.ratio)
+    Jl = J - Jm
+    Jr = Jm * Jl / J
+    k = res.frequency ** 2 * Jr
+    c = 2 * res.damping * math.sqrt(k * Jr)
+    off, tol = float(f.offset), 1e-9 * max(f.positive.Fs, f.negative.Fs)
+
+    def friction(v, d):
+        s = f.positive if d > 0 else f.negative
+        return d * (s.Fc + (s.Fs - s.Fc) * math.exp(-(abs(v) / s.vs) ** s.beta)) + s.B * v
+
+    def net_load(x, tau):  # the stuck motor's: the shaft pulls with k (ql - qm) + c ql'
+        return tau - off + k * (x[2] - x[0]) + c * x[3]
+
+    def side(x, tau):
+        L = net_load(x, tau)
+        return 1 if L > f.positive.Fs + tol else (-1 if L < -f.negative.Fs - tol else 0)
+
+    ctrl = SampledController(sch.for_plant(plant), sampling, 0.0, qr)
+    x, d, enc = np.zeros(4), 0, 2 if res.encoder == "load" else 0
+    out, events = [0.0], []
+    for n in range(int(round(horizon / sampling.Ts))):
+        tau, t0 = float(ctrl.sample(x[enc])), n * sampling.Ts
+        t = 0.0
+        if d == 0 and side(x, tau):
+            d = side(x, tau)
+            events.append((t0, "breakaway+" if d > 0 else "breakaway-"))
+        while t < sampling.Ts * (1 - 1e-12):
+            def rhs(_, y, d=d, tau=tau):
+                S = k * (y[0] - y[2]) + c * (y[1] - y[3])
+                return [y[1], (tau - off - friction(y[1], d) - S) / Jm if d else 0.0, y[3], S / Jl]
+
+            if d == 0:
+                evs = [lambda _, y: net_load(y, tau) - f.positive.Fs - tol,
+                       lambda _, y: net_load(y, tau) + f.negative.Fs + tol]
+                evs[0].direction, evs[1].direction = 1, -1
+            else:
+                evs = [lambda _, y: y[1]]
+                evs[0].direction = -d
+            for e in evs:
+                e.terminal = True
+            sol = solve_ivp(rhs, (t, sampling.Ts), x, method="DOP853", rtol=1e-12, atol=1e-15, events=evs)
+            x, t = sol.y[:, -1].copy(), sol.t[-1]
+            if sol.status == 1:
+                if d == 0:
+                    d = 1 if sol.t_events[0].size else -1
+                    events.append((t0 + t, "breakaway+" if d > 0 else "breakaway-"))
+                else:
+                    x[1] = 0.0
+                    d = side(x, tau)
+                    events.append((t0 + t, "stick" if d == 0 else "reversal"))
+        out.append(x[enc])
+    return np.array(out), events
+
+
+@pytest.mark.parametrize("sch, J, encoder, qr", CASES)
+def test_two_mass_exact_sampled_equals_a_fine_independent_integration(sch, J, encoder, qr):
+    """Stick, slip and reversals on a 100 Hz shaft: the exact sampled loop's encoder
+    positions within 1e-6 of the move of DOP853 at 1e-12 with events, the same events at
+    the same times (to 1e-7 s)."""
+    plant, res = Plant(J, TABLE1), Resonance(2 * math.pi * 100, 0.05, 1.0, encoder)
+    ref, ref_events = _two_mass_reference(sch, plant, res, DRIVE, qr, 1.0)
+    got = simulate(sch, plant, qr=qr, horizon=1.0, sampling=DRIVE, resonance=res, dt_out=DRIVE.Ts)
+    kinds = [k for _, k in got.events]
+    assert {"stick", "reversal", "breakaway+"} <= set(kinds), kinds
+    assert kinds == [k for _, k in ref_events]
+    assert np.max(np.abs(np.array([t for t, _ in got.events]) - [t for t, _ in ref_events])) < 1e-7
+    assert np.max(np.abs(got.q - ref)) < 1e-6 * abs(qr)
+
+
+def test_a_stiff_shaft_approaches_the_rigid_exact_engine():
+    """Raising the resonance from 1 to 3 kHz brings the moves ~w^-2 closer to the rigid
+    axis's (the shaft's deflection is torque / k): same events, and the error falls by
+    more than 5x."""
+    sch, plant, qr = Indri(900.0, 60.0, 50.0, Jhat=0.026), Plant(0.026, TABLE1), 0.01
+    rigid = simulate(sch, plant, qr=qr, horizon=1.0, sampling=DRIVE)
+    err = {}
+    for f in (1e3, 3e3):
+        shaft = simulate(sch, plant, qr=qr, horizon=1.0, sampling=DRIVE, resonance=Resonance(2 * math.pi * f))
+        assert [k for _, k in shaft.events] == [k for _, k in rigid.events]
+        err[f] = np.max(np.abs(shaft.q - rigid.q)) / qr
+    assert err[3e3] < 1e-5 and err[1e3] / err[3e3] > 5, err
+
+
+def test_compiled_engine_equals_the_reference_engine():
+    """The same held-torque pieces in Python and compiled, the drive's controller with a
+    delay, a velocity filter and a 16-bit encoder on the load: the same trajectory to
+    rounding, the same events."""
+    drive = Sampling(Ts=1e-3, counts=65536, delay=1, velocity_filter=200.0)
+    sch, J, qr = Mallon(1.0, 0.1, 300.0, Jhat=0.026, bhat=0.0806), 0.013, 0.01
+    res = Resonance(2 * math.pi * 80, 0.08, 2.0, "load")
+    kw = dict(qr=qr, horizon=0.4, sampling=drive, resonance=res, dt_out=2.5e-4)
+    fast, ref = (simulate(sch, Plant(J, TABLE1), engine=e, **kw) for e in ("compiled", "reference"))
+    assert fast.info["engine"] == "compiled" and ref.info["engine"] == "reference"
+    assert len(fast.events) > 3 and [k for _, k in fast.events] == [k for _, k in ref.events]
+    assert np.array_equal(fast.t, ref.t) and np.max(np.abs(fast.q - ref.q)) < 1e-12
+    assert np.max(np.abs(fast.tau - ref.tau)) < 1e-9
+
+
+def test_the_batch_simulator_converges_to_the_exact_one_at_first_order():
+    """The batch two-mass axis (first order) against the exact sampled loop: its error
+    halves with the step."""
+    sch, J, encoder, qr = CASES[0]
+    plant, res = Plant(J, TABLE1), Resonance(2 * math.pi * 100, 0.05, 1.0, encoder)
+    exact = simulate(sch, plant, qr=qr, horizon=0.5, sampling=DRIVE, resonance=res)
+    err = {}
+    for dt in (1e-4, 5e-5):
+        q = simulate_batch(sch, plant, qr=qr, horizon=0.5, dt=dt, sampling=DRIVE, resonance=res, dt_out=DRIVE.Ts).q[0]
+        err[dt] = np.max(np.abs(q - exact.q)) / qr
+    assert err[1e-4] < 2e-2 and 1.7 < err[1e-4] / err[5e-5] < 2.3, err
+
+
+def test_the_continuous_loop_on_the_two_mass_axis_is_refused():
+    with pytest.raises(InputError, match="sampled loop only"):
+        simulate(CASES[0][0], Plant(0.026, TABLE1), horizon=0.1, resonance=Resonance(2 * math.pi * 100))
