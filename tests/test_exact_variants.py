@@ -147,3 +147,22 @@ def test_the_batch_simulator_converges_to_the_exact_one_at_first_order():
 def test_the_continuous_loop_on_the_two_mass_axis_is_refused():
     with pytest.raises(InputError, match="sampled loop only"):
         simulate(CASES[0][0], Plant(0.026, TABLE1), horizon=0.1, resonance=Resonance(2 * math.pi * 100))
+
+
+def test_rest_phases_jumped_equal_stepping_through():
+    """A stuck motor's rest phases advanced in closed form (the rigid rule on the band
+    narrowed by the swing's bound, the swing in closed form) give the stepped run: an
+    Indri integrator ramping to the next breakaway, and a settled loop."""
+    from frictune.simulation.engine import compile_loop
+    from frictune.simulation.held import two_mass_array, two_mass_substeps
+
+    drive, res = Sampling(Ts=1e-3, counts=65536), Resonance(2 * math.pi * 100, 0.05, 1.0)
+    for sch, J, qr in ((Indri(900.0, 60.0, 50.0, Jhat=0.026), 0.026, 0.01), (CASES[0][0], 0.026, 0.1)):
+        plant = Plant(J, TABLE1)
+        s = sch.for_plant(plant)
+        loop, P = compile_loop(s, plant, qr), two_mass_array(plant, res, drive.Ts)
+        n_sub = two_mass_substeps(plant, res, drive.Ts, 1)
+        jumped, stepped = (loop.run_sampled_two_mass(drive, P, 0.0, 0.0, 5000, 1, n_sub, jump=j) for j in (True, False))
+        assert [k for _, k in jumped[4]] == [k for _, k in stepped[4]] and len(jumped[4]) > 4
+        assert np.max(np.abs(np.array([t for t, _ in jumped[4]]) - [t for t, _ in stepped[4]])) < 1e-9
+        assert np.max(np.abs(jumped[0] - stepped[0])) < 1e-12 and np.max(np.abs(jumped[2] - stepped[2])) < 1e-9

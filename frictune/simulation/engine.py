@@ -89,7 +89,7 @@ for _f in (_hd.held_acceleration, _hd.rk4, _hd.rest_sample):
 held_sample = _inline(_hd.held_sample)
 rest_sample = _hd.rest_sample
 _inline(_rs.shaft_torque)
-for _f in (_hd.two_mass_net_load, _hd.two_mass_stays, _hd.two_mass_deriv, _hd.two_mass_rk4, _hd.two_mass_event):
+for _f in (_hd.two_mass_net_load, _hd.two_mass_bound, _hd.two_mass_swing, _hd.two_mass_stays, _hd.two_mass_deriv, _hd.two_mass_rk4, _hd.two_mass_event):
     _inline(_f)
 two_mass_sample = _inline(_hd.two_mass_sample)
 
@@ -842,10 +842,12 @@ def _run_sampled(T, W, K, Cm, P, S, c0, q0, v0, n_samples, per, n_sub, rtol, ato
 
 
 @_kernel
-def _run_sampled_two_mass(T, W, K, Cm, P, S, c0, x0, n_samples, per, n_sub, qs, vs, taus, cs, ev_t, ev_k):
+def _run_sampled_two_mass(T, W, K, Cm, P, S, c0, x0, n_samples, per, n_sub, jump, qs, vs, taus, cs, ev_t, ev_k):
     """The sampled loop on the two-mass axis (:func:`frictune.simulation.held.two_mass_sample`
-    per sample, the controller reading the encoder where ``P`` says). Returns ``(status,
-    n_events, t)``."""
+    per sample, the controller reading the encoder where ``P`` says). ``jump`` (encoder on
+    the motor): a stuck motor's rest phases advanced by :func:`_fast_forward` on the band
+    narrowed by the bound on the load's swing (:func:`frictune.simulation.held.two_mass_bound`),
+    the swing itself in closed form. Returns ``(status, n_events, t)``."""
     c = c0.copy()
     x = x0.copy()
     enc = P[_hd.ENC] != 0.0
@@ -853,9 +855,13 @@ def _run_sampled_two_mass(T, W, K, Cm, P, S, c0, x0, n_samples, per, n_sub, qs, 
     state = np.zeros(2 + delay)
     state[0] = _measure(x[2] if enc else x[0], S[1])
     ne, tau, Ts = 0, 0.0, S[0]
-    dc = np.empty(c.size)
-    for k in range(n_samples):
+    dc, c_old = np.empty(c.size), np.empty(c.size)
+    narrow = P.copy()
+    k = 0
+    while k < n_samples:
+        c_old[:] = c
         tau = _sample_step(T, W, K, Cm, S, state, c, x[2] if enc else x[0], dc)
+        q_start = x[0]
         status, ne = two_mass_sample(P, tau, x, Ts, per, n_sub, qs, vs, k * per, k * Ts, ev_t, ev_k, ne)
         if status != 0:
             return status, ne, k * Ts
@@ -863,6 +869,19 @@ def _run_sampled_two_mass(T, W, K, Cm, P, S, c0, x0, n_samples, per, n_sub, qs, 
             taus[j] = tau
             for i in range(c.size):
                 cs[j, i] = c[i]
+        k += 1
+        if jump and not enc and x[1] == 0.0 and x[0] == q_start and k < n_samples:
+            # the net load stays inside the band narrowed by the swing's bound: the rigid rule
+            B = _hd.two_mass_bound(P, x[0], x[2], x[3])
+            if B < P[_POS] and B < P[_NEG]:
+                narrow[_POS], narrow[_NEG] = P[_POS] - B, P[_NEG] - B
+                k0 = k
+                k = _fast_forward(T, W, K, Cm, narrow, S, state, c, c_old, x[0], tau, k, n_samples, per, qs, vs,
+                                  taus, cs)
+                if k > k0:
+                    e, de = _hd.two_mass_swing(P, x[2] - x[0], x[3], (k - k0) * Ts)
+                    x[2], x[3] = x[0] + e, de
+                    tau = taus[k * per - 1]
     end = n_samples * per
     qs[end], vs[end], taus[end] = (x[2] if enc else x[0]), x[1], tau
     for i in range(c.size):
@@ -1044,7 +1063,7 @@ class CompiledLoop:
                 a[k:] = np.nan
         return qs, vs, taus, cs, events, stopped
 
-    def run_sampled_two_mass(self, sampling, P, q0, v0, n_samples, per, n_sub):
+    def run_sampled_two_mass(self, sampling, P, q0, v0, n_samples, per, n_sub, jump: bool = True):
         """The sampled loop on the two-mass axis ``P``
         (:func:`frictune.simulation.held.two_mass_array`), both masses starting at ``q0``
         with speed ``v0``: as :meth:`run_sampled` (``q`` the encoder's, ``v`` the motor's)."""
@@ -1053,7 +1072,7 @@ class CompiledLoop:
         qs, vs, taus, cs = np.empty(size), np.empty(size), np.empty(size), np.empty((size, self.n))
         x0 = np.array([q0, v0, q0, v0], float)
         args = (self.T, self.W, self.K, self.Cm, np.asarray(P, float), S, c0, x0, int(n_samples), int(per),
-                int(n_sub), qs, vs, taus, cs)
+                int(n_sub), bool(jump), qs, vs, taus, cs)
         status, t, events = _with_events(lambda et, ek: _run_sampled_two_mass(*args, et, ek))
         stopped = stop_reason(status, t, _hd.TWO_MASS_MAX_EVENTS)
         if stopped:
@@ -1095,7 +1114,7 @@ def _refresh_cache() -> None:
     kernels = (_run_continuous, _run_sampled, _run_sampled_two_mass, _run_held, _controller_sample, _loop_values)
     frozen = (_fr._exp, stribeck_curve, sliding_branch, axis_acceleration, _sc.saturate, velocity_estimate, hold,
               _hd.breakaway, _hd.record, _hd.held_acceleration, _hd.rk4, _hd.held_sample, _hd.rest_sample,
-              _rs.shaft_torque, _hd.two_mass_net_load, _hd.two_mass_stays, _hd.two_mass_deriv, _hd.two_mass_rk4, _hd.two_mass_event,
+              _rs.shaft_torque, _hd.two_mass_net_load, _hd.two_mass_bound, _hd.two_mass_swing, _hd.two_mass_stays, _hd.two_mass_deriv, _hd.two_mass_rk4, _hd.two_mass_event,
               _hd.two_mass_sample)
     try:
         parts = [inspect.getsource(f) for f in frozen]

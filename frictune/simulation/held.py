@@ -209,17 +209,39 @@ def two_mass_array(plant, resonance, dt_out: float) -> np.ndarray:
     inertia, then ``Jl, k, c`` and the encoder's place (from the resonance's own
     :meth:`~frictune.model.resonance.Resonance.inertias` and
     :meth:`~frictune.model.resonance.Resonance.coupling` at the plant's total inertia),
-    then the transition matrix (row-major) of the load's swing ``(ql - qm, ql')`` about
-    a stuck motor over one output interval ``dt_out``."""
-    from scipy.linalg import expm
-
+    then the transition matrix (row-major) of the load's swing about a stuck motor over
+    one output interval ``dt_out`` (:func:`two_mass_swing`)."""
     P = plant_array(plant)
     J = float(plant.J)
     Jm, Jl = resonance.inertias(J)
     k, c = (float(x) for x in resonance.coupling(J))
     P[J_] = Jm
-    phi = expm(np.array([[0.0, 1.0], [-k / Jl, -c / Jl]]) * dt_out)
-    return np.concatenate([P, [float(Jl), k, c, 1.0 if resonance.encoder == "load" else 0.0], phi.ravel()])
+    P = np.concatenate([P, [float(Jl), k, c, 1.0 if resonance.encoder == "load" else 0.0], np.zeros(4)])
+    P[PHI:PHI + 2] = two_mass_swing(P, 1.0, 0.0, dt_out)
+    P[PHI + 2:PHI + 4] = two_mass_swing(P, 0.0, 1.0, dt_out)
+    P[PHI:PHI + 4] = P[[PHI, PHI + 2, PHI + 1, PHI + 3]]  # columns to rows
+    return P
+
+
+def two_mass_swing(P, e, de, s):
+    """The load's swing about a stuck motor after ``s`` seconds: ``e = ql - qm`` and ``e'``
+    of ``Jl e'' = -k e - c e'`` in closed form (always underdamped: the load's damping
+    ratio is the resonance's times ``sqrt(J_red / Jl) < 1``)."""
+    k, c, Jl = P[KS], P[CS], P[JL]
+    sig = 0.5 * c / Jl
+    wd = math.sqrt(k / Jl - sig * sig)
+    ex, co, si = math.exp(-sig * s), math.cos(wd * s), math.sin(wd * s)
+    return (ex * (e * co + (de + sig * e) / wd * si),
+            ex * (de * co - (sig * de + k / Jl * e) / wd * si))
+
+
+def two_mass_bound(P, qm, ql, vl):
+    """A bound on the shaft's torque ``|k e + c e'|`` (``e = ql - qm``) at this and every
+    later time of a stuck motor: ``sqrt((k + c^2/Jl) 2E)`` (Cauchy-Schwarz), ``E = (k e^2 +
+    Jl e'^2)/2`` the swing's energy, which the damper only lowers."""
+    k, c, Jl = P[KS], P[CS], P[JL]
+    e = ql - qm
+    return math.sqrt((k + c * c / Jl) * (k * e * e + Jl * vl * vl)) * (1.0 + 1e-12)
 
 
 def two_mass_substeps(plant, resonance, Ts: float, per: int) -> int:
@@ -240,13 +262,10 @@ def two_mass_net_load(P, tau, qm, ql, vl):
 
 
 def two_mass_stays(P, tau, qm, ql, vl):
-    """Whether a stuck motor stays stuck however the load swings from here on: the shaft's
-    torque ``k e + c e'`` (``e = ql - qm``) is bounded by ``sqrt((k + c^2/Jl) 2E)`` (Cauchy-
-    Schwarz), ``E = (k e^2 + Jl e'^2)/2`` the swing's energy, which the damper only lowers;
-    so the net load stays inside the band when it does with that bound on either side."""
-    k, c, Jl = P[KS], P[CS], P[JL]
-    e = ql - qm
-    bound = math.sqrt((k + c * c / Jl) * (k * e * e + Jl * vl * vl)) * (1.0 + 1e-12)
+    """Whether a stuck motor stays stuck however the load swings from here on, under the
+    held ``tau``: the net load stays inside the band with :func:`two_mass_bound` on either
+    side."""
+    bound = two_mass_bound(P, qm, ql, vl)
     L = tau - P[OFF]
     return L + bound <= P[POS] + P[TOLF] and L - bound >= -P[NEG] - P[TOLF]
 
