@@ -89,7 +89,8 @@ def test_verification_runs_every_move_on_the_two_mass_axis(drive):
     assert not two.passed and not t.variant_passed.any()
     assert all(("on the two-mass axis: diverges" in r or "on the two-mass axis: hunting" in r
                 or "on the two-mass axis: not in its" in r) for r in t.reason), t.reason.tolist()
-    assert f"on the two-mass axis (batch simulator): {len(t)} failed" in two.summary()
+    assert f"on the two-mass axis (exact sampled simulator): {len(t)} failed" in two.summary()
+    assert all(r.endswith("(exact sampled simulator)") for r in t.variant_reason), t.variant_reason.tolist()
 
 
 def test_simulate_takes_the_resonance(tmp_path, capsys):

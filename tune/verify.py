@@ -130,6 +130,8 @@ class Verification:
         What the moves also ran on (:func:`variant_check`: "on the two-mass axis", "with
         LuGre presliding of ..."; empty: the rigid axis only); the table's
         ``variant_settling`` and ``variant_passed`` columns.
+    variant_simulator : str
+        Which simulator ran the variant ("exact sampled simulator" or "batch simulator").
     """
 
     table: pd.DataFrame
@@ -142,6 +144,7 @@ class Verification:
     realisability: list = field(default_factory=list)
     margins: list = field(default_factory=list)
     variant: str = ""
+    variant_simulator: str = "batch simulator"
 
     @property
     def loop(self) -> str:
@@ -186,7 +189,7 @@ class Verification:
         st, n_fail = t.variant_settling, int((~t.variant_passed).sum())
         slow = f", slowest settling {st.max():.3g} s" if not st.isna().any() else ""
         why = f" ({reason_counts(t.variant_reason)})" if n_fail and "variant_reason" in t else ""
-        return f"; {self.variant or 'on the variant axis'} (batch simulator): {n_fail} failed{why}{slow}"
+        return f"; {self.variant or 'on the variant axis'} ({self.variant_simulator}): {n_fail} failed{why}{slow}"
 
     def __repr__(self) -> str:
         t = self.table
@@ -359,7 +362,10 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
     mt["reason"] = _reasons(pr, mt.assign(J=table.J.to_numpy(float), band=table.window.to_numpy(float)), results,
                             sampling)
     variant = variant_label(pr, sampling) if variant else ""
+    variant_sim = "batch simulator"
     if variant:  # the same moves on what the rigid axis leaves out
+        if exact_variant(pr, scheme, sampling):
+            variant_sim = "exact sampled simulator"
         var = variant_check(pr, scheme, table, sampling)
         mt["variant_settling"] = var.settling_time.to_numpy()
         mt["variant_passed"] = var.reason.to_numpy() == ""
@@ -381,7 +387,7 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
             notes += [f"J={J:.4g}: {m}" for m in realisability(scheme, pr.plant(J), sampling)]
     return Verification(table=table, passed=not failures, failures=failures, worst_cost=float(table.cost.max()),
                         results=results, label=label, sampling=sampling, realisability=notes,
-                        margins=list(lin.values()), variant=variant)
+                        margins=list(lin.values()), variant=variant, variant_simulator=variant_sim)
 
 
 #: the variant check's plant step resolves the resonance and the bristle spring: w dt at most this
@@ -415,21 +421,92 @@ def variant_check(pr: TuneProblem, scheme, table: pd.DataFrame, sampling: Sampli
     resonance (``pr.resonance``) and LuGre presliding (``pr.presliding``), together when
     both are given.
 
-    The exact engine runs the rigid axis with the set-valued law only; here the batch
-    simulator (:func:`frictune.simulation.batch.simulate_batch`, first order, its step from
-    :func:`variant_step`) runs every row of ``table`` over the verification horizon, and
-    each move is judged by the problem's criteria in its window (the sensitivity peak is the
-    verification's, already of the two-mass loop). Returns the rows' settling times, chatter
-    and ``reason`` ("" where it passes).
+    Every row of ``table`` runs over the verification horizon (:func:`variant_runs`: the
+    drive's loop on the two-mass axis on the exact sampled simulator, the rest on the batch
+    simulator, first order, its step from :func:`variant_step`), and each move is judged
+    by the problem's criteria in its window (the sensitivity peak is the verification's,
+    already of the two-mass loop). Returns the rows' settling times, chatter and ``reason``
+    ("" where it passes; it names the simulator).
     """
     return variant_verdict(pr, variant_runs(pr, scheme, table, sampling), table, sampling)
 
 
-def variant_runs(pr: TuneProblem, scheme, table: pd.DataFrame, sampling: Sampling | None) -> list:
-    """The batch runs of :func:`variant_check`: ``(rows, BatchResult, dt)`` per friction level."""
+#: :func:`variant_runs`' simulators: "auto" (the exact one where it runs the variant), "exact", "batch"
+VARIANT_SIMULATORS = ("auto", "exact", "batch")
+
+
+def exact_variant(pr: TuneProblem, scheme, sampling: Sampling | None) -> bool:
+    """Whether the exact sampled simulator runs the variant: the drive's loop (``sampling``)
+    on the two-mass axis without presliding, a friction slope it bounds (``beta >= 1``)
+    and a loop the compiled engine represents (the reference engine in Python would be
+    slower than the batch)."""
+    from ..simulation.engine import NotCompilable, compile_loop
+    from ..simulation.held import two_mass_substeps
+
+    if sampling is None or pr.resonance is None or pr.presliding is not None:
+        return False
+    plant = pr.plant(float(pr.inertias[0]))
+    if not two_mass_substeps(plant, pr.resonance, sampling.Ts, 1):
+        return False
+    try:
+        compile_loop(scheme.for_plant(plant), plant, float(pr.moves[0]))
+    except NotCompilable:
+        return False
+    return True
+
+
+def _exact_variant_rows(pr: TuneProblem, scheme, rows: pd.DataFrame, plant, sampling: Sampling, workers: int):
+    """The rows of one friction level on the exact sampled two-mass loop, as one
+    :class:`~frictune.simulation.results.BatchResult` on the samples (a run that stopped
+    is NaN after the stop: the metrics call it diverged)."""
+    from ..model.schemes import Plant
+    from ..simulation.results import BatchResult
+
+    J, qr = rows.J.to_numpy(float), rows.qr.to_numpy(float)
+
+    def one(i):
+        return simulate(scheme, Plant(float(J[i]), plant.friction), qr=float(qr[i]), horizon=pr.verify_horizon,
+                        dt_out=sampling.Ts, sampling=sampling, resonance=pr.resonance)
+
+    backend = ThreadBackend(workers) if workers > 1 and len(rows) > 1 else InProcessBackend()
+    with backend:
+        res = backend.map(one, range(len(rows)))
+    t = np.arange(int(round(pr.verify_horizon / sampling.Ts)) + 1) * sampling.Ts
+    n = len(rows)
+    Q, V, TAU = (np.full((n, t.size), np.nan) for _ in range(3))
+    C = np.full((n, scheme.n_ctrl, t.size), np.nan)
+    for i, r in enumerate(res):
+        m = r.t.size
+        Q[i, :m], V[i, :m], TAU[i, :m], C[i, :, :m] = r.q, r.v, r.tau, r.ctrl.T
+    info = {"simulator": "event-driven, sampled", "resonance": pr.resonance.to_dict(), "sampling": sampling.to_dict()}
+    return BatchResult(t, Q, V, TAU, C, qr, np.zeros(n), rows.reset_index(drop=True), info)
+
+
+def variant_runs(pr: TuneProblem, scheme, table: pd.DataFrame, sampling: Sampling | None,
+                 simulator: str = "auto", workers: int | None = None) -> list:
+    """The runs of :func:`variant_check`: ``(rows, BatchResult, dt)`` per friction level.
+
+    ``simulator`` "auto" runs the exact sampled simulator where it runs the variant
+    (:func:`exact_variant`: the drive's loop on the two-mass axis; ``dt`` is then None) and
+    the batch one otherwise (``dt`` its step); "exact" asks for the exact one (an
+    :class:`~frictune.errors.InputError` where it does not run), "batch" for the batch one.
+    ``workers``: threads for the exact runs (default: up to 2).
+    """
+    from ..errors import InputError
+
+    if simulator not in VARIANT_SIMULATORS:
+        raise InputError(f"simulator must be one of {', '.join(VARIANT_SIMULATORS)}, got {simulator!r}")
+    exact = simulator != "batch" and exact_variant(pr, scheme, sampling)
+    if simulator == "exact" and not exact:
+        raise InputError("the exact simulator runs the variant in the drive's sampled loop on the two-mass axis "
+                         "only (no presliding, Stribeck beta >= 1, a compiled loop)")
+    workers = min(2, os.cpu_count() or 1) if workers is None else workers
     out = []
     for (fs, fc), rows in table.groupby(["scale", "fc_scale"], sort=False):
         plant = pr.plant(rows.J.to_numpy(float), float(fs), float(fc))
+        if exact:
+            out.append((rows, _exact_variant_rows(pr, scheme, rows, plant, sampling, workers), None))
+            continue
         dt = variant_step(pr.resonance, sampling, pr.presliding, plant)
         res = simulate_batch(scheme, plant, qr=rows.qr.to_numpy(float), horizon=pr.verify_horizon, dt=dt,
                              sampling=sampling, resonance=pr.resonance, presliding=pr.presliding,
@@ -440,7 +517,8 @@ def variant_runs(pr: TuneProblem, scheme, table: pd.DataFrame, sampling: Samplin
 
 def variant_verdict(pr: TuneProblem, runs: list, table: pd.DataFrame, sampling: Sampling | None) -> pd.DataFrame:
     """:func:`variant_check`'s verdict of its runs, each move in its window of ``table``
-    (``settling_time``, ``chatter``, ``reason``, one row per row of ``table``)."""
+    (``settling_time``, ``chatter``, ``reason``, one row per row of ``table``; the reason
+    names the simulator: the batch one with its step, or the exact sampled one)."""
     parts, steps = [], set()
     for rows, res, dt in runs:
         steps.add(dt)
@@ -449,11 +527,14 @@ def variant_verdict(pr: TuneProblem, runs: list, table: pd.DataFrame, sampling: 
     m = pd.concat(parts).loc[table.index]
     crit = replace(pr.criteria(sampled=sampling is not None), max_sensitivity=None)
     why = crit.reasons(m, horizon=pr.verify_horizon, size=lambda x: _size(x, sampling))
-    step = ", ".join(f"{d:g}" for d in sorted(steps))
+    batch = sorted(d for d in steps if d is not None)
+    sims = (["exact sampled simulator"] if None in steps else []) + \
+        ([f"batch simulator, dt {', '.join(f'{d:g}' for d in batch)} s"] if batch else [])
+    where = "; ".join(sims)
     out = pd.DataFrame(index=table.index)
     out["settling_time"] = m.settling_time.to_numpy()
     out["chatter"] = m.chatter.to_numpy()
-    out["reason"] = [f"{'; '.join(r)} (batch simulator, dt {step} s)" if r else "" for r in why]
+    out["reason"] = [f"{'; '.join(r)} ({where})" if r else "" for r in why]
     return out
 
 
