@@ -94,13 +94,18 @@ def test_verification_runs_every_move_on_the_two_mass_axis(drive):
 
 
 def test_simulate_takes_the_resonance(tmp_path, capsys):
+    """The drive's loop on the two-mass axis runs on the exact simulator; the continuous
+    loop, which it does not run, on the batch one with a note."""
     out = tmp_path / "r.json"
-    assert main(["simulate", "--scheme", "indri", "--gains", "Kp=1902,Kv=92.1,mu=79.9", "--jhat", "0.026",
-                 "--inertia", "0.052", "--step", "0.01", "--horizon", "1", "--sample-time", "0.001",
-                 "--resonance", "100Hz", "--out", str(out)]) == 0
+    args = ["simulate", "--scheme", "indri", "--gains", "Kp=1902,Kv=92.1,mu=79.9", "--jhat", "0.026",
+            "--inertia", "0.052", "--step", "0.01", "--horizon", "1", "--resonance", "100Hz"]
+    assert main(args + ["--sample-time", "0.001", "--out", str(out)]) == 0
     std = capsys.readouterr()
-    assert "first resonance 100 Hz" in std.out and "batch simulator" in std.err
+    assert "first resonance 100 Hz" in std.out and "(exact;" in std.out and "batch simulator" not in std.err
     import json
 
     doc = json.loads(out.read_text())
-    assert doc["task"]["resonance"]["frequency_hz"] == pytest.approx(100) and doc["task"]["simulator"] == "batch"
+    assert doc["task"]["resonance"]["frequency_hz"] == pytest.approx(100) and doc["task"]["simulator"] == "exact"
+    assert main(args) == 0
+    std = capsys.readouterr()
+    assert "(batch;" in std.out and "sampled loop only (--sample-time)" in std.err and "batch simulator" in std.err

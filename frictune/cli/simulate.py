@@ -108,8 +108,9 @@ def register(app: click.Group) -> None:
                        "torque; inf: none  [default: GAINS.json's, else none]")
     @click.option("--resonance", default=None,
                   help="The axis's first resonance, FREQ[,zeta=Z,ratio=R,encoder=motor|load] with FREQ in Hz or rad/s "
-                       "(e.g. 100Hz): a two-mass axis of total inertia --inertia, run on the batch simulator at a "
-                       "step that resolves it (the exact engine is rigid)  [default: a rigid axis]")
+                       "(e.g. 100Hz): a two-mass axis of total inertia --inertia; the exact simulator runs it in the "
+                       "drive's sampled loop (--sample-time), the batch one otherwise, at a step that resolves it  "
+                       "[default: a rigid axis]")
     @click.option("--presliding", default=None,
                   help="LuGre presliding instead of the set-valued law: the presliding displacement Fs / sigma0 in rad "
                        "or encoder counts (10counts), bristle damping 0.1 of critical; on the batch simulator  "
@@ -149,16 +150,18 @@ def register(app: click.Group) -> None:
 
         axis = None if resonance is None else Resonance.parse(resonance)
         bristles = None if presliding is None else Presliding.parse(presliding, 0.0 if sampling is None else sampling.step)
-        if (axis or bristles) and simulator == "exact":
-            click.echo("note: the two-mass axis and presliding run on the batch simulator (the exact engine is rigid, "
-                       "with the set-valued law)", err=True)
-        simulator = "batch" if (axis or bristles) else simulator
+        exact_axis = axis is not None and bristles is None and sampling is not None
+        if (axis or bristles) and simulator == "exact" and not exact_axis:
+            why = "presliding runs" if bristles else "the two-mass axis runs on the exact simulator in the drive's " \
+                "sampled loop only (--sample-time); the continuous loop runs"
+            click.echo(f"note: {why} on the batch simulator", err=True)
+            simulator = "batch"
         sch, doc = resolve_scheme(scheme, gains, jhat, bhat, r)
         check_scheme_options(sch.name, bhat=bhat, r=r, velocity_filter=velocity_filter)
         friction, source = resolve_friction(friction_spec, doc, gfile)
         J = inertia if inertia is not None else default_inertia(friction, doc, str(gfile), source)
         plant = Plant(J, friction)
-        if axis or bristles:
+        if (axis or bristles) and simulator == "batch":
             from ..tune.verify import variant_step
 
             dt = min(dt, variant_step(axis, sampling, bristles, plant))
@@ -185,7 +188,7 @@ def register(app: click.Group) -> None:
             for msg in realisability(sch, plant, sampling):
                 click.echo(f"warning: {msg}", err=True)
         if simulator == "exact":
-            res = simulate(sch, plant, qr=step, horizon=horizon, dt_out=dt, sampling=sampling)
+            res = simulate(sch, plant, qr=step, horizon=horizon, dt_out=dt, sampling=sampling, resonance=axis)
         else:
             res = simulate_batch(sch, plant, qr=step, horizon=horizon, dt=dt, sampling=sampling,
                                  resonance=axis, presliding=bristles).result(0)
