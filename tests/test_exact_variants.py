@@ -11,6 +11,7 @@ from scipy.integrate import solve_ivp
 
 from frictune.errors import InputError
 from frictune.model.friction import Friction
+from frictune.model.lugre import Presliding
 from frictune.model.resonance import Resonance
 from frictune.model.sampling import SampledController, Sampling
 from frictune.model.schemes import Indri, Mallon, Plant
@@ -166,3 +167,84 @@ def test_rest_phases_jumped_equal_stepping_through():
         assert [k for _, k in jumped[4]] == [k for _, k in stepped[4]] and len(jumped[4]) > 4
         assert np.max(np.abs(np.array([t for t, _ in jumped[4]]) - [t for t, _ in stepped[4]])) < 1e-9
         assert np.max(np.abs(jumped[0] - stepped[0])) < 1e-12 and np.max(np.abs(jumped[2] - stepped[2])) < 1e-9
+
+
+COUNT = 2 * math.pi / 65536
+
+
+def _lugre_radau(sch, plant, pre, sampling, qr, horizon, res=None):
+    """The sampled loop with LuGre presliding (rigid, or two-mass with the encoder on the
+    load), the plant written out here: each sample by Radau at rtol 1e-10."""
+    from frictune.model.friction import stribeck_curve
+
+    f, J = plant.friction, float(plant.J)
+    Jm = J if res is None else J / (1 + res.ratio)
+    Jl = J - Jm
+    k = c = 0.0
+    if res is not None:
+        Jr = Jm * Jl / J
+        k = res.frequency ** 2 * Jr
+        c = 2 * res.damping * math.sqrt(k * Jr)
+    s0 = max(f.positive.Fs, f.negative.Fs) / pre.displacement
+    s1 = 2 * pre.damping * math.sqrt(s0 * Jm)
+
+    def rhs(_, x, tau):
+        side = f.positive if x[1] >= 0 else f.negative
+        g = float(stribeck_curve(abs(x[1]), side.Fs, side.Fc, side.vs, side.beta))
+        zd = x[1] - s0 * abs(x[1]) * x[2] / g
+        S = k * (x[0] - x[3]) + c * (x[1] - x[4]) if res is not None else 0.0
+        out = [x[1], (tau - s0 * x[2] - s1 * zd - side.B * x[1] - f.offset - S) / Jm, zd]
+        return out + ([x[4], S / Jl] if res is not None else [])
+
+    ctrl = SampledController(sch.for_plant(plant), sampling, 0.0, qr)
+    x, enc = np.zeros(3 if res is None else 5), 0 if res is None else 3
+    out = [0.0]
+    for _ in range(int(round(horizon / sampling.Ts))):
+        tau = float(ctrl.sample(x[enc]))
+        x = solve_ivp(rhs, (0, sampling.Ts), x, method="Radau", rtol=1e-10, atol=1e-14, args=(tau,)).y[:, -1]
+        out.append(x[enc])
+    return np.array(out)
+
+
+def test_lugre_exact_sampled_converges_to_radau():
+    """Presliding of 10 counts (bristle frequency 6.5e3 rad/s), a move with two reversals and
+    one that stays in presliding: the exact sampled loop within 1e-7 of the move of Radau
+    at 1e-10, the error falling more than 10x from rtol 1e-8 to 1e-10 (error control),
+    the reversals located."""
+    sch, plant, pre = Indri(4900.0, 30.0, 70.0, Jhat=0.026), Plant(0.026, TABLE1), Presliding(10 * COUNT)
+    for qr, reversals in ((0.01, 2), (-0.001, 0)):
+        ref = _lugre_radau(sch, plant, pre, DRIVE, qr, 0.5)
+        err = {}
+        for rtol in (1e-8, 1e-10):
+            got = simulate(sch, plant, qr=qr, horizon=0.5, sampling=DRIVE, presliding=pre, rtol=rtol, atol=1e-3 * rtol)
+            err[rtol] = np.max(np.abs(got.q - ref)) / abs(qr)
+            assert [k for _, k in got.events] == ["reversal"] * reversals
+        assert err[1e-10] < 1e-7 and err[1e-8] / err[1e-10] > 10, err
+
+
+def test_lugre_on_the_two_mass_axis_converges_to_radau():
+    """Presliding on the motor of a 100 Hz two-mass axis, the encoder on the load: within
+    1e-6 of the move of Radau at 1e-10."""
+    sch, plant, pre = Indri(4900.0, 30.0, 70.0, Jhat=0.026), Plant(0.026, TABLE1), Presliding(10 * COUNT)
+    res = Resonance(2 * math.pi * 100, 0.05, 1.0, "load")
+    ref = _lugre_radau(sch, plant, pre, DRIVE, 0.01, 0.25, res)
+    got = simulate(sch, plant, qr=0.01, horizon=0.25, sampling=DRIVE, presliding=pre, resonance=res, rtol=1e-10,
+                   atol=1e-13)
+    assert "reversal" in [k for _, k in got.events]
+    assert np.max(np.abs(got.q - ref)) / 0.01 < 1e-6
+
+
+def test_lugre_compiled_engine_equals_the_reference_engine():
+    sch, plant, pre = CASES[1][0], Plant(0.013, TABLE1), Presliding(10 * COUNT)
+    drive = Sampling(Ts=1e-3, counts=65536, delay=1)
+    for res in (None, Resonance(2 * math.pi * 100, 0.05, 1.0, "load")):
+        kw = dict(qr=0.01, horizon=0.05, sampling=drive, presliding=pre, resonance=res, dt_out=5e-4)
+        fast, ref = (simulate(sch, plant, engine=e, **kw) for e in ("compiled", "reference"))
+        assert fast.info["engine"] == "compiled" and ref.info["engine"] == "reference"
+        assert np.max(np.abs(fast.q - ref.q)) < 1e-13 and np.max(np.abs(fast.tau - ref.tau)) < 1e-10
+        assert [k for _, k in fast.events] == [k for _, k in ref.events]
+
+
+def test_the_continuous_loop_with_presliding_is_refused():
+    with pytest.raises(InputError, match="LuGre presliding in the sampled loop only"):
+        simulate(CASES[0][0], Plant(0.026, TABLE1), horizon=0.1, presliding=Presliding(10 * COUNT))

@@ -25,7 +25,18 @@ import numpy as np
 from ..errors import InputError
 from ..validate import parse_angle
 
-__all__ = ["Presliding"]
+__all__ = ["Presliding", "bristle_rate", "bristle_torque"]
+
+
+def bristle_rate(z, v, g, sigma0):
+    """``z' = v - sigma0 |v| z / g`` with ``g = g(v)`` the curve of the side ``v`` moves to
+    (numbers or arrays; compiled as it stands by :mod:`frictune.simulation.engine`)."""
+    return v - sigma0 * abs(v) * z / g
+
+
+def bristle_torque(z, zdot, v, sigma0, sigma1, B):
+    """The friction torque ``sigma0 z + sigma1 z' + B v`` of the bristles."""
+    return sigma0 * z + sigma1 * zdot + B * v
 
 
 @dataclass(frozen=True)

@@ -39,6 +39,7 @@ import numpy as np
 from numba.extending import overload, register_jitable
 
 from ..model import friction as _fr
+from ..model import lugre as _lg
 from ..model import resonance as _rs
 from ..model import sampling as _sa
 from ..model import schemes as _sc
@@ -92,6 +93,11 @@ _inline(_rs.shaft_torque)
 for _f in (_hd.two_mass_net_load, _hd.two_mass_bound, _hd.two_mass_swing, _hd.two_mass_stays, _hd.two_mass_deriv, _hd.two_mass_rk4, _hd.two_mass_event):
     _inline(_f)
 two_mass_sample = _inline(_hd.two_mass_sample)
+_inline(_lg.bristle_rate)
+_inline(_lg.bristle_torque)
+for _f in (_hd.lugre_rhs, _hd.lu_factor, _hd.lu_solve, _hd.lugre_step, _hd.lugre_dense):
+    _inline(_f)
+lugre_sample = _inline(_hd.lugre_sample)
 
 _BRK_POS, _BRK_NEG, _STICK, _REVERSAL, _SWITCH = _hd.BRK_POS, _hd.BRK_NEG, _hd.STICK, _hd.REVERSAL, _hd.SWITCH
 _LIMIT_POS, _LIMIT_NEG, _LIMIT_OFF, _DENSE = _hd.LIMIT_POS, _hd.LIMIT_NEG, _hd.LIMIT_OFF, _hd.DENSE
@@ -890,6 +896,36 @@ def _run_sampled_two_mass(T, W, K, Cm, P, S, c0, x0, n_samples, per, n_sub, jump
 
 
 @_kernel
+def _run_sampled_lugre(T, W, K, Cm, P, S, c0, y0, n_samples, per, qs, vs, taus, cs, ev_t, ev_k):
+    """The sampled loop with LuGre presliding (:func:`frictune.simulation.held.lugre_sample`
+    per sample). Returns ``(status, n_events, t)``."""
+    c = c0.copy()
+    y = y0.copy()
+    n = y.size
+    enc = 3 if P[_hd.TWO] != 0.0 and P[_hd.ENC] != 0.0 else 0
+    delay = int(S[4])
+    state = np.zeros(2 + delay)
+    state[0] = _measure(y[enc], S[1])
+    ne, tau, Ts = 0, 0.0, S[0]
+    dc = np.empty(c.size)
+    Wk, M, piv, hs = np.empty((9, n)), np.empty((n, n)), np.empty(n, np.int64), np.zeros(1)
+    for k in range(n_samples):
+        tau = _sample_step(T, W, K, Cm, S, state, c, y[enc], dc)
+        status, ne = lugre_sample(P, tau, y, hs, Ts, per, qs, vs, k * per, k * Ts, ev_t, ev_k, ne, Wk, M, piv)
+        if status != 0:
+            return status, ne, k * Ts
+        for j in range(k * per, (k + 1) * per):
+            taus[j] = tau
+            for i in range(c.size):
+                cs[j, i] = c[i]
+    end = n_samples * per
+    qs[end], vs[end], taus[end] = y[enc], y[1], tau
+    for i in range(c.size):
+        cs[end, i] = c[i]
+    return 0, ne, n_samples * Ts
+
+
+@_kernel
 def _run_held(P, tau, Ts, q0, v0, per, n_sub, rtol, atol, qs, vs, ev_t, ev_k):
     """Open loop under a held torque sequence (:func:`frictune.simulation.simulate.simulate_held`)."""
     q, v, ne = q0, v0, 0
@@ -1082,6 +1118,26 @@ class CompiledLoop:
         return qs, vs, taus, cs, events, stopped
 
 
+def _lugre_run(loop, sampling, P, q0, v0, n_samples, per):
+    from .simulate import lugre_state
+
+    S, c0, _ = loop._sampled_constants(sampling, q0)
+    size = n_samples * per + 1
+    qs, vs, taus, cs = np.empty(size), np.empty(size), np.empty(size), np.empty((size, loop.n))
+    args = (loop.T, loop.W, loop.K, loop.Cm, np.asarray(P, float), S, c0, lugre_state(P, q0, v0), int(n_samples),
+            int(per), qs, vs, taus, cs)
+    status, t, events = _with_events(lambda et, ek: _run_sampled_lugre(*args, et, ek))
+    stopped = stop_reason(status, t, 0)
+    if stopped:
+        k = int(round(t / sampling.Ts)) * per
+        for a in (qs, vs, taus, cs):
+            a[k:] = np.nan
+    return qs, vs, taus, cs, events, stopped
+
+
+CompiledLoop.run_sampled_lugre = _lugre_run
+
+
 def run_held(plant, tau, Ts, q0, v0, per, n_sub, rtol, atol):
     """Open loop under held torques ``tau`` (one per sample): ``q, v`` and the events."""
     size = tau.size * per + 1
@@ -1111,11 +1167,12 @@ def _refresh_cache() -> None:
     (:mod:`.cache`); without a writable one there is nothing to refresh."""
     if not _CACHE.enabled:
         return
-    kernels = (_run_continuous, _run_sampled, _run_sampled_two_mass, _run_held, _controller_sample, _loop_values)
+    kernels = (_run_continuous, _run_sampled, _run_sampled_two_mass, _run_sampled_lugre, _run_held, _controller_sample, _loop_values)
     frozen = (_fr._exp, stribeck_curve, sliding_branch, axis_acceleration, _sc.saturate, velocity_estimate, hold,
               _hd.breakaway, _hd.record, _hd.held_acceleration, _hd.rk4, _hd.held_sample, _hd.rest_sample,
               _rs.shaft_torque, _hd.two_mass_net_load, _hd.two_mass_bound, _hd.two_mass_swing, _hd.two_mass_stays, _hd.two_mass_deriv, _hd.two_mass_rk4, _hd.two_mass_event,
-              _hd.two_mass_sample)
+              _hd.two_mass_sample, _lg.bristle_rate, _lg.bristle_torque, _hd.lugre_rhs, _hd.lu_factor, _hd.lu_solve,
+              _hd.lugre_step, _hd.lugre_dense, _hd.lugre_sample)
     try:
         parts = [inspect.getsource(f) for f in frozen]
     except (OSError, TypeError):  # no sources (a frozen install): nothing to compare, nothing cached either

@@ -18,14 +18,15 @@ import math
 
 import numpy as np
 
-from ..model.friction import sliding_branch
+from ..model.friction import sliding_branch, stribeck_curve
+from ..model.lugre import bristle_rate, bristle_torque
 from ..model.resonance import shaft_torque
 from ..model.schemes import axis_acceleration
 
 __all__ = ["BREAKAWAY_HYSTERESIS", "DENSE_N", "DENSE_SPAN", "DENSE_DQ", "DENSE_TOL", "stop_reason", "breakaway",
            "plant_array", "side_array", "held_sample", "n_substeps", "EVENT_KINDS",
            "record", "RK4_STIFF", "two_mass_array", "two_mass_substeps", "two_mass_sample",
-           "TWO_MASS_MAX_EVENTS"]
+           "TWO_MASS_MAX_EVENTS", "lugre_array", "lugre_sample", "LUGRE_MAX_STEPS"]
 
 #: Breakaway needs the load to exceed Fs by this relative margin: without the hysteresis
 #: round-off at a load of exactly Fs (r = 1 compensation at vhat -> 0+) re-triggers
@@ -388,4 +389,204 @@ def two_mass_sample(P, tau, x, Ts, per, n_sub, qs, vs, at, t0, ev_t, ev_k, ne):
                 x[0], x[1], x[2], x[3] = qm, vm, ql, vl
                 return 1, ne
     x[0], x[1], x[2], x[3] = qm, vm, ql, vl
+    return 0, ne
+
+
+# --------------------------------------------------------------------------- LuGre presliding
+#
+# The LuGre plant R: the two-mass layout (its entries zero on a rigid axis), then sigma0,
+# sigma1, whether the axis has two masses, and the integrator's rtol and atol. State y =
+# (q, v, z) or (qm, vm, z, ql, vl), friction on the (motor's) contact. Smooth but stiff: the
+# bristle spring sqrt(sigma0 / J) and, at speed, z relaxing at sigma0 |v| / g. Integrated by
+# a Rosenbrock method (L-stable, so the step follows the accuracy, not the stiffness) with
+# error control, the Jacobian by differences of the right-hand side; v = 0, where the
+# contact changes side (the |v| kink of z'), located on the step's continuous extension.
+S0, S1, TWO, RTOL_, ATOL_ = 21, 22, 23, 24, 25
+
+#: a sample needing more Rosenbrock steps than this stops the run (step size underflow)
+LUGRE_MAX_STEPS = 1_000_000
+_D23 = 1.0 / (2.0 + math.sqrt(2.0))  # Shampine and Reichelt's ode23s pair
+_E32 = 6.0 + math.sqrt(2.0)
+
+
+def lugre_array(plant, presliding, resonance=None, dt_out: float = 1.0, rtol: float = 1e-9,
+                atol: float = 1e-12) -> np.ndarray:
+    """The LuGre plant as the kernels read it (``sigma0``, ``sigma1`` from the presliding's own
+    :meth:`~frictune.model.lugre.Presliding.sigma0` and
+    :meth:`~frictune.model.lugre.Presliding.sigma1`, on the motor's inertia with a resonance)."""
+    f = plant.friction
+    if resonance is None:
+        P = np.concatenate([plant_array(plant), np.zeros(PHI + 4 - (NEG + 5))])
+        J = float(plant.J)
+    else:
+        P = two_mass_array(plant, resonance, dt_out)
+        J = resonance.inertias(float(plant.J))[0]
+    extra = [presliding.sigma0(f), float(presliding.sigma1(f, J)), 0.0 if resonance is None else 1.0, rtol, atol]
+    return np.concatenate([P, extra])
+
+
+def lugre_rhs(P, tau, d, y, out):
+    """The LuGre plant's derivative at ``y`` under ``tau``, the contact on the side ``d``."""
+    at = POS if d > 0 else NEG
+    v = y[1]
+    g = stribeck_curve(abs(v), P[at], P[at + 1], P[at + 2], P[at + 3])
+    zd = bristle_rate(y[2], v, g, P[S0])
+    F = bristle_torque(y[2], zd, v, P[S0], P[S1], P[at + 4])
+    S = 0.0
+    if P[TWO] != 0.0:
+        S = shaft_torque(P[KS], P[CS], y[0], v, y[3], y[4])
+        out[3] = y[4]
+        out[4] = S / P[JL]
+    out[0] = v
+    out[1] = axis_acceleration(tau - S, F, P[OFF], P[J_])
+    out[2] = zd
+
+
+def lu_factor(M, piv, n):
+    """In-place LU with partial pivoting of the ``n x n`` matrix ``M``."""
+    for k in range(n):
+        p = k
+        for i in range(k + 1, n):
+            if abs(M[i, k]) > abs(M[p, k]):
+                p = i
+        piv[k] = p
+        if p != k:
+            for j in range(n):
+                M[k, j], M[p, j] = M[p, j], M[k, j]
+        for i in range(k + 1, n):
+            M[i, k] /= M[k, k]
+            for j in range(k + 1, n):
+                M[i, j] -= M[i, k] * M[k, j]
+
+
+def lu_solve(M, piv, b, n):
+    """Solve ``M x = b`` in place from :func:`lu_factor`'s factors."""
+    for k in range(n):
+        p = piv[k]
+        if p != k:
+            b[k], b[p] = b[p], b[k]
+    for i in range(n):
+        for j in range(i):
+            b[i] -= M[i, j] * b[j]
+    for i in range(n - 1, -1, -1):
+        for j in range(i + 1, n):
+            b[i] -= M[i, j] * b[j]
+        b[i] /= M[i, i]
+
+
+def lugre_step(P, tau, d, y, h, n, Wk, M, piv):
+    """One step ``h`` of the Rosenbrock pair of ode23s (L-stable, order 2 with an order-3
+    error estimate) from ``y``; rows of ``Wk``: 0 F0, 1 F1, 2 F2, 3 k1, 4 k2, 5 k3, 6 the new
+    state, 7 and 8 work. Returns the error norm (<= 1: within ``rtol``, ``atol``)."""
+    F0, F1, F2, k1, k2, k3, yn, w, fw = Wk[0], Wk[1], Wk[2], Wk[3], Wk[4], Wk[5], Wk[6], Wk[7], Wk[8]
+    lugre_rhs(P, tau, d, y, F0)
+    for j in range(n):  # the Jacobian by forward differences, into M = I - h d23 J
+        for i in range(n):
+            w[i] = y[i]
+        dy = 1.5e-8 * max(abs(y[j]), 1e-6)
+        w[j] = y[j] + dy
+        lugre_rhs(P, tau, d, w, fw)
+        for i in range(n):
+            M[i, j] = (1.0 if i == j else 0.0) - h * _D23 * (fw[i] - F0[i]) / dy
+    lu_factor(M, piv, n)
+    for i in range(n):
+        k1[i] = F0[i]
+    lu_solve(M, piv, k1, n)
+    for i in range(n):
+        w[i] = y[i] + 0.5 * h * k1[i]
+    lugre_rhs(P, tau, d, w, F1)
+    for i in range(n):
+        k2[i] = F1[i] - k1[i]
+    lu_solve(M, piv, k2, n)
+    for i in range(n):
+        k2[i] += k1[i]
+        yn[i] = y[i] + h * k2[i]
+    lugre_rhs(P, tau, d, yn, F2)
+    for i in range(n):
+        k3[i] = F2[i] - _E32 * (k2[i] - F1[i]) - 2.0 * (k1[i] - F0[i])
+    lu_solve(M, piv, k3, n)
+    err = 0.0
+    for i in range(n):
+        e = h / 6.0 * (k1[i] - 2.0 * k2[i] + k3[i])
+        sc = P[ATOL_] + P[RTOL_] * max(abs(y[i]), abs(yn[i]))
+        err = max(err, abs(e) / sc)
+    return err
+
+
+def lugre_dense(y, h, s, k1, k2, i):
+    """Component ``i`` of the step's continuous extension at ``t + s h``."""
+    return y[i] + h * (s * (1.0 - s) / (1.0 - 2.0 * _D23) * k1[i] + s * (s - 2.0 * _D23) / (1.0 - 2.0 * _D23) * k2[i])
+
+
+def lugre_sample(P, tau, y, hs, Ts, per, qs, vs, at, t0, ev_t, ev_k, ne, Wk, M, piv):
+    """The LuGre plant over one sample of held torque ``tau``: ``y`` advanced in place by
+    :func:`lugre_step` with error control (``hs[0]``: the step, carried from sample to
+    sample), a change of the motor's direction located on the accepted step (regula
+    falsi on its continuous extension) and recorded as a reversal. Writes the encoder's
+    position and the (motor's) velocity at the ``per`` output times. Returns ``(status,
+    ne)``: status -1 after :data:`LUGRE_MAX_STEPS` steps (the step size underflows)."""
+    n = 5 if P[TWO] != 0.0 else 3
+    enc = 3 if P[TWO] != 0.0 and P[ENC] != 0.0 else 0
+    F0, k1, k2, yn = Wk[0], Wk[3], Wk[4], Wk[6]
+    dt_out = Ts / per
+    t = 0.0
+    h = hs[0] if hs[0] > 0.0 else 1e-3 * dt_out
+    steps = 0
+    d = 1.0 if y[1] > 0 else -1.0
+    if y[1] == 0.0:  # the side the contact will move to
+        lugre_rhs(P, tau, 1.0, y, F0)
+        d = 1.0 if F0[1] >= 0.0 else -1.0
+    for j in range(per):
+        qs[at + j] = y[enc]
+        vs[at + j] = y[1]
+        t_end = (j + 1) * dt_out
+        while t < t_end - 1e-15 * Ts:
+            steps += 1
+            if steps > LUGRE_MAX_STEPS:
+                return -1, ne
+            hh = min(h, t_end - t)
+            last = hh == t_end - t
+            err = lugre_step(P, tau, d, y, hh, n, Wk, M, piv)
+            fac = 5.0 if err == 0.0 else min(5.0, max(0.2, 0.9 * err ** (-1.0 / 3.0)))
+            if not (err <= 1.0):  # rejected (or NaN): a shorter step
+                h = hh * min(fac, 0.5)
+                continue
+            if yn[1] * d < 0.0 and y[1] == 0.0:  # from rest the other way: the contact follows
+                d = -d
+            elif yn[1] * d < 0.0:  # the direction changes inside the step
+                a, b, fa, fb = 0.0, 1.0, y[1] * d, yn[1] * d
+                side = 0
+                c = 1.0
+                for _ in range(60):
+                    c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
+                    fc = lugre_dense(y, hh, c, k1, k2, 1) * d
+                    if abs(fc) <= 1e-13 * (1.0 + abs(y[1])) or b - a <= 1e-15:
+                        break
+                    if fc > 0:
+                        a, fa = c, fc
+                        if side == -1:
+                            fb *= 0.5
+                        side = -1
+                    else:
+                        b, fb = c, fc
+                        if side == 1:
+                            fa *= 0.5
+                        side = 1
+                for i in range(n):
+                    yn[i] = lugre_dense(y, hh, c, k1, k2, i)
+                yn[1] = 0.0
+                for i in range(n):
+                    y[i] = yn[i]
+                t = t + c * hh
+                lugre_rhs(P, tau, d, y, F0)  # the contact moves on the side of the acceleration
+                d = -d if F0[1] == 0.0 else (1.0 if F0[1] > 0.0 else -1.0)
+                ne = record(ev_t, ev_k, ne, t0 + t, REVERSAL)
+                h = max(c * hh, 1e-6 * hh)  # restart the step control on the other side
+                continue
+            for i in range(n):
+                y[i] = yn[i]
+            t = t_end if last else t + hh
+            if hh == h or fac < 1.0:
+                h = hh * fac
+    hs[0] = h
     return 0, ne

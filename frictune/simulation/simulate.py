@@ -128,8 +128,11 @@ def simulate(
         :func:`frictune.simulation.held.two_mass_sample`. The result's ``q`` is the
         encoder's position, ``v`` the motor's velocity.
     presliding : Presliding, optional
-        LuGre presliding: not run by this simulator (an :class:`InputError`; the batch
-        simulator runs it).
+        LuGre presliding (:class:`~frictune.model.lugre.Presliding`) on the (motor's)
+        contact instead of the set-valued law, with or without ``resonance``. Needs
+        ``sampling``: each sample's held torque by
+        :func:`frictune.simulation.held.lugre_sample` (a Rosenbrock method with error
+        control at ``rtol``, ``atol``).
 
     Returns
     -------
@@ -140,13 +143,15 @@ def simulate(
         stop and the reason in ``stopped``.
     """
     check_task(horizon, dt_out, qr, q0)
-    if presliding is not None:
-        raise InputError("the exact simulator does not run LuGre presliding: use the batch simulator")
-    if resonance is not None and sampling is None:
-        raise InputError("the exact simulator runs the two-mass axis in the sampled loop only: give a sampling "
+    if (resonance is not None or presliding is not None) and sampling is None:
+        what = "LuGre presliding" if presliding is not None else "the two-mass axis"
+        raise InputError(f"the exact simulator runs {what} in the sampled loop only: give a sampling "
                          "(a drive's sample time), or use the batch simulator for the continuous loop")
     sch = scheme.for_plant(plant)
     loop = _compiled_loop(sch, plant, qr, engine)
+    if presliding is not None:
+        return _simulate_lugre(sch, plant, presliding, resonance, sampling, qr, horizon, q0, v0, dt_out, rtol, atol,
+                               loop)
     if resonance is not None:
         return _simulate_two_mass(sch, plant, resonance, sampling, qr, horizon, q0, v0, dt_out, loop)
     if sampling is not None:
@@ -492,6 +497,69 @@ def _simulate_two_mass(sch, plant, resonance, sampling, qr, horizon, q0, v0, dt_
         t, q, v, tau, c = t[keep], q[keep], v[keep], tau[keep], c[keep]
         info["stopped"] = stopped
     return SimulationResult(t, q, v, tau, c, float(qr), float(q0), events, info)
+
+
+def _simulate_lugre(sch, plant, presliding, resonance, sampling, qr, horizon, q0, v0, dt_out, rtol, atol,
+                    loop) -> SimulationResult:
+    """Sampled controller + the LuGre plant (rigid or two-mass) between samples."""
+    Ts = sampling.Ts
+    n_samples = int(round(horizon / Ts))
+    per = max(1, int(round(Ts / dt_out)))
+    try:
+        P = _hd.lugre_array(plant, presliding, resonance, Ts / per, rtol, atol)
+    except TypeError:
+        raise InputError("the exact simulator runs one plant (scalar J and friction)") from None
+    t = np.append((np.arange(n_samples)[:, None] * Ts + np.arange(per) * (Ts / per)).ravel(), n_samples * Ts)
+    if loop is not None:
+        q, v, tau, c, events, stopped = loop.run_sampled_lugre(sampling, P, q0, v0, n_samples, per)
+    else:
+        q, v, tau, c, events, stopped = _reference_lugre(sch, P, sampling, qr, q0, v0, n_samples, per)
+    J = float(plant.J)
+    info = {"simulator": "event-driven, sampled", "engine": "reference" if loop is None else "compiled",
+            "scheme": sch.name, **{k_: float(v_) for k_, v_ in sch.gains().items()}, "J": J,
+            "sampling": sampling.to_dict(), "presliding": presliding.to_dict(),
+            "resonance": None if resonance is None else resonance.to_dict(),
+            "label": f"{sch}, J={J:.4g}, {sampling.describe()}, LuGre",
+            "horizon": float(horizon), "tau_max": float(getattr(sch, "tau_max", math.inf))}
+    if stopped:
+        keep = np.isfinite(q)
+        t, q, v, tau, c = t[keep], q[keep], v[keep], tau[keep], c[keep]
+        info["stopped"] = stopped
+    return SimulationResult(t, q, v, tau, c, float(qr), float(q0), events, info)
+
+
+def lugre_state(P, q0: float, v0: float) -> np.ndarray:
+    """The LuGre plant's initial state: at ``q0`` with speed ``v0``, the bristles relaxed
+    (and the load with the motor, the shaft relaxed)."""
+    return np.array([q0, v0, 0.0, q0, v0] if P[_hd.TWO] != 0.0 else [q0, v0, 0.0], float)
+
+
+def _reference_lugre(sch, P, sampling, qr, q0, v0, n_samples, per):
+    """The reference sampled loop with LuGre presliding: :class:`SampledController` and
+    :func:`frictune.simulation.held.lugre_sample` in Python."""
+    Ts = sampling.Ts
+    ctrl = SampledController(sch, sampling, q0, qr)
+    y = lugre_state(P, q0, v0)
+    n = y.size
+    enc = 3 if P[_hd.TWO] != 0.0 and P[_hd.ENC] != 0.0 else 0
+    size = n_samples * per + 1
+    qs, vs, taus = np.empty(size), np.empty(size), np.empty(size)
+    cs = np.empty((size, np.size(ctrl.c)))
+    ev_t, ev_k = np.empty(4096), np.empty(4096, np.int64)
+    Wk, M, piv, hs = np.empty((9, n)), np.empty((n, n)), np.empty(n, np.int64), np.zeros(1)
+    events, tau = [], 0.0
+    for k in range(n_samples):
+        tau = float(ctrl.sample(y[enc]))
+        status, ne = _hd.lugre_sample(P, tau, y, hs, Ts, per, qs, vs, k * per, k * Ts, ev_t, ev_k, 0, Wk, M, piv)
+        events += [(float(ev_t[i]), _hd.EVENT_KINDS[ev_k[i]]) for i in range(min(ne, ev_t.size))]
+        taus[k * per:(k + 1) * per] = tau
+        cs[k * per:(k + 1) * per] = np.ravel(ctrl.c)
+        if status:
+            for a in (qs, vs, taus, cs):
+                a[k * per:] = np.nan
+            return qs, vs, taus, cs, events, _hd.stop_reason(status, k * Ts, 0)
+    qs[-1], vs[-1], taus[-1], cs[-1] = y[enc], y[1], tau, np.ravel(ctrl.c)
+    return qs, vs, taus, cs, events, None
 
 
 def _reference_two_mass(sch, P, sampling, qr, q0, v0, n_samples, per, n_sub):
