@@ -248,3 +248,29 @@ def test_lugre_compiled_engine_equals_the_reference_engine():
 def test_the_continuous_loop_with_presliding_is_refused():
     with pytest.raises(InputError, match="LuGre presliding in the sampled loop only"):
         simulate(CASES[0][0], Plant(0.026, TABLE1), horizon=0.1, presliding=Presliding(10 * COUNT))
+
+
+def test_the_variant_check_runs_the_drive_s_two_mass_loop_exactly():
+    """variant_runs: the exact sampled simulator for the drive's loop on the two-mass axis
+    (its runs are the simulator's, row for row), the batch one for presliding (unless asked)
+    and for the continuous loop; variant_verdict's reason names the simulator."""
+    from frictune.tune import Spec, TuneProblem
+    from frictune.tune.verify import exact_variant, variant_runs, variant_verdict, verification_grid
+
+    drive, axis = Sampling(Ts=1e-3, counts=65536), Resonance(2 * math.pi * 20, 0.05, 1.0, "load")
+    kw = dict(Jhat=0.026, moves=[0.01], sampling=drive, spec=Spec(max_sensitivity=None))
+    pr = TuneProblem("indri", TABLE1, [0.026], resonance=axis, **kw).resolve()
+    scheme = pr.make_scheme({"Kp": 4900.0, "Kv": 140.0, "mu": 70.0})
+    assert exact_variant(pr, scheme, drive) and not exact_variant(pr, scheme, None)
+    with_bristles = TuneProblem("indri", TABLE1, [0.026], presliding=Presliding(10 * COUNT), **kw).resolve()
+    assert exact_variant(with_bristles, scheme, drive) and not exact_variant(with_bristles, scheme, drive, False)
+    table = verification_grid(pr, dense=False)
+    runs = variant_runs(pr, scheme, table, drive)
+    assert [dt for _, _, dt in runs] == [None] * len(runs)
+    rows, res, _ = runs[0]
+    r = rows.iloc[0]
+    one = simulate(scheme, pr.plant(r.J, r.scale, r.fc_scale), qr=r.qr, horizon=pr.verify_horizon, dt_out=drive.Ts,
+                   sampling=drive, resonance=axis)
+    assert np.array_equal(res.q[0], one.q)
+    why = variant_verdict(pr, runs, table, drive).reason
+    assert (why != "").all() and all(w.endswith("(exact sampled simulator)") for w in why), why.tolist()

@@ -364,7 +364,7 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
     variant = variant_label(pr, sampling) if variant else ""
     variant_sim = "batch simulator"
     if variant:  # the same moves on what the rigid axis leaves out
-        if exact_variant(pr, scheme, sampling):
+        if exact_variant(pr, scheme, sampling, presliding=False):
             variant_sim = "exact sampled simulator"
         var = variant_check(pr, scheme, table, sampling)
         mt["variant_settling"] = var.settling_time.to_numpy()
@@ -435,18 +435,20 @@ def variant_check(pr: TuneProblem, scheme, table: pd.DataFrame, sampling: Sampli
 VARIANT_SIMULATORS = ("auto", "exact", "batch")
 
 
-def exact_variant(pr: TuneProblem, scheme, sampling: Sampling | None) -> bool:
+def exact_variant(pr: TuneProblem, scheme, sampling: Sampling | None, presliding: bool = True) -> bool:
     """Whether the exact sampled simulator runs the variant: the drive's loop (``sampling``)
-    on the two-mass axis without presliding, a friction slope it bounds (``beta >= 1``)
-    and a loop the compiled engine represents (the reference engine in Python would be
-    slower than the batch)."""
+    on the two-mass axis (a friction slope it bounds, ``beta >= 1``) or, with
+    ``presliding``, with LuGre presliding; and a loop the compiled engine represents (the
+    reference engine in Python would be slower than the batch)."""
     from ..simulation.engine import NotCompilable, compile_loop
     from ..simulation.held import two_mass_substeps
 
-    if sampling is None or pr.resonance is None or pr.presliding is not None:
+    if sampling is None or (pr.resonance is None and pr.presliding is None):
+        return False
+    if pr.presliding is not None and not presliding:
         return False
     plant = pr.plant(float(pr.inertias[0]))
-    if not two_mass_substeps(plant, pr.resonance, sampling.Ts, 1):
+    if pr.presliding is None and not two_mass_substeps(plant, pr.resonance, sampling.Ts, 1):
         return False
     try:
         compile_loop(scheme.for_plant(plant), plant, float(pr.moves[0]))
@@ -456,7 +458,7 @@ def exact_variant(pr: TuneProblem, scheme, sampling: Sampling | None) -> bool:
 
 
 def _exact_variant_rows(pr: TuneProblem, scheme, rows: pd.DataFrame, plant, sampling: Sampling, workers: int):
-    """The rows of one friction level on the exact sampled two-mass loop, as one
+    """The rows of one friction level on the exact sampled loop (two-mass, presliding), as one
     :class:`~frictune.simulation.results.BatchResult` on the samples (a run that stopped
     is NaN after the stop: the metrics call it diverged)."""
     from ..model.schemes import Plant
@@ -466,7 +468,7 @@ def _exact_variant_rows(pr: TuneProblem, scheme, rows: pd.DataFrame, plant, samp
 
     def one(i):
         return simulate(scheme, Plant(float(J[i]), plant.friction), qr=float(qr[i]), horizon=pr.verify_horizon,
-                        dt_out=sampling.Ts, sampling=sampling, resonance=pr.resonance)
+                        dt_out=sampling.Ts, sampling=sampling, resonance=pr.resonance, presliding=pr.presliding)
 
     backend = ThreadBackend(workers) if workers > 1 and len(rows) > 1 else InProcessBackend()
     with backend:
@@ -478,7 +480,9 @@ def _exact_variant_rows(pr: TuneProblem, scheme, rows: pd.DataFrame, plant, samp
     for i, r in enumerate(res):
         m = r.t.size
         Q[i, :m], V[i, :m], TAU[i, :m], C[i, :, :m] = r.q, r.v, r.tau, r.ctrl.T
-    info = {"simulator": "event-driven, sampled", "resonance": pr.resonance.to_dict(), "sampling": sampling.to_dict()}
+    info = {"simulator": "event-driven, sampled", "sampling": sampling.to_dict(),
+            "resonance": None if pr.resonance is None else pr.resonance.to_dict(),
+            "presliding": None if pr.presliding is None else pr.presliding.to_dict()}
     return BatchResult(t, Q, V, TAU, C, qr, np.zeros(n), rows.reset_index(drop=True), info)
 
 
@@ -486,20 +490,22 @@ def variant_runs(pr: TuneProblem, scheme, table: pd.DataFrame, sampling: Samplin
                  simulator: str = "auto", workers: int | None = None) -> list:
     """The runs of :func:`variant_check`: ``(rows, BatchResult, dt)`` per friction level.
 
-    ``simulator`` "auto" runs the exact sampled simulator where it runs the variant
-    (:func:`exact_variant`: the drive's loop on the two-mass axis; ``dt`` is then None) and
-    the batch one otherwise (``dt`` its step); "exact" asks for the exact one (an
-    :class:`~frictune.errors.InputError` where it does not run), "batch" for the batch one.
+    ``simulator`` "auto" runs the exact sampled simulator where it runs the variant and is
+    the faster (:func:`exact_variant`: the drive's loop on the two-mass axis without
+    presliding; ``dt`` is then None) and the batch one otherwise (``dt`` its step); "exact"
+    asks for the exact one, presliding included (an :class:`~frictune.errors.InputError`
+    where it does not run), "batch" for the batch one.
     ``workers``: threads for the exact runs (default: up to 2).
     """
     from ..errors import InputError
 
     if simulator not in VARIANT_SIMULATORS:
         raise InputError(f"simulator must be one of {', '.join(VARIANT_SIMULATORS)}, got {simulator!r}")
-    exact = simulator != "batch" and exact_variant(pr, scheme, sampling)
+    # presliding only on request: its stiff integration is slower than the batch's (docs/design.md)
+    exact = simulator != "batch" and exact_variant(pr, scheme, sampling, presliding=simulator == "exact")
     if simulator == "exact" and not exact:
-        raise InputError("the exact simulator runs the variant in the drive's sampled loop on the two-mass axis "
-                         "only (no presliding, Stribeck beta >= 1, a compiled loop)")
+        raise InputError("the exact simulator runs the variant in the drive's sampled loop only (the two-mass axis "
+                         "with Stribeck beta >= 1, or presliding; a compiled loop)")
     workers = min(2, os.cpu_count() or 1) if workers is None else workers
     out = []
     for (fs, fc), rows in table.groupby(["scale", "fc_scale"], sort=False):
