@@ -122,7 +122,7 @@ def test_simulate_takes_presliding(capsys):
                  "--encoder-counts", "65536", "--presliding", "10counts"]) == 0
     out = capsys.readouterr().out
     # the bristles never let the motor stop exactly: in the window, still moving (no "at rest")
-    assert "LuGre presliding 0.000959 rad (10 counts)" in out
+    assert "LuGre presliding 0.000959 rad (10 counts)" in out and "(exact;" in out
     assert "finding: in its 0.000192 rad (2 counts) window from" in out and "still moving" in out
 
 

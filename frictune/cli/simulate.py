@@ -113,8 +113,8 @@ def register(app: click.Group) -> None:
                        "[default: a rigid axis]")
     @click.option("--presliding", default=None,
                   help="LuGre presliding instead of the set-valued law: the presliding displacement Fs / sigma0 in rad "
-                       "or encoder counts (10counts), bristle damping 0.1 of critical; on the batch simulator  "
-                       "[default: none]")
+                       "or encoder counts (10counts), bristle damping 0.1 of critical; the exact simulator runs it in "
+                       "the drive's sampled loop (--sample-time), the batch one otherwise  [default: none]")
     @out_option("out_path", "Write the result: .json (metrics) or .csv (trajectory).")
     @click.option("--plot", "plot_path", type=click.Path(dir_okay=False),
                   help="Write a figure of q, v and tau (PNG, PDF or SVG).")
@@ -150,11 +150,10 @@ def register(app: click.Group) -> None:
 
         axis = None if resonance is None else Resonance.parse(resonance)
         bristles = None if presliding is None else Presliding.parse(presliding, 0.0 if sampling is None else sampling.step)
-        exact_axis = axis is not None and bristles is None and sampling is not None
-        if (axis or bristles) and simulator == "exact" and not exact_axis:
-            why = "presliding runs" if bristles else "the two-mass axis runs on the exact simulator in the drive's " \
-                "sampled loop only (--sample-time); the continuous loop runs"
-            click.echo(f"note: {why} on the batch simulator", err=True)
+        if (axis or bristles) and simulator == "exact" and sampling is None:
+            what = "presliding" if bristles else "the two-mass axis"
+            click.echo(f"note: {what} runs on the exact simulator in the drive's sampled loop only (--sample-time); "
+                       "the continuous loop runs on the batch simulator", err=True)
             simulator = "batch"
         sch, doc = resolve_scheme(scheme, gains, jhat, bhat, r)
         check_scheme_options(sch.name, bhat=bhat, r=r, velocity_filter=velocity_filter)
@@ -188,7 +187,8 @@ def register(app: click.Group) -> None:
             for msg in realisability(sch, plant, sampling):
                 click.echo(f"warning: {msg}", err=True)
         if simulator == "exact":
-            res = simulate(sch, plant, qr=step, horizon=horizon, dt_out=dt, sampling=sampling, resonance=axis)
+            res = simulate(sch, plant, qr=step, horizon=horizon, dt_out=dt, sampling=sampling, resonance=axis,
+                           presliding=bristles)
         else:
             res = simulate_batch(sch, plant, qr=step, horizon=horizon, dt=dt, sampling=sampling,
                                  resonance=axis, presliding=bristles).result(0)
