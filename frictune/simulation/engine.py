@@ -90,7 +90,8 @@ for _f in (_hd.held_acceleration, _hd.rk4, _hd.rest_sample):
 held_sample = _inline(_hd.held_sample)
 rest_sample = _hd.rest_sample
 _inline(_rs.shaft_torque)
-for _f in (_hd.two_mass_net_load, _hd.two_mass_bound, _hd.two_mass_swing, _hd.two_mass_stays, _hd.two_mass_deriv, _hd.two_mass_rk4, _hd.two_mass_event):
+for _f in (_hd.two_mass_net_load, _hd.two_mass_bound, _hd.two_mass_swing, _hd.two_mass_stays, _hd.two_mass_deriv,
+           _hd.two_mass_rk4, _hd.two_mass_event):
     _inline(_f)
 two_mass_sample = _inline(_hd.two_mass_sample)
 _inline(_lg.bristle_rate)
@@ -1117,25 +1118,22 @@ class CompiledLoop:
                 a[k:] = np.nan
         return qs, vs, taus, cs, events, stopped
 
-
-def _lugre_run(loop, sampling, P, q0, v0, n_samples, per):
-    from .simulate import lugre_state
-
-    S, c0, _ = loop._sampled_constants(sampling, q0)
-    size = n_samples * per + 1
-    qs, vs, taus, cs = np.empty(size), np.empty(size), np.empty(size), np.empty((size, loop.n))
-    args = (loop.T, loop.W, loop.K, loop.Cm, np.asarray(P, float), S, c0, lugre_state(P, q0, v0), int(n_samples),
-            int(per), qs, vs, taus, cs)
-    status, t, events = _with_events(lambda et, ek: _run_sampled_lugre(*args, et, ek))
-    stopped = stop_reason(status, t, 0)
-    if stopped:
-        k = int(round(t / sampling.Ts)) * per
-        for a in (qs, vs, taus, cs):
-            a[k:] = np.nan
-    return qs, vs, taus, cs, events, stopped
-
-
-CompiledLoop.run_sampled_lugre = _lugre_run
+    def run_sampled_lugre(self, sampling, P, q0, v0, n_samples, per):
+        """The sampled loop with LuGre presliding ``P`` (:func:`frictune.simulation.held.lugre_array`),
+        starting at ``q0`` with speed ``v0``: as :meth:`run_sampled` (``q`` the encoder's,
+        ``v`` the motor's)."""
+        S, c0, _ = self._sampled_constants(sampling, q0)
+        size = n_samples * per + 1
+        qs, vs, taus, cs = np.empty(size), np.empty(size), np.empty(size), np.empty((size, self.n))
+        args = (self.T, self.W, self.K, self.Cm, np.asarray(P, float), S, c0, _hd.lugre_state(P, q0, v0),
+                int(n_samples), int(per), qs, vs, taus, cs)
+        status, t, events = _with_events(lambda et, ek: _run_sampled_lugre(*args, et, ek))
+        stopped = stop_reason(status, t, 0)
+        if stopped:
+            k = int(round(t / sampling.Ts)) * per
+            for a in (qs, vs, taus, cs):
+                a[k:] = np.nan
+        return qs, vs, taus, cs, events, stopped
 
 
 def run_held(plant, tau, Ts, q0, v0, per, n_sub, rtol, atol):
@@ -1167,10 +1165,12 @@ def _refresh_cache() -> None:
     (:mod:`.cache`); without a writable one there is nothing to refresh."""
     if not _CACHE.enabled:
         return
-    kernels = (_run_continuous, _run_sampled, _run_sampled_two_mass, _run_sampled_lugre, _run_held, _controller_sample, _loop_values)
+    kernels = (_run_continuous, _run_sampled, _run_sampled_two_mass, _run_sampled_lugre, _run_held, _controller_sample,
+               _loop_values)
     frozen = (_fr._exp, stribeck_curve, sliding_branch, axis_acceleration, _sc.saturate, velocity_estimate, hold,
               _hd.breakaway, _hd.record, _hd.held_acceleration, _hd.rk4, _hd.held_sample, _hd.rest_sample,
-              _rs.shaft_torque, _hd.two_mass_net_load, _hd.two_mass_bound, _hd.two_mass_swing, _hd.two_mass_stays, _hd.two_mass_deriv, _hd.two_mass_rk4, _hd.two_mass_event,
+              _rs.shaft_torque, _hd.two_mass_net_load, _hd.two_mass_bound, _hd.two_mass_swing, _hd.two_mass_stays,
+              _hd.two_mass_deriv, _hd.two_mass_rk4, _hd.two_mass_event,
               _hd.two_mass_sample, _lg.bristle_rate, _lg.bristle_torque, _hd.lugre_rhs, _hd.lu_factor, _hd.lu_solve,
               _hd.lugre_step, _hd.lugre_dense, _hd.lugre_sample)
     try:

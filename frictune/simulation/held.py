@@ -26,7 +26,7 @@ from ..model.schemes import axis_acceleration
 __all__ = ["BREAKAWAY_HYSTERESIS", "DENSE_N", "DENSE_SPAN", "DENSE_DQ", "DENSE_TOL", "stop_reason", "breakaway",
            "plant_array", "side_array", "held_sample", "n_substeps", "EVENT_KINDS",
            "record", "RK4_STIFF", "two_mass_array", "two_mass_substeps", "two_mass_sample",
-           "TWO_MASS_MAX_EVENTS", "lugre_array", "lugre_sample", "LUGRE_MAX_STEPS"]
+           "TWO_MASS_MAX_EVENTS", "lugre_array", "lugre_state", "lugre_sample", "LUGRE_MAX_STEPS"]
 
 #: Breakaway needs the load to exceed Fs by this relative margin: without the hysteresis
 #: round-off at a load of exactly Fs (r = 1 compensation at vhat -> 0+) re-triggers
@@ -423,6 +423,12 @@ def lugre_array(plant, presliding, resonance=None, dt_out: float = 1.0, rtol: fl
         J = resonance.inertias(float(plant.J))[0]
     extra = [presliding.sigma0(f), float(presliding.sigma1(f, J)), 0.0 if resonance is None else 1.0, rtol, atol]
     return np.concatenate([P, extra])
+
+
+def lugre_state(P, q0: float, v0: float) -> np.ndarray:
+    """The LuGre plant's initial state: at ``q0`` with speed ``v0``, the bristles relaxed
+    (and the load with the motor, the shaft relaxed)."""
+    return np.array([q0, v0, 0.0, q0, v0] if P[TWO] != 0.0 else [q0, v0, 0.0], float)
 
 
 def lugre_rhs(P, tau, d, y, out):

@@ -528,18 +528,12 @@ def _simulate_lugre(sch, plant, presliding, resonance, sampling, qr, horizon, q0
     return SimulationResult(t, q, v, tau, c, float(qr), float(q0), events, info)
 
 
-def lugre_state(P, q0: float, v0: float) -> np.ndarray:
-    """The LuGre plant's initial state: at ``q0`` with speed ``v0``, the bristles relaxed
-    (and the load with the motor, the shaft relaxed)."""
-    return np.array([q0, v0, 0.0, q0, v0] if P[_hd.TWO] != 0.0 else [q0, v0, 0.0], float)
-
-
 def _reference_lugre(sch, P, sampling, qr, q0, v0, n_samples, per):
     """The reference sampled loop with LuGre presliding: :class:`SampledController` and
     :func:`frictune.simulation.held.lugre_sample` in Python."""
     Ts = sampling.Ts
     ctrl = SampledController(sch, sampling, q0, qr)
-    y = lugre_state(P, q0, v0)
+    y = _hd.lugre_state(P, q0, v0)
     n = y.size
     enc = 3 if P[_hd.TWO] != 0.0 and P[_hd.ENC] != 0.0 else 0
     size = n_samples * per + 1
