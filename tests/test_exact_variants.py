@@ -27,11 +27,11 @@ CASES = [
 ]
 
 
-def _two_mass_reference(sch, plant, res, sampling, qr, horizon):
-    """The sampled loop on the two-mass axis, the plant written out here: each sample's
-    pieces by DOP853 at rtol 1e-12 with terminal events (``vm = 0`` in slip; the stuck
-    motor's net load reaching ``Fs`` plus the simulators' hysteresis). Returns the encoder's
-    position at the samples and the events."""
+def _two_mass_plant(plant, res):
+    """The two-mass plant written out here: one sample of held torque by DOP853 at rtol
+    1e-12 with terminal events (``vm = 0`` in slip; the stuck motor's net load reaching
+    ``Fs`` plus the simulators' hysteresis). A function ``(x, d, tau, Ts) -> (x, d,
+    events)`` (``d`` the slip direction, 0 stuck; event times from the sample's start)."""
     f, J = plant.friction, float(plant.J)
     Jm = J / (1 + res.ratio)
     Jl = J - Jm
@@ -51,17 +51,13 @@ def _two_mass_reference(sch, plant, res, sampling, qr, horizon):
         L = net_load(x, tau)
         return 1 if L > f.positive.Fs + tol else (-1 if L < -f.negative.Fs - tol else 0)
 
-    ctrl = SampledController(sch.for_plant(plant), sampling, 0.0, qr)
-    x, d, enc = np.zeros(4), 0, 2 if res.encoder == "load" else 0
-    out, events = [0.0], []
-    for n in range(int(round(horizon / sampling.Ts))):
-        tau, t0 = float(ctrl.sample(x[enc])), n * sampling.Ts
-        t = 0.0
+    def sample(x, d, tau, Ts):
+        t, events = 0.0, []
         if d == 0 and side(x, tau):
             d = side(x, tau)
-            events.append((t0, "breakaway+" if d > 0 else "breakaway-"))
-        while t < sampling.Ts * (1 - 1e-12):
-            def rhs(_, y, d=d, tau=tau):
+            events.append((0.0, "breakaway+" if d > 0 else "breakaway-"))
+        while t < Ts * (1 - 1e-12):
+            def rhs(_, y, d=d):
                 S = k * (y[0] - y[2]) + c * (y[1] - y[3])
                 return [y[1], (tau - off - friction(y[1], d) - S) / Jm if d else 0.0, y[3], S / Jl]
 
@@ -74,16 +70,31 @@ def _two_mass_reference(sch, plant, res, sampling, qr, horizon):
                 evs[0].direction = -d
             for e in evs:
                 e.terminal = True
-            sol = solve_ivp(rhs, (t, sampling.Ts), x, method="DOP853", rtol=1e-12, atol=1e-15, events=evs)
+            sol = solve_ivp(rhs, (t, Ts), x, method="DOP853", rtol=1e-12, atol=1e-15, events=evs)
             x, t = sol.y[:, -1].copy(), sol.t[-1]
             if sol.status == 1:
                 if d == 0:
                     d = 1 if sol.t_events[0].size else -1
-                    events.append((t0 + t, "breakaway+" if d > 0 else "breakaway-"))
+                    events.append((t, "breakaway+" if d > 0 else "breakaway-"))
                 else:
                     x[1] = 0.0
                     d = side(x, tau)
-                    events.append((t0 + t, "stick" if d == 0 else "reversal"))
+                    events.append((t, "stick" if d == 0 else "reversal"))
+        return x, d, events
+
+    return sample
+
+
+def _two_mass_reference(sch, plant, res, sampling, qr, horizon):
+    """The sampled loop on :func:`_two_mass_plant`: the encoder's position at the samples
+    and the events."""
+    sample = _two_mass_plant(plant, res)
+    ctrl = SampledController(sch.for_plant(plant), sampling, 0.0, qr)
+    x, d, enc = np.zeros(4), 0, 2 if res.encoder == "load" else 0
+    out, events = [0.0], []
+    for n in range(int(round(horizon / sampling.Ts))):
+        x, d, ev = sample(x, d, float(ctrl.sample(x[enc])), sampling.Ts)
+        events += [(n * sampling.Ts + t, kind) for t, kind in ev]
         out.append(x[enc])
     return np.array(out), events
 
@@ -274,3 +285,26 @@ def test_the_variant_check_runs_the_drive_s_two_mass_loop_exactly():
     assert np.array_equal(res.q[0], one.q)
     why = variant_verdict(pr, runs, table, drive).reason
     assert (why != "").all() and all(w.endswith("(exact sampled simulator)") for w in why), why.tolist()
+
+
+def test_a_slip_the_shaft_stops_within_its_first_step():
+    """Breakaway where the load's swing brings the net load back into the band within one
+    RK4 step: the motor slips for a moment and sticks, as the independent integration says
+    (the sample of a verified move that once stopped its run on a cascade of zero-length
+    reversals; the 30 s run now ends)."""
+    from frictune.simulation import held
+
+    plant, res = Plant(0.023304634499584247, TABLE1), Resonance(2 * math.pi * 100, 0.05, 1.0)
+    x0 = np.array([-0.9998928338138221, 0.0, -0.9998970603388266, 0.00018053182435478842])
+    tau, Ts = -0.502458691911708, 1e-3
+    x, ev_t, ev_k = x0.copy(), np.empty(8), np.empty(8, np.int64)
+    P = held.two_mass_array(plant, res, Ts)
+    status, ne = held.two_mass_sample(P, tau, x, Ts, 1, held.two_mass_substeps(plant, res, Ts, 1), np.empty(1),
+                                      np.empty(1), 0, 0.0, ev_t, ev_k, 0)
+    ref, _, ref_events = _two_mass_plant(plant, res)(x0.copy(), 0, tau, Ts)
+    assert status == 0 and [held.EVENT_KINDS[k] for k in ev_k[:ne]] == [k for _, k in ref_events] == \
+        ["breakaway-", "stick"]
+    assert abs(ev_t[1] - ref_events[1][0]) < 1e-9 and np.max(np.abs(x - ref)) < 1e-10
+    drive = Sampling(Ts=1e-3, counts=65536)
+    run = simulate(Indri(1902.0, 92.1, 79.9, Jhat=0.026), plant, qr=-1.0, horizon=30.0, sampling=drive, resonance=res)
+    assert run.stopped is None and run.t[-1] == 30.0

@@ -357,6 +357,21 @@ def two_mass_sample(P, tau, x, Ts, per, n_sub, qs, vs, at, t0, ev_t, ev_k, ne):
             fa = two_mass_event(P, tau, d, side, qm, vm, ql, vl)
             fb = two_mass_event(P, tau, d, side, y0, y1, y2, y3)
             tol = 1e-13 * (1.0 + abs(vm)) if d != 0.0 else tolv
+            if d != 0.0 and fa <= 0.0:
+                # slip from rest (vm = 0, the root at the step's start): the bracket starts
+                # where the motor moves, early in the step (the shaft can stop it again within it)
+                a = b
+                while fa <= 0.0 and a > 1e-15 * Ts:
+                    a *= 0.25
+                    w0, w1, w2, w3 = two_mass_rk4(P, tau, d, qm, vm, ql, vl, a)
+                    fa = two_mass_event(P, tau, d, side, w0, w1, w2, w3)
+                if fa <= 0.0:  # it cannot move at all (the net load is back in the band at once): held this step
+                    y0, y1, y2, y3 = two_mass_rk4(P, tau, 0.0, qm, 0.0, ql, vl, hh)
+                    ql, vl, t = y2, y3, t + hh
+                    d = breakaway(two_mass_net_load(P, tau, qm, ql, vl), P[POS], P[NEG], 1.0)
+                    if d == 0.0:
+                        ne = record(ev_t, ev_k, ne, t0 + t, STICK)
+                    continue
             flag = 0
             c, z0, z1, z2, z3 = b, y0, y1, y2, y3
             for _ in range(60):
