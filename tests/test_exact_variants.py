@@ -263,8 +263,9 @@ def test_the_continuous_loop_with_presliding_is_refused():
 
 def test_the_variant_check_runs_the_drive_s_two_mass_loop_exactly():
     """variant_runs: the exact sampled simulator for the drive's loop on the two-mass axis
-    (its runs are the simulator's, row for row), the batch one for presliding (unless asked)
-    and for the continuous loop; variant_verdict's reason names the simulator."""
+    (its runs are the simulator's, row for row), the batch one for presliding and a
+    compensated loop (unless asked: there it is the slower) and for the continuous loop;
+    variant_verdict's reason names the simulator."""
     from frictune.tune import Spec, TuneProblem
     from frictune.tune.verify import exact_variant, variant_runs, variant_verdict, verification_grid
 
@@ -274,7 +275,9 @@ def test_the_variant_check_runs_the_drive_s_two_mass_loop_exactly():
     scheme = pr.make_scheme({"Kp": 4900.0, "Kv": 140.0, "mu": 70.0})
     assert exact_variant(pr, scheme, drive) and not exact_variant(pr, scheme, None)
     with_bristles = TuneProblem("indri", TABLE1, [0.026], presliding=Presliding(10 * COUNT), **kw).resolve()
-    assert exact_variant(with_bristles, scheme, drive) and not exact_variant(with_bristles, scheme, drive, False)
+    assert exact_variant(with_bristles, scheme, drive, faster=False) and not exact_variant(with_bristles, scheme, drive)
+    compensated = Mallon(220.0, 10.3, 164.0, Jhat=0.026, bhat=0.0806)
+    assert exact_variant(pr, compensated, drive, faster=False) and not exact_variant(pr, compensated, drive)
     table = verification_grid(pr, dense=False)
     runs = variant_runs(pr, scheme, table, drive)
     assert [dt for _, _, dt in runs] == [None] * len(runs)

@@ -364,7 +364,7 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
     variant = variant_label(pr, sampling) if variant else ""
     variant_sim = "batch simulator"
     if variant:  # the same moves on what the rigid axis leaves out
-        if exact_variant(pr, scheme, sampling, presliding=False):
+        if exact_variant(pr, scheme, sampling):
             variant_sim = "exact sampled simulator"
         var = variant_check(pr, scheme, table, sampling)
         mt["variant_settling"] = var.settling_time.to_numpy()
@@ -431,27 +431,31 @@ def variant_check(pr: TuneProblem, scheme, table: pd.DataFrame, sampling: Sampli
     return variant_verdict(pr, variant_runs(pr, scheme, table, sampling), table, sampling)
 
 
-#: :func:`variant_runs`' simulators: "auto" (the exact one where it runs the variant), "exact", "batch"
+#: :func:`variant_runs`' simulators: "auto" (the exact one where it runs the variant faster), "exact", "batch"
 VARIANT_SIMULATORS = ("auto", "exact", "batch")
 
 
-def exact_variant(pr: TuneProblem, scheme, sampling: Sampling | None, presliding: bool = True) -> bool:
+def exact_variant(pr: TuneProblem, scheme, sampling: Sampling | None, faster: bool = True) -> bool:
     """Whether the exact sampled simulator runs the variant: the drive's loop (``sampling``)
-    on the two-mass axis (a friction slope it bounds, ``beta >= 1``) or, with
-    ``presliding``, with LuGre presliding; and a loop the compiled engine represents (the
-    reference engine in Python would be slower than the batch)."""
+    on the two-mass axis (a friction slope it bounds, ``beta >= 1``) or with LuGre
+    presliding, and a loop the compiled engine represents (the reference engine in Python
+    would be slower than the batch). With ``faster`` only where it is also the faster
+    simulator (measured, docs/design.md): the two-mass axis without presliding, a loop
+    without a friction compensation (Indri; its rest phases are jumped, where a
+    compensation switching at rest keeps every sample stepped)."""
     from ..simulation.engine import NotCompilable, compile_loop
     from ..simulation.held import two_mass_substeps
 
     if sampling is None or (pr.resonance is None and pr.presliding is None):
         return False
-    if pr.presliding is not None and not presliding:
-        return False
     plant = pr.plant(float(pr.inertias[0]))
+    sch = scheme.for_plant(plant)
+    if faster and (pr.presliding is not None or sch.compensation() is not None):
+        return False
     if pr.presliding is None and not two_mass_substeps(plant, pr.resonance, sampling.Ts, 1):
         return False
     try:
-        compile_loop(scheme.for_plant(plant), plant, float(pr.moves[0]))
+        compile_loop(sch, plant, float(pr.moves[0]))
     except NotCompilable:
         return False
     return True
@@ -491,18 +495,17 @@ def variant_runs(pr: TuneProblem, scheme, table: pd.DataFrame, sampling: Samplin
     """The runs of :func:`variant_check`: ``(rows, BatchResult, dt)`` per friction level.
 
     ``simulator`` "auto" runs the exact sampled simulator where it runs the variant and is
-    the faster (:func:`exact_variant`: the drive's loop on the two-mass axis without
-    presliding; ``dt`` is then None) and the batch one otherwise (``dt`` its step); "exact"
-    asks for the exact one, presliding included (an :class:`~frictune.errors.InputError`
-    where it does not run), "batch" for the batch one.
+    the faster (:func:`exact_variant`: the drive's loop on the two-mass axis, no presliding,
+    no compensation; ``dt`` is then None) and the batch one otherwise (``dt`` its step);
+    "exact" asks for the exact one wherever it runs (an
+    :class:`~frictune.errors.InputError` where it does not), "batch" for the batch one.
     ``workers``: threads for the exact runs (default: up to 2).
     """
     from ..errors import InputError
 
     if simulator not in VARIANT_SIMULATORS:
         raise InputError(f"simulator must be one of {', '.join(VARIANT_SIMULATORS)}, got {simulator!r}")
-    # presliding only on request: its stiff integration is slower than the batch's (docs/design.md)
-    exact = simulator != "batch" and exact_variant(pr, scheme, sampling, presliding=simulator == "exact")
+    exact = simulator != "batch" and exact_variant(pr, scheme, sampling, faster=simulator == "auto")
     if simulator == "exact" and not exact:
         raise InputError("the exact simulator runs the variant in the drive's sampled loop only (the two-mass axis "
                          "with Stribeck beta >= 1, or presliding; a compiled loop)")
