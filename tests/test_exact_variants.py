@@ -156,9 +156,28 @@ def test_the_batch_simulator_converges_to_the_exact_one_at_first_order():
     assert err[1e-4] < 2e-2 and 1.7 < err[1e-4] / err[5e-5] < 2.3, err
 
 
-def test_the_continuous_loop_on_the_two_mass_axis_is_refused():
+def test_the_continuous_loop_on_the_two_mass_axis_runs_on_the_reference_engine():
+    """The continuous controller on the two-mass axis (reference engine, DOP853 events): the
+    batch simulator converges to it at first order (stick-slip on the load's encoder, Indri
+    and Mallon), and a 3 kHz shaft gives the rigid exact moves within 1e-5 of the move. The
+    compiled engine refuses it."""
+    cases = ((Indri(1902.0, 92.1, 79.9, Jhat=0.026), 0.026, "load", 0.001),
+             (Mallon(1.0, 0.1, 300.0, Jhat=0.026, bhat=0.0806), 0.013, "load", 0.01))
+    for sch, J, encoder, qr in cases:
+        plant, res = Plant(J, TABLE1), Resonance(2 * math.pi * 100, 0.05, 1.0, encoder)
+        exact = simulate(sch, plant, qr=qr, horizon=0.3, resonance=res)
+        assert exact.info["engine"] == "reference" and exact.stopped is None
+        assert {"breakaway+", "stick"} <= {k for _, k in exact.events}
+        err = {}
+        for dt in (1e-5, 5e-6):
+            q = simulate_batch(sch, plant, qr=qr, horizon=0.3, dt=dt, resonance=res, dt_out=1e-3).q[0]
+            err[dt] = np.max(np.abs(q - exact.q))
+        assert err[1e-5] < 5e-3 * qr and 1.7 < err[1e-5] / err[5e-6] < 2.3, err
+        stiff = simulate(sch, plant, qr=qr, horizon=0.3, resonance=Resonance(2 * math.pi * 3000, 0.05, 1.0, encoder))
+        assert np.max(np.abs(stiff.q - simulate(sch, plant, qr=qr, horizon=0.3).q)) < 1e-5 * qr
     with pytest.raises(InputError, match="sampled loop only"):
-        simulate(CASES[0][0], Plant(0.026, TABLE1), horizon=0.1, resonance=Resonance(2 * math.pi * 100))
+        simulate(CASES[0][0], Plant(0.026, TABLE1), horizon=0.1, resonance=Resonance(2 * math.pi * 100),
+                 engine="compiled")
 
 
 def test_rest_phases_jumped_equal_stepping_through():

@@ -143,11 +143,16 @@ def simulate(
         stop and the reason in ``stopped``.
     """
     check_task(horizon, dt_out, qr, q0)
-    if (resonance is not None or presliding is not None) and sampling is None:
-        what = "LuGre presliding" if presliding is not None else "the two-mass axis"
-        raise InputError(f"the exact simulator runs {what} in the sampled loop only: give a sampling "
+    if presliding is not None and sampling is None:
+        raise InputError("the exact simulator runs LuGre presliding in the sampled loop only: give a sampling "
                          "(a drive's sample time), or use the batch simulator for the continuous loop")
+    if resonance is not None and sampling is None and engine == "compiled":
+        raise InputError("the compiled engine runs the two-mass axis in the sampled loop only: the continuous loop "
+                         "runs on the reference engine (engine='reference' or 'auto')")
     sch = scheme.for_plant(plant)
+    if resonance is not None and sampling is None:
+        return _simulate_continuous_two_mass(sch, plant, resonance, qr, horizon, q0, v0, dt_out, rtol, atol,
+                                             max_events)
     loop = _compiled_loop(sch, plant, qr, engine)
     if presliding is not None:
         return _simulate_lugre(sch, plant, presliding, resonance, sampling, qr, horizon, q0, v0, dt_out, rtol, atol,
@@ -356,6 +361,183 @@ def _reference_continuous(sch, plant, qr, t_grid, y, horizon, rtol, atol, max_ev
             kind_, d = mode_at_rest(y, sigma)
             events.append((t, "dense switching"))
     return out, events, None
+
+
+def _simulate_continuous_two_mass(sch, plant, resonance, qr, horizon, q0, v0, dt_out, rtol, atol,
+                                  max_events) -> SimulationResult:
+    """The continuous loop on the two-mass axis: the reference engine's event loop
+    (DOP853 per segment) with the load's state beside the motor's.
+
+    Modes as for the rigid axis, friction on the motor: *slip* on the branch of ``d``, ended
+    by ``qm' = 0``; *stick*, ``qm' = 0`` and ``qm`` fixed while the load swings, ended by the
+    motor's net load ``tau - offset - shaft`` reaching the breakaway threshold of a side;
+    the torque limit's side and Mallon's sign of ``vhat`` held per segment and flipped at
+    their located crossings. The controller reads the encoder where the resonance says."""
+    from scipy.integrate import solve_ivp
+
+    from ..model.resonance import shaft_torque
+
+    J = float(plant.J)
+    Jm, Jl = resonance.inertias(J)
+    k, cd = (float(x) for x in resonance.coupling(J))
+    motor = Plant(Jm, plant.friction)
+    f = plant.friction
+    off = float(f.offset)
+    Fs_pos, Fs_neg = float(f.positive.Fs), float(f.negative.Fs)
+    tol_F = _BREAKAWAY_HYSTERESIS * max(Fs_pos, Fs_neg)
+    on_load = resonance.encoder == "load"
+    tmax = float(getattr(sch, "tau_max", math.inf))
+    limited = math.isfinite(tmax)
+    mode = {"sat": 0.0}
+    # y = (qm, vm, ql, vl, c...)
+
+    def enc(y):
+        return (y[2], y[3]) if on_load else (y[0], y[1])
+
+    def torques(y, sigma):
+        qe, ve = enc(y)
+        tau = float(sch.torque(qe, ve, tuple(y[4:]), qr, switch=sigma))
+        return (mode["sat"] * tmax if mode["sat"] else tau), tau
+
+    def net_load(y, sigma):
+        return torques(y, sigma)[0] - off - shaft_torque(k, cd, y[0], 0.0, y[2], y[3])
+
+    def rhs(kind, d, sigma):
+        def fun(t, y):
+            yy = y if kind == "slip" else np.concatenate((y[:1], [0.0], y[2:]))
+            ta, tau = torques(yy, sigma)
+            S = shaft_torque(k, cd, yy[0], yy[1], yy[2], yy[3])
+            am = float(motor.acceleration(yy[1], ta - S, sign=d)) if kind == "slip" else 0.0
+            qe, ve = enc(yy)
+            dc = sch.controller_rhs(qe, ve, tuple(y[4:]), qr, excess=ta - tau)
+            return np.concatenate(([yy[1], am, y[3], S / Jl], np.ravel(dc)))
+
+        return fun
+
+    def sat_side(y, sigma):
+        if not limited:
+            return 0.0
+        qe, ve = enc(y)
+        tau = float(sch.torque(qe, ve, tuple(y[4:]), qr, switch=sigma))
+        return 1.0 if tau > tmax else (-1.0 if tau < -tmax else 0.0)
+
+    def sigma_from(y):
+        if not sch.switches:
+            return None
+        s_ = sch.switching_signal(enc(y)[0], tuple(y[4:]))
+        return float(np.sign(s_)) if s_ != 0 else None
+
+    def mode_at_rest(y, sigma):
+        d = _rest_direction(f, net_load(np.concatenate((y[:1], [0.0], y[2:])), sigma))
+        return ("stick", 0.0) if d == 0.0 else ("slip", d)
+
+    t_grid = np.arange(0.0, horizon + 0.5 * dt_out, dt_out)
+    t_grid[-1] = min(t_grid[-1], horizon)
+    y = np.concatenate(([q0, v0, q0, v0], np.ravel(sch.initial_state(q0, v0, qr)))).astype(float)
+    out = np.empty((t_grid.size, y.size))
+    out[0] = y
+    mode["sat"] = sat_side(y, None)
+    sigma = sigma_from(y)
+    mode["sat"] = sat_side(y, sigma)
+    kind_, d = ("slip", float(np.sign(v0))) if v0 != 0 else mode_at_rest(y, sigma)
+    t, kk, events, stopped = 0.0, 1, [], None
+    if kind_ == "slip" and v0 == 0:
+        events.append((0.0, "breakaway+" if d > 0 else "breakaway-"))
+    repeats = 0
+    while t < horizon and kk < t_grid.size:
+        if len(events) > max_events:
+            stopped = _hd.stop_reason(1, t, max_events)
+            break
+        evs, kinds = [], []
+        if kind_ == "stick":
+            def brk_pos(tt, yy, s=sigma):
+                return net_load(yy, s) - Fs_pos - tol_F
+
+            def brk_neg(tt, yy, s=sigma):
+                return net_load(yy, s) + Fs_neg + tol_F
+
+            brk_pos.terminal, brk_pos.direction = True, 1
+            brk_neg.terminal, brk_neg.direction = True, -1
+            evs += [brk_pos, brk_neg]
+            kinds += ["breakaway+", "breakaway-"]
+        else:
+            def stop(tt, yy):
+                return yy[1]
+
+            stop.terminal, stop.direction = True, -d
+            evs.append(stop)
+            kinds.append("v=0")
+        if limited:
+            sat = mode["sat"]
+            for side in ((1.0,) if sat > 0 else (-1.0,) if sat < 0 else (1.0, -1.0)):
+                def lim(tt, yy, s=sigma, side=side):
+                    qe, ve = enc(yy)
+                    return float(sch.torque(qe, ve, tuple(yy[4:]), qr, switch=s)) - side * tmax
+
+                lim.terminal = True
+                lim.direction = side if sat == 0 else -side
+                evs.append(lim)
+                kinds.append("limit+" if side > 0 else "limit-")
+        if sigma is not None:
+            def switch(tt, yy):
+                return float(sch.switching_signal(enc(yy)[0], tuple(yy[4:])))
+
+            switch.terminal, switch.direction = True, -sigma
+            evs.append(switch)
+            kinds.append("switch")
+        sol = solve_ivp(rhs(kind_, d, sigma), (t, horizon), y, method="DOP853", events=evs, rtol=rtol, atol=atol,
+                        dense_output=True)
+        if sol.status < 0:
+            stopped = f"integration failed at t={t:.6g} s: {sol.message}"
+            break
+        t_end = sol.t[-1]
+        j = np.searchsorted(t_grid, t_end, side="right")
+        if j > kk:
+            out[kk:j] = sol.sol(t_grid[kk:j]).T
+            if kind_ == "stick":
+                out[kk:j, 0], out[kk:j, 1] = y[0], 0.0
+            kk = j
+        y = sol.y[:, -1].copy()
+        if kind_ == "stick":
+            y[1] = 0.0
+        repeats = repeats + 1 if t_end - t <= 1e-12 * (1.0 + t) else 0
+        t = t_end
+        if sol.status == 0:
+            break
+        hit = [i for i, te in enumerate(sol.t_events) if te.size]
+        kind = kinds[hit[0]] if hit else "?"
+        if kind == "switch":
+            sigma = None if repeats >= 3 else -sigma
+            mode["sat"] = sat_side(y, sigma)
+            if kind_ == "stick":
+                kind_, d = mode_at_rest(y, sigma)
+        elif kind == "v=0":
+            y[1] = 0.0
+            kind_, d = mode_at_rest(y, sigma)
+            kind = "stick" if kind_ == "stick" else "reversal"
+        elif kind in ("limit+", "limit-"):
+            side = 1.0 if kind == "limit+" else -1.0
+            mode["sat"] = side if mode["sat"] == 0.0 else 0.0
+            kind = kind if mode["sat"] else "limit off"
+        else:
+            kind_, d = "slip", (1.0 if kind == "breakaway+" else -1.0)
+        if sigma is None and repeats < 3:
+            sigma = sigma_from(y)
+        events.append((t, kind))
+    if stopped:
+        out[kk:] = np.nan
+        keep = np.isfinite(out[:, 0])
+        t_grid, out = t_grid[keep], out[keep]
+    qe, ve = (out[:, 2], out[:, 3]) if on_load else (out[:, 0], out[:, 1])
+    c = out[:, 4:]
+    mode["sat"] = 0.0
+    tau = np.asarray(sch.applied(np.asarray(sch.torque(qe, ve, tuple(c.T), qr), dtype=float)), float) * np.ones_like(qe)
+    info = {"simulator": "event-driven", "engine": "reference", "scheme": sch.name,
+            **{k_: float(v_) for k_, v_ in sch.gains().items()}, "J": J, "resonance": resonance.to_dict(),
+            "label": f"{sch}, J={J:.4g}, two-mass", "horizon": float(horizon), "tau_max": tmax}
+    if stopped:
+        info["stopped"] = stopped
+    return SimulationResult(t_grid, qe.copy(), out[:, 1].copy(), tau, c, float(qr), float(q0), events, info)
 
 
 def _plant_over_sample(plant: Plant, P, tau: float, q: float, v: float, Ts: float, per: int, n_sub: int, rtol, atol):
