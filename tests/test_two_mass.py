@@ -94,8 +94,8 @@ def test_verification_runs_every_move_on_the_two_mass_axis(drive):
 
 
 def test_simulate_takes_the_resonance(tmp_path, capsys):
-    """The drive's loop on the two-mass axis runs on the exact simulator; the continuous
-    loop, which it does not run, on the batch one with a note."""
+    """The two-mass axis runs on the exact simulator, the drive's loop and the continuous
+    one (the reference engine's), and on the batch one when asked."""
     out = tmp_path / "r.json"
     args = ["simulate", "--scheme", "indri", "--gains", "Kp=1902,Kv=92.1,mu=79.9", "--jhat", "0.026",
             "--inertia", "0.052", "--step", "0.01", "--horizon", "1", "--resonance", "100Hz"]
@@ -108,4 +108,6 @@ def test_simulate_takes_the_resonance(tmp_path, capsys):
     assert doc["task"]["resonance"]["frequency_hz"] == pytest.approx(100) and doc["task"]["simulator"] == "exact"
     assert main(args) == 0
     std = capsys.readouterr()
-    assert "(batch;" in std.out and "sampled loop only (--sample-time)" in std.err and "batch simulator" in std.err
+    assert "(exact; continuous" in std.out and "note" not in std.err
+    assert main(args + ["--simulator", "batch"]) == 0
+    assert "(batch; continuous" in capsys.readouterr().out

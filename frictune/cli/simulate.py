@@ -108,9 +108,8 @@ def register(app: click.Group) -> None:
                        "torque; inf: none  [default: GAINS.json's, else none]")
     @click.option("--resonance", default=None,
                   help="The axis's first resonance, FREQ[,zeta=Z,ratio=R,encoder=motor|load] with FREQ in Hz or rad/s "
-                       "(e.g. 100Hz): a two-mass axis of total inertia --inertia; the exact simulator runs it in the "
-                       "drive's sampled loop (--sample-time), the batch one otherwise, at a step that resolves it  "
-                       "[default: a rigid axis]")
+                       "(e.g. 100Hz): a two-mass axis of total inertia --inertia, on either simulator (the batch one "
+                       "at a step that resolves it)  [default: a rigid axis]")
     @click.option("--presliding", default=None,
                   help="LuGre presliding instead of the set-valued law: the presliding displacement Fs / sigma0 in rad "
                        "or encoder counts (10counts), bristle damping 0.1 of critical; the exact simulator runs it in "
@@ -150,9 +149,8 @@ def register(app: click.Group) -> None:
 
         axis = None if resonance is None else Resonance.parse(resonance)
         bristles = None if presliding is None else Presliding.parse(presliding, 0.0 if sampling is None else sampling.step)
-        if (axis or bristles) and simulator == "exact" and sampling is None:
-            what = "presliding" if bristles else "the two-mass axis"
-            click.echo(f"note: {what} runs on the exact simulator in the drive's sampled loop only (--sample-time); "
+        if bristles and simulator == "exact" and sampling is None:
+            click.echo("note: presliding runs on the exact simulator in the drive's sampled loop only (--sample-time); "
                        "the continuous loop runs on the batch simulator", err=True)
             simulator = "batch"
         sch, doc = resolve_scheme(scheme, gains, jhat, bhat, r)

@@ -124,9 +124,10 @@ def simulate(
     resonance : Resonance, optional
         A two-mass axis of total inertia ``plant.J`` (:class:`~frictune.model.resonance.Resonance`;
         friction on the motor, the controller reading the encoder where the resonance says).
-        Needs ``sampling``: the drive's loop, each sample's held-torque pieces of
-        :func:`frictune.simulation.held.two_mass_sample`. The result's ``q`` is the
-        encoder's position, ``v`` the motor's velocity.
+        With ``sampling`` each sample's held-torque pieces of
+        :func:`frictune.simulation.held.two_mass_sample` (both engines); without, the
+        continuous loop's DOP853 segments (the reference engine only). The result's ``q``
+        is the encoder's position, ``v`` the motor's velocity.
     presliding : Presliding, optional
         LuGre presliding (:class:`~frictune.model.lugre.Presliding`) on the (motor's)
         contact instead of the set-valued law, with or without ``resonance``. Needs
