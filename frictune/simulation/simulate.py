@@ -144,6 +144,8 @@ def simulate(
         stop and the reason in ``stopped``.
     """
     check_task(horizon, dt_out, qr, q0)
+    if engine not in ENGINES:
+        raise InputError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
     if presliding is not None and sampling is None:
         raise InputError("the exact simulator runs LuGre presliding in the sampled loop only: give a sampling "
                          "(a drive's sample time), or use the batch simulator for the continuous loop")
