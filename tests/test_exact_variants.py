@@ -1,7 +1,9 @@
-"""The exact sampled loop on the axis the rigid model leaves out: the two-mass axis against
-an independent fine integration (scipy DOP853 with events, the plant written out here), a
-stiff shaft against the rigid exact engine, the compiled engine against the reference, and
-the batch simulator's first-order convergence toward it."""
+"""The exact simulator on the axis the rigid model leaves out. The sampled two-mass loop
+against an independent fine integration (scipy DOP853 with events, the plant written out
+here), a stiff shaft against the rigid exact engine, the compiled engine against the
+reference, its rest phases jumped against stepping, the batch simulator's first-order
+convergence toward it; LuGre presliding (rigid and two-mass) against Radau; the continuous
+two-mass loop of the reference engine; the verification's choice of simulator."""
 
 import math
 

@@ -5,8 +5,8 @@ step, compiled: the same DOP853 pair and step-size control (:mod:`frictune.simul
 same event functions, detection (a sign change over an accepted step, in the event's
 direction) and location (Brent's method on the dense output), the same mode logic (stick,
 slip per direction, Mallon's held sign of ``vhat``, the held side of the torque limit), and
-for a drive the same sampled controller and held-torque pieces
-(:mod:`frictune.simulation.held`, :func:`frictune.model.sampling.velocity_estimate` and
+for a drive the same sampled controller and held-torque pieces, rigid, two-mass or with
+LuGre presliding (:mod:`frictune.simulation.held`, :func:`frictune.model.sampling.velocity_estimate` and
 :func:`~frictune.model.sampling.hold` compiled as they stand). Results agree with the
 reference to the integrator's tolerance (tests/test_engine.py).
 

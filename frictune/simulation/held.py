@@ -3,7 +3,10 @@
 Within one sample of a digital drive the applied torque is constant, so the plant ``J q''
 = tau - F_f(q') - offset`` with its set-valued friction moves in at most a few smooth
 pieces: slip on one friction branch, ended by ``v`` reaching zero, after which the load
-decides between sticking for the rest of the sample and reversing.
+decides between sticking for the rest of the sample and reversing (:func:`held_sample`).
+The same for the two-mass axis, where the load on the stuck motor varies within the sample
+(:func:`two_mass_sample`), and for LuGre presliding, smooth but stiff
+(:func:`lugre_sample`).
 
 The functions here are plain Python on floats and a parameter array ``P`` (the plant as
 :func:`plant_array` lays it out). The reference engine (:mod:`frictune.simulation.simulate`)
