@@ -1110,7 +1110,7 @@ class CompiledLoop:
         x0 = np.array([q0, v0, q0, v0], float)
         args = (self.T, self.W, self.K, self.Cm, np.asarray(P, float), S, c0, x0, int(n_samples), int(per),
                 int(n_sub), bool(jump), qs, vs, taus, cs)
-        status, t, events = _with_events(lambda et, ek: _run_sampled_two_mass(*args, et, ek))
+        status, t, events = _with_events(lambda et, ek: _run_sampled_two_mass(*args, et, ek), cap=1 << 14)
         stopped = stop_reason(status, t, _hd.TWO_MASS_MAX_EVENTS)
         if stopped:
             k = int(round(t / sampling.Ts)) * per
