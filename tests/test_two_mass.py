@@ -89,17 +89,25 @@ def test_verification_runs_every_move_on_the_two_mass_axis(drive):
     assert not two.passed and not t.variant_passed.any()
     assert all(("on the two-mass axis: diverges" in r or "on the two-mass axis: hunting" in r
                 or "on the two-mass axis: not in its" in r) for r in t.reason), t.reason.tolist()
-    assert f"on the two-mass axis (batch simulator): {len(t)} failed" in two.summary()
+    assert f"on the two-mass axis (exact sampled simulator): {len(t)} failed" in two.summary()
+    assert all(r.endswith("(exact sampled simulator)") for r in t.variant_reason), t.variant_reason.tolist()
 
 
 def test_simulate_takes_the_resonance(tmp_path, capsys):
+    """The two-mass axis runs on the exact simulator, the drive's loop and the continuous
+    one (the reference engine's), and on the batch one when asked."""
     out = tmp_path / "r.json"
-    assert main(["simulate", "--scheme", "indri", "--gains", "Kp=1902,Kv=92.1,mu=79.9", "--jhat", "0.026",
-                 "--inertia", "0.052", "--step", "0.01", "--horizon", "1", "--sample-time", "0.001",
-                 "--resonance", "100Hz", "--out", str(out)]) == 0
+    args = ["simulate", "--scheme", "indri", "--gains", "Kp=1902,Kv=92.1,mu=79.9", "--jhat", "0.026",
+            "--inertia", "0.052", "--step", "0.01", "--horizon", "1", "--resonance", "100Hz"]
+    assert main(args + ["--sample-time", "0.001", "--out", str(out)]) == 0
     std = capsys.readouterr()
-    assert "first resonance 100 Hz" in std.out and "batch simulator" in std.err
+    assert "first resonance 100 Hz" in std.out and "(exact;" in std.out and "batch simulator" not in std.err
     import json
 
     doc = json.loads(out.read_text())
-    assert doc["task"]["resonance"]["frequency_hz"] == pytest.approx(100) and doc["task"]["simulator"] == "batch"
+    assert doc["task"]["resonance"]["frequency_hz"] == pytest.approx(100) and doc["task"]["simulator"] == "exact"
+    assert main(args) == 0
+    std = capsys.readouterr()
+    assert "(exact; continuous" in std.out and "note" not in std.err
+    assert main(args + ["--simulator", "batch"]) == 0
+    assert "(batch; continuous" in capsys.readouterr().out

@@ -5,8 +5,8 @@ step, compiled: the same DOP853 pair and step-size control (:mod:`frictune.simul
 same event functions, detection (a sign change over an accepted step, in the event's
 direction) and location (Brent's method on the dense output), the same mode logic (stick,
 slip per direction, Mallon's held sign of ``vhat``, the held side of the torque limit), and
-for a drive the same sampled controller and held-torque pieces
-(:mod:`frictune.simulation.held`, :func:`frictune.model.sampling.velocity_estimate` and
+for a drive the same sampled controller and held-torque pieces, rigid, two-mass or with
+LuGre presliding (:mod:`frictune.simulation.held`, :func:`frictune.model.sampling.velocity_estimate` and
 :func:`~frictune.model.sampling.hold` compiled as they stand). Results agree with the
 reference to the integrator's tolerance (tests/test_engine.py).
 
@@ -39,6 +39,8 @@ import numpy as np
 from numba.extending import overload, register_jitable
 
 from ..model import friction as _fr
+from ..model import lugre as _lg
+from ..model import resonance as _rs
 from ..model import sampling as _sa
 from ..model import schemes as _sc
 from . import dop853 as _tab
@@ -87,6 +89,16 @@ for _f in (_hd.held_acceleration, _hd.rk4, _hd.rest_sample):
     _inline(_f)
 held_sample = _inline(_hd.held_sample)
 rest_sample = _hd.rest_sample
+_inline(_rs.shaft_torque)
+for _f in (_hd.two_mass_net_load, _hd.two_mass_bound, _hd.two_mass_swing, _hd.two_mass_stays, _hd.two_mass_deriv,
+           _hd.two_mass_rk4, _hd.two_mass_event):
+    _inline(_f)
+two_mass_sample = _inline(_hd.two_mass_sample)
+_inline(_lg.bristle_rate)
+_inline(_lg.bristle_torque)
+for _f in (_hd.lugre_rhs, _hd.lu_factor, _hd.lu_solve, _hd.lugre_step, _hd.lugre_dense):
+    _inline(_f)
+lugre_sample = _inline(_hd.lugre_sample)
 
 _BRK_POS, _BRK_NEG, _STICK, _REVERSAL, _SWITCH = _hd.BRK_POS, _hd.BRK_NEG, _hd.STICK, _hd.REVERSAL, _hd.SWITCH
 _LIMIT_POS, _LIMIT_NEG, _LIMIT_OFF, _DENSE = _hd.LIMIT_POS, _hd.LIMIT_NEG, _hd.LIMIT_OFF, _hd.DENSE
@@ -837,6 +849,84 @@ def _run_sampled(T, W, K, Cm, P, S, c0, q0, v0, n_samples, per, n_sub, rtol, ato
 
 
 @_kernel
+def _run_sampled_two_mass(T, W, K, Cm, P, S, c0, x0, n_samples, per, n_sub, jump, qs, vs, taus, cs, ev_t, ev_k):
+    """The sampled loop on the two-mass axis (:func:`frictune.simulation.held.two_mass_sample`
+    per sample, the controller reading the encoder where ``P`` says). ``jump`` (encoder on
+    the motor): a stuck motor's rest phases advanced by :func:`_fast_forward` on the band
+    narrowed by the bound on the load's swing (:func:`frictune.simulation.held.two_mass_bound`),
+    the swing itself in closed form. Returns ``(status, n_events, t)``."""
+    c = c0.copy()
+    x = x0.copy()
+    enc = P[_hd.ENC] != 0.0
+    delay = int(S[4])
+    state = np.zeros(2 + delay)
+    state[0] = _measure(x[2] if enc else x[0], S[1])
+    ne, tau, Ts = 0, 0.0, S[0]
+    dc, c_old = np.empty(c.size), np.empty(c.size)
+    narrow = P.copy()
+    k = 0
+    while k < n_samples:
+        c_old[:] = c
+        tau = _sample_step(T, W, K, Cm, S, state, c, x[2] if enc else x[0], dc)
+        q_start = x[0]
+        status, ne = two_mass_sample(P, tau, x, Ts, per, n_sub, qs, vs, k * per, k * Ts, ev_t, ev_k, ne)
+        if status != 0:
+            return status, ne, k * Ts
+        for j in range(k * per, (k + 1) * per):
+            taus[j] = tau
+            for i in range(c.size):
+                cs[j, i] = c[i]
+        k += 1
+        if jump and not enc and x[1] == 0.0 and x[0] == q_start and k < n_samples:
+            # the net load stays inside the band narrowed by the swing's bound: the rigid rule
+            B = _hd.two_mass_bound(P, x[0], x[2], x[3])
+            if B < P[_POS] and B < P[_NEG]:
+                narrow[_POS], narrow[_NEG] = P[_POS] - B, P[_NEG] - B
+                k0 = k
+                k = _fast_forward(T, W, K, Cm, narrow, S, state, c, c_old, x[0], tau, k, n_samples, per, qs, vs,
+                                  taus, cs)
+                if k > k0:
+                    e, de = _hd.two_mass_swing(P, x[2] - x[0], x[3], (k - k0) * Ts)
+                    x[2], x[3] = x[0] + e, de
+                    tau = taus[k * per - 1]
+    end = n_samples * per
+    qs[end], vs[end], taus[end] = (x[2] if enc else x[0]), x[1], tau
+    for i in range(c.size):
+        cs[end, i] = c[i]
+    return 0, ne, n_samples * Ts
+
+
+@_kernel
+def _run_sampled_lugre(T, W, K, Cm, P, S, c0, y0, n_samples, per, qs, vs, taus, cs, ev_t, ev_k):
+    """The sampled loop with LuGre presliding (:func:`frictune.simulation.held.lugre_sample`
+    per sample). Returns ``(status, n_events, t)``."""
+    c = c0.copy()
+    y = y0.copy()
+    n = y.size
+    enc = 3 if P[_hd.TWO] != 0.0 and P[_hd.ENC] != 0.0 else 0
+    delay = int(S[4])
+    state = np.zeros(2 + delay)
+    state[0] = _measure(y[enc], S[1])
+    ne, tau, Ts = 0, 0.0, S[0]
+    dc = np.empty(c.size)
+    Wk, M, piv, hs = np.empty((9, n)), np.empty((n, n)), np.empty(n, np.int64), np.zeros(1)
+    for k in range(n_samples):
+        tau = _sample_step(T, W, K, Cm, S, state, c, y[enc], dc)
+        status, ne = lugre_sample(P, tau, y, hs, Ts, per, qs, vs, k * per, k * Ts, ev_t, ev_k, ne, Wk, M, piv)
+        if status != 0:
+            return status, ne, k * Ts
+        for j in range(k * per, (k + 1) * per):
+            taus[j] = tau
+            for i in range(c.size):
+                cs[j, i] = c[i]
+    end = n_samples * per
+    qs[end], vs[end], taus[end] = y[enc], y[1], tau
+    for i in range(c.size):
+        cs[end, i] = c[i]
+    return 0, ne, n_samples * Ts
+
+
+@_kernel
 def _run_held(P, tau, Ts, q0, v0, per, n_sub, rtol, atol, qs, vs, ev_t, ev_k):
     """Open loop under a held torque sequence (:func:`frictune.simulation.simulate.simulate_held`)."""
     q, v, ne = q0, v0, 0
@@ -1010,6 +1100,41 @@ class CompiledLoop:
                 a[k:] = np.nan
         return qs, vs, taus, cs, events, stopped
 
+    def run_sampled_two_mass(self, sampling, P, q0, v0, n_samples, per, n_sub, jump: bool = True):
+        """The sampled loop on the two-mass axis ``P``
+        (:func:`frictune.simulation.held.two_mass_array`), both masses starting at ``q0``
+        with speed ``v0``: as :meth:`run_sampled` (``q`` the encoder's, ``v`` the motor's)."""
+        S, c0, _ = self._sampled_constants(sampling, q0)
+        size = n_samples * per + 1
+        qs, vs, taus, cs = np.empty(size), np.empty(size), np.empty(size), np.empty((size, self.n))
+        x0 = np.array([q0, v0, q0, v0], float)
+        args = (self.T, self.W, self.K, self.Cm, np.asarray(P, float), S, c0, x0, int(n_samples), int(per),
+                int(n_sub), bool(jump), qs, vs, taus, cs)
+        status, t, events = _with_events(lambda et, ek: _run_sampled_two_mass(*args, et, ek), cap=1 << 14)
+        stopped = stop_reason(status, t, _hd.TWO_MASS_MAX_EVENTS)
+        if stopped:
+            k = int(round(t / sampling.Ts)) * per
+            for a in (qs, vs, taus, cs):
+                a[k:] = np.nan
+        return qs, vs, taus, cs, events, stopped
+
+    def run_sampled_lugre(self, sampling, P, q0, v0, n_samples, per):
+        """The sampled loop with LuGre presliding ``P`` (:func:`frictune.simulation.held.lugre_array`),
+        starting at ``q0`` with speed ``v0``: as :meth:`run_sampled` (``q`` the encoder's,
+        ``v`` the motor's)."""
+        S, c0, _ = self._sampled_constants(sampling, q0)
+        size = n_samples * per + 1
+        qs, vs, taus, cs = np.empty(size), np.empty(size), np.empty(size), np.empty((size, self.n))
+        args = (self.T, self.W, self.K, self.Cm, np.asarray(P, float), S, c0, _hd.lugre_state(P, q0, v0),
+                int(n_samples), int(per), qs, vs, taus, cs)
+        status, t, events = _with_events(lambda et, ek: _run_sampled_lugre(*args, et, ek))
+        stopped = stop_reason(status, t, 0)
+        if stopped:
+            k = int(round(t / sampling.Ts)) * per
+            for a in (qs, vs, taus, cs):
+                a[k:] = np.nan
+        return qs, vs, taus, cs, events, stopped
+
 
 def run_held(plant, tau, Ts, q0, v0, per, n_sub, rtol, atol):
     """Open loop under held torques ``tau`` (one per sample): ``q, v`` and the events."""
@@ -1040,9 +1165,14 @@ def _refresh_cache() -> None:
     (:mod:`.cache`); without a writable one there is nothing to refresh."""
     if not _CACHE.enabled:
         return
-    kernels = (_run_continuous, _run_sampled, _run_held, _controller_sample, _loop_values)
+    kernels = (_run_continuous, _run_sampled, _run_sampled_two_mass, _run_sampled_lugre, _run_held, _controller_sample,
+               _loop_values)
     frozen = (_fr._exp, stribeck_curve, sliding_branch, axis_acceleration, _sc.saturate, velocity_estimate, hold,
-              _hd.breakaway, _hd.record, _hd.held_acceleration, _hd.rk4, _hd.held_sample, _hd.rest_sample)
+              _hd.breakaway, _hd.record, _hd.held_acceleration, _hd.rk4, _hd.held_sample, _hd.rest_sample,
+              _rs.shaft_torque, _hd.two_mass_net_load, _hd.two_mass_bound, _hd.two_mass_swing, _hd.two_mass_stays,
+              _hd.two_mass_deriv, _hd.two_mass_rk4, _hd.two_mass_event,
+              _hd.two_mass_sample, _lg.bristle_rate, _lg.bristle_torque, _hd.lugre_rhs, _hd.lu_factor, _hd.lu_solve,
+              _hd.lugre_step, _hd.lugre_dense, _hd.lugre_sample)
     try:
         parts = [inspect.getsource(f) for f in frozen]
     except (OSError, TypeError):  # no sources (a frozen install): nothing to compare, nothing cached either
