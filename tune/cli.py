@@ -80,13 +80,15 @@ DRIVE_RATES = (1.0, 1e6)
                    "delay for a drive); inf: not bounded.")
 @click.option("--resonance", default=None,
               help="The axis's first resonance, FREQ[,zeta=Z,ratio=R,encoder=motor|load] with FREQ in Hz or rad/s "
-                   "(e.g. 100Hz): the Ms bound, the margins and a run of every verified move on the batch simulator "
-                   "are of this two-mass axis (zeta 0.05, load/motor inertia 1, encoder on the motor by default)  "
+                   "(e.g. 100Hz): the Ms bound, the margins and a run of every verified move (the drive's Indri loop on "
+                   "the exact sampled simulator, else the batch one) are of this two-mass axis (zeta 0.05, load/motor "
+                   "inertia 1, encoder on the motor by default)  "
                    "[default: a rigid axis]")
 @click.option("--presliding", default=None,
               help="LuGre presliding the verification also runs every move with: the presliding displacement Fs / "
                    "sigma0 in rad or encoder counts (10counts), bristle damping 0.1 of critical; on the batch "
-                   "simulator (the NLP and the exact engine keep the set-valued law, its limit)  [default: none]")
+                   "simulator (the exact one's stiff runs are slower; the NLP keeps the set-valued law, its limit)  "
+                   "[default: none]")
 @click.option("--final-error", type=float, default=None,
               help="Spec: an extra bound on |final error| [rad]  [default: none, the in-position window]")
 @click.option("--overshoot", type=float, default=None, help="Spec: largest overshoot [%]  [default: not checked]")

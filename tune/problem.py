@@ -440,12 +440,13 @@ class TuneProblem:
     resonance : Resonance, optional
         The axis's first resonance (:class:`frictune.model.resonance.Resonance`): the NLP
         bounds the sensitivity peak of the two-mass loop, the verification's Ms and margins
-        are of that loop, and every verified move also runs on the two-mass axis (the batch
-        simulator; the exact engine is rigid).
+        are of that loop, and every verified move also runs on the two-mass axis (the drive's
+        loop without a friction compensation on the exact sampled simulator, the others on
+        the batch one: :func:`frictune.tune.verify.exact_variant`).
     presliding : Presliding, optional
         LuGre presliding (:class:`frictune.model.lugre.Presliding`) the verification also
-        runs every move with (the batch simulator; the NLP and the exact engine keep the
-        set-valued law, its limit).
+        runs every move with (the batch simulator: the exact one's stiff runs are slower;
+        the NLP keeps the set-valued law, its limit).
     """
 
     scheme: str
