@@ -173,3 +173,33 @@ def test_fit_homotopy_stops_when_the_parameters_stop_moving(monkeypatch):
     # the answer is the last stage that converged (here the narrowest one runs out of iterations)
     done = [s["width"] for s in full if s["converged"]]
     assert fit.stats["width"] == done[-1]
+
+
+def test_a_stage_that_runs_out_of_its_wall_time_gets_no_fallback_call():
+    """The wall-time limit is the stage's: after an IPOPT call that reached it, the stage's
+    fallback solvers are not called (each has its own limit, so a stage could run several
+    times as long)."""
+    from frictune.tune import TuneProblem
+    from frictune.tune.transcription.nlp import RobustNLP
+
+    pr = TuneProblem("indri", Friction.preset("table1"), "0.013:0.052:2", Jhat=TABLE1_J, moves=[1.0],
+                     directions=(1.0,))
+    nlp = RobustNLP(pr, TuneMethod(intervals=20), max_seconds=1e-3)
+    calls = []
+
+    class Counted:
+        def __init__(self, key, i, solver):
+            self.key, self.i, self.solver = key, i, solver
+
+        def __call__(self, **kw):
+            calls.append((self.key, self.i))
+            return self.solver(**kw)
+
+        def stats(self):
+            return self.solver.stats()
+
+    nlp._solvers = {k: [Counted(k, i, s) for i, s in enumerate(v)] for k, v in nlp._solvers.items()}
+    nlp.solve()
+    stages = nlp._state["stages"]
+    assert stages and all(s["status"] == "Maximum_WallTime_Exceeded" for s in stages), stages
+    assert len(calls) == len(stages) and all(i == 0 for _, i in calls), calls

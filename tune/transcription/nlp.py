@@ -285,8 +285,9 @@ class RobustNLP:
     max_iter : int
         IPOPT iteration limit per homotopy stage.
     max_seconds : float
-        Wall-time limit of one IPOPT call: a stage that wanders ends as not converged
-        instead of running on for many minutes.
+        Wall-time limit of one homotopy stage (its IPOPT call; no fallback call follows one
+        that reached it): a stage that wanders ends as not converged instead of running on
+        for many minutes.
     derivatives : {"blocks", "casadi"}
         How IPOPT's Jacobian and Hessian are formed: assembled from per-interval blocks
         (default; exact Hessian only) or CasADi's MX AD of the whole NLP (the reference
@@ -883,7 +884,9 @@ class RobustNLP:
             st = solver.stats()
             status, success = st["return_status"], bool(st["success"])
             n_it += int(st.get("iter_count", 0))
-            if success:
+            if success or status == "Maximum_WallTime_Exceeded":
+                # a call that used the wall time is not followed by a fallback: the limit is
+                # the stage's, not each call's (docs/performance.md)
                 break
         w0 = np.asarray(sol["x"]).ravel()
         gains = {k: float(np.exp(w0[j])) for j, k in enumerate(self.names)}
