@@ -277,9 +277,31 @@ def test_lugre_compiled_engine_equals_the_reference_engine():
         assert [k for _, k in fast.events] == [k for _, k in ref.events]
 
 
-def test_the_continuous_loop_with_presliding_is_refused():
-    with pytest.raises(InputError, match="LuGre presliding in the sampled loop only"):
-        simulate(CASES[0][0], Plant(0.026, TABLE1), horizon=0.1, presliding=Presliding(10 * COUNT))
+def test_the_continuous_loop_with_presliding_against_a_tighter_run_and_the_batch_simulator():
+    """The continuous Indri loop with LuGre presliding of 10 counts (reference engine,
+    Radau): a 10 mrad move that overshoots by a third and swings back (two reversals), then
+    holds, against the same run at rtol 1e-11 and the batch simulator (its own exact
+    bristle step), which converges to it at first order."""
+    sch = CASES[0][0]
+    P, plant = Presliding(10 * COUNT), Plant(0.026, TABLE1)
+    run = simulate(sch, plant, qr=0.01, horizon=1.0, presliding=P, dt_out=1e-3)
+    fine = simulate(sch, plant, qr=0.01, horizon=1.0, presliding=P, dt_out=1e-3, rtol=1e-11, atol=1e-14)
+    assert run.info["simulator"].startswith("Radau") and not run.info.get("stopped")
+    assert [k for _, k in run.events] == ["reversal", "reversal"] and run.q.max() > 0.013
+    assert np.max(np.abs(run.q - fine.q)) < 1e-9
+    err = [np.max(np.abs(simulate_batch(sch, plant, qr=0.01, horizon=1.0, dt=dt, presliding=P, dt_out=1e-3).q[0]
+                         - fine.q)) for dt in (2e-5, 1e-5)]
+    assert err[0] < 1e-2 * 0.01 and 0.4 < err[1] / err[0] < 0.6, err  # first order, toward the exact run
+
+
+def test_the_continuous_loop_with_presliding_is_refused_where_it_does_not_run():
+    with pytest.raises(InputError, match="continuous loop with presliding runs without a switching compensation"):
+        simulate(CASES[1][0], Plant(0.026, TABLE1), horizon=0.1, presliding=Presliding(10 * COUNT))
+    with pytest.raises(InputError, match="on the rigid axis with the reference engine only"):
+        simulate(CASES[0][0], Plant(0.026, TABLE1), horizon=0.1, presliding=Presliding(10 * COUNT),
+                 resonance=Resonance(2 * math.pi * 100.0))
+    with pytest.raises(InputError, match="on the rigid axis with the reference engine only"):
+        simulate(CASES[0][0], Plant(0.026, TABLE1), horizon=0.1, presliding=Presliding(10 * COUNT), engine="compiled")
 
 
 def test_the_variant_check_runs_the_drive_s_two_mass_loop_exactly():

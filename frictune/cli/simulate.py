@@ -113,7 +113,8 @@ def register(app: click.Group) -> None:
     @click.option("--presliding", default=None,
                   help="LuGre presliding instead of the set-valued law: the presliding displacement Fs / sigma0 in rad "
                        "or encoder counts (10counts), bristle damping 0.1 of critical; the exact simulator runs it in "
-                       "the drive's sampled loop (--sample-time), the batch one otherwise  [default: none]")
+                       "the drive's sampled loop (--sample-time) and in the continuous loop on the rigid axis without "
+                       "a switching compensation, the batch one otherwise  [default: none]")
     @out_option("out_path", "Write the result: .json (metrics) or .csv (trajectory).")
     @click.option("--plot", "plot_path", type=click.Path(dir_okay=False),
                   help="Write a figure of q, v and tau (PNG, PDF or SVG).")
@@ -149,15 +150,16 @@ def register(app: click.Group) -> None:
 
         axis = None if resonance is None else Resonance.parse(resonance)
         bristles = None if presliding is None else Presliding.parse(presliding, 0.0 if sampling is None else sampling.step)
-        if bristles and simulator == "exact" and sampling is None:
-            click.echo("note: presliding runs on the exact simulator in the drive's sampled loop only (--sample-time); "
-                       "the continuous loop runs on the batch simulator", err=True)
-            simulator = "batch"
         sch, doc = resolve_scheme(scheme, gains, jhat, bhat, r)
         check_scheme_options(sch.name, bhat=bhat, r=r, velocity_filter=velocity_filter)
         friction, source = resolve_friction(friction_spec, doc, gfile)
         J = inertia if inertia is not None else default_inertia(friction, doc, str(gfile), source)
         plant = Plant(J, friction)
+        if bristles and simulator == "exact" and sampling is None and (axis or sch.for_plant(plant).switches):
+            click.echo("note: presliding runs on the exact simulator in the drive's sampled loop (--sample-time), and "
+                       "in the continuous loop on the rigid axis without a switching compensation; this one runs on "
+                       "the batch simulator", err=True)
+            simulator = "batch"
         if (axis or bristles) and simulator == "batch":
             from ..tune.verify import variant_step
 

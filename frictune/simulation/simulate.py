@@ -130,10 +130,11 @@ def simulate(
         is the encoder's position, ``v`` the motor's velocity.
     presliding : Presliding, optional
         LuGre presliding (:class:`~frictune.model.lugre.Presliding`) on the (motor's)
-        contact instead of the set-valued law, with or without ``resonance``. Needs
-        ``sampling``: each sample's held torque by
+        contact instead of the set-valued law, with or without ``resonance``. With
+        ``sampling`` each sample's held torque by
         :func:`frictune.simulation.held.lugre_sample` (a Rosenbrock method with error
-        control at ``rtol``, ``atol``).
+        control at ``rtol``, ``atol``); without, the continuous loop on the rigid axis by
+        scipy's Radau (reference engine, a scheme without a switching compensation).
 
     Returns
     -------
@@ -146,13 +147,16 @@ def simulate(
     check_task(horizon, dt_out, qr, q0)
     if engine not in ENGINES:
         raise InputError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
-    if presliding is not None and sampling is None:
-        raise InputError("the exact simulator runs LuGre presliding in the sampled loop only: give a sampling "
-                         "(a drive's sample time), or use the batch simulator for the continuous loop")
+    if presliding is not None and sampling is None and (resonance is not None or engine == "compiled"):
+        raise InputError("the exact simulator runs LuGre presliding in the continuous loop on the rigid axis with the "
+                         "reference engine only: give a sampling (a drive's sample time) for the two-mass axis or the "
+                         "compiled engine, or use the batch simulator")
     if resonance is not None and sampling is None and engine == "compiled":
         raise InputError("the compiled engine runs the two-mass axis in the sampled loop only: the continuous loop "
                          "runs on the reference engine (engine='reference' or 'auto')")
     sch = scheme.for_plant(plant)
+    if presliding is not None and sampling is None:
+        return _simulate_continuous_lugre(sch, plant, presliding, qr, horizon, q0, v0, dt_out, rtol, atol)
     if resonance is not None and sampling is None:
         return _simulate_continuous_two_mass(sch, plant, resonance, qr, horizon, q0, v0, dt_out, rtol, atol,
                                              max_events)
@@ -364,6 +368,62 @@ def _reference_continuous(sch, plant, qr, t_grid, y, horizon, rtol, atol, max_ev
             kind_, d = mode_at_rest(y, sigma)
             events.append((t, "dense switching"))
     return out, events, None
+
+
+def _simulate_continuous_lugre(sch, plant, presliding, qr, horizon, q0, v0, dt_out, rtol, atol) -> SimulationResult:
+    """The continuous loop with LuGre presliding on the rigid axis (reference engine).
+
+    The bristles make the plant smooth: no set-valued part, so no modes. At ``v = 0`` the
+    contact changes side, and the friction torque is continuous there (``z' = 0`` and
+    ``B v = 0`` on either side). The stiff bristle spring wants an implicit integrator:
+    scipy's Radau with error control (the plant's equations :func:`~.held.lugre_rhs`,
+    written once). Mallon's compensation switches on ``sign(vhat)``, a discontinuous right-hand
+    side that Radau's error control cannot locate (a chattering sign at rest): refused here
+    (its sampled loop runs it exactly)."""
+    from scipy.integrate import solve_ivp
+
+    if sch.switches:
+        raise InputError("the continuous loop with presliding runs without a switching compensation (Indri) on the "
+                         "exact simulator: give a sampling (a drive's sample time) for Mallon's, or use the batch "
+                         "simulator")
+    try:
+        P = _hd.lugre_array(plant, presliding, None, dt_out, rtol, atol)
+    except TypeError:
+        raise InputError("the exact simulator runs one plant (scalar J and friction)") from None
+    y0 = np.concatenate([_hd.lugre_state(P, q0, v0), np.ravel(sch.initial_state(q0, v0, qr))]).astype(float)
+    n = 3
+    t_grid = np.arange(0.0, horizon + 0.5 * dt_out, dt_out)
+    t_grid[-1] = min(t_grid[-1], horizon)
+
+    def fun(_, y):
+        c = tuple(y[n:])
+        cmd = float(sch.torque(y[0], y[1], c, qr))
+        tau = float(sch.applied(cmd))
+        out = np.empty(n)
+        _hd.lugre_rhs(P, tau, 1.0 if y[1] >= 0.0 else -1.0, y, out)
+        dc = sch.controller_rhs(y[0], y[1], c, qr, excess=tau - cmd if sch.saturates else 0.0)
+        return np.concatenate([out, np.ravel(np.asarray(dc, float))])
+
+    def reversal(_, y):
+        return y[1]
+
+    sol = solve_ivp(fun, (0.0, float(t_grid[-1])), y0, method="Radau", t_eval=t_grid, rtol=rtol,
+                    atol=np.r_[atol, atol, atol * presliding.displacement, np.full(y0.size - n, atol)],
+                    events=reversal)
+    out = sol.y.T
+    events = sorted((float(t), "reversal") for t in sol.t_events[0] if t > 0.0)
+    stopped = None if sol.status == 0 else f"the integration stopped at t={sol.t[-1]:.6g} s: {sol.message}"
+    t_out = t_grid[: out.shape[0]]
+    q, v, c = out[:, 0], out[:, 1], out[:, n:]
+    tau = np.asarray(sch.applied(np.asarray(sch.torque(q, v, tuple(c.T), qr), dtype=float)), float) * np.ones_like(q)
+    J = float(plant.J)
+    info = {"simulator": "Radau (LuGre, continuous)", "engine": "reference", "scheme": sch.name,
+            **{k_: float(v_) for k_, v_ in sch.gains().items()}, "J": J, "presliding": presliding.to_dict(),
+            "label": f"{sch}, J={J:.4g}, LuGre", "horizon": float(horizon),
+            "tau_max": float(getattr(sch, "tau_max", math.inf))}
+    if stopped:
+        info["stopped"] = stopped
+    return SimulationResult(t_out, q.copy(), v.copy(), tau, c, float(qr), float(q0), events, info)
 
 
 def _simulate_continuous_two_mass(sch, plant, resonance, qr, horizon, q0, v0, dt_out, rtol, atol,
