@@ -193,13 +193,66 @@ def simulate(
     return SimulationResult(t_grid, q, v, tau, c, float(qr), float(q0), events, info, extra)
 
 
-def _reference_continuous(sch, plant, qr, t_grid, y, horizon, rtol, atol, max_events):
+class _RigidAxis:
+    """The rigid axis in the reference event loop: state ``(q, v)``, the encoder on it."""
+
+    nx = 2
+
+    def __init__(self, plant: Plant):
+        self.plant = plant
+
+    def encoder(self, y):
+        return y[0], y[1]
+
+    def shaft(self, y) -> float:
+        return 0.0
+
+    def rates(self, y, tau: float, d: float, stuck: bool) -> list:
+        return [y[1], 0.0 if stuck else float(self.plant.acceleration(y[1], tau, sign=d))]
+
+
+class _TwoMassAxis:
+    """The two-mass axis in the reference event loop: state ``(qm, vm, ql, vl)``, the
+    friction on the motor, the shaft's torque between them, the encoder where the resonance
+    says."""
+
+    nx = 4
+
+    def __init__(self, plant: Plant, resonance):
+        J = float(plant.J)
+        Jm, self.Jl = resonance.inertias(J)
+        self.k, self.c = (float(x) for x in resonance.coupling(J))
+        self.motor = Plant(Jm, plant.friction)
+        self.on_load = resonance.encoder == "load"
+
+    def encoder(self, y):
+        return (y[2], y[3]) if self.on_load else (y[0], y[1])
+
+    def shaft(self, y) -> float:
+        from ..model.resonance import shaft_torque
+
+        return shaft_torque(self.k, self.c, y[0], y[1], y[2], y[3])
+
+    def rates(self, y, tau: float, d: float, stuck: bool) -> list:
+        S = self.shaft(y)
+        am = 0.0 if stuck else float(self.motor.acceleration(y[1], tau - S, sign=d))
+        return [y[1], am, y[3], S / self.Jl]
+
+
+def _reference_continuous(sch, plant, qr, t_grid, y, horizon, rtol, atol, max_events, axis=None):
     """The reference engine: scipy ``solve_ivp`` (DOP853) per segment, Python callbacks.
 
-    Returns the output rows ``(q, v, c...)`` on ``t_grid``, the events and why it stopped
-    early (None)."""
+    Modes, friction on the (motor's) axis: *slip* on the branch of ``d``, ended by ``v =
+    0``; *stick*, ``v = 0`` and ``q`` fixed (a two-mass load swinging on), ended by the net
+    load ``tau - offset - shaft`` reaching the breakaway threshold of a side; the torque
+    limit's side and Mallon's sign of ``vhat`` held per segment and flipped at their
+    located crossings; the dense-switching rule. ``axis`` (default the rigid one) says the
+    plant's state, its rates and what the encoder reads. Returns the output rows ``(plant
+    state, c...)`` on ``t_grid``, the events and why it stopped early (None)."""
     from scipy.integrate import solve_ivp
 
+    ax = axis or _RigidAxis(plant)
+    nx = ax.nx
     f = plant.friction
     off = float(f.offset)
     Fs_pos, Fs_neg = float(f.positive.Fs), float(f.negative.Fs)
@@ -209,49 +262,60 @@ def _reference_continuous(sch, plant, qr, t_grid, y, horizon, rtol, atol, max_ev
     limited = math.isfinite(tmax)
     mode = {"sat": 0.0, "tol": 1.0}  # the held side of the torque limit; the breakaway tolerance factor
 
+    def command(y, sigma):
+        qe, ve = ax.encoder(y)
+        return float(sch.torque(qe, ve, tuple(y[nx:]), qr, switch=sigma))
+
     def torques(y, sigma):
         """(applied, command) at ``y`` under the held limit side."""
-        tau = float(sch.torque(y[0], y[1], tuple(y[2:]), qr, switch=sigma))
+        tau = command(y, sigma)
         return (mode["sat"] * tmax if mode["sat"] else tau), tau
 
+    def at_rest(y):
+        yy = np.array(y, float)
+        yy[1] = 0.0
+        return yy
+
+    def net_load(y, sigma):
+        """What the friction holds while the (motor's) axis is at rest."""
+        yy = at_rest(y)
+        return torques(yy, sigma)[0] - off - ax.shaft(yy)
+
     def rhs(kind, d, sigma):
+        stuck = kind == "stick"
+
         def fun(t, y):
-            c = tuple(y[2:])
-            if kind == "stick":
-                yy = np.concatenate(([y[0], 0.0], y[2:]))
-                ta, tau = torques(yy, sigma)
-                dc = sch.controller_rhs(y[0], 0.0, c, qr, excess=ta - tau)
-                return np.concatenate(([0.0, 0.0], np.ravel(dc)))
-            ta, tau = torques(y, sigma)
-            acc = plant.acceleration(y[1], ta, sign=d)
-            dc = sch.controller_rhs(y[0], y[1], c, qr, excess=ta - tau)
-            return np.concatenate(([y[1], float(acc)], np.ravel(dc)))
+            yy = at_rest(y) if stuck else y
+            ta, tau = torques(yy, sigma)
+            qe, ve = ax.encoder(yy)
+            dc = sch.controller_rhs(qe, ve, tuple(y[nx:]), qr, excess=ta - tau)
+            return np.concatenate((ax.rates(yy, ta, d, stuck), np.ravel(dc)))
 
         return fun
 
     def sat_side(y, sigma):
         if not limited:
             return 0.0
-        tau = float(sch.torque(y[0], y[1], tuple(y[2:]), qr, switch=sigma))
+        tau = command(y, sigma)
         return 1.0 if tau > tmax else (-1.0 if tau < -tmax else 0.0)
 
     def sigma_from(y):
         """Sign of vhat, or of its rate when vhat is exactly zero (Mallon only)."""
         if not sch.switches:
             return None
-        s = sch.switching_signal(y[0], tuple(y[2:]))
+        qe, ve = ax.encoder(y)
+        s = sch.switching_signal(qe, tuple(y[nx:]))
         if s != 0:
             return float(np.sign(s))
         ta, tau = torques(y, None)
-        ds = np.ravel(sch.controller_rhs(y[0], y[1], tuple(y[2:]), qr, excess=ta - tau))[0] + float(sch.L) * y[1]
+        ds = np.ravel(sch.controller_rhs(qe, ve, tuple(y[nx:]), qr, excess=ta - tau))[0] + float(sch.L) * ve
         return float(np.sign(ds)) if ds != 0 else None
 
     def mode_at_rest(y, sigma):
-        ta, _ = torques(np.concatenate(([y[0], 0.0], y[2:])), sigma)
-        d = _rest_direction(f, ta - off, mode["tol"])
+        d = _rest_direction(f, net_load(y, sigma), mode["tol"])
         return ("stick", 0.0) if d == 0.0 else ("slip", d)
 
-    out = np.empty((t_grid.size, 2 + nc))
+    out = np.empty((t_grid.size, nx + nc))
     out[0] = y
     v0 = y[1]
     mode["sat"] = sat_side(y, None)
@@ -281,10 +345,10 @@ def _reference_continuous(sch, plant, qr, t_grid, y, horizon, rtol, atol, max_ev
         evs, kinds = [], []
         if kind_ == "stick":
             def brk_pos(tt, yy, s=sigma):
-                return torques(yy, s)[0] - off - Fs_pos - mode["tol"] * tol_F
+                return net_load(yy, s) - Fs_pos - mode["tol"] * tol_F
 
             def brk_neg(tt, yy, s=sigma):
-                return torques(yy, s)[0] - off + Fs_neg + mode["tol"] * tol_F
+                return net_load(yy, s) + Fs_neg + mode["tol"] * tol_F
 
             brk_pos.terminal, brk_pos.direction = True, 1
             brk_neg.terminal, brk_neg.direction = True, -1
@@ -301,7 +365,7 @@ def _reference_continuous(sch, plant, qr, t_grid, y, horizon, rtol, atol, max_ev
             sat = mode["sat"]
             for side in ((1.0,) if sat > 0 else (-1.0,) if sat < 0 else (1.0, -1.0)):
                 def lim(tt, yy, s=sigma, side=side):
-                    return float(sch.torque(yy[0], yy[1], tuple(yy[2:]), qr, switch=s)) - side * tmax
+                    return command(yy, s) - side * tmax
 
                 lim.terminal = True
                 lim.direction = side if sat == 0 else -side
@@ -309,7 +373,7 @@ def _reference_continuous(sch, plant, qr, t_grid, y, horizon, rtol, atol, max_ev
                 kinds.append("limit+" if side > 0 else "limit-")
         if sigma is not None:
             def switch(tt, yy):
-                return float(sch.switching_signal(yy[0], tuple(yy[2:])))
+                return float(sch.switching_signal(ax.encoder(yy)[0], tuple(yy[nx:])))
 
             switch.terminal, switch.direction = True, -sigma
             evs.append(switch)
@@ -429,178 +493,27 @@ def _simulate_continuous_lugre(sch, plant, presliding, qr, horizon, q0, v0, dt_o
 def _simulate_continuous_two_mass(sch, plant, resonance, qr, horizon, q0, v0, dt_out, rtol, atol,
                                   max_events) -> SimulationResult:
     """The continuous loop on the two-mass axis: the reference engine's event loop
-    (DOP853 per segment) with the load's state beside the motor's.
-
-    Modes as for the rigid axis, friction on the motor: *slip* on the branch of ``d``, ended
-    by ``qm' = 0``; *stick*, ``qm' = 0`` and ``qm`` fixed while the load swings, ended by the
-    motor's net load ``tau - offset - shaft`` reaching the breakaway threshold of a side;
-    the torque limit's side and Mallon's sign of ``vhat`` held per segment and flipped at
-    their located crossings. The controller reads the encoder where the resonance says."""
-    from scipy.integrate import solve_ivp
-
-    from ..model.resonance import shaft_torque
-
+    (:func:`_reference_continuous`) on :class:`_TwoMassAxis`, the load's state beside the
+    motor's. The controller reads the encoder where the resonance says."""
     J = float(plant.J)
-    Jm, Jl = resonance.inertias(J)
-    k, cd = (float(x) for x in resonance.coupling(J))
-    motor = Plant(Jm, plant.friction)
-    f = plant.friction
-    off = float(f.offset)
-    Fs_pos, Fs_neg = float(f.positive.Fs), float(f.negative.Fs)
-    tol_F = _BREAKAWAY_HYSTERESIS * max(Fs_pos, Fs_neg)
-    on_load = resonance.encoder == "load"
-    tmax = float(getattr(sch, "tau_max", math.inf))
-    limited = math.isfinite(tmax)
-    mode = {"sat": 0.0}
-    # y = (qm, vm, ql, vl, c...)
-
-    def enc(y):
-        return (y[2], y[3]) if on_load else (y[0], y[1])
-
-    def torques(y, sigma):
-        qe, ve = enc(y)
-        tau = float(sch.torque(qe, ve, tuple(y[4:]), qr, switch=sigma))
-        return (mode["sat"] * tmax if mode["sat"] else tau), tau
-
-    def net_load(y, sigma):
-        return torques(y, sigma)[0] - off - shaft_torque(k, cd, y[0], 0.0, y[2], y[3])
-
-    def rhs(kind, d, sigma):
-        def fun(t, y):
-            yy = y if kind == "slip" else np.concatenate((y[:1], [0.0], y[2:]))
-            ta, tau = torques(yy, sigma)
-            S = shaft_torque(k, cd, yy[0], yy[1], yy[2], yy[3])
-            am = float(motor.acceleration(yy[1], ta - S, sign=d)) if kind == "slip" else 0.0
-            qe, ve = enc(yy)
-            dc = sch.controller_rhs(qe, ve, tuple(y[4:]), qr, excess=ta - tau)
-            return np.concatenate(([yy[1], am, y[3], S / Jl], np.ravel(dc)))
-
-        return fun
-
-    def sat_side(y, sigma):
-        if not limited:
-            return 0.0
-        qe, ve = enc(y)
-        tau = float(sch.torque(qe, ve, tuple(y[4:]), qr, switch=sigma))
-        return 1.0 if tau > tmax else (-1.0 if tau < -tmax else 0.0)
-
-    def sigma_from(y):
-        if not sch.switches:
-            return None
-        s_ = sch.switching_signal(enc(y)[0], tuple(y[4:]))
-        return float(np.sign(s_)) if s_ != 0 else None
-
-    def mode_at_rest(y, sigma):
-        d = _rest_direction(f, net_load(np.concatenate((y[:1], [0.0], y[2:])), sigma))
-        return ("stick", 0.0) if d == 0.0 else ("slip", d)
-
+    ax = _TwoMassAxis(plant, resonance)
     t_grid = np.arange(0.0, horizon + 0.5 * dt_out, dt_out)
     t_grid[-1] = min(t_grid[-1], horizon)
     y = np.concatenate(([q0, v0, q0, v0], np.ravel(sch.initial_state(q0, v0, qr)))).astype(float)
-    out = np.empty((t_grid.size, y.size))
-    out[0] = y
-    mode["sat"] = sat_side(y, None)
-    sigma = sigma_from(y)
-    mode["sat"] = sat_side(y, sigma)
-    kind_, d = ("slip", float(np.sign(v0))) if v0 != 0 else mode_at_rest(y, sigma)
-    t, kk, events, stopped = 0.0, 1, [], None
-    if kind_ == "slip" and v0 == 0:
-        events.append((0.0, "breakaway+" if d > 0 else "breakaway-"))
-    repeats = 0
-    while t < horizon and kk < t_grid.size:
-        if len(events) > max_events:
-            stopped = _hd.stop_reason(1, t, max_events)
-            break
-        evs, kinds = [], []
-        if kind_ == "stick":
-            def brk_pos(tt, yy, s=sigma):
-                return net_load(yy, s) - Fs_pos - tol_F
-
-            def brk_neg(tt, yy, s=sigma):
-                return net_load(yy, s) + Fs_neg + tol_F
-
-            brk_pos.terminal, brk_pos.direction = True, 1
-            brk_neg.terminal, brk_neg.direction = True, -1
-            evs += [brk_pos, brk_neg]
-            kinds += ["breakaway+", "breakaway-"]
-        else:
-            def stop(tt, yy):
-                return yy[1]
-
-            stop.terminal, stop.direction = True, -d
-            evs.append(stop)
-            kinds.append("v=0")
-        if limited:
-            sat = mode["sat"]
-            for side in ((1.0,) if sat > 0 else (-1.0,) if sat < 0 else (1.0, -1.0)):
-                def lim(tt, yy, s=sigma, side=side):
-                    qe, ve = enc(yy)
-                    return float(sch.torque(qe, ve, tuple(yy[4:]), qr, switch=s)) - side * tmax
-
-                lim.terminal = True
-                lim.direction = side if sat == 0 else -side
-                evs.append(lim)
-                kinds.append("limit+" if side > 0 else "limit-")
-        if sigma is not None:
-            def switch(tt, yy):
-                return float(sch.switching_signal(enc(yy)[0], tuple(yy[4:])))
-
-            switch.terminal, switch.direction = True, -sigma
-            evs.append(switch)
-            kinds.append("switch")
-        sol = solve_ivp(rhs(kind_, d, sigma), (t, horizon), y, method="DOP853", events=evs, rtol=rtol, atol=atol,
-                        dense_output=True)
-        if sol.status < 0:
-            stopped = f"integration failed at t={t:.6g} s: {sol.message}"
-            break
-        t_end = sol.t[-1]
-        j = np.searchsorted(t_grid, t_end, side="right")
-        if j > kk:
-            out[kk:j] = sol.sol(t_grid[kk:j]).T
-            if kind_ == "stick":
-                out[kk:j, 0], out[kk:j, 1] = y[0], 0.0
-            kk = j
-        y = sol.y[:, -1].copy()
-        if kind_ == "stick":
-            y[1] = 0.0
-        repeats = repeats + 1 if t_end - t <= 1e-12 * (1.0 + t) else 0
-        t = t_end
-        if sol.status == 0:
-            break
-        hit = [i for i, te in enumerate(sol.t_events) if te.size]
-        kind = kinds[hit[0]] if hit else "?"
-        if kind == "switch":
-            sigma = None if repeats >= 3 else -sigma
-            mode["sat"] = sat_side(y, sigma)
-            if kind_ == "stick":
-                kind_, d = mode_at_rest(y, sigma)
-        elif kind == "v=0":
-            y[1] = 0.0
-            kind_, d = mode_at_rest(y, sigma)
-            kind = "stick" if kind_ == "stick" else "reversal"
-        elif kind in ("limit+", "limit-"):
-            side = 1.0 if kind == "limit+" else -1.0
-            mode["sat"] = side if mode["sat"] == 0.0 else 0.0
-            kind = kind if mode["sat"] else "limit off"
-        else:
-            kind_, d = "slip", (1.0 if kind == "breakaway+" else -1.0)
-        if sigma is None and repeats < 3:
-            sigma = sigma_from(y)
-        events.append((t, kind))
+    out, events, stopped = _reference_continuous(sch, plant, qr, t_grid, y, horizon, rtol, atol, max_events, ax)
     if stopped:
-        out[kk:] = np.nan
         keep = np.isfinite(out[:, 0])
         t_grid, out = t_grid[keep], out[keep]
-    qe, ve = (out[:, 2], out[:, 3]) if on_load else (out[:, 0], out[:, 1])
+    qe, ve = ax.encoder(out.T)
     c = out[:, 4:]
-    mode["sat"] = 0.0
     tau = np.asarray(sch.applied(np.asarray(sch.torque(qe, ve, tuple(c.T), qr), dtype=float)), float) * np.ones_like(qe)
     info = {"simulator": "event-driven", "engine": "reference", "scheme": sch.name,
             **{k_: float(v_) for k_, v_ in sch.gains().items()}, "J": J, "resonance": resonance.to_dict(),
-            "label": f"{sch}, J={J:.4g}, two-mass", "horizon": float(horizon), "tau_max": tmax}
+            "label": f"{sch}, J={J:.4g}, two-mass", "horizon": float(horizon),
+            "tau_max": float(getattr(sch, "tau_max", math.inf))}
     if stopped:
         info["stopped"] = stopped
-    return SimulationResult(t_grid, qe.copy(), out[:, 1].copy(), tau, c, float(qr), float(q0), events, info)
+    return SimulationResult(t_grid, np.array(qe, float), out[:, 1].copy(), tau, c, float(qr), float(q0), events, info)
 
 
 def _plant_over_sample(plant: Plant, P, tau: float, q: float, v: float, Ts: float, per: int, n_sub: int, rtol, atol):
