@@ -85,7 +85,7 @@ velocity_estimate = _inline(_sa.velocity_estimate)
 hold = _inline(_sa.hold)
 breakaway = _inline(_hd.breakaway)
 _record = _inline(_hd.record)
-for _f in (_hd.held_acceleration, _hd.rk4, _hd.rest_sample):
+for _f in (_hd.illinois, _hd.held_acceleration, _hd.rk4, _hd.rest_sample):
     _inline(_f)
 held_sample = _inline(_hd.held_sample)
 rest_sample = _hd.rest_sample
@@ -735,13 +735,20 @@ def _plant_sample(P, tau, q, v, Ts, per, n_sub, rtol, atol, qs, vs, at, t0, ev_t
 
 
 @_inline
+def _held_outputs(taus, cs, k, per, tau, c):
+    """Sample ``k``'s held torque and controller state at its ``per`` output points."""
+    for j in range(k * per, (k + 1) * per):
+        taus[j] = tau
+        for i in range(c.size):
+            cs[j, i] = c[i]
+
+
+@_inline
 def _fill(qs, vs, taus, cs, k, per, q, tau, c):
     for j in range(k * per, (k + 1) * per):
         qs[j] = q
         vs[j] = 0.0
-        taus[j] = tau
-        for i in range(c.size):
-            cs[j, i] = c[i]
+    _held_outputs(taus, cs, k, per, tau, c)
 
 
 @_inline
@@ -832,10 +839,7 @@ def _run_sampled(T, W, K, Cm, P, S, c0, q0, v0, n_samples, per, n_sub, rtol, ato
                                          ev_t, ev_k, ne)
         if status != 0:
             return status, ne, k * Ts
-        for j in range(k * per, (k + 1) * per):
-            taus[j] = tau
-            for i in range(c.size):
-                cs[j, i] = c[i]
+        _held_outputs(taus, cs, k, per, tau, c)
         k += 1
         if jump and v == 0.0 and q == q_start and k < n_samples:
             k = _fast_forward(T, W, K, Cm, P, S, state, c, c_old, q, tau, k, n_samples, per, qs, vs, taus, cs)
@@ -872,10 +876,7 @@ def _run_sampled_two_mass(T, W, K, Cm, P, S, c0, x0, n_samples, per, n_sub, jump
         status, ne = two_mass_sample(P, tau, x, Ts, per, n_sub, qs, vs, k * per, k * Ts, ev_t, ev_k, ne)
         if status != 0:
             return status, ne, k * Ts
-        for j in range(k * per, (k + 1) * per):
-            taus[j] = tau
-            for i in range(c.size):
-                cs[j, i] = c[i]
+        _held_outputs(taus, cs, k, per, tau, c)
         k += 1
         if jump and not enc and x[1] == 0.0 and x[0] == q_start and k < n_samples:
             # the net load stays inside the band narrowed by the swing's bound: the rigid rule
@@ -915,10 +916,7 @@ def _run_sampled_lugre(T, W, K, Cm, P, S, c0, y0, n_samples, per, qs, vs, taus, 
         status, ne = lugre_sample(P, tau, y, hs, Ts, per, qs, vs, k * per, k * Ts, ev_t, ev_k, ne, Wk, M, piv)
         if status != 0:
             return status, ne, k * Ts
-        for j in range(k * per, (k + 1) * per):
-            taus[j] = tau
-            for i in range(c.size):
-                cs[j, i] = c[i]
+        _held_outputs(taus, cs, k, per, tau, c)
     end = n_samples * per
     qs[end], vs[end], taus[end] = y[enc], y[1], tau
     for i in range(c.size):
@@ -1168,7 +1166,7 @@ def _refresh_cache() -> None:
     kernels = (_run_continuous, _run_sampled, _run_sampled_two_mass, _run_sampled_lugre, _run_held, _controller_sample,
                _loop_values)
     frozen = (_fr._exp, stribeck_curve, sliding_branch, axis_acceleration, _sc.saturate, velocity_estimate, hold,
-              _hd.breakaway, _hd.record, _hd.held_acceleration, _hd.rk4, _hd.held_sample, _hd.rest_sample,
+              _hd.breakaway, _hd.record, _hd.illinois, _hd.held_acceleration, _hd.rk4, _hd.held_sample, _hd.rest_sample,
               _rs.shaft_torque, _hd.two_mass_net_load, _hd.two_mass_bound, _hd.two_mass_swing, _hd.two_mass_stays,
               _hd.two_mass_deriv, _hd.two_mass_rk4, _hd.two_mass_event,
               _hd.two_mass_sample, _lg.bristle_rate, _lg.bristle_torque, _hd.lugre_rhs, _hd.lu_factor, _hd.lu_solve,

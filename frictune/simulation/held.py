@@ -112,6 +112,21 @@ def record(ev_t, ev_k, ne, t, kind):
     return ne + 1
 
 
+def illinois(a, b, fa, fb, c, fc, side):
+    """One step of regula falsi (Illinois) on the bracket ``[a, b]`` with ``fa > 0 >= fb``
+    and the new point ``c``, ``fc = f(c)``: the bracket kept around the root, the side that
+    did not move halved after two moves of the other (``side``: -1 the left end moved last,
+    1 the right, 0 neither). Returns ``(a, b, fa, fb, side)``. The next point is
+    ``b - fb (b - a) / (fb - fa)``."""
+    if fc > 0:
+        if side == -1:
+            fb *= 0.5
+        return c, b, fc, fb, -1
+    if side == 1:
+        fa *= 0.5
+    return a, c, fa, fc, 1
+
+
 def held_acceleration(tau, v, d, P):
     """``q''`` on the friction branch of direction ``d`` under the applied torque ``tau``."""
     at = POS if d > 0 else NEG
@@ -159,24 +174,15 @@ def held_sample(P, tau, q, v, Ts, per, n_sub, qs, vs, at, t0, ev_t, ev_k, ne):
                 q, v, t = q1, v1, t + hh
                 continue
             # v reaches 0 inside this step: regula falsi (Illinois) on the step length
-            a, b, va, vb = 0.0, hh, v, v1
+            a, b, fa, fb = 0.0, hh, v * d, v1 * d
             side = 0
             c = qc = 0.0
             for _ in range(60):
-                c = b - vb * (b - a) / (vb - va) if vb != va else 0.5 * (a + b)
+                c = b - fb * (b - a) / (fb - fa) if fb != fa else 0.5 * (a + b)
                 qc, vc = rk4(tau, d, P, q, v, c)
                 if abs(vc) <= 1e-13 * (1.0 + abs(v)) or b - a <= 1e-15 * Ts:
                     break
-                if vc * d > 0:
-                    a, va = c, vc
-                    if side == -1:
-                        vb *= 0.5
-                    side = -1
-                else:
-                    b, vb = c, vc
-                    if side == 1:
-                        va *= 0.5
-                    side = 1
+                a, b, fa, fb, side = illinois(a, b, fa, fb, c, vc * d, side)
             q, v, t = qc, 0.0, t + c
             d = rest
             ne = record(ev_t, ev_k, ne, t0 + t, STICK if d == 0.0 else REVERSAL)
@@ -383,16 +389,7 @@ def two_mass_sample(P, tau, x, Ts, per, n_sub, qs, vs, at, t0, ev_t, ev_k, ne):
                 fc = two_mass_event(P, tau, d, side, z0, z1, z2, z3)
                 if abs(fc) <= tol or b - a <= 1e-15 * Ts:
                     break
-                if fc > 0:
-                    a, fa = c, fc
-                    if flag == -1:
-                        fb *= 0.5
-                    flag = -1
-                else:
-                    b, fb = c, fc
-                    if flag == 1:
-                        fa *= 0.5
-                    flag = 1
+                a, b, fa, fb, flag = illinois(a, b, fa, fb, c, fc, flag)
             t = t + c
             n_ev += 1
             if d != 0.0:  # the motor stops: it sticks or reverses as the net load says
@@ -586,16 +583,7 @@ def lugre_sample(P, tau, y, hs, Ts, per, qs, vs, at, t0, ev_t, ev_k, ne, Wk, M, 
                     fc = lugre_dense(y, hh, c, k1, k2, 1) * d
                     if abs(fc) <= 1e-13 * (1.0 + abs(y[1])) or b - a <= 1e-15:
                         break
-                    if fc > 0:
-                        a, fa = c, fc
-                        if side == -1:
-                            fb *= 0.5
-                        side = -1
-                    else:
-                        b, fb = c, fc
-                        if side == 1:
-                            fa *= 0.5
-                        side = 1
+                    a, b, fa, fb, side = illinois(a, b, fa, fb, c, fc, side)
                 for i in range(n):
                     yn[i] = lugre_dense(y, hh, c, k1, k2, i)
                 yn[1] = 0.0

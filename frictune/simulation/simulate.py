@@ -616,9 +616,17 @@ def _simulate_sampled(sch, plant, sampling, qr, horizon, q0, v0, dt_out, rtol, a
     else:
         q, v, tau, c, events, stopped = _reference_sampled(sch, plant, sampling, qr, q0, v0, n_samples, per, n_sub,
                                                            rtol, atol)
+    return _sampled_result(sch, plant, sampling, qr, q0, horizon, loop, "", {}, t, q, v, tau, c, events, stopped)
+
+
+def _sampled_result(sch, plant, sampling, qr, q0, horizon, loop, what: str, extra: dict, t, q, v, tau, c, events,
+                    stopped) -> SimulationResult:
+    """A sampled run's result: its info (``what`` named in the label, ``extra`` the axis's
+    variants) and, when it stopped early, the trajectory up to the stop."""
+    J = float(plant.J)
     info = {"simulator": "event-driven, sampled", "engine": "reference" if loop is None else "compiled",
-            "scheme": sch.name, **{k_: float(v_) for k_, v_ in sch.gains().items()}, "J": float(plant.J),
-            "sampling": sampling.to_dict(), "label": f"{sch}, J={float(plant.J):.4g}, {sampling.describe()}",
+            "scheme": sch.name, **{k_: float(v_) for k_, v_ in sch.gains().items()}, "J": J,
+            "sampling": sampling.to_dict(), **extra, "label": f"{sch}, J={J:.4g}, {sampling.describe()}{what}",
             "horizon": float(horizon), "tau_max": float(getattr(sch, "tau_max", math.inf))}
     if stopped:
         keep = np.isfinite(q)
@@ -644,17 +652,8 @@ def _simulate_two_mass(sch, plant, resonance, sampling, qr, horizon, q0, v0, dt_
         q, v, tau, c, events, stopped = loop.run_sampled_two_mass(sampling, P, q0, v0, n_samples, per, n_sub)
     else:
         q, v, tau, c, events, stopped = _reference_two_mass(sch, P, sampling, qr, q0, v0, n_samples, per, n_sub)
-    J = float(plant.J)
-    info = {"simulator": "event-driven, sampled", "engine": "reference" if loop is None else "compiled",
-            "scheme": sch.name, **{k_: float(v_) for k_, v_ in sch.gains().items()}, "J": J,
-            "sampling": sampling.to_dict(), "resonance": resonance.to_dict(),
-            "label": f"{sch}, J={J:.4g}, {sampling.describe()}, two-mass",
-            "horizon": float(horizon), "tau_max": float(getattr(sch, "tau_max", math.inf))}
-    if stopped:
-        keep = np.isfinite(q)
-        t, q, v, tau, c = t[keep], q[keep], v[keep], tau[keep], c[keep]
-        info["stopped"] = stopped
-    return SimulationResult(t, q, v, tau, c, float(qr), float(q0), events, info)
+    return _sampled_result(sch, plant, sampling, qr, q0, horizon, loop, ", two-mass",
+                           {"resonance": resonance.to_dict()}, t, q, v, tau, c, events, stopped)
 
 
 def _simulate_lugre(sch, plant, presliding, resonance, sampling, qr, horizon, q0, v0, dt_out, rtol, atol,
@@ -672,18 +671,10 @@ def _simulate_lugre(sch, plant, presliding, resonance, sampling, qr, horizon, q0
         q, v, tau, c, events, stopped = loop.run_sampled_lugre(sampling, P, q0, v0, n_samples, per)
     else:
         q, v, tau, c, events, stopped = _reference_lugre(sch, P, sampling, qr, q0, v0, n_samples, per)
-    J = float(plant.J)
-    info = {"simulator": "event-driven, sampled", "engine": "reference" if loop is None else "compiled",
-            "scheme": sch.name, **{k_: float(v_) for k_, v_ in sch.gains().items()}, "J": J,
-            "sampling": sampling.to_dict(), "presliding": presliding.to_dict(),
-            "resonance": None if resonance is None else resonance.to_dict(),
-            "label": f"{sch}, J={J:.4g}, {sampling.describe()}, LuGre",
-            "horizon": float(horizon), "tau_max": float(getattr(sch, "tau_max", math.inf))}
-    if stopped:
-        keep = np.isfinite(q)
-        t, q, v, tau, c = t[keep], q[keep], v[keep], tau[keep], c[keep]
-        info["stopped"] = stopped
-    return SimulationResult(t, q, v, tau, c, float(qr), float(q0), events, info)
+    return _sampled_result(sch, plant, sampling, qr, q0, horizon, loop, ", LuGre",
+                           {"presliding": presliding.to_dict(),
+                            "resonance": None if resonance is None else resonance.to_dict()},
+                           t, q, v, tau, c, events, stopped)
 
 
 def _reference_lugre(sch, P, sampling, qr, q0, v0, n_samples, per):
