@@ -1082,56 +1082,47 @@ class CompiledLoop:
             out[np.searchsorted(t_grid, t, side="right"):] = np.nan
         return out, events, stopped
 
-    def run_sampled(self, sampling, q0, v0, n_samples, per, n_sub, rtol, atol, jump: bool = True):
-        """The sampled loop: ``q, v, tau, c`` at ``per`` points per sample (and the end), the
-        events and why it stopped early (None)."""
-        S, c0, _ = self._sampled_constants(sampling, q0)
+    def _sampled_outputs(self, sampling, n_samples, per, run, max_events, cap=1024):
+        """A sampled kernel's outputs ``q, v, tau, c`` (``per`` points per sample and the end),
+        filled by ``run(qs, vs, taus, cs, ev_t, ev_k)``, NaN after an early stop; the events
+        and why it stopped (None)."""
         size = n_samples * per + 1
         qs, vs, taus, cs = np.empty(size), np.empty(size), np.empty(size), np.empty((size, self.n))
-        args = (self.T, self.W, self.K, self.Cm, self.P, S, c0, float(q0), float(v0), int(n_samples), int(per),
-                int(n_sub or 0), float(rtol), float(atol), bool(jump), qs, vs, taus, cs)
-        status, t, events = _with_events(lambda et, ek: _run_sampled(*args, et, ek))
-        stopped = stop_reason(status, t, 20000)
+        status, t, events = _with_events(lambda et, ek: run(qs, vs, taus, cs, et, ek), cap=cap)
+        stopped = stop_reason(status, t, max_events)
         if stopped:
             k = int(round(t / sampling.Ts)) * per
             for a in (qs, vs, taus, cs):
                 a[k:] = np.nan
         return qs, vs, taus, cs, events, stopped
+
+    def run_sampled(self, sampling, q0, v0, n_samples, per, n_sub, rtol, atol, jump: bool = True):
+        """The sampled loop: ``q, v, tau, c`` at ``per`` points per sample (and the end), the
+        events and why it stopped early (None)."""
+        S, c0, _ = self._sampled_constants(sampling, q0)
+        args = (self.T, self.W, self.K, self.Cm, self.P, S, c0, float(q0), float(v0), int(n_samples), int(per),
+                int(n_sub or 0), float(rtol), float(atol), bool(jump))
+        return self._sampled_outputs(sampling, n_samples, per, lambda *out: _run_sampled(*args, *out), 20000)
 
     def run_sampled_two_mass(self, sampling, P, q0, v0, n_samples, per, n_sub, jump: bool = True):
         """The sampled loop on the two-mass axis ``P``
         (:func:`frictune.simulation.held.two_mass_array`), both masses starting at ``q0``
         with speed ``v0``: as :meth:`run_sampled` (``q`` the encoder's, ``v`` the motor's)."""
         S, c0, _ = self._sampled_constants(sampling, q0)
-        size = n_samples * per + 1
-        qs, vs, taus, cs = np.empty(size), np.empty(size), np.empty(size), np.empty((size, self.n))
         x0 = np.array([q0, v0, q0, v0], float)
         args = (self.T, self.W, self.K, self.Cm, np.asarray(P, float), S, c0, x0, int(n_samples), int(per),
-                int(n_sub), bool(jump), qs, vs, taus, cs)
-        status, t, events = _with_events(lambda et, ek: _run_sampled_two_mass(*args, et, ek), cap=1 << 14)
-        stopped = stop_reason(status, t, _hd.TWO_MASS_MAX_EVENTS)
-        if stopped:
-            k = int(round(t / sampling.Ts)) * per
-            for a in (qs, vs, taus, cs):
-                a[k:] = np.nan
-        return qs, vs, taus, cs, events, stopped
+                int(n_sub), bool(jump))
+        return self._sampled_outputs(sampling, n_samples, per, lambda *out: _run_sampled_two_mass(*args, *out),
+                                     _hd.TWO_MASS_MAX_EVENTS, cap=1 << 14)
 
     def run_sampled_lugre(self, sampling, P, q0, v0, n_samples, per):
         """The sampled loop with LuGre presliding ``P`` (:func:`frictune.simulation.held.lugre_array`),
         starting at ``q0`` with speed ``v0``: as :meth:`run_sampled` (``q`` the encoder's,
         ``v`` the motor's)."""
         S, c0, _ = self._sampled_constants(sampling, q0)
-        size = n_samples * per + 1
-        qs, vs, taus, cs = np.empty(size), np.empty(size), np.empty(size), np.empty((size, self.n))
         args = (self.T, self.W, self.K, self.Cm, np.asarray(P, float), S, c0, _hd.lugre_state(P, q0, v0),
-                int(n_samples), int(per), qs, vs, taus, cs)
-        status, t, events = _with_events(lambda et, ek: _run_sampled_lugre(*args, et, ek))
-        stopped = stop_reason(status, t, 0)
-        if stopped:
-            k = int(round(t / sampling.Ts)) * per
-            for a in (qs, vs, taus, cs):
-                a[k:] = np.nan
-        return qs, vs, taus, cs, events, stopped
+                int(n_samples), int(per))
+        return self._sampled_outputs(sampling, n_samples, per, lambda *out: _run_sampled_lugre(*args, *out), 0)
 
 
 def run_held(plant, tau, Ts, q0, v0, per, n_sub, rtol, atol):
