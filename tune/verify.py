@@ -369,9 +369,10 @@ def verify(problem: TuneProblem, gains: dict, nlp=None, dense: bool = True, work
     variant = variant_label(pr, sampling) if variant else ""
     variant_sim = "batch simulator"
     if variant:  # the same moves on what the rigid axis leaves out
-        if exact_variant(pr, scheme, sampling):
+        runs = variant_runs(pr, scheme, table, sampling)
+        if any(dt is None for _, _, dt in runs):  # the runs say which simulator ran (dt: the batch's step)
             variant_sim = "exact sampled simulator"
-        var = variant_check(pr, scheme, table, sampling)
+        var = variant_verdict(pr, runs, table, sampling)
         mt["variant_settling"] = var.settling_time.to_numpy()
         mt["variant_passed"] = var.reason.to_numpy() == ""
         mt["variant_reason"] = var.reason.to_numpy()
