@@ -539,9 +539,12 @@ class RobustNLP:
                 "ipopt.warm_start_bound_push": 1e-8, "ipopt.warm_start_mult_bound_push": 1e-8,
                 "ipopt.warm_start_slack_bound_push": 1e-8, "ipopt.max_iter": min(self.max_iter, 80),
                 "ipopt.max_hessian_perturbation": _MAX_PERTURBATION}
+        # the fallback of a warm stage has the warm call's iteration budget: it starts near its
+        # answer too (5-18 iterations where it converged), and 300 iterations there were a
+        # 47 s wander (docs/performance.md, fifth session)
         loose = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-3, "ipopt.warm_start_bound_push": 1e-5,
                  "ipopt.warm_start_mult_bound_push": 1e-5, "ipopt.warm_start_slack_bound_push": 1e-5,
-                 "ipopt.max_hessian_perturbation": _MAX_PERTURBATION}
+                 "ipopt.max_iter": min(self.max_iter, 80), "ipopt.max_hessian_perturbation": _MAX_PERTURBATION}
 
         def make(name, extra):
             return ca.nlpsol(f"robust_tuning_{name}", "ipopt", nlp, dict(opts, **shared, **extra))
