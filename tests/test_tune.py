@@ -344,6 +344,44 @@ def test_settle_frontier_answers_with_the_start_when_its_solve_ends_worse(fronti
     assert alone.passes_rest == (frontier_settles is not None)
 
 
+@pytest.mark.parametrize("success, met_band, resolves", [(False, False, 1), (True, False, 3), (False, True, 3)])
+def test_frontier_rounds_end_when_the_re_solve_meets_the_band_from_no_start(success, met_band, resolves):
+    """A frontier round whose re-solve (from the current gains, then from the linear design)
+    neither succeeds nor meets the band leaves no design to act on: its verification is the
+    last (the 100 Hz resonance with delay 2 spent two more rounds of about 2 min each per
+    frontier there). A re-solve that succeeds, or meets the band, lets the rounds go on."""
+    from types import SimpleNamespace
+
+    import pandas as pd
+
+    from frictune.tune.strategies import frontier
+    from frictune.verification.verdict import Criteria
+
+    @dataclasses.dataclass(frozen=True)
+    class Targets:
+        objective: str = "cost"
+
+    calls = {"verify": 0, "resolve": 0}
+    failing = SimpleNamespace(passed=False, sampling=None, table=pd.DataFrame(
+        {"passed": [False], "diverged": [False], "limit_cycle": [False], "final_error": [0.0], "window": [1e-4],
+         "settling_time": [0.9], "max_torque": [1.0]}))
+
+    def verify(gains, sol, label=None):
+        calls["verify"] += 1
+        return [failing]
+
+    def resolve_after(rnd, gains):
+        calls["resolve"] += 1
+        return SimpleNamespace(gains={"Kp": 1.0}, success=success, met_band=met_band)
+
+    tuner = SimpleNamespace(targets=Targets(), say=lambda *a: None, verify=verify, resolve_after=resolve_after,
+                            solve=lambda start=None, targets=None: SimpleNamespace(gains={"Kp": 2.0}),
+                            act=lambda bad, index, ignore=(): SimpleNamespace(index=index),
+                            problem=SimpleNamespace(criteria=lambda sampled=True: Criteria(max_settling_time=0.5)))
+    p = frontier._refined(tuner, "settle", ("settle",), 3, None)
+    assert calls == {"verify": resolves + 1, "resolve": resolves} and len(p.rounds) == resolves
+
+
 @pytest.mark.parametrize("settle, horizon, rerun", [(0.45, 2.0, "rerun with --settle 0.459)"),
                                                      (2.83, 2.0, "rerun with --settle 2.89 --horizon 3.4)")])
 def test_frontier_rerun_names_the_horizon_a_longer_settle_needs(settle, horizon, rerun):

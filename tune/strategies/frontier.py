@@ -267,14 +267,21 @@ def _refined(tuner: Tuner, objective: str, ignore: tuple, rounds: int, start: di
     sol = tuner.solve(start=start, targets=tg)
     log: list[Round] = []
     vers: list[Verification] = []
+    lost = False
     for k in range(rounds + 1):
         vers = tuner.verify(sol.gains, sol, label=f"{objective} frontier design")
         bad = [v for v in vers if not v.table.passed.all()]
-        rnd = tuner.act(bad, k + 1, ignore=ignore) if bad else None
+        rnd = tuner.act(bad, k + 1, ignore=ignore) if bad and not lost else None
         if rnd is None or k == rounds:
             break
         sol = tuner.resolve_after(rnd, sol.gains)
         log.append(rnd)
+        # a re-solve that meets the band neither from the current gains nor from the linear
+        # design leaves the rounds no design to act on: they end with its verification (a
+        # hopeless request spent 2 more rounds of about 2 min each there; docs/performance.md)
+        lost = not (sol.success or sol.met_band)
+        if lost:
+            tuner.say(f"frontier: the re-solve of round {rnd.index} meets the band from no start: the rounds end")
     # the spec items other than the frontier's own quantity must hold
     rest_ok = all(_rest_passes(v, tuner, ignore) for v in vers)
     return FrontierPoint(value=None, gains=dict(sol.gains), verification=vers, solution=sol, rounds=log,
