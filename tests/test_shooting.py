@@ -203,3 +203,38 @@ def test_a_stage_that_runs_out_of_its_wall_time_gets_no_fallback_call():
     stages = nlp._state["stages"]
     assert stages and all(s["status"] == "Maximum_WallTime_Exceeded" for s in stages), stages
     assert len(calls) == len(stages) and all(i == 0 for _, i in calls), calls
+
+
+def test_the_final_stage_ends_with_a_cold_adaptive_call_when_both_warm_calls_fail():
+    """The final eps stage calls the warm solver, its fallback and then the cold adaptive
+    barrier from the same point: on Mallon's resonance re-solve both warm calls failed
+    ("Restoration_Failed", then 80 iterations) and the cold one converged in 11. The warm
+    calls are made to fail here (1 iteration each); the third call must run and decide."""
+    from frictune.tune import TuneProblem
+    from frictune.tune.transcription.nlp import RobustNLP
+
+    pr = TuneProblem("indri", Friction.preset("table1"), "0.013:0.052:2", Jhat=TABLE1_J, moves=[1.0],
+                     directions=(1.0,))
+    nlp = RobustNLP(pr, TuneMethod(intervals=20, widths=(0.05, 0.02)))
+    calls = []
+
+    class Failing:  # a warm call that stops at once without success
+        def __init__(self, key, i, solver):
+            self.key, self.i, self.solver = key, i, solver
+
+        def __call__(self, **kw):
+            calls.append((self.key, self.i))
+            self.out = self.solver(**kw)
+            return self.out
+
+        def stats(self):
+            st = dict(self.solver.stats())
+            if self.key == ("warm", True) and self.i < 2:
+                st.update(success=False, return_status="Maximum_Iterations_Exceeded")
+            return st
+
+    nlp._solvers = {k: [Failing(k, i, s) for i, s in enumerate(v)] for k, v in nlp._solvers.items()}
+    sol = nlp.solve()
+    final = [c for c in calls if c[0] == ("warm", True)]
+    assert final == [(("warm", True), 0), (("warm", True), 1), (("warm", True), 2)], calls
+    assert sol.success and nlp._state["stages"][-1]["status"] != "Maximum_Iterations_Exceeded"

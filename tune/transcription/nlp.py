@@ -550,6 +550,8 @@ class RobustNLP:
             return ca.nlpsol(f"robust_tuning_{name}", "ipopt", nlp, dict(opts, **shared, **extra))
 
         fallback = make("warm_fallback", loose)
+        adaptive = make("adaptive", {"ipopt.max_iter": min(self.max_iter, 150),
+                                     "ipopt.max_hessian_perturbation": _MAX_PERTURBATION})
         self._solvers = {
             # the first stage cold with the adaptive barrier, converged, and a monotone barrier
             # aimed at MU_CENTER as its fallback: each fails where the other does not (the
@@ -559,12 +561,13 @@ class RobustNLP:
             ("cold", False): [make("centred", {"ipopt.mu_target": MU_CENTER, "ipopt.mu_strategy": "monotone",
                                                "ipopt.max_iter": min(self.max_iter, 150),
                                                "ipopt.max_hessian_perturbation": _MAX_PERTURBATION}),
-                              make("adaptive", {"ipopt.max_iter": min(self.max_iter, 150),
-                                                "ipopt.max_hessian_perturbation": _MAX_PERTURBATION}),
-                              self.solver],
+                              adaptive, self.solver],
             ("cold", True): [self.solver],
             ("warm", False): [make("warm_centred", dict(warm, **{"ipopt.mu_target": MU_CENTER})), fallback],
-            ("warm", True): [make("warm", warm), fallback],
+            # the final stage's last resort, the cold adaptive barrier from the same point: where
+            # both warm calls failed on Mallon's resonance re-solve it converged in 11
+            # iterations (docs/performance.md, fifth session)
+            ("warm", True): [make("warm", warm), fallback, adaptive],
         }
         self._outputs = ca.Function("outputs", [w, eps], [cost, track, tau_k, tau_n[last], X])
         # running cost and band violation of a trajectory (to initialise the chain and sigma)
