@@ -214,32 +214,72 @@ def test_indri_five_inertias_with_friction_uncertainty():
     assert tuned.passed and (not ref.passed or tuned.worst_cost < ref.worst_cost)
 
 
-@pytest.mark.slow
+@pytest.mark.slow  # 4-8 min on one core: the NLP runs into its wall-time limits
 def test_mallon_friction_uncertainty_fails_and_says_why():
     """Mallon's compensation uses a fixed friction model: over-compensation (r above the
     plant's level) hunts, under-compensation (below) leaves a stuck band (docs/design.md, r).
-    Under +-10 % uncertainty r defaults to the lowest level (0.9), so the design never
-    over-compensates, and at the nominal and 1.1x levels it sticks up to ~5e-2 rad short: no
-    gains meet |final error| <= 1e-3 rad. The tuning must say so, not pass, and give the spec
-    that does hold."""
+    Under +-10 % uncertainty r defaults to the lowest level (0.9), so no plant is
+    over-compensated, and the 1.1x level sticks short of the target (1e-2 rad and more on the
+    large moves): no gains meet |final error| <= 1e-3 rad. The tuning must not pass and must say
+    which scenarios fail, how, and what to change. No spec holds: the default moves reach down
+    to 1e-3 rad, which the 1.1x level leaves stuck by half of it or more, and a window of half
+    the smallest move is no positioning spec (the rule:
+    test_the_spec_that_holds_is_no_window_half_the_smallest_move). The NLP stops at its
+    wall-time limits, so the design varies with the machine's load; a soft one also hunts at
+    the exactly compensated 0.9x level (which rules out a spec that holds as well), so hunting
+    is neither asserted nor ruled out here."""
+    from frictune.tune.strategies.frontier import spec_that_holds
+
     res = tune("mallon", TABLE1, f"{0.5 * TABLE1_J}:{2 * TABLE1_J}:5", settle=SPEC["mallon"],
                friction_uncertainty="10%", compare=False)
     assert not res.passed
     assert res.problem.r == pytest.approx(0.9)
-    t = res.verification.table
+    v = res.verification
+    t = v.table
     bad = t[~t.passed]
-    assert not t.limit_cycle.any() and bad[bad.scale == 1.1].stuck.any()
-    assert "friction x0.9-1.1 does not hold" in res.reason
-    held = res.frontier.to_dict()["final_error"]  # the spec that holds covers every verified scenario
-    assert held > 1e-3 and held >= t.final_error.abs().max() * (1 - 1e-9)
+    why = f"{res.gains}: {res.reason}"
+    assert bad[bad.scale == 1.1].stuck.any(), why
+    smallest = t.move.abs().min()
+    small = t[(t.scale == 1.1) & (t.move.abs() == smallest)]
+    assert small.stuck.any() and small.final_error.abs().max() >= 0.5 * smallest, why
+    assert spec_that_holds(res.problem, res.gains, [v]) is None and res.frontier is None, why
+    failures = f"{len(bad)} of {len(t)} scenarios fail the spec in the continuous loop (first: {v.failures[0]})"
+    assert failures in res.reason
+    assert "under-compensated (a stuck band); narrow --friction-uncertainty or relax --final-error" in res.reason
 
 
-@pytest.mark.slow
-def test_mallon_settle_05_is_infeasible_and_says_so():
+@pytest.mark.slow  # ~30 s
+def test_mallon_settle_05_is_met_and_verified():
+    """Settle 0.5 s over [0.013, 0.052] with every default move and the drive's clip is met,
+    and it is the exact verification that says so: every scenario in its window for good
+    within 0.5 s, the interval search between the grid points too (the tuned design settles
+    in about 0.31 s). A request out of reach: the next test."""
     res = tune("mallon", TABLE1, J_SET, settle=0.5, compare=False)
+    assert res.passed, res.reason
+    assert res.search, "the interval search runs once the grid passes"
+    for v in [res.verification, *res.search]:
+        t = v.table
+        assert v.passed and t.passed.all() and t.settling_time.max() <= 0.5, v.failures
+    assert res.frontier is None and res.reason == ""
+
+
+@pytest.mark.slow  # ~2.5 min: the settle and torque frontiers
+def test_mallon_settle_022_is_not_reachable_and_says_what_is():
+    """0.22 s lies above the physical bound (0.203 s: full torque over the 1 rad move at
+    J=0.052, so the request reaches the NLP rather than being refused before it) and below
+    every design verified so far (0.251 s and slower): the tuning must not pass, its own design
+    must fail by settling, and the answer is the settle frontier's design, its worst settling
+    time as the exact verification measured it."""
+    settle = 0.22
+    res = tune("mallon", TABLE1, J_SET, settle=settle, compare=False)
+    assert res.problem.settle_bound() < settle
     assert not res.passed
-    assert "Infeasible" in res.nlp.status or not res.verification.passed
-    assert "settl" in res.reason
+    t = res.verification.table
+    assert (~(t.settling_time <= settle)).any() and t.reason.str.contains("settles in|never in its").any()
+    s = res.frontier.settle
+    assert s.passes_rest and s.value == s.measured()["settle"] > settle, res.reason
+    assert f"settling <= {settle:g} s over J in [0.013, 0.052]" in res.reason and "is not reachable" in res.reason
+    assert f"the best verified design settles in {s.value:.3g} s" in res.reason
 
 
 def test_with_re_derives_the_defaults_from_the_changed_specification():
