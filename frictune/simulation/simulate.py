@@ -168,7 +168,6 @@ def simulate(
         return _simulate_two_mass(sch, plant, resonance, sampling, qr, horizon, q0, v0, dt_out, loop)
     if sampling is not None:
         return _simulate_sampled(sch, plant, sampling, qr, horizon, q0, v0, dt_out, rtol, atol, loop)
-    J = float(plant.J)
     t_grid = np.arange(0.0, horizon + 0.5 * dt_out, dt_out)
     t_grid[-1] = min(t_grid[-1], horizon)
     y = np.concatenate(([q0, v0], np.ravel(sch.initial_state(q0, v0, qr)))).astype(float)
@@ -181,16 +180,30 @@ def simulate(
         t_grid, out = t_grid[keep], out[keep]
     q, v = out[:, 0], out[:, 1]
     c = out[:, 2:]
-    tau = np.asarray(sch.applied(np.asarray(sch.torque(q, v, tuple(c.T), qr), dtype=float)), float) * np.ones_like(q)
+    tau = _applied_torque(sch, q, v, c, qr)
     extra = {}
     if sch.switches:
         extra["vhat"] = np.asarray(sch.switching_signal(q, tuple(c.T)), dtype=float)
-    info = {"simulator": "event-driven", "engine": "reference" if loop is None else "compiled", "scheme": sch.name,
-            **{k_: float(v_) for k_, v_ in sch.gains().items()}, "J": J, "label": f"{sch}, J={J:.4g}",
+    info = _run_info(sch, plant, horizon, "event-driven", loop, "", stopped)
+    return SimulationResult(t_grid, q, v, tau, c, float(qr), float(q0), events, info, extra)
+
+
+def _applied_torque(sch, q, v, c, qr) -> np.ndarray:
+    """The torque the plant got along a continuous run's outputs (the command, limited)."""
+    return np.asarray(sch.applied(np.asarray(sch.torque(q, v, tuple(c.T), qr), dtype=float)), float) * np.ones_like(q)
+
+
+def _run_info(sch, plant, horizon, simulator: str, loop, what: str, stopped, **variant) -> dict:
+    """A run's ``info``: the simulator and engine (``loop`` None: the reference one), the
+    scheme and its gains, ``J``, the axis's ``variant`` fields, the label (``what`` after
+    the scheme and ``J``), the horizon, the torque limit and why it stopped early."""
+    J = float(plant.J)
+    info = {"simulator": simulator, "engine": "reference" if loop is None else "compiled", "scheme": sch.name,
+            **{k_: float(v_) for k_, v_ in sch.gains().items()}, "J": J, **variant, "label": f"{sch}, J={J:.4g}{what}",
             "horizon": float(horizon), "tau_max": float(getattr(sch, "tau_max", math.inf))}
     if stopped:
         info["stopped"] = stopped
-    return SimulationResult(t_grid, q, v, tau, c, float(qr), float(q0), events, info, extra)
+    return info
 
 
 class _RigidAxis:
@@ -479,15 +492,10 @@ def _simulate_continuous_lugre(sch, plant, presliding, qr, horizon, q0, v0, dt_o
     stopped = None if sol.status == 0 else f"the integration stopped at t={sol.t[-1]:.6g} s: {sol.message}"
     t_out = t_grid[: out.shape[0]]
     q, v, c = out[:, 0], out[:, 1], out[:, n:]
-    tau = np.asarray(sch.applied(np.asarray(sch.torque(q, v, tuple(c.T), qr), dtype=float)), float) * np.ones_like(q)
-    J = float(plant.J)
-    info = {"simulator": "Radau (LuGre, continuous)", "engine": "reference", "scheme": sch.name,
-            **{k_: float(v_) for k_, v_ in sch.gains().items()}, "J": J, "presliding": presliding.to_dict(),
-            "label": f"{sch}, J={J:.4g}, LuGre", "horizon": float(horizon),
-            "tau_max": float(getattr(sch, "tau_max", math.inf))}
-    if stopped:
-        info["stopped"] = stopped
-    return SimulationResult(t_out, q.copy(), v.copy(), tau, c, float(qr), float(q0), events, info)
+    info = _run_info(sch, plant, horizon, "Radau (LuGre, continuous)", None, ", LuGre", stopped,
+                     presliding=presliding.to_dict())
+    return SimulationResult(t_out, q.copy(), v.copy(), _applied_torque(sch, q, v, c, qr), c, float(qr), float(q0),
+                            events, info)
 
 
 def _simulate_continuous_two_mass(sch, plant, resonance, qr, horizon, q0, v0, dt_out, rtol, atol,
@@ -495,7 +503,6 @@ def _simulate_continuous_two_mass(sch, plant, resonance, qr, horizon, q0, v0, dt
     """The continuous loop on the two-mass axis: the reference engine's event loop
     (:func:`_reference_continuous`) on :class:`_TwoMassAxis`, the load's state beside the
     motor's. The controller reads the encoder where the resonance says."""
-    J = float(plant.J)
     ax = _TwoMassAxis(plant, resonance)
     t_grid = np.arange(0.0, horizon + 0.5 * dt_out, dt_out)
     t_grid[-1] = min(t_grid[-1], horizon)
@@ -505,15 +512,10 @@ def _simulate_continuous_two_mass(sch, plant, resonance, qr, horizon, q0, v0, dt
         keep = np.isfinite(out[:, 0])
         t_grid, out = t_grid[keep], out[keep]
     qe, ve = ax.encoder(out.T)
-    c = out[:, 4:]
-    tau = np.asarray(sch.applied(np.asarray(sch.torque(qe, ve, tuple(c.T), qr), dtype=float)), float) * np.ones_like(qe)
-    info = {"simulator": "event-driven", "engine": "reference", "scheme": sch.name,
-            **{k_: float(v_) for k_, v_ in sch.gains().items()}, "J": J, "resonance": resonance.to_dict(),
-            "label": f"{sch}, J={J:.4g}, two-mass", "horizon": float(horizon),
-            "tau_max": float(getattr(sch, "tau_max", math.inf))}
-    if stopped:
-        info["stopped"] = stopped
-    return SimulationResult(t_grid, np.array(qe, float), out[:, 1].copy(), tau, c, float(qr), float(q0), events, info)
+    c = out[:, ax.nx:]
+    info = _run_info(sch, plant, horizon, "event-driven", None, ", two-mass", stopped, resonance=resonance.to_dict())
+    return SimulationResult(t_grid, np.array(qe, float), out[:, 1].copy(), _applied_torque(sch, qe, ve, c, qr), c,
+                            float(qr), float(q0), events, info)
 
 
 def _plant_over_sample(plant: Plant, P, tau: float, q: float, v: float, Ts: float, per: int, n_sub: int, rtol, atol):
@@ -623,15 +625,11 @@ def _sampled_result(sch, plant, sampling, qr, q0, horizon, loop, what: str, extr
                     stopped) -> SimulationResult:
     """A sampled run's result: its info (``what`` named in the label, ``extra`` the axis's
     variants) and, when it stopped early, the trajectory up to the stop."""
-    J = float(plant.J)
-    info = {"simulator": "event-driven, sampled", "engine": "reference" if loop is None else "compiled",
-            "scheme": sch.name, **{k_: float(v_) for k_, v_ in sch.gains().items()}, "J": J,
-            "sampling": sampling.to_dict(), **extra, "label": f"{sch}, J={J:.4g}, {sampling.describe()}{what}",
-            "horizon": float(horizon), "tau_max": float(getattr(sch, "tau_max", math.inf))}
+    info = _run_info(sch, plant, horizon, "event-driven, sampled", loop, f", {sampling.describe()}{what}", stopped,
+                     sampling=sampling.to_dict(), **extra)
     if stopped:
         keep = np.isfinite(q)
         t, q, v, tau, c = t[keep], q[keep], v[keep], tau[keep], c[keep]
-        info["stopped"] = stopped
     return SimulationResult(t, q, v, tau, c, float(qr), float(q0), events, info)
 
 
