@@ -532,26 +532,26 @@ class RobustNLP:
         # The eps homotopy with IPOPT: every warm stage but the last stops centred on the
         # central path (mu_target = MU_CENTER) and the last starts from that mu; each has a fallback
         # when it does not converge: the plain solver from the same point (cold) or an
-        # adaptive barrier from mu = 1e-3 (warm). All instances reuse the first one's
-        # derivative functions. (Why: docs/performance.md.)
+        # adaptive barrier from mu = 1e-3 (warm), and the final stage the cold adaptive
+        # barrier last. All instances reuse the first one's derivative functions. (Why:
+        # docs/performance.md.)
         shared = {k: self.solver.get_function(f"nlp_{k.replace('lag', 'l')}") for k in ("grad_f", "jac_g", "hess_lag")}
         warm = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": MU_CENTER, "ipopt.mu_strategy": "monotone",
                 "ipopt.warm_start_bound_push": 1e-8, "ipopt.warm_start_mult_bound_push": 1e-8,
-                "ipopt.warm_start_slack_bound_push": 1e-8, "ipopt.max_iter": min(self.max_iter, 80),
-                "ipopt.max_hessian_perturbation": _MAX_PERTURBATION}
+                "ipopt.warm_start_slack_bound_push": 1e-8, "ipopt.max_iter": min(self.max_iter, 80)}
         # the fallback of a warm stage has the warm call's iteration budget: it starts near its
         # answer too (5-18 iterations where it converged), and 300 iterations there were a
         # 47 s wander (docs/performance.md, fifth session)
         loose = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-3, "ipopt.warm_start_bound_push": 1e-5,
                  "ipopt.warm_start_mult_bound_push": 1e-5, "ipopt.warm_start_slack_bound_push": 1e-5,
-                 "ipopt.max_iter": min(self.max_iter, 80), "ipopt.max_hessian_perturbation": _MAX_PERTURBATION}
+                 "ipopt.max_iter": min(self.max_iter, 80)}
 
-        def make(name, extra):
-            return ca.nlpsol(f"robust_tuning_{name}", "ipopt", nlp, dict(opts, **shared, **extra))
+        def make(name, extra):  # every instance but the plain one caps the Hessian regularisation
+            return ca.nlpsol(f"robust_tuning_{name}", "ipopt", nlp,
+                             dict(opts, **shared, **{"ipopt.max_hessian_perturbation": _MAX_PERTURBATION}, **extra))
 
         fallback = make("warm_fallback", loose)
-        adaptive = make("adaptive", {"ipopt.max_iter": min(self.max_iter, 150),
-                                     "ipopt.max_hessian_perturbation": _MAX_PERTURBATION})
+        adaptive = make("adaptive", {"ipopt.max_iter": min(self.max_iter, 150)})
         self._solvers = {
             # the first stage cold with the adaptive barrier, converged, and a monotone barrier
             # aimed at MU_CENTER as its fallback: each fails where the other does not (the
@@ -559,8 +559,7 @@ class RobustNLP:
             # reallocating its memory every iteration, 290 s; the adaptive one wandered from
             # a start 12x too slow in the observer gain; docs/performance.md)
             ("cold", False): [make("centred", {"ipopt.mu_target": MU_CENTER, "ipopt.mu_strategy": "monotone",
-                                               "ipopt.max_iter": min(self.max_iter, 150),
-                                               "ipopt.max_hessian_perturbation": _MAX_PERTURBATION}),
+                                               "ipopt.max_iter": min(self.max_iter, 150)}),
                               adaptive, self.solver],
             ("cold", True): [self.solver],
             ("warm", False): [make("warm_centred", dict(warm, **{"ipopt.mu_target": MU_CENTER})), fallback],
