@@ -175,16 +175,10 @@ def test_fit_homotopy_stops_when_the_parameters_stop_moving(monkeypatch):
     assert fit.stats["width"] == done[-1]
 
 
-def test_a_stage_that_runs_out_of_its_wall_time_gets_no_fallback_call():
-    """The wall-time limit is the stage's: after an IPOPT call that reached it, the stage's
-    fallback solvers are not called (each has its own limit, so a stage could run several
-    times as long)."""
-    from frictune.tune import TuneProblem
-    from frictune.tune.transcription.nlp import RobustNLP
-
-    pr = TuneProblem("indri", Friction.preset("table1"), "0.013:0.052:2", Jhat=TABLE1_J, moves=[1.0],
-                     directions=(1.0,))
-    nlp = RobustNLP(pr, TuneMethod(intervals=20), max_seconds=1e-3)
+def _count_calls(nlp, fails=lambda key, i: False) -> list:
+    """Wrap each of ``nlp``'s stage solvers to record ``(key, index)`` per call; a call that
+    ``fails(key, index)`` reports no success (as if it ran out of iterations). The list of
+    calls is returned and fills as the NLP solves."""
     calls = []
 
     class Counted:
@@ -196,9 +190,26 @@ def test_a_stage_that_runs_out_of_its_wall_time_gets_no_fallback_call():
             return self.solver(**kw)
 
         def stats(self):
-            return self.solver.stats()
+            st = dict(self.solver.stats())
+            if fails(self.key, self.i):
+                st.update(success=False, return_status="Maximum_Iterations_Exceeded")
+            return st
 
     nlp._solvers = {k: [Counted(k, i, s) for i, s in enumerate(v)] for k, v in nlp._solvers.items()}
+    return calls
+
+
+def test_a_stage_that_runs_out_of_its_wall_time_gets_no_fallback_call():
+    """The wall-time limit is the stage's: after an IPOPT call that reached it, the stage's
+    fallback solvers are not called (each has its own limit, so a stage could run several
+    times as long)."""
+    from frictune.tune import TuneProblem
+    from frictune.tune.transcription.nlp import RobustNLP
+
+    pr = TuneProblem("indri", Friction.preset("table1"), "0.013:0.052:2", Jhat=TABLE1_J, moves=[1.0],
+                     directions=(1.0,))
+    nlp = RobustNLP(pr, TuneMethod(intervals=20), max_seconds=1e-3)
+    calls = _count_calls(nlp)
     nlp.solve()
     stages = nlp._state["stages"]
     assert stages and all(s["status"] == "Maximum_WallTime_Exceeded" for s in stages), stages
@@ -216,24 +227,7 @@ def test_the_final_stage_ends_with_a_cold_adaptive_call_when_both_warm_calls_fai
     pr = TuneProblem("indri", Friction.preset("table1"), "0.013:0.052:2", Jhat=TABLE1_J, moves=[1.0],
                      directions=(1.0,))
     nlp = RobustNLP(pr, TuneMethod(intervals=20, widths=(0.05, 0.02)))
-    calls = []
-
-    class Failing:  # a warm call that stops at once without success
-        def __init__(self, key, i, solver):
-            self.key, self.i, self.solver = key, i, solver
-
-        def __call__(self, **kw):
-            calls.append((self.key, self.i))
-            self.out = self.solver(**kw)
-            return self.out
-
-        def stats(self):
-            st = dict(self.solver.stats())
-            if self.key == ("warm", True) and self.i < 2:
-                st.update(success=False, return_status="Maximum_Iterations_Exceeded")
-            return st
-
-    nlp._solvers = {k: [Failing(k, i, s) for i, s in enumerate(v)] for k, v in nlp._solvers.items()}
+    calls = _count_calls(nlp, fails=lambda key, i: key == ("warm", True) and i < 2)
     sol = nlp.solve()
     final = [c for c in calls if c[0] == ("warm", True)]
     assert final == [(("warm", True), 0), (("warm", True), 1), (("warm", True), 2)], calls
